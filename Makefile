@@ -1,0 +1,30 @@
+# Two commands do everything on a fresh machine:  make bench-quick  and  make test.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+# torch is pinned first so that pip takes the CPU wheel this machine keeps on disk;
+# elsewhere the same line installs PyPI's default build for the platform.
+TORCH ?= torch==2.13.0
+
+.PHONY: setup bench-quick test render clean
+
+$(BIN)/volgi: pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q "$(TORCH)"
+	$(BIN)/python -m pip install -q -e ".[dev]"
+	touch $(BIN)/volgi
+
+setup: $(BIN)/volgi
+
+bench-quick: setup
+	$(BIN)/volgi bench --quick --out out/bench
+
+render: setup
+	$(BIN)/volgi render-all -o out/render
+
+test: setup
+	$(BIN)/python -m pytest -n 2 tests
+
+clean:
+	rm -rf out .pytest_cache

@@ -1,0 +1,79 @@
+"""Camera rays in the spec's conventions (``docs/ALGORITHM.md`` section 2).
+
+Pixel ``(row, col)`` looks through its centre; row 0 is at the top (the
+camera's ``up`` points there) and column 0 at the left. ``d_v`` points from the
+eye into the scene. All vectors are world ``(x, y, z)``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .scene import CameraSpec
+
+
+@dataclass(frozen=True)
+class CameraFrame:
+    """Orthonormal camera basis and the image-plane half extents.
+
+    For a perspective camera ``half_h``/``half_w`` are tangents of the half
+    field of view; for an orthographic one they are world half extents.
+    """
+
+    eye: np.ndarray      # (3,) x, y, z
+    forward: np.ndarray  # (3,) unit, into the scene
+    right: np.ndarray    # (3,) unit, towards column W-1
+    up: np.ndarray       # (3,) unit, towards row 0
+    half_w: float
+    half_h: float
+    width: int
+    height: int
+    orthographic: bool
+
+
+def camera_frame(cam: CameraSpec) -> CameraFrame:
+    eye = np.asarray(cam.position, dtype=np.float64)
+    forward = np.asarray(cam.target, dtype=np.float64) - eye
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, np.asarray(cam.up, dtype=np.float64))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    aspect = cam.width / cam.height
+    if cam.type == "orthographic":
+        half_h = 0.5 * cam.extent
+    else:
+        half_h = math.tan(math.radians(cam.fov) * 0.5)
+    return CameraFrame(eye, forward, right, up, half_h * aspect, half_h,
+                       cam.width, cam.height, cam.type == "orthographic")
+
+
+def camera_rays(cam: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel ray origins and unit directions, each ``(H, W, 3)`` float64."""
+    f = camera_frame(cam)
+    x = ((np.arange(f.width) + 0.5) / f.width * 2.0 - 1.0) * f.half_w    # (W,)
+    y = (1.0 - (np.arange(f.height) + 0.5) / f.height * 2.0) * f.half_h  # (H,)
+    offs = x[None, :, None] * f.right + y[:, None, None] * f.up          # (H, W, 3)
+    if f.orthographic:
+        origins = f.eye + offs
+        dirs = np.broadcast_to(f.forward, offs.shape).copy()
+    else:
+        origins = np.broadcast_to(f.eye, offs.shape).copy()
+        dirs = f.forward + offs
+        dirs /= np.linalg.norm(dirs, axis=-1, keepdims=True)
+    return origins, dirs
+
+
+def ray_box(origins: np.ndarray, dirs: np.ndarray, box_min, box_max):
+    """Slab test: ``(t_near, t_far)`` per ray, ``t_near >= 0`` (camera inside the
+    box starts at 0); rays that miss get ``t_near > t_far``."""
+    bmin = np.asarray(box_min, dtype=np.float64)
+    bmax = np.asarray(box_max, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / np.where(dirs == 0.0, 1e-30, dirs)
+    t0 = (bmin - origins) * inv
+    t1 = (bmax - origins) * inv
+    t_near = np.maximum(np.minimum(t0, t1).max(axis=-1), 0.0)
+    t_far = np.maximum(t0, t1).min(axis=-1)
+    return t_near, t_far

@@ -1,0 +1,102 @@
+"""Model only what a scene requires (``docs/ALGORITHM.md`` section 8).
+
+:func:`plan_features` reads a scene and a method and returns the smallest set
+of pipeline features that renders it. Both backends build their pipeline from
+this plan: the NumPy reference skips the stages it turns off, the Warp backend
+specialises its kernels on it when they are built.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+from .scene import Scene
+
+SLICER_METHODS = ("emission_absorption", "single", "shadowed", "multiple", "shadow_volume")
+
+
+@dataclass(frozen=True)
+class Features:
+    """What a pipeline models.
+
+    Attributes
+    ----------
+    scattering : bool
+        Light is scattered towards the eye (albedo > 0 and a lit method).
+    light_pass : bool
+        Light is attenuated through the volume (a light buffer / shadow volume).
+    chromatic : bool
+        The light buffer needs three channels (chromatic extinction) instead of one.
+    anisotropic : bool
+        The phase function must be evaluated (False: a constant 1 / (4 pi)).
+    emission : bool
+        Emission is added.
+    heterogeneous_albedo : bool
+        Albedo varies in space (an RGB albedo volume is sampled).
+    surfaces : bool
+        Gradient surface shading is blended in.
+    indirect : bool
+        An indirect (multiple-scattering) light buffer is carried.
+    ambient : bool
+        Constant ambient light is added.
+    """
+
+    scattering: bool
+    light_pass: bool
+    chromatic: bool
+    anisotropic: bool
+    emission: bool
+    heterogeneous_albedo: bool
+    surfaces: bool
+    indirect: bool
+    ambient: bool
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+    def key(self) -> str:
+        """A short stable string naming the feature set (kernel cache key)."""
+        return "".join("1" if v else "0" for v in asdict(self).values())
+
+    def describe(self) -> str:
+        on = [k for k, v in asdict(self).items() if v]
+        return ", ".join(on) if on else "absorption only"
+
+
+def full_features() -> Features:
+    """The unspecialised pipeline that models everything (the bench's baseline)."""
+    return Features(True, True, True, True, True, True, True, True, True)
+
+
+def plan_features(scene: Scene, method: str | None = None, medium=None) -> Features:
+    """Derive the smallest pipeline for ``scene`` rendered with ``method``.
+
+    Parameters
+    ----------
+    scene : Scene
+    method : str, optional
+        Defaults to ``scene.render.method``.
+    medium : GridMedium, optional
+        When given, a spatially varying albedo or emission grid turns the
+        matching features on.
+    """
+    method = method or scene.render.method
+    med = scene.medium
+    albedo_zero = all(a == 0.0 for a in med.albedo) and (medium is None or medium.albedo is None)
+    lit = method != "emission_absorption"
+    scattering = lit and not albedo_zero and any(e > 0 for e in scene.light.irradiance)
+    light_pass = scattering and method in ("shadowed", "multiple", "shadow_volume",
+                                           "raymarch_single", "pathtrace")
+    emission = med.emission is not None or (medium is not None and medium.emission is not None)
+    chromatic = light_pass and med.chromatic_extinction
+    indirect = scattering and method in ("multiple", "pathtrace")
+    return Features(
+        scattering=scattering,
+        light_pass=light_pass,
+        chromatic=chromatic,
+        anisotropic=scattering and not med.phase.is_isotropic,
+        emission=emission,
+        heterogeneous_albedo=scattering and medium is not None and medium.albedo is not None,
+        surfaces=lit and scene.render.surface_shading > 0.0,
+        indirect=indirect,
+        ambient=lit and scene.light.has_ambient,
+    )

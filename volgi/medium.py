@@ -1,0 +1,75 @@
+"""The medium on a grid: what the transfer functions make of a volume.
+
+Both backends render from a :class:`GridMedium`; it is built once per scene by
+:func:`cpu_reference.transfer.prepare_medium` (NumPy, float32) and uploaded by
+each backend as it needs.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Volume:
+    """A scalar field on a box.
+
+    ``scalar`` is ``(z, y, x)`` float32; ``box_min`` and ``box_max`` are the
+    world-space corners ``(x, y, z)``; ``is_labels`` is True for integer label
+    volumes (sampled by nearest label through the per-label table, then
+    interpolated as densities).
+    """
+
+    scalar: np.ndarray  # (z, y, x) float32
+    box_min: tuple[float, float, float]
+    box_max: tuple[float, float, float]
+    is_labels: bool = False
+
+    @property
+    def shape_xyz(self) -> tuple[int, int, int]:
+        nz, ny, nx = self.scalar.shape
+        return (nx, ny, nz)
+
+    @property
+    def voxel_size(self) -> tuple[float, float, float]:
+        nx, ny, nz = self.shape_xyz
+        return tuple((self.box_max[a] - self.box_min[a]) / n
+                     for a, n in enumerate((nx, ny, nz)))
+
+
+@dataclass(frozen=True)
+class GridMedium:
+    """Extinction, albedo and emission on the volume's grid.
+
+    ``sigma_t``: ``(z, y, x)`` float32, extinction per world unit (achromatic
+    part: channel c has ``sigma_t * extinction[c]``). ``albedo``: ``(z, y, x, 3)``
+    float32 when it varies in space, else None and ``albedo_const`` holds it.
+    ``emission``: ``(z, y, x, 3)`` float32 emitted radiance per unit extinction
+    (premultiplication by opacity happens in compositing), or None.
+    Box corners are world ``(x, y, z)``.
+    """
+
+    sigma_t: np.ndarray
+    box_min: tuple[float, float, float]
+    box_max: tuple[float, float, float]
+    albedo: Optional[np.ndarray] = None
+    albedo_const: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    emission: Optional[np.ndarray] = None
+    extinction: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+    @property
+    def shape_xyz(self) -> tuple[int, int, int]:
+        nz, ny, nx = self.sigma_t.shape
+        return (nx, ny, nz)
+
+    @property
+    def voxel_size(self) -> tuple[float, float, float]:
+        nx, ny, nz = self.shape_xyz
+        return tuple((self.box_max[a] - self.box_min[a]) / n
+                     for a, n in enumerate((nx, ny, nz)))
+
+    @property
+    def sigma_t_max(self) -> float:
+        return float(self.sigma_t.max()) * max(self.extinction) if self.sigma_t.size else 0.0
