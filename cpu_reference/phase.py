@@ -39,7 +39,7 @@ from array_api_compat import array_namespace
 from volgi.scene import PhaseSpec
 
 INV_4PI = 1.0 / (4.0 * math.pi)
-SCHLICK_K_MAX = 1.0 - 1e-4
+SCHLICK_K_MAX = 1.0 - 2.0 ** -13   # exact in float32, so both backends clamp alike
 
 
 def _g(spec: PhaseSpec) -> float:
@@ -182,10 +182,11 @@ def hg_sample_mu(g: float, u):
 
 
 def schlick_sample_mu(g: float, u):
-    """Inverse CDF of Schlick: ``mu = (2 u + k - 1) / (2 k u - k + 1)``."""
+    """Inverse CDF of Schlick, ``mu = (2 u + k - 1) / (2 k u - k + 1)``, evaluated
+    as ``1 - mu = 2 (1 - k)(1 - u) / (2 k u + 1 - k)`` (no cancellation)."""
     k = schlick_k(g)
     u = np.asarray(u, dtype=np.float64)
-    return np.clip((2.0 * u + k - 1.0) / (2.0 * k * u - k + 1.0), -1.0, 1.0)
+    return np.clip(1.0 - 2.0 * (1.0 - k) * (1.0 - u) / (2.0 * k * u + 1.0 - k), -1.0, 1.0)
 
 
 def _mie_sample_mu(power: int, rng: np.random.Generator, n: int):

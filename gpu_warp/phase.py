@@ -1,0 +1,275 @@
+"""Phase functions as Warp functions: evaluation and sampling.
+
+Mirrors :mod:`cpu_reference.phase` (same formulas, same stable forms, same
+normalisation to 1 over the sphere, ``mu = cos_theta = dot(w_l, -d_v)``).
+
+Design
+------
+Warp functions cannot take a Python dataclass, so a :class:`volgi.scene.PhaseSpec`
+is flattened by :func:`phase_params` into a small :class:`PhaseParams` struct
+passed as a kernel argument: at most two lobes ``(type_a, g_a)``,
+``(type_b, g_b)`` and the weight of lobe a (a plain phase function is lobe a
+with weight 1). Type ids are :data:`PHASE_IDS`. The lobe type is a runtime
+switch, uniform over all threads of a launch (no divergence on a GPU), so one
+compiled kernel serves every phase function and the tests compile once. What
+*is* specialised at build time (``wp.static`` in the renderers' kernel
+factories) is whether a phase function is evaluated at all: isotropic media use
+the constant ``1 / (4 pi)``.
+
+Sampling functions take and return the RNG state (``wp.randf`` advances a
+state passed by value, so a ``@wp.func`` hands it back): HG and Schlick by
+their inverse CDFs, Mie hazy/murky as the isotropic + power-lobe mixtures they
+are, Cornette-Shanks by rejection against HG (acceptance ``(1 + mu^2)/2``,
+at least 1/2), mixtures by lobe selection.
+
+Warp ``vec3`` here is world ``(x, y, z)``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from volgi.scene import PhaseSpec
+
+from .device import init_warp
+
+wp = init_warp()
+
+PHASE_IDS = {"isotropic": 0, "hg": 1, "schlick": 2, "cornette_shanks": 3,
+             "mie_hazy": 4, "mie_murky": 5}
+
+INV_4PI = wp.constant(1.0 / (4.0 * math.pi))
+TWO_PI = wp.constant(2.0 * math.pi)
+SCHLICK_K_MAX = wp.constant(1.0 - 2.0 ** -13)   # as cpu_reference.phase.SCHLICK_K_MAX
+
+
+@wp.struct
+class PhaseParams:
+    """Up to two lobes: ``weight * lobe_a + (1 - weight) * lobe_b``."""
+
+    type_a: int
+    g_a: float
+    type_b: int
+    g_b: float
+    weight: float
+
+
+def phase_params(spec: PhaseSpec) -> PhaseParams:
+    """Flatten ``spec`` into a :class:`PhaseParams` (mixtures of two plain lobes)."""
+    p = PhaseParams()
+    if spec.type == "mix":
+        if spec.a is None or spec.b is None:
+            raise ValueError("phase.mix: needs both lobes a and b")
+        if spec.a.type == "mix" or spec.b.type == "mix":
+            raise NotImplementedError("phase.mix: the Warp backend takes two plain lobes")
+        a, b, w = spec.a, spec.b, float(spec.weight)
+    else:
+        a, b, w = spec, spec, 1.0
+    for lobe in (a, b):
+        if lobe.type not in PHASE_IDS:
+            raise ValueError(f"phase.type: expected one of {', '.join(PHASE_IDS)}, "
+                             f"got {lobe.type!r}")
+        if not -1.0 < float(lobe.g) < 1.0:
+            raise ValueError(f"phase.g: expected -1 < g < 1, got {lobe.g}")
+    p.type_a, p.g_a = PHASE_IDS[a.type], float(a.g)
+    p.type_b, p.g_b = PHASE_IDS[b.type], float(b.g)
+    p.weight = w
+    return p
+
+
+# --- evaluation ---------------------------------------------------------------
+
+@wp.func
+def hg_denominator(g: float, mu: float):
+    """``1 + g^2 - 2 g mu`` without cancellation for ``|g| -> 1``."""
+    if g >= 0.0:
+        return (1.0 - g) * (1.0 - g) + 2.0 * g * (1.0 - mu)
+    return (1.0 + g) * (1.0 + g) - 2.0 * g * (1.0 + mu)
+
+
+@wp.func
+def hg_eval(g: float, mu: float):
+    d = hg_denominator(g, mu)
+    return (1.0 - g) * (1.0 + g) * INV_4PI / (d * wp.sqrt(d))
+
+
+@wp.func
+def schlick_k(g: float):
+    k = 1.55 * g - 0.55 * g * g * g
+    return wp.clamp(k, -SCHLICK_K_MAX, SCHLICK_K_MAX)
+
+
+@wp.func
+def schlick_eval(g: float, mu: float):
+    k = schlick_k(g)
+    den = float(0.0)
+    if k >= 0.0:
+        den = (1.0 - k) + k * (1.0 - mu)
+    else:
+        den = (1.0 + k) - k * (1.0 + mu)
+    return (1.0 - k) * (1.0 + k) * INV_4PI / (den * den)
+
+
+@wp.func
+def cornette_shanks_eval(g: float, mu: float):
+    return 1.5 * (1.0 + mu * mu) / (2.0 + g * g) * hg_eval(g, mu)
+
+
+@wp.func
+def mie_hazy_eval(mu: float):
+    x = 0.5 * (1.0 + mu)
+    x2 = x * x
+    x4 = x2 * x2
+    return (0.5 + 4.5 * x4 * x4) * INV_4PI
+
+
+@wp.func
+def mie_murky_eval(mu: float):
+    x = 0.5 * (1.0 + mu)
+    for _i in range(5):   # x^32
+        x = x * x
+    return (0.5 + 16.5 * x) * INV_4PI
+
+
+@wp.func
+def lobe_eval(type_id: int, g: float, mu: float):
+    if type_id == 1:
+        return hg_eval(g, mu)
+    if type_id == 2:
+        return schlick_eval(g, mu)
+    if type_id == 3:
+        return cornette_shanks_eval(g, mu)
+    if type_id == 4:
+        return mie_hazy_eval(mu)
+    if type_id == 5:
+        return mie_murky_eval(mu)
+    return INV_4PI
+
+
+@wp.func
+def phase_eval(p: PhaseParams, mu: float):
+    """p(mu) in 1/sr for ``mu = dot(w_l, -d_v)``."""
+    pa = lobe_eval(p.type_a, p.g_a, mu)
+    if p.weight >= 1.0:
+        return pa
+    return p.weight * pa + (1.0 - p.weight) * lobe_eval(p.type_b, p.g_b, mu)
+
+
+# --- sampling -----------------------------------------------------------------
+
+@wp.func
+def hg_sample_mu(g: float, u: float):
+    """Inverse CDF, ``1 - mu = 2 (1 - g)^2 (1 - u)(1 + g u) / s^2``, ``s = 1 - g + 2 g u``."""
+    s = 1.0 - g + 2.0 * g * u
+    one_minus_mu = 2.0 * (1.0 - g) * (1.0 - g) * (1.0 - u) * (1.0 + g * u) / (s * s)
+    return wp.clamp(1.0 - one_minus_mu, -1.0, 1.0)
+
+
+@wp.func
+def schlick_sample_mu(g: float, u: float):
+    """Inverse CDF, ``1 - mu = 2 (1 - k)(1 - u) / (2 k u + 1 - k)``."""
+    k = schlick_k(g)
+    one_minus_mu = 2.0 * (1.0 - k) * (1.0 - u) / (2.0 * k * u + 1.0 - k)
+    return wp.clamp(1.0 - one_minus_mu, -1.0, 1.0)
+
+
+@wp.func
+def lobe_sample_mu(type_id: int, g: float, state: wp.uint32):
+    """Draw ``mu`` from one lobe; returns ``(mu, state)``."""
+    u = wp.randf(state)
+    mu = 2.0 * u - 1.0
+    if type_id == 1:
+        mu = hg_sample_mu(g, u)
+    elif type_id == 2:
+        mu = schlick_sample_mu(g, u)
+    elif type_id == 3:
+        # Cornette-Shanks = 3 (1 + mu^2) / (2 (2 + g^2)) * HG <= 3 / (2 + g^2) * HG
+        mu = hg_sample_mu(g, u)
+        while wp.randf(state) >= 0.5 * (1.0 + mu * mu):
+            mu = hg_sample_mu(g, wp.randf(state))
+    elif type_id == 4 or type_id == 5:
+        # 0.5 isotropic + 0.5 lobe; lobe density of x = (1 + mu)/2 is (n + 1) x^n
+        if wp.randf(state) < 0.5:
+            inv = 1.0 / 9.0
+            if type_id == 5:
+                inv = 1.0 / 33.0
+            mu = 2.0 * wp.pow(u, inv) - 1.0
+    return mu, state
+
+
+@wp.func
+def phase_sample_mu(p: PhaseParams, state: wp.uint32):
+    """Draw ``mu`` from the (mixed) phase function; returns ``(mu, state)``."""
+    t = p.type_a
+    g = p.g_a
+    if p.weight < 1.0:
+        if wp.randf(state) >= p.weight:
+            t = p.type_b
+            g = p.g_b
+    mu, state = lobe_sample_mu(t, g, state)
+    return mu, state
+
+
+@wp.func
+def direction_about(w: wp.vec3, mu: float, phi: float):
+    """Unit vector at cosine ``mu`` and azimuth ``phi`` about unit ``w`` (x, y, z).
+
+    The tangent frame is the branch-free orthonormal basis of Duff et al. (2017).
+    """
+    sign = 1.0
+    if w[2] < 0.0:
+        sign = -1.0
+    a = -1.0 / (sign + w[2])
+    b = w[0] * w[1] * a
+    t1 = wp.vec3(1.0 + sign * w[0] * w[0] * a, sign * b, -sign * w[0])
+    t2 = wp.vec3(b, sign + w[1] * w[1] * a, -w[1])
+    sin_t = wp.sqrt(wp.max(0.0, 1.0 - mu * mu))
+    return wp.normalize(mu * w + (sin_t * wp.cos(phi)) * t1 + (sin_t * wp.sin(phi)) * t2)
+
+
+@wp.func
+def phase_sample_direction(p: PhaseParams, w_in: wp.vec3, state: wp.uint32):
+    """Scattered travel direction about the travel direction ``w_in``:
+    ``dot(w_in, w_out) = mu ~ p``. Returns ``(w_out, state)``."""
+    mu, state = phase_sample_mu(p, state)
+    phi = TWO_PI * wp.randf(state)
+    return direction_about(w_in, mu, phi), state
+
+
+# --- launch wrappers (tests, notebooks) -----------------------------------------
+
+@wp.kernel
+def phase_eval_kernel(p: PhaseParams, mu: wp.array(dtype=float), out: wp.array(dtype=float)):
+    tid = wp.tid()
+    out[tid] = phase_eval(p, mu[tid])
+
+
+@wp.kernel
+def phase_sample_kernel(p: PhaseParams, seed: int, w_in: wp.vec3,
+                        out: wp.array(dtype=float)):
+    tid = wp.tid()
+    state = wp.rand_init(seed, tid)
+    w_out, state = phase_sample_direction(p, w_in, state)
+    out[tid] = wp.dot(w_in, w_out)
+
+
+def eval_phase_warp(spec: PhaseSpec, mu: np.ndarray, device: str = "cpu") -> np.ndarray:
+    """Evaluate ``spec`` at float32 ``mu`` with :func:`phase_eval` on ``device``."""
+    mu_wp = wp.array(np.ascontiguousarray(mu, dtype=np.float32).ravel(), dtype=float,
+                     device=device)
+    out = wp.empty_like(mu_wp)
+    wp.launch(phase_eval_kernel, dim=mu_wp.shape[0], inputs=[phase_params(spec), mu_wp, out],
+              device=device)
+    return out.numpy().reshape(np.shape(mu))
+
+
+def sample_phase_warp(spec: PhaseSpec, n: int, seed: int = 0, device: str = "cpu",
+                      w_in=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """``n`` draws of ``dot(w_in, w_out)`` from :func:`phase_sample_direction`."""
+    w = np.asarray(w_in, dtype=np.float64)
+    w = w / np.linalg.norm(w)
+    out = wp.empty(n, dtype=float, device=device)
+    wp.launch(phase_sample_kernel, dim=n,
+              inputs=[phase_params(spec), int(seed), wp.vec3(*w.tolist()), out], device=device)
+    return out.numpy()
