@@ -1,0 +1,104 @@
+"""The shadow-volume baseline: sweep the light first, then the eye.
+
+The slides' "shadow map for volume rendering" before half-angle slicing:
+
+1. :func:`sweep_shadow_volume` slices the volume perpendicular to the light
+   direction and stores the light that reaches every slice, a ``(N, R, R)``
+   light-attenuation volume (memory: N times one light buffer).
+2. The eye pass slices perpendicular to the view direction, front to back,
+   and reads the direct light of each sample from that volume trilinearly
+   (:class:`ShadowVolume.direct`).
+
+It needs two sweeps and a 3-D buffer where half-angle slicing needs one sweep
+and a 2-D buffer; its light-space resolution along the light is exact slices.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from volgi.camera import camera_frame
+from volgi.features import Features
+from volgi.medium import GridMedium
+from volgi.scene import Scene
+
+from .backend import Backend
+from .compositing import composite_result
+from .sampling import trilinear
+from .slicer import Frame, LightState, _Recorder, draw_slice, draw_slice_light_view, setup_frame
+
+
+@dataclass
+class ShadowVolume:
+    """The swept light: ``volume`` flattened ``(N * R * R, C)``; plane ``k``
+    lies at ``dot(w_l, x) = s0 + k * dh`` and holds the light reaching it."""
+
+    volume: object
+    shape: tuple
+    s0: float
+    dh: float
+    I: object = None
+
+    def direct(self, B: Backend, F: Frame, idx, t, tu, tv):
+        xp = B.xp
+        w_l = np.asarray(F.light.w_l)
+        # light-space depth of each sample, affine in t: dot(w_l, o + t d)
+        depth = xp.take(self._o_wl, idx) + t * xp.take(self._d_wl, idx)
+        gk = (depth - self.s0) / self.dh
+        return trilinear(xp, self.volume, self.shape, tu, tv, gk, channels=self.volume.shape[1])
+
+
+def sweep_shadow_volume(B: Backend, scene: Scene, medium: GridMedium, features: Features,
+                        n_slices: int):
+    """Light sweep: slices perpendicular to ``w_l``, light order; returns the
+    :class:`ShadowVolume` and the light frame used."""
+    xp = B.xp
+    w_l = np.asarray(scene.light.direction, np.float64)
+    FL = setup_frame(B, scene, medium, features, n_slices, slice_dir=w_l)
+    ca = 3 if FL.extinction is not None else 1
+    Q = FL.light.res_u * FL.light.res_v
+    light = LightState(xp.ones((Q, ca), dtype=B.dtype, device=B.device), None)
+    planes = []
+    no_indirect = Features(**{**features.as_dict(), "indirect": False})
+    for i in range(n_slices):
+        planes.append(light.D)
+        light = draw_slice_light_view(B, FL, i, light, no_indirect, scene)
+    vol = xp.concat(planes, axis=0)                                 # (N * Q, C)
+    sv = ShadowVolume(vol, (n_slices, FL.light.res_v, FL.light.res_u), float(FL.s[0]), FL.dh)
+    return sv, FL
+
+
+def render_shadow_volume(B: Backend, scene: Scene, medium: GridMedium, features: Features,
+                         trace=None, progress: bool = False):
+    """Render with the shadow-volume baseline; same returns as
+    :func:`cpu_reference.slicer.render_half_angle`."""
+    xp = B.xp
+    n = scene.render.slices
+    sv = None
+    if features.light_pass:
+        sv, FL = sweep_shadow_volume(B, scene, medium, features, n)
+    d_v = camera_frame(scene.camera).forward
+    F = setup_frame(B, scene, medium, features, n, slice_dir=d_v,
+                    with_light_buffer=features.light_pass)
+    if sv is not None:
+        from volgi.camera import camera_rays
+        o, d = camera_rays(scene.camera)
+        w = np.asarray(F.light.w_l)
+        sv._o_wl = B.asarray(o.reshape(-1, 3) @ w)
+        sv._d_wl = B.asarray(d.reshape(-1, 3) @ w)
+    H, W = F.shape_hw
+    ca = 3 if F.extinction is not None else 1
+    C = xp.zeros((H * W, 3), dtype=B.dtype, device=B.device)
+    A = xp.zeros((H * W, ca), dtype=B.dtype, device=B.device)
+    rec = _Recorder(B, trace, (H, W), F)
+    it = range(n)
+    if progress:
+        from tqdm import tqdm
+        it = tqdm(it, desc="shadow_volume slices", leave=False)
+    for i in it:
+        C, A = draw_slice(B, F, i, sv, C, A, "shadowed", features, scene)
+        rec.eye(C, A)
+    img = composite_result(C, A, F.background)
+    B.synchronize()
+    return B.to_numpy(xp.reshape(img, (H, W, 3))).astype(np.float32), rec.out
