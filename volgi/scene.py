@@ -62,6 +62,8 @@ class VolumeSpec:
     procedural source). ``resolution`` is ``(x, y, z)`` voxel counts for
     procedural sources. ``size`` is the world extent ``(x, y, z)`` of the box, or
     None for the default (longest side 2, others by voxel count x spacing).
+    ``downsample`` keeps every n-th voxel of a file (or ``frog``) volume along
+    each axis (labels) or averages n^3 blocks (densities); 1 keeps all.
     """
 
     source: str
@@ -70,6 +72,7 @@ class VolumeSpec:
     size: Optional[Vec3] = None
     array: Optional[str] = None
     seed: int = 0
+    downsample: int = 1
 
 
 @dataclass(frozen=True)
@@ -178,7 +181,8 @@ class RenderSpec:
 @dataclass(frozen=True)
 class Scene:
     """A validated scene. ``path`` is the TOML file it came from (None when
-    built in code); ``name`` is its stem."""
+    built in code); ``name`` is its stem. ``description`` is free text (which
+    figure of the seed the scene reproduces)."""
 
     name: str
     volume: VolumeSpec
@@ -188,6 +192,7 @@ class Scene:
     render: RenderSpec = field(default_factory=RenderSpec)
     transfer: TransferSpec = field(default_factory=TransferSpec)
     path: Optional[Path] = None
+    description: str = ""
 
     def with_render(self, **changes) -> "Scene":
         """Copy with ``[render]`` keys changed (validated by the caller)."""

@@ -1,0 +1,420 @@
+"""Volumes: procedural built-ins and files, on the spec's box.
+
+:func:`load_volume` turns a scene's ``[volume]`` into a :class:`volgi.medium.Volume`:
+a ``(z, y, x)`` float32 scalar field on an axis-aligned box centred at the origin
+whose longest side spans [-1, 1] by default, the others following voxel counts x
+spacing (``docs/ALGORITHM.md`` section 2); ``[volume] size`` overrides the extent.
+
+Procedural built-ins are functions of ``resolution`` (``(x, y, z)`` voxel counts,
+or one int) and ``seed`` returning ``(z, y, x)`` float32 arrays. They are defined
+on normalised coordinates ``u`` in [-1, 1] per axis (voxel centres), so a shape
+fills the same fraction of the box at any resolution, and they are deterministic.
+
+========  ==============================================================
+cloud     fBm value noise carved by a soft cumulus envelope, 0..1
+wax_block rounded box, density 1 inside, one-voxel soft edge
+head_phantom  3-D Shepp-Logan-style ellipsoids with a skin layer: air 0,
+          skin 0.25, brain 0.3, ventricles 0.15, lesions 0.4, bone 1
+slab      density 1 in the whole box (make it thin with ``size``)
+sphere    ball of density 1, radius 0.8 of the half box
+empty     all zeros
+voxel     one voxel of density 1 (shape ``(1, 1, 1)``; resolution ignored)
+frog      pyvista's bundled ``frog_tissues.vti``: integer tissue labels
+========  ==============================================================
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+
+from .medium import Volume
+from .scene import Scene
+from .scene_io import SceneError
+
+
+
+def _res(resolution) -> tuple[int, int, int]:
+    """``(x, y, z)`` voxel counts from an int or a triple."""
+    if np.isscalar(resolution):
+        n = int(resolution)
+        return (n, n, n)
+    nx, ny, nz = (int(c) for c in resolution)
+    return (nx, ny, nz)
+
+
+def _axes(resolution) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalised voxel-centre coordinates broadcastable to ``(z, y, x)``."""
+    nx, ny, nz = _res(resolution)
+    u = lambda n: ((np.arange(n, dtype=np.float32) + 0.5) / n * 2.0 - 1.0)  # noqa: E731
+    x = u(nx)[None, None, :]  # (1, 1, nx)
+    y = u(ny)[None, :, None]  # (1, ny, 1)
+    z = u(nz)[:, None, None]  # (nz, 1, 1)
+    return x, y, z
+
+
+def _voxel_u(resolution) -> float:
+    """The smallest voxel side in normalised units (the soft-edge width)."""
+    return 2.0 / max(_res(resolution))
+
+
+def _smoothstep(e0: float, e1: float, x: np.ndarray) -> np.ndarray:
+    t = np.clip((x - e0) / (e1 - e0), 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+# ---------------------------------------------------------------------------
+# noise
+
+
+def _interp_matrix(n: int, cells: int, offset: float) -> np.ndarray:
+    """``(n, cells + 2)`` weights of a smoothstep-interpolated 1-D lattice at ``n``
+    voxel centres spanning ``cells`` lattice cells (shifted by ``offset`` in [0, 1))."""
+    t = (np.arange(n) + 0.5) / n * cells + offset  # lattice coordinate per voxel
+    i0 = np.floor(t).astype(np.int64)
+    f = t - i0
+    s = f * f * (3.0 - 2.0 * f)
+    w = np.zeros((n, cells + 2), dtype=np.float32)
+    rows = np.arange(n)
+    w[rows, i0] = 1.0 - s
+    w[rows, i0 + 1] += s
+    return w
+
+
+def value_noise(resolution, cells: int, rng: np.random.Generator) -> np.ndarray:
+    """Smooth value noise in [0, 1], ``(z, y, x)`` float32, with ``cells`` lattice
+    cells across each axis of the box.
+
+    The sample points form a grid, so trilinear (smoothstep) interpolation of the
+    lattice factors into one ``(n, L)`` matrix per axis and costs three matrix
+    products instead of eight gathers per voxel.
+    """
+    nx, ny, nz = _res(resolution)
+    lattice = rng.random((cells + 2,) * 3, dtype=np.float32)  # (Lz, Ly, Lx)
+    off = rng.random(3)
+    wx = _interp_matrix(nx, cells, off[0])  # (nx, L)
+    wy = _interp_matrix(ny, cells, off[1])  # (ny, L)
+    wz = _interp_matrix(nz, cells, off[2])  # (nz, L)
+    a = lattice @ wx.T                                   # (Lz, Ly, nx)
+    a = np.einsum("yb,cbx->cyx", wy, a, optimize=True)   # (Lz, ny, nx)
+    a = np.tensordot(wz, a, axes=(1, 0))                 # (nz, ny, nx)
+    return a.astype(np.float32, copy=False)
+
+
+def fbm(resolution, seed: int = 0, octaves: int = 5, base_cells: int = 3,
+        lacunarity: int = 2, gain: float = 0.5) -> np.ndarray:
+    """Fractional Brownian motion: a sum of value-noise octaves, normalised to
+    [0, 1] in expectation, ``(z, y, x)`` float32. Independent of resolution for
+    a given seed (the lattice lives in box coordinates)."""
+    rng = np.random.default_rng(seed)
+    nx, ny, nz = _res(resolution)
+    total = np.zeros((nz, ny, nx), dtype=np.float32)  # (z, y, x)
+    amp, norm, cells = 1.0, 0.0, base_cells
+    for _ in range(octaves):
+        total += np.float32(amp) * value_noise(resolution, cells, rng)
+        norm += amp
+        amp *= gain
+        cells *= lacunarity
+    return total / np.float32(norm)
+
+
+# ---------------------------------------------------------------------------
+# procedural volumes
+
+# cumulus puffs: centre (x, y, z) and radii, in normalised box coordinates
+_PUFFS = (
+    ((0.00, -0.05, 0.00), (0.55, 0.45, 0.45)),
+    ((-0.42, -0.18, 0.08), (0.40, 0.32, 0.36)),
+    ((0.44, -0.15, -0.05), (0.42, 0.34, 0.38)),
+    ((0.10, 0.28, 0.05), (0.36, 0.32, 0.32)),
+    ((-0.18, 0.16, -0.22), (0.32, 0.28, 0.30)),
+)
+_CLOUD_BASE = -0.45
+
+
+def cloud(resolution=96, seed: int = 0) -> np.ndarray:
+    """A cumulus cloud: fBm noise carved by a union of soft ellipsoids with a flat
+    base. Densities in [0, 1] (1 in the core, wispy at the edges).
+
+    Returns
+    -------
+    ndarray
+        ``(z, y, x)`` float32.
+    """
+    x, y, z = _axes(resolution)
+    rng = np.random.default_rng(seed + 7919)
+    jitter = rng.uniform(-0.06, 0.06, size=(len(_PUFFS), 3))
+    envelope = np.full(np.broadcast_shapes(x.shape, y.shape, z.shape), -1.0,
+                       dtype=np.float32)  # (z, y, x): > 0 inside a puff
+    for (c, r), j in zip(_PUFFS, jitter):
+        q = np.sqrt(((x - (c[0] + j[0])) / r[0]) ** 2 + ((y - (c[1] + j[1])) / r[1]) ** 2
+                    + ((z - (c[2] + j[2])) / r[2]) ** 2)
+        np.maximum(envelope, 1.0 - q, out=envelope)
+    base = _smoothstep(_CLOUD_BASE, _CLOUD_BASE + 0.2, y)  # (1, ny, 1) flat base
+    envelope = envelope * base - (1.0 - base)
+    shape = envelope + 2.5 * (fbm(resolution, seed) - 0.5)
+    return _smoothstep(0.05, 0.35, shape).astype(np.float32)
+
+
+def wax_block(resolution=96, seed: int = 0, half_extent=(0.8, 0.6, 0.6),
+              radius: float = 0.12) -> np.ndarray:
+    """A rounded box (half extents ``(x, y, z)`` in normalised units, corner
+    ``radius``): density 1 inside with a one-voxel soft edge.
+
+    Returns
+    -------
+    ndarray
+        ``(z, y, x)`` float32.
+    """
+    x, y, z = _axes(resolution)
+    qx = np.abs(x) - (half_extent[0] - radius)
+    qy = np.abs(y) - (half_extent[1] - radius)
+    qz = np.abs(z) - (half_extent[2] - radius)
+    outside = np.sqrt(np.maximum(qx, 0) ** 2 + np.maximum(qy, 0) ** 2 + np.maximum(qz, 0) ** 2)
+    inside = np.minimum(np.maximum(np.maximum(qx, qy), qz), 0.0)
+    sdf = outside + inside - radius  # (z, y, x) signed distance, < 0 inside
+    return np.clip(0.5 - sdf / _voxel_u(resolution), 0.0, 1.0).astype(np.float32)
+
+
+# 3-D Shepp-Logan-style head: additive value, semi-axes (a, b, c), centre (x, y, z),
+# rotation in the x-y plane (degrees). y is up (the head's long axis).
+_HEAD = (
+    (0.25, (0.74, 0.97, 0.86), (0.0, 0.0, 0.0), 0.0),        # skin / scalp
+    (0.75, (0.69, 0.92, 0.81), (0.0, 0.0, 0.0), 0.0),        # skull -> 1.0
+    (-0.70, (0.64, 0.86, 0.76), (0.0, -0.0184, 0.0), 0.0),   # brain -> 0.3
+    (-0.15, (0.11, 0.31, 0.22), (0.22, 0.0, 0.0), -18.0),    # ventricles -> 0.15
+    (-0.15, (0.16, 0.41, 0.28), (-0.22, 0.0, 0.0), 18.0),
+    (0.10, (0.21, 0.25, 0.41), (0.0, 0.35, -0.15), 0.0),     # lesions -> 0.4
+    (0.10, (0.046, 0.046, 0.05), (0.0, 0.1, 0.25), 0.0),
+    (0.10, (0.046, 0.046, 0.05), (0.0, -0.1, 0.25), 0.0),
+    (0.10, (0.046, 0.023, 0.05), (-0.08, -0.605, 0.0), 0.0),
+    (0.10, (0.023, 0.023, 0.02), (0.0, -0.606, 0.0), 0.0),
+    (0.10, (0.023, 0.046, 0.02), (0.06, -0.605, 0.0), 0.0),
+)
+
+
+def head_phantom(resolution=96, seed: int = 0) -> np.ndarray:
+    """A CT-like head phantom after Shepp and Logan (1974), in 3-D with an added
+    skin layer: air 0, skin 0.25, bone 1, brain 0.3, ventricles 0.15, lesions 0.4.
+    A density transfer function with a ramp near 0.2 (skin) and 0.8 (bone)
+    separates the tissues. Ellipsoid edges are anti-aliased over one voxel.
+
+    Returns
+    -------
+    ndarray
+        ``(z, y, x)`` float32 in [0, 1].
+    """
+    x, y, z = _axes(resolution)
+    h = _voxel_u(resolution)
+    out = np.zeros(np.broadcast_shapes(x.shape, y.shape, z.shape), dtype=np.float32)
+    for value, (a, b, c), (x0, y0, z0), phi in _HEAD:
+        cs, sn = np.cos(np.radians(phi)), np.sin(np.radians(phi))
+        dx, dy = x - x0, y - y0
+        xr = cs * dx + sn * dy
+        yr = -sn * dx + cs * dy
+        q = np.sqrt((xr / a) ** 2 + (yr / b) ** 2 + ((z - z0) / c) ** 2)
+        dist = (q - 1.0) * min(a, b, c)  # conservative signed distance
+        out += np.float32(value) * np.clip(0.5 - dist / h, 0.0, 1.0).astype(np.float32)
+    return np.clip(out, 0.0, 1.0)
+
+
+def slab(resolution=16, seed: int = 0) -> np.ndarray:
+    """Homogeneous density 1 over the whole box (``(z, y, x)`` float32)."""
+    nx, ny, nz = _res(resolution)
+    return np.ones((nz, ny, nx), dtype=np.float32)
+
+
+def sphere(resolution=64, seed: int = 0, radius: float = 0.8) -> np.ndarray:
+    """Homogeneous ball of density 1, ``radius`` in units of the half box, edge
+    anti-aliased over one voxel (``(z, y, x)`` float32)."""
+    x, y, z = _axes(resolution)
+    r = np.sqrt(x * x + y * y + z * z)
+    return np.clip(0.5 + (radius - r) / _voxel_u(resolution), 0.0, 1.0).astype(np.float32)
+
+
+def empty(resolution=8, seed: int = 0) -> np.ndarray:
+    """All zeros (``(z, y, x)`` float32)."""
+    nx, ny, nz = _res(resolution)
+    return np.zeros((nz, ny, nx), dtype=np.float32)
+
+
+def voxel(resolution=1, seed: int = 0) -> np.ndarray:
+    """A volume of one voxel of density 1: shape ``(1, 1, 1)`` whatever the
+    resolution (the spec's "volume of one voxel" extreme)."""
+    return np.ones((1, 1, 1), dtype=np.float32)
+
+
+#: procedural sources by name: ``f(resolution, seed) -> (z, y, x) float32``
+PROCEDURAL: dict[str, Callable[..., np.ndarray]] = {
+    "cloud": cloud, "wax_block": wax_block, "head_phantom": head_phantom, "slab": slab,
+    "sphere": sphere, "empty": empty, "voxel": voxel,
+}
+#: every built-in ``[volume] source`` name (``frog`` is a bundled file)
+BUILTIN_VOLUMES: tuple[str, ...] = tuple(PROCEDURAL) + ("frog",)
+
+
+def frog_path() -> Path:
+    """pyvista's bundled ``frog_tissues.vti`` (ships with the package; never
+    downloaded)."""
+    import pyvista.examples
+    return Path(os.path.dirname(pyvista.examples.__file__)) / "frog_tissues.vti"
+
+
+# ---------------------------------------------------------------------------
+# files
+
+
+class _VolumeFileError(Exception):
+    pass
+
+
+def _read_npy(path: Path) -> tuple[np.ndarray, tuple[float, float, float]]:
+    try:
+        a = np.load(path, allow_pickle=False)
+    except Exception as exc:  # noqa: BLE001 - any reader failure is a scene error
+        raise _VolumeFileError(f"cannot read {path} ({type(exc).__name__}: {exc})") from None
+    if not isinstance(a, np.ndarray):
+        raise _VolumeFileError(f"expected one array in {path}, got an archive")
+    return a, (1.0, 1.0, 1.0)
+
+
+def _read_vtk(path: Path, array: Optional[str]) -> tuple[np.ndarray, tuple[float, float, float]]:
+    import pyvista as pv
+    try:
+        mesh = pv.read(str(path))
+    except Exception as exc:  # noqa: BLE001
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise _VolumeFileError(f"cannot read {path} ({msg})") from None
+    if not isinstance(mesh, pv.ImageData):
+        raise _VolumeFileError(f"expected image data (a uniform grid) in {path}, "
+                               f"got {type(mesh).__name__}")
+    point_names = list(mesh.point_data.keys())
+    cell_names = list(mesh.cell_data.keys())
+    if array is None:
+        if mesh.active_scalars_name:
+            array = mesh.active_scalars_name
+        elif len(point_names) + len(cell_names) == 1:
+            array = (point_names + cell_names)[0]
+        else:
+            raise _VolumeFileError(f"{path} holds arrays {point_names + cell_names}; "
+                                   "set volume.array to one of them")
+    dims = tuple(int(d) for d in mesh.dimensions)  # (nx, ny, nz) points
+    if array in point_names:
+        data, counts = mesh.point_data[array], dims
+    elif array in cell_names:
+        data, counts = mesh.cell_data[array], tuple(max(d - 1, 1) for d in dims)
+    else:
+        raise _VolumeFileError(f"{path} has no array {array!r} (it holds "
+                               f"{point_names + cell_names})")
+    data = np.asarray(data)
+    if data.ndim != 1:
+        raise _VolumeFileError(f"expected a scalar array {array!r} in {path}, got "
+                               f"{data.shape[-1]} components")
+    nx, ny, nz = counts
+    scalar = data.reshape(nz, ny, nx)  # VTK order: x fastest -> (z, y, x)
+    return scalar, tuple(float(s) for s in mesh.spacing)  # type: ignore
+
+
+def _downsample(a: np.ndarray, spacing, n: int, labels: bool):
+    """Every n-th voxel (labels) or n^3 block means (densities); ``(z, y, x)``."""
+    if n <= 1:
+        return a, spacing
+    nz, ny, nx = a.shape
+    fz, fy, fx = (min(n, c) for c in (nz, ny, nx))
+    a = a[: nz // fz * fz, : ny // fy * fy, : nx // fx * fx]
+    if labels:
+        a = a[fz // 2::fz, fy // 2::fy, fx // 2::fx]
+    else:
+        a = a.reshape(nz // fz, fz, ny // fy, fy, nx // fx, fx).mean(axis=(1, 3, 5))
+    return np.ascontiguousarray(a), (spacing[0] * fx, spacing[1] * fy, spacing[2] * fz)
+
+
+def _box(counts_xyz, spacing, size) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Box corners centred at the origin: ``size`` or longest side 2."""
+    if size is None:
+        extent = np.asarray(counts_xyz, dtype=np.float64) * np.asarray(spacing, dtype=np.float64)
+        extent = extent * (2.0 / extent.max())
+    else:
+        extent = np.asarray(size, dtype=np.float64)
+    half = 0.5 * extent
+    return tuple(float(v) for v in -half), tuple(float(v) for v in half)
+
+
+def _is_label_source(scene: Scene) -> bool:
+    return scene.volume.source == "frog" or scene.transfer.labels is not None
+
+
+def load_volume(scene: Scene) -> Volume:
+    """Make the scene's volume.
+
+    Parameters
+    ----------
+    scene : Scene
+        Its ``volume`` names a procedural source (generated at
+        ``volume.resolution`` with ``volume.seed``), ``frog``, or a file
+        (``.npy`` holding ``(z, y, x)`` densities; ``.vti``, ``.vtk``, ``.nrrd``,
+        ``.mha`` read by pyvista, using the file's spacing).
+
+    Returns
+    -------
+    Volume
+        ``scalar`` ``(z, y, x)`` float32; box centred at the origin, longest side
+        2 by default (others by voxel count x spacing) or ``volume.size``.
+        ``is_labels`` for ``frog`` and whenever the scene has a label table.
+
+    Raises
+    ------
+    SceneError
+        The file cannot be read, or its content is not a 3-D array of finite,
+        non-negative values (integers for labels); the message names the scene
+        file, ``volume.source`` and the volume file.
+    """
+    vs = scene.volume
+    where = str(scene.path) if scene.path is not None else "<scene>"
+    labels = _is_label_source(scene)
+
+    def fail(msg: str) -> SceneError:
+        return SceneError(f"{where}: volume.source: {msg}")
+
+    if vs.source in PROCEDURAL:
+        scalar = PROCEDURAL[vs.source](vs.resolution, vs.seed)  # (z, y, x) float32
+        spacing = (1.0, 1.0, 1.0)
+        origin = f"procedural {vs.source!r}"
+    else:
+        path = frog_path() if vs.source == "frog" else vs.path
+        if path is None:
+            raise fail(f"unknown volume {vs.source!r}")
+        origin = str(path)
+        try:
+            if path.suffix.lower() == ".npy":
+                scalar, spacing = _read_npy(path)
+            else:
+                scalar, spacing = _read_vtk(path, vs.array)
+        except _VolumeFileError as exc:
+            raise fail(str(exc)) from None
+        if scalar.ndim != 3:
+            raise fail(f"expected a 3-D (z, y, x) array in {path}, got shape {scalar.shape}")
+        if min(scalar.shape) == 0:
+            raise fail(f"expected a non-empty 3-D array in {path}, got shape {scalar.shape}")
+        if not (np.issubdtype(scalar.dtype, np.number) or scalar.dtype == np.bool_) \
+                or np.iscomplexobj(scalar):
+            raise fail(f"expected real numbers in {path}, got dtype {scalar.dtype}")
+        scalar, spacing = _downsample(scalar, spacing, vs.downsample, labels)
+        scalar = np.ascontiguousarray(scalar, dtype=np.float32)
+
+    bad = ~np.isfinite(scalar)
+    if bad.any():
+        kind = "NaN" if np.isnan(scalar).any() else "inf"
+        raise fail(f"expected finite values in {origin}, got {int(bad.sum())} non-finite "
+                   f"({kind}) voxels")
+    if scalar.size and scalar.min() < 0.0:
+        raise fail(f"expected non-negative densities in {origin}, got minimum "
+                   f"{float(scalar.min()):g}")
+    if labels and not np.array_equal(scalar, np.rint(scalar)):
+        raise fail(f"expected integer labels in {origin} (a label table is given)")
+    nz, ny, nx = scalar.shape
+    box_min, box_max = _box((nx, ny, nz), spacing, vs.size)
+    return Volume(scalar=scalar, box_min=box_min, box_max=box_max,  # type: ignore[arg-type]
+                  is_labels=labels)
