@@ -113,6 +113,38 @@ def test_mitsuba_depth_correspondence():
     assert d2.mean() > 1.3 * d1.mean()
 
 
+def test_mitsuba_chromatic_extinction_and_albedo_grid():
+    """Per-channel extinction (3-channel raw grid) and an albedo grid map channel by channel."""
+    pytest.importorskip("mitsuba")
+    from dataclasses import replace
+    from bench.peers.mitsuba_peer import phase_value, render_mitsuba
+    scene, medium, (wl, dv, mu0, mu, tau, w) = _slab(0.6, 30.0, -40.0)
+    ext, alb = (1.0, 2.0, 0.5), (0.8, 0.4, 0.2)
+    albedo = np.broadcast_to(np.asarray(alb, np.float32), (2, 2, 2, 3)).copy()
+    medium = replace(medium, extinction=ext, albedo=albedo)
+    img, _ = render_mitsuba(scene, medium, spp=32, max_depth=1, seed=5)
+    p = float(phase_value(scene.medium.phase, np.dot(wl, -dv)))
+    ref = np.array([alb[c] * E[c] * p * mu0 / (mu0 + mu)
+                    * (1.0 - math.exp(-tau * ext[c] * (1 / mu0 + 1 / mu))) for c in range(3)])
+    pix = img.reshape(-1, 3).astype(np.float64)
+    se = pix.std(axis=0) / math.sqrt(pix.shape[0])
+    assert np.all(np.abs(pix.mean(axis=0) - ref) <= 4.0 * se + 1e-3 * ref), (pix.mean(0), ref)
+
+
+def test_mitsuba_white_furnace_ambient():
+    """Albedo 1 under uniform ambient, background = ambient, unbounded depth: L = ambient."""
+    pytest.importorskip("mitsuba")
+    from dataclasses import replace
+    from bench.peers.mitsuba_peer import render_mitsuba
+    scene, _ = _corner_scene(16, 16)
+    scene = replace(scene, light=LightSpec(irradiance=(0.0, 0.0, 0.0), ambient=(0.5, 0.5, 0.5)),
+                    render=replace(scene.render, background=(0.5, 0.5, 0.5)))
+    sig = np.random.default_rng(0).uniform(0.0, 4.0, (4, 4, 4)).astype(np.float32)
+    medium = GridMedium(sig, (-1.0, -1.0, -1.0), (1.0, 1.0, 1.0))
+    img, _ = render_mitsuba(scene, medium, spp=32, max_depth=-1)
+    assert abs(img.mean() - 0.5) < 0.01, img.mean()
+
+
 @pytest.mark.parametrize("cam_type", ["perspective", "orthographic"])
 def test_mitsuba_camera_silhouette(cam_type):
     """A dense box covers exactly the pixels whose camera_rays hit it (non-square image)."""
@@ -190,3 +222,18 @@ def test_vtk_silhouette_orthographic():
     iou = (inner & theirs).sum() / (inner | theirs).sum()
     assert iou > 0.85, iou
     assert not np.any(lum[~inner] > 0.75 * lum.max())
+
+
+def test_vtk_anisotropy_sign_matches_ours():
+    """VTK's ScatteringAnisotropy g > 0 is bright when the light shines towards the eye."""
+    from dataclasses import replace
+    scene, _ = _corner_scene(32, 32)
+    medium = GridMedium(np.full((8, 8, 8), 1.0, np.float32), (-0.5,) * 3, (0.5,) * 3,
+                        albedo_const=(0.9,) * 3)
+    towards_eye = tuple(np.array([0.0, -0.3, 1.0]) / np.linalg.norm([0.0, -0.3, 1.0]))
+    means = {}
+    for g in (0.7, -0.7):
+        s = replace(scene, light=LightSpec(direction=towards_eye),
+                    medium=replace(scene.medium, phase=PhaseSpec("hg", g)))
+        means[g] = _vtk_or_skip(s, medium)[0].mean()
+    assert means[0.7] > 3.0 * means[-0.7], means

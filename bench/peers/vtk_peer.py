@@ -24,7 +24,8 @@ What maps:
 - Volumetric scattering: ``SetVolumetricScatteringBlending(2)`` (volumetric
   only, no gradient shading), ``SetGlobalIlluminationReach(1)`` (shadow rays
   across the whole volume), ``SetScatteringAnisotropy(g)`` for HG (VTK's own
-  Henyey-Greenstein; isotropic -> 0).
+  Henyey-Greenstein; isotropic -> 0). Its sign is ours: g > 0 is bright when
+  the light shines towards the eye (checked in ``tests/test_peers.py``).
 - Camera: position, focal point, view up, vertical view angle (perspective) or
   parallel projection with parallel scale ``extent / 2``; window size W x H;
   black background.
