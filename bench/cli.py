@@ -1,0 +1,153 @@
+"""``volgi bench``: the speed/accuracy benchmark from the command line.
+
+``volgi/cli.py`` calls :func:`add_parser` on its subparsers and :func:`run`
+with the parsed arguments; ``python -m bench.cli ...`` does the same on its own.
+
+Examples
+--------
+::
+
+    volgi bench --quick
+    volgi bench cloud smoke --methods shadowed,multiple --backends numpy,torch \\
+        --sweep slices=64,128,256 taps=1,4,8 --repeat 5 --out bench_out
+    volgi bench --full --out results/full
+"""
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from .presets import DEFAULT, PRESETS
+
+
+def _csv_list(values) -> tuple:
+    out = []
+    for v in values or ():
+        out += [x for x in v.split(",") if x]
+    return tuple(out)
+
+
+def parse_sweep(items) -> dict:
+    """``["slices=64,128", "taps=1,4"]`` -> ``{"slices": ("64", "128"), "taps": ("1", "4")}``
+    (values are typed later, against the scene's ``[render]`` fields)."""
+    sweep = {}
+    for item in items or ():
+        if "=" not in item:
+            raise argparse.ArgumentTypeError(f"--sweep: expected key=v1,v2,..., got {item!r}")
+        key, vals = item.split("=", 1)
+        values = tuple(v for v in vals.split(",") if v)
+        if not values:
+            raise argparse.ArgumentTypeError(f"--sweep: {key} has no values")
+        sweep[key.strip()] = values
+    return sweep
+
+
+def _size(text: str) -> tuple[int, int]:
+    w, _, h = text.lower().partition("x")
+    return int(w), int(h or w)
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add the ``bench`` subcommand to an argparse ``subparsers`` object."""
+    p = subparsers.add_parser(
+        "bench", help="speed/accuracy benchmark of every mode, backend and setting",
+        description="Render every scene x method x setting x backend, time it (warm-up, "
+                    "then median of repeats), score it against raymarch_single/pathtrace and "
+                    "write results.json, results.csv, images, plots and report.md.")
+    p.add_argument("scenes", nargs="*", help="built-in scene names or scene TOML paths "
+                   "(default: the preset's; all built-ins)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--quick", action="store_true",
+                   help="small sizes, CPU backends, slices 32,64,128: under 3 minutes on 2 cores")
+    g.add_argument("--full", action="store_true", help="the GPU run: every backend, full sweep")
+    p.add_argument("--methods", nargs="+", help="modes (comma or space separated)")
+    p.add_argument("--backends", nargs="+", help="numpy, torch, torch-cuda, warp-cpu, warp-cuda")
+    p.add_argument("--sweep", nargs="+", metavar="KEY=V1,V2",
+                   help="[render] keys to sweep, e.g. slices=64,128 taps=1,4,8")
+    p.add_argument("--sweep-mode", choices=("product", "axes"),
+                   help="every combination (product) or one key at a time (axes)")
+    p.add_argument("--set", nargs="+", metavar="KEY=V", dest="fixed",
+                   help="[render] keys fixed for every run, e.g. light_buffer=128")
+    p.add_argument("--repeat", type=int, help="timed repeats after the warm-up")
+    p.add_argument("--out", type=Path, help="output folder (default bench_out/<preset>)")
+    p.add_argument("--size", type=_size, metavar="WxH", help="image size override")
+    p.add_argument("--volume-res", type=int, metavar="N",
+                   help="longest voxel side of every volume (resolution override)")
+    p.add_argument("--spp", type=int, help="samples per pixel of the pathtrace reference")
+    p.add_argument("--max-depth", type=int, help="path depth of the pathtrace reference")
+    p.add_argument("--max-scenes", type=int, help="how many built-ins when no scene is named")
+    p.add_argument("--peers", nargs="+", help="vtk, mitsuba, or none")
+    p.add_argument("--no-features-check", action="store_true",
+                   help="skip the full-pipeline (features=full_features()) comparison")
+    p.add_argument("--no-resume", action="store_true",
+                   help="start over instead of skipping rows already in results.json")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-plots", action="store_true", help="no contact sheets or plots")
+    p.set_defaults(func=run)
+    return p
+
+
+def config_from_args(args):
+    """A :class:`bench.runner.BenchConfig` from the preset and the flags."""
+    from .runner import BenchConfig
+
+    preset = PRESETS["quick"] if args.quick else PRESETS["full"] if args.full else DEFAULT
+    fixed = None
+    if args.fixed:
+        fixed = {k: v[0] for k, v in parse_sweep(args.fixed).items()}
+        fixed = {**preset.fixed, **fixed}
+    peers = _csv_list(args.peers) if args.peers else None
+    if peers and peers[0] == "none":
+        peers = ()
+    width, height = args.size if args.size else (None, None)
+    return BenchConfig.from_preset(
+        preset, args.out or Path("bench_out") / preset.name,
+        scenes=list(args.scenes) or None,
+        methods=_csv_list(args.methods) or None,
+        backends=_csv_list(args.backends) or None,
+        sweep=parse_sweep(args.sweep) if args.sweep else None,
+        sweep_mode=args.sweep_mode, fixed=fixed, repeat=args.repeat,
+        width=width, height=height, volume_max=args.volume_res, ref_spp=args.spp,
+        ref_max_depth=args.max_depth, max_scenes=args.max_scenes, peers=peers,
+        features_check=False if args.no_features_check else None,
+        resume=False if args.no_resume else None,
+        progress=False if args.no_progress else None,
+        plots=False if args.no_plots else None,
+        command="volgi bench " + " ".join(shlex.quote(a) for a in getattr(args, "argv", []) or []),
+    )
+
+
+def run(args) -> int:
+    """Run the bench for parsed ``args``; prints where the results went and the
+    bench's own overhead. Returns the exit status (1 when no run succeeded)."""
+    from .runner import Bench
+
+    cfg = config_from_args(args)
+    bench = Bench(cfg)
+    summary = bench.run()
+    rows = [r for r in bench.store.all_rows() if r.get("scene") in bench.cases]
+    counts = {s: sum(r.get("status") == s for r in rows) for s in ("ok", "skipped", "failed")}
+    print(f"bench: {counts['ok']} ok, {counts['skipped']} skipped, {counts['failed']} failed "
+          f"-> {cfg.out / 'report.md'}")
+    b = summary["buckets"]
+    print(f"bench: wall {summary['total_s']:.1f} s, rendering {summary['render_s']:.1f} s, "
+          f"bench overhead {summary['overhead_s']:.2f} s ({summary['overhead_pct']:.1f} %: "
+          + ", ".join(f"{k} {v:.2f} s" for k, v in b.items() if k != "render") + ")")
+    return 0 if counts["ok"] else 1
+
+
+def main(argv=None) -> int:
+    """``python -m bench.cli``: the bench subcommand on its own."""
+    parser = argparse.ArgumentParser(prog="volgi")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_parser(sub)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(argv)
+    args.argv = argv[1:]
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

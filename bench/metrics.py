@@ -1,0 +1,258 @@
+"""Error metrics of the bench, and every tolerance and constant they use.
+
+All metrics take ``(image_true, image_test)`` in that order (as
+:mod:`skimage.metrics`). Images are ``(H, W, 3)`` linear radiance unless a
+metric says sRGB. PSNR and SSIM come from :mod:`skimage.metrics`, CIEDE2000
+from :func:`colour.difference.delta_E` with ``method="CIE 2000"``; nothing here
+re-implements them.
+
+The reference's own Monte Carlo noise is reported beside every error
+(:func:`noise_rel_l2`), so that an error at the level of the reference's
+standard error is read as noise, not as a fault of the method.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Optional, Sequence
+
+import numpy as np
+
+# --- constants (the only place they live) ----------------------------------
+#: Below this norm an image counts as black (relative errors fall back to RMSE).
+TINY = 1e-12
+#: Exposure of display images and of the sRGB metrics: this luminance
+#: percentile of the reference maps to display white.
+EXPOSURE_PERCENTILE = 99.5
+#: Exposure when the reference is black.
+DEFAULT_EXPOSURE = 1.0
+#: Percentile of the per-pixel CIEDE2000 reported beside the mean.
+DELTA_E_PERCENTILE = 95.0
+#: Largest SSIM window (skimage's default); smaller images use the largest odd
+#: window that fits.
+SSIM_WIN_SIZE = 7
+#: Relative-L2 targets of the time-to-error table.
+ERROR_TARGETS = (0.01, 0.05, 0.10)
+#: Rec. 709 luminance weights (linear sRGB primaries).
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
+#: Metric names in report order, with whether larger is better.
+METRIC_NAMES = ("rel_l2", "rmse", "psnr", "ssim", "de_mean", "de_p95")
+HIGHER_IS_BETTER = {"psnr": True, "ssim": True}
+
+
+def _pair(image_true, image_test):
+    a = np.asarray(image_true, dtype=np.float64)
+    b = np.asarray(image_test, dtype=np.float64)
+    if a.shape != b.shape:
+        raise ValueError(f"metrics: shapes differ: {a.shape} vs {b.shape}")
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        raise ValueError("metrics: images must be finite")
+    return a, b
+
+
+def rel_l2(image_true, image_test) -> float:
+    """Relative L2 error ``||test - true|| / ||true||`` over all pixels and channels.
+
+    Returns the absolute L2 norm of the difference when ``true`` is black.
+
+    Examples
+    --------
+    >>> rel_l2(np.ones((2, 2, 3)), np.full((2, 2, 3), 1.1))  # doctest: +ELLIPSIS
+    0.1000...
+    """
+    a, b = _pair(image_true, image_test)
+    num = float(np.linalg.norm(b - a))
+    den = float(np.linalg.norm(a))
+    return num / den if den > TINY else num
+
+
+def rmse(image_true, image_test) -> float:
+    """Root-mean-square error on linear radiance."""
+    a, b = _pair(image_true, image_test)
+    return float(np.sqrt(np.mean((b - a) ** 2)))
+
+
+def data_range(image_true) -> float:
+    """The PSNR/SSIM data range of a linear HDR image: its maximum (1 if black)."""
+    m = float(np.max(image_true)) if np.size(image_true) else 0.0
+    return m if m > TINY else 1.0
+
+
+def psnr(image_true, image_test) -> float:
+    """Peak signal-to-noise ratio in dB (:func:`skimage.metrics.peak_signal_noise_ratio`).
+
+    The peak is :func:`data_range` of the reference. Identical images give
+    ``inf`` (without skimage's divide-by-zero warning).
+    """
+    from skimage.metrics import peak_signal_noise_ratio
+
+    a, b = _pair(image_true, image_test)
+    if np.array_equal(a, b):
+        return math.inf
+    return float(peak_signal_noise_ratio(a, b, data_range=data_range(a)))
+
+
+def ssim(image_true, image_test) -> float:
+    """Structural similarity (:func:`skimage.metrics.structural_similarity`).
+
+    Computed on linear radiance over the colour channels, with the data range of
+    the reference. Images smaller than the default 7-pixel window use the
+    largest odd window that fits (a 1- or 2-pixel image compares exactly:
+    1.0 if equal, else NaN-free 0).
+    """
+    from skimage.metrics import structural_similarity
+
+    a, b = _pair(image_true, image_test)
+    side = min(a.shape[0], a.shape[1])
+    win = min(SSIM_WIN_SIZE, side if side % 2 else side - 1)
+    if win < 3:
+        return 1.0 if np.array_equal(a, b) else 0.0
+    return float(structural_similarity(a, b, data_range=data_range(a), channel_axis=-1,
+                                       win_size=win))
+
+
+def exposure_for(image_true) -> float:
+    """Display exposure that maps the :data:`EXPOSURE_PERCENTILE` luminance to 1."""
+    lum = np.asarray(image_true, dtype=np.float64)[..., :3] @ LUMINANCE
+    p = float(np.percentile(lum, EXPOSURE_PERCENTILE)) if lum.size else 0.0
+    return 1.0 / p if p > TINY else DEFAULT_EXPOSURE
+
+
+def delta_e_2000(image_true, image_test, exposure: float = 1.0) -> np.ndarray:
+    """Per-pixel CIEDE2000 between the sRGB display images.
+
+    Both images are scaled by ``exposure``, clipped and sRGB-encoded
+    (:func:`volgi.imageio.to_srgb_float`), decoded to CIE XYZ (D65) and to
+    CIE L*a*b*, and compared with ``colour.difference.delta_E(method="CIE 2000")``.
+
+    Returns
+    -------
+    ndarray, shape (H, W)
+    """
+    import colour
+
+    from volgi.imageio import to_srgb_float
+
+    a, b = _pair(image_true, image_test)
+    lab = [colour.XYZ_to_Lab(colour.sRGB_to_XYZ(to_srgb_float(x, exposure)))
+           for x in (a, b)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        de = colour.difference.delta_E(lab[0], lab[1], method="CIE 2000")
+    return np.nan_to_num(np.asarray(de, dtype=np.float64), nan=0.0)
+
+
+def noise_rel_l2(image_true, std_error) -> Optional[float]:
+    """Relative L2 of a reference's per-pixel standard error: ``||std|| / ||ref||``.
+
+    It is the relative error the reference itself carries; None when it is
+    deterministic (``std_error`` is None).
+    """
+    if std_error is None:
+        return None
+    ref = np.asarray(image_true, dtype=np.float64)
+    std = np.nan_to_num(np.asarray(std_error, dtype=np.float64))
+    if std.shape != ref.shape:
+        std = np.broadcast_to(std, ref.shape) if std.ndim < ref.ndim else std
+    den = float(np.linalg.norm(ref))
+    num = float(np.linalg.norm(std))
+    return num / den if den > TINY else num
+
+
+def all_metrics(image_true, image_test, *, exposure: Optional[float] = None,
+                std_error=None, prefix: str = "") -> dict:
+    """Every bench metric of ``image_test`` against ``image_true``.
+
+    Parameters
+    ----------
+    image_true, image_test : ndarray, shape (H, W, 3)
+        Linear radiance.
+    exposure : float, optional
+        Exposure of the sRGB metrics; :func:`exposure_for` of the reference.
+    std_error : ndarray, optional
+        The reference's per-pixel standard error (reported as ``noise_rel_l2``).
+    prefix : str
+        Prepended to every key (``"ref_"``, ``"pt_"``).
+
+    Returns
+    -------
+    dict
+        ``rel_l2``, ``rmse``, ``psnr``, ``ssim``, ``de_mean``, ``de_p95``,
+        ``noise_rel_l2``.
+    """
+    if exposure is None:
+        exposure = exposure_for(image_true)
+    de = delta_e_2000(image_true, image_test, exposure)
+    out = {
+        "rel_l2": rel_l2(image_true, image_test),
+        "rmse": rmse(image_true, image_test),
+        "psnr": psnr(image_true, image_test),
+        "ssim": ssim(image_true, image_test),
+        "de_mean": float(de.mean()) if de.size else 0.0,
+        "de_p95": float(np.percentile(de, DELTA_E_PERCENTILE)) if de.size else 0.0,
+        "noise_rel_l2": noise_rel_l2(image_true, std_error),
+    }
+    return {prefix + k: v for k, v in out.items()}
+
+
+def pareto_front(times: Sequence[float], errors: Sequence[float]) -> list[int]:
+    """Indices of the points no other point beats in both time and error.
+
+    A point is dominated when another is at most as slow and at most as wrong
+    and strictly better in one. Points with a non-finite coordinate never enter.
+
+    Returns
+    -------
+    list of int
+        Indices into the inputs, sorted by time (then error).
+
+    Examples
+    --------
+    >>> pareto_front([1, 2, 3, 2], [3, 1, 0.5, 2])
+    [0, 1, 2]
+    """
+    t = np.asarray(times, dtype=np.float64)
+    e = np.asarray(errors, dtype=np.float64)
+    ok = np.flatnonzero(np.isfinite(t) & np.isfinite(e))
+    order = sorted(ok, key=lambda i: (t[i], e[i]))
+    front, best = [], math.inf
+    for i in order:
+        if e[i] < best:
+            front.append(int(i))
+            best = e[i]
+    return front
+
+
+def convergence_order(n: Sequence[float], errors: Sequence[float]) -> float:
+    """Order ``p`` of ``err ~ c * n**-p``: minus the least-squares slope of
+    log(err) against log(n).
+
+    Non-positive or non-finite points are left out; NaN when fewer than two
+    distinct ``n`` remain.
+
+    Examples
+    --------
+    >>> round(convergence_order([8, 16, 32], [1 / 64, 1 / 256, 1 / 1024]), 6)
+    2.0
+    """
+    n = np.asarray(n, dtype=np.float64)
+    e = np.asarray(errors, dtype=np.float64)
+    ok = np.isfinite(n) & np.isfinite(e) & (n > 0) & (e > 0)
+    if np.unique(n[ok]).size < 2:
+        return math.nan
+    slope = np.polyfit(np.log(n[ok]), np.log(e[ok]), 1)[0]
+    return float(-slope)
+
+
+def pathtrace_time_to_error(target: float, noise_rel_l2: Optional[float], spp: int,
+                            seconds: float) -> Optional[float]:
+    """Seconds the path tracer needs to reach relative L2 ``target``.
+
+    Its relative error falls as ``c / sqrt(spp)``; with ``noise_rel_l2`` measured
+    at ``spp`` samples in ``seconds``, the samples needed are
+    ``spp * (noise_rel_l2 / target)**2`` at ``seconds / spp`` each.
+    """
+    if noise_rel_l2 is None or not spp or not seconds or target <= 0:
+        return None
+    spp_needed = spp * (noise_rel_l2 / target) ** 2
+    return float(seconds / spp * spp_needed)

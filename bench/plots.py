@@ -1,0 +1,147 @@
+"""Bench plots (matplotlib, Agg): error against time with the Pareto front, and
+error against slice count with the fitted convergence order, one figure per scene."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from .metrics import convergence_order, pareto_front
+
+MARKERS = {"numpy": "o", "torch": "s", "torch-cuda": "D", "warp-cpu": "^", "warp-cuda": "v",
+           "warp": "^", "pyvista": "X", "mitsuba": "P"}
+#: Panels of the error-time plot: (row key of the error, its noise key, title).
+PANELS = (("ref_rel_l2", "ref_noise_rel_l2", "against its primary reference"),
+          ("pt_rel_l2", "pt_noise_rel_l2", "against pathtrace"))
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    tmp = path.with_name(f".{path.stem}.tmp.png")
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    _plt().close(fig)
+    tmp.replace(path)
+    return path
+
+
+def _num(v) -> Optional[float]:
+    return float(v) if isinstance(v, (int, float)) and np.isfinite(v) and v > 0 else None
+
+
+def timed_rows(rows: list[dict], err_key: str) -> list[dict]:
+    """Mode and peer rows with a positive time and error under ``err_key``."""
+    return [r for r in rows if r.get("status") == "ok" and r.get("role") in ("mode", "peer")
+            and _num(r.get("time_median")) and _num(r.get(err_key))]
+
+
+def error_vs_time(out, scene: str, rows: list[dict]) -> Optional[Path]:
+    """``err_time_<scene>.png``: relative L2 against median time, log-log, with the
+    Pareto front (fastest for its error) drawn and the reference noise dashed."""
+    plt = _plt()
+    panels = [(k, nk, t) for k, nk, t in PANELS if timed_rows(rows, k)]
+    if not panels:
+        return None
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.2 * len(panels), 4.6), squeeze=False)
+    methods = sorted({r["method"] for r in rows})
+    colours = {m: plt.cm.tab10(i % 10) for i, m in enumerate(methods)}
+    for ax, (key, noise_key, title) in zip(axes[0], panels):
+        pts = timed_rows(rows, key)
+        t = [r["time_median"] for r in pts]
+        e = [r[key] for r in pts]
+        labelled = set()
+        for r in pts:
+            lab = f"{r['method']} / {r['backend']}"
+            ax.scatter(r["time_median"], r[key], color=colours[r["method"]],
+                       marker=MARKERS.get(r["backend"], "o"), s=28, alpha=0.8,
+                       label=None if lab in labelled else lab)
+            labelled.add(lab)
+            lo, hi = r.get("time_min"), r.get("time_max")
+            if _num(lo) and _num(hi):
+                ax.plot([lo, hi], [r[key]] * 2, color=colours[r["method"]], lw=0.8, alpha=0.6)
+        front = pareto_front(t, e)
+        if front:
+            ax.step([t[i] for i in front], [e[i] for i in front], where="post", color="k",
+                    lw=1.2, label="Pareto front")
+            ax.scatter([t[i] for i in front], [e[i] for i in front], facecolors="none",
+                       edgecolors="k", s=90, lw=1.2)
+        noise = [n for n in (_num(r.get(noise_key)) for r in pts) if n]
+        if noise:
+            ax.axhline(max(noise), color="grey", ls="--", lw=1,
+                       label=f"reference noise {max(noise):.2g}")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("median time per frame [s]")
+        ax.set_ylabel("relative L2 error")
+        ax.set_title(f"{scene}: {title}", fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=6, loc="best")
+    return _save(fig, Path(out) / f"err_time_{scene}.png")
+
+
+def convergence_groups(rows: list[dict], err_key: str = "ref_rel_l2") -> list[dict]:
+    """Runs that differ only in ``slices``, with the fitted convergence order.
+
+    Returns
+    -------
+    list of dict
+        ``label``, ``method``, ``backend``, ``others`` (the fixed settings),
+        ``slices`` and ``errors`` (sorted by slices), ``order`` (see
+        :func:`bench.metrics.convergence_order`).
+    """
+    groups: dict[tuple, list] = {}
+    for r in rows:
+        s = r.get("settings") or {}
+        if r.get("status") != "ok" or r.get("role") != "mode" or "slices" not in s \
+                or not _num(r.get(err_key)):
+            continue
+        others = tuple(sorted((k, v) for k, v in s.items() if k != "slices"))
+        groups.setdefault((r["method"], r["backend"], others), []).append(r)
+    out = []
+    for (method, backend, others), rs in groups.items():
+        rs = sorted(rs, key=lambda r: r["settings"]["slices"])
+        n = [r["settings"]["slices"] for r in rs]
+        if len(set(n)) < 2:
+            continue
+        e = [r[err_key] for r in rs]
+        extra = ",".join(f"{k}={v}" for k, v in others)
+        out.append({"label": f"{method}/{backend}" + (f" {extra}" if extra else ""),
+                    "method": method, "backend": backend, "others": dict(others),
+                    "slices": n, "errors": e, "order": convergence_order(n, e),
+                    "reference": rs[0].get("ref_name")})
+    return sorted(out, key=lambda g: g["label"])
+
+
+def error_vs_slices(out, scene: str, rows: list[dict], err_key: str = "ref_rel_l2",
+                    max_lines: int = 12) -> Optional[Path]:
+    """``err_slices_<scene>.png``: error against slice count (log-log), each
+    series labelled with its fitted order ``p`` of ``err ~ c n^-p``."""
+    plt = _plt()
+    groups = convergence_groups(rows, err_key)
+    if not groups:
+        return None
+    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    for g in groups[:max_lines]:
+        n, e = np.asarray(g["slices"], float), np.asarray(g["errors"], float)
+        line = ax.plot(n, e, marker=MARKERS.get(g["backend"], "o"), ms=4,
+                       label=f"{g['label']}: p = {g['order']:.2f}")[0]
+        if np.isfinite(g["order"]):
+            c = np.exp(np.mean(np.log(e) + g["order"] * np.log(n)))
+            ax.plot(n, c * n ** -g["order"], ls=":", color=line.get_color(), lw=0.8)
+    noise = [x for x in (_num(r.get(err_key.replace("rel_l2", "noise_rel_l2"))) for r in rows) if x]
+    if noise:
+        ax.axhline(max(noise), color="grey", ls="--", lw=1, label="reference noise")
+    ax.set_xscale("log", base=2)
+    ax.set_yscale("log")
+    ax.set_xlabel("slices")
+    ax.set_ylabel(f"relative L2 error ({err_key.split('_')[0]} reference)")
+    ax.set_title(f"{scene}: convergence with slice count", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=6)
+    return _save(fig, Path(out) / f"err_slices_{scene}.png")

@@ -1,0 +1,150 @@
+"""Bench presets (``--quick``, ``--full``) and the tables the run matrix reads.
+
+``--quick`` is the README's main job: every mode, two or three built-in scenes,
+small images and volumes, a low-spp path-traced reference with its standard
+error shown; it finishes in under three minutes on a 2-core machine without a
+GPU. ``--full`` is the GPU run: every scene, every backend, the whole sweep.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+from volgi.methods import BACKENDS
+
+#: The rendering modes (the slicers), in the seed's ladder order.
+MODES = ("emission_absorption", "single", "shadowed", "multiple", "shadow_volume")
+#: Ground truths.
+REFERENCES = ("raymarch_single", "pathtrace")
+#: Backend of the ground truths.
+REFERENCE_BACKEND = "warp"
+#: The reference each mode is measured against first (every mode is also
+#: measured against ``pathtrace``). ``emission_absorption`` against the exact
+#: ray marcher: equal for a scene that does not scatter, otherwise the gap is
+#: the light transport it leaves out.
+PRIMARY_REFERENCE = {
+    "emission_absorption": "raymarch_single",
+    "single": "raymarch_single",
+    "shadowed": "raymarch_single",
+    "shadow_volume": "raymarch_single",
+    "multiple": "pathtrace",
+    "raymarch_single": "pathtrace",
+    "pathtrace": "pathtrace",
+    # peers
+    "vtk": "raymarch_single",
+    "mitsuba": "pathtrace",
+}
+#: Backends in report order.
+ALL_BACKENDS = ("numpy", "torch", "torch-cuda", "warp-cpu", "warp-cuda")
+#: Which sweep keys matter to which methods/backends: a key is dropped from a
+#: run's settings where it does not apply, and identical runs are merged.
+SWEEP_METHODS = {
+    "slices": MODES,
+    "light_buffer": ("shadowed", "multiple", "shadow_volume"),
+    "taps": ("multiple",),
+    "cone_angle": ("multiple",),
+    "jitter": ("multiple",),
+    "blur": ("multiple",),
+    "surface_shading": ("single", "shadowed", "multiple", "shadow_volume"),
+}
+SWEEP_BACKENDS = {
+    "sampler": ("warp", "warp-cpu", "warp-cuda"),
+    "precision": ("warp", "warp-cpu", "warp-cuda"),
+}
+#: The sweep of ``--full`` (the issue's example).
+FULL_SWEEP = {
+    "slices": (64, 128, 256, 512),
+    "taps": (1, 4, 8),
+    "light_buffer": (128, 256, 512),
+    "sampler": ("texture", "array"),
+    "precision": ("float32", "float16"),
+}
+#: Built-in scenes ``--quick`` prefers, in order (the first ``max_scenes`` found).
+QUICK_SCENES = ("cloud", "smoke", "bunny_cloud", "sphere", "slab", "fog", "teapot")
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named bench configuration; every field can be overridden on the CLI.
+
+    Attributes
+    ----------
+    scenes : tuple of str
+        Scene names or paths; empty means the built-ins (see ``max_scenes``).
+    max_scenes : int or None
+        How many built-ins to take when ``scenes`` is empty (None: all).
+    methods, backends : tuple of str
+    sweep : dict
+        Render key -> values (see :data:`SWEEP_METHODS`).
+    sweep_mode : str
+        ``product`` (every combination) or ``axes`` (one key at a time around
+        the first values).
+    fixed : dict
+        Render keys set on every scene before anything runs (part of its hash).
+    repeat : int
+        Timed repeats after the warm-up.
+    width, height : int or None
+        Image size override.
+    volume_max : int or None
+        Longest voxel side after the resolution override.
+    ref_spp : int
+        Samples per pixel of the path-traced reference.
+    ref_max_depth : int or None
+    peers : tuple of str
+        ``vtk``, ``mitsuba``.
+    features_check : bool
+        Also time the full pipeline (``features=full_features()``).
+    """
+
+    name: str
+    scenes: tuple = ()
+    max_scenes: Optional[int] = None
+    methods: tuple = MODES
+    backends: tuple = ALL_BACKENDS
+    sweep: dict = field(default_factory=dict)
+    sweep_mode: str = "product"
+    fixed: dict = field(default_factory=dict)
+    repeat: int = 3
+    width: Optional[int] = None
+    height: Optional[int] = None
+    volume_max: Optional[int] = None
+    ref_spp: int = 64
+    ref_max_depth: Optional[int] = None
+    peers: tuple = ("vtk",)
+    features_check: bool = True
+
+
+QUICK = Preset(
+    name="quick",
+    max_scenes=2,
+    methods=MODES,
+    backends=("numpy", "torch"),
+    sweep={"slices": (32, 64, 128)},
+    fixed={"light_buffer": 64, "taps": 4},
+    repeat=2,
+    width=96,
+    height=96,
+    volume_max=64,
+    ref_spp=16,
+    ref_max_depth=16,
+    peers=("vtk",),
+)
+
+FULL = Preset(
+    name="full",
+    max_scenes=None,
+    methods=MODES,
+    backends=ALL_BACKENDS,
+    sweep=FULL_SWEEP,
+    repeat=5,
+    ref_spp=1024,
+    peers=("vtk", "mitsuba"),
+)
+
+#: The default when neither --quick nor --full is given: the scene's own
+#: settings, every mode on the CPU backends.
+DEFAULT = Preset(name="default", backends=("numpy", "torch"), repeat=3, ref_spp=64)
+
+PRESETS = {p.name: p for p in (QUICK, FULL, DEFAULT)}
+
+assert set(ALL_BACKENDS) <= set(BACKENDS)

@@ -1,0 +1,217 @@
+"""``report.md``: the bench's tables and plots, readable on its own.
+
+Sections: the run (preset, commit, devices, libraries, time and the bench's own
+overhead), then per scene the references, the features the planner modelled
+and the time that saved, every run with its errors beside the reference's own
+noise, the contact sheet and plots, the convergence orders; then the
+time-to-error table over all scenes, and what was skipped and why.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from volgi.imageio import write_text_atomic
+
+from .metrics import ERROR_TARGETS, pathtrace_time_to_error, rel_l2
+from .plots import convergence_groups
+
+
+def _f(v, spec: str = ".3g", none: str = "–") -> str:
+    if v is None or v == "":
+        return none
+    if isinstance(v, float):
+        if math.isinf(v):
+            return "∞" if v > 0 else "-∞"
+        if math.isnan(v):
+            return "nan"
+    try:
+        return format(v, spec)
+    except (TypeError, ValueError):
+        return str(v)
+
+
+def _t(v) -> str:
+    """Seconds, readable (ms below 1 s)."""
+    if not isinstance(v, (int, float)) or not math.isfinite(v):
+        return "–"
+    return f"{v * 1e3:.3g} ms" if v < 1.0 else f"{v:.3g} s"
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    if not rows:
+        return "_(none)_\n"
+    esc = lambda s: str(s).replace("|", "\\|").replace("\n", " ")  # noqa: E731
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(esc(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _settings(r: dict) -> str:
+    s = r.get("settings_str") or "-"
+    return s.replace(";", ", ")
+
+
+def _rel(out: Path, p: Path) -> Optional[str]:
+    return p.name if (out / p.name).exists() else None
+
+
+def _same_setting(a: dict, b: dict) -> bool:
+    sa = {k: v for k, v in (a.get("settings") or {}).items() if k != "features"}
+    sb = {k: v for k, v in (b.get("settings") or {}).items() if k != "features"}
+    return sa == sb
+
+
+def features_table(out: Path, rows: list[dict]) -> list[list[str]]:
+    """Planned vs full pipeline at the same setting: features, times, saving, image change."""
+    table = []
+    for full in (r for r in rows if r.get("role") == "full_features" and r.get("status") == "ok"):
+        planned = next((r for r in rows if r.get("role") == "mode" and r.get("status") == "ok"
+                        and r["method"] == full["method"] and r["backend"] == full["backend"]
+                        and _same_setting(r, full)), None)
+        if planned is None:
+            continue
+        tp, tf = planned.get("time_median"), full.get("time_median")
+        saved = (tf - tp) if isinstance(tp, float) and isinstance(tf, float) else None
+        change = None
+        if planned.get("npy") and full.get("npy") and (out / planned["npy"]).exists() \
+                and (out / full["npy"]).exists():
+            change = rel_l2(np.load(out / full["npy"]), np.load(out / planned["npy"]))
+        table.append([planned["method"], planned["backend"], planned.get("features") or "–",
+                      _t(tp), _t(tf), _t(saved),
+                      _f(100.0 * saved / tf, ".1f") + " %" if saved is not None and tf else "–",
+                      _f(change)])
+    return table
+
+
+def time_to_error(rows: list[dict]) -> list[list[str]]:
+    """Fastest run of each mode reaching each target (relative L2 against
+    pathtrace), and what the path tracer needs for the same target."""
+    table = []
+    for scene in sorted({r["scene"] for r in rows}):
+        srows = [r for r in rows if r["scene"] == scene and r.get("status") == "ok"]
+        for method in sorted({r["method"] for r in srows if r.get("role") in ("mode", "peer")}):
+            cells = [scene, method]
+            for target in ERROR_TARGETS:
+                hits = [r for r in srows if r["method"] == method and r.get("role") in ("mode", "peer")
+                        and isinstance(r.get("pt_rel_l2"), float) and r["pt_rel_l2"] <= target
+                        and isinstance(r.get("time_median"), float)]
+                best = min(hits, key=lambda r: r["time_median"]) if hits else None
+                cells.append(f"{_t(best['time_median'])} ({best['backend']}, {_settings(best)})"
+                             if best else "not reached")
+            table.append(cells)
+        pt = next((r for r in srows if r["method"] == "pathtrace" and r.get("role") == "reference"),
+                  None)
+        if pt is not None:
+            cells = [scene, f"pathtrace (extrapolated from {pt.get('spp')} spp)"]
+            for target in ERROR_TARGETS:
+                t = pathtrace_time_to_error(target, pt.get("noise_rel_l2"), pt.get("spp") or 0,
+                                            pt.get("time_median") or 0.0)
+                spp = (pt.get("spp") or 0) * (pt["noise_rel_l2"] / target) ** 2 \
+                    if t is not None else None
+                cells.append(f"{_t(t)} ({_f(spp, '.0f')} spp)" if t is not None else "–")
+            table.append(cells)
+    return table
+
+
+def write_report(out, rows: list[dict], meta: dict) -> Path:
+    """Write ``report.md`` into ``out`` from the store's rows and meta."""
+    out = Path(out)
+    cfg = meta.get("config", {})
+    timing = meta.get("timing", {})
+    lines = ["# volgi bench report", ""]
+    lines.append(f"Preset **{cfg.get('preset', '?')}**; commit `{meta.get('git_commit', '?')}`; "
+                 f"CPU {meta.get('cpu', '?')}.")
+    if cfg.get("command"):
+        lines.append(f"\nCommand: `{cfg['command']}`")
+    devices = sorted({r.get("device") for r in rows if r.get("device")})
+    lines.append(f"\nDevices: {', '.join(devices) or '–'}.")
+    vers = meta.get("versions", {})
+    lines.append("\nLibraries: " + ", ".join(f"{k} {v}" for k, v in vers.items()) + ".")
+    if timing:
+        b = timing.get("buckets", {})
+        lines.append(f"\nWall time {_t(timing.get('total_s'))}: rendering (references, media, "
+                     f"timed renders and warm-ups) {_t(timing.get('render_s'))}, bench overhead "
+                     f"{_t(timing.get('overhead_s'))} ({_f(timing.get('overhead_pct'), '.1f')} %: "
+                     + ", ".join(f"{k} {_t(v)}" for k, v in b.items() if k != "render") + ").")
+    lines += ["", "How to read this: times are the median of the timed repeats after one "
+              "warm-up call (the warm-up, which includes compilation, is the *first call* "
+              "column); errors are on linear radiance (relative L2, RMSE, PSNR and SSIM with "
+              "the reference's maximum as data range) and on the sRGB display images (mean "
+              "and 95th-percentile CIEDE2000). Each mode is scored against its primary "
+              "reference (`raymarch_single` for single-scattering modes, `pathtrace` for "
+              "`multiple`) and against `pathtrace`. The *noise* columns are the relative L2 "
+              "of the reference's own standard error: an error near it is Monte Carlo noise, "
+              "not a fault of the method.", ""]
+
+    for scene in sorted({r["scene"] for r in rows}):
+        srows = [r for r in rows if r["scene"] == scene]
+        smeta = meta.get("scenes", {}).get(scene, {})
+        lines += [f"## {scene}", ""]
+        lines.append(f"Scene hash `{smeta.get('hash', '?')}`, {smeta.get('width', '?')}x"
+                     f"{smeta.get('height', '?')} pixels, display exposure "
+                     f"{_f(smeta.get('exposure'))}."
+                     + (" " + "; ".join(smeta.get("notes") or []) if smeta.get("notes") else ""))
+        lines += ["", "### References", ""]
+        lines.append(_table(
+            ["method", "backend", "settings", "volume", "time", "noise (rel L2 of std error)",
+             "status"],
+            [[r["method"], r["backend"], _settings(r), r.get("volume", ""), _t(r.get("time_median")),
+              _f(r.get("noise_rel_l2")), r.get("status", "") + (f": {r['reason']}" if r.get("reason") else "")]
+             for r in srows if r.get("role") == "reference"]))
+        lines += ["### Model only what the scene requires", "",
+                  "Features the planner modelled, and the same run with the full pipeline "
+                  "(`features=full_features()`); *image change* is the relative L2 between "
+                  "the two images (should be ~0).", ""]
+        lines.append(_table(["method", "backend", "features modelled", "planned", "full pipeline",
+                             "saved", "saved %", "image change"], features_table(out, srows)))
+        lines += ["### Runs", ""]
+        body = []
+        for r in sorted((r for r in srows if r.get("role") in ("mode", "peer") and r.get("status") == "ok"),
+                        key=lambda r: (r["role"], r["method"], r["backend"], r.get("settings_str", ""))):
+            body.append([r["method"], r["backend"], _settings(r),
+                         f"{_t(r.get('time_median'))} [{_t(r.get('time_min'))}, {_t(r.get('time_max'))}]",
+                         _t(r.get("compile_s")), r.get("ref_name") or "–", _f(r.get("ref_rel_l2")),
+                         _f(r.get("ref_rmse")), _f(r.get("ref_psnr"), ".1f"), _f(r.get("ref_ssim"), ".3f"),
+                         f"{_f(r.get('ref_de_mean'), '.2f')} / {_f(r.get('ref_de_p95'), '.2f')}",
+                         _f(r.get("ref_noise_rel_l2"), ".2g", "0"), _f(r.get("pt_rel_l2")),
+                         _f(r.get("pt_noise_rel_l2"), ".2g")])
+        lines.append(_table(["method", "backend", "settings", "time median [min, max]", "first call",
+                             "reference", "rel L2", "RMSE", "PSNR dB", "SSIM", "ΔE00 mean / p95",
+                             "ref noise", "rel L2 vs pathtrace", "pathtrace noise"], body))
+        for fig, cap in ((f"contact_{scene}.png", "contact sheet (top: images; bottom: error heat maps)"),
+                         (f"err_time_{scene}.png", "error against time, Pareto front in black"),
+                         (f"err_slices_{scene}.png", "error against slice count, fitted order p")):
+            if (out / fig).exists():
+                lines += [f"![{scene}: {cap}]({fig})", "", f"_{scene}: {cap}._", ""]
+        groups = convergence_groups(srows)
+        if groups:
+            lines += ["### Convergence with slice count", "",
+                      "Order p of `err ~ c * slices^-p` (least-squares slope of log error "
+                      "against log slices). An error that stops falling (p ~ 0) has reached "
+                      "the model's bias against the reference, or the reference's noise.", ""]
+            lines.append(_table(["series", "reference", "slices", "errors", "order p"],
+                                [[g["label"], g["reference"] or "–", ", ".join(map(str, g["slices"])),
+                                  ", ".join(_f(e) for e in g["errors"]), _f(g["order"], ".2f")]
+                                 for g in groups]))
+        notes = [r for r in srows if r.get("role") == "peer" and r.get("notes")]
+        if notes:
+            lines += ["### Peer notes (what could not be mapped)", ""]
+            lines += [f"- **{r['method']}**: {r['notes']}" for r in notes] + [""]
+
+    lines += ["## Time to reach an error", "",
+              "Fastest run of each mode whose relative L2 against `pathtrace` is at most "
+              "each target, and the time the path tracer itself needs (its relative error "
+              "falls as c/sqrt(spp): spp = spp0 (noise0 / target)^2 at the measured time "
+              "per spp). A target below the reference's own noise cannot be verified.", ""]
+    lines.append(_table(["scene", "mode"] + [f"≤ {int(t * 100)} %" for t in ERROR_TARGETS],
+                        time_to_error(rows)))
+    skipped = [r for r in rows if r.get("status") in ("skipped", "failed")]
+    lines += ["## Skipped and failed runs", ""]
+    lines.append(_table(["scene", "method", "backend", "settings", "status", "reason"],
+                        [[r["scene"], r["method"], r["backend"], _settings(r), r["status"],
+                          (r.get("reason") or "")[:200]] for r in skipped]))
+    return write_text_atomic(out / "report.md", "\n".join(lines) + "\n")

@@ -1,0 +1,158 @@
+"""Bench results on disk: ``results.json`` and ``results.csv``, atomic, resumable.
+
+One row per run (scene x method x backend x settings). Rows are keyed by
+:func:`row_key` (scene, method, backend, settings and the scene's hash); a
+resumed run loads the file, keeps rows whose status is ``"ok"`` and skips them.
+Every write goes to a temporary file in the output folder and is moved into
+place with :func:`os.replace`, so an interrupted run leaves the last complete
+file behind.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+from typing import Iterable, Optional
+
+from volgi.imageio import write_text_atomic
+
+SCHEMA = 1
+#: Columns first in the CSV, in this order; every other key follows sorted.
+CSV_LEAD = ("scene", "method", "backend", "settings", "role", "status", "reason",
+            "time_median", "time_min", "time_max", "time_std", "compile_s", "repeats",
+            "ref_name", "ref_rel_l2", "ref_rmse", "ref_psnr", "ref_ssim", "ref_de_mean",
+            "ref_de_p95", "ref_noise_rel_l2", "pt_rel_l2", "pt_rmse", "pt_psnr", "pt_ssim",
+            "pt_de_mean", "pt_de_p95", "pt_noise_rel_l2", "features", "device",
+            "git_commit", "scene_hash", "key")
+
+
+def settings_str(settings: dict) -> str:
+    """Settings as a stable ``k=v;k=v`` string (sorted keys; ``-`` when empty)."""
+    if not settings:
+        return "-"
+    return ";".join(f"{k}={settings[k]}" for k in sorted(settings))
+
+
+def row_key(scene: str, method: str, backend: str, settings: dict, scene_hash: str) -> str:
+    """The resume key of a run."""
+    return "|".join((scene, method, backend, settings_str(settings), scene_hash))
+
+
+def _encode(v):
+    """JSON-safe value: non-finite floats become the strings ``inf``, ``-inf``, ``nan``."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    if isinstance(v, dict):
+        return {k: _encode(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_encode(x) for x in v]
+    return v
+
+
+_NONFINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
+#: Keys whose values are text, never decoded as non-finite numbers.
+_TEXT_KEYS = {"scene", "method", "backend", "role", "status", "reason", "key", "ref_name",
+              "features", "features_key", "device", "git_commit", "scene_hash", "notes",
+              "image", "npy", "settings_str"}
+
+
+def _decode_row(row: dict) -> dict:
+    out = {}
+    for k, v in row.items():
+        if k not in _TEXT_KEYS and isinstance(v, str) and v in _NONFINITE:
+            v = _NONFINITE[v]
+        out[k] = v
+    return out
+
+
+class ResultStore:
+    """Rows of one bench output folder.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Holds ``results.json`` and ``results.csv``.
+    resume : bool
+        Load the rows already there (default). With False an existing file is
+        replaced at the first write.
+    """
+
+    def __init__(self, out_dir, resume: bool = True):
+        self.out_dir = Path(out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.json_path = self.out_dir / "results.json"
+        self.csv_path = self.out_dir / "results.csv"
+        self.rows: dict[str, dict] = {}
+        self.meta: dict = {}
+        if resume and self.json_path.exists():
+            data = json.loads(self.json_path.read_text(encoding="utf-8"))
+            self.meta = data.get("meta", {})
+            for row in data.get("rows", []):
+                row = _decode_row(row)
+                self.rows[row["key"]] = row
+
+    # --- queries -----------------------------------------------------------
+    def done(self, key: str) -> bool:
+        """True when ``key`` finished successfully (a resumed run skips it)."""
+        row = self.rows.get(key)
+        return row is not None and row.get("status") == "ok"
+
+    def get(self, key: str) -> Optional[dict]:
+        return self.rows.get(key)
+
+    def ok_rows(self) -> list[dict]:
+        return [r for r in self.rows.values() if r.get("status") == "ok"]
+
+    def all_rows(self) -> list[dict]:
+        return list(self.rows.values())
+
+    # --- updates -----------------------------------------------------------
+    def add(self, row: dict, write: bool = True) -> None:
+        """Add or replace a row (by its ``key``) and rewrite both files."""
+        if "key" not in row:
+            raise KeyError("store: a row needs a 'key'")
+        self.rows[row["key"]] = row
+        if write:
+            self.write()
+
+    def update_meta(self, **meta) -> None:
+        self.meta.update(meta)
+
+    def write(self) -> None:
+        """Write ``results.json`` and ``results.csv`` atomically."""
+        rows = list(self.rows.values())
+        doc = {"schema": SCHEMA, "meta": _encode(self.meta), "rows": _encode(rows)}
+        write_text_atomic(self.json_path, json.dumps(doc, indent=1, sort_keys=False))
+        write_text_atomic(self.csv_path, to_csv(rows))
+
+
+def _csv_cell(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, dict):
+        return settings_str(v) if all(not isinstance(x, (dict, list)) for x in v.values()) \
+            else json.dumps(_encode(v), sort_keys=True)
+    if isinstance(v, (list, tuple)):
+        return json.dumps(_encode(list(v)))
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else _encode(v)
+    return str(v)
+
+
+def to_csv(rows: Iterable[dict]) -> str:
+    """Rows as CSV text: :data:`CSV_LEAD` columns first, then the rest sorted.
+
+    Nested values are flattened: ``settings`` as ``k=v;k=v``, ``versions`` as
+    ``name=version;...``, other nested values as JSON.
+    """
+    rows = list(rows)
+    keys = set().union(*(r.keys() for r in rows)) if rows else set(CSV_LEAD)
+    cols = [c for c in CSV_LEAD if c in keys] + sorted(keys - set(CSV_LEAD))
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for r in rows:
+        w.writerow([_csv_cell(r.get(c)) for c in cols])
+    return buf.getvalue()

@@ -1,0 +1,264 @@
+"""Tests of the bench: metrics against known values, the Pareto front and the
+convergence fit on hand-made data, the store's round trip and resume, and a tiny
+end-to-end run through the method registry with a fake fast method.
+
+Expected values come from definitions (identical images: zero error, SSIM 1,
+PSNR infinite, CIEDE2000 0), from closed forms (``err = c n^-2`` has order 2)
+or from hand-made sets whose front is evident.
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from bench import metrics as bm
+from bench.store import ResultStore, row_key, to_csv
+
+
+def _image(h=24, w=20, seed=0):
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:h, 0:w]
+    base = np.stack([x / w, y / h, 0.5 + 0.0 * x], axis=-1)
+    return (base * 2.0 + 0.1 * rng.random((h, w, 3))).astype(np.float32)  # (H, W, 3)
+
+
+class TestMetrics:
+    def test_identical(self):
+        img = _image()
+        m = bm.all_metrics(img, img.copy())
+        assert m["rel_l2"] == 0.0
+        assert m["rmse"] == 0.0
+        assert m["psnr"] == math.inf
+        assert m["ssim"] == pytest.approx(1.0)
+        assert m["de_mean"] == pytest.approx(0.0, abs=1e-9)
+        assert m["de_p95"] == pytest.approx(0.0, abs=1e-9)
+        assert m["noise_rel_l2"] is None
+
+    def test_known_values(self):
+        ref = np.ones((8, 8, 3))
+        test = np.full((8, 8, 3), 1.1)
+        assert bm.rel_l2(ref, test) == pytest.approx(0.1)
+        assert bm.rmse(ref, test) == pytest.approx(0.1)
+        # PSNR = 10 log10(peak^2 / mse) with the reference's max (1) as peak
+        assert bm.psnr(ref, test) == pytest.approx(20.0)
+
+    def test_black_reference(self):
+        z = np.zeros((4, 4, 3))
+        assert bm.rel_l2(z, z) == 0.0
+        assert bm.rel_l2(z, z + 0.5) == pytest.approx(np.linalg.norm(z + 0.5))
+
+    def test_delta_e_changes_with_colour(self):
+        ref = _image()
+        test = ref.copy()
+        test[..., 0] *= 0.5
+        de = bm.delta_e_2000(ref, test, bm.exposure_for(ref))
+        assert de.shape == ref.shape[:2]
+        assert de.mean() > 1.0
+
+    def test_noise_rel_l2(self):
+        ref = np.ones((4, 4, 3))
+        assert bm.noise_rel_l2(ref, np.full((4, 4, 3), 0.02)) == pytest.approx(0.02)
+
+    def test_rejects_non_finite(self):
+        bad = _image()
+        bad[0, 0, 0] = np.nan
+        with pytest.raises(ValueError):
+            bm.rel_l2(_image(), bad)
+
+    def test_tiny_image_ssim(self):
+        img = np.ones((2, 2, 3))
+        assert bm.ssim(img, img) == 1.0
+
+
+class TestPareto:
+    def test_hand_made(self):
+        #         0    1    2    3    4     5
+        times = [1.0, 2.0, 3.0, 2.0, 0.5, 4.0]
+        errs = [0.3, 0.1, 0.05, 0.2, 0.9, 0.05]
+        # 3 is beaten by 1 (same time, less error); 5 by 2 (slower, same error)
+        assert bm.pareto_front(times, errs) == [4, 0, 1, 2]
+
+    def test_non_finite_left_out(self):
+        assert bm.pareto_front([1, 2, math.inf], [1, math.nan, 0]) == [0]
+
+
+class TestConvergenceOrder:
+    def test_second_order(self):
+        n = np.array([16, 32, 64, 128, 256])
+        assert bm.convergence_order(n, 3.0 * n ** -2.0) == pytest.approx(2.0)
+
+    def test_degenerate(self):
+        assert math.isnan(bm.convergence_order([64, 64], [0.1, 0.2]))
+
+    def test_pathtrace_time_to_error(self):
+        # 10 % error at 16 spp in 2 s: 1 % needs 100x the samples, 200 s
+        assert bm.pathtrace_time_to_error(0.01, 0.1, 16, 2.0) == pytest.approx(200.0)
+
+
+class TestStore:
+    def test_round_trip_and_resume(self, tmp_path):
+        st = ResultStore(tmp_path)
+        k1 = row_key("s", "m", "numpy", {"slices": 64}, "abc")
+        k2 = row_key("s", "m", "numpy", {"slices": 128}, "abc")
+        st.add({"key": k1, "scene": "s", "status": "ok", "ref_psnr": math.inf,
+                "settings": {"slices": 64}, "time_median": 0.5})
+        st.add({"key": k2, "scene": "s", "status": "failed", "reason": "boom"})
+        again = ResultStore(tmp_path)
+        assert again.done(k1) and not again.done(k2)
+        assert again.get(k1)["ref_psnr"] == math.inf
+        assert again.get(k1)["settings"] == {"slices": 64}
+        json.loads((tmp_path / "results.json").read_text())  # strict JSON: no Infinity
+        csv_text = (tmp_path / "results.csv").read_text()
+        assert csv_text.splitlines()[0].startswith("scene,")
+        assert "slices=64" in csv_text and "inf" in csv_text
+        assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+        assert not ResultStore(tmp_path, resume=False).rows
+
+    def test_key_depends_on_scene_hash(self):
+        assert row_key("s", "m", "b", {}, "h1") != row_key("s", "m", "b", {}, "h2")
+
+    def test_csv_empty(self):
+        assert to_csv([]).startswith("scene,")
+
+
+class TestImageIO:
+    def test_srgb8_and_files(self, tmp_path):
+        from volgi.imageio import save_npy, save_png, to_srgb8
+        img = np.full((3, 4, 3), 0.5, np.float32)
+        assert to_srgb8(img)[0, 0, 0] == 188  # sRGB(0.5) = 0.7354
+        assert to_srgb8(img * 10)[0, 0, 0] == 255
+        assert to_srgb8(np.full((1, 1, 3), np.nan))[0, 0, 0] == 0
+        p = save_png(tmp_path / "a" / "x.png", img)
+        import matplotlib.image as mpimg
+        assert mpimg.imread(p).shape[:2] == (3, 4)
+        q = save_npy(tmp_path / "x.npy", img)
+        np.testing.assert_array_equal(np.load(q), img)
+
+
+# --- end to end through the registry --------------------------------------------
+@pytest.fixture
+def fake_bench(monkeypatch):
+    """Register ``fake_fast`` in METHODS and replace the renderer, the medium
+    preparation and the references with cheap closed-form stand-ins."""
+    from volgi import methods as vm
+    from volgi.features import plan_features
+
+    import bench.runner as runner
+    from bench import presets
+
+    truth = _image(16, 16)
+
+    def fake_render(scene, method=None, backend="numpy", *, medium=None, features=None, **kw):
+        method = method or scene.render.method
+        if method not in vm.METHODS:
+            raise vm.MethodError(method)
+        if backend != "numpy":
+            raise vm.MethodError(f"fake_fast runs on numpy, not {backend}")
+        n = scene.render.slices
+        f = features or plan_features(scene, "shadowed", medium)
+        img = truth * (1.0 + 1.0 / n ** 2)  # rel L2 = n^-2: order 2
+        return vm.RenderResult(img.astype(np.float32), f, info={"seconds": 1e-4})
+
+    def fake_reference(scene, medium, method, spp, max_depth, cache_dir):
+        std = np.full_like(truth, 0.01) if method == "pathtrace" else None
+        return truth.copy(), std, {"seconds": 0.01 * spp}
+
+    class Medium:
+        sigma_t = np.ones((8, 8, 8), np.float32)
+        albedo = None
+        emission = None
+
+    monkeypatch.setitem(vm.METHODS, "fake_fast",
+                        vm.MethodInfo("fake_fast", "test stand-in", ("numpy",)))
+    monkeypatch.setattr(vm, "render", fake_render)
+    monkeypatch.setattr(runner, "reference_render", fake_reference)
+    monkeypatch.setattr(runner, "prepare_medium", lambda scene: Medium())
+    monkeypatch.setitem(presets.PRIMARY_REFERENCE, "fake_fast", "raymarch_single")
+    monkeypatch.setitem(presets.SWEEP_METHODS, "slices", presets.MODES + ("fake_fast",))
+    return truth
+
+
+def _tiny_scene():
+    from volgi.scene import CameraSpec, Scene, VolumeSpec
+    return Scene(name="tiny", volume=VolumeSpec(source="sphere", resolution=(8, 8, 8)),
+                 camera=CameraSpec(width=16, height=16))
+
+
+def test_end_to_end(fake_bench, tmp_path, monkeypatch):
+    from bench.runner import Bench, BenchConfig
+
+    cfg = BenchConfig(out=tmp_path, scenes=[_tiny_scene()], methods=("fake_fast",),
+                      backends=("numpy", "torch-cuda"), sweep={"slices": (8, 16, 32)},
+                      repeat=2, ref_spp=4, peers=(), progress=False)
+    summary = Bench(cfg).run()
+    assert summary["total_s"] > 0 and 0 <= summary["overhead_pct"] <= 100
+    data = json.loads((tmp_path / "results.json").read_text())
+    rows = {r["key"]: r for r in data["rows"]}
+    ok = [r for r in rows.values() if r["status"] == "ok" and r["role"] == "mode"]
+    assert sorted(r["settings"]["slices"] for r in ok) == [8, 16, 32]
+    r8 = next(r for r in ok if r["settings"]["slices"] == 8)
+    assert r8["ref_rel_l2"] == pytest.approx(1 / 64, rel=1e-4)
+    assert r8["pt_noise_rel_l2"] > 0 and r8["ref_noise_rel_l2"] is None
+    assert r8["repeats"] == 2 and r8["time_min"] <= r8["time_median"] <= r8["time_max"]
+    assert r8["git_commit"] and r8["versions"]["numpy"] and r8["device"]
+    # the backend without CUDA is skipped with a reason, not failed
+    cuda = [r for r in rows.values() if r["backend"] == "torch-cuda"]
+    assert cuda and all(r["status"] == "skipped" and r["reason"] for r in cuda)
+    assert any(r["role"] == "full_features" and r["status"] == "ok" for r in rows.values())
+    assert (tmp_path / "results.csv").read_text().count("\n") == len(rows) + 1
+    assert list((tmp_path / "images" / "tiny").glob("*.png"))
+    assert (tmp_path / "contact_tiny.png").exists()
+    assert (tmp_path / "err_time_tiny.png").exists()
+    assert (tmp_path / "err_slices_tiny.png").exists()
+    report = (tmp_path / "report.md").read_text()
+    assert "## tiny" in report and "Time to reach an error" in report
+    assert "| fake_fast/numpy | raymarch_single | 8, 16, 32 |" in report
+    assert "2.00" in report  # the fitted order
+
+    # resume: nothing finished is rendered again
+    calls = []
+    from volgi import methods as vm
+    inner = vm.render
+    monkeypatch.setattr(vm, "render", lambda *a, **k: calls.append(a) or inner(*a, **k))
+    Bench(cfg).run()
+    assert calls == []
+    rows2 = json.loads((tmp_path / "results.json").read_text())["rows"]
+    assert {r["key"] for r in rows2} == set(rows)
+
+
+def test_cli_parses_and_runs(fake_bench, tmp_path, monkeypatch):
+    import argparse
+
+    from bench import cli
+    import bench.runner as runner
+
+    monkeypatch.setattr(runner, "_resolve_scene", lambda item: _tiny_scene())
+    parser = argparse.ArgumentParser()
+    cli.add_parser(parser.add_subparsers(dest="cmd"))
+    args = parser.parse_args(["bench", "tiny", "--methods", "fake_fast", "--backends", "numpy",
+                              "--sweep", "slices=8,16", "--repeat", "1", "--out", str(tmp_path),
+                              "--peers", "none", "--no-progress", "--no-plots", "--spp", "4"])
+    cfg = cli.config_from_args(args)
+    assert cfg.sweep == {"slices": ("8", "16")} and cfg.repeat == 1 and cfg.peers == ()
+    assert args.func(args) == 0
+    assert (tmp_path / "report.md").exists()
+
+
+def test_sweep_points_and_relevance():
+    from bench.runner import applies, coerce_settings, sweep_points
+    pts = sweep_points({"slices": (32, 64), "taps": (1, 4)})
+    assert len(pts) == 4
+    axes = sweep_points({"slices": (32, 64), "taps": (1, 4, 8)}, "axes")
+    assert axes == [{"slices": 32, "taps": 1}, {"slices": 64, "taps": 1},
+                    {"slices": 32, "taps": 4}, {"slices": 32, "taps": 8}]
+    assert not applies("taps", "shadowed", "numpy") and applies("taps", "multiple", "numpy")
+    assert not applies("sampler", "shadowed", "numpy")
+    assert coerce_settings({"slices": "64", "precision": "float16"}) == \
+        {"slices": 64, "precision": "float16"}
+    with pytest.raises(KeyError):
+        coerce_settings({"nope": 1})
+    with pytest.raises(ValueError):
+        coerce_settings({"sampler": "bilinear"})

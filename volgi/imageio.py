@@ -1,0 +1,131 @@
+"""Display encoding and atomic image files.
+
+Renders are linear radiance, ``(H, W, 3)`` float32 (``docs/ALGORITHM.md``
+section 2). For display they are scaled by a stated ``exposure``, clipped to
+[0, 1] and sRGB-encoded with :func:`colour.cctf_encoding`. Every file is
+written to a temporary name in the target folder and moved into place with
+:func:`os.replace`, so a reader (or an interrupted bench run) never sees half a
+file.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+def to_srgb_float(img: np.ndarray, exposure: float = 1.0) -> np.ndarray:
+    """Linear radiance to display sRGB in [0, 1].
+
+    Parameters
+    ----------
+    img : ndarray, shape (H, W, 3) or (H, W)
+        Linear radiance.
+    exposure : float
+        Multiplier applied before clipping to [0, 1].
+
+    Returns
+    -------
+    ndarray, same shape, float64
+        sRGB-encoded values in [0, 1]. Non-finite input pixels become 0.
+    """
+    import colour
+
+    lin = np.nan_to_num(np.asarray(img, dtype=np.float64) * float(exposure),
+                        nan=0.0, posinf=1.0, neginf=0.0)
+    lin = np.clip(lin, 0.0, 1.0)
+    return np.clip(colour.cctf_encoding(lin, function="sRGB"), 0.0, 1.0)
+
+
+def to_srgb8(img: np.ndarray, exposure: float = 1.0) -> np.ndarray:
+    """Linear radiance to 8-bit sRGB.
+
+    Parameters
+    ----------
+    img : ndarray, shape (H, W, 3)
+        Linear radiance.
+    exposure : float
+        Multiplier applied before clipping and encoding.
+
+    Returns
+    -------
+    ndarray, shape (H, W, 3), uint8
+
+    Examples
+    --------
+    >>> to_srgb8(np.full((1, 1, 3), 0.5, np.float32))[0, 0, 0]
+    188
+    """
+    return np.round(to_srgb_float(img, exposure) * 255.0).astype(np.uint8)
+
+
+def _atomic_target(path: Path, suffix: str):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix="." + path.stem + ".", suffix=suffix + ".tmp",
+                               dir=path.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
+def save_png(path, img: np.ndarray, exposure: float = 1.0) -> Path:
+    """Write ``img`` (linear radiance, or already uint8 sRGB) as a PNG, atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+    img : ndarray, shape (H, W, 3) float (linear) or uint8 (display-ready)
+    exposure : float
+        Used only for float input.
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    import matplotlib.image as mpimg
+
+    path = Path(path)
+    rgb8 = img if np.asarray(img).dtype == np.uint8 else to_srgb8(img, exposure)
+    tmp = _atomic_target(path, ".png")
+    try:
+        mpimg.imsave(tmp, np.ascontiguousarray(rgb8), format="png")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def save_npy(path, array: np.ndarray) -> Path:
+    """Write ``array`` with :func:`numpy.save`, atomically.
+
+    Returns
+    -------
+    Path
+        The written file (``.npy`` is not appended: ``path`` is used as given).
+    """
+    path = Path(path)
+    tmp = _atomic_target(path, ".npy")
+    try:
+        with open(tmp, "wb") as f:
+            np.save(f, np.asarray(array))
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def write_text_atomic(path, text: str) -> Path:
+    """Write a text file atomically (temporary file in the same folder + rename)."""
+    path = Path(path)
+    tmp = _atomic_target(path, path.suffix)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
