@@ -59,7 +59,8 @@ def opacity(sigma_t, ds):
         Same namespace and dtype as ``sigma_t``, values in [0, 1].
     """
     xp = array_namespace(sigma_t)
-    tau = sigma_t * ds
+    with np.errstate(invalid="ignore"):  # NumPy only: inf * 0 is handled below
+        tau = sigma_t * ds
     tau = xp.where(xp.isnan(tau) & ~xp.isnan(sigma_t), xp.zeros_like(tau), tau)
     return -xp.expm1(-tau)
 
@@ -91,9 +92,9 @@ def correct_opacity(alpha, ds, ds0):
     """
     xp = array_namespace(alpha)
     a = xp.clip(alpha, 0.0, 1.0)
-    log_t = xp.log1p(-a)               # log transmittance over ds0 (-inf at alpha = 1)
-    ratio = ds / ds0
-    log_t_new = ratio * log_t
+    with np.errstate(divide="ignore", invalid="ignore"):  # NumPy only: handled below
+        log_t = xp.log1p(-a)           # log transmittance over ds0 (-inf at alpha = 1)
+        log_t_new = (ds / ds0) * log_t
     log_t_new = xp.where(xp.isnan(log_t_new) & ~xp.isnan(a), xp.zeros_like(log_t_new),
                          log_t_new)    # 0 * -inf: ds = 0 means no opacity
     return -xp.expm1(log_t_new)

@@ -85,6 +85,8 @@ def _show(value: Any) -> str:
 
 def _did_you_mean(word: str, options: Sequence[str]) -> str:
     close = difflib.get_close_matches(word, list(options), n=1, cutoff=0.6)
+    if not close:  # 'multiple_scattering' -> 'multiple'
+        close = [o for o in options if len(o) >= 3 and (word.startswith(o) or o.startswith(word))]
     if close:
         return f"; did you mean {close[0]!r}?"
     return f"; expected one of {', '.join(options)}"
@@ -154,8 +156,8 @@ class _Checker:
                 scalar_ok: bool = False) -> tuple[float, ...]:
         """``n`` finite numbers in a range (a scalar is broadcast when ``scalar_ok``)."""
         expected = f"{n} numbers" + _range(lo, hi, lo_open, False)
-        if scalar_ok:
-            expected += " or one number"
+        if scalar_ok and not isinstance(value, (list, tuple)):
+            expected += " (or one number)"
         if scalar_ok and isinstance(value, (int, float)) and not isinstance(value, bool):
             value_list = [value] * n
         elif isinstance(value, (list, tuple)) and len(value) == n:
@@ -413,13 +415,13 @@ def _parse_camera(ck: _Checker, d: Any) -> CameraSpec:
     view_len = math.sqrt(sum(c * c for c in view))
     if view_len <= 1e-12:
         raise ck.error("camera.target", f"expected a point different from camera.position, "
-                       f"got {_show(list(target))} for both")
+                       f"got {_show(t.get('target', list(target)))} for both")
     up_len = math.sqrt(sum(c * c for c in up))
     cross = (view[1] * up[2] - view[2] * up[1], view[2] * up[0] - view[0] * up[2],
              view[0] * up[1] - view[1] * up[0])
     if math.sqrt(sum(c * c for c in cross)) <= 1e-6 * view_len * up_len:
         raise ck.error("camera.up", f"expected a vector not parallel to the view direction "
-                       f"(target - position), got {_show(list(up))}")
+                       f"(target - position), got {_show(t.get('up', list(up)))}")
     fov, extent = dflt.fov, dflt.extent
     if ctype == "perspective":
         if "extent" in t:
