@@ -80,7 +80,7 @@ def render_shadow_volume(B: Backend, scene: Scene, medium: GridMedium, features:
         sv, FL = sweep_shadow_volume(B, scene, medium, features, n)
     d_v = camera_frame(scene.camera).forward
     F = setup_frame(B, scene, medium, features, n, slice_dir=d_v,
-                    with_light_buffer=features.light_pass)
+                    with_light_buffer=features.light_pass, with_light_pass=False)
     if sv is not None:
         from volgi.camera import camera_rays
         o, d = camera_rays(scene.camera)

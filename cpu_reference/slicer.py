@@ -37,6 +37,7 @@ from volgi.medium import GridMedium
 from volgi.scene import Scene
 
 from .backend import Backend
+from .transfer import opacity
 from .compositing import composite_over, composite_result, composite_under
 from .geometry import (LightFrame, SliceVectors, calc_vectors, light_frame, light_texel_rays,
                        slice_planes)
@@ -101,7 +102,7 @@ def _interval_in_s(oh, dh_, t_near, t_far):
 
 def setup_frame(B: Backend, scene: Scene, medium: GridMedium, features: Features,
                 n_slices: int, slice_dir: Optional[np.ndarray] = None,
-                with_light_buffer: bool = True) -> Frame:
+                with_light_buffer: bool = True, with_light_pass=None) -> Frame:
     """Compute the frame constants of half-angle slicing (or, with
     ``slice_dir`` given, of plain view- or light-aligned slicing)."""
     cam = scene.camera
@@ -134,6 +135,8 @@ def setup_frame(B: Backend, scene: Scene, medium: GridMedium, features: Features
         lf = light_frame(w_l, box_min, box_max, scene.render.light_buffer)
         l0 = ((o @ lf.lu - lf.u_min) / lf.du - 0.5, (o @ lf.lv - lf.v_min) / lf.dv - 0.5)
         ld = ((d @ lf.lu) / lf.du, (d @ lf.lv) / lf.dv)
+    # the shadow-volume eye pass projects into the light frame but has no light pass
+    if with_light_buffer and with_light_pass is not False:
         u, v = light_texel_rays(lf)
         u, v = u.reshape(-1), v.reshape(-1)       # (Q,)
         # light ray of a texel: x = u lu + v lv + tau w_l, crossing dot(h, x) = s at
@@ -191,10 +194,9 @@ def setup_frame(B: Backend, scene: Scene, medium: GridMedium, features: Features
 def slice_opacity(xp, sigma, ds, extinction):
     """Opacity of one slice, ``alpha = 1 - exp(-sigma_t ds) = -expm1(-tau)``:
     ``(P, 1)``, or ``(P, 3)`` with chromatic extinction."""
-    tau = (sigma * ds)[:, None]
-    if extinction is not None:
-        tau = tau * extinction
-    return -xp.expm1(-tau)
+    sigma = sigma[:, None] if extinction is None else sigma[:, None] * extinction
+    ds = ds[:, None] if hasattr(ds, "shape") else ds
+    return opacity(sigma, ds)
 
 
 @dataclass
@@ -319,7 +321,7 @@ def draw_slice_light_view(B: Backend, F: Frame, i: int, light: LightState,
     if features.indirect:
         albedo = (trilinear(xp, F.albedo_flat, F.shape, g[0], g[1], g[2], channels=3)
                   if F.albedo_flat is not None else F.albedo_const)
-        alpha_ind = -xp.expm1(-indirect_extinction(B, scene, sigma, albedo) * ds)
+        alpha_ind = opacity(indirect_extinction(B, scene, sigma, albedo), ds)
         tu, tv = xp.take(F.tex_uv[0], idx), xp.take(F.tex_uv[1], idx)
         I_img = xp.reshape(light.I, (F.light.res_v, F.light.res_u, 3))
         if scene.render.blur == "propagate":

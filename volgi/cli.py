@@ -1,0 +1,186 @@
+"""``volgi``: render scenes, list them, build references and run the bench.
+
+Every error a user can cause (a bad scene key, a missing file, a method that
+does not run on a backend) is printed as one line and the command exits with
+status 2; ``--debug`` shows the traceback instead.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+EPILOG = """examples:
+  volgi scenes                                   list the built-in scenes
+  volgi render cloud -o out/cloud.png            render a built-in scene with its own settings
+  volgi render cloud --method shadowed --slices 256 -o out/cloud_shadowed.png
+  volgi render my_scene.toml --backend torch --width 512 --height 512 -o out/img.npy
+  volgi render-all -o out/render                 every built-in scene in every mode + contact sheets
+  volgi bench --quick                            the quick speed/accuracy benchmark (CPU)
+"""
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+def _load(scene_arg: str, args):
+    from .scene_io import load_scene
+    from .scenes import scene_path
+    scene = load_scene(scene_path(scene_arg))
+    changes = {}
+    if getattr(args, "method", None):
+        changes["method"] = args.method
+    if getattr(args, "slices", None):
+        changes["slices"] = args.slices
+    if getattr(args, "light_buffer", None):
+        changes["light_buffer"] = args.light_buffer
+    if getattr(args, "spp", None):
+        changes["spp"] = args.spp
+    if changes:
+        scene = scene.with_render(**changes)
+    cam = {}
+    if getattr(args, "width", None):
+        cam["width"] = args.width
+    if getattr(args, "height", None):
+        cam["height"] = args.height
+    if cam:
+        scene = scene.with_camera(**cam)
+    return scene
+
+
+def cmd_render(args) -> int:
+    from .imageio import save_npy, save_png
+    from .methods import render
+    out = Path(args.output)
+    if out.suffix not in (".png", ".npy"):
+        raise ValueError(f"--output: expected a .png or .npy file name, got {str(out)!r}")
+    scene = _load(args.scene, args)
+    t0 = time.perf_counter()
+    result = render(scene, backend=args.backend, progress=not args.quiet)
+    dt = time.perf_counter() - t0
+    if out.suffix == ".npy":
+        save_npy(out, result.image)
+    else:
+        save_png(out, result.image, exposure=args.exposure)
+    if not args.quiet:
+        print(f"{scene.name}: {result.info['method']} on {result.info['backend']} in {dt:.2f} s "
+              f"-> {out} (exposure {args.exposure:g}; modelled: {result.features.describe()})")
+    return 0
+
+
+def cmd_scenes(args) -> int:
+    from .scene_io import load_scene
+    from .scenes import builtin_scenes
+    for name, path in builtin_scenes().items():
+        sc = load_scene(path)
+        cam = sc.camera
+        print(f"{name:12s} {sc.render.method:20s} {sc.volume.source:14s} "
+              f"{cam.width}x{cam.height}  {path}")
+    return 0
+
+
+def cmd_render_all(args) -> int:
+    from .render_all import render_all
+    render_all(Path(args.output), backend=args.backend, size=args.size, slices=args.slices,
+               progress=not args.quiet)
+    return 0
+
+
+def cmd_reference(args) -> int:
+    from .reference_cache import reference_image
+    scene = _load(args.scene, args)
+    ref = reference_image(scene, method=args.method or "pathtrace", backend=args.backend,
+                          spp=scene.render.spp)
+    print(f"{scene.name}: reference stored ({ref})")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .methods import BACKENDS, METHODS
+    p = argparse.ArgumentParser(
+        prog="volgi",
+        description="Real-time global volume illumination: half-angle slicing with volumetric "
+                    "shadows and approximate multiple scattering, with ground truth to measure "
+                    "every approximation against.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    r = sub.add_parser("render", help="render one scene to .png or .npy",
+                       description="Render SCENE (a built-in name or a .toml file) to an image. "
+                                   ".npy files hold float32 (H, W, 3) linear radiance; .png files "
+                                   "are sRGB-encoded after scaling by --exposure.")
+    r.add_argument("scene", help="built-in scene name (see `volgi scenes`) or path to a .toml file")
+    r.add_argument("--method", choices=list(METHODS), help="lighting method (default: the scene's)")
+    r.add_argument("--backend", default="numpy", choices=list(BACKENDS),
+                   help="numpy/torch: CPU reference; torch-cuda: reference on a GPU; warp: Warp "
+                        "kernels on CUDA if present else CPU (default: numpy)")
+    r.add_argument("--slices", type=_positive_int, help="slice count (default: the scene's)")
+    r.add_argument("--light-buffer", type=_positive_int, help="light-buffer side in texels")
+    r.add_argument("--spp", type=_positive_int, help="samples per pixel (pathtrace)")
+    r.add_argument("--width", type=_positive_int, help="image width in pixels")
+    r.add_argument("--height", type=_positive_int, help="image height in pixels")
+    r.add_argument("--exposure", type=float, default=1.0, help="PNG exposure multiplier (default 1)")
+    r.add_argument("-o", "--output", required=True, help="output file, .png or .npy")
+    r.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+    r.set_defaults(func=cmd_render)
+
+    s = sub.add_parser("scenes", help="list the built-in scenes")
+    s.set_defaults(func=cmd_scenes)
+
+    a = sub.add_parser("render-all", help="render every built-in scene in every slicer mode")
+    a.add_argument("-o", "--output", default="out/render", help="output folder")
+    a.add_argument("--backend", default="numpy", choices=list(BACKENDS))
+    a.add_argument("--size", type=_positive_int, default=None, help="image side (default: scene's)")
+    a.add_argument("--slices", type=_positive_int, default=None)
+    a.add_argument("-q", "--quiet", action="store_true")
+    a.set_defaults(func=cmd_render_all)
+
+    f = sub.add_parser("reference", help="compute and cache a ground-truth image of a scene")
+    f.add_argument("scene")
+    f.add_argument("--method", choices=["pathtrace", "raymarch_single"], default="pathtrace")
+    f.add_argument("--backend", default="warp", choices=["warp", "warp-cpu", "warp-cuda"])
+    f.add_argument("--spp", type=_positive_int)
+    f.add_argument("--width", type=_positive_int)
+    f.add_argument("--height", type=_positive_int)
+    f.set_defaults(func=cmd_reference)
+
+    try:
+        from bench.cli import add_parser as add_bench
+        add_bench(sub)
+    except ImportError:
+        pass
+    return p
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return 2
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("volgi: interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, RuntimeError, OSError, FloatingPointError, ImportError) as e:
+        if debug:
+            raise
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        print(f"volgi: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
