@@ -1,0 +1,221 @@
+"""Ground-truth renderers against closed forms (``docs/ALGORITHM.md`` section 6)
+and against each other, plus the extremes of section 7.
+
+Expected values: the homogeneous-slab single-scattering and transmittance
+formulas, the white furnace (albedo 1 under uniform ambient returns the
+ambient radiance), and ``pathtrace`` at ``max_depth=1`` == ``raymarch_single``
+within 3 standard errors. Every test body runs on each Warp device present.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cpu_reference.phase import phase_eval
+from gpu_warp.device import available_warp_devices
+from gpu_warp.pathtrace import render_pathtrace
+from gpu_warp.raymarch import render_raymarch_single
+from volgi.features import plan_features
+from volgi.medium import GridMedium
+from volgi.scene import (CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene,
+                         VolumeSpec)
+
+DEVICES = available_warp_devices()
+HG = PhaseSpec("hg", g=0.6)
+
+SLAB_T = 0.5         # thickness along y
+SLAB_HALF = 4.0      # half width in x and z: edges far from the pixels used
+
+
+def _unit(v):
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v)
+
+
+def slab_case(sigma_t=2.0, albedo=0.8, theta0=30.0, theta=50.0, side="reflected",
+              phase=HG, background=(0.0, 0.0, 0.0), ambient=(0.0, 0.0, 0.0),
+              irradiance=(1.0, 1.0, 1.0), extinction=(1.0, 1.0, 1.0), size_px=4):
+    """Homogeneous slab ``|y| <= t/2``, light travelling down at ``theta0`` from
+    the normal, orthographic camera at ``theta`` from the normal above
+    (reflected) or below (transmitted) the slab, looking at its centre."""
+    th0, th = math.radians(theta0), math.radians(theta)
+    w_l = (math.sin(th0), -math.cos(th0), 0.0)
+    d_y = -math.cos(th) if side == "reflected" else math.cos(th)
+    d_v = _unit([0.0, d_y, math.sin(th)])
+    cam = CameraSpec(type="orthographic", position=tuple(-5.0 * d_v), target=(0.0, 0.0, 0.0),
+                     up=(1.0, 0.0, 0.0), extent=0.4, width=size_px, height=size_px)
+    scene = Scene("slab", VolumeSpec("slab"),
+                  medium=MediumSpec(albedo=(albedo,) * 3, phase=phase, extinction=extinction),
+                  light=LightSpec(direction=w_l, irradiance=irradiance, ambient=ambient),
+                  camera=cam, render=RenderSpec(method="pathtrace", background=background))
+    medium = GridMedium(sigma_t=np.full((2, 2, 2), sigma_t, np.float32),
+                        box_min=(-SLAB_HALF, -SLAB_T / 2, -SLAB_HALF),
+                        box_max=(SLAB_HALF, SLAB_T / 2, SLAB_HALF),
+                        albedo_const=(albedo,) * 3, extinction=extinction)
+    mu0, mu = math.cos(th0), math.cos(th)
+    p = float(phase_eval(phase, np.float64(np.dot(w_l, -d_v))))
+    return scene, medium, dict(mu0=mu0, mu=mu, tau=sigma_t * SLAB_T, w=albedo, p=p)
+
+
+def slab_single_scattering(side, mu0, mu, tau, w, p, E=1.0):
+    """Closed forms of ``docs/ALGORITHM.md`` section 6."""
+    if side == "reflected":
+        return w * E * p * mu0 / (mu0 + mu) * (1.0 - math.exp(-tau * (1 / mu0 + 1 / mu)))
+    if abs(mu - mu0) < 1e-12:
+        return w * E * p * (tau / mu) * math.exp(-tau / mu)
+    return w * E * p * mu0 / (mu0 - mu) * (math.exp(-tau / mu0) - math.exp(-tau / mu))
+
+
+def _mean_and_error(result, channel=0):
+    img, se = result.image[..., channel], result.std_error[..., channel]
+    return float(img.mean()), float(np.sqrt(np.sum(se.astype(np.float64) ** 2)) / img.size)
+
+
+SLAB_CASES = [("reflected", 30.0, 50.0, HG), ("reflected", 60.0, 10.0, PhaseSpec("isotropic")),
+              ("transmitted", 30.0, 50.0, HG), ("transmitted", 40.0, 40.0, HG)]
+
+
+@pytest.mark.parametrize("device", DEVICES)
+class TestSlab:
+    @pytest.mark.parametrize("side,theta0,theta,phase", SLAB_CASES)
+    def test_raymarch_single_matches_closed_form(self, device, side, theta0, theta, phase):
+        scene, medium, c = slab_case(theta0=theta0, theta=theta, side=side, phase=phase)
+        res = render_raymarch_single(scene, medium, device,
+                                     plan_features(scene, "raymarch_single", medium), tol=1e-4)
+        expected = slab_single_scattering(side, **c)
+        assert res.info["converged"]
+        np.testing.assert_allclose(res.image, expected, rtol=3e-4)
+
+    @pytest.mark.parametrize("side,theta0,theta,phase", SLAB_CASES[::2])
+    def test_pathtrace_depth1_matches_closed_form(self, device, side, theta0, theta, phase):
+        scene, medium, c = slab_case(theta0=theta0, theta=theta, side=side, phase=phase)
+        res = render_pathtrace(scene, medium, device, plan_features(scene, "pathtrace", medium),
+                               spp=2048, max_depth=1, seed=3)
+        mean, err = _mean_and_error(res)
+        assert abs(mean - slab_single_scattering(side, **c)) < 3 * err
+
+    def test_transmittance_chromatic(self, device):
+        """Albedo 0, bright background: ``bg * exp(-sigma_t,c t / mu)`` per channel."""
+        ext = (1.0, 2.0, 0.5)
+        scene, medium, c = slab_case(sigma_t=1.5, albedo=0.0, theta=35.0, side="transmitted",
+                                     background=(2.0, 2.0, 2.0), extinction=ext)
+        expected = [2.0 * math.exp(-c["tau"] * e / c["mu"]) for e in ext]
+        feats = plan_features(scene, "pathtrace", medium)
+        rm = render_raymarch_single(scene, medium, device, feats)
+        np.testing.assert_allclose(rm.image.reshape(-1, 3), np.tile(expected, (16, 1)),
+                                   rtol=1e-5)
+        pt = render_pathtrace(scene, medium, device, feats, spp=1024, seed=6)
+        for ch in range(3):
+            mean, err = _mean_and_error(pt, ch)
+            assert abs(mean - expected[ch]) < 3 * err + 1e-6
+
+    def test_white_furnace(self, device):
+        """Albedo 1 under uniform ambient (no sun, background = ambient) returns it."""
+        amb = (0.7, 0.7, 0.7)
+        scene, medium, _ = slab_case(sigma_t=4.0, albedo=1.0, irradiance=(0.0, 0.0, 0.0),
+                                     ambient=amb, background=amb, phase=HG)
+        res = render_pathtrace(scene, medium, device, plan_features(scene, "pathtrace", medium),
+                               spp=512, max_depth=1000, seed=7)
+        mean, err = _mean_and_error(res)
+        assert abs(mean - 0.7) < 3 * err + 1e-6
+        assert err < 0.01
+
+
+def smooth_volume(n=16, seed=0):
+    """Random smooth density in [0, 1]: a few Gaussian blobs, ``(z, y, x)``."""
+    rng = np.random.default_rng(seed)
+    z, y, x = np.meshgrid(*(np.linspace(-1, 1, n),) * 3, indexing="ij")
+    rho = np.zeros((n, n, n))
+    for _ in range(5):
+        cx, cy, cz = rng.uniform(-0.5, 0.5, 3)
+        r = rng.uniform(0.25, 0.5)
+        rho += np.exp(-((x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2) / (2 * r * r))
+    return (rho / rho.max()).astype(np.float32)
+
+
+def blob_case(sigma_scale=6.0, camera=None, size_px=24, density=None):
+    density = smooth_volume() if density is None else density
+    cam = camera or CameraSpec(position=(0.6, 0.8, 3.5), fov=40.0, width=size_px,
+                               height=size_px)
+    scene = Scene("blobs", VolumeSpec("blobs"),
+                  medium=MediumSpec(albedo=(0.9, 0.7, 0.5), phase=HG),
+                  light=LightSpec(direction=tuple(_unit([0.3, -1.0, -0.4]))),
+                  camera=cam, render=RenderSpec(method="pathtrace",
+                                                background=(0.05, 0.05, 0.1)))
+    medium = GridMedium(sigma_t=sigma_scale * density, box_min=(-1, -1, -1), box_max=(1, 1, 1),
+                        albedo_const=(0.9, 0.7, 0.5))
+    return scene, medium
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_pathtrace_depth1_matches_raymarch_heterogeneous(device):
+    scene, medium = blob_case()
+    feats = plan_features(scene, "pathtrace", medium)
+    rm = render_raymarch_single(scene, medium, device, feats, tol=3e-4)
+    pt = render_pathtrace(scene, medium, device, feats, spp=256, max_depth=1, seed=11)
+    assert rm.info["converged"]
+    diff = pt.image.astype(np.float64) - rm.image
+    se = pt.std_error.astype(np.float64)
+    # image-wide mean: unbiased to 3 standard errors
+    assert abs(diff.mean()) < 3 * np.sqrt((se ** 2).sum()) / diff.size + 1e-5
+    # per pixel: |z| < 3 for all but a few pixels (Gaussian tail ~0.3 %)
+    lit = se > 1e-4
+    z = diff[lit] / se[lit]
+    assert np.mean(np.abs(z) < 3) > 0.98
+    assert abs(np.mean(z ** 2) - 1.0) < 0.3
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_pathtrace_deterministic_and_progressive(device):
+    scene, medium = blob_case(size_px=8)
+    feats = plan_features(scene, "pathtrace", medium)
+    a = render_pathtrace(scene, medium, device, feats, spp=32, seed=2, max_depth=8)
+    b = render_pathtrace(scene, medium, device, feats, spp=32, seed=2, max_depth=8)
+    np.testing.assert_array_equal(a.image, b.image)
+    c = render_pathtrace(scene, medium, device, feats, spp=4096, seed=2, max_depth=8,
+                         target_rel_error=0.05, batch_spp=16)
+    assert c.info["spp"] < 4096 and c.info["rel_error"] < 0.05
+
+
+EXTREMES = {
+    "sigma_t_zero": dict(sigma_scale=0.0),
+    "sigma_t_huge": dict(sigma_scale=1e5),
+    "empty_volume": dict(density=np.zeros((4, 4, 4), np.float32)),
+    "one_voxel": dict(density=np.ones((1, 1, 1), np.float32)),
+    "camera_inside": dict(camera=CameraSpec(position=(0.1, 0.0, 0.2), target=(0.0, 0.0, -1.0),
+                                            fov=90.0, width=8, height=8)),
+}
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("case", list(EXTREMES))
+def test_extremes_are_finite(device, case):
+    scene, medium = blob_case(size_px=8, **EXTREMES[case])
+    feats = plan_features(scene, "pathtrace", medium)
+    rm = render_raymarch_single(scene, medium, device, feats, max_level=2)
+    pt = render_pathtrace(scene, medium, device, feats, spp=8, seed=1, max_depth=16)
+    for img in (rm.image, pt.image, pt.std_error):
+        assert img.shape == (8, 8, 3) and img.dtype == np.float32
+        assert np.all(np.isfinite(img)) and np.all(img >= 0)
+    if case in ("sigma_t_zero", "empty_volume"):     # nothing but the background
+        np.testing.assert_allclose(rm.image, np.broadcast_to((0.05, 0.05, 0.1), (8, 8, 3)),
+                                   rtol=1e-6)
+        np.testing.assert_allclose(pt.image, rm.image, rtol=1e-6)
+
+
+def test_reference_cache_roundtrip(tmp_path):
+    from volgi.reference_cache import reference_image
+    scene, medium = blob_case(size_px=4)
+    a = reference_image(scene, spp=8, max_depth=4, cache_dir=tmp_path, medium=medium,
+                        backend="warp-cpu")
+    b = reference_image(scene, spp=8, max_depth=4, cache_dir=tmp_path, medium=medium,
+                        backend="warp-cpu")
+    assert a.info["cache"] == "miss" and b.info["cache"] == "hit"
+    np.testing.assert_array_equal(a.image, b.image)
+    np.testing.assert_array_equal(a.std_error, b.std_error)
+    c = reference_image(scene, spp=16, max_depth=4, cache_dir=tmp_path, medium=medium,
+                        backend="warp-cpu")
+    assert c.info["cache"] == "miss"
+    assert len(list(tmp_path.glob("*.npz"))) == 2 and not list(tmp_path.glob("*.tmp"))
