@@ -111,6 +111,25 @@ class TestSlab:
             mean, err = _mean_and_error(pt, ch)
             assert abs(mean - expected[ch]) < 3 * err + 1e-6
 
+    def test_emission_absorption(self, device):
+        """Albedo 0, emission e per unit extinction: ``e (1 - exp(-tau/mu)) + bg exp(-tau/mu)``."""
+        scene, medium, c = slab_case(sigma_t=1.5, albedo=0.0, theta=35.0, side="transmitted",
+                                     background=(0.5, 0.5, 0.5))
+        e = np.array([1.0, 0.5, 0.25], np.float32)
+        medium = GridMedium(sigma_t=medium.sigma_t, box_min=medium.box_min,
+                            box_max=medium.box_max, albedo_const=medium.albedo_const,
+                            emission=np.broadcast_to(e, (2, 2, 2, 3)).copy())
+        T = math.exp(-c["tau"] / c["mu"])
+        expected = e * (1 - T) + 0.5 * T
+        feats = plan_features(scene, "pathtrace", medium)
+        rm = render_raymarch_single(scene, medium, device, feats)
+        np.testing.assert_allclose(rm.image.reshape(-1, 3), np.tile(expected, (16, 1)),
+                                   rtol=1e-5)
+        pt = render_pathtrace(scene, medium, device, feats, spp=512, seed=8)
+        for ch in range(3):
+            mean, err = _mean_and_error(pt, ch)
+            assert abs(mean - expected[ch]) < 3 * err + 1e-6
+
     def test_white_furnace(self, device):
         """Albedo 1 under uniform ambient (no sun, background = ambient) returns it."""
         amb = (0.7, 0.7, 0.7)
