@@ -1,8 +1,8 @@
 """Ground truth ``raymarch_single``: exact single scattering with attenuation.
 
 For every pixel the eye ray is clipped to the box and marched with ``n``
-stratified, jittered steps of length ``ds <= step``. Inside each step the
-medium is taken constant at the jittered sample (so a homogeneous medium is
+equal strata of length ``ds <= step``. Inside each stratum the medium is
+taken constant at its sample (so a homogeneous medium is
 integrated exactly, and huge extinction saturates to opacity 1 instead of
 overflowing); the step contributes
 
@@ -14,6 +14,15 @@ which is ``int T_eye sigma_s p E T_light ds`` (plus emission, a source
 where the light enters the box (``-w_l``); ``mu = dot(w_l, -d_v)``. After the
 march the background is composited with the ray's transmittance. Constant
 ambient light is not modelled (``info["ambient"] = "ignored"``).
+
+Sample positions: by default (``jitter=False``) sigma_t is read at the
+stratum midpoint and the light at the centroid of the stratum's weight
+``exp(-sigma_t s)``; this removes the leading error term, so the image
+converges as O(step^2) (measured on the slab: error ratio ~4 per halving)
+and the relative-change stop is meaningful. ``jitter=True`` draws one
+uniform position per stratum (and per shadow march) instead: structured
+banding turns into per-pixel noise, unbiased per stratum but converging
+more slowly and less regularly.
 
 The image is converged by halving the step until the relative change of the
 image, ``||I_L - I_(L-1)|| / ||I_L||`` (2-norms over all pixels and channels),

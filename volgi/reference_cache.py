@@ -87,9 +87,9 @@ def reference_image(scene: Scene, method: str = "pathtrace", backend: str = "war
     scene : Scene
     method : {"pathtrace", "raymarch_single"}
     backend : str
-        ``warp``, ``warp-cpu`` or ``warp-cuda`` (the key holds the resolved one
-        only through its results: CPU and GPU references are interchangeable
-        within their standard errors, so the key uses the name given).
+        ``warp``, ``warp-cpu`` or ``warp-cuda``; the name as given is part of
+        the key (``warp`` resolves to CUDA when present, else CPU; both give
+        the same reference within its standard error).
     spp, max_depth, seed, target_rel_error
         Path-tracer arguments (defaults from ``scene.render``).
     cache_dir : Path
