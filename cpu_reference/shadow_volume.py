@@ -56,7 +56,7 @@ def sweep_shadow_volume(B: Backend, scene: Scene, medium: GridMedium, features: 
     xp = B.xp
     w_l = np.asarray(scene.light.direction, np.float64)
     FL = setup_frame(B, scene, medium, features, n_slices, slice_dir=w_l)
-    ca = 3 if FL.extinction is not None else 1
+    ca = 3 if FL.extinction_light is not None else 1
     Q = FL.light.res_u * FL.light.res_v
     light = LightState(xp.ones((Q, ca), dtype=B.dtype, device=B.device), None)
     planes = []
@@ -90,7 +90,7 @@ def render_shadow_volume(B: Backend, scene: Scene, medium: GridMedium, features:
     H, W = F.shape_hw
     ca = 3 if F.extinction is not None else 1
     C = xp.zeros((H * W, 3), dtype=B.dtype, device=B.device)
-    A = xp.zeros((H * W, ca), dtype=B.dtype, device=B.device)
+    A = xp.ones((H * W, ca), dtype=B.dtype, device=B.device)     # transmittance
     rec = _Recorder(B, trace, (H, W), F)
     it = range(n)
     if progress:

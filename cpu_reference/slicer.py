@@ -82,7 +82,8 @@ class Frame:
     grad_flat: object        # (nz*ny*nx, 3) or None
     g_ref: float
     shape: tuple
-    extinction: object       # (3,) or None (achromatic)
+    extinction: object       # (3,) or None (achromatic): eye opacity
+    extinction_light: object  # (3,) or None: light-buffer opacity
     albedo_const: object     # (3,)
     E: object                # (3,)
     ambient: object          # (3,)
@@ -168,7 +169,11 @@ def setup_frame(B: Backend, scene: Scene, medium: GridMedium, features: Features
     if features.surfaces:
         grad, g_ref = gradient_volume(medium.sigma_t, medium.voxel_size)
         grad_flat = A(grad.reshape(-1, 3))
-    ext = A(np.asarray(medium.extinction)) if features.chromatic else None
+    # the eye sees chromatic extinction whenever the medium has it; the light
+    # buffer carries three channels only when the plan says so
+    chromatic_medium = len(set(medium.extinction)) > 1
+    ext = A(np.asarray(medium.extinction)) if chromatic_medium else None
+    ext_light = ext if features.chromatic else None
     return Frame(
         vectors=vec, s=s, dh=dh, light=lf, ds_light=ds_light,
         pix_s_lo=A(s_lo, np.float64), pix_s_hi=A(s_hi, np.float64),
@@ -185,6 +190,7 @@ def setup_frame(B: Backend, scene: Scene, medium: GridMedium, features: Features
         emission_flat=(A(medium.emission.reshape(-1, 3)) if medium.emission is not None
                        and features.emission else None),
         grad_flat=grad_flat, g_ref=g_ref, shape=medium.sigma_t.shape, extinction=ext,
+        extinction_light=ext_light,
         albedo_const=A(np.asarray(medium.albedo_const)), E=A(np.asarray(scene.light.irradiance)),
         ambient=A(np.asarray(scene.light.ambient)), background=A(np.asarray(scene.render.background)),
         shape_hw=(cam.height, cam.width),
@@ -216,7 +222,9 @@ class LightState:
 def draw_slice(B: Backend, F: Frame, i: int, light: Optional[LightState], C, A,
                method: str, features: Features, scene: Scene, trace=None):
     """Eye pass of slice ``i``: sample, shade with the light that reached the
-    slice, composite into the eye buffer ``(C, A)``. Returns the new buffer."""
+    slice, composite into the eye buffer ``(C, A)`` (colour and transmittance,
+    see :mod:`cpu_reference.compositing`). ``light`` is None when the light
+    reaches every sample unattenuated. Returns the new buffer."""
     xp = B.xp
     s_i = float(F.s[i])
     active = (F.pix_s_lo <= s_i) & (F.pix_s_hi >= s_i)
@@ -238,7 +246,7 @@ def draw_slice(B: Backend, F: Frame, i: int, light: Optional[LightState], C, A,
         if features.scattering or float(xp.sum(F.E)) > 0:
             s = s + albedo * F.E * P_INDIRECT
     elif features.scattering:
-        if features.light_pass:
+        if light is not None:
             tu = xp.take(F.pix_l0[0], idx) + t * xp.take(F.pix_ld[0], idx)
             tv = xp.take(F.pix_l0[1], idx) + t * xp.take(F.pix_ld[1], idx)
             R = (F.light.res_v, F.light.res_u)
@@ -247,7 +255,7 @@ def draw_slice(B: Backend, F: Frame, i: int, light: Optional[LightState], C, A,
             L_direct = xp.ones((idx.shape[0], 1), dtype=B.dtype, device=B.device)
         p = xp.take(F.pix_phase, idx, axis=0) if F.pix_phase is not None else P_INDIRECT
         s_vol = p * L_direct
-        if features.indirect:
+        if light is not None and light.I is not None:
             I_img = xp.reshape(light.I, (F.light.res_v, F.light.res_u, 3))
             if scene.render.blur == "lookup":
                 r_tex = _blur_radius_texels(F, scene) * math.sqrt(max(i, 1))
@@ -314,11 +322,11 @@ def draw_slice_light_view(B: Backend, F: Frame, i: int, light: LightState,
     g = [xp.take(F.tex_g0[k], idx) + s_i * xp.take(F.tex_gs[k], idx) for k in range(3)]
     sigma = trilinear(xp, F.sigma_flat, F.shape, g[0], g[1], g[2])
     ds = F.ds_light
-    alpha = slice_opacity(xp, sigma, ds, F.extinction)
+    alpha = slice_opacity(xp, sigma, ds, F.extinction_light)
     D = xp.asarray(light.D, copy=True)                                  # ping-pong: new buffer
     D[idx] = draw_slice_light_view_direct(xp.take(light.D, idx, axis=0), alpha)
     I = light.I
-    if features.indirect:
+    if light.I is not None:
         albedo = (trilinear(xp, F.albedo_flat, F.shape, g[0], g[1], g[2], channels=3)
                   if F.albedo_flat is not None else F.albedo_const)
         alpha_ind = opacity(indirect_extinction(B, scene, sigma, albedo), ds)
@@ -348,17 +356,18 @@ def render_half_angle(B: Backend, scene: Scene, medium: GridMedium, method: str,
     """
     xp = B.xp
     n = scene.render.slices
-    use_light = features.light_pass and method in ("shadowed", "multiple")
+    use_light = features.light_pass
     F = setup_frame(B, scene, medium, features, n, with_light_buffer=use_light)
     H, W = F.shape_hw
     P = H * W
     ca = 3 if F.extinction is not None else 1
+    cl = 3 if F.extinction_light is not None else 1
     C = xp.zeros((P, 3), dtype=B.dtype, device=B.device)                   # eye colour
-    A = xp.zeros((P, ca), dtype=B.dtype, device=B.device)                  # eye opacity
+    A = xp.ones((P, ca), dtype=B.dtype, device=B.device)                   # eye transmittance
     light = None
     if use_light:
         Q = F.light.res_u * F.light.res_v
-        light = LightState(xp.ones((Q, ca), dtype=B.dtype, device=B.device),
+        light = LightState(xp.ones((Q, cl), dtype=B.dtype, device=B.device),
                            xp.ones((Q, 3), dtype=B.dtype, device=B.device)
                            if features.indirect else None)
     rec = _Recorder(B, trace, (H, W), F)

@@ -57,6 +57,10 @@ class Features:
         """A short stable string naming the feature set (kernel cache key)."""
         return "".join("1" if v else "0" for v in asdict(self).values())
 
+    def __and__(self, other: "Features") -> "Features":
+        a, b = asdict(self), asdict(other)
+        return Features(**{k: a[k] and b[k] for k in a})
+
     def describe(self) -> str:
         on = [k for k, v in asdict(self).items() if v]
         return ", ".join(on) if on else "absorption only"
@@ -65,6 +69,17 @@ class Features:
 def full_features() -> Features:
     """The unspecialised pipeline that models everything (the bench's baseline)."""
     return Features(True, True, True, True, True, True, True, True, True)
+
+
+def method_features(method: str) -> Features:
+    """The most a method can model: ``single`` has no light pass, only
+    ``multiple`` and ``pathtrace`` carry indirect light, ``emission_absorption``
+    no lighting at all. A forced feature set is intersected with this."""
+    if method == "emission_absorption":
+        return Features(False, False, False, False, True, True, False, False, False)
+    lit = method in ("shadowed", "multiple", "shadow_volume", "raymarch_single", "pathtrace")
+    return Features(True, lit, lit, True, True, True, True,
+                    method in ("multiple", "pathtrace"), True)
 
 
 def plan_features(scene: Scene, method: str | None = None, medium=None) -> Features:

@@ -10,7 +10,7 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-from .features import Features, plan_features
+from .features import Features, method_features, plan_features
 from .scene import Scene
 
 
@@ -106,6 +106,7 @@ def render(scene: Scene, method: Optional[str] = None, backend: str = "numpy", *
         medium = prepare_medium(scene)
     if features is None:
         features = plan_features(scene, method, medium)
+    features = features & method_features(method)
     if backend in CPU_BACKENDS:
         from cpu_reference.methods import render_reference
         result = render_reference(scene, medium, method, backend, features=features,

@@ -1,0 +1,5 @@
+"""Shared pytest set-up: headless VTK through OSMesa, small scenes."""
+import os
+
+os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkOSOpenGLRenderWindow")
+os.environ.setdefault("MPLBACKEND", "Agg")
