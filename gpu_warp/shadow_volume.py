@@ -71,7 +71,7 @@ class ShadowVolumeRenderer(HalfAngleRenderer):
                                                              "pix_dir", "pix_wl")])
         if self.version == 1:
             self.C.zero_()
-            self.A.zero_()
+            self.A.fill_(1.0)
             for i in range(n):
                 wp.launch(kn["draw_slice"], dim=self.P, device=dev,
                           inputs=[self.fcs, self.phase, i, 0] + self._args_eye()

@@ -53,8 +53,7 @@ from volgi.medium import GridMedium
 from volgi.scene import Scene
 
 from .backend import WarpMedium, buffer_dtype, upload_medium
-from .compositing import (composite_over_A, composite_over_C, composite_result,
-                          composite_under_A, composite_under_C)
+from .compositing import composite_over_C, composite_result, composite_T, composite_under_C
 from .device import init_warp
 from .geometry import (FrameConsts, camera_ray, frame_consts, setup_frame_kernel,
                        setup_light_texels_kernel)
@@ -75,7 +74,8 @@ class KernelSpec:
     emission_absorption: bool   # method: local colour only
     scattering: bool
     light: bool                 # read a light buffer (shadowed / multiple / shadow_volume)
-    chromatic: bool
+    chromatic: bool             # light buffer carries 3 channels
+    eye_chromatic: bool         # eye opacity per channel (medium extinction chromatic)
     anisotropic: bool
     emit: int                   # 0 none, 1 grid, 2 constant
     het_albedo: bool
@@ -100,6 +100,7 @@ def build_kernels(k: KernelSpec):
     if k in _KERNELS:
         return _KERNELS[k]
     CH = 3 if k.chromatic else 1
+    CHE = 3 if k.eye_chromatic else 1
     SIGMA_T = wp.Texture3D if k.texture else wp.array3d(dtype=float)
     LDT = wp.float16 if k.light_half else wp.float32
     EDT = wp.float16 if k.eye_half else wp.float32
@@ -122,12 +123,11 @@ def build_kernels(k: KernelSpec):
                         tap_lookup: wp.array3d(dtype=float), Cv: wp.vec3, Av: wp.vec3):
         """One eye sample of ``draw_slice``: sample, shade, composite; returns (C, A)."""
         sig = sample_sigma(sigma, g[0], g[1], g[2])
-        tau = sig * ds
         alpha = wp.vec3(0.0)
-        if wp.static(k.chromatic):
-            alpha = opacity3(tau * fc.extinction)
+        if wp.static(k.eye_chromatic):
+            alpha = opacity3((sig * fc.extinction) * ds)
         else:
-            alpha = wp.vec3(opacity_tau(tau))
+            alpha = wp.vec3(opacity_tau(sig * ds))
         s = wp.vec3(0.0)
         albedo = fc.albedo_const
         if wp.static(k.het_albedo):
@@ -178,14 +178,11 @@ def build_kernels(k: KernelSpec):
             s = s + fc.emission_const
         c = wp.cw_mul(alpha, s)                                        # premultiplied
         Cn = Cv
-        An = Av
         if fc.front_to_back != 0:
             Cn = composite_under_C(Cv, Av, c)
-            An = composite_under_A(Av, alpha)
         else:
             Cn = composite_over_C(Cv, c, alpha)
-            An = composite_over_A(Av, alpha)
-        return Cn, An
+        return Cn, composite_T(Av, alpha)
 
     @wp.func
     def pixel_phase(fc: FrameConsts, phase: PhaseParams, p: int):
@@ -222,14 +219,14 @@ def build_kernels(k: KernelSpec):
         g = pix_g0[p] + t * pix_gd[p]
         Cv = wp.vec3(float(C[p, 0]), float(C[p, 1]), float(C[p, 2]))
         Av = wp.vec3(float(A[p, 0]))
-        if wp.static(CH == 3):
+        if wp.static(CHE == 3):
             Av = wp.vec3(float(A[p, 0]), float(A[p, 1]), float(A[p, 2]))
         Cn, An = shade_composite(fc, slice_i, read_slot, t, g, pix_ds[p], pix_l[p], pix_wl[p],
                                  pix_dir[p], pixel_phase(fc, phase, p), sigma, albedo_grid,
                                  emission, grad, D, I, tap_lookup, Cv, Av)
         for c in range(3):
             store2(C, p, c, Cn[c])
-        for c in range(wp.static(CH)):
+        for c in range(wp.static(CHE)):
             store2(A, p, c, An[c])
 
     @wp.kernel(enable_backward=False, module="unique")
@@ -257,7 +254,7 @@ def build_kernels(k: KernelSpec):
         ds = pix_ds[p]
         ph = pixel_phase(fc, phase, p)
         Cv = wp.vec3(0.0)
-        Av = wp.vec3(0.0)
+        Av = wp.vec3(1.0)                                  # transmittance
         for i in range(rng[0], rng[1] + 1):
             s_i = fc.s_min + (wp.float64(i) + wp.float64(0.5)) * fc.dh
             t = float((s_i - oh[0]) / oh[1])
@@ -274,7 +271,7 @@ def build_kernels(k: KernelSpec):
         fc = fcs[0]
         Cv = wp.vec3(float(C[p, 0]), float(C[p, 1]), float(C[p, 2]))
         Av = wp.vec3(float(A[p, 0]))
-        if wp.static(CH == 3):
+        if wp.static(CHE == 3):
             Av = wp.vec3(float(A[p, 0]), float(A[p, 1]), float(A[p, 2]))
         image[p] = composite_result(Cv, Av, fc.background)
 
@@ -305,13 +302,12 @@ def build_kernels(k: KernelSpec):
         g = tex_g0[q] + s_i * tex_gs[q]
         sig = sample_sigma(sigma, g[0], g[1], g[2])
         ds = fc.ds_light
-        tau = sig * ds
         if wp.static(k.chromatic):
-            alpha = opacity3(tau * fc.extinction)
+            alpha = opacity3((sig * fc.extinction) * ds)
             for c in range(3):
                 store(D, dst, q, c, float(D[src, q, c]) * (1.0 - alpha[c]))
         else:
-            store(D, dst, q, 0, float(D[src, q, 0]) * (1.0 - opacity_tau(tau)))
+            store(D, dst, q, 0, float(D[src, q, 0]) * (1.0 - opacity_tau(sig * ds)))
         if wp.static(k.indirect):
             albedo = fc.albedo_const
             if wp.static(k.het_albedo):
@@ -376,12 +372,12 @@ def build_kernels(k: KernelSpec):
             if i >= rng[0] and i <= rng[1]:
                 s_i = float(fc.s_min + (wp.float64(i) + wp.float64(0.5)) * fc.dh)
                 g = g0 + s_i * gs
-                tau = sample_sigma(sigma, g[0], g[1], g[2]) * ds
+                sig = sample_sigma(sigma, g[0], g[1], g[2])
                 if wp.static(k.chromatic):
-                    alpha = opacity3(tau * fc.extinction)
+                    alpha = opacity3((sig * fc.extinction) * ds)
                     Dv = wp.cw_mul(Dv, wp.vec3(1.0) - alpha)
                 else:
-                    Dv = Dv * (1.0 - opacity_tau(tau))
+                    Dv = Dv * (1.0 - opacity_tau(sig * ds))
 
     out = dict(draw_slice=draw_slice_kernel, draw_slices=draw_slices_kernel,
                composite_result=composite_result_kernel,
@@ -396,7 +392,7 @@ def kernel_spec(scene: Scene, medium: GridMedium, method: str, features: Feature
     """The :class:`KernelSpec` of a scene rendered with ``method`` (mirrors the
     reference's run-time branches in ``draw_slice`` / ``draw_slice_light_view``)."""
     ea = method == "emission_absorption"
-    use_light = features.light_pass and (method in ("shadowed", "multiple") or shadow_volume)
+    use_light = features.light_pass
     emit = 0
     if features.emission and medium.emission is not None:
         emit = 1
@@ -406,7 +402,8 @@ def kernel_spec(scene: Scene, medium: GridMedium, method: str, features: Feature
     half = precision == "float16"
     return KernelSpec(
         emission_absorption=ea, scattering=features.scattering and not ea, light=use_light,
-        chromatic=features.chromatic and use_light, anisotropic=features.anisotropic and not ea,
+        chromatic=features.chromatic and use_light,
+        eye_chromatic=len(set(medium.extinction)) > 1, anisotropic=features.anisotropic and not ea,
         emit=emit, het_albedo=(medium.albedo is not None and features.heterogeneous_albedo),
         surfaces=features.surfaces and features.scattering and not ea,
         indirect=features.indirect and use_light, ambient=features.ambient and not ea,
@@ -458,6 +455,7 @@ class HalfAngleRenderer:
         R = int(r.light_buffer)
         self.Q = R * R
         self.CH = 3 if self.spec.chromatic else 1
+        self.CHE = 3 if self.spec.eye_chromatic else 1
         LDT = buffer_dtype(r.precision)
         n = self.n
         self.fcs = wp.zeros(1, dtype=FrameConsts, device=dev)
@@ -479,7 +477,7 @@ class HalfAngleRenderer:
         self.I = z((slots, self.Q, 3), LDT) if self.spec.indirect else z((1, 1, 3), LDT)
         EDT = LDT
         self.C = z((self.P, 3), EDT)
-        self.A = z((self.P, self.CH), EDT)
+        self.A = z((self.P, self.CHE), EDT)              # eye transmittance
         self.image = z(self.P, wp.vec3)
         self.use_graph = graph and wp.get_device(dev).is_cuda
         self.graph = None
@@ -526,7 +524,7 @@ class HalfAngleRenderer:
                               self.tex["tex_gs"]])
         if self.version == 1:
             self.C.zero_()
-            self.A.zero_()
+            self.A.fill_(1.0)
             if self.spec.light:
                 self.D.fill_(1.0)
                 if self.spec.indirect:

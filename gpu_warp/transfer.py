@@ -29,16 +29,21 @@ def expm1(x: float):
 def opacity(sigma_t: float, ds: float):
     """Opacity of a segment of length ``ds`` through extinction ``sigma_t``:
     ``-expm1(-sigma_t ds)`` in [0, 1]."""
-    return -expm1(-(sigma_t * ds))
+    tau = sigma_t * ds
+    if wp.isnan(tau) and not wp.isnan(sigma_t):   # inf * 0: no opacity
+        tau = 0.0
+    return -expm1(-tau)
 
 
 @wp.func
 def opacity_tau(tau: float):
-    """Opacity of optical depth ``tau``: ``-expm1(-tau)``."""
+    """Opacity of optical depth ``tau``: ``-expm1(-tau)`` (``inf * 0`` taken as 0)."""
+    if wp.isnan(tau):
+        return 0.0
     return -expm1(-tau)
 
 
 @wp.func
 def opacity3(tau: wp.vec3):
     """Per-channel opacity of an RGB optical depth."""
-    return wp.vec3(-expm1(-tau[0]), -expm1(-tau[1]), -expm1(-tau[2]))
+    return wp.vec3(opacity_tau(tau[0]), opacity_tau(tau[1]), opacity_tau(tau[2]))
