@@ -571,14 +571,8 @@ class HalfAngleRenderer:
                 raise ValueError("trace: recorded by kernel version 1 (naive port) only")
             rec = _Recorder(trace, self.hw, self._fc_host.res_v, self._fc_host.res_u)
             self._launch_frame(rec)
-        elif self.use_graph:
-            if self.graph is None:
-                with wp.ScopedCapture(device=self.device) as cap:
-                    self._launch_frame()
-                self.graph = cap.graph
-            wp.capture_launch(self.graph)
         else:
-            self._launch_frame()
+            self._replay()
         H, W = self.hw
         img = self.image.numpy().reshape(H, W, 3).astype(np.float32)
         return img, (rec.out if rec else None)
@@ -587,14 +581,20 @@ class HalfAngleRenderer:
         """Enqueue one frame without reading it back (for timing)."""
         if scene is not None:
             self._update_frame(scene)
-        if self.use_graph:
-            if self.graph is None:
-                with wp.ScopedCapture(device=self.device) as cap:
-                    self._launch_frame()
-                self.graph = cap.graph
-            wp.capture_launch(self.graph)
-        else:
+        self._replay()
+
+    def _replay(self):
+        """One frame: replay the captured graph on CUDA (capture on first use,
+        after one uncaptured frame that compiles and loads every kernel)."""
+        if not self.use_graph:
             self._launch_frame()
+            return
+        if self.graph is None:
+            self._launch_frame()
+            with wp.ScopedCapture(device=self.device) as cap:
+                self._launch_frame()
+            self.graph = cap.graph
+        wp.capture_launch(self.graph)
 
     def light_volume(self) -> np.ndarray:
         """Version 2: the ``(N + 1, R, R, C)`` direct light reaching each slice."""
