@@ -78,6 +78,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--spp", type=int, help="samples per pixel of the pathtrace reference")
     p.add_argument("--max-depth", type=int, help="path depth of the pathtrace reference")
     p.add_argument("--max-scenes", type=int, help="how many built-ins when no scene is named")
+    p.add_argument("--threads", type=int, help="torch.set_num_threads for the run")
     p.add_argument("--peers", nargs="+", help="vtk, mitsuba, or none")
     p.add_argument("--no-features-check", action="store_true",
                    help="skip the full-pipeline (features=full_features()) comparison")
@@ -102,7 +103,7 @@ def config_from_args(args):
     if peers and peers[0] == "none":
         peers = ()
     width, height = args.size if args.size else (None, None)
-    return BenchConfig.from_preset(
+    cfg = BenchConfig.from_preset(
         preset, args.out or Path("bench_out") / preset.name,
         scenes=list(args.scenes) or None,
         methods=_csv_list(args.methods) or None,
@@ -110,13 +111,17 @@ def config_from_args(args):
         sweep=parse_sweep(args.sweep) if args.sweep else None,
         sweep_mode=args.sweep_mode, fixed=fixed, repeat=args.repeat,
         width=width, height=height, volume_max=args.volume_res, ref_spp=args.spp,
-        ref_max_depth=args.max_depth, max_scenes=args.max_scenes, peers=peers,
+        ref_max_depth=args.max_depth, threads=args.threads, max_scenes=args.max_scenes, peers=peers,
         features_check=False if args.no_features_check else None,
         resume=False if args.no_resume else None,
         progress=False if args.no_progress else None,
         plots=False if args.no_plots else None,
-        command="volgi bench " + " ".join(shlex.quote(a) for a in getattr(args, "argv", []) or []),
+        command="volgi " + " ".join(shlex.quote(a) for a in (
+            ["bench"] + args.argv if getattr(args, "argv", None) is not None else sys.argv[1:])),
     )
+    if args.sweep:  # an explicit sweep replaces the preset's per-backend one too
+        cfg.backend_sweep = {}
+    return cfg
 
 
 def run(args) -> int:

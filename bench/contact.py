@@ -71,7 +71,9 @@ def contact_sheet(out, scene: str, rows: list[dict], exposure: float = 1.0) -> O
                     else None)
             label = f"|err| vs {r.get('ref_name')}"
         heats.append((heat, label))
-    vmax = max([float(np.percentile(h, 99.5)) for h, _ in heats if h is not None] + [HEAT_FLOOR])
+    # one scale for the sheet, set by the references and modes (a peer far off clips)
+    vmax = max([float(np.percentile(h, 99.5)) for (r, _), (h, _) in zip(picked, heats)
+                if h is not None and r["role"] != "peer"] + [HEAT_FLOOR])
     n = len(picked)
     fig, axes = plt.subplots(2, n, figsize=(2.2 * n, 4.9), squeeze=False)
     im = None

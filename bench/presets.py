@@ -60,7 +60,7 @@ FULL_SWEEP = {
     "precision": ("float32", "float16"),
 }
 #: Built-in scenes ``--quick`` prefers, in order (the first ``max_scenes`` found).
-QUICK_SCENES = ("cloud", "smoke", "bunny_cloud", "sphere", "slab", "fog", "teapot")
+QUICK_SCENES = ("cloud", "sphere", "wax_back", "head", "slab", "wax_front", "frog")
 
 
 @dataclass(frozen=True)
@@ -94,6 +94,13 @@ class Preset:
         ``vtk``, ``mitsuba``.
     features_check : bool
         Also time the full pipeline (``features=full_features()``).
+    features_backends : tuple of str or None
+        Backends the full-pipeline comparison runs on (None: all).
+    backend_sweep : dict
+        Backend -> {key: values} replacing those sweep keys on that backend (a
+        slow backend can run fewer settings).
+    threads : int or None
+        ``torch.set_num_threads`` for the run (None: Torch's default).
     """
 
     name: str
@@ -112,6 +119,9 @@ class Preset:
     ref_max_depth: Optional[int] = None
     peers: tuple = ("vtk",)
     features_check: bool = True
+    features_backends: Optional[tuple] = None
+    backend_sweep: dict = field(default_factory=dict)
+    threads: Optional[int] = None
 
 
 QUICK = Preset(
@@ -120,13 +130,15 @@ QUICK = Preset(
     methods=MODES,
     backends=("numpy", "torch"),
     sweep={"slices": (32, 64, 128)},
+    backend_sweep={"torch": {"slices": (64,)}},
+    features_backends=("numpy",),
     fixed={"light_buffer": 64, "taps": 4},
     repeat=2,
     width=96,
     height=96,
     volume_max=64,
-    ref_spp=16,
-    ref_max_depth=16,
+    ref_spp=1024,
+    ref_max_depth=32,
     peers=("vtk",),
 )
 
@@ -137,7 +149,7 @@ FULL = Preset(
     backends=ALL_BACKENDS,
     sweep=FULL_SWEEP,
     repeat=5,
-    ref_spp=1024,
+    ref_spp=4096,
     peers=("vtk", "mitsuba"),
 )
 

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Optional
-
 import numpy as np
 
 from volgi.imageio import write_text_atomic
@@ -55,8 +53,23 @@ def _settings(r: dict) -> str:
     return s.replace(";", ", ")
 
 
-def _rel(out: Path, p: Path) -> Optional[str]:
-    return p.name if (out / p.name).exists() else None
+def _run_order(r: dict):
+    """Sort key: role, method, backend, then settings by value (8 before 16)."""
+    s = r.get("settings") or {}
+    vals = tuple((k, (0, s[k], "") if isinstance(s[k], (int, float)) else (1, 0, str(s[k])))
+                 for k in sorted(s))
+    return (r.get("role", ""), r["method"], r["backend"], vals)
+
+
+def skipped_table(rows: list[dict]) -> list[list[str]]:
+    """Skipped and failed runs, one line per scene, method, backend and reason."""
+    groups: dict[tuple, list] = {}
+    for r in rows:
+        if r.get("status") in ("skipped", "failed"):
+            k = (r["scene"], r["method"], r["backend"], r["status"], (r.get("reason") or "")[:200])
+            groups.setdefault(k, []).append(r)
+    return [[scene, method, backend, "; ".join(_settings(r) for r in sorted(rs, key=_run_order)),
+             status, reason] for (scene, method, backend, status, reason), rs in groups.items()]
 
 
 def _same_setting(a: dict, b: dict) -> bool:
@@ -112,6 +125,8 @@ def time_to_error(rows: list[dict]) -> list[list[str]]:
                                             pt.get("time_median") or 0.0)
                 spp = (pt.get("spp") or 0) * (pt["noise_rel_l2"] / target) ** 2 \
                     if t is not None else None
+                if spp is not None and spp < 1.0:  # one sample is the least it can take
+                    t, spp = t / spp, 1.0
                 cells.append(f"{_t(t)} ({_f(spp, '.0f')} spp)" if t is not None else "–")
             table.append(cells)
     return table
@@ -165,13 +180,15 @@ def write_report(out, rows: list[dict], meta: dict) -> Path:
         lines += ["### Model only what the scene requires", "",
                   "Features the planner modelled, and the same run with the full pipeline "
                   "(`features=full_features()`); *image change* is the relative L2 between "
-                  "the two images (should be ~0).", ""]
+                  "the two images: 0 when the extra stages change nothing for this scene; "
+                  "otherwise the full pipeline adds light the method does not model (e.g. the "
+                  "indirect buffer under `shadowed`).", ""]
         lines.append(_table(["method", "backend", "features modelled", "planned", "full pipeline",
                              "saved", "saved %", "image change"], features_table(out, srows)))
         lines += ["### Runs", ""]
         body = []
         for r in sorted((r for r in srows if r.get("role") in ("mode", "peer") and r.get("status") == "ok"),
-                        key=lambda r: (r["role"], r["method"], r["backend"], r.get("settings_str", ""))):
+                        key=_run_order):
             body.append([r["method"], r["backend"], _settings(r),
                          f"{_t(r.get('time_median'))} [{_t(r.get('time_min'))}, {_t(r.get('time_max'))}]",
                          _t(r.get("compile_s")), r.get("ref_name") or "–", _f(r.get("ref_rel_l2")),
@@ -212,6 +229,5 @@ def write_report(out, rows: list[dict], meta: dict) -> Path:
     skipped = [r for r in rows if r.get("status") in ("skipped", "failed")]
     lines += ["## Skipped and failed runs", ""]
     lines.append(_table(["scene", "method", "backend", "settings", "status", "reason"],
-                        [[r["scene"], r["method"], r["backend"], _settings(r), r["status"],
-                          (r.get("reason") or "")[:200]] for r in skipped]))
+                        skipped_table(skipped)))
     return write_text_atomic(out / "report.md", "\n".join(lines) + "\n")

@@ -49,6 +49,9 @@ REPO = Path(__file__).resolve().parents[1]
 #: Exceptions that mean "this method/backend is not available here" (row skipped,
 #: the remaining settings of the same method/backend are skipped at once).
 UNAVAILABLE = (ImportError, NotImplementedError, vm.MethodError)
+#: Samples per pixel of the second, compiled, path-tracer call that measures its
+#: time per sample.
+TIMING_SPP = 32
 LIBRARIES = ("numpy", "torch", "warp-lang", "scikit-image", "colour-science", "matplotlib",
              "tqdm", "vtk", "pyvista", "mitsuba")
 
@@ -79,6 +82,9 @@ class BenchConfig:
     ref_max_depth: Optional[int] = None
     peers: tuple = ()
     features_check: bool = True
+    features_backends: Optional[tuple] = None
+    backend_sweep: dict = field(default_factory=dict)
+    threads: Optional[int] = None
     resume: bool = True
     progress: bool = True
     images: bool = True
@@ -91,7 +97,8 @@ class BenchConfig:
         fields = {f.name for f in dataclasses.fields(cls)}
         kw = {k: getattr(preset, k) for k in fields if hasattr(preset, k)}
         kw.update(scenes=list(preset.scenes), sweep=dict(preset.sweep),
-                  fixed=dict(preset.fixed), preset=preset.name)
+                  fixed=dict(preset.fixed), backend_sweep=dict(preset.backend_sweep),
+                  preset=preset.name)
         kw.update({k: v for k, v in overrides.items() if v is not None})
         return cls(out=Path(out), **kw)
 
@@ -406,15 +413,17 @@ def build_runs(cases: list[SceneCase], cfg: BenchConfig) -> list[Run]:
             runs.append(run)
 
     for case in cases:
-        points = [coerce_settings(p, case.scene) for p in sweep_points(cfg.sweep, cfg.sweep_mode)]
         for method in cfg.methods:
             for backend in cfg.backends:
+                sweep = {**cfg.sweep, **cfg.backend_sweep.get(backend, {})}
+                points = [coerce_settings(p, case.scene) for p in sweep_points(sweep, cfg.sweep_mode)]
                 first = None
                 for p in points:
                     s = tuple(sorted((k, v) for k, v in p.items() if applies(k, method, backend)))
                     first = s if first is None else first
                     add(Run(case.name, method, backend, s))
-                if cfg.features_check and method in vm.METHODS and first is not None:
+                if cfg.features_check and method in vm.METHODS and first is not None and \
+                        (cfg.features_backends is None or backend in cfg.features_backends):
                     add(Run(case.name, method, backend, tuple(sorted(first + (("features", "full"),))),
                             role="full_features"))
         for peer in cfg.peers:
@@ -428,7 +437,7 @@ def peer_backend(peer: str) -> str:
 
 # --- stage 3: references ---------------------------------------------------------------
 def reference_render(scene, medium, method: str, spp: int, max_depth: Optional[int],
-                     cache_dir: Path):
+                     cache_dir: Path, refresh: bool = False):
     """Render a ground truth; returns ``(image, std_error or None, info)``.
 
     Goes through :func:`volgi.reference_cache.reference_image` (cached on disk)
@@ -450,6 +459,8 @@ def reference_render(scene, medium, method: str, spp: int, max_depth: Optional[i
             kw["medium"] = medium
         if "max_depth" in params and max_depth:
             kw["max_depth"] = int(max_depth)
+        if refresh:
+            kw["refresh"] = True
         kw = {k: v for k, v in kw.items()
               if k in params or any(p.kind is p.VAR_KEYWORD for p in params.values())}
         out = reference_image(scene, **kw)
@@ -523,8 +534,9 @@ def _info_seconds(result) -> Optional[float]:
 
 
 def _seconds_from_info(info: dict) -> Optional[float]:
-    """A method's own render time, ``info["seconds"]`` (a number or ``{"total": ...}``)."""
-    s = info.get("seconds")
+    """A method's own render time: ``info["seconds"]`` (a number or ``{"total": ...}``)
+    or ``info["time_s"]``."""
+    s = info.get("seconds", info.get("time_s"))
     if isinstance(s, dict):
         s = s.get("total")
     return float(s) if isinstance(s, (int, float)) else None
@@ -640,17 +652,62 @@ class Bench:
                        reason=f"{type(exc).__name__}: {exc}")
             self.store.add(row)
             return
+        cached = info.get("cache") == "hit" or bool(info.get("cached"))
         secs = _seconds_from_info(info) or wall
         row.update(status="ok", reason="", time_median=secs, time_min=secs, time_max=secs,
-                   time_std=0.0, repeats=1, compile_s=wall, wall_s=wall,
-                   cached=bool(info.get("cached", False)), spp=spp,
-                   device=info.get("device", row["device"]))
-        if info.get("cached") and old and old.get("time_median"):
-            row.update({k: old[k] for k in ("time_median", "time_min", "time_max")})
+                   time_std=0.0, repeats=1, compile_s=wall, wall_s=wall, cached=cached,
+                   spp=int(info.get("spp", spp)) if method == "pathtrace" else None,
+                   device=self._readable_device(info.get("device"), row["device"]))
+        if method == "pathtrace" and not cached:
+            self._time_per_spp(case, row)
+        if cached and old and old.get("time_median"):
+            row.update({k: old[k] for k in ("time_median", "time_min", "time_max",
+                                            "time_per_spp", "compile_s") if k in old})
         self.refs[(case.name, method)] = (img, std, row)
         self._save(case, stem, img, row, std)
         row["noise_rel_l2"] = bm.noise_rel_l2(img, std)
         self.store.add(row)
+        self._score_reference(case)
+
+    def _time_per_spp(self, case: SceneCase, row: dict) -> None:
+        """Time the path tracer again at :data:`TIMING_SPP` samples, now compiled,
+        so that its time per sample (for the time-to-error table) leaves
+        compilation out; ``time_median`` becomes that rate times ``spp``."""
+        spp = int(row.get("spp") or 0)
+        k = min(TIMING_SPP, spp)
+        if k < 2:
+            return
+        try:
+            t = time.perf_counter()
+            with self.clock.measure("render"):
+                _, _, info = reference_render(case.scene, case.medium, "pathtrace", k,
+                                              self.cfg.ref_max_depth, self.out / "cache",
+                                              refresh=True)
+            secs = _seconds_from_info(info) or (time.perf_counter() - t)
+        except Exception:  # noqa: BLE001 - keep the first call's time
+            return
+        per = secs / k
+        row.update(time_per_spp=per, time_median=per * spp, time_min=per * spp,
+                   time_max=per * spp, timing_spp=k)
+
+    def _score_reference(self, case: SceneCase) -> None:
+        """Score ``raymarch_single`` against ``pathtrace`` (the multiple-scattering gap)."""
+        rm = self.refs.get((case.name, "raymarch_single"))
+        if rm is None or (case.name, "pathtrace") not in self.refs or rm[2] is None \
+                or rm[2].get("pt_rel_l2") is not None:
+            return
+        self.score(case, "raymarch_single", rm[0], rm[2])
+        self.store.add(rm[2])
+
+    def _readable_device(self, dev, default: str, backend: str = "warp") -> str:
+        """A device name for a method's ``info["device"]`` (``cpu``, ``cuda:0``, ...)."""
+        if not isinstance(dev, str) or not dev:
+            return default
+        if dev == "cpu":
+            return cpu_name()
+        if dev.startswith("cuda"):
+            return self._device("torch-cuda" if backend.startswith("torch") else "warp-cuda")
+        return dev
 
     # -- scoring
     def score(self, case: SceneCase, method: str, image, row: dict) -> None:
@@ -727,8 +784,8 @@ class Bench:
         feats = result.features
         extra = {"features": feats.describe() if feats is not None else "",
                  "features_key": feats.key() if feats is not None else "",
-                 "device": result.info.get("device", self._device(run.backend))
-                 if isinstance(result.info.get("device"), str) else self._device(run.backend)}
+                 "device": self._readable_device(result.info.get("device"),
+                                                 self._device(run.backend), run.backend)}
         return image, _timing_fields(compile_s, times, own), extra
 
     def _run_peer(self, case: SceneCase, run: Run):
@@ -785,6 +842,9 @@ class Bench:
         from tqdm import tqdm
 
         cfg = self.cfg
+        if cfg.threads:
+            import torch
+            torch.set_num_threads(int(cfg.threads))
         cases = load_scenes(cfg)
         self.cases = {c.name: c for c in cases}
         runs = build_runs(cases, cfg)

@@ -162,7 +162,7 @@ def fake_bench(monkeypatch):
         img = truth * (1.0 + 1.0 / n ** 2)  # rel L2 = n^-2: order 2
         return vm.RenderResult(img.astype(np.float32), f, info={"seconds": 1e-4})
 
-    def fake_reference(scene, medium, method, spp, max_depth, cache_dir):
+    def fake_reference(scene, medium, method, spp, max_depth, cache_dir, refresh=False):
         std = np.full_like(truth, 0.01) if method == "pathtrace" else None
         return truth.copy(), std, {"seconds": 0.01 * spp}
 
