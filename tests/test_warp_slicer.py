@@ -83,8 +83,7 @@ def _scene(method, light=(0.3, -0.8, -0.5), medium=None, render_kw=None, **med):
     rk = dict(method=method, slices=SLICES, light_buffer=N)
     rk.update(render_kw or {})
     return Scene("cloud", VolumeSpec("cloud"), MediumSpec(**base),
-                 LightSpec(direction=tuple(np.asarray(light) / np.linalg.norm(light)),
-                           ambient=med.pop("ambient", (0.0, 0.0, 0.0)) if False else (0.0,) * 3),
+                 LightSpec(direction=tuple(np.asarray(light) / np.linalg.norm(light))),
                  CameraSpec(position=(0.4, 0.3, 3.5), width=N, height=N, fov=40.0),
                  RenderSpec(**rk))
 
