@@ -1,0 +1,484 @@
+"""Ground-truth ``pathtrace`` (Warp) against Mitsuba 3 ``volpath``, side by side.
+
+Run from the repository root::
+
+    python -m bench.gpu_pathtrace_bench --out DIR            # cuda:0 vs cuda_ad_rgb
+    python -m bench.gpu_pathtrace_bench --out DIR --small    # smoke test: Warp cpu vs scalar_rgb
+
+Scene: the built-in ``cloud`` (fBm cumulus, density scale 8, albedo 0.95,
+HG g = 0.6, sun from 45 degrees) with the volume regenerated at 256^3 and the
+camera at 512x512 (``--small``: 32^3, 32x32, 16 spp). The background is set to
+black and the ambient term removed, because Mitsuba maps only a black (or
+ambient-coloured) background (``bench/peers/mitsuba_peer.py``): both renderers
+then see exactly the same volume, medium, sun and camera.
+
+For each depth -- ``full`` multiple scattering (ours: ``max_depth`` 2^20,
+i.e. unbounded in practice; Mitsuba: ``max_depth = -1``) with Russian roulette
+from Mitsuba's depth 8 (= our 7 scatterings, by the peer's ``depth + 1``
+mapping; roulette is unbiased and changes only noise and speed), and depth 1
+(single scattering, no roulette) -- at equal samples per pixel:
+
+(a) ours: one warm-up call (compiles the kernel; its time is reported as
+    ``first_call_s``), then the timed render (``wp.synchronize_device`` on both
+    sides; includes the medium upload and the read-back of the image);
+(b) Mitsuba (``render_mitsuba``, variant ``cuda_ad_rgb``; ``scalar_rgb`` with
+    ``--small``): a first call (JIT compile + render), then the timed call
+    with the same seed (scene load + render, synchronised); then, for its
+    noise, two half-spp renders with other seeds: per pixel the variance of a
+    full-spp mean is estimated as ``(a - b)^2 / 4``.
+
+Comparison: relative L2 ``|ours - mitsuba| / |mitsuba|`` next to the L2 the
+noise alone would give (``sqrt(sum(se_ours^2 + var_mitsuba)) / |mitsuba|``),
+the ratio of mean radiances, and per pixel-channel z-scores
+``(ours - mitsuba) / sqrt(se_ours^2 + var_mitsuba)`` (mean |z|, fraction within
+3 sigma, over the pixel-channels with a nonzero variance estimate, sigma floored
+at 1e-3 of the mean radiance; for Gaussian noise 0.80 and 0.997 -- the
+two-render variance estimate has heavy tails, so a second z uses
+``2 se_ours^2``, i.e. assumes Mitsuba is as noisy as we are). Mitsuba's box-filtered pixel footprint against our
+pixel-centre rays adds a small difference at silhouettes.
+
+Speed: samples/s = W * H * spp / time. Volume lookups/s: ``pathtrace`` does not
+count its lookups, so a counting replica of its kernel (same free flight,
+next-event ratio tracking, roulette and phase sampling, for this scene's
+feature set) runs on every ``--count-stride``-th pixel in x and y at
+``--count-spp`` samples; its mean lookups per sample times the timed samples/s
+is reported as an *estimate* (``lookups_estimated: true``).
+
+Writes ``DIR/gpu_pathtrace.json`` atomically (temporary file + ``os.replace``)
+and prints a table. Mitsuba failures (import, variant, render) are recorded as
+error strings and the run goes on.
+"""
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+import traceback
+import warnings
+from dataclasses import replace
+
+import numpy as np
+
+RR_MITSUBA = 8               # Mitsuba rr_depth (its vertex count) for full multiple scattering
+FULL_DEPTH = 1 << 20         # our "unbounded" depth (Mitsuba -1)
+Z_FLOOR_REL = 1e-3           # z-score sigma floor, relative to Mitsuba's mean radiance
+
+
+def log(msg: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {msg}", flush=True)
+
+
+def _err(e: BaseException) -> str:
+    return f"{type(e).__name__}: {e}"
+
+
+# ----------------------------------------------------------------------------- scene
+def make_scene(n_vox: int, pixels: int):
+    from cpu_reference.transfer import prepare_medium
+    from volgi.scene_io import load_scene
+    from volgi.scenes import scene_path
+    scene = load_scene(scene_path("cloud"))
+    scene = replace(scene, volume=replace(scene.volume, resolution=(n_vox, n_vox, n_vox)),
+                    light=replace(scene.light, ambient=(0.0, 0.0, 0.0)))
+    scene = scene.with_camera(width=pixels, height=pixels).with_render(
+        background=(0.0, 0.0, 0.0), method="pathtrace")
+    medium = prepare_medium(scene)
+    return scene, medium
+
+
+# ----------------------------------------------------------------------------- lookups
+_COUNT_KERNEL = None
+
+
+def _count_kernel():
+    """Counting replica of ``gpu_warp.pathtrace`` for sun + anisotropic phase,
+    constant albedo, achromatic, no ambient or emission (this bench's scene)."""
+    global _COUNT_KERNEL
+    if _COUNT_KERNEL is not None:
+        return _COUNT_KERNEL
+    from gpu_warp.device import init_warp
+    from gpu_warp.medium_grid import MediumGrid, sample_sigma_t
+    from gpu_warp.pathtrace import RR_THRESHOLD_T
+    from gpu_warp.phase import PhaseParams, phase_sample_direction
+    from gpu_warp.rays import CameraParams, camera_ray, ray_box
+    wp = init_warp()
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def count_kernel(m: MediumGrid, cam: CameraParams, phase: PhaseParams, w_l: wp.vec3,
+                     max_depth: int, rr_depth: int, spp: int, seed: int, stride: int,
+                     lookups: wp.array2d(dtype=wp.int32)):
+        r, c = wp.tid()
+        row = r * stride
+        col = c * stride
+        state = wp.rand_init(seed, row * cam.width + col)
+        o, d = camera_ray(cam, row, col)
+        n_look = int(0)
+        majorant = m.sigma_t_max * m.extinction[0]
+        scale = m.extinction[0]
+        for _s in range(spp):
+            w = wp.vec3(1.0, 1.0, 1.0)
+            pos = o
+            dir = d
+            n_scatter = int(0)
+            while True:
+                t0, t1 = ray_box(pos, dir, m.box_min, m.box_max)
+                collided = bool(False)
+                x = pos
+                if t1 > t0 and majorant > 0.0:
+                    t = t0
+                    while True:
+                        t += -wp.log(1.0 - wp.randf(state)) / majorant
+                        if t >= t1:
+                            break
+                        x = pos + t * dir
+                        n_look += 1
+                        if wp.randf(state) * majorant < scale * sample_sigma_t(m, x):
+                            collided = True
+                            break
+                if not collided:
+                    break
+                if n_scatter >= max_depth:
+                    break
+                w = wp.cw_mul(w, m.albedo_const)
+                n_scatter += 1
+                # next-event ratio tracking towards the sun
+                lw = -w_l
+                s0, s1 = ray_box(x, lw, m.box_min, m.box_max)
+                T = float(1.0)
+                ts = s0
+                while True:
+                    ts += -wp.log(1.0 - wp.randf(state)) / majorant
+                    if ts >= s1:
+                        break
+                    n_look += 1
+                    T *= 1.0 - scale * sample_sigma_t(m, x + ts * lw) / majorant
+                    if T < RR_THRESHOLD_T:
+                        if wp.randf(state) * RR_THRESHOLD_T >= T:
+                            T = 0.0
+                            break
+                        T = RR_THRESHOLD_T
+                if n_scatter >= max_depth:
+                    break
+                if n_scatter >= rr_depth:
+                    q = wp.min(wp.max(wp.max(w[0], w[1]), w[2]), 0.95)
+                    if wp.randf(state) >= q:
+                        break
+                    w = w / q
+                if wp.max(wp.max(w[0], w[1]), w[2]) <= 0.0:
+                    break
+                dir, state = phase_sample_direction(phase, dir, state)
+                pos = x
+        lookups[r, c] = n_look
+
+    _COUNT_KERNEL = count_kernel
+    return count_kernel
+
+
+def lookups_per_sample(scene, medium, device: str, max_depth: int, rr_depth: int,
+                       spp: int, stride: int) -> dict:
+    from gpu_warp.device import init_warp
+    from gpu_warp.medium_grid import upload_medium
+    from gpu_warp.phase import phase_params
+    from gpu_warp.rays import camera_params
+    wp = init_warp()
+    kernel = _count_kernel()
+    cam = camera_params(scene.camera)
+    w_l = np.asarray(scene.light.direction, np.float64)
+    w_l = w_l / np.linalg.norm(w_l)
+    shape = (-(-cam.height // stride), -(-cam.width // stride))
+    out = wp.zeros(shape, dtype=wp.int32, device=device)
+    t0 = time.perf_counter()
+    wp.launch(kernel, dim=shape, device=device,
+              inputs=[upload_medium(medium, device), cam, phase_params(scene.medium.phase),
+                      wp.vec3(*w_l.tolist()), int(max_depth), int(rr_depth), int(spp), 12345,
+                      int(stride), out])
+    counts = out.numpy().astype(np.float64)
+    return dict(lookups_per_sample=float(counts.mean() / spp), pixels_counted=int(counts.size),
+                spp_counted=int(spp), stride=int(stride), seconds=time.perf_counter() - t0)
+
+
+# ----------------------------------------------------------------------------- renderers
+def run_ours(scene, medium, device, features, spp, max_depth, rr_depth, seed, batch_spp):
+    from gpu_warp.device import init_warp
+    from gpu_warp.pathtrace import render_pathtrace
+    wp = init_warp()
+    wp.synchronize_device(device)
+    t0 = time.perf_counter()
+    r = render_pathtrace(scene, medium, device, features, spp=spp, max_depth=max_depth,
+                         seed=seed, rr_depth=rr_depth, batch_spp=batch_spp)
+    wp.synchronize_device(device)
+    return r, time.perf_counter() - t0
+
+
+def run_mitsuba(scene, medium, spp, depth, seed, variant, rr_depth):
+    from bench.peers.mitsuba_peer import render_mitsuba
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        img, secs = render_mitsuba(scene, medium, spp=spp, max_depth=depth, seed=seed,
+                                   variant=variant, rr_depth=rr_depth)
+    return img, secs, [str(w.message) for w in caught]
+
+
+# ----------------------------------------------------------------------------- metrics
+def compare(ours, se, mi, mi_var=None) -> dict:
+    ours = ours.astype(np.float64)
+    mi = mi.astype(np.float64)
+    se2 = se.astype(np.float64) ** 2
+    diff = ours - mi
+    norm = max(float(np.linalg.norm(mi)), 1e-30)
+    out = dict(rel_l2=float(np.linalg.norm(diff) / norm),
+               mean_ours=float(ours.mean()), mean_mitsuba=float(mi.mean()),
+               mean_ratio=float(ours.mean() / mi.mean()) if mi.mean() > 0 else None)
+
+    def zstats(var, tag):
+        mask = var > 0
+        if not mask.any():
+            return
+        floor = (Z_FLOOR_REL * max(float(np.abs(mi).mean()), 1e-30)) ** 2
+        z = np.abs(diff[mask]) / np.sqrt(var[mask] + floor)
+        out[f"mean_abs_z_{tag}"] = float(z.mean())
+        out[f"median_abs_z_{tag}"] = float(np.median(z))
+        out[f"frac_within_3sigma_{tag}"] = float((z <= 3.0).mean())
+        out[f"noise_rel_l2_{tag}"] = float(math.sqrt(var.sum()) / norm)
+        out[f"z_count_{tag}"] = int(mask.sum())
+
+    zstats(2.0 * se2, "equal_noise")
+    if mi_var is not None:
+        zstats(se2 + mi_var, "measured")
+    return out
+
+
+# ----------------------------------------------------------------------------- main
+def versions() -> dict:
+    v = dict(python=platform.python_version(), numpy=np.__version__)
+    for mod in ("warp", "mitsuba", "drjit", "torch"):
+        try:
+            v[mod] = __import__(mod).__version__
+        except Exception as e:  # noqa: BLE001
+            v[mod] = f"unavailable ({_err(e)})"
+    return v
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", required=True, help="folder for gpu_pathtrace.json")
+    ap.add_argument("--small", action="store_true",
+                    help="smoke test: Warp cpu, Mitsuba scalar_rgb, 32^3, 32x32, 16 spp")
+    ap.add_argument("--device", default=None, help="Warp device (default cuda:0, cpu with --small)")
+    ap.add_argument("--variant", default=None,
+                    help="Mitsuba variant (default cuda_ad_rgb, scalar_rgb with --small)")
+    ap.add_argument("--volume", type=int, default=None, help="voxels per side (256; 32 small)")
+    ap.add_argument("--pixels", type=int, default=None, help="image side (512; 32 small)")
+    ap.add_argument("--spp", type=int, default=None, help="samples per pixel (1024; 16 small)")
+    ap.add_argument("--batch-spp", type=int, default=None, help="our samples per launch (16)")
+    ap.add_argument("--depths", nargs="+", default=["full", "1"],
+                    help="'full' and/or integer scattering depths")
+    ap.add_argument("--no-mitsuba", action="store_true")
+    ap.add_argument("--no-mitsuba-noise", action="store_true",
+                    help="skip the two half-spp Mitsuba renders")
+    ap.add_argument("--count-stride", type=int, default=None, help="lookup-count pixel stride (8)")
+    ap.add_argument("--count-spp", type=int, default=None, help="lookup-count spp (16)")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+
+    small = args.small
+    device = args.device or ("cpu" if small else "cuda:0")
+    variant = args.variant or ("scalar_rgb" if small else "cuda_ad_rgb")
+    n_vox = args.volume or (32 if small else 256)
+    pixels = args.pixels or (32 if small else 512)
+    spp = args.spp or (16 if small else 1024)
+    stride = args.count_stride or (2 if small else 8)
+    count_spp = args.count_spp or (4 if small else 16)
+    t_all = time.perf_counter()
+
+    from gpu_warp.device import init_warp
+    from volgi.features import plan_features
+    wp = init_warp()
+    card = wp.get_device(device).name
+    log(f"device {device}: {card}; Mitsuba variant {variant}")
+
+    t0 = time.perf_counter()
+    scene, medium = make_scene(n_vox, pixels)
+    features = plan_features(scene, "pathtrace", medium)
+    log(f"scene cloud {n_vox}^3, {pixels}x{pixels}, {spp} spp, built in "
+        f"{time.perf_counter() - t0:.1f} s (sigma_t max {medium.sigma_t_max:.3g}, "
+        f"albedo {medium.albedo_const}, phase {scene.medium.phase.type} g={scene.medium.phase.g})")
+
+    cmd = "python -m bench.gpu_pathtrace_bench " + " ".join(sys.argv[1:] if argv is None else argv)
+    result = dict(
+        command=cmd, date=time.strftime("%Y-%m-%d %H:%M:%S"), device=device, card=card,
+        machine=platform.node(), cpu_cores=os.cpu_count(), versions=versions(),
+        mitsuba_variant=variant,
+        scene=dict(name="cloud", volume=[n_vox] * 3, pixels=[pixels, pixels], spp=spp,
+                   density_scale=scene.medium.density_scale,
+                   albedo=list(medium.albedo_const), phase=dict(type=scene.medium.phase.type,
+                                                               g=scene.medium.phase.g),
+                   light_direction=list(scene.light.direction),
+                   irradiance=list(scene.light.irradiance),
+                   background=list(scene.render.background), ambient=list(scene.light.ambient),
+                   note="background black and ambient removed (Mitsuba maps only a black or "
+                        "ambient-coloured background); otherwise the built-in cloud scene"),
+        features=features.as_dict(), runs=[])
+
+    # --- our warm-up (compile): one kernel serves every depth
+    t0 = time.perf_counter()
+    try:
+        run_ours(scene, medium, device, features, 2, 1, 2, args.seed + 99, None)
+        result["ours_first_call_s"] = time.perf_counter() - t0
+        log(f"ours: first call (kernel compile + 2 spp) {result['ours_first_call_s']:.2f} s")
+    except Exception as e:  # noqa: BLE001
+        result["ours_error"] = _err(e)
+        log(f"ours: FAILED {result['ours_error']}")
+        traceback.print_exc()
+
+    mitsuba_ok = not args.no_mitsuba
+    if mitsuba_ok:
+        try:
+            import mitsuba as mi
+            mi.set_variant(variant)
+        except Exception as e:  # noqa: BLE001
+            mitsuba_ok = False
+            result["mitsuba_error"] = _err(e)
+            log(f"mitsuba: unavailable: {result['mitsuba_error']}")
+
+    for dname in args.depths:
+        full = dname == "full"
+        depth = FULL_DEPTH if full else int(dname)
+        mi_depth = -1 if full else depth
+        mi_rr = RR_MITSUBA if full else depth + 2          # bounded: after the last vertex
+        our_rr = RR_MITSUBA - 1 if full else depth + 1     # same count, in scatterings
+        run = dict(depth=dname, our_max_depth=depth, our_rr_depth=our_rr,
+                   mitsuba_max_depth=(-1 if full else depth + 1), mitsuba_rr_depth=mi_rr,
+                   samples=pixels * pixels * spp)
+        result["runs"].append(run)
+        log(f"--- depth {dname}")
+
+        ours_img = ours_se = None
+        if "ours_error" not in result:
+            try:
+                r, secs = run_ours(scene, medium, device, features, spp, depth, our_rr,
+                                   args.seed, args.batch_spp)
+                ours_img, ours_se = r.image, r.std_error
+                info = {k: v for k, v in r.info.items() if k != "flags"}
+                info["flags"] = r.info.get("flags")
+                run["ours"] = dict(seconds=secs, samples_per_s=run["samples"] / secs, info=info,
+                                   mean=float(ours_img.mean()), rel_error=r.info.get("rel_error"))
+                log(f"ours: {secs:.3f} s, {run['samples'] / secs / 1e6:.1f} M samples/s, "
+                    f"rel. error {r.info.get('rel_error'):.3g}")
+            except Exception as e:  # noqa: BLE001
+                run["ours"] = dict(error=_err(e))
+                log(f"ours: FAILED {_err(e)}")
+                traceback.print_exc()
+            if ours_img is not None:
+                try:
+                    cnt = lookups_per_sample(scene, medium, device, depth, our_rr, count_spp, stride)
+                    cnt["lookups_per_s"] = cnt["lookups_per_sample"] * run["ours"]["samples_per_s"]
+                    cnt["lookups_estimated"] = True
+                    cnt["note"] = ("counting replica of the pathtrace kernel on a pixel subset; "
+                                   "lookups = trilinear sigma_t reads (8 voxels each)")
+                    run["ours"]["lookups"] = cnt
+                    log(f"ours: ~{cnt['lookups_per_sample']:.1f} lookups/sample (estimated on "
+                        f"{cnt['pixels_counted']} px x {count_spp} spp) -> "
+                        f"~{cnt['lookups_per_s'] / 1e9:.2f} G lookups/s")
+                except Exception as e:  # noqa: BLE001
+                    run["ours"]["lookups"] = dict(error=_err(e))
+                    log(f"ours: lookup count FAILED {_err(e)}")
+
+        mi_img = mi_var = None
+        if mitsuba_ok:
+            m = run["mitsuba"] = dict(variant=variant)
+            try:
+                _, first, notes = run_mitsuba(scene, medium, spp, mi_depth, args.seed, variant, mi_rr)
+                m["first_call_s"] = first
+                m["warnings"] = notes
+                log(f"mitsuba: first call (JIT compile + render) {first:.3f} s")
+                mi_img, secs, _ = run_mitsuba(scene, medium, spp, mi_depth, args.seed, variant, mi_rr)
+                m.update(seconds=secs, samples_per_s=run["samples"] / secs, mean=float(mi_img.mean()))
+                log(f"mitsuba: {secs:.3f} s, {run['samples'] / secs / 1e6:.1f} M samples/s")
+            except Exception as e:  # noqa: BLE001
+                m["error"] = _err(e)
+                log(f"mitsuba: FAILED {_err(e)}")
+                traceback.print_exc()
+            if mi_img is not None and not args.no_mitsuba_noise and spp >= 2:
+                try:
+                    a, ta, _ = run_mitsuba(scene, medium, spp // 2, mi_depth, args.seed + 1,
+                                           variant, mi_rr)
+                    b, tb, _ = run_mitsuba(scene, medium, spp // 2, mi_depth, args.seed + 2,
+                                           variant, mi_rr)
+                    mi_var = (a.astype(np.float64) - b.astype(np.float64)) ** 2 / 4.0
+                    m["noise"] = dict(method="two half-spp renders, seeds +1 and +2: "
+                                             "var(mean) = (a - b)^2 / 4 per pixel",
+                                      seconds=[ta, tb],
+                                      rel_l2_halves=float(np.linalg.norm(a - b) /
+                                                          max(np.linalg.norm(mi_img), 1e-30)))
+                    log(f"mitsuba: noise renders {ta:.2f} + {tb:.2f} s")
+                except Exception as e:  # noqa: BLE001
+                    m["noise"] = dict(error=_err(e))
+                    log(f"mitsuba: noise renders FAILED {_err(e)}")
+
+        if ours_img is not None and mi_img is not None:
+            run["compare"] = c = compare(ours_img, ours_se, mi_img, mi_var)
+            run["speedup_vs_mitsuba"] = run["mitsuba"]["seconds"] / run["ours"]["seconds"]
+            log(f"compare: rel L2 {c['rel_l2']:.4f} (noise alone "
+                f"{c.get('noise_rel_l2_measured', c.get('noise_rel_l2_equal_noise', float('nan'))):.4f}), "
+                f"mean ratio {c['mean_ratio']:.4f}, speed-up {run['speedup_vs_mitsuba']:.2f}x")
+
+    result["total_s"] = time.perf_counter() - t_all
+    os.makedirs(args.out, exist_ok=True)
+    path = os.path.join(args.out, "gpu_pathtrace.json")
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(result, f, indent=2, default=str)
+    os.replace(tmp, path)
+    print_table(result)
+    print(f"wrote {path}", flush=True)
+    return 0
+
+
+def _f(v, fmt):
+    return format(v, fmt) if isinstance(v, (int, float)) and v is not None else "-"
+
+
+def print_table(res: dict) -> None:
+    s = res["scene"]
+    print(f"\npathtrace vs Mitsuba {res['mitsuba_variant']} on {res['device']} ({res['card']}): "
+          f"cloud {s['volume'][0]}^3, {s['pixels'][0]}x{s['pixels'][1]}, {s['spp']} spp", flush=True)
+    if "ours_first_call_s" in res:
+        print(f"ours first call (compile) {res['ours_first_call_s']:.2f} s", flush=True)
+    hdr = (f"{'depth':>5} {'renderer':>9} {'first s':>8} {'time s':>8} {'Msamp/s':>9} "
+           f"{'Glook/s~':>9} {'speedup':>8} {'relL2':>7} {'noiseL2':>8} {'mean|z|':>8} "
+           f"{'med|z|':>7} {'<=3sig':>7} {'mean ratio':>10}")
+    print(hdr)
+    print("-" * len(hdr))
+    for run in res["runs"]:
+        o, m, c = run.get("ours", {}), run.get("mitsuba", {}), run.get("compare", {})
+        look = o.get("lookups", {}).get("lookups_per_s")
+        if "error" in o:
+            print(f"{run['depth']:>5} {'ours':>9} ERROR {o['error']}")
+        elif o:
+            print(f"{run['depth']:>5} {'ours':>9} {_f(res.get('ours_first_call_s'), '8.2f'):>8} "
+                  f"{_f(o.get('seconds'), '8.3f'):>8} {_f(o['samples_per_s'] / 1e6, '9.1f'):>9} "
+                  f"{_f(look / 1e9 if look else None, '9.2f'):>9} "
+                  f"{(_f(run.get('speedup_vs_mitsuba'), '7.2f') + 'x') if 'speedup_vs_mitsuba' in run else '-':>8} "
+                  f"{_f(c.get('rel_l2'), '7.4f'):>7} "
+                  f"{_f(c.get('noise_rel_l2_measured', c.get('noise_rel_l2_equal_noise')), '8.4f'):>8} "
+                  f"{_f(c.get('mean_abs_z_measured', c.get('mean_abs_z_equal_noise')), '8.3f'):>8} "
+                  f"{_f(c.get('median_abs_z_measured', c.get('median_abs_z_equal_noise')), '7.3f'):>7} "
+                  f"{_f(c.get('frac_within_3sigma_measured', c.get('frac_within_3sigma_equal_noise')), '7.4f'):>7} "
+                  f"{_f(c.get('mean_ratio'), '10.4f'):>10}")
+        if "error" in m:
+            print(f"{run['depth']:>5} {'mitsuba':>9} ERROR {m['error']}")
+        elif m:
+            print(f"{run['depth']:>5} {'mitsuba':>9} {_f(m.get('first_call_s'), '8.2f'):>8} "
+                  f"{_f(m.get('seconds'), '8.3f'):>8} {_f(m['samples_per_s'] / 1e6, '9.1f'):>9}")
+    if "mitsuba_error" in res:
+        print(f"mitsuba: {res['mitsuba_error']}")
+    print("Glook/s~: estimated (counting replica on a pixel subset); z and noiseL2 use our std "
+          "error + Mitsuba's two-half-render variance where measured", flush=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
