@@ -40,6 +40,12 @@ METRIC_NAMES = ("rel_l2", "rmse", "psnr", "ssim", "de_mean", "de_p95")
 HIGHER_IS_BETTER = {"psnr": True, "ssim": True}
 
 
+def _norm(x: np.ndarray) -> float:
+    """L2 norm over every element (``sqrt(sum(x^2))``; not ``np.linalg.norm``,
+    whose BLAS call costs milliseconds on a busy machine)."""
+    return float(np.sqrt(np.sum(np.square(x))))
+
+
 def _pair(image_true, image_test):
     a = np.asarray(image_true, dtype=np.float64)
     b = np.asarray(image_test, dtype=np.float64)
@@ -61,8 +67,8 @@ def rel_l2(image_true, image_test) -> float:
     0.1000...
     """
     a, b = _pair(image_true, image_test)
-    num = float(np.linalg.norm(b - a))
-    den = float(np.linalg.norm(a))
+    num = _norm(b - a)
+    den = _norm(a)
     return num / den if den > TINY else num
 
 
@@ -154,8 +160,8 @@ def noise_rel_l2(image_true, std_error) -> Optional[float]:
     std = np.nan_to_num(np.asarray(std_error, dtype=np.float64))
     if std.shape != ref.shape:
         std = np.broadcast_to(std, ref.shape) if std.ndim < ref.ndim else std
-    den = float(np.linalg.norm(ref))
-    num = float(np.linalg.norm(std))
+    den = _norm(ref)
+    num = _norm(std)
     return num / den if den > TINY else num
 
 

@@ -126,12 +126,11 @@ class Preset:
 
 QUICK = Preset(
     name="quick",
-    max_scenes=2,
+    max_scenes=3,
     methods=MODES,
-    backends=("numpy", "torch"),
+    backends=("numpy", "torch", "warp-cpu"),
     sweep={"slices": (32, 64, 128)},
-    backend_sweep={"torch": {"slices": (64,)}},
-    features_backends=("numpy",),
+    threads=1,  # steady Torch timings on a shared 2-core machine (--threads overrides)
     fixed={"light_buffer": 64, "taps": 4},
     repeat=2,
     width=96,

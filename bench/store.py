@@ -3,9 +3,15 @@
 One row per run (scene x method x backend x settings). Rows are keyed by
 :func:`row_key` (scene, method, backend, settings and the scene's hash); a
 resumed run loads the file, keeps rows whose status is ``"ok"`` and skips them.
-Every write goes to a temporary file in the output folder and is moved into
-place with :func:`os.replace`, so an interrupted run leaves the last complete
-file behind.
+Every write of ``results.json``/``results.csv`` goes to a temporary file in the
+output folder and is moved into place with :func:`os.replace`, so an
+interrupted run leaves the last complete file behind.
+
+Rewriting both files after every row would cost O(rows^2) over a long run, so
+each row is first appended (one JSON line, flushed) to ``results.journal.jsonl``
+and the two files are rewritten at most every :data:`WRITE_INTERVAL_S`
+seconds and at the end; loading replays the journal over ``results.json``
+(a line cut short by a crash is ignored), then the journal is emptied.
 """
 from __future__ import annotations
 
@@ -13,12 +19,16 @@ import csv
 import io
 import json
 import math
+import os
+import time
 from pathlib import Path
 from typing import Iterable, Optional
 
 from volgi.imageio import write_text_atomic
 
 SCHEMA = 1
+#: Least time between two rewrites of results.json/csv while rows arrive.
+WRITE_INTERVAL_S = 5.0
 #: Columns first in the CSV, in this order; every other key follows sorted.
 CSV_LEAD = ("scene", "method", "backend", "settings", "role", "status", "reason",
             "time_median", "time_min", "time_max", "time_std", "compile_s", "repeats",
@@ -84,14 +94,25 @@ class ResultStore:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.json_path = self.out_dir / "results.json"
         self.csv_path = self.out_dir / "results.csv"
+        self.journal_path = self.out_dir / "results.journal.jsonl"
         self.rows: dict[str, dict] = {}
         self.meta: dict = {}
+        self._last_write = 0.0
         if resume and self.json_path.exists():
             data = json.loads(self.json_path.read_text(encoding="utf-8"))
             self.meta = data.get("meta", {})
             for row in data.get("rows", []):
                 row = _decode_row(row)
                 self.rows[row["key"]] = row
+        if resume and self.journal_path.exists():
+            for line in self.journal_path.read_text(encoding="utf-8").splitlines():
+                try:
+                    row = _decode_row(json.loads(line))
+                except json.JSONDecodeError:  # the line a crash cut short
+                    continue
+                self.rows[row["key"]] = row
+        elif not resume and self.journal_path.exists():
+            self.journal_path.unlink()
 
     # --- queries -----------------------------------------------------------
     def done(self, key: str) -> bool:
@@ -110,11 +131,19 @@ class ResultStore:
 
     # --- updates -----------------------------------------------------------
     def add(self, row: dict, write: bool = True) -> None:
-        """Add or replace a row (by its ``key``) and rewrite both files."""
+        """Add or replace a row (by its ``key``): journal it at once, and rewrite
+        both files when :data:`WRITE_INTERVAL_S` has passed (``write=False``:
+        only keep it in memory until the next :meth:`write`)."""
         if "key" not in row:
             raise KeyError("store: a row needs a 'key'")
         self.rows[row["key"]] = row
-        if write:
+        if not write:
+            return
+        with open(self.journal_path, "a", encoding="utf-8") as f:
+            f.write(json.dumps(_encode(row)) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        if time.monotonic() - self._last_write >= WRITE_INTERVAL_S:
             self.write()
 
     def update_meta(self, **meta) -> None:
@@ -126,6 +155,9 @@ class ResultStore:
         doc = {"schema": SCHEMA, "meta": _encode(self.meta), "rows": _encode(rows)}
         write_text_atomic(self.json_path, json.dumps(doc, indent=1, sort_keys=False))
         write_text_atomic(self.csv_path, to_csv(rows))
+        if self.journal_path.exists():  # everything in it is in results.json now
+            self.journal_path.unlink()
+        self._last_write = time.monotonic()
 
 
 def _csv_cell(v) -> str:

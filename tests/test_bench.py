@@ -117,6 +117,18 @@ class TestStore:
         assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
         assert not ResultStore(tmp_path, resume=False).rows
 
+    def test_journal_replayed_after_crash(self, tmp_path):
+        st = ResultStore(tmp_path)
+        st.add({"key": "a", "status": "ok"})        # first add: files written
+        st.add({"key": "b", "status": "ok"})        # journalled only (within the interval)
+        with open(st.journal_path, "a") as f:
+            f.write('{"key": "c", "sta')             # a line cut short by a crash
+        again = ResultStore(tmp_path)
+        assert again.done("a") and again.done("b") and again.get("c") is None
+        again.write()
+        assert not again.journal_path.exists()
+        assert {r["key"] for r in json.loads(st.json_path.read_text())["rows"]} == {"a", "b"}
+
     def test_key_depends_on_scene_hash(self):
         assert row_key("s", "m", "b", {}, "h1") != row_key("s", "m", "b", {}, "h2")
 
