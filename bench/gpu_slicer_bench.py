@@ -208,6 +208,8 @@ def main(argv=None):
         out["runs"]["small_cpu"] = dict(size=dict(volume=32, pixels=32, slices=32, light_buffer=32),
                                         rows=run_suite(wp, dev, 32, 32, 32, 32, max(3, min(args.frames, 5)),
                                                        "numpy", 1))
+    elif not wp.is_cuda_available() and args.cpu:
+        out["device"] = wp.get_device("cpu").name
     else:
         if not wp.is_cuda_available():
             raise SystemExit("no CUDA device for Warp (use --small on the cpu device)")
