@@ -108,6 +108,9 @@ def time_to_error(rows: list[dict]) -> list[list[str]]:
         srows = [r for r in rows if r["scene"] == scene and r.get("status") == "ok"]
         for method in sorted({r["method"] for r in srows if r.get("role") in ("mode", "peer")}):
             cells = [scene, method]
+            scored = [r for r in srows if r["method"] == method and r.get("role") in ("mode", "peer")
+                      and isinstance(r.get("pt_rel_l2"), float)]
+            best_err = min(scored, key=lambda r: r["pt_rel_l2"]) if scored else None
             for target in ERROR_TARGETS:
                 hits = [r for r in srows if r["method"] == method and r.get("role") in ("mode", "peer")
                         and isinstance(r.get("pt_rel_l2"), float) and r["pt_rel_l2"] <= target
@@ -115,6 +118,8 @@ def time_to_error(rows: list[dict]) -> list[list[str]]:
                 best = min(hits, key=lambda r: r["time_median"]) if hits else None
                 cells.append(f"{_t(best['time_median'])} ({best['backend']}, {_settings(best)})"
                              if best else "not reached")
+            cells.append(f"{_f(best_err['pt_rel_l2'])} in {_t(best_err['time_median'])} "
+                         f"({best_err['backend']}, {_settings(best_err)})" if best_err else "–")
             table.append(cells)
         pt = next((r for r in srows if r["method"] == "pathtrace" and r.get("role") == "reference"),
                   None)
@@ -128,6 +133,7 @@ def time_to_error(rows: list[dict]) -> list[list[str]]:
                 if spp is not None and spp < 1.0:  # one sample is the least it can take
                     t, spp = t / spp, 1.0
                 cells.append(f"{_t(t)} ({_f(spp, '.0f')} spp)" if t is not None else "–")
+            cells.append(f"{_f(pt.get('noise_rel_l2'))} (own noise) in {_t(pt.get('time_median'))}")
             table.append(cells)
     return table
 
@@ -146,6 +152,14 @@ def write_report(out, rows: list[dict], meta: dict) -> Path:
     lines.append(f"\nDevices: {', '.join(devices) or '–'}.")
     vers = meta.get("versions", {})
     lines.append("\nLibraries: " + ", ".join(f"{k} {v}" for k, v in vers.items()) + ".")
+    history = meta.get("timing_history") or []
+    if len(history) > 1:
+        render = sum(h.get("render_s", 0.0) for h in history)
+        total = sum(h.get("total_s", 0.0) for h in history)
+        lines.append(f"\nOver the {len(history)} invocations that filled this folder (resumed "
+                     f"runs skip finished rows): wall {_t(total)}, rendering {_t(render)}, "
+                     f"bench overhead {_f(100.0 * (total - render) / total if total else 0, '.1f')} %. "
+                     "This invocation:")
     if timing:
         b = timing.get("buckets", {})
         lines.append(f"\nWall time {_t(timing.get('total_s'))}: rendering (references, media, "
@@ -224,7 +238,8 @@ def write_report(out, rows: list[dict], meta: dict) -> Path:
               "each target, and the time the path tracer itself needs (its relative error "
               "falls as c/sqrt(spp): spp = spp0 (noise0 / target)^2 at the measured time "
               "per spp). A target below the reference's own noise cannot be verified.", ""]
-    lines.append(_table(["scene", "mode"] + [f"≤ {int(t * 100)} %" for t in ERROR_TARGETS],
+    lines.append(_table(["scene", "mode"] + [f"≤ {int(t * 100)} %" for t in ERROR_TARGETS]
+                        + ["least error reached"],
                         time_to_error(rows)))
     skipped = [r for r in rows if r.get("status") in ("skipped", "failed")]
     lines += ["## Skipped and failed runs", ""]

@@ -263,7 +263,7 @@ def _resolve_scene(item):
         from volgi.scenes import builtin_scenes
         scenes = builtin_scenes()
         if str(item) not in scenes:
-            raise KeyError(f"scene: no built-in scene {item!r} (have: {', '.join(sorted(scenes))})")
+            raise ValueError(f"scene: no built-in scene {item!r} (have: {', '.join(sorted(scenes))})")
         path = Path(scenes[str(item)])
     from volgi.scene_io import load_scene
     return load_scene(path)
@@ -356,7 +356,7 @@ def coerce_settings(settings: dict, scene=None) -> dict:
             out[k] = v
             continue
         if not hasattr(spec, k):
-            raise KeyError(f"sweep: {k!r} is not a [render] key (have: "
+            raise ValueError(f"sweep: {k!r} is not a [render] key (have: "
                            f"{', '.join(f.name for f in dataclasses.fields(spec))})")
         default = getattr(spec, k)
         if isinstance(default, bool):
@@ -886,14 +886,15 @@ class Bench:
                     contact.contact_sheet(self.out, case.name, srows, self.exposure(case))
                     plots.error_vs_time(self.out, case.name, srows)
                     plots.error_vs_slices(self.out, case.name, srows)
+        history = list(self.store.meta.get("timing_history", []))
         summary = self.clock.summary()
-        self.store.update_meta(timing=summary)
+        self.store.update_meta(timing=summary, timing_history=history + [summary])
         with self.clock.measure("report"):
             from .report import write_report
             write_report(self.out, rows, self.store.meta)
             self.store.write()
         summary = self.clock.summary()
-        self.store.update_meta(timing=summary)
+        self.store.update_meta(timing=summary, timing_history=history + [summary])
         self.store.write()
         return summary
 

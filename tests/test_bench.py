@@ -270,7 +270,7 @@ def test_sweep_points_and_relevance():
     assert not applies("sampler", "shadowed", "numpy")
     assert coerce_settings({"slices": "64", "precision": "float16"}) == \
         {"slices": 64, "precision": "float16"}
-    with pytest.raises(KeyError):
+    with pytest.raises(ValueError):
         coerce_settings({"nope": 1})
     with pytest.raises(ValueError):
         coerce_settings({"sampler": "bilinear"})
