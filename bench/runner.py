@@ -28,8 +28,10 @@ import os
 import platform
 import subprocess
 import sys
+import threading
 import time
 import traceback
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -52,6 +54,9 @@ UNAVAILABLE = (ImportError, NotImplementedError, vm.MethodError)
 #: Samples per pixel of the second, compiled, path-tracer call that measures its
 #: time per sample.
 TIMING_SPP = 32
+#: Backends whose rows are scored on a worker thread while the next GPU run goes
+#: on (CPU timings never share the CPU with scoring: the queue is drained first).
+GPU_BACKENDS = ("torch-cuda", "warp-cuda")
 LIBRARIES = ("numpy", "torch", "warp-lang", "scikit-image", "colour-science", "matplotlib",
              "tqdm", "vtk", "pyvista", "mitsuba")
 
@@ -85,6 +90,7 @@ class BenchConfig:
     features_backends: Optional[tuple] = None
     backend_sweep: dict = field(default_factory=dict)
     threads: Optional[int] = None
+    async_scoring: bool = True
     resume: bool = True
     progress: bool = True
     images: bool = True
@@ -142,6 +148,7 @@ class Clock:
     def __init__(self):
         self.t0 = time.perf_counter()
         self.buckets: dict[str, float] = {}
+        self._lock = threading.Lock()
 
     @contextmanager
     def measure(self, bucket: str):
@@ -149,7 +156,9 @@ class Clock:
         try:
             yield
         finally:
-            self.buckets[bucket] = self.buckets.get(bucket, 0.0) + time.perf_counter() - t
+            dt = time.perf_counter() - t
+            with self._lock:
+                self.buckets[bucket] = self.buckets.get(bucket, 0.0) + dt
 
     @property
     def total(self) -> float:
@@ -556,6 +565,10 @@ class Bench:
         self.refs: dict[tuple[str, str], tuple] = {}   # (scene, method) -> (img, std, row)
         self.unavailable: dict[tuple[str, str], str] = {}
         self._devices: dict[str, str] = {}
+        self._lock = threading.Lock()
+        self._pending: list = []
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bench-score") \
+            if cfg.async_scoring else None
 
     # -- paths
     def image_dir(self, scene: str) -> Path:
@@ -637,7 +650,7 @@ class Bench:
             pbar.set_postfix_str(f"{case.name} {method} {REFERENCE_BACKEND} (reference)")
         if case.medium_error:
             row.update(status="skipped", reason=case.medium_error)
-            self.store.add(row)
+            self._add(row)
             return
         try:
             t = time.perf_counter()
@@ -650,7 +663,7 @@ class Bench:
         except Exception as exc:  # noqa: BLE001
             row.update(status="skipped" if isinstance(exc, UNAVAILABLE) else "failed",
                        reason=f"{type(exc).__name__}: {exc}")
-            self.store.add(row)
+            self._add(row)
             return
         cached = info.get("cache") == "hit" or bool(info.get("cached"))
         secs = _seconds_from_info(info) or wall
@@ -666,7 +679,7 @@ class Bench:
         self.refs[(case.name, method)] = (img, std, row)
         self._save(case, stem, img, row, std)
         row["noise_rel_l2"] = bm.noise_rel_l2(img, std)
-        self.store.add(row)
+        self._add(row)
         self._score_reference(case)
 
     def _time_per_spp(self, case: SceneCase, row: dict) -> None:
@@ -697,7 +710,7 @@ class Bench:
                 or rm[2].get("pt_rel_l2") is not None:
             return
         self.score(case, "raymarch_single", rm[0], rm[2])
-        self.store.add(rm[2])
+        self._add(rm[2])
 
     def _readable_device(self, dev, default: str, backend: str = "warp") -> str:
         """A device name for a method's ``info["device"]`` (``cpu``, ``cuda:0``, ...)."""
@@ -731,6 +744,8 @@ class Bench:
             return
         if pbar is not None:
             pbar.set_postfix_str(f"{case.name} {run.method} {run.backend}")
+        if run.role == "peer" or vm.resolve_backend(run.backend) not in GPU_BACKENDS:
+            self.drain()  # no scoring thread competes with a CPU timing
         reason = case.medium_error or self.unavailable.get((run.method, run.backend))
         if reason is None and run.role != "peer":
             reason = backend_unavailable(run.backend)
@@ -741,7 +756,7 @@ class Bench:
                 reason = f"unknown method {run.method!r}"
         if reason:
             row.update(status="skipped", reason=reason)
-            self.store.add(row)
+            self._add(row)
             return
         try:
             if run.role == "peer":
@@ -755,13 +770,33 @@ class Bench:
             row.update(status="skipped" if unavailable else "failed",
                        reason=f"{type(exc).__name__}: {exc}",
                        traceback=traceback.format_exc(limit=4) if not unavailable else "")
-            self.store.add(row)
+            self._add(row)
             return
         row.update(status="ok", reason="", **timing, **extra)
-        self.score(case, run.method, image, row)
-        self._save(case, self._file_stem(run.method, run.backend, settings), image, row)
-        with self.clock.measure("store"):
-            self.store.add(row)
+        stem = self._file_stem(run.method, run.backend, settings)
+
+        def finish():
+            try:
+                self.score(case, run.method, image, row)
+                self._save(case, stem, image, row)
+            except Exception as exc:  # noqa: BLE001 - a row that cannot be scored says why
+                row.update(status="failed", reason=f"scoring: {type(exc).__name__}: {exc}")
+            self._add(row)
+
+        if self._pool is not None and vm.resolve_backend(run.backend) in GPU_BACKENDS:
+            self._pending.append(self._pool.submit(finish))  # overlaps the next GPU run
+        else:
+            finish()
+
+    def _add(self, row: dict, write: bool = True) -> None:
+        """Store a row (the scoring thread and the main thread share the store)."""
+        with self._lock, self.clock.measure("store"):
+            self.store.add(row, write=write)
+
+    def drain(self) -> None:
+        """Wait for rows still being scored (before a CPU timing, and at the end)."""
+        while self._pending:
+            self._pending.pop(0).result()
 
     def _run_method(self, case: SceneCase, run: Run):
         scene = case.scene.with_render(**run.render_settings)
@@ -834,7 +869,7 @@ class Bench:
             if case is None:
                 continue
             self.score(case, row["method"], np.load(self.out / npy), row)
-            self.store.add(row, write=False)
+            self._add(row, write=False)
         self.store.write()
 
     def run(self) -> dict:
@@ -866,6 +901,7 @@ class Bench:
         with tqdm(total=total, desc="bench", unit="run", disable=not cfg.progress,
                   dynamic_ncols=True, file=sys.stderr) as pbar:
             for case in cases:
+                self.drain()
                 self.prepare(case)
                 for m in ref_methods:
                     self.reference(case, m, pbar)
@@ -873,6 +909,9 @@ class Bench:
                 for run in (r for r in runs if r.scene == case.name):
                     self.execute(case, run, pbar)
                     pbar.update(1)
+        self.drain()
+        if self._pool is not None:
+            self._pool.shutdown()
         self.fill_missing_scores()
         for case in cases:
             self.store.meta.setdefault("scenes", {}).setdefault(case.name, {})["notes"] = case.notes
