@@ -744,16 +744,11 @@ class Bench:
             return
         if pbar is not None:
             pbar.set_postfix_str(f"{case.name} {run.method} {run.backend}")
-        if run.role == "peer" or vm.resolve_backend(run.backend) not in GPU_BACKENDS:
+        if not _on_gpu(run):
             self.drain()  # no scoring thread competes with a CPU timing
         reason = case.medium_error or self.unavailable.get((run.method, run.backend))
         if reason is None and run.role != "peer":
-            reason = backend_unavailable(run.backend)
-            if reason is None and run.method in vm.METHODS \
-                    and vm.resolve_backend(run.backend) not in vm.METHODS[run.method].backends:
-                reason = f"method {run.method} does not run on {run.backend}"
-            if reason is None and run.method not in vm.METHODS:
-                reason = f"unknown method {run.method!r}"
+            reason = backend_unavailable(run.backend) or _unsupported(run)
         if reason:
             row.update(status="skipped", reason=reason)
             self._add(row)
@@ -783,7 +778,7 @@ class Bench:
                 row.update(status="failed", reason=f"scoring: {type(exc).__name__}: {exc}")
             self._add(row)
 
-        if self._pool is not None and vm.resolve_backend(run.backend) in GPU_BACKENDS:
+        if self._pool is not None and _on_gpu(run):
             self._pending.append(self._pool.submit(finish))  # overlaps the next GPU run
         else:
             finish()
@@ -936,6 +931,29 @@ class Bench:
         self.store.update_meta(timing=summary, timing_history=history + [summary])
         self.store.write()
         return summary
+
+
+def _unsupported(run: Run) -> Optional[str]:
+    """Why the registry cannot run ``run.method`` on ``run.backend`` (None: it can)."""
+    if run.method not in vm.METHODS:
+        return f"unknown method {run.method!r}"
+    try:
+        backend = vm.resolve_backend(run.backend)
+    except vm.MethodError as exc:
+        return str(exc)
+    if backend not in vm.METHODS[run.method].backends:
+        return f"method {run.method} does not run on {run.backend}"
+    return None
+
+
+def _on_gpu(run: Run) -> bool:
+    """Whether ``run`` renders on a GPU backend (peers count as CPU work)."""
+    if run.role == "peer":
+        return False
+    try:
+        return vm.resolve_backend(run.backend) in GPU_BACKENDS
+    except vm.MethodError:
+        return False
 
 
 def _config_meta(cfg: BenchConfig) -> dict:

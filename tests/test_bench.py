@@ -284,9 +284,11 @@ def test_gpu_rows_scored_on_worker_thread(fake_bench, tmp_path, monkeypatch):
     monkeypatch.setattr(runner, "GPU_BACKENDS", ("numpy",))
     monkeypatch.setattr(runner, "backend_unavailable", lambda b: None)
     cfg = runner.BenchConfig(out=tmp_path, scenes=[_tiny_scene()], methods=("fake_fast",),
-                             backends=("numpy",), sweep={"slices": (8, 16, 32, 64)}, repeat=1,
-                             ref_spp=4, peers=(), progress=False, plots=False)
+                             backends=("numpy", "nope"), sweep={"slices": (8, 16, 32, 64)},
+                             repeat=1, ref_spp=4, peers=(), progress=False, plots=False)
     runner.Bench(cfg).run()
     rows = json.loads((tmp_path / "results.json").read_text())["rows"]
     modes = [r for r in rows if r["role"] == "mode"]
-    assert len(modes) == 4 and all(r["status"] == "ok" and r["ref_rel_l2"] > 0 for r in modes)
+    ok = [r for r in modes if r["backend"] == "numpy"]
+    assert len(ok) == 4 and all(r["status"] == "ok" and r["ref_rel_l2"] > 0 for r in ok)
+    assert all(r["status"] == "skipped" for r in modes if r["backend"] == "nope")
