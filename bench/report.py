@@ -171,8 +171,9 @@ def write_report(out, rows: list[dict], meta: dict) -> Path:
               "column); errors are on linear radiance (relative L2, RMSE, PSNR and SSIM with "
               "the reference's maximum as data range) and on the sRGB display images (mean "
               "and 95th-percentile CIEDE2000). Each mode is scored against its primary "
-              "reference (`raymarch_single` for single-scattering modes, `pathtrace` for "
-              "`multiple`) and against `pathtrace`. The *noise* columns are the relative L2 "
+              "reference (`raymarch_single` for single-scattering modes and for "
+              "`emission_absorption`, whose gap to it is the light transport it leaves out; "
+              "`pathtrace` for `multiple`) and against `pathtrace`. The *noise* columns are the relative L2 "
               "of the reference's own standard error: an error near it is Monte Carlo noise, "
               "not a fault of the method.", ""]
 
@@ -226,7 +227,8 @@ def write_report(out, rows: list[dict], meta: dict) -> Path:
                       "the model's bias against the reference, or the reference's noise.", ""]
             lines.append(_table(["series", "reference", "slices", "errors", "order p"],
                                 [[g["label"], g["reference"] or "–", ", ".join(map(str, g["slices"])),
-                                  ", ".join(_f(e) for e in g["errors"]), _f(g["order"], ".2f")]
+                                  ", ".join(_f(e) for e in g["errors"]),
+                                  _f(round(g["order"], 2) + 0.0, ".2f")]
                                  for g in groups]))
         notes = [r for r in srows if r.get("role") == "peer" and r.get("notes")]
         if notes:

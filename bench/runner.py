@@ -54,6 +54,8 @@ UNAVAILABLE = (ImportError, NotImplementedError, vm.MethodError)
 #: Samples per pixel of the second, compiled, path-tracer call that measures its
 #: time per sample.
 TIMING_SPP = 32
+#: Samples per pixel of the Mitsuba peer on its CPU (scalar) variant.
+MITSUBA_CPU_SPP = 64
 #: Backends whose rows are scored on a worker thread while the next GPU run goes
 #: on (CPU timings never share the CPU with scoring: the queue is drained first).
 GPU_BACKENDS = ("torch-cuda", "warp-cuda")
@@ -826,11 +828,13 @@ class Bench:
                 return render_vtk(case.scene, case.medium)
         elif run.method == "mitsuba":
             from bench.peers.mitsuba_peer import render_mitsuba
-            variant = "cuda_ad_rgb" if backend_unavailable("warp-cuda") is None else "scalar_rgb"
+            gpu = backend_unavailable("warp-cuda") is None
+            variant = "cuda_ad_rgb" if gpu else "scalar_rgb"
             depth = int(self.cfg.ref_max_depth or case.scene.render.max_depth)
+            spp = int(self.cfg.ref_spp if gpu else min(self.cfg.ref_spp, MITSUBA_CPU_SPP))
 
             def call():
-                return render_mitsuba(case.scene, case.medium, spp=self.cfg.ref_spp,
+                return render_mitsuba(case.scene, case.medium, spp=spp,
                                       max_depth=depth, seed=case.scene.render.seed,
                                       variant=variant)
         else:
@@ -844,6 +848,13 @@ class Bench:
         timing = _timing_fields(compile_s, own or times, [])
         timing["wall_median"] = float(np.median(times))
         notes = out[2] if len(out) > 2 else ""
+        if run.method == "mitsuba":
+            try:
+                from bench.peers.mitsuba_peer import unmapped_features
+                notes = [f"variant {variant}, {spp} spp"] + list(unmapped_features(case.scene,
+                                                                                   case.medium))
+            except ImportError:
+                pass
         if isinstance(notes, (list, tuple)):
             notes = "; ".join(map(str, notes))
         return image, timing, {"notes": str(notes), "features": "peer"}
