@@ -102,7 +102,7 @@ class MediumSpec:
     channel (``(1, 1, 1)``: achromatic). ``indirect`` picks how the indirect
     light of ``multiple`` is attenuated: ``"absorption"`` (sigma_a = (1 - albedo)
     sigma_t) or ``"transport"`` (sigma_t (1 - transport_colour)). ``emission`` is
-    emitted radiance per unit density (RGB) or None.
+    emitted radiance (RGB; a sample of opacity alpha adds alpha * emission) or None.
     """
 
     density_scale: float = 1.0
