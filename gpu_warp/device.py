@@ -9,7 +9,9 @@ import os
 def init_warp():
     """Import and initialise Warp once (quietly) and return the module."""
     import warp as wp
-    wp.config.quiet = True
+    wp.config.quiet = True                      # Warp < 1.10
+    if hasattr(wp, "LOG_WARNING"):               # Warp >= 1.10: start-up and module-load lines
+        wp.config.log_level = wp.LOG_WARNING
     cache = os.environ.get("VOLGI_WARP_CACHE")
     if cache:
         wp.config.kernel_cache_dir = cache
