@@ -66,6 +66,9 @@ def _atomic_target(path: Path, suffix: str):
     fd, tmp = tempfile.mkstemp(prefix="." + path.stem + ".", suffix=suffix + ".tmp",
                                dir=path.parent)
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)        # mkstemp makes 0600; outputs are ordinary files
     return Path(tmp)
 
 
