@@ -9,7 +9,8 @@ centres, clamped at the border and zero outside the box.
 
 Arrays stay ``(z, y, x)`` on the device (``a[k, j, i]``); Warp ``vec3`` values
 (points, box corners, voxel sizes) are world ``(x, y, z)``. The conversion is
-in :func:`grid_cell`: ``vec3`` component 0 (x) indexes the last array axis.
+in :func:`grid_coords` and :func:`gpu_warp.sampling.trilinear`: ``vec3`` component 0 (x)
+indexes the last array axis.
 """
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ import numpy as np
 from volgi.medium import GridMedium
 
 from .device import init_warp
+from .sampling import trilinear
 
 wp = init_warp()
 
@@ -63,52 +65,21 @@ def upload_medium(medium: GridMedium, device: str) -> MediumGrid:
 
 
 @wp.func
-def inside_box(m: MediumGrid, p: wp.vec3):
-    """True when world point ``p`` (x, y, z) lies in the box (faces included)."""
-    return (p[0] >= m.box_min[0] and p[0] <= m.box_max[0]
-            and p[1] >= m.box_min[1] and p[1] <= m.box_max[1]
-            and p[2] >= m.box_min[2] and p[2] <= m.box_max[2])
-
-
-@wp.func
-def _axis(g: float, n: int):
-    gc = wp.clamp(g, 0.0, float(n - 1))
-    i0 = int(wp.floor(gc))
-    i0 = wp.min(i0, n - 1)
-    i1 = wp.min(i0 + 1, n - 1)
-    return i0, i1, gc - float(i0)
+def grid_coords(m: MediumGrid, p: wp.vec3):
+    """World ``p`` (x, y, z) to cell-centred grid coordinates (gx, gy, gz)."""
+    return wp.cw_mul(p - m.box_min, m.inv_voxel) - wp.vec3(0.5, 0.5, 0.5)
 
 
 @wp.func
 def sample_sigma_t(m: MediumGrid, p: wp.vec3):
-    """Trilinear achromatic extinction at world ``p``; 0 outside the box."""
-    if not inside_box(m, p):
-        return 0.0
-    # world (x, y, z) -> cell-centred grid coordinates (gx, gy, gz)
-    g = wp.cw_mul(p - m.box_min, m.inv_voxel) - wp.vec3(0.5, 0.5, 0.5)
-    # array axes are (z, y, x): shape[2] is nx, shape[0] is nz
-    i0, i1, fx = _axis(g[0], m.sigma_t.shape[2])
-    j0, j1, fy = _axis(g[1], m.sigma_t.shape[1])
-    k0, k1, fz = _axis(g[2], m.sigma_t.shape[0])
-    a = m.sigma_t
-    c00 = wp.lerp(a[k0, j0, i0], a[k0, j0, i1], fx)
-    c01 = wp.lerp(a[k0, j1, i0], a[k0, j1, i1], fx)
-    c10 = wp.lerp(a[k1, j0, i0], a[k1, j0, i1], fx)
-    c11 = wp.lerp(a[k1, j1, i0], a[k1, j1, i1], fx)
-    return wp.lerp(wp.lerp(c00, c01, fy), wp.lerp(c10, c11, fy), fz)
+    """Trilinear achromatic extinction at world ``p``; 0 outside the box
+    (:func:`gpu_warp.sampling.trilinear`, the slicer's sampler)."""
+    g = grid_coords(m, p)
+    return trilinear(m.sigma_t, g[0], g[1], g[2])
 
 
 @wp.func
 def sample_rgb(m: MediumGrid, a: wp.array3d(dtype=wp.vec3), p: wp.vec3):
     """Trilinear RGB grid ``a`` (z, y, x) at world ``p``; 0 outside the box."""
-    if not inside_box(m, p):
-        return wp.vec3(0.0, 0.0, 0.0)
-    g = wp.cw_mul(p - m.box_min, m.inv_voxel) - wp.vec3(0.5, 0.5, 0.5)
-    i0, i1, fx = _axis(g[0], a.shape[2])
-    j0, j1, fy = _axis(g[1], a.shape[1])
-    k0, k1, fz = _axis(g[2], a.shape[0])
-    c00 = wp.lerp(a[k0, j0, i0], a[k0, j0, i1], fx)
-    c01 = wp.lerp(a[k0, j1, i0], a[k0, j1, i1], fx)
-    c10 = wp.lerp(a[k1, j0, i0], a[k1, j0, i1], fx)
-    c11 = wp.lerp(a[k1, j1, i0], a[k1, j1, i1], fx)
-    return wp.lerp(wp.lerp(c00, c01, fy), wp.lerp(c10, c11, fy), fz)
+    g = grid_coords(m, p)
+    return trilinear(a, g[0], g[1], g[2])

@@ -10,8 +10,8 @@ the swap happens here and only here.
 
 Two samplers of the same volume:
 
-- :func:`trilinear` / :func:`trilinear3`: exact float32 trilinear from a
-  ``wp.array3d`` (the reference's arithmetic in the reference's order);
+- :func:`trilinear`: exact float32 trilinear from a ``wp.array3d`` (scalar or
+  RGB) (the reference's arithmetic in the reference's order);
 - :func:`trilinear_texture`: hardware filtering of a ``wp.Texture3D``
   (unnormalised coordinates, texel ``i`` centred at ``i + 0.5``, so grid
   coordinate ``g`` maps to texture coordinate ``g + 0.5``; CLAMP address mode
@@ -54,34 +54,10 @@ def axis_frac(g: float, n: int):
 
 
 @wp.func
-def trilinear(vol: wp.array3d(dtype=float), gx: float, gy: float, gz: float):
-    """Exact float32 trilinear sample of a scalar ``(z, y, x)`` grid at grid
-    coordinates ``(gx, gy, gz)``; 0 outside the box."""
-    nz = vol.shape[0]
-    ny = vol.shape[1]
-    nx = vol.shape[2]
-    mask = inside_box(gx, gy, gz, nx, ny, nz)
-    x0 = axis_lo(gx, nx)
-    y0 = axis_lo(gy, ny)
-    z0 = axis_lo(gz, nz)
-    fx = axis_frac(gx, nx)
-    fy = axis_frac(gy, ny)
-    fz = axis_frac(gz, nz)
-    x1 = wp.min(x0 + 1, nx - 1)
-    y1 = wp.min(y0 + 1, ny - 1)
-    z1 = wp.min(z0 + 1, nz - 1)
-    c00 = vol[z0, y0, x0] + fx * (vol[z0, y0, x1] - vol[z0, y0, x0])
-    c01 = vol[z0, y1, x0] + fx * (vol[z0, y1, x1] - vol[z0, y1, x0])
-    c10 = vol[z1, y0, x0] + fx * (vol[z1, y0, x1] - vol[z1, y0, x0])
-    c11 = vol[z1, y1, x0] + fx * (vol[z1, y1, x1] - vol[z1, y1, x0])
-    c0 = c00 + fy * (c01 - c00)
-    c1 = c10 + fy * (c11 - c10)
-    return (c0 + fz * (c1 - c0)) * mask
-
-
-@wp.func
-def trilinear3(vol: wp.array3d(dtype=wp.vec3), gx: float, gy: float, gz: float):
-    """:func:`trilinear` of an RGB grid (albedo, emission, gradient)."""
+def trilinear(vol: wp.array3d(dtype=Any), gx: float, gy: float, gz: float):
+    """Exact float32 trilinear sample of a ``(z, y, x)`` grid at grid
+    coordinates ``(gx, gy, gz)``; 0 outside the box. Generic over the grid's
+    dtype: ``float`` (sigma_t) or ``wp.vec3`` (albedo, emission, gradient)."""
     nz = vol.shape[0]
     ny = vol.shape[1]
     nx = vol.shape[2]

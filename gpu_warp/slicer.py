@@ -59,7 +59,7 @@ from .geometry import (FrameConsts, camera_ray, frame_consts, setup_frame_kernel
                        setup_light_texels_kernel)
 from .light_buffer import blue_noise_rotation, tap_offsets
 from .phase import PhaseParams, phase_eval, phase_params
-from .sampling import (bilinear, bilinear3, store, store2, trilinear, trilinear3,
+from .sampling import (bilinear, bilinear3, store, store2, trilinear,
                        trilinear_slots, trilinear_texture)
 from .shading import P_INDIRECT, surface_shading
 from .transfer import opacity3, opacity_tau
@@ -131,7 +131,7 @@ def build_kernels(k: KernelSpec):
         s = wp.vec3(0.0)
         albedo = fc.albedo_const
         if wp.static(k.het_albedo):
-            albedo = trilinear3(albedo_grid, g[0], g[1], g[2])
+            albedo = trilinear(albedo_grid, g[0], g[1], g[2])
         if wp.static(k.emission_absorption):
             s = wp.cw_mul(albedo, fc.E) * P_INDIRECT
         if wp.static(k.scattering and not k.emission_absorption):
@@ -169,11 +169,11 @@ def build_kernels(k: KernelSpec):
             if wp.static(k.ambient):
                 s = s + wp.cw_mul(albedo, fc.ambient)
             if wp.static(k.surfaces):
-                gr = trilinear3(grad, g[0], g[1], g[2])
+                gr = trilinear(grad, g[0], g[1], g[2])
                 s = surface_shading(gr, fc.g_ref, fc.w_l32, d, albedo, fc.E, L_direct,
                                     fc.surface_weight, s)
         if wp.static(k.emit == 1):
-            s = s + trilinear3(emission, g[0], g[1], g[2])
+            s = s + trilinear(emission, g[0], g[1], g[2])
         if wp.static(k.emit == 2):
             s = s + fc.emission_const
         c = wp.cw_mul(alpha, s)                                        # premultiplied
@@ -311,7 +311,7 @@ def build_kernels(k: KernelSpec):
         if wp.static(k.indirect):
             albedo = fc.albedo_const
             if wp.static(k.het_albedo):
-                albedo = trilinear3(albedo_grid, g[0], g[1], g[2])
+                albedo = trilinear(albedo_grid, g[0], g[1], g[2])
             ext = wp.vec3(0.0)
             if wp.static(k.transport):
                 ext = sig * fc.transport
