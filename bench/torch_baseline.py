@@ -1,0 +1,376 @@
+"""The baseline a user would otherwise write: half-angle slicing in plain PyTorch.
+
+Run from the repository root::
+
+    python -m bench.torch_baseline --out DIR            # cuda:0, 256^3, 512x512, 512 slices
+    python -m bench.torch_baseline --out DIR --small    # cpu, 32^3, 64x64, 32 slices, no graph
+
+The same scene as :mod:`bench.gpu_slicer_bench` (its ``cloud_volume`` and
+``make_scene``). Per slice ``i`` (``docs/ALGORITHM.md`` section 3), everything
+float32 on the device with no host synchronisation inside the loop:
+
+1. eye pass: per pixel ray-plane intersection ``t``, points -> normalised grid
+   coordinates -> ``grid_sample`` of the ``(1, 1, D, H, W)`` volume
+   (``align_corners=False``, border padding times an inside-the-box mask: the
+   cell-centred, zero-outside convention of ``cpu_reference.sampling``); the
+   points projected into the light buffer -> 2-D ``grid_sample``; shade
+   ``albedo * E * (phase * L_direct + L_ind / (4 pi))``; composite (under or
+   over, per ``calc_vectors``);
+2. light pass: ``grid_sample`` of the volume at the light texels' points on
+   slice ``i``, ``D *= exp(-sigma ds_light)``; for ``multiple`` also
+   ``I = blur(I) * (1 - alpha_ind)`` with the 8 Vogel taps (rotated by the
+   golden angle per slice) of radius ``ds_light tan(cone)`` as one batched
+   ``grid_sample`` of the 2-D buffer, ``alpha_ind`` from ``(1 - albedo) sigma_t``.
+
+Timing: warm-up, then the median of frames between ``torch.cuda.Event`` s,
+(a) eager and (b) the whole slice loop captured in one ``torch.cuda.CUDAGraph``.
+The image is compared (relative L2) with ``volgi.methods.render(scene, method,
+"torch-cuda")``, the project's reference, to show it is the same algorithm.
+Prints a table and writes ``DIR/torch_baseline.json`` atomically.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+
+import numpy as np
+
+from bench.gpu_slicer_bench import cloud_volume, make_scene, rel_l2  # noqa: F401  (same scene)
+
+INV_4PI = 1.0 / (4.0 * math.pi)
+GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
+
+
+# ---------------------------------------------------------------------------
+# per-frame constants (float64 NumPy, as the reference computes them)
+
+
+def frame_constants(scene, medium, method, torch, device):
+    """Geometry of one frame, uploaded as float32 device tensors."""
+    from cpu_reference.geometry import (calc_vectors, light_frame, light_texel_rays,
+                                        slice_planes)
+    from volgi.camera import camera_frame, camera_rays
+
+    cam = scene.camera
+    d_v = camera_frame(cam).forward
+    w_l = np.asarray(scene.light.direction, np.float64)
+    w_l = w_l / np.linalg.norm(w_l)
+    vec = calc_vectors(d_v, w_l)
+    h = vec.h
+    bmin = np.asarray(medium.box_min, np.float64)
+    size = np.asarray(medium.box_max, np.float64) - bmin
+    s, dh = slice_planes(h, medium.box_min, medium.box_max, scene.render.slices)
+
+    # eye rays: t_i = (s_i - o.h) / (d.h); normalised grid coords affine in t
+    o, d = camera_rays(cam)
+    o, d = o.reshape(-1, 3), d.reshape(-1, 3)                       # (P, 3)
+    oh, dhp = o @ h, d @ h
+    dhp = np.where(np.abs(dhp) < 1e-12, 1e-12, dhp)
+    g0 = (o - bmin) / size * 2.0 - 1.0                               # x, y, z in [-1, 1]
+    gd = d / size * 2.0
+    ds_eye = dh / np.abs(dhp)
+
+    # light frame: texel (a, b) centred at tu = a; normalised x = (tu + 0.5) / R * 2 - 1
+    lf = light_frame(w_l, medium.box_min, medium.box_max, scene.render.light_buffer)
+    R = lf.res_u
+    l0 = np.stack([(o @ lf.lu - lf.u_min) / lf.du / lf.res_u * 2.0 - 1.0,
+                   (o @ lf.lv - lf.v_min) / lf.dv / lf.res_v * 2.0 - 1.0], axis=1)
+    ld = np.stack([(d @ lf.lu) / lf.du / lf.res_u * 2.0,
+                   (d @ lf.lv) / lf.dv / lf.res_v * 2.0], axis=1)
+
+    # light texel rays crossing dot(h, x) = s: x = p0 + s * w_l / (h.w_l)
+    u, v = light_texel_rays(lf)
+    u, v = u.reshape(-1), v.reshape(-1)                              # (Q,)
+    hw = float(h @ w_l)
+    tau0 = -(u * float(h @ lf.lu) + v * float(h @ lf.lv)) / hw
+    p0 = u[:, None] * lf.lu + v[:, None] * lf.lv + tau0[:, None] * lf.w_l
+    tg0 = (p0 - bmin) / size * 2.0 - 1.0                             # (Q, 3)
+    tgs = (w_l / hw) / size * 2.0                                    # (3,)
+    ds_light = dh / max(hw, 1e-12)
+    a_idx = (np.arange(lf.res_u) + 0.5) / lf.res_u * 2.0 - 1.0
+    b_idx = (np.arange(lf.res_v) + 0.5) / lf.res_v * 2.0 - 1.0
+    tex_uv = np.stack(np.broadcast_arrays(a_idx[None, :], b_idx[:, None]), axis=-1)  # (R, R, 2)
+
+    # 8-tap Vogel disk, rotated by the golden angle per slice ("rotated" jitter)
+    rd = scene.render
+    K = rd.taps
+    if method == "multiple":
+        if rd.blur != "propagate" or rd.jitter not in ("rotated", "fixed"):
+            raise SystemExit("torch baseline: only blur=propagate, jitter rotated/fixed")
+        from cpu_reference.light_buffer import tap_pattern
+        pat = tap_pattern(K)                                         # (K, 2)
+        r_tex = ds_light * math.tan(math.radians(rd.cone_angle)) / min(lf.du, lf.dv)
+        rot = ((np.arange(len(s)) * GOLDEN_ANGLE) % (2.0 * math.pi) if rd.jitter == "rotated"
+               else np.zeros(len(s)))
+        c, sn = np.cos(rot)[:, None], np.sin(rot)[:, None]
+        off_u = r_tex * (pat[None, :, 0] * c - pat[None, :, 1] * sn)   # (N, K) texels
+        off_v = r_tex * (pat[None, :, 0] * sn + pat[None, :, 1] * c)
+        taps = np.stack([off_u / lf.res_u * 2.0, off_v / lf.res_v * 2.0], axis=-1)  # (N, K, 2)
+    else:
+        taps = np.zeros((len(s), 1, 2))
+
+    # phase per pixel: isotropic constant or evaluated once (HG etc.)
+    if scene.medium.phase.is_isotropic:
+        phase = np.full(len(o), INV_4PI)
+    else:
+        from cpu_reference.phase import phase_eval
+        phase = phase_eval(scene.medium.phase, np.clip(-(d @ w_l), -1.0, 1.0))
+
+    albedo = np.asarray(medium.albedo_const, np.float64)
+    ch_ind = 1 if len(set(albedo.tolist())) == 1 else 3              # RGB only when it differs
+
+    def T(x):
+        return torch.as_tensor(np.ascontiguousarray(x), dtype=torch.float32, device=device)
+
+    return dict(
+        front=vec.front_to_back, n=len(s), H=cam.height, W=cam.width, R=R, K=taps.shape[1],
+        ch_ind=ch_ind,
+        s=T(s), oh=T(oh), inv_dh=T(1.0 / dhp), g0=T(g0), gd=T(gd), ds_eye=T(ds_eye),
+        l0=T(l0), ld=T(ld), tg0=T(tg0), tgs=T(tgs), ds_light=float(ds_light),
+        tex_uv=T(tex_uv), taps=T(taps), phase=T(phase),
+        albedo=T(albedo), albedo_ind=T(albedo[:ch_ind]), E=T(np.asarray(scene.light.irradiance)),
+        background=T(np.asarray(scene.render.background)),
+        sigma=torch.as_tensor(medium.sigma_t, dtype=torch.float32, device=device)[None, None],
+    )
+
+
+def check_scene(scene, medium, method):
+    """The baseline models what the bench scene needs and no more."""
+    from volgi.features import method_features, plan_features
+    f = plan_features(scene, method, medium) & method_features(method)
+    unsupported = [k for k in ("chromatic", "emission", "heterogeneous_albedo", "surfaces",
+                               "ambient") if getattr(f, k)]
+    if unsupported or len(set(medium.extinction)) > 1:
+        raise SystemExit(f"torch baseline: scene needs {unsupported or 'chromatic extinction'}")
+
+
+# ---------------------------------------------------------------------------
+# the frame
+
+
+def render_frame(torch, F, method):
+    """One frame: ``(H*W, 3)`` linear radiance. Pure tensor ops, no host syncs."""
+    gs = torch.nn.functional.grid_sample
+    P, Q, R = F["H"] * F["W"], F["R"] * F["R"], F["R"]
+    dev = F["oh"].device
+    vol = F["sigma"]
+    multiple = method == "multiple"
+    C = torch.zeros(P, 3, device=dev)
+    Tr = torch.ones(P, 1, device=dev)
+    D = torch.ones(1, 1, R, R, device=dev)                            # direct, units of E
+    I = torch.ones(1, F["ch_ind"], R, R, device=dev) if multiple else None
+    base = F["albedo"] * F["E"]                                       # (3,)
+    phase = F["phase"][:, None]                                       # (P, 1)
+    K = F["K"]
+
+    def sample_volume(g):                                             # g (M, 3) normalised
+        val = gs(vol, g.view(1, 1, 1, -1, 3), mode="bilinear", padding_mode="border",
+                 align_corners=False).view(-1)
+        inside = (g.abs() <= 1.0).all(dim=1)
+        return val * inside                                           # zero outside the box
+
+    for i in range(F["n"]):
+        s_i = F["s"][i]                                               # 0-d device tensor
+        # (1) eye pass
+        t = (s_i - F["oh"]) * F["inv_dh"]                             # (P,)
+        g = F["g0"] + t[:, None] * F["gd"]
+        sigma = sample_volume(g)
+        alpha = (-torch.expm1(-sigma * F["ds_eye"]))[:, None]         # (P, 1)
+        tl = (F["l0"] + t[:, None] * F["ld"]).view(1, 1, P, 2)
+        L_d = gs(D, tl, mode="bilinear", padding_mode="border",
+                 align_corners=False).view(1, P).t()                  # (P, 1)
+        s_vol = phase * L_d
+        if multiple:
+            L_i = gs(I, tl, mode="bilinear", padding_mode="border",
+                     align_corners=False).view(F["ch_ind"], P).t()    # (P, 1|3)
+            s_vol = s_vol + INV_4PI * L_i
+        c = alpha * (base * s_vol)                                    # premultiplied (P, 3)
+        if F["front"]:
+            C = C + Tr * c                                            # under
+        else:
+            C = c + (1.0 - alpha) * C                                 # over
+        Tr = Tr * (1.0 - alpha)
+        # (2) light pass
+        gt = F["tg0"] + s_i * F["tgs"]                                # (Q, 3)
+        sig_l = sample_volume(gt).view(1, 1, R, R)
+        D = D * torch.exp(-sig_l * F["ds_light"])
+        if multiple:
+            grid = (F["tex_uv"][None] + F["taps"][i][:, None, None, :]).view(1, K * R, R, 2)
+            blurred = gs(I, grid, mode="bilinear", padding_mode="border",
+                         align_corners=False).view(1, F["ch_ind"], K, R, R).mean(dim=2)
+            a_ind = -torch.expm1(-sig_l * (1.0 - F["albedo_ind"]).view(1, -1, 1, 1)
+                                 * F["ds_light"])
+            inside = (gt.abs() <= 1.0).all(dim=1).view(1, 1, R, R)   # ray inside the box
+            I = torch.where(inside, blurred * (1.0 - a_ind), I)
+    return C + Tr * F["background"]
+
+
+# ---------------------------------------------------------------------------
+# timing
+
+
+def time_eager(torch, fn, frames, warmup, cuda):
+    for _ in range(warmup):
+        fn()
+    return _median_ms(torch, fn, frames, cuda)
+
+
+def _median_ms(torch, fn, frames, cuda):
+    ms = []
+    for _ in range(frames):
+        if cuda:
+            e0, e1 = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
+            e0.record()
+            fn()
+            e1.record()
+            e1.synchronize()
+            ms.append(e0.elapsed_time(e1))
+        else:
+            t = time.perf_counter()
+            fn()
+            ms.append((time.perf_counter() - t) * 1e3)
+    return float(np.median(ms)), ms
+
+
+def capture_graph(torch, F, method):
+    """Capture the whole slice loop; returns (graph, static output)."""
+    s = torch.cuda.Stream()
+    s.wait_stream(torch.cuda.current_stream())
+    with torch.cuda.stream(s):                       # warm up on a side stream (as documented)
+        for _ in range(2):
+            render_frame(torch, F, method)
+    torch.cuda.current_stream().wait_stream(s)
+    torch.cuda.synchronize()
+    g = torch.cuda.CUDAGraph()
+    with torch.cuda.graph(g):
+        out = render_frame(torch, F, method)
+    torch.cuda.synchronize()
+    return g, out
+
+
+def run(torch, device, n_vox, pixels, slices, light_buffer, frames_eager, frames_graph,
+        use_graph, ref_backend, log):
+    from volgi.methods import render
+    cuda = device.startswith("cuda")
+    rows = []
+    for method in ("shadowed", "multiple"):
+        t0 = time.perf_counter()
+        scene, medium = make_scene(n_vox, pixels, slices, light_buffer, method)
+        check_scene(scene, medium, method)
+        F = frame_constants(scene, medium, method, torch, device)
+        setup_s = time.perf_counter() - t0
+        H, W = F["H"], F["W"]
+
+        def fn():
+            return render_frame(torch, F, method)
+
+        with torch.no_grad():
+            t0 = time.perf_counter()
+            img = fn()
+            if cuda:
+                torch.cuda.synchronize()
+            first_s = time.perf_counter() - t0
+            eager_ms, eager_all = time_eager(torch, fn, frames_eager, 2, cuda)
+            img = fn().reshape(H, W, 3).cpu().numpy()
+            graph_ms = graph_all = None
+            graph_l2 = None
+            if use_graph:
+                g, out = capture_graph(torch, F, method)
+                for _ in range(3):
+                    g.replay()
+                graph_ms, graph_all = _median_ms(torch, g.replay, frames_graph, True)
+                g_img = out.reshape(H, W, 3).cpu().numpy()
+                graph_l2 = rel_l2(g_img, img)
+                del g, out
+        ref_err = l2 = None
+        ref_s = None
+        try:
+            t0 = time.perf_counter()
+            ref = render(scene, method, ref_backend, medium=medium).image
+            ref_s = time.perf_counter() - t0
+            l2 = rel_l2(img, ref)
+        except Exception as e:  # noqa: BLE001  (e.g. no array_api_compat on the machine)
+            ref_err = f"{type(e).__name__}: {e}"
+            log(f"reference {method} on {ref_backend} failed: {ref_err}")
+        row = dict(method=method, eager_ms=eager_ms, graph_ms=graph_ms,
+                   rel_l2_vs_reference=l2, graph_vs_eager_rel_l2=graph_l2,
+                   reference_backend=ref_backend, reference_s=ref_s, reference_error=ref_err,
+                   setup_s=setup_s, first_frame_s=first_s, eager_frames_ms=eager_all,
+                   graph_frames_ms=graph_all, indirect_channels=(F["ch_ind"] if method == "multiple"
+                                                                else None),
+                   taps=(F["K"] if method == "multiple" else None),
+                   front_to_back=bool(F["front"]),
+                   image_mean=float(img.mean()))
+        rows.append(row)
+        log(f"  {method}: eager {eager_ms:.3f} ms, graph "
+            f"{'-' if graph_ms is None else f'{graph_ms:.3f} ms'}, relL2 "
+            f"{'-' if l2 is None else f'{l2:.2e}'} (setup {setup_s:.1f} s, "
+            f"reference {'-' if ref_s is None else f'{ref_s:.1f} s'})")
+        del fn, F
+        if cuda:
+            torch.cuda.empty_cache()
+    return rows
+
+
+def table(rows):
+    lines = [f"{'method':9s} {'eager ms':>10s} {'graph ms':>10s} {'rel L2 vs ref':>14s}"]
+    for r in rows:
+        g = "-" if r["graph_ms"] is None else f"{r['graph_ms']:.3f}"
+        e = "-" if r["rel_l2_vs_reference"] is None else f"{r['rel_l2_vs_reference']:.3e}"
+        lines.append(f"{r['method']:9s} {r['eager_ms']:10.3f} {g:>10s} {e:>14s}")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--small", action="store_true", help="cpu, 32^3, 64x64, 32 slices, no graph")
+    ap.add_argument("--frames", type=int, default=20, help="timed graph frames (eager: a quarter)")
+    args = ap.parse_args(argv)
+    import torch
+
+    def log(msg):
+        print(msg, flush=True)
+
+    argv_list = sys.argv[1:] if argv is None else list(argv)
+    out = dict(command=" ".join(["python", "-m", "bench.torch_baseline"] + argv_list),
+               python=platform.python_version(), numpy=np.__version__, torch=torch.__version__)
+    if args.small:
+        device, size = "cpu", dict(volume=32, pixels=64, slices=32, light_buffer=32)
+        use_graph, ref_backend = False, "torch"
+        fe, fg = 3, 0
+        out["device"] = "cpu"
+    else:
+        if not torch.cuda.is_available():
+            raise SystemExit("no CUDA device for torch (use --small on the cpu)")
+        device, size = "cuda:0", dict(volume=256, pixels=512, slices=512, light_buffer=256)
+        use_graph, ref_backend = True, "torch-cuda"
+        fe, fg = max(3, args.frames // 4), max(5, args.frames)
+        out["device"] = torch.cuda.get_device_name(0)
+        out["cuda"] = torch.version.cuda
+    torch.manual_seed(0)
+    out["size"] = size
+    out["frames"] = dict(eager=fe, graph=fg if use_graph else 0, warmup=2)
+    log(f"torch baseline on {out['device']} (torch {torch.__version__}): "
+        f"{size['volume']}^3, {size['pixels']}x{size['pixels']}, {size['slices']} slices, "
+        f"light buffer {size['light_buffer']}")
+    rows = run(torch, device, size["volume"], size["pixels"], size["slices"],
+               size["light_buffer"], fe, fg, use_graph, ref_backend, log)
+    out["rows"] = rows
+    log(table(rows))
+    os.makedirs(args.out, exist_ok=True)
+    path = os.path.join(args.out, "torch_baseline.json")
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(out, f, indent=2, default=str)
+    os.replace(tmp, path)
+    log(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
