@@ -1,0 +1,94 @@
+"""The ``volgi`` command line: outputs, one-line errors, nothing half-written."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from volgi.cli import main
+
+SCENE = """
+[volume]
+source = "sphere"
+resolution = 12
+
+[medium]
+density_scale = 3.0
+albedo = 0.8
+
+[light]
+direction = [0.5, -1.0, 0.0]
+
+[camera]
+width = 16
+height = 12
+
+[render]
+method = "shadowed"
+slices = 16
+light_buffer = 16
+"""
+
+
+@pytest.fixture
+def scene_file(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text(SCENE)
+    return p
+
+
+def test_render_npy_is_linear_float32(scene_file, tmp_path):
+    out = tmp_path / "img.npy"
+    assert main(["render", str(scene_file), "-q", "-o", str(out)]) == 0
+    img = np.load(out)
+    assert img.dtype == np.float32 and img.shape == (12, 16, 3) and img.max() > 0
+
+
+def test_render_png_and_overrides(scene_file, tmp_path):
+    out = tmp_path / "img.png"
+    assert main(["render", str(scene_file), "--method", "multiple", "--width", "8",
+                 "--height", "8", "--slices", "8", "-q", "-o", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob(".*tmp"))
+
+
+@pytest.mark.parametrize("edit, words", [
+    (("density_scale = 3.0", "density_scale = -1.0"), ["s.toml", "medium.density_scale"]),
+    (("albedo = 0.8", "albedoo = 0.8"), ["s.toml", "medium.albedoo", "albedo"]),
+    (('source = "sphere"', 'source = "missing.npy"'), ["volume.source"]),
+])
+def test_bad_scene_is_one_line_exit_2_and_writes_nothing(scene_file, tmp_path, capsys, edit, words):
+    scene_file.write_text(SCENE.replace(*edit))
+    out = tmp_path / "never.png"
+    assert main(["render", str(scene_file), "-q", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("volgi: error:")
+    for w in words:
+        assert w in err
+    assert not out.exists() and not list(tmp_path.glob("*.png"))
+
+
+def test_bad_output_suffix_and_unknown_scene(scene_file, tmp_path, capsys):
+    assert main(["render", str(scene_file), "-o", str(tmp_path / "x.jpg")]) == 2
+    assert main(["render", "no_such_scene", "-o", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err
+    assert "--output" in err and "no_such_scene" in err and "Traceback" not in err
+
+
+def test_scenes_lists_builtins(capsys):
+    assert main(["scenes"]) == 0
+    out = capsys.readouterr().out
+    for name in ("cloud", "wax_back", "wax_front", "head", "frog", "slab", "sphere"):
+        assert name in out
+
+
+def test_console_script_help_and_no_traceback(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "volgi.cli", "render", "--help"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and "--method" in r.stdout and "--backend" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "volgi.cli", "render", "nope", "-o",
+                        str(tmp_path / "a.png")], capture_output=True, text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
