@@ -3,39 +3,38 @@
 Stages, in the order :func:`run_bench` runs them:
 
 1. ``load_scenes``: built-in names or TOML paths, with the preset's overrides
-   (image size, volume resolution, fixed render keys) and a hash of the result.
+   (image size, volume resolution, fixed render keys) and a hash of the result
+   (:mod:`bench.cases`).
 2. ``build_runs``: the matrix, with sweep keys that do not apply to a
-   method/backend dropped and duplicate runs merged.
+   method/backend dropped and duplicate runs merged (:mod:`bench.matrix`).
 3. per scene, ``reference``: ``raymarch_single`` and ``pathtrace`` (through
    :func:`volgi.reference_cache.reference_image` when it is there), kept as rows.
 4. per run, ``time_render``: a warm-up call (its time is the compile/first-call
-   time), then ``repeat`` timed calls, CUDA synchronised; the image is checked
-   finite, scored against its primary reference and ``pathtrace``
-   (:mod:`bench.metrics`) and saved (PNG + NPY).
+   time), then ``repeat`` timed calls, CUDA synchronised (:mod:`bench.timing`);
+   the image is checked finite, scored against its primary reference and
+   ``pathtrace`` (:mod:`bench.metrics`) and saved (PNG + NPY).
 5. ``finish``: missing scores filled in, contact sheets, plots, ``report.md``.
 
 Every row is written to the :class:`~bench.store.ResultStore` as soon as it is
-finished; a rerun into the same folder skips rows already done.
+finished; a rerun into the same folder skips rows already done. Every row
+records where it ran (:mod:`bench.environment`).
+
+The helpers of stages 1-4 live in those modules and are importable from here
+too. :class:`Bench` and :func:`load_scenes` look ``prepare_medium``,
+``reference_render``, ``backend_unavailable``, ``_resolve_scene`` and
+:data:`GPU_BACKENDS` up in this module, so a test can replace them here.
 """
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import importlib.metadata
-import inspect
-import itertools
-import os
-import platform
-import subprocess
 import sys
 import threading
 import time
 import traceback
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Optional
 
 import numpy as np
 
@@ -43,11 +42,18 @@ from volgi import methods as vm
 from volgi.imageio import save_npy, save_png
 
 from . import metrics as bm
-from .presets import (PRIMARY_REFERENCE, REFERENCE_BACKEND, SWEEP_BACKENDS, SWEEP_METHODS,
-                      Preset)
+from .cases import (SceneCase, apply_overrides, default_scenes, downsample_medium,  # noqa: F401
+                    prepare_medium, reference_render, scene_hash)
+from .cases import resolve_scene as _resolve_scene
+from .environment import (LIBRARIES, REPO, backend_unavailable, cpu_name,  # noqa: F401
+                          device_name, git_commit, library_versions)
+from .matrix import (Run, applies, build_runs, coerce_settings, peer_backend,  # noqa: F401
+                     sweep_points)
+from .presets import PRIMARY_REFERENCE, REFERENCE_BACKEND, Preset
 from .store import ResultStore, row_key, settings_str
+from .timing import (Clock, info_seconds, seconds_from_info, synchronize,  # noqa: F401
+                     time_render, timing_fields)
 
-REPO = Path(__file__).resolve().parents[1]
 #: Exceptions that mean "this method/backend is not available here" (row skipped,
 #: the remaining settings of the same method/backend are skipped at once).
 UNAVAILABLE = (ImportError, NotImplementedError, vm.MethodError)
@@ -59,8 +65,6 @@ MITSUBA_CPU_SPP = 64
 #: Backends whose rows are scored on a worker thread while the next GPU run goes
 #: on (CPU timings never share the CPU with scoring: the queue is drained first).
 GPU_BACKENDS = ("torch-cuda", "warp-cuda")
-LIBRARIES = ("numpy", "torch", "warp-lang", "scikit-image", "colour-science", "matplotlib",
-             "tqdm", "vtk", "pyvista", "mitsuba")
 
 
 # --- configuration -----------------------------------------------------------
@@ -102,8 +106,10 @@ class BenchConfig:
 
     @classmethod
     def from_preset(cls, preset: Preset, out, **overrides) -> "BenchConfig":
-        fields = {f.name for f in dataclasses.fields(cls)}
-        kw = {k: getattr(preset, k) for k in fields if hasattr(preset, k)}
+        """The preset's fields (``name`` as ``preset``, containers copied), then
+        the ``overrides`` that are not None."""
+        kw = {f.name: getattr(preset, f.name) for f in dataclasses.fields(preset)
+              if f.name != "name"}
         kw.update(scenes=list(preset.scenes), sweep=dict(preset.sweep),
                   fixed=dict(preset.fixed), backend_sweep=dict(preset.backend_sweep),
                   preset=preset.name)
@@ -111,236 +117,14 @@ class BenchConfig:
         return cls(out=Path(out), **kw)
 
 
-@dataclass
-class SceneCase:
-    """A scene as the bench renders it (after overrides) and its prepared medium."""
-
-    name: str
-    scene: Any
-    scene_hash: str
-    medium: Any = None
-    medium_error: Optional[str] = None
-    notes: list = field(default_factory=list)
+# Every preset field but ``name`` is a config field of the same name, so that
+# ``from_preset`` carries it over (the two keep their own defaults: a preset's
+# are a bench run's, a bare ``BenchConfig``'s run nothing it was not given).
+assert {f.name for f in dataclasses.fields(Preset)} - {"name"} <= \
+    {f.name for f in dataclasses.fields(BenchConfig)}, "Preset field missing from BenchConfig"
 
 
-@dataclass(frozen=True)
-class Run:
-    """One cell of the matrix. ``settings`` are render keys (plus ``features:
-    full`` for the full-pipeline baseline); ``role`` is ``mode``,
-    ``full_features`` or ``peer``."""
-
-    scene: str
-    method: str
-    backend: str
-    settings: tuple  # sorted (key, value) pairs, hashable
-    role: str = "mode"
-
-    @property
-    def settings_dict(self) -> dict:
-        return dict(self.settings)
-
-    @property
-    def render_settings(self) -> dict:
-        return {k: v for k, v in self.settings if k != "features"}
-
-
-class Clock:
-    """Wall time split into rendering (``render``) and the bench's own buckets."""
-
-    def __init__(self):
-        self.t0 = time.perf_counter()
-        self.buckets: dict[str, float] = {}
-        self._lock = threading.Lock()
-
-    @contextmanager
-    def measure(self, bucket: str):
-        t = time.perf_counter()
-        try:
-            yield
-        finally:
-            dt = time.perf_counter() - t
-            with self._lock:
-                self.buckets[bucket] = self.buckets.get(bucket, 0.0) + dt
-
-    @property
-    def total(self) -> float:
-        return time.perf_counter() - self.t0
-
-    def summary(self) -> dict:
-        total = self.total
-        render = self.buckets.get("render", 0.0)
-        overhead = max(total - render, 0.0)
-        return {"total_s": total, "render_s": render, "overhead_s": overhead,
-                "overhead_pct": 100.0 * overhead / total if total > 0 else 0.0,
-                "buckets": dict(self.buckets)}
-
-
-# --- environment ---------------------------------------------------------------
-def library_versions() -> dict:
-    """Installed versions of the libraries the bench touches (no imports)."""
-    out = {"python": platform.python_version()}
-    for name in LIBRARIES:
-        try:
-            out[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            pass
-    return out
-
-
-def git_commit() -> str:
-    """``HEAD`` of the repository, with ``+dirty`` when tracked files changed."""
-    try:
-        head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=REPO,
-                              capture_output=True, text=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=REPO, capture_output=True, text=True,
-                               timeout=10).stdout.strip()
-        return (head + ("+dirty" if dirty else "")) or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
-def cpu_name() -> str:
-    name = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                name = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{name} ({os.cpu_count()} cores)"
-
-
-def device_name(backend: str) -> str:
-    """A readable name of the device a backend runs on."""
-    try:
-        if backend == "torch-cuda":
-            import torch
-            return torch.cuda.get_device_name(0)
-        if backend in ("warp-cuda", "warp"):
-            from gpu_warp.device import cuda_available, init_warp
-            if cuda_available():
-                return init_warp().get_device("cuda:0").name
-    except Exception:  # noqa: BLE001 - a name is best effort
-        pass
-    return cpu_name()
-
-
-def backend_unavailable(backend: str) -> Optional[str]:
-    """Why ``backend`` cannot run here, or None when it can."""
-    try:
-        if backend in ("torch", "torch-cuda"):
-            import torch
-            if backend == "torch-cuda" and not torch.cuda.is_available():
-                return "torch finds no CUDA device"
-        elif backend in ("warp", "warp-cpu", "warp-cuda"):
-            from gpu_warp.device import cuda_available, init_warp
-            init_warp()
-            if backend == "warp-cuda" and not cuda_available():
-                return "Warp finds no CUDA device"
-        elif backend not in vm.BACKENDS:
-            return f"unknown backend {backend!r}"
-    except Exception as exc:  # noqa: BLE001 - any import failure is a reason
-        return f"{type(exc).__name__}: {exc}"
-    return None
-
-
-def synchronize(backend: str) -> None:
-    """Wait for queued device work of ``backend`` (no-op on CPU backends)."""
-    if backend == "torch-cuda":
-        import torch
-        torch.cuda.synchronize()
-    elif backend in ("warp-cuda", "warp"):
-        from gpu_warp.device import cuda_available, init_warp
-        if cuda_available():
-            init_warp().synchronize_device("cuda:0")
-
-
-# --- stage 1: scenes -------------------------------------------------------------
-def prepare_medium(scene):
-    """The scene's :class:`~volgi.medium.GridMedium` (hook: tests replace it)."""
-    from cpu_reference.transfer import prepare_medium as _prepare
-    return _prepare(scene)
-
-
-def _resolve_scene(item):
-    """A Scene from a Scene, a built-in name or a TOML path."""
-    from volgi.scene import Scene
-    if isinstance(item, Scene):
-        return item
-    path = Path(str(item))
-    if not path.suffix:
-        from volgi.scenes import builtin_scenes
-        scenes = builtin_scenes()
-        if str(item) not in scenes:
-            raise ValueError(f"scene: no built-in scene {item!r} (have: {', '.join(sorted(scenes))})")
-        path = Path(scenes[str(item)])
-    from volgi.scene_io import load_scene
-    return load_scene(path)
-
-
-def default_scenes(max_scenes: Optional[int]) -> list:
-    """Built-in scene names: those in :data:`bench.presets.QUICK_SCENES` first."""
-    from volgi.scenes import builtin_scenes
-
-    from .presets import QUICK_SCENES
-    names = sorted(builtin_scenes())
-    ordered = [n for n in QUICK_SCENES if n in names] + [n for n in names
-                                                         if n not in QUICK_SCENES]
-    return ordered[:max_scenes] if max_scenes else ordered
-
-
-def apply_overrides(scene, cfg: BenchConfig):
-    """The scene with the config's image size, volume resolution and fixed keys."""
-    if cfg.width or cfg.height:
-        scene = scene.with_camera(width=int(cfg.width or scene.camera.width),
-                                  height=int(cfg.height or scene.camera.height))
-    if cfg.volume_max and scene.volume.path is None:
-        res = scene.volume.resolution
-        f = cfg.volume_max / max(res)
-        if f < 1.0:
-            new = tuple(max(1, int(round(r * f))) for r in res)
-            scene = replace(scene, volume=replace(scene.volume, resolution=new))
-    if cfg.fixed:
-        scene = scene.with_render(**coerce_settings(cfg.fixed, scene))
-    return scene
-
-
-def downsample_medium(medium, volume_max: int):
-    """Box-filter a file volume's medium so its longest side is at most ``volume_max``.
-
-    The box is kept; each axis is reduced by the same integer factor (block
-    mean of ``sigma_t``, albedo and emission).
-    """
-    nz, ny, nx = medium.sigma_t.shape
-    f = int(np.ceil(max(nx, ny, nz) / volume_max))
-    if f <= 1:
-        return medium
-
-    def pool(a):
-        if a is None:
-            return None
-        z, y, x = (s // f * f or s for s in a.shape[:3])
-        a = a[:z, :y, :x]
-        fz, fy, fx = (f if s >= f else 1 for s in a.shape[:3])
-        shp = (a.shape[0] // fz, fz, a.shape[1] // fy, fy, a.shape[2] // fx, fx) + a.shape[3:]
-        return a.reshape(shp).mean(axis=(1, 3, 5)).astype(np.float32)
-
-    return replace(medium, sigma_t=pool(medium.sigma_t), albedo=pool(medium.albedo),
-                   emission=pool(medium.emission))
-
-
-def scene_hash(scene) -> str:
-    """A short hash of everything that defines the rendered scene."""
-    h = hashlib.sha1(repr(replace(scene, path=None)).encode())
-    p = scene.volume.path
-    if p is not None and Path(p).exists():
-        st = Path(p).stat()
-        h.update(f"{st.st_size}:{st.st_mtime_ns}".encode())
-    return h.hexdigest()[:12]
-
-
+# --- stage 1: scenes (helpers in bench.cases) ------------------------------------
 def load_scenes(cfg: BenchConfig) -> list[SceneCase]:
     """Stage 1: the scenes of the run, overridden, hashed (media prepared later)."""
     items = list(cfg.scenes) or default_scenes(cfg.max_scenes)
@@ -352,205 +136,6 @@ def load_scenes(cfg: BenchConfig) -> list[SceneCase]:
     if len(set(names)) != len(names):
         raise ValueError(f"scene: names must be unique, got {names}")
     return cases
-
-
-# --- stage 2: the matrix ------------------------------------------------------------
-def coerce_settings(settings: dict, scene=None) -> dict:
-    """Render keys with values of the :class:`~volgi.scene.RenderSpec` field types."""
-    from volgi import scene as vs
-    spec = scene.render if scene is not None else vs.RenderSpec()
-    choices = {"sampler": vs.SAMPLERS, "precision": vs.PRECISIONS, "blur": vs.BLUR_PLACEMENTS,
-               "jitter": vs.JITTER_PATTERNS}
-    out = {}
-    for k, v in settings.items():
-        if k == "features":
-            out[k] = v
-            continue
-        if not hasattr(spec, k):
-            raise ValueError(f"sweep: {k!r} is not a [render] key (have: "
-                           f"{', '.join(f.name for f in dataclasses.fields(spec))})")
-        default = getattr(spec, k)
-        if isinstance(default, bool):
-            v = v if isinstance(v, bool) else str(v).lower() in ("1", "true", "yes", "on")
-        elif isinstance(default, int):
-            v = int(v)
-        elif isinstance(default, float):
-            v = float(v)
-        elif isinstance(default, tuple):
-            v = tuple(float(x) for x in (v if isinstance(v, (list, tuple)) else str(v).split("/")))
-        else:
-            v = str(v)
-        if k in choices and v not in choices[k]:
-            raise ValueError(f"sweep: {k} must be one of {', '.join(choices[k])}, got {v!r}")
-        out[k] = v
-    return out
-
-
-def sweep_points(sweep: dict, mode: str = "product") -> list[dict]:
-    """The settings of a sweep: every combination (``product``) or one key at a
-    time around the first values (``axes``). An empty sweep is one empty point."""
-    if not sweep:
-        return [{}]
-    keys = list(sweep)
-    values = [list(sweep[k]) for k in keys]
-    if mode == "product":
-        return [dict(zip(keys, combo)) for combo in itertools.product(*values)]
-    if mode != "axes":
-        raise ValueError(f"sweep: mode must be product or axes, got {mode!r}")
-    base = {k: v[0] for k, v in zip(keys, values)}
-    points = [dict(base)]
-    for k, vals in zip(keys, values):
-        for v in vals[1:]:
-            points.append({**base, k: v})
-    return points
-
-
-def applies(key: str, method: str, backend: str) -> bool:
-    """Whether sweep key ``key`` changes ``method`` on ``backend``."""
-    if key in SWEEP_METHODS and method not in SWEEP_METHODS[key]:
-        return False
-    if key in SWEEP_BACKENDS and backend not in SWEEP_BACKENDS[key]:
-        return False
-    return True
-
-
-def build_runs(cases: list[SceneCase], cfg: BenchConfig) -> list[Run]:
-    """Stage 2: the matrix, duplicate-free, in scene, method, backend, setting order."""
-    runs, seen = [], set()
-
-    def add(run):
-        if run not in seen:
-            seen.add(run)
-            runs.append(run)
-
-    for case in cases:
-        for method in cfg.methods:
-            for backend in cfg.backends:
-                sweep = {**cfg.sweep, **cfg.backend_sweep.get(backend, {})}
-                points = [coerce_settings(p, case.scene) for p in sweep_points(sweep, cfg.sweep_mode)]
-                first = None
-                for p in points:
-                    s = tuple(sorted((k, v) for k, v in p.items() if applies(k, method, backend)))
-                    first = s if first is None else first
-                    add(Run(case.name, method, backend, s))
-                if cfg.features_check and method in vm.METHODS and first is not None and \
-                        (cfg.features_backends is None or backend in cfg.features_backends):
-                    add(Run(case.name, method, backend, tuple(sorted(first + (("features", "full"),))),
-                            role="full_features"))
-        for peer in cfg.peers:
-            add(Run(case.name, peer, peer_backend(peer), (), role="peer"))
-    return runs
-
-
-def peer_backend(peer: str) -> str:
-    return {"vtk": "pyvista", "mitsuba": "mitsuba"}.get(peer, peer)
-
-
-# --- stage 3: references ---------------------------------------------------------------
-def reference_render(scene, medium, method: str, spp: int, max_depth: Optional[int],
-                     cache_dir: Path, refresh: bool = False):
-    """Render a ground truth; returns ``(image, std_error or None, info)``.
-
-    Goes through :func:`volgi.reference_cache.reference_image` (cached on disk)
-    when it exists, else straight through :func:`volgi.methods.render`.
-    """
-    changes = {"spp": int(spp)}
-    if max_depth:
-        changes["max_depth"] = int(max_depth)
-    scene = scene.with_render(**changes)
-    try:
-        from volgi.reference_cache import reference_image
-    except ImportError:
-        reference_image = None
-    if reference_image is not None:
-        kw = {"method": method, "backend": REFERENCE_BACKEND, "spp": int(spp),
-              "cache_dir": cache_dir}
-        params = inspect.signature(reference_image).parameters
-        if "medium" in params:
-            kw["medium"] = medium
-        if "max_depth" in params and max_depth:
-            kw["max_depth"] = int(max_depth)
-        if refresh:
-            kw["refresh"] = True
-        kw = {k: v for k, v in kw.items()
-              if k in params or any(p.kind is p.VAR_KEYWORD for p in params.values())}
-        out = reference_image(scene, **kw)
-    else:
-        out = vm.render(scene, method, REFERENCE_BACKEND, medium=medium)
-    return _unpack_reference(out)
-
-
-def _unpack_reference(out):
-    if isinstance(out, tuple):
-        image = out[0]
-        std = out[1] if len(out) > 1 else None
-        info = out[2] if len(out) > 2 and isinstance(out[2], dict) else {}
-    elif isinstance(out, dict):
-        image, std, info = out["image"], out.get("std_error"), dict(out.get("info", {}))
-    else:
-        image, std, info = out.image, getattr(out, "std_error", None), dict(getattr(out, "info", {}) or {})
-    image = np.asarray(image, dtype=np.float32)
-    std = None if std is None else np.asarray(std, dtype=np.float32)
-    return image, std, info
-
-
-# --- stage 4: timing ---------------------------------------------------------------------
-def time_render(fn: Callable[[], Any], repeat: int, backend: str,
-                seconds_of: Callable[[Any], Optional[float]] = lambda r: None):
-    """Warm-up call, then ``repeat`` timed calls, each synchronised on ``backend``.
-
-    Returns
-    -------
-    result : Any
-        The last call's result.
-    compile_s : float
-        Wall time of the warm-up (compile / first-call time).
-    times : list of float
-        Wall time of each timed call (``perf_counter``).
-    own : list of float
-        The method's own timings (``seconds_of(result)``) where it reports them.
-    """
-    synchronize(backend)
-    t = time.perf_counter()
-    result = fn()
-    synchronize(backend)
-    compile_s = time.perf_counter() - t
-    times, own = [], []
-    for _ in range(max(int(repeat), 0)):
-        synchronize(backend)
-        t = time.perf_counter()
-        result = fn()
-        synchronize(backend)
-        times.append(time.perf_counter() - t)
-        s = seconds_of(result)
-        if s is not None:
-            own.append(float(s))
-    if not times:  # repeat 0: the warm-up is all there is
-        times = [compile_s]
-    return result, compile_s, times, own
-
-
-def _timing_fields(compile_s, times, own) -> dict:
-    t = np.asarray(times, dtype=np.float64)
-    out = {"compile_s": float(compile_s), "time_median": float(np.median(t)),
-           "time_min": float(t.min()), "time_max": float(t.max()),
-           "time_std": float(t.std()), "repeats": int(t.size)}
-    if own:
-        out["method_seconds_median"] = float(np.median(own))
-    return out
-
-
-def _info_seconds(result) -> Optional[float]:
-    return _seconds_from_info(getattr(result, "info", None) or {})
-
-
-def _seconds_from_info(info: dict) -> Optional[float]:
-    """A method's own render time: ``info["seconds"]`` (a number or ``{"total": ...}``)
-    or ``info["time_s"]``."""
-    s = info.get("seconds", info.get("time_s"))
-    if isinstance(s, dict):
-        s = s.get("total")
-    return float(s) if isinstance(s, (int, float)) else None
 
 
 # --- the bench ----------------------------------------------------------------------------
@@ -668,7 +253,7 @@ class Bench:
             self._add(row)
             return
         cached = info.get("cache") == "hit" or bool(info.get("cached"))
-        secs = _seconds_from_info(info) or wall
+        secs = seconds_from_info(info) or wall
         row.update(status="ok", reason="", time_median=secs, time_min=secs, time_max=secs,
                    time_std=0.0, repeats=1, compile_s=wall, wall_s=wall, cached=cached,
                    spp=int(info.get("spp", spp)) if method == "pathtrace" else None,
@@ -698,7 +283,7 @@ class Bench:
                 _, _, info = reference_render(case.scene, case.medium, "pathtrace", k,
                                               self.cfg.ref_max_depth, self.out / "cache",
                                               refresh=True)
-            secs = _seconds_from_info(info) or (time.perf_counter() - t)
+            secs = seconds_from_info(info) or (time.perf_counter() - t)
         except Exception:  # noqa: BLE001 - keep the first call's time
             return
         per = secs / k
@@ -807,7 +392,7 @@ class Bench:
 
         with self.clock.measure("render"):
             result, compile_s, times, own = time_render(call, self.cfg.repeat, run.backend,
-                                                        _info_seconds)
+                                                        info_seconds)
         image = np.asarray(result.image, dtype=np.float32)
         if image.shape != (scene.camera.height, scene.camera.width, 3):
             raise ValueError(f"{run.method} returned an image of shape {image.shape}")
@@ -818,7 +403,7 @@ class Bench:
                  "features_key": feats.key() if feats is not None else "",
                  "device": self._readable_device(result.info.get("device"),
                                                  self._device(run.backend), run.backend)}
-        return image, _timing_fields(compile_s, times, own), extra
+        return image, timing_fields(compile_s, times, own), extra
 
     def _run_peer(self, case: SceneCase, run: Run):
         if run.method == "vtk":
@@ -845,7 +430,7 @@ class Bench:
         image = np.asarray(out[0], dtype=np.float32)
         if not np.all(np.isfinite(image)):
             raise FloatingPointError(f"peer {run.method} produced non-finite pixels")
-        timing = _timing_fields(compile_s, own or times, [])
+        timing = timing_fields(compile_s, own or times, [])
         timing["wall_median"] = float(np.median(times))
         notes = out[2] if len(out) > 2 else ""
         if run.method == "mitsuba":

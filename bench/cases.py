@@ -1,0 +1,168 @@
+"""The scenes of a bench run and their ground truths.
+
+A :class:`SceneCase` is a scene as the bench renders it: resolved from a
+built-in name or a TOML path, with the config's overrides (image size, volume
+resolution, fixed render keys) applied, hashed, and later given its prepared
+medium (a file volume box-filtered to ``volume_max``). :func:`reference_render`
+renders a scene's ground truth (``raymarch_single`` or ``pathtrace``), cached
+on disk where :mod:`volgi.reference_cache` is there.
+"""
+from __future__ import annotations
+
+import hashlib
+import inspect
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Optional
+
+import numpy as np
+
+from volgi import methods as vm
+
+from .matrix import coerce_settings
+from .presets import REFERENCE_BACKEND
+
+if TYPE_CHECKING:
+    from .runner import BenchConfig
+
+
+@dataclass
+class SceneCase:
+    """A scene as the bench renders it (after overrides) and its prepared medium."""
+
+    name: str
+    scene: Any
+    scene_hash: str
+    medium: Any = None
+    medium_error: Optional[str] = None
+    notes: list = field(default_factory=list)
+
+
+def prepare_medium(scene):
+    """The scene's :class:`~volgi.medium.GridMedium` (hook: tests replace it)."""
+    from cpu_reference.transfer import prepare_medium as _prepare
+    return _prepare(scene)
+
+
+def resolve_scene(item):
+    """A Scene from a Scene, a built-in name or a TOML path."""
+    from volgi.scene import Scene
+    if isinstance(item, Scene):
+        return item
+    path = Path(str(item))
+    if not path.suffix:
+        from volgi.scenes import builtin_scenes
+        scenes = builtin_scenes()
+        if str(item) not in scenes:
+            raise ValueError(f"scene: no built-in scene {item!r} (have: {', '.join(sorted(scenes))})")
+        path = Path(scenes[str(item)])
+    from volgi.scene_io import load_scene
+    return load_scene(path)
+
+
+def default_scenes(max_scenes: Optional[int]) -> list:
+    """Built-in scene names: those in :data:`bench.presets.QUICK_SCENES` first."""
+    from volgi.scenes import builtin_scenes
+
+    from .presets import QUICK_SCENES
+    names = sorted(builtin_scenes())
+    ordered = [n for n in QUICK_SCENES if n in names] + [n for n in names
+                                                         if n not in QUICK_SCENES]
+    return ordered[:max_scenes] if max_scenes else ordered
+
+
+def apply_overrides(scene, cfg: BenchConfig):
+    """The scene with the config's image size, volume resolution and fixed keys."""
+    if cfg.width or cfg.height:
+        scene = scene.with_camera(width=int(cfg.width or scene.camera.width),
+                                  height=int(cfg.height or scene.camera.height))
+    if cfg.volume_max and scene.volume.path is None:
+        res = scene.volume.resolution
+        f = cfg.volume_max / max(res)
+        if f < 1.0:
+            new = tuple(max(1, int(round(r * f))) for r in res)
+            scene = replace(scene, volume=replace(scene.volume, resolution=new))
+    if cfg.fixed:
+        scene = scene.with_render(**coerce_settings(cfg.fixed, scene))
+    return scene
+
+
+def downsample_medium(medium, volume_max: int):
+    """Box-filter a file volume's medium so its longest side is at most ``volume_max``.
+
+    The box is kept; each axis is reduced by the same integer factor (block
+    mean of ``sigma_t``, albedo and emission).
+    """
+    nz, ny, nx = medium.sigma_t.shape
+    f = int(np.ceil(max(nx, ny, nz) / volume_max))
+    if f <= 1:
+        return medium
+
+    def pool(a):
+        if a is None:
+            return None
+        z, y, x = (s // f * f or s for s in a.shape[:3])
+        a = a[:z, :y, :x]
+        fz, fy, fx = (f if s >= f else 1 for s in a.shape[:3])
+        shp = (a.shape[0] // fz, fz, a.shape[1] // fy, fy, a.shape[2] // fx, fx) + a.shape[3:]
+        return a.reshape(shp).mean(axis=(1, 3, 5)).astype(np.float32)
+
+    return replace(medium, sigma_t=pool(medium.sigma_t), albedo=pool(medium.albedo),
+                   emission=pool(medium.emission))
+
+
+def scene_hash(scene) -> str:
+    """A short hash of everything that defines the rendered scene."""
+    h = hashlib.sha1(repr(replace(scene, path=None)).encode())
+    p = scene.volume.path
+    if p is not None and Path(p).exists():
+        st = Path(p).stat()
+        h.update(f"{st.st_size}:{st.st_mtime_ns}".encode())
+    return h.hexdigest()[:12]
+
+
+def reference_render(scene, medium, method: str, spp: int, max_depth: Optional[int],
+                     cache_dir: Path, refresh: bool = False):
+    """Render a ground truth; returns ``(image, std_error or None, info)``.
+
+    Goes through :func:`volgi.reference_cache.reference_image` (cached on disk)
+    when it exists, else straight through :func:`volgi.methods.render`.
+    """
+    changes = {"spp": int(spp)}
+    if max_depth:
+        changes["max_depth"] = int(max_depth)
+    scene = scene.with_render(**changes)
+    try:
+        from volgi.reference_cache import reference_image
+    except ImportError:
+        reference_image = None
+    if reference_image is not None:
+        kw = {"method": method, "backend": REFERENCE_BACKEND, "spp": int(spp),
+              "cache_dir": cache_dir}
+        params = inspect.signature(reference_image).parameters
+        if "medium" in params:
+            kw["medium"] = medium
+        if "max_depth" in params and max_depth:
+            kw["max_depth"] = int(max_depth)
+        if refresh:
+            kw["refresh"] = True
+        kw = {k: v for k, v in kw.items()
+              if k in params or any(p.kind is p.VAR_KEYWORD for p in params.values())}
+        out = reference_image(scene, **kw)
+    else:
+        out = vm.render(scene, method, REFERENCE_BACKEND, medium=medium)
+    return _unpack_reference(out)
+
+
+def _unpack_reference(out):
+    if isinstance(out, tuple):
+        image = out[0]
+        std = out[1] if len(out) > 1 else None
+        info = out[2] if len(out) > 2 and isinstance(out[2], dict) else {}
+    elif isinstance(out, dict):
+        image, std, info = out["image"], out.get("std_error"), dict(out.get("info", {}))
+    else:
+        image, std, info = out.image, getattr(out, "std_error", None), dict(getattr(out, "info", {}) or {})
+    image = np.asarray(image, dtype=np.float32)
+    std = None if std is None else np.asarray(std, dtype=np.float32)
+    return image, std, info

@@ -1,0 +1,133 @@
+"""The run matrix: scene x method x backend x setting, as :class:`Run` cells.
+
+A sweep (render key -> values) becomes points (every combination, or one key
+at a time); each point keeps only the keys that change the method on the
+backend (:data:`bench.presets.SWEEP_METHODS`, :data:`~bench.presets.SWEEP_BACKENDS`),
+so runs that would render the same image are merged.
+"""
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from volgi import methods as vm
+
+from .presets import SWEEP_BACKENDS, SWEEP_METHODS
+
+if TYPE_CHECKING:
+    from .cases import SceneCase
+    from .runner import BenchConfig
+
+
+@dataclass(frozen=True)
+class Run:
+    """One cell of the matrix. ``settings`` are render keys (plus ``features:
+    full`` for the full-pipeline baseline); ``role`` is ``mode``,
+    ``full_features`` or ``peer``."""
+
+    scene: str
+    method: str
+    backend: str
+    settings: tuple  # sorted (key, value) pairs, hashable
+    role: str = "mode"
+
+    @property
+    def settings_dict(self) -> dict:
+        return dict(self.settings)
+
+    @property
+    def render_settings(self) -> dict:
+        return {k: v for k, v in self.settings if k != "features"}
+
+
+def coerce_settings(settings: dict, scene=None) -> dict:
+    """Render keys with values of the :class:`~volgi.scene.RenderSpec` field types."""
+    from volgi import scene as vs
+    spec = scene.render if scene is not None else vs.RenderSpec()
+    choices = {"sampler": vs.SAMPLERS, "precision": vs.PRECISIONS, "blur": vs.BLUR_PLACEMENTS,
+               "jitter": vs.JITTER_PATTERNS}
+    out = {}
+    for k, v in settings.items():
+        if k == "features":
+            out[k] = v
+            continue
+        if not hasattr(spec, k):
+            raise ValueError(f"sweep: {k!r} is not a [render] key (have: "
+                           f"{', '.join(f.name for f in dataclasses.fields(spec))})")
+        default = getattr(spec, k)
+        if isinstance(default, bool):
+            v = v if isinstance(v, bool) else str(v).lower() in ("1", "true", "yes", "on")
+        elif isinstance(default, int):
+            v = int(v)
+        elif isinstance(default, float):
+            v = float(v)
+        elif isinstance(default, tuple):
+            v = tuple(float(x) for x in (v if isinstance(v, (list, tuple)) else str(v).split("/")))
+        else:
+            v = str(v)
+        if k in choices and v not in choices[k]:
+            raise ValueError(f"sweep: {k} must be one of {', '.join(choices[k])}, got {v!r}")
+        out[k] = v
+    return out
+
+
+def sweep_points(sweep: dict, mode: str = "product") -> list[dict]:
+    """The settings of a sweep: every combination (``product``) or one key at a
+    time around the first values (``axes``). An empty sweep is one empty point."""
+    if not sweep:
+        return [{}]
+    keys = list(sweep)
+    values = [list(sweep[k]) for k in keys]
+    if mode == "product":
+        return [dict(zip(keys, combo)) for combo in itertools.product(*values)]
+    if mode != "axes":
+        raise ValueError(f"sweep: mode must be product or axes, got {mode!r}")
+    base = {k: v[0] for k, v in zip(keys, values)}
+    points = [dict(base)]
+    for k, vals in zip(keys, values):
+        for v in vals[1:]:
+            points.append({**base, k: v})
+    return points
+
+
+def applies(key: str, method: str, backend: str) -> bool:
+    """Whether sweep key ``key`` changes ``method`` on ``backend``."""
+    if key in SWEEP_METHODS and method not in SWEEP_METHODS[key]:
+        return False
+    if key in SWEEP_BACKENDS and backend not in SWEEP_BACKENDS[key]:
+        return False
+    return True
+
+
+def build_runs(cases: list[SceneCase], cfg: BenchConfig) -> list[Run]:
+    """Stage 2: the matrix, duplicate-free, in scene, method, backend, setting order."""
+    runs, seen = [], set()
+
+    def add(run):
+        if run not in seen:
+            seen.add(run)
+            runs.append(run)
+
+    for case in cases:
+        for method in cfg.methods:
+            for backend in cfg.backends:
+                sweep = {**cfg.sweep, **cfg.backend_sweep.get(backend, {})}
+                points = [coerce_settings(p, case.scene) for p in sweep_points(sweep, cfg.sweep_mode)]
+                first = None
+                for p in points:
+                    s = tuple(sorted((k, v) for k, v in p.items() if applies(k, method, backend)))
+                    first = s if first is None else first
+                    add(Run(case.name, method, backend, s))
+                if cfg.features_check and method in vm.METHODS and first is not None and \
+                        (cfg.features_backends is None or backend in cfg.features_backends):
+                    add(Run(case.name, method, backend, tuple(sorted(first + (("features", "full"),))),
+                            role="full_features"))
+        for peer in cfg.peers:
+            add(Run(case.name, peer, peer_backend(peer), (), role="peer"))
+    return runs
+
+
+def peer_backend(peer: str) -> str:
+    return {"vtk": "pyvista", "mitsuba": "mitsuba"}.get(peer, peer)
