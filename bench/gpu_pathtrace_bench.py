@@ -37,12 +37,11 @@ two-render variance estimate has heavy tails, so a second z uses
 ``2 se_ours^2``, i.e. assumes Mitsuba is as noisy as we are). Mitsuba's box-filtered pixel footprint against our
 pixel-centre rays adds a small difference at silhouettes.
 
-Speed: samples/s = W * H * spp / time. Volume lookups/s: ``pathtrace`` does not
-count its lookups, so a counting replica of its kernel (same free flight,
-next-event ratio tracking, roulette and phase sampling, for this scene's
-feature set) runs on every ``--count-stride``-th pixel in x and y at
-``--count-spp`` samples; its mean lookups per sample times the timed samples/s
-is reported as an *estimate* (``lookups_estimated: true``).
+Speed: samples/s = W * H * spp / time. Volume lookups/s: the path tracer's own
+kernel, compiled with its lookup counter (``count_lookups=True``), runs over the
+whole image at ``--count-spp`` samples; its lookups per sample times the timed
+samples/s is the figure (the count is exact for those samples; the rate assumes
+the timed run makes as many lookups per sample).
 
 Writes ``DIR/gpu_pathtrace.json`` atomically (temporary file + ``os.replace``)
 and prints a table. Mitsuba failures (import, variant, render) are recorded as
@@ -89,114 +88,18 @@ def make_scene(n_vox: int, pixels: int):
 
 
 # ----------------------------------------------------------------------------- lookups
-_COUNT_KERNEL = None
-
-
-def _count_kernel():
-    """Counting replica of ``gpu_warp.pathtrace`` for sun + anisotropic phase,
-    constant albedo, achromatic, no ambient or emission (this bench's scene)."""
-    global _COUNT_KERNEL
-    if _COUNT_KERNEL is not None:
-        return _COUNT_KERNEL
-    from gpu_warp.device import init_warp
-    from gpu_warp.medium_grid import MediumGrid, sample_sigma_t
-    from gpu_warp.pathtrace import RR_THRESHOLD_T
-    from gpu_warp.phase import PhaseParams, phase_sample_direction
-    from gpu_warp.rays import CameraParams, camera_ray, ray_box
-    wp = init_warp()
-
-    @wp.kernel(enable_backward=False, module="unique")
-    def count_kernel(m: MediumGrid, cam: CameraParams, phase: PhaseParams, w_l: wp.vec3,
-                     max_depth: int, rr_depth: int, spp: int, seed: int, stride: int,
-                     lookups: wp.array2d(dtype=wp.int32)):
-        r, c = wp.tid()
-        row = r * stride
-        col = c * stride
-        state = wp.rand_init(seed, row * cam.width + col)
-        o, d = camera_ray(cam, row, col)
-        n_look = int(0)
-        majorant = m.sigma_t_max * m.extinction[0]
-        scale = m.extinction[0]
-        for _s in range(spp):
-            w = wp.vec3(1.0, 1.0, 1.0)
-            pos = o
-            dir = d
-            n_scatter = int(0)
-            while True:
-                t0, t1 = ray_box(pos, dir, m.box_min, m.box_max)
-                collided = bool(False)
-                x = pos
-                if t1 > t0 and majorant > 0.0:
-                    t = t0
-                    while True:
-                        t += -wp.log(1.0 - wp.randf(state)) / majorant
-                        if t >= t1:
-                            break
-                        x = pos + t * dir
-                        n_look += 1
-                        if wp.randf(state) * majorant < scale * sample_sigma_t(m, x):
-                            collided = True
-                            break
-                if not collided:
-                    break
-                if n_scatter >= max_depth:
-                    break
-                w = wp.cw_mul(w, m.albedo_const)
-                n_scatter += 1
-                # next-event ratio tracking towards the sun
-                lw = -w_l
-                s0, s1 = ray_box(x, lw, m.box_min, m.box_max)
-                T = float(1.0)
-                ts = s0
-                while True:
-                    ts += -wp.log(1.0 - wp.randf(state)) / majorant
-                    if ts >= s1:
-                        break
-                    n_look += 1
-                    T *= 1.0 - scale * sample_sigma_t(m, x + ts * lw) / majorant
-                    if T < RR_THRESHOLD_T:
-                        if wp.randf(state) * RR_THRESHOLD_T >= T:
-                            T = 0.0
-                            break
-                        T = RR_THRESHOLD_T
-                if n_scatter >= max_depth:
-                    break
-                if n_scatter >= rr_depth:
-                    q = wp.min(wp.max(wp.max(w[0], w[1]), w[2]), 0.95)
-                    if wp.randf(state) >= q:
-                        break
-                    w = w / q
-                if wp.max(wp.max(w[0], w[1]), w[2]) <= 0.0:
-                    break
-                dir, state = phase_sample_direction(phase, dir, state)
-                pos = x
-        lookups[r, c] = n_look
-
-    _COUNT_KERNEL = count_kernel
-    return count_kernel
-
-
-def lookups_per_sample(scene, medium, device: str, max_depth: int, rr_depth: int,
-                       spp: int, stride: int) -> dict:
-    from gpu_warp.device import init_warp
-    from gpu_warp.medium_grid import upload_medium
-    from gpu_warp.phase import phase_params
-    from gpu_warp.rays import camera_params
-    wp = init_warp()
-    kernel = _count_kernel()
-    cam = camera_params(scene.camera)
-    w_l = np.asarray(scene.light.direction, np.float64)
-    w_l = w_l / np.linalg.norm(w_l)
-    shape = (-(-cam.height // stride), -(-cam.width // stride))
-    out = wp.zeros(shape, dtype=wp.int32, device=device)
+def lookups_per_sample(scene, medium, device: str, features, max_depth: int, rr_depth: int,
+                       spp: int) -> dict:
+    """Volume lookups per sample, counted by the path tracer's own kernel
+    (``count_lookups=True``: the same code with a counter compiled in) over the
+    whole image at a few samples per pixel."""
+    from gpu_warp.pathtrace import render_pathtrace
     t0 = time.perf_counter()
-    wp.launch(kernel, dim=shape, device=device,
-              inputs=[upload_medium(medium, device), cam, phase_params(scene.medium.phase),
-                      wp.vec3(*w_l.tolist()), int(max_depth), int(rr_depth), int(spp), 12345,
-                      int(stride), out])
-    counts = out.numpy().astype(np.float64)
-    return dict(lookups_per_sample=float(counts.mean() / spp), pixels_counted=int(counts.size),
-                spp_counted=int(spp), stride=int(stride), seconds=time.perf_counter() - t0)
+    r = render_pathtrace(scene, medium, device, features, spp=spp, max_depth=max_depth,
+                         seed=12345, rr_depth=rr_depth, count_lookups=True)
+    pixels = scene.camera.width * scene.camera.height
+    return dict(lookups_per_sample=r.info["volume_lookups"] / (pixels * spp),
+                pixels_counted=pixels, spp_counted=int(spp), seconds=time.perf_counter() - t0)
 
 
 # ----------------------------------------------------------------------------- renderers
@@ -279,7 +182,6 @@ def main(argv=None) -> int:
     ap.add_argument("--no-mitsuba", action="store_true")
     ap.add_argument("--no-mitsuba-noise", action="store_true",
                     help="skip the two half-spp Mitsuba renders")
-    ap.add_argument("--count-stride", type=int, default=None, help="lookup-count pixel stride (8)")
     ap.add_argument("--count-spp", type=int, default=None, help="lookup-count spp (16)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
@@ -290,7 +192,6 @@ def main(argv=None) -> int:
     n_vox = args.volume or (32 if small else 256)
     pixels = args.pixels or (32 if small else 512)
     spp = args.spp or (16 if small else 1024)
-    stride = args.count_stride or (2 if small else 8)
     count_spp = args.count_spp or (4 if small else 16)
     t_all = time.perf_counter()
 
@@ -374,15 +275,15 @@ def main(argv=None) -> int:
                 traceback.print_exc()
             if ours_img is not None:
                 try:
-                    cnt = lookups_per_sample(scene, medium, device, depth, our_rr, count_spp, stride)
+                    cnt = lookups_per_sample(scene, medium, device, features, depth, our_rr,
+                                             count_spp)
                     cnt["lookups_per_s"] = cnt["lookups_per_sample"] * run["ours"]["samples_per_s"]
-                    cnt["lookups_estimated"] = True
-                    cnt["note"] = ("counting replica of the pathtrace kernel on a pixel subset; "
+                    cnt["note"] = ("counted by the pathtrace kernel itself at count_spp samples; "
                                    "lookups = trilinear sigma_t reads (8 voxels each)")
                     run["ours"]["lookups"] = cnt
-                    log(f"ours: ~{cnt['lookups_per_sample']:.1f} lookups/sample (estimated on "
+                    log(f"ours: {cnt['lookups_per_sample']:.1f} lookups/sample (counted on "
                         f"{cnt['pixels_counted']} px x {count_spp} spp) -> "
-                        f"~{cnt['lookups_per_s'] / 1e9:.2f} G lookups/s")
+                        f"{cnt['lookups_per_s'] / 1e9:.2f} G lookups/s")
                 except Exception as e:  # noqa: BLE001
                     run["ours"]["lookups"] = dict(error=_err(e))
                     log(f"ours: lookup count FAILED {_err(e)}")
@@ -449,7 +350,7 @@ def print_table(res: dict) -> None:
     if "ours_first_call_s" in res:
         print(f"ours first call (compile) {res['ours_first_call_s']:.2f} s", flush=True)
     hdr = (f"{'depth':>5} {'renderer':>9} {'first s':>8} {'time s':>8} {'Msamp/s':>9} "
-           f"{'Glook/s~':>9} {'speedup':>8} {'relL2':>7} {'noiseL2':>8} {'mean|z|':>8} "
+           f"{'Glook/s':>9} {'speedup':>8} {'relL2':>7} {'noiseL2':>8} {'mean|z|':>8} "
            f"{'med|z|':>7} {'<=3sig':>7} {'mean ratio':>10}")
     print(hdr)
     print("-" * len(hdr))
@@ -476,7 +377,7 @@ def print_table(res: dict) -> None:
                   f"{_f(m.get('seconds'), '8.3f'):>8} {_f(m['samples_per_s'] / 1e6, '9.1f'):>9}")
     if "mitsuba_error" in res:
         print(f"mitsuba: {res['mitsuba_error']}")
-    print("Glook/s~: estimated (counting replica on a pixel subset); z and noiseL2 use our std "
+    print("Glook/s: lookups counted by the kernel at --count-spp, times the timed samples/s; z and noiseL2 use our std "
           "error + Mitsuba's two-half-render variance where measured", flush=True)
 
 

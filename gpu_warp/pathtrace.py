@@ -57,8 +57,10 @@ RR_THRESHOLD_T = wp.constant(0.05)   # ratio tracking rouletted below this trans
 def ratio_tracking(m: MediumGrid, x: wp.vec3, w: wp.vec3, scale: float, majorant: float,
                    state: wp.uint32):
     """Unbiased transmittance from ``x`` along unit ``w`` to the box, for
-    extinction ``scale * sigma_t``; returns ``(T, state)``."""
+    extinction ``scale * sigma_t``; returns ``(T, state, lookups)`` (volume
+    lookups made, for the bench's lookups/s figure)."""
     T = float(1.0)
+    n_look = int(0)
     if majorant > 0.0:
         t0, t1 = ray_box(x, w, m.box_min, m.box_max)
         t = t0
@@ -66,13 +68,14 @@ def ratio_tracking(m: MediumGrid, x: wp.vec3, w: wp.vec3, scale: float, majorant
             t += -wp.log(1.0 - wp.randf(state)) / majorant
             if t >= t1:
                 break
+            n_look += 1
             T *= 1.0 - scale * sample_sigma_t(m, x + t * w) / majorant
             if T < RR_THRESHOLD_T:
                 if wp.randf(state) * RR_THRESHOLD_T >= T:
                     T = 0.0
                     break
                 T = RR_THRESHOLD_T
-    return T, state
+    return T, state, n_look
 
 
 @wp.func
@@ -84,8 +87,10 @@ def uniform_sphere(state: wp.uint32):
 
 @functools.lru_cache(maxsize=None)
 def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_grid: bool,
-                          emission: bool, chromatic: bool):
-    """Build the path-tracing kernel for one feature set (cached)."""
+                          emission: bool, chromatic: bool, count_lookups: bool = False):
+    """Build the path-tracing kernel for one feature set (cached). With
+    ``count_lookups`` it also writes the volume lookups of each pixel (the
+    bench's lookups/s figure); otherwise the counter is compiled out."""
     scatter = sun or ambient
 
     @wp.kernel(enable_backward=False, module="unique")
@@ -94,8 +99,10 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
                          background: wp.vec3, max_depth: int, rr_depth: int,
                          spp: int, seed: int,
                          radiance_sum: wp.array2d(dtype=wp.vec3d),
-                         radiance_sq_sum: wp.array2d(dtype=wp.vec3d)):
+                         radiance_sq_sum: wp.array2d(dtype=wp.vec3d),
+                         lookups: wp.array2d(dtype=wp.int64)):
         row, col = wp.tid()
+        n_look = wp.int64(0)
         state = wp.rand_init(seed, row * cam.width + col)
         o, d = camera_ray(cam, row, col)
         acc = wp.vec3d(0.0, 0.0, 0.0)
@@ -125,6 +132,8 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
                         if t >= t1:
                             break
                         x = pos + t * dir
+                        if wp.static(count_lookups):
+                            n_look += wp.int64(1)
                         if wp.randf(state) * majorant < scale * sample_sigma_t(m, x):
                             collided = True
                             break
@@ -151,7 +160,9 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
                     p = INV_4PI
                     if wp.static(anisotropic):
                         p = phase_eval(phase, wp.dot(w_l, -dir))
-                    T_l, state = ratio_tracking(m, x, -w_l, scale, majorant, state)
+                    T_l, state, n_nee = ratio_tracking(m, x, -w_l, scale, majorant, state)
+                    if wp.static(count_lookups):
+                        n_look += wp.int64(n_nee)
                     L = L + (p * T_l) * wp.cw_mul(w, irradiance)
                 if n_scatter >= max_depth:
                     if wp.static(not (ambient or emission)):
@@ -173,6 +184,8 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
             acc_sq = acc_sq + wp.cw_mul(Ld, Ld)
         radiance_sum[row, col] = radiance_sum[row, col] + acc
         radiance_sq_sum[row, col] = radiance_sq_sum[row, col] + acc_sq
+        if wp.static(count_lookups):
+            lookups[row, col] = lookups[row, col] + n_look
 
     return pathtrace_kernel
 
@@ -196,7 +209,8 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
                      spp: int | None = None, max_depth: int | None = None,
                      seed: int | None = None, target_rel_error: float | None = None,
                      progress: bool = False, *, batch_spp: int | None = None,
-                     rr_depth: int = 3, trace=None, **options) -> RenderResult:
+                     rr_depth: int = 3, trace=None, count_lookups: bool = False,
+                     **options) -> RenderResult:
     """Monte Carlo path tracing of the full RTE, progressive, with std errors.
 
     Parameters
@@ -221,6 +235,9 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
         Samples per pixel per launch (default ``min(spp, 16)``).
     rr_depth : int
         Russian roulette from this many scatterings on.
+    count_lookups : bool
+        Count volume lookups (free flight and next-event estimation) into
+        ``info["volume_lookups"]`` (a separately compiled kernel).
 
     Returns
     -------
@@ -238,7 +255,8 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
         raise ValueError("pathtrace: spp must be >= 2 for a standard error")
     flags = ground_truth_flags(scene, medium, features)
     kernel = make_pathtrace_kernel(flags["sun"], flags["ambient"], flags["anisotropic"],
-                                   flags["albedo_grid"], flags["emission"], flags["chromatic"])
+                                   flags["albedo_grid"], flags["emission"], flags["chromatic"],
+                                   bool(count_lookups))
     m = upload_medium(medium, dev)
     cam = camera_params(scene.camera)
     light = scene.light
@@ -247,6 +265,7 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     shape = (cam.height, cam.width)
     radiance_sum = wp.zeros(shape, dtype=wp.vec3d, device=dev)     # (H, W) of RGB, float64
     radiance_sq_sum = wp.zeros(shape, dtype=wp.vec3d, device=dev)
+    lookups = wp.zeros(shape if count_lookups else (1, 1), dtype=wp.int64, device=dev)
     inputs = [m, cam, phase_params(scene.medium.phase), wp.vec3(*w_l.tolist()),
               wp.vec3(*light.irradiance), wp.vec3(*light.ambient),
               wp.vec3(*scene.render.background), max_depth, int(rr_depth)]
@@ -255,7 +274,7 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     while n < spp:
         k = min(batch_spp, spp - n)
         wp.launch(kernel, dim=shape, inputs=inputs + [k, _batch_seed(seed, batch),
-                                                      radiance_sum, radiance_sq_sum],
+                                                      radiance_sum, radiance_sq_sum, lookups],
                   device=dev)
         n += k
         batch += 1
@@ -270,6 +289,8 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
                 batch_spp=batch_spp, max_depth=max_depth, rr_depth=rr_depth, seed=seed,
                 rel_error=rel, target_rel_error=target_rel_error, flags=flags,
                 majorant="global", time_s=time.perf_counter() - t_start)
+    if count_lookups:
+        info["volume_lookups"] = int(lookups.numpy().sum())
     return RenderResult(image=image, features=features, std_error=std_error, info=info)
 
 

@@ -238,3 +238,25 @@ def test_reference_cache_roundtrip(tmp_path):
                         backend="warp-cpu")
     assert c.info["cache"] == "miss"
     assert len(list(tmp_path.glob("*.npz"))) == 2 and not list(tmp_path.glob("*.tmp"))
+
+
+def test_lookup_counter_counts_without_changing_the_image():
+    """The bench's lookups/s figure comes from the kernel itself: the counting
+    build returns the same image for the same seed and counts at least one
+    lookup per sample that hits the medium."""
+    from gpu_warp.pathtrace import render_pathtrace
+    from volgi.features import plan_features
+    from volgi.medium import GridMedium
+    from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, VolumeSpec
+    sig = np.full((4, 4, 4), 2.0, np.float32)
+    med = GridMedium(sig, (-1.0, -1.0, -1.0), (1.0, 1.0, 1.0), albedo_const=(0.8, 0.8, 0.8))
+    scene = Scene("cube", VolumeSpec("cube"), MediumSpec(density_scale=2.0, albedo=(0.8,) * 3,
+                                                         phase=PhaseSpec("hg", g=0.5)),
+                  LightSpec(direction=(0.0, -1.0, 0.0)),
+                  CameraSpec(type="orthographic", extent=1.0, width=8, height=8),
+                  RenderSpec(method="pathtrace", spp=8, max_depth=4))
+    feats = plan_features(scene, "pathtrace", med)
+    a = render_pathtrace(scene, med, "cpu", feats, seed=3)
+    b = render_pathtrace(scene, med, "cpu", feats, seed=3, count_lookups=True)
+    np.testing.assert_array_equal(a.image, b.image)
+    assert b.info["volume_lookups"] >= 8 * 8 * 8
