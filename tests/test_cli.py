@@ -92,3 +92,13 @@ def test_console_script_help_and_no_traceback(tmp_path):
     r = subprocess.run([sys.executable, "-m", "volgi.cli", "render", "nope", "-o",
                         str(tmp_path / "a.png")], capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+def test_reference_command_caches_a_ground_truth(scene_file, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    args = ["reference", str(scene_file), "--spp", "4", "--width", "8", "--height", "8"]
+    assert main(args) == 0
+    first = capsys.readouterr().out
+    assert "cache miss" in first and ".npz" in first
+    assert main(args) == 0
+    assert "cache hit" in capsys.readouterr().out

@@ -99,7 +99,10 @@ def cmd_reference(args) -> int:
     scene = _load(args.scene, args)
     ref = reference_image(scene, method=args.method or "pathtrace", backend=args.backend,
                           spp=scene.render.spp)
-    print(f"{scene.name}: reference stored ({ref})")
+    info = ref.info
+    print(f"{scene.name}: {info.get('method')} reference, {info.get('spp')} spp, relative error "
+          f"{info.get('rel_error', float('nan')):.3g}, cache {info.get('cache')} -> "
+          f"{info.get('cache_path')}")
     return 0
 
 
