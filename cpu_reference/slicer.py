@@ -39,7 +39,8 @@ from volgi.scene import Scene
 from .backend import Backend
 from .transfer import opacity
 from .compositing import composite_over, composite_result, composite_under
-from .geometry import (LightFrame, SliceVectors, calc_vectors, light_frame, light_texel_rays,
+from .geometry import (LightFrame, SliceVectors, calc_vectors, eye_rays_on_slice, light_frame,
+                       light_rays_on_slice, light_texel_rays, project_to_light_buffer,
                        slice_planes)
 from .light_buffer import (blur_light_buffer, draw_slice_light_view_direct, pattern_rotation,
                            tap_pattern)
@@ -134,8 +135,11 @@ def setup_frame(B: Backend, scene: Scene, medium: GridMedium, features: Features
     ds_light = dh / max(abs(vec.cos_light), 1e-12)
     if with_light_buffer:
         lf = light_frame(w_l, box_min, box_max, scene.render.light_buffer)
-        l0 = ((o @ lf.lu - lf.u_min) / lf.du - 0.5, (o @ lf.lv - lf.v_min) / lf.dv - 0.5)
-        ld = ((d @ lf.lu) / lf.du, (d @ lf.lv) / lf.dv)
+        # the projection is affine, so along a ray o + t d the texel coordinates
+        # are l0 + t ld with l0 the origin's projection and ld the direction's part
+        l0 = project_to_light_buffer(lf, o[:, 0], o[:, 1], o[:, 2])
+        l1 = project_to_light_buffer(lf, o[:, 0] + d[:, 0], o[:, 1] + d[:, 1], o[:, 2] + d[:, 2])
+        ld = (l1[0] - l0[0], l1[1] - l0[1])
     # the shadow-volume eye pass projects into the light frame but has no light pass
     if with_light_buffer and with_light_pass is not False:
         u, v = light_texel_rays(lf)
@@ -143,8 +147,7 @@ def setup_frame(B: Backend, scene: Scene, medium: GridMedium, features: Features
         # light ray of a texel: x = u lu + v lv + tau w_l, crossing dot(h, x) = s at
         # tau = (s - u h.lu - v h.lv) / h.w_l: grid coords are affine in s.
         hw = float(vec.h @ lf.w_l)
-        tau0 = -(u * float(vec.h @ lf.lu) + v * float(vec.h @ lf.lv)) / hw   # at s = 0
-        p0 = u[:, None] * lf.lu + v[:, None] * lf.lv + tau0[:, None] * lf.w_l  # (Q, 3)
+        p0 = np.stack(light_rays_on_slice(lf, vec.h, u, v, 0.0), axis=1)      # (Q, 3) at s = 0
         g_tex0 = (p0 - bmin) / vox - 0.5
         g_texs = np.broadcast_to(lf.w_l / hw / vox, p0.shape)
         # slice interval of each light ray inside the box
@@ -231,7 +234,7 @@ def draw_slice(B: Backend, F: Frame, i: int, light: Optional[LightState], C, A,
     idx = xp.nonzero(active)[0]
     if idx.shape[0] == 0:
         return C, A
-    t = xp.astype((s_i - xp.take(F.pix_oh, idx)) / xp.take(F.pix_dh, idx), B.dtype)
+    t = xp.astype(eye_rays_on_slice(xp.take(F.pix_oh, idx), xp.take(F.pix_dh, idx), s_i), B.dtype)
     g = [xp.take(F.pix_g0[k], idx) + t * xp.take(F.pix_gd[k], idx) for k in range(3)]
     sigma = trilinear(xp, F.sigma_flat, F.shape, g[0], g[1], g[2])          # (P',)
     ds = xp.take(F.pix_ds, idx)
