@@ -246,8 +246,7 @@ def draw_slice(B: Backend, F: Frame, i: int, light: Optional[LightState], C, A,
     if method == "emission_absorption":
         # local colour only: what the sample would scatter of unshadowed light,
         # isotropically; no light transport, no phase function.
-        if features.scattering or float(xp.sum(F.E)) > 0:
-            s = s + albedo * F.E * P_INDIRECT
+        s = s + albedo * F.E * P_INDIRECT
     elif features.scattering:
         if light is not None:
             tu = xp.take(F.pix_l0[0], idx) + t * xp.take(F.pix_ld[0], idx)
