@@ -239,3 +239,15 @@ def test_trace_records_every_slice():
     assert len(res.trace["indirect_buffer"]) == 10
     D = np.stack(res.trace["light_buffer"])   # light only decreases slice by slice
     assert np.all(np.diff(D, axis=0) <= 1e-7)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -1.0])
+@pytest.mark.parametrize("backend", ["numpy", "warp-cpu"])
+def test_bad_densities_are_rejected_with_a_clear_error(bad, backend):
+    """NaN, inf and negative extinction never reach a kernel (spec section 7)."""
+    scene, med = _small_scene(n=6, px=8, slices=4)
+    sig = med.sigma_t.copy()
+    sig[2, 3, 1] = bad
+    from dataclasses import replace
+    with pytest.raises(ValueError, match="medium.sigma_t: expected finite, non-negative"):
+        render(scene, "shadowed", backend, medium=replace(med, sigma_t=sig))

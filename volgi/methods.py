@@ -73,6 +73,21 @@ def resolve_backend(backend: str) -> str:
     return backend
 
 
+def _check_medium(medium) -> None:
+    """Reject a medium no backend can render (NaN, inf or negative extinction,
+    albedo outside [0, 1]) before anything is allocated."""
+    sig = medium.sigma_t
+    if sig.ndim != 3:
+        raise MethodError(f"medium.sigma_t: expected a 3-D (z, y, x) array, got shape {sig.shape}")
+    if sig.size and not (np.isfinite(sig).all() and sig.min() >= 0):
+        raise MethodError("medium.sigma_t: expected finite, non-negative extinction "
+                          "(found NaN, inf or a negative value)")
+    if medium.albedo is not None and medium.albedo.size and not (
+            np.isfinite(medium.albedo).all() and medium.albedo.min() >= 0
+            and medium.albedo.max() <= 1):
+        raise MethodError("medium.albedo: expected values in [0, 1]")
+
+
 def render(scene: Scene, method: Optional[str] = None, backend: str = "numpy", *,
            medium=None, trace: Optional[set] = None, progress: bool = False,
            features: Optional[Features] = None, **options) -> RenderResult:
@@ -104,6 +119,7 @@ def render(scene: Scene, method: Optional[str] = None, backend: str = "numpy", *
     if medium is None:
         from cpu_reference.transfer import prepare_medium
         medium = prepare_medium(scene)
+    _check_medium(medium)
     if features is None:
         features = plan_features(scene, method, medium)
     features = features & method_features(method)
