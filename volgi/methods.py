@@ -5,6 +5,7 @@ and render through :func:`render`.
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 from typing import Any, Callable, Optional
 
@@ -73,10 +74,16 @@ def resolve_backend(backend: str) -> str:
     return backend
 
 
+_CHECKED = weakref.WeakValueDictionary()   # id(sigma_t) -> sigma_t already checked
+
+
 def _check_medium(medium) -> None:
     """Reject a medium no backend can render (NaN, inf or negative extinction,
-    albedo outside [0, 1]) before anything is allocated."""
+    albedo outside [0, 1]) before anything is allocated. Checked once per
+    extinction array, so benches that render a medium many times pay once."""
     sig = medium.sigma_t
+    if _CHECKED.get(id(sig)) is sig:
+        return
     if sig.ndim != 3:
         raise MethodError(f"medium.sigma_t: expected a 3-D (z, y, x) array, got shape {sig.shape}")
     if sig.size and not (np.isfinite(sig).all() and sig.min() >= 0):
@@ -86,6 +93,7 @@ def _check_medium(medium) -> None:
             np.isfinite(medium.albedo).all() and medium.albedo.min() >= 0
             and medium.albedo.max() <= 1):
         raise MethodError("medium.albedo: expected values in [0, 1]")
+    _CHECKED[id(sig)] = sig
 
 
 def render(scene: Scene, method: Optional[str] = None, backend: str = "numpy", *,
