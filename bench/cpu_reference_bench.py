@@ -18,7 +18,6 @@ import platform
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 CHILD = r"""
 import json, resource, statistics, sys, time
@@ -71,11 +70,8 @@ def main(argv=None) -> int:
                 openblas_coretype=os.environ.get("OPENBLAS_CORETYPE"),
                 command=" ".join(["python -m bench.cpu_reference_bench"] + (argv or sys.argv[1:])),
                 date=time.strftime("%Y-%m-%d"))
-    path = Path(args.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(dict(meta=meta, rows=rows), indent=2))
-    os.replace(tmp, path)
+    from volgi.imageio import write_text_atomic
+    write_text_atomic(args.out, json.dumps(dict(meta=meta, rows=rows), indent=2))
     return 0
 
 

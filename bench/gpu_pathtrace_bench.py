@@ -328,12 +328,9 @@ def main(argv=None) -> int:
                 f"mean ratio {c['mean_ratio']:.4f}, speed-up {run['speedup_vs_mitsuba']:.2f}x")
 
     result["total_s"] = time.perf_counter() - t_all
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "gpu_pathtrace.json")
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(result, f, indent=2, default=str)
-    os.replace(tmp, path)
+    from volgi.imageio import write_text_atomic
+    path = write_text_atomic(os.path.join(args.out, "gpu_pathtrace.json"),
+                             json.dumps(result, indent=2, default=str))
     print_table(result)
     print(f"wrote {path}", flush=True)
     return 0

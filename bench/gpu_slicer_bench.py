@@ -23,7 +23,6 @@ import os
 import platform
 import sys
 import time
-from dataclasses import replace
 
 import numpy as np
 
@@ -223,12 +222,9 @@ def main(argv=None):
         out["runs"]["warp_cpu_vs_numpy"] = dict(
             size=dict(volume=128, pixels=256, slices=256, light_buffer=128),
             rows=run_suite(wp, "cpu", 128, 256, 256, 128, 3, "numpy", 1, versions=(2,)))
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "gpu_slicer.json")
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(out, f, indent=2, default=str)
-    os.replace(tmp, path)
+    from volgi.imageio import write_text_atomic
+    path = write_text_atomic(os.path.join(args.out, "gpu_slicer.json"),
+                             json.dumps(out, indent=2, default=str))
     print(f"wrote {path}")
 
 

@@ -156,7 +156,7 @@ def check_scene(scene, medium, method):
 def render_frame(torch, F, method):
     """One frame: ``(H*W, 3)`` linear radiance. Pure tensor ops, no host syncs."""
     gs = torch.nn.functional.grid_sample
-    P, Q, R = F["H"] * F["W"], F["R"] * F["R"], F["R"]
+    P, R = F["H"] * F["W"], F["R"]
     dev = F["oh"].device
     vol = F["sigma"]
     multiple = method == "multiple"
@@ -363,12 +363,9 @@ def main(argv=None):
                size["light_buffer"], fe, fg, use_graph, ref_backend, log)
     out["rows"] = rows
     log(table(rows))
-    os.makedirs(args.out, exist_ok=True)
-    path = os.path.join(args.out, "torch_baseline.json")
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(out, f, indent=2, default=str)
-    os.replace(tmp, path)
+    from volgi.imageio import write_text_atomic
+    path = write_text_atomic(os.path.join(args.out, "torch_baseline.json"),
+                             json.dumps(out, indent=2, default=str))
     log(f"wrote {path}")
 
 
