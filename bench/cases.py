@@ -38,10 +38,58 @@ class SceneCase:
     notes: list = field(default_factory=list)
 
 
-def prepare_medium(scene):
-    """The scene's :class:`~volgi.medium.GridMedium` (hook: tests replace it)."""
+def prepare_medium(scene, cache_dir: Optional[Path] = None):
+    """The scene's :class:`~volgi.medium.GridMedium` (hook: tests replace it).
+
+    With ``cache_dir``, a volume read from a file (``frog`` included) goes
+    through :func:`cached_volume`, so a resumed run does not decode it again
+    and a machine without pyvista can run a scene whose volume was decoded
+    elsewhere."""
     from cpu_reference.transfer import prepare_medium as _prepare
-    return _prepare(scene)
+    volume = cached_volume(scene, cache_dir) if cache_dir is not None else None
+    return _prepare(scene, volume)
+
+
+def volume_cache_path(scene, cache_dir: Path) -> Optional[Path]:
+    """Where :func:`cached_volume` keeps ``scene``'s decoded volume (None for a
+    procedural one, which is cheaper to make than to read). The key hashes the
+    ``[volume]`` table, the file's size and modification time where it has a
+    path, and the source of :mod:`volgi.volumes`."""
+    from volgi.reference_cache import code_version
+    from volgi.volumes import PROCEDURAL
+    vs = scene.volume
+    if vs.source in PROCEDURAL:
+        return None
+    h = hashlib.sha1(repr(vs).encode())
+    if vs.path is not None and Path(vs.path).exists():
+        st = Path(vs.path).stat()
+        h.update(f"{st.st_size}:{st.st_mtime_ns}".encode())
+    h.update(code_version(("volgi.volumes",)).encode())
+    stem = Path(str(vs.path)).stem if vs.path is not None else vs.source
+    return Path(cache_dir) / f"volume-{stem}-{h.hexdigest()[:16]}.npz"
+
+
+def cached_volume(scene, cache_dir: Path):
+    """``volgi.volumes.load_volume(scene)``, stored in ``cache_dir`` as ``.npz``
+    (temporary file, then renamed) and read back from there next time; None for
+    a procedural volume (the caller makes it)."""
+    from volgi.medium import Volume
+    from volgi.volumes import load_volume
+    path = volume_cache_path(scene, cache_dir)
+    if path is None:
+        return None
+    if path.is_file():
+        with np.load(path, allow_pickle=False) as z:
+            return Volume(scalar=z["scalar"], box_min=tuple(map(float, z["box_min"])),
+                          box_max=tuple(map(float, z["box_max"])),
+                          is_labels=bool(z["is_labels"]))
+    vol = load_volume(scene)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp.npz")
+    np.savez_compressed(tmp, scalar=vol.scalar, box_min=np.asarray(vol.box_min),
+                        box_max=np.asarray(vol.box_max), is_labels=np.asarray(vol.is_labels))
+    tmp.replace(path)
+    return vol
 
 
 def resolve_scene(item):

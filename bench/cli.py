@@ -29,6 +29,15 @@ def _csv_list(values) -> tuple:
     return tuple(out)
 
 
+def _none_or_list(values):
+    """A list flag: None when not given, ``()`` for ``none`` (e.g. ``--methods none
+    --peers vtk`` runs the peer alone), else the names."""
+    if not values:
+        return None
+    names = _csv_list(values)
+    return () if names == ("none",) else names
+
+
 def parse_sweep(items) -> dict:
     """``["slices=64,128", "taps=1,4"]`` -> ``{"slices": ("64", "128"), "taps": ("1", "4")}``
     (values are typed later, against the scene's ``[render]`` fields)."""
@@ -62,8 +71,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--quick", action="store_true",
                    help="small sizes, CPU backends, slices 32,64,128: under 3 minutes on 2 cores")
     g.add_argument("--full", action="store_true", help="the GPU run: every backend, full sweep")
-    p.add_argument("--methods", nargs="+", help="modes (comma or space separated)")
-    p.add_argument("--backends", nargs="+", help="numpy, torch, torch-cuda, warp-cpu, warp-cuda")
+    p.add_argument("--methods", nargs="+", help="modes (comma or space separated), or none")
+    p.add_argument("--backends", nargs="+",
+                   help="numpy, torch, torch-cuda, warp-cpu, warp-cuda, or none")
     p.add_argument("--sweep", nargs="+", metavar="KEY=V1,V2",
                    help="[render] keys to sweep, e.g. slices=64,128 taps=1,4,8")
     p.add_argument("--sweep-mode", choices=("product", "axes"),
@@ -99,15 +109,13 @@ def config_from_args(args):
     if args.fixed:
         fixed = {k: v[0] for k, v in parse_sweep(args.fixed).items()}
         fixed = {**preset.fixed, **fixed}
-    peers = _csv_list(args.peers) if args.peers else None
-    if peers and peers[0] == "none":
-        peers = ()
+    peers, methods, backends = (_none_or_list(v) for v in (args.peers, args.methods,
+                                                           args.backends))
     width, height = args.size if args.size else (None, None)
     cfg = BenchConfig.from_preset(
         preset, args.out or Path("bench_out") / preset.name,
         scenes=list(args.scenes) or None,
-        methods=_csv_list(args.methods) or None,
-        backends=_csv_list(args.backends) or None,
+        methods=methods, backends=backends,
         sweep=parse_sweep(args.sweep) if args.sweep else None,
         sweep_mode=args.sweep_mode, fixed=fixed, repeat=args.repeat,
         width=width, height=height, volume_max=args.volume_res, ref_spp=args.spp,

@@ -158,8 +158,15 @@ def write_report(out, rows: list[dict], meta: dict) -> Path:
         total = sum(h.get("total_s", 0.0) for h in history)
         lines.append(f"\nOver the {len(history)} invocations that filled this folder (resumed "
                      f"runs skip finished rows): wall {_t(total)}, rendering {_t(render)}, "
-                     f"bench overhead {_f(100.0 * (total - render) / total if total else 0, '.1f')} %. "
-                     "This invocation:")
+                     f"bench overhead {_f(100.0 * (total - render) / total if total else 0, '.1f')} %.")
+        lines += ["", "| # | started | command | devices | wall | rendering | overhead |",
+                  "|---|---|---|---|---|---|---|"]
+        for i, h in enumerate(history, 1):
+            cut = " (killed at its time limit; times up to its last row)" if h.get("interrupted") else ""
+            lines.append(f"| {i} | {h.get('started', '–')} | `{h.get('command', '–')}`{cut} | "
+                         f"{', '.join(h.get('devices') or []) or '–'} | {_t(h.get('total_s'))} | "
+                         f"{_t(h.get('render_s'))} | {_f(h.get('overhead_pct'), '.1f')} % |")
+        lines.append("\nThe last invocation:")
     if timing:
         b = timing.get("buckets", {})
         lines.append(f"\nWall time {_t(timing.get('total_s'))}: rendering (references, media, "

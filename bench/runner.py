@@ -147,6 +147,12 @@ class Bench:
         self.out = Path(cfg.out)
         self.store = ResultStore(self.out, resume=cfg.resume)
         self.clock = Clock()
+        self.started = time.strftime("%Y-%m-%dT%H:%M:%S")
+        # an earlier invocation that was killed left its times in timing_running
+        cut = self.store.meta.pop("timing_running", None)
+        if cut:
+            self.store.meta["timing_history"] = \
+                list(self.store.meta.get("timing_history", [])) + [{**cut, "interrupted": True}]
         self.versions = library_versions()
         self.commit = git_commit()
         self.refs: dict[tuple[str, str], tuple] = {}   # (scene, method) -> (img, std, row)
@@ -205,7 +211,7 @@ class Bench:
             return
         try:
             with self.clock.measure("render"):
-                med = prepare_medium(case.scene)
+                med = prepare_medium(case.scene, cache_dir=self.out / "cache")
                 if self.cfg.volume_max and case.scene.volume.path is not None:
                     med = downsample_medium(med, self.cfg.volume_max)
                     case.notes.append("file volume box-filtered to "
@@ -371,9 +377,19 @@ class Bench:
             finish()
 
     def _add(self, row: dict, write: bool = True) -> None:
-        """Store a row (the scoring thread and the main thread share the store)."""
+        """Store a row (the scoring thread and the main thread share the store).
+
+        The meta's ``timing_running`` follows the clock with every row, so that
+        an invocation killed before its end (a device lease running out) still
+        leaves its wall, render and overhead times behind for the next one."""
         with self._lock, self.clock.measure("store"):
+            self.store.update_meta(timing_running=self._timing_entry())
             self.store.add(row, write=write)
+
+    def _timing_entry(self) -> dict:
+        """The clock's summary, with what ran: command, start time, devices."""
+        return {**self.clock.summary(), "command": self.cfg.command,
+                "started": self.started, "devices": sorted(set(self._devices.values()))}
 
     def drain(self) -> None:
         """Wait for rows still being scored (before a CPU timing, and at the end)."""
@@ -517,13 +533,15 @@ class Bench:
                     plots.error_vs_time(self.out, case.name, srows)
                     plots.error_vs_slices(self.out, case.name, srows)
         history = list(self.store.meta.get("timing_history", []))
-        summary = self.clock.summary()
+        summary = self._timing_entry()
+        self.store.meta.pop("timing_running", None)
         self.store.update_meta(timing=summary, timing_history=history + [summary])
         with self.clock.measure("report"):
             from .report import write_report
             write_report(self.out, rows, self.store.meta)
             self.store.write()
-        summary = self.clock.summary()
+        summary = self._timing_entry()
+        self.store.meta.pop("timing_running", None)
         self.store.update_meta(timing=summary, timing_history=history + [summary])
         self.store.write()
         return summary

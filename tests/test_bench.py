@@ -8,6 +8,7 @@ or from hand-made sets whose front is evident.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -187,7 +188,7 @@ def fake_bench(monkeypatch):
                         vm.MethodInfo("fake_fast", "test stand-in", ("numpy",)))
     monkeypatch.setattr(vm, "render", fake_render)
     monkeypatch.setattr(runner, "reference_render", fake_reference)
-    monkeypatch.setattr(runner, "prepare_medium", lambda scene: Medium())
+    monkeypatch.setattr(runner, "prepare_medium", lambda scene, **kw: Medium())
     monkeypatch.setitem(presets.PRIMARY_REFERENCE, "fake_fast", "raymarch_single")
     monkeypatch.setitem(presets.SWEEP_METHODS, "slices", presets.MODES + ("fake_fast",))
     return truth
@@ -292,3 +293,77 @@ def test_gpu_rows_scored_on_worker_thread(fake_bench, tmp_path, monkeypatch):
     ok = [r for r in modes if r["backend"] == "numpy"]
     assert len(ok) == 4 and all(r["status"] == "ok" and r["ref_rel_l2"] > 0 for r in ok)
     assert all(r["status"] == "skipped" for r in modes if r["backend"] == "nope")
+
+
+def test_killed_invocation_keeps_its_timing(fake_bench, tmp_path, monkeypatch):
+    """A run cut off mid-way (here: the renderer raises SystemExit on the third
+    mode call, as a lease's time limit would stop it) leaves its wall and render
+    times in ``timing_running``; the next invocation files them under
+    ``timing_history`` marked interrupted, and the report lists both."""
+    from bench.runner import Bench, BenchConfig
+    from volgi import methods as vm
+
+    cfg = BenchConfig(out=tmp_path, scenes=[_tiny_scene()], methods=("fake_fast",),
+                      backends=("numpy",), sweep={"slices": (8, 16, 32)}, repeat=1,
+                      ref_spp=4, peers=(), progress=False, plots=False, command="first")
+    inner, calls = vm.render, []
+
+    def dying(*a, **k):
+        calls.append(1)
+        if len(calls) > 4:  # warm-up + 1 repeat per run: the third run dies
+            raise SystemExit(124)
+        return inner(*a, **k)
+
+    monkeypatch.setattr(vm, "render", dying)
+    with pytest.raises(SystemExit):
+        Bench(cfg).run()
+    meta = json.loads((tmp_path / "results.json").read_text())["meta"]
+    assert meta["timing_running"]["command"] == "first"
+    assert meta["timing_running"]["render_s"] > 0
+    monkeypatch.setattr(vm, "render", inner)
+    Bench(dataclasses.replace(cfg, command="second")).run()
+    meta = json.loads((tmp_path / "results.json").read_text())["meta"]
+    hist = meta["timing_history"]
+    assert [h["command"] for h in hist] == ["first", "second"]
+    assert hist[0]["interrupted"] and not hist[1].get("interrupted")
+    assert "timing_running" not in meta
+    report = (tmp_path / "report.md").read_text()
+    assert "Over the 2 invocations" in report and "killed at its time limit" in report
+
+
+def test_cli_none_lists():
+    import argparse
+
+    from bench import cli
+    parser = argparse.ArgumentParser()
+    cli.add_parser(parser.add_subparsers(dest="cmd"))
+    args = parser.parse_args(["bench", "--full", "--methods", "none", "--backends", "none",
+                              "--peers", "vtk"])
+    cfg = cli.config_from_args(args)
+    assert cfg.methods == () and cfg.backends == () and cfg.peers == ("vtk",)
+    cfg = cli.config_from_args(parser.parse_args(["bench", "--full"]))
+    assert cfg.methods and cfg.backends
+
+
+def test_cached_volume_round_trip(tmp_path, monkeypatch):
+    """A file volume is decoded once: the second call reads the cache (the
+    loader is not called again) and gives the same voxels and box; a
+    procedural volume is not cached."""
+    from bench import cases
+    from volgi import volumes
+    from volgi.scene import Scene, VolumeSpec
+
+    rng = np.random.default_rng(3)
+    np.save(tmp_path / "vol.npy", rng.random((5, 6, 7)).astype(np.float32))
+    scene = Scene(name="f", volume=VolumeSpec(source="file", path=tmp_path / "vol.npy"))
+    first = cases.cached_volume(scene, tmp_path / "cache")
+    assert len(list((tmp_path / "cache").glob("volume-vol-*.npz"))) == 1
+    monkeypatch.setattr(volumes, "load_volume", lambda s: pytest.fail("decoded again"))
+    again = cases.cached_volume(scene, tmp_path / "cache")
+    np.testing.assert_array_equal(again.scalar, first.scalar)
+    assert again.box_min == first.box_min and again.box_max == first.box_max
+    assert again.is_labels is False and again.scalar.dtype == np.float32
+    proc = Scene(name="p", volume=VolumeSpec(source="sphere", resolution=(8, 8, 8)))
+    assert cases.cached_volume(proc, tmp_path / "cache") is None
+    med = cases.prepare_medium(scene, cache_dir=tmp_path / "cache")
+    assert med.sigma_t.shape == (5, 6, 7)
