@@ -148,6 +148,11 @@ def write_report(out, rows: list[dict], meta: dict) -> Path:
                  f"CPU {meta.get('cpu', '?')}.")
     if cfg.get("command"):
         lines.append(f"\nCommand: `{cfg['command']}`")
+    for m in meta.get("merged") or []:
+        t = m.get("timing") or {}
+        lines.append(f"\nRows merged in (`python -m bench.merge`) from a run on {m.get('cpu') or '?'}: "
+                     f"`{m.get('command') or '?'}` (wall {_t(t.get('total_s'))}, bench overhead "
+                     f"{_f(t.get('overhead_pct'), '.1f')} %).")
     devices = sorted({r.get("device") for r in rows if r.get("device")})
     lines.append(f"\nDevices: {', '.join(devices) or '–'}.")
     vers = meta.get("versions", {})

@@ -367,3 +367,31 @@ def test_cached_volume_round_trip(tmp_path, monkeypatch):
     assert cases.cached_volume(proc, tmp_path / "cache") is None
     med = cases.prepare_medium(scene, cache_dir=tmp_path / "cache")
     assert med.sigma_t.shape == (5, 6, 7)
+
+
+def test_merge_adds_peer_rows(fake_bench, tmp_path):
+    """Rows of a second folder join the first: new keys are added, a finished
+    row replaces a skipped one, a skipped row never replaces a finished one; the
+    first folder's meta stays and the report names the merged run."""
+    from bench import merge
+    from bench.runner import Bench, BenchConfig
+    from bench.store import ResultStore
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    base = dict(scenes=[_tiny_scene()], methods=("fake_fast",), backends=("numpy",),
+                repeat=1, ref_spp=4, peers=(), progress=False, plots=False)
+    Bench(BenchConfig(out=a, sweep={"slices": (8, 16)}, command="gpu", **base)).run()
+    Bench(BenchConfig(out=b, sweep={"slices": (16, 32)}, command="cpu", **base)).run()
+    sa, sb = ResultStore(a), ResultStore(b)
+    skipped = next(k for k, r in sb.rows.items() if r["settings"].get("slices") == 16)
+    sb.rows[skipped] = {**sb.rows[skipped], "status": "skipped", "reason": "test"}
+    sb.write()
+    counts = merge.merge(a, [b])
+    rows = ResultStore(a).rows
+    assert counts["added"] >= 1 and counts["kept"] >= 1
+    assert set(sa.rows) | set(sb.rows) == set(rows)
+    assert rows[skipped]["status"] == "ok"
+    meta = ResultStore(a).meta
+    assert meta["config"]["command"] == "gpu" and meta["merged"][0]["command"] == "cpu"
+    assert "`cpu`" in (a / "report.md").read_text()
+    assert merge.main([str(tmp_path / "nope"), str(b)]) == 2
