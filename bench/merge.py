@@ -5,7 +5,7 @@ here (VTK through pyvista); a second invocation on this machine, into its own
 folder seeded with the GPU run's reference images, runs it. This puts its rows
 beside the GPU run's::
 
-    python -m bench.merge bench/results/h100/full /tmp/vtk_full
+    python -m bench.merge bench/results/h100/full /tmp/vtk_full --roles peer
 
 Rows of a source folder replace the destination's rows of the same key when
 they finished (``status == "ok"``) or when the destination has none; the
@@ -23,9 +23,11 @@ from pathlib import Path
 from .store import ResultStore
 
 
-def merge(dest, sources) -> dict:
+def merge(dest, sources, roles=None) -> dict:
     """Merge ``sources`` (folders with ``results.json``) into ``dest``; returns
-    ``{"added": n, "replaced": n, "kept": n}``."""
+    ``{"added": n, "replaced": n, "kept": n}``. ``roles`` (e.g. ``("peer",)``)
+    takes only rows of those roles: a source's own references, rendered on
+    another machine, then never replace the destination's."""
     dest = Path(dest)
     if not (dest / "results.json").is_file():
         raise FileNotFoundError(f"dest: no results.json in {dest}")
@@ -37,6 +39,8 @@ def merge(dest, sources) -> dict:
             raise FileNotFoundError(f"source: no results.json in {src}")
         other = ResultStore(src, resume=True)
         for key, row in other.rows.items():
+            if roles is not None and row.get("role") not in roles:
+                continue
             old = store.get(key)
             if old is None:
                 counts["added"] += 1
@@ -47,7 +51,7 @@ def merge(dest, sources) -> dict:
                 continue
             store.add(dict(row), write=False)
         m = other.meta
-        merged.append({"source": str(src), "command": m.get("config", {}).get("command", ""),
+        merged.append({"source": str(src), "roles": list(roles) if roles else "all", "command": m.get("config", {}).get("command", ""),
                        "cpu": m.get("cpu", ""), "versions": m.get("versions", {}),
                        "timing": m.get("timing", {})})
     store.update_meta(merged=merged)
@@ -74,9 +78,12 @@ def main(argv=None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("dest", type=Path, help="bench folder to merge into")
     ap.add_argument("sources", nargs="+", type=Path, help="bench folders to take rows from")
+    ap.add_argument("--roles", help="only rows of these roles, comma separated "
+                    "(mode, full_features, peer, reference)")
     args = ap.parse_args(argv)
+    roles = tuple(r for r in args.roles.split(",") if r) if args.roles else None
     try:
-        counts = merge(args.dest, args.sources)
+        counts = merge(args.dest, args.sources, roles)
     except (FileNotFoundError, ValueError) as exc:
         print(f"bench.merge: {exc}", file=sys.stderr)
         return 2

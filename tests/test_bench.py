@@ -395,3 +395,7 @@ def test_merge_adds_peer_rows(fake_bench, tmp_path):
     assert meta["config"]["command"] == "gpu" and meta["merged"][0]["command"] == "cpu"
     assert "`cpu`" in (a / "report.md").read_text()
     assert merge.main([str(tmp_path / "nope"), str(b)]) == 2
+    # roles: only the peer rows of a source (none here) are taken
+    c = tmp_path / "c"
+    Bench(BenchConfig(out=c, sweep={"slices": (64,)}, command="c", **base)).run()
+    assert merge.merge(a, [c], roles=("peer",)) == {"added": 0, "replaced": 0, "kept": 0}
