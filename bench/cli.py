@@ -81,6 +81,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--set", nargs="+", metavar="KEY=V", dest="fixed",
                    help="[render] keys fixed for every run, e.g. light_buffer=128")
     p.add_argument("--repeat", type=int, help="timed repeats after the warm-up")
+    p.add_argument("--max-repeat-s", type=float, metavar="S",
+                   help="stop repeating a run once its timed calls took S seconds")
     p.add_argument("--out", type=Path, help="output folder (default bench_out/<preset>)")
     p.add_argument("--size", type=_size, metavar="WxH", help="image size override")
     p.add_argument("--volume-res", type=int, metavar="N",
@@ -118,6 +120,7 @@ def config_from_args(args):
         methods=methods, backends=backends,
         sweep=parse_sweep(args.sweep) if args.sweep else None,
         sweep_mode=args.sweep_mode, fixed=fixed, repeat=args.repeat,
+        max_repeat_s=args.max_repeat_s,
         width=width, height=height, volume_max=args.volume_res, ref_spp=args.spp,
         ref_max_depth=args.max_depth, threads=args.threads, max_scenes=args.max_scenes, peers=peers,
         features_check=False if args.no_features_check else None,

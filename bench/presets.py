@@ -83,6 +83,9 @@ class Preset:
         Render keys set on every scene before anything runs (part of its hash).
     repeat : int
         Timed repeats after the warm-up.
+    max_repeat_s : float or None
+        Stop repeating once the timed calls of a run have taken this long
+        (None: always ``repeat``).
     width, height : int or None
         Image size override.
     volume_max : int or None
@@ -112,6 +115,7 @@ class Preset:
     sweep_mode: str = "product"
     fixed: dict = field(default_factory=dict)
     repeat: int = 3
+    max_repeat_s: Optional[float] = None
     width: Optional[int] = None
     height: Optional[int] = None
     volume_max: Optional[int] = None
@@ -148,6 +152,7 @@ FULL = Preset(
     backends=ALL_BACKENDS,
     sweep=FULL_SWEEP,
     repeat=5,
+    max_repeat_s=4.0,  # a Torch render of seconds gets one to three repeats, Warp's five
     ref_spp=4096,
     peers=("vtk", "mitsuba"),
 )

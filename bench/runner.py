@@ -86,6 +86,7 @@ class BenchConfig:
     sweep_mode: str = "product"
     fixed: dict = field(default_factory=dict)
     repeat: int = 3
+    max_repeat_s: Optional[float] = None
     width: Optional[int] = None
     height: Optional[int] = None
     volume_max: Optional[int] = None
@@ -408,7 +409,7 @@ class Bench:
 
         with self.clock.measure("render"):
             result, compile_s, times, own = time_render(call, self.cfg.repeat, run.backend,
-                                                        info_seconds)
+                                                        info_seconds, self.cfg.max_repeat_s)
         image = np.asarray(result.image, dtype=np.float32)
         if image.shape != (scene.camera.height, scene.camera.width, 3):
             raise ValueError(f"{run.method} returned an image of shape {image.shape}")
@@ -442,7 +443,7 @@ class Bench:
             raise NotImplementedError(f"no peer named {run.method!r}")
         with self.clock.measure("render"):
             out, compile_s, times, own = time_render(call, self.cfg.repeat, "numpy",
-                                                     lambda r: float(r[1]))
+                                                     lambda r: float(r[1]), self.cfg.max_repeat_s)
         image = np.asarray(out[0], dtype=np.float32)
         if not np.all(np.isfinite(image)):
             raise FloatingPointError(f"peer {run.method} produced non-finite pixels")

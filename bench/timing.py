@@ -55,8 +55,14 @@ def synchronize(backend: str) -> None:
 
 
 def time_render(fn: Callable[[], Any], repeat: int, backend: str,
-                seconds_of: Callable[[Any], Optional[float]] = lambda r: None):
+                seconds_of: Callable[[Any], Optional[float]] = lambda r: None,
+                max_s: Optional[float] = None):
     """Warm-up call, then ``repeat`` timed calls, each synchronised on ``backend``.
+
+    With ``max_s``, the timed calls stop once they have taken ``max_s`` seconds
+    together (at least one is made): a render of seconds needs fewer repeats
+    for a steady median than one of milliseconds, and the row says how many
+    it got (``repeats``).
 
     Returns
     -------
@@ -84,6 +90,8 @@ def time_render(fn: Callable[[], Any], repeat: int, backend: str,
         s = seconds_of(result)
         if s is not None:
             own.append(float(s))
+        if max_s is not None and sum(times) >= max_s:
+            break
     if not times:  # repeat 0: the warm-up is all there is
         times = [compile_s]
     return result, compile_s, times, own

@@ -399,3 +399,24 @@ def test_merge_adds_peer_rows(fake_bench, tmp_path):
     c = tmp_path / "c"
     Bench(BenchConfig(out=c, sweep={"slices": (64,)}, command="c", **base)).run()
     assert merge.merge(a, [c], roles=("peer",)) == {"added": 0, "replaced": 0, "kept": 0}
+
+
+def test_time_render_stops_at_max_s():
+    """``max_s`` ends the repeats once the timed calls took that long (here each
+    call takes >= 20 ms: 10 asked, 0.05 s allowed -> 3 made, 2 where a loaded
+    machine oversleeps); without it every
+    repeat is made."""
+    import time as _time
+
+    from bench.timing import time_render
+
+    def slow():
+        _time.sleep(0.02)
+        return 1
+
+    _, _, times, _ = time_render(slow, 10, "numpy", max_s=0.05)
+    assert 2 <= len(times) <= 3
+    _, _, times, _ = time_render(lambda: 1, 4, "numpy")
+    assert len(times) == 4
+    _, _, times, _ = time_render(slow, 3, "numpy", max_s=0.0)
+    assert len(times) == 1
