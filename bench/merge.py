@@ -51,9 +51,16 @@ def merge(dest, sources, roles=None) -> dict:
                 continue
             store.add(dict(row), write=False)
         m = other.meta
-        merged.append({"source": str(src), "roles": list(roles) if roles else "all", "command": m.get("config", {}).get("command", ""),
+        runs = m.get("timing_history") or ([m["timing"]] if m.get("timing") else [])
+        merged.append({"source": str(src), "roles": list(roles) if roles else "all",
                        "cpu": m.get("cpu", ""), "versions": m.get("versions", {}),
-                       "timing": m.get("timing", {})})
+                       "invocations": [{k: h.get(k) for k in ("command", "total_s", "render_s",
+                                                             "overhead_pct", "interrupted")}
+                                       for h in runs]})
+        for scene, info in (m.get("scenes") or {}).items():  # display exposure, if missing
+            mine = store.meta.setdefault("scenes", {}).setdefault(scene, {})
+            if mine.get("exposure") is None and info.get("exposure") is not None:
+                mine["exposure"] = info["exposure"]
     store.update_meta(merged=merged)
     store.write()
     rows = store.all_rows()

@@ -149,10 +149,13 @@ def write_report(out, rows: list[dict], meta: dict) -> Path:
     if cfg.get("command"):
         lines.append(f"\nCommand: `{cfg['command']}`")
     for m in meta.get("merged") or []:
-        t = m.get("timing") or {}
-        lines.append(f"\nRows merged in (`python -m bench.merge`) from a run on {m.get('cpu') or '?'}: "
-                     f"`{m.get('command') or '?'}` (wall {_t(t.get('total_s'))}, bench overhead "
-                     f"{_f(t.get('overhead_pct'), '.1f')} %).")
+        roles = m.get("roles")
+        what = "rows" if roles in (None, "all") else f"{', '.join(roles)} rows"
+        runs = "; ".join(f"`{h.get('command') or '?'}` (wall {_t(h.get('total_s'))}, bench "
+                         f"overhead {_f(h.get('overhead_pct'), '.1f')} %)"
+                         for h in m.get("invocations") or []) or "–"
+        lines.append(f"\nMerged in (`python -m bench.merge`): the {what} of a folder filled on "
+                     f"{m.get('cpu') or '?'} by {runs}.")
     devices = sorted({r.get("device") for r in rows if r.get("device")})
     lines.append(f"\nDevices: {', '.join(devices) or '–'}.")
     vers = meta.get("versions", {})

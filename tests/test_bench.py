@@ -392,7 +392,8 @@ def test_merge_adds_peer_rows(fake_bench, tmp_path):
     assert set(sa.rows) | set(sb.rows) == set(rows)
     assert rows[skipped]["status"] == "ok"
     meta = ResultStore(a).meta
-    assert meta["config"]["command"] == "gpu" and meta["merged"][0]["command"] == "cpu"
+    assert meta["config"]["command"] == "gpu"
+    assert meta["merged"][0]["invocations"][0]["command"] == "cpu"
     assert "`cpu`" in (a / "report.md").read_text()
     assert merge.main([str(tmp_path / "nope"), str(b)]) == 2
     # roles: only the peer rows of a source (none here) are taken
