@@ -17,6 +17,7 @@ set -u
 OUT=${OUT:-/tmp/out}
 BUDGET=${BUDGET:-540}          # seconds this script may take in all
 REF_SCENES=${REF_SCENES:-}
+BACKENDS=${BACKENDS:-warp-cuda torch-cuda}
 T0=$SECONDS
 mkdir -p "$OUT"
 if [ ! -d /tmp/gpu/site/warp ]; then source .gpu/unpack.sh || exit 1; fi
@@ -53,7 +54,7 @@ fi
 mkdir -p /tmp/full/cache && cp .gpu/volcache/*.npz /tmp/full/cache/ 2>/dev/null
 left=$((BUDGET - (SECONDS - T0) - 30))
 set -o pipefail
-timeout "$left" python3 -m volgi.cli bench --full --backends warp-cuda torch-cuda \
+timeout "$left" python3 -m volgi.cli bench --full --backends $BACKENDS \
     --sweep-mode axes --peers mitsuba vtk --no-progress --out /tmp/full "$@" 2>&1 \
     | tail -40 | tee "$OUT/full_log.txt"
 rc=$?
