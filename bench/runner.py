@@ -327,6 +327,11 @@ class Bench:
                 ref = self.refs.get((case.name, ref_method))
                 if ref is None or ref[0].shape != image.shape:
                     continue
+                if prefix == "pt_" and primary == "pathtrace" and "ref_rel_l2" in row:
+                    # the same pair again: copy, do not recompute (CIEDE2000 is the dear part)
+                    row.update({"pt_" + k[4:]: v for k, v in list(row.items())
+                                if k.startswith("ref_") and k != "ref_name"})
+                    continue
                 row.update(bm.all_metrics(ref[0], image, exposure=exposure, std_error=ref[1],
                                           prefix=prefix))
 
