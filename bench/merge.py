@@ -7,8 +7,9 @@ beside the GPU run's::
 
     python -m bench.merge bench/results/h100/full /tmp/vtk_full --roles peer
 
-Rows of a source folder replace the destination's rows of the same key when
-they finished (``status == "ok"``) or when the destination has none; the
+Rows of the destination's scenes (or of ``--scenes``) in a source folder
+replace the destination's rows of the same key when they finished
+(``status == "ok"``) or when the destination has none; the
 destination's ``meta`` (its configuration and timing history) stays, and each
 source is recorded under ``meta["merged"]`` (command, CPU, versions, timing).
 The per-scene plots and ``report.md`` are rewritten from all rows; contact
@@ -23,15 +24,18 @@ from pathlib import Path
 from .store import ResultStore
 
 
-def merge(dest, sources, roles=None) -> dict:
+def merge(dest, sources, roles=None, scenes=None) -> dict:
     """Merge ``sources`` (folders with ``results.json``) into ``dest``; returns
     ``{"added": n, "replaced": n, "kept": n}``. ``roles`` (e.g. ``("peer",)``)
     takes only rows of those roles: a source's own references, rendered on
-    another machine, then never replace the destination's."""
+    another machine, then never replace the destination's. ``scenes`` takes
+    only rows of those scenes (default: the scenes the destination has)."""
     dest = Path(dest)
     if not (dest / "results.json").is_file():
         raise FileNotFoundError(f"dest: no results.json in {dest}")
     store = ResultStore(dest, resume=True)
+    if scenes is None:
+        scenes = {r["scene"] for r in store.all_rows()}
     counts = {"added": 0, "replaced": 0, "kept": 0}
     merged = list(store.meta.get("merged", []))
     for src in map(Path, sources):
@@ -39,7 +43,7 @@ def merge(dest, sources, roles=None) -> dict:
             raise FileNotFoundError(f"source: no results.json in {src}")
         other = ResultStore(src, resume=True)
         for key, row in other.rows.items():
-            if roles is not None and row.get("role") not in roles:
+            if (roles is not None and row.get("role") not in roles) or row["scene"] not in scenes:
                 continue
             old = store.get(key)
             if old is None:
@@ -87,10 +91,13 @@ def main(argv=None) -> int:
     ap.add_argument("sources", nargs="+", type=Path, help="bench folders to take rows from")
     ap.add_argument("--roles", help="only rows of these roles, comma separated "
                     "(mode, full_features, peer, reference)")
+    ap.add_argument("--scenes", help="only rows of these scenes, comma separated "
+                    "(default: those the destination has)")
     args = ap.parse_args(argv)
+    scenes = set(args.scenes.split(",")) if args.scenes else None
     roles = tuple(r for r in args.roles.split(",") if r) if args.roles else None
     try:
-        counts = merge(args.dest, args.sources, roles)
+        counts = merge(args.dest, args.sources, roles, scenes)
     except (FileNotFoundError, ValueError) as exc:
         print(f"bench.merge: {exc}", file=sys.stderr)
         return 2
