@@ -56,6 +56,7 @@ def merge(dest, sources, roles=None, scenes=None) -> dict:
             store.add(dict(row), write=False)
         m = other.meta
         runs = m.get("timing_history") or ([m["timing"]] if m.get("timing") else [])
+        merged = [m for m in merged if m.get("source") != str(src)]  # merged again: the newer
         merged.append({"source": str(src), "roles": list(roles) if roles else "all",
                        "cpu": m.get("cpu", ""), "versions": m.get("versions", {}),
                        "invocations": [{k: h.get(k) for k in ("command", "total_s", "render_s",

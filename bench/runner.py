@@ -507,10 +507,11 @@ class Bench:
         total = len(runs) + len(cases) * len(ref_methods)
         self.store.update_meta(config=_config_meta(cfg), versions=self.versions,
                                git_commit=self.commit, cpu=cpu_name(),
-                               scenes={c.name: {"hash": c.scene_hash,
+                               scenes={**self.store.meta.get("scenes", {}),  # earlier runs' too
+                                       **{c.name: {"hash": c.scene_hash,
                                                 "width": c.scene.camera.width,
                                                 "height": c.scene.camera.height}
-                                       for c in cases})
+                                          for c in cases}})
         with tqdm(total=total, desc="bench", unit="run", disable=not cfg.progress,
                   dynamic_ncols=True, file=sys.stderr) as pbar:
             for case in cases:
