@@ -53,6 +53,16 @@ def parse_sweep(items) -> dict:
     return sweep
 
 
+def _seconds(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = -1.0
+    if not v >= 0.0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number of seconds >= 0, got {text!r}")
+    return v
+
+
 def _size(text: str) -> tuple[int, int]:
     w, _, h = text.lower().partition("x")
     return int(w), int(h or w)
@@ -81,7 +91,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--set", nargs="+", metavar="KEY=V", dest="fixed",
                    help="[render] keys fixed for every run, e.g. light_buffer=128")
     p.add_argument("--repeat", type=int, help="timed repeats after the warm-up")
-    p.add_argument("--max-repeat-s", type=float, metavar="S",
+    p.add_argument("--max-repeat-s", type=_seconds, metavar="S",
                    help="stop repeating a run once its timed calls took S seconds")
     p.add_argument("--out", type=Path, help="output folder (default bench_out/<preset>)")
     p.add_argument("--size", type=_size, metavar="WxH", help="image size override")

@@ -443,3 +443,15 @@ def test_primary_pathtrace_scored_once(fake_bench, tmp_path, monkeypatch):
     assert mode["ref_name"] == "pathtrace" and mode["ref_rel_l2"] == mode["pt_rel_l2"]
     assert mode["ref_de_mean"] == mode["pt_de_mean"] and mode["pt_noise_rel_l2"] > 0
     assert calls == ["ref_"] * len(calls), calls  # every pt_ was copied
+
+
+@pytest.mark.parametrize("bad", ["-1", "nan", "inf", "x"])
+def test_cli_max_repeat_s_rejects(bad):
+    import argparse
+
+    from bench import cli
+    parser = argparse.ArgumentParser()
+    cli.add_parser(parser.add_subparsers(dest="cmd"))
+    with pytest.raises(SystemExit):
+        parser.parse_args(["bench", "--max-repeat-s", bad])
+    assert parser.parse_args(["bench", "--max-repeat-s", "2.5"]).max_repeat_s == 2.5
