@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any, Optional
 import numpy as np
 
 from volgi import methods as vm
+from volgi.imageio import save_npz
 
 from .matrix import coerce_settings
 from .presets import REFERENCE_BACKEND
@@ -61,9 +62,7 @@ def volume_cache_path(scene, cache_dir: Path) -> Optional[Path]:
     if vs.source in PROCEDURAL:
         return None
     h = hashlib.sha1(repr(vs).encode())
-    if vs.path is not None and Path(vs.path).exists():
-        st = Path(vs.path).stat()
-        h.update(f"{st.st_size}:{st.st_mtime_ns}".encode())
+    h.update(_file_stamp(vs.path))
     h.update(code_version(("volgi.volumes",)).encode())
     stem = Path(str(vs.path)).stem if vs.path is not None else vs.source
     return Path(cache_dir) / f"volume-{stem}-{h.hexdigest()[:16]}.npz"
@@ -84,11 +83,8 @@ def cached_volume(scene, cache_dir: Path):
                           box_max=tuple(map(float, z["box_max"])),
                           is_labels=bool(z["is_labels"]))
     vol = load_volume(scene)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.npz")
-    np.savez_compressed(tmp, scalar=vol.scalar, box_min=np.asarray(vol.box_min),
-                        box_max=np.asarray(vol.box_max), is_labels=np.asarray(vol.is_labels))
-    tmp.replace(path)
+    save_npz(path, scalar=vol.scalar, box_min=vol.box_min, box_max=vol.box_max,
+             is_labels=vol.is_labels)
     return vol
 
 
@@ -162,11 +158,16 @@ def downsample_medium(medium, volume_max: int):
 def scene_hash(scene) -> str:
     """A short hash of everything that defines the rendered scene."""
     h = hashlib.sha1(repr(replace(scene, path=None)).encode())
-    p = scene.volume.path
-    if p is not None and Path(p).exists():
-        st = Path(p).stat()
-        h.update(f"{st.st_size}:{st.st_mtime_ns}".encode())
+    h.update(_file_stamp(scene.volume.path))
     return h.hexdigest()[:12]
+
+
+def _file_stamp(path) -> bytes:
+    """Size and modification time of a volume file (empty when there is none)."""
+    if path is None or not Path(path).exists():
+        return b""
+    st = Path(path).stat()
+    return f"{st.st_size}:{st.st_mtime_ns}".encode()
 
 
 def reference_render(scene, medium, method: str, spp: int, max_depth: Optional[int],

@@ -7,6 +7,8 @@ reference (for ``pathtrace``, its own standard error), on one shared scale.
 """
 from __future__ import annotations
 
+import textwrap
+
 from pathlib import Path
 from typing import Optional
 
@@ -75,10 +77,13 @@ def contact_sheet(out, scene: str, rows: list[dict], exposure: float = 1.0) -> O
     vmax = max([float(np.percentile(h, 99.5)) for (r, _), (h, _) in zip(picked, heats)
                 if h is not None and r["role"] != "peer"] + [HEAT_FLOOR])
     n = len(picked)
-    fig, axes = plt.subplots(2, n, figsize=(2.2 * n, 4.9), squeeze=False)
+    fig, axes = plt.subplots(2, n, figsize=(2.2 * n, 5.4), squeeze=False)
+    fig.subplots_adjust(top=0.8)  # room for titles of up to five lines
     im = None
     for j, ((r, img), (heat, label)) in enumerate(zip(picked, heats)):
-        title = r["method"] if r["role"] != "mode" else f"{r['method']}\n{r['backend']} {r.get('settings_str', '')}"
+        title = r["method"] if r["role"] != "mode" else "\n".join(
+            [r["method"]] + textwrap.wrap(f"{r['backend']} {r.get('settings_str', '')}".replace(";", " "),
+                                          28))
         err = r.get("ref_rel_l2")
         axes[0, j].imshow(to_srgb_float(img, exposure), interpolation="nearest")
         axes[0, j].set_title(title, fontsize=7)
@@ -94,7 +99,7 @@ def contact_sheet(out, scene: str, rows: list[dict], exposure: float = 1.0) -> O
                 s.set_visible(heat is not None or ax is axes[0, j])
     if im is not None:
         fig.colorbar(im, ax=axes[1, :].tolist(), shrink=0.8, label="luminance error (display units)")
-    fig.suptitle(f"{scene}: exposure {exposure:.3g}", fontsize=9)
+    fig.suptitle(f"{scene}: exposure {exposure:.3g}", fontsize=9, y=0.995)
     path = out / f"contact_{scene}.png"
     tmp = path.with_name(f".{path.stem}.tmp.png")
     fig.savefig(tmp, dpi=110)

@@ -540,16 +540,19 @@ class Bench:
                     plots.error_vs_time(self.out, case.name, srows)
                     plots.error_vs_slices(self.out, case.name, srows)
         history = list(self.store.meta.get("timing_history", []))
-        summary = self._timing_entry()
-        self.store.meta.pop("timing_running", None)
-        self.store.update_meta(timing=summary, timing_history=history + [summary])
+
+        def record_timing() -> dict:  # this invocation's times, finished: no longer "running"
+            summary = self._timing_entry()
+            self.store.meta.pop("timing_running", None)
+            self.store.update_meta(timing=summary, timing_history=history + [summary])
+            return summary
+
+        record_timing()  # the report quotes it
         with self.clock.measure("report"):
             from .report import write_report
             write_report(self.out, rows, self.store.meta)
             self.store.write()
-        summary = self._timing_entry()
-        self.store.meta.pop("timing_running", None)
-        self.store.update_meta(timing=summary, timing_history=history + [summary])
+        summary = record_timing()  # again, with the report's own time
         self.store.write()
         return summary
 

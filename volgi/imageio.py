@@ -121,6 +121,21 @@ def save_npy(path, array: np.ndarray) -> Path:
     return path
 
 
+def save_npz(path, **arrays) -> Path:
+    """Write ``arrays`` with :func:`numpy.savez_compressed`, atomically (``path`` as
+    given)."""
+    path = Path(path)
+    tmp = _atomic_target(path, ".npz")
+    try:
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, **{k: np.asarray(v) for k, v in arrays.items()})
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
 def write_text_atomic(path, text: str) -> Path:
     """Write a text file atomically (temporary file in the same folder + rename)."""
     path = Path(path)

@@ -18,13 +18,12 @@ import hashlib
 import importlib
 import inspect
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
 
+from .imageio import save_npz
 from .methods import RenderResult
 from .scene import Scene
 
@@ -139,18 +138,10 @@ def reference_image(scene: Scene, method: str = "pathtrace", backend: str = "war
         from gpu_warp.raymarch import render_raymarch_single
         result = render_raymarch_single(scene, medium, dev, features, progress=progress,
                                         **params)
-    cache_dir.mkdir(parents=True, exist_ok=True)
     arrays = dict(image=result.image,
                   info=np.array(json.dumps(result.info, default=str)))
     if result.std_error is not None:
         arrays["std_error"] = result.std_error
-    fd, tmp = tempfile.mkstemp(dir=cache_dir, suffix=".npz.tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    save_npz(path, **arrays)
     result.info.update(cache="miss", cache_path=str(path))
     return result
