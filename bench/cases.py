@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, Optional
 
 import numpy as np
 
-from volgi import methods as vm
+from volgi import render as vm
 from volgi.imageio import save_npz
 
 from .matrix import coerce_settings
@@ -46,7 +46,7 @@ def prepare_medium(scene, cache_dir: Optional[Path] = None):
     through :func:`cached_volume`, so a resumed run does not decode it again
     and a machine without pyvista can run a scene whose volume was decoded
     elsewhere."""
-    from cpu_reference.transfer import prepare_medium as _prepare
+    from volgi.transfer_functions import prepare_medium as _prepare
     volume = cached_volume(scene, cache_dir) if cache_dir is not None else None
     return _prepare(scene, volume)
 
@@ -56,7 +56,7 @@ def volume_cache_path(scene, cache_dir: Path) -> Optional[Path]:
     procedural one, which is cheaper to make than to read). The key hashes the
     ``[volume]`` table, the file's size and modification time where it has a
     path, and the source of :mod:`volgi.volumes`."""
-    from volgi.reference_cache import code_version
+    from bench.reference_cache import code_version
     from volgi.volumes import PROCEDURAL
     vs = scene.volume
     if vs.source in PROCEDURAL:
@@ -175,14 +175,14 @@ def reference_render(scene, medium, method: str, spp: int, max_depth: Optional[i
     """Render a ground truth; returns ``(image, std_error or None, info)``.
 
     Goes through :func:`volgi.reference_cache.reference_image` (cached on disk)
-    when it exists, else straight through :func:`volgi.methods.render`.
+    when it exists, else straight through :func:`volgi.render.render`.
     """
     changes = {"spp": int(spp)}
     if max_depth:
         changes["max_depth"] = int(max_depth)
     scene = scene.with_render(**changes)
     try:
-        from volgi.reference_cache import reference_image
+        from bench.reference_cache import reference_image
     except ImportError:
         reference_image = None
     if reference_image is not None:

@@ -23,8 +23,8 @@ CHILD = r"""
 import json, resource, statistics, sys, time
 from volgi.scene_io import load_scene
 from volgi.scenes import scene_path
-from volgi.methods import render
-from cpu_reference.transfer import prepare_medium
+from volgi.render import render
+from volgi.transfer_functions import prepare_medium
 method, backend, repeat, res, px, slices = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5]), int(sys.argv[6])
 import dataclasses
 sc = load_scene(scene_path("cloud"))

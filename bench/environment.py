@@ -13,7 +13,7 @@ import subprocess
 from pathlib import Path
 from typing import Optional
 
-from volgi import methods as vm
+from volgi import render as vm
 
 REPO = Path(__file__).resolve().parents[1]
 #: Libraries whose installed versions every row records.

@@ -75,7 +75,7 @@ def _err(e: BaseException) -> str:
 
 # ----------------------------------------------------------------------------- scene
 def make_scene(n_vox: int, pixels: int):
-    from cpu_reference.transfer import prepare_medium
+    from volgi.transfer_functions import prepare_medium
     from volgi.scene_io import load_scene
     from volgi.scenes import scene_path
     scene = load_scene(scene_path("cloud"))

@@ -122,7 +122,7 @@ def time_renderer(wp, rd, scene, frames, device):
 
 def reference_image(scene, medium, method, backend, frames):
     """The cpu_reference image and its median eager time (s)."""
-    from volgi.methods import render
+    from volgi.render import render
     times, img = [], None
     for _ in range(frames):
         t = time.perf_counter()

@@ -12,7 +12,7 @@ import itertools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from volgi import methods as vm
+from volgi import render as vm
 
 from .presets import SWEEP_BACKENDS, SWEEP_METHODS
 

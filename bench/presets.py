@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Optional
 
-from volgi.methods import BACKENDS
+from volgi.render import BACKENDS
 
 #: The rendering modes (the slicers), in the seed's ladder order.
 MODES = ("emission_absorption", "single", "shadowed", "multiple", "shadow_volume")

@@ -38,7 +38,7 @@ from typing import Optional
 
 import numpy as np
 
-from volgi import methods as vm
+from volgi import render as vm
 from volgi.imageio import save_npy, save_png
 
 from . import metrics as bm

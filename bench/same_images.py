@@ -10,6 +10,7 @@ commit before a refactor and on the one after, then ``compare``.
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 import time
 
@@ -22,14 +23,16 @@ BACKENDS = ("numpy", "torch", "warp-cpu")
 
 
 def _api():
-    """The render entry point and scene loading, wherever this commit keeps them."""
+    """The render entry point and scene loading, wherever this commit keeps them
+    (``volgi.render`` after the restructuring, ``volgi.methods`` before it)."""
     try:
-        from volgi.render import METHODS, render
-    except ImportError:
-        from volgi.methods import METHODS, render
-    from volgi.scene_io import load_scene
-    from volgi.scenes import builtin_scenes
-    return METHODS, render, load_scene, builtin_scenes
+        api = importlib.import_module("volgi.render")
+        api.render
+    except (ImportError, AttributeError):
+        api = importlib.import_module("volgi.methods")
+    load_scene = importlib.import_module("volgi.scene_io").load_scene
+    builtin_scenes = importlib.import_module("volgi.scenes").builtin_scenes
+    return api.METHODS, api.render, load_scene, builtin_scenes
 
 
 def render_everything() -> dict[str, np.ndarray]:

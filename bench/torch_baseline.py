@@ -24,7 +24,7 @@ float32 on the device with no host synchronisation inside the loop:
 
 Timing: warm-up, then the median of frames between ``torch.cuda.Event`` s,
 (a) eager and (b) the whole slice loop captured in one ``torch.cuda.CUDAGraph``.
-The image is compared (relative L2) with ``volgi.methods.render(scene, method,
+The image is compared (relative L2) with ``volgi.render.render(scene, method,
 "torch-cuda")``, the project's reference, to show it is the same algorithm.
 Prints a table and writes ``DIR/torch_baseline.json`` atomically.
 """
@@ -255,7 +255,7 @@ def capture_graph(torch, F, method):
 
 def run(torch, device, n_vox, pixels, slices, light_buffer, frames_eager, frames_graph,
         use_graph, ref_backend, log):
-    from volgi.methods import render
+    from volgi.render import render
     cuda = device.startswith("cuda")
     rows = []
     for method in ("shadowed", "multiple"):

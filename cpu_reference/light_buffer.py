@@ -13,36 +13,9 @@ import math
 
 import numpy as np
 
+from volgi.frame import pattern_rotation, tap_pattern  # noqa: F401  (the blur's taps)
+
 from .sampling import bilinear
-
-GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
-
-
-def tap_pattern(taps: int) -> np.ndarray:
-    """``(K, 2)`` offsets in the unit disk: a Vogel (golden-angle) spiral, even in
-    area. ``K = 1`` is the centre alone (no blur)."""
-    if taps <= 1:
-        return np.zeros((1, 2))
-    k = np.arange(taps)
-    r = np.sqrt((k + 0.5) / taps)
-    phi = k * GOLDEN_ANGLE
-    return np.stack([r * np.cos(phi), r * np.sin(phi)], axis=1)
-
-
-def pattern_rotation(jitter: str, slice_index: int, res_v: int, res_u: int):
-    """Rotation angle of the tap pattern: one angle per slice (``fixed``: 0,
-    ``rotated``: golden-angle steps per slice) or, for ``blue_noise``, one per
-    texel from interleaved gradient noise (a cheap blue-ish noise), ``(res_v, res_u)``."""
-    if jitter == "fixed":
-        return 0.0
-    if jitter == "rotated":
-        return (slice_index * GOLDEN_ANGLE) % (2.0 * math.pi)
-    if jitter == "blue_noise":
-        a = np.arange(res_u)[None, :] + 5.588238 * slice_index
-        b = np.arange(res_v)[:, None] + 5.588238 * slice_index
-        ign = np.mod(52.9829189 * np.mod(0.06711056 * a + 0.00583715 * b, 1.0), 1.0)
-        return 2.0 * math.pi * ign
-    raise ValueError(f"render.jitter: expected fixed, rotated or blue_noise, got {jitter!r}")
 
 
 def draw_slice_light_view_direct(D, alpha):

@@ -11,24 +11,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from array_api_compat import device as array_device
 
-P_INDIRECT = 1.0 / (4.0 * math.pi)
-SHININESS = 32.0
-SPECULAR = 0.3
-
-
-def gradient_volume(sigma_t: np.ndarray, voxel_size) -> tuple[np.ndarray, float]:
-    """World-space gradient of ``sigma_t`` by central differences, ``(z, y, x, 3)``
-    with components ``(d/dx, d/dy, d/dz)``, and the reference magnitude
-    ``g_ref`` (a quarter of the largest) that sets how surface-like a sample is."""
-    if min(sigma_t.shape) < 2:
-        g = np.zeros(sigma_t.shape + (3,), np.float32)
-        return g, 1.0
-    gz, gy, gx = np.gradient(sigma_t.astype(np.float32), voxel_size[2], voxel_size[1],
-                             voxel_size[0])
-    g = np.stack([gx, gy, gz], axis=-1).astype(np.float32)  # (z, y, x, 3)
-    gmax = float(np.sqrt((g * g).sum(-1)).max())
-    return g, (0.25 * gmax if gmax > 0 else 1.0)
+from volgi.constants import P_INDIRECT, SHININESS, SPECULAR
 
 
 def surface_shading(xp, grad, g_ref: float, w_l, d, albedo, E, L_direct, weight: float,
@@ -55,5 +40,4 @@ def surface_shading(xp, grad, g_ref: float, w_l, d, albedo, E, L_direct, weight:
 
 
 def _dev(x):
-    from array_api_compat import device
-    return device(x)
+    return array_device(x)

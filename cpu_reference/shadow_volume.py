@@ -17,8 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from tqdm import tqdm
 
-from volgi.camera import camera_frame
+from volgi.camera import camera_frame, camera_rays
 from volgi.features import Features
 from volgi.medium import GridMedium
 from volgi.scene import Scene
@@ -69,8 +70,8 @@ def sweep_shadow_volume(B: Backend, scene: Scene, medium: GridMedium, features: 
     return sv, FL
 
 
-def render_shadow_volume(B: Backend, scene: Scene, medium: GridMedium, features: Features,
-                         trace=None, progress: bool = False):
+def render_shadow_volume(B: Backend, scene: Scene, medium: GridMedium, method: str,
+                         features: Features, trace=None, progress: bool = False):
     """Render with the shadow-volume baseline; same returns as
     :func:`cpu_reference.slicer.render_half_angle`."""
     xp = B.xp
@@ -82,7 +83,6 @@ def render_shadow_volume(B: Backend, scene: Scene, medium: GridMedium, features:
     F = setup_frame(B, scene, medium, features, n, slice_dir=d_v,
                     with_light_buffer=features.light_pass, with_light_pass=False)
     if sv is not None:
-        from volgi.camera import camera_rays
         o, d = camera_rays(scene.camera)
         w = np.asarray(F.light.w_l)
         sv._o_wl = B.asarray(o.reshape(-1, 3) @ w)
@@ -94,7 +94,6 @@ def render_shadow_volume(B: Backend, scene: Scene, medium: GridMedium, features:
     rec = _Recorder(B, trace, (H, W), F)
     it = range(n)
     if progress:
-        from tqdm import tqdm
         it = tqdm(it, desc="shadow_volume slices", leave=False)
     for i in it:
         C, A = draw_slice(B, F, i, sv, C, A, "shadowed", features, scene)

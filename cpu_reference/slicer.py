@@ -30,8 +30,10 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+from tqdm import tqdm
 
 from volgi.camera import camera_frame, camera_rays, ray_box
+from volgi.transfer_functions import gradient_volume
 from volgi.features import Features
 from volgi.medium import GridMedium
 from volgi.scene import Scene
@@ -42,10 +44,11 @@ from .compositing import composite_over, composite_result, composite_under
 from .geometry import (LightFrame, SliceVectors, calc_vectors, eye_rays_on_slice, light_frame,
                        light_rays_on_slice, light_texel_rays, project_to_light_buffer,
                        slice_planes)
+from .phase import phase_eval
 from .light_buffer import (blur_light_buffer, draw_slice_light_view_direct, pattern_rotation,
                            tap_pattern)
 from .sampling import bilinear, trilinear
-from .shading import P_INDIRECT, gradient_volume, surface_shading
+from .shading import P_INDIRECT, surface_shading
 
 
 @dataclass
@@ -165,7 +168,6 @@ def setup_frame(B: Backend, scene: Scene, medium: GridMedium, features: Features
 
     phase = None
     if features.anisotropic:
-        from .phase import phase_eval
         mu = np.clip(-(d @ w_l), -1.0, 1.0)      # cos_theta = dot(w_l, -d_v)
         phase = A(phase_eval(scene.medium.phase, mu)[:, None])
     grad_flat, g_ref = None, 1.0
@@ -375,7 +377,6 @@ def render_half_angle(B: Backend, scene: Scene, medium: GridMedium, method: str,
     rec = _Recorder(B, trace, (H, W), F)
     it = range(n)
     if progress:
-        from tqdm import tqdm
         it = tqdm(it, desc=f"{method} slices", leave=False)
     for i in it:
         C, A = draw_slice(B, F, i, light, C, A, method, features, scene)

@@ -9,14 +9,14 @@ use the exact array sampler, which ``info["sampler_note"]`` says).
 
 Arrays stay ``(z, y, x)`` as in NumPy; Warp vec3 values of the RGB grids are
 ``(r, g, b)`` for albedo/emission and ``(d/dx, d/dy, d/dz)`` for the gradient
-(world ``(x, y, z)`` order, as :func:`cpu_reference.shading.gradient_volume`).
+(world ``(x, y, z)`` order, as :func:`volgi.transfer_functions.gradient_volume`).
 """
 from dataclasses import dataclass
 from typing import Any, Optional
 
 import numpy as np
 
-from cpu_reference.shading import gradient_volume
+from volgi.transfer_functions import gradient_volume
 from volgi.features import Features
 from volgi.medium import GridMedium
 

@@ -22,9 +22,8 @@ import math
 
 import numpy as np
 
-from cpu_reference.geometry import (SliceVectors, box_corners, calc_vectors, light_frame,
-                                    slice_planes)
 from volgi.camera import camera_frame
+from volgi.frame import SliceVectors, box_corners, calc_vectors, light_frame, slice_planes
 
 from .device import init_warp
 

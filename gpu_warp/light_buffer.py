@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from cpu_reference.light_buffer import pattern_rotation, tap_pattern
+from volgi.frame import pattern_rotation, tap_pattern
 
 from .device import init_warp
 

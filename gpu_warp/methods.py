@@ -1,20 +1,24 @@
-"""The Warp backend's entry point for the method registry (:mod:`volgi.methods`).
+"""The Warp backend's family runner (``volgi.registry.FAMILY_RUNNERS["warp"]``)
+and the cache of slicer renderers.
 
-``render_warp`` dispatches the slicer methods to :class:`gpu_warp.slicer.HalfAngleRenderer`
-/ :class:`gpu_warp.shadow_volume.ShadowVolumeRenderer` (cached per medium identity
-and settings, so repeated frames reuse kernels, uploads and CUDA graphs) and the
-ground-truth methods to :mod:`gpu_warp.raymarch` and :mod:`gpu_warp.pathtrace`.
+:func:`volgi.render.render` resolves a method's ``warp`` entry (for example
+:func:`gpu_warp.slicer.render_half_angle`, :func:`gpu_warp.pathtrace.render_pathtrace`)
+and hands it to :func:`render_warp` with the request. Slicer renderers are
+cached per medium identity and settings (:func:`get_renderer`), so repeated
+frames reuse kernels, uploads and CUDA graphs.
 """
+from __future__ import annotations
+
 import time
 
+from volgi.errors import MethodError
 from volgi.features import Features
 from volgi.medium import GridMedium
-from volgi.methods import MethodError, RenderResult
+from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .device import init_warp, warp_device
 
-SLICER_METHODS = ("emission_absorption", "single", "shadowed", "multiple", "shadow_volume")
 _RENDERERS: dict = {}
 _MAX_CACHED = 8
 
@@ -29,60 +33,55 @@ def renderer_key(scene: Scene, medium: GridMedium, method: str, device: str,
             scene.camera.width, scene.camera.height)
 
 
-def get_renderer(scene: Scene, medium: GridMedium, method: str, device: str,
+def get_renderer(make, scene: Scene, medium: GridMedium, method: str, device: str,
                  features: Features, version: int = 2):
-    """The cached renderer object for these settings (built on first use)."""
+    """The cached renderer for these settings, built by ``make(scene, medium,
+    method, device, features, version=version)`` on first use."""
     key = renderer_key(scene, medium, method, device, features, version)
     rd = _RENDERERS.get(key)
     if rd is None or rd.medium is not medium:
-        if method == "shadow_volume":
-            from .shadow_volume import ShadowVolumeRenderer
-            rd = ShadowVolumeRenderer(scene, medium, device, features, version=version)
-        else:
-            from .slicer import HalfAngleRenderer
-            rd = HalfAngleRenderer(scene, medium, method, device, features, version=version)
+        rd = make(scene, medium, method, device, features, version=version)
         if len(_RENDERERS) >= _MAX_CACHED:
             _RENDERERS.pop(next(iter(_RENDERERS)))
         _RENDERERS[key] = rd
     return rd
 
 
-def render_warp(scene: Scene, medium: GridMedium, method: str, backend: str, *,
-                features: Features, trace=None, progress=False, version=None,
-                **options) -> RenderResult:
-    """Render with the Warp backend (``backend``: warp, warp-cpu or warp-cuda).
+def render_with_renderer(make, scene: Scene, medium: GridMedium, device: str,
+                         features: Features, *, method: str, trace=None, progress=False,
+                         version=None, **options) -> RenderResult:
+    """One slicer frame with a cached renderer built by ``make``.
 
-    ``version`` (slicer methods): 1 naive per-slice port, 2 sweeps (default;
-    a trace forces 1).
+    ``version``: 1 naive per-slice port, 2 sweeps (default; a trace forces 1).
     """
-    wp = init_warp()
-    device = warp_device(backend)
-    if method == "raymarch_single":
-        from .raymarch import render_raymarch_single
-        return render_raymarch_single(scene, medium, device, features, trace=trace,
-                                      progress=progress, **options)
-    if method == "pathtrace":
-        from .pathtrace import render_pathtrace
-        return render_pathtrace(scene, medium, device, features, progress=progress, **options)
-    if method not in SLICER_METHODS:
-        raise MethodError(f"method: {method} is not a method of the Warp backend")
     if options:
         raise MethodError(f"options: the Warp slicer takes none of {sorted(options)}")
     if version is None:
         version = 1 if trace else 2
     if trace and version != 1:
         raise MethodError("trace: stage buffers are recorded by kernel version 1 only")
+    wp = init_warp()
     t0 = time.perf_counter()
-    rd = get_renderer(scene, medium, method, device, features, version)
+    rd = get_renderer(make, scene, medium, method, device, features, version)
     t1 = time.perf_counter()
     img, tr = rd.render(scene, trace=trace)
     wp.synchronize_device(device)
     t2 = time.perf_counter()
-    from .slicer import modelled
     info = {"seconds": t2 - t0, "build_seconds": t1 - t0, "frame_seconds": t2 - t1,
             "device": device, "kernel_version": version, "sampler": rd.sampler,
-            "precision": rd.precision, "modelled": modelled(rd.spec),
+            "precision": rd.precision, "modelled": rd.modelled(),
             "kernel_key": features.key(), "cuda_graph": bool(rd.use_graph and not trace)}
     if rd.wm.note:
         info["sampler_note"] = rd.wm.note
     return RenderResult(img, features, trace=tr, info=info)
+
+
+def render_warp(entry, scene: Scene, medium: GridMedium, method: str, backend: str, *,
+                features: Features, trace=None, progress=False, **options) -> RenderResult:
+    """Render with the Warp backend (``backend``: warp, warp-cpu or warp-cuda):
+    ``entry(scene, medium, device, features, method=..., trace=..., progress=...,
+    **options)`` returns the :class:`RenderResult`."""
+    init_warp()
+    device = warp_device(backend)
+    return entry(scene, medium, device, features, method=method, trace=trace,
+                 progress=progress, **options)

@@ -38,7 +38,7 @@ import numpy as np
 
 from volgi.features import Features
 from volgi.medium import GridMedium
-from volgi.methods import RenderResult
+from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .device import init_warp
@@ -210,7 +210,7 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
                      seed: int | None = None, target_rel_error: float | None = None,
                      progress: bool = False, *, batch_spp: int | None = None,
                      rr_depth: int = 3, trace=None, count_lookups: bool = False,
-                     **options) -> RenderResult:
+                     method: str = "pathtrace", **options) -> RenderResult:
     """Monte Carlo path tracing of the full RTE, progressive, with std errors.
 
     Parameters

@@ -44,7 +44,7 @@ import numpy as np
 
 from volgi.features import Features
 from volgi.medium import GridMedium
-from volgi.methods import RenderResult
+from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .device import init_warp, warp_device
@@ -188,7 +188,8 @@ def render_raymarch_single(scene: Scene, medium: GridMedium, device: str,
                            features: Features, trace=None, progress: bool = False,
                            *, step: float | None = None, tol: float = 1e-3,
                            max_level: int = 6, min_level: int = 1, jitter: bool = False,
-                           seed: int | None = None, **options) -> RenderResult:
+                           seed: int | None = None, method: str = "raymarch_single",
+                           **options) -> RenderResult:
     """Exact single scattering with attenuation, converged by step refinement.
 
     Parameters

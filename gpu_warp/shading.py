@@ -3,21 +3,20 @@
 L_indirect] + albedo ambient + emission``, blended with gradient Blinn-Phong).
 
 The gradient volume and its reference magnitude ``g_ref`` are computed once
-per medium by :func:`cpu_reference.shading.gradient_volume` (NumPy) and
+per medium by :func:`volgi.transfer_functions.gradient_volume` (NumPy) and
 uploaded, so both backends shade from the same gradients.
 """
 import math
 
-from cpu_reference.shading import P_INDIRECT as _P_INDIRECT, SHININESS as _SHININESS, \
-    SPECULAR as _SPECULAR
+from volgi import constants
 
 from .device import init_warp
 
 wp = init_warp()
 
-P_INDIRECT = wp.constant(_P_INDIRECT)
-SHININESS = wp.constant(_SHININESS)
-SPECULAR = wp.constant(_SPECULAR)
+P_INDIRECT = wp.constant(constants.P_INDIRECT)
+SHININESS = wp.constant(constants.SHININESS)
+SPECULAR = wp.constant(constants.SPECULAR)
 INV_PI = wp.constant(1.0 / math.pi)
 
 

@@ -20,6 +20,7 @@ from .backend import buffer_dtype, upload_medium
 from .device import init_warp
 from .geometry import FrameConsts, frame_consts, setup_frame_kernel, setup_light_texels_kernel
 from .phase import PhaseParams, phase_params
+from .methods import render_with_renderer
 from .slicer import HalfAngleRenderer, _Recorder, build_kernels, kernel_spec
 
 wp = init_warp()
@@ -28,8 +29,8 @@ wp = init_warp()
 class ShadowVolumeRenderer(HalfAngleRenderer):
     """Light sweep into a volume, then a view-aligned eye pass."""
 
-    def __init__(self, scene: Scene, medium: GridMedium, device: str, features: Features,
-                 version: int = 2, graph: bool = True):
+    def __init__(self, scene: Scene, medium: GridMedium, method: str, device: str,
+                 features: Features, version: int = 2, graph: bool = True):
         no_indirect = Features(**{**features.as_dict(), "indirect": False})
         super().__init__(scene, medium, "shadowed", device, no_indirect, version=version,
                          graph=graph)
@@ -83,3 +84,12 @@ class ShadowVolumeRenderer(HalfAngleRenderer):
             return
         wp.launch(kn["draw_slices"], dim=self.P, device=dev,
                   inputs=[self.fcs, self.phase] + self._args_eye() + [self.image])
+
+
+def render_shadow_volume(scene: Scene, medium: GridMedium, device: str, features: Features, *,
+                         method: str, trace=None, progress=False, **options):
+    """Render one frame with the shadow-volume baseline (the ``warp`` entry of
+    ``shadow_volume``; mirrors :func:`cpu_reference.shadow_volume.render_shadow_volume`)."""
+    return render_with_renderer(ShadowVolumeRenderer, scene, medium, device, features,
+                                method=method, trace=trace, progress=progress, **options)
+

@@ -57,6 +57,7 @@ from .compositing import composite_over_C, composite_result, composite_T, compos
 from .device import init_warp
 from .geometry import (FrameConsts, camera_ray, frame_consts, setup_frame_kernel,
                        setup_light_texels_kernel)
+from .methods import render_with_renderer
 from .light_buffer import blue_noise_rotation, tap_offsets
 from .phase import PhaseParams, phase_eval, phase_params
 from .sampling import (bilinear, bilinear3, store, store2, trilinear,
@@ -560,6 +561,9 @@ class HalfAngleRenderer:
         wp.launch(kn["draw_slices"], dim=self.P, device=dev,
                   inputs=[self.fcs, self.phase] + self._args_eye() + [self.image])
 
+    def modelled(self) -> dict:
+        return modelled(self.spec)
+
     def render(self, scene: Optional[Scene] = None, trace: Optional[set] = None):
         """Render a frame; ``scene`` may differ from the built one only in camera
         (same image size) and light. Returns ``(image (H, W, 3) float32, trace)``."""
@@ -632,3 +636,12 @@ class _Recorder:
         if I.shape[1] > 1 and self._on("indirect_buffer"):
             self.out.setdefault("indirect_buffer", []).append(
                 I.numpy()[slot].astype(np.float32).reshape(*self.R, 3))
+
+
+def render_half_angle(scene: Scene, medium: GridMedium, device: str, features: Features, *,
+                      method: str, trace=None, progress=False, **options):
+    """Render one frame by half-angle slicing (the ``warp`` entry of the slicer
+    methods; mirrors :func:`cpu_reference.slicer.render_half_angle`)."""
+    return render_with_renderer(HalfAngleRenderer, scene, medium, device, features,
+                                method=method, trace=trace, progress=progress, **options)
+

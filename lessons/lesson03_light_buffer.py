@@ -44,7 +44,7 @@ import cpu_reference.slicer as _slicer
 from cpu_reference.light_buffer import draw_slice_light_view_direct as reference_attenuate
 from cpu_reference.phase import phase_eval
 from volgi.medium import GridMedium
-from volgi.methods import render
+from volgi.render import render
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, VolumeSpec
 
 SLICE_COUNTS = (32, 64, 128, 256)

@@ -156,8 +156,9 @@ class TestImageIO:
 def fake_bench(monkeypatch):
     """Register ``fake_fast`` in METHODS and replace the renderer, the medium
     preparation and the references with cheap closed-form stand-ins."""
-    from volgi import methods as vm
+    from volgi import render as vm
     from volgi.features import plan_features
+    from volgi.registry import MethodInfo
 
     import bench.runner as runner
     from bench import presets
@@ -185,7 +186,9 @@ def fake_bench(monkeypatch):
         emission = None
 
     monkeypatch.setitem(vm.METHODS, "fake_fast",
-                        vm.MethodInfo("fake_fast", "test stand-in", ("numpy",)))
+                        MethodInfo("fake_fast", "test stand-in", "slicer", lit=True,
+                                   light_pass=True, indirect=False, reference="raymarch_single",
+                                   entry={"cpu": "tests:unused"}, sweep=("slices",)))
     monkeypatch.setattr(vm, "render", fake_render)
     monkeypatch.setattr(runner, "reference_render", fake_reference)
     monkeypatch.setattr(runner, "prepare_medium", lambda scene, **kw: Medium())
@@ -233,7 +236,7 @@ def test_end_to_end(fake_bench, tmp_path, monkeypatch):
 
     # resume: nothing finished is rendered again
     calls = []
-    from volgi import methods as vm
+    from volgi import render as vm
     inner = vm.render
     monkeypatch.setattr(vm, "render", lambda *a, **k: calls.append(a) or inner(*a, **k))
     Bench(cfg).run()
@@ -301,7 +304,7 @@ def test_killed_invocation_keeps_its_timing(fake_bench, tmp_path, monkeypatch):
     times in ``timing_running``; the next invocation files them under
     ``timing_history`` marked interrupted, and the report lists both."""
     from bench.runner import Bench, BenchConfig
-    from volgi import methods as vm
+    from volgi import render as vm
 
     cfg = BenchConfig(out=tmp_path, scenes=[_tiny_scene()], methods=("fake_fast",),
                       backends=("numpy",), sweep={"slices": (8, 16, 32)}, repeat=1,

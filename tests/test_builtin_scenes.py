@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from cpu_reference.transfer import prepare_medium
-from volgi.methods import render
+from volgi.transfer_functions import prepare_medium
+from volgi.render import render
 from volgi.scene_io import load_scene
 from volgi.scenes import builtin_scenes
 

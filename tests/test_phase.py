@@ -69,7 +69,7 @@ def _sphere_integral(spec, lo=-1.0, hi=1.0, f=lambda mu: 1.0):
 
 class TestEvaluation:
     def test_registry_names(self):
-        from volgi.scene import PHASE_TYPES
+        from volgi.registry import PHASE_TYPES
         assert set(PHASE_FUNCTIONS) == set(PHASE_TYPES)
 
     @pytest.mark.parametrize("spec", EVAL_SPECS, ids=_name)

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from volgi.scene import METHODS
+from volgi.registry import METHODS
 from volgi.scene_io import SceneError, load_scene, scene_from_dict
 from volgi.scenes import builtin_scenes, scene_path
 from volgi.volumes import load_volume

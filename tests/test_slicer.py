@@ -16,7 +16,7 @@ from cpu_reference.sampling import trilinear
 from tests.closed_forms import slab_reflected, slab_scene, slab_transmitted
 from volgi.features import full_features, plan_features
 from volgi.medium import GridMedium
-from volgi.methods import render
+from volgi.render import render
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, VolumeSpec
 
 SLICERS = ("emission_absorption", "single", "shadowed", "multiple", "shadow_volume")

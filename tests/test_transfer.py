@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cpu_reference.transfer import (correct_opacity, correct_premultiplied, opacity,
-                                    prepare_medium)
+from cpu_reference.transfer import correct_opacity, correct_premultiplied, opacity
+from volgi.transfer_functions import prepare_medium
 from volgi.medium import Volume
 from volgi.scene_io import scene_from_dict
 

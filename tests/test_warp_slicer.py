@@ -33,7 +33,7 @@ import numpy as np
 import pytest
 
 from volgi.medium import GridMedium
-from volgi.methods import render
+from volgi.render import render
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, VolumeSpec
 
 from gpu_warp.device import available_warp_devices
@@ -174,6 +174,7 @@ def test_sweep_matches_reference(device, name):
     """Kernel version 2 (sweeps): the image, and the light volume against the
     reference's light buffer after every slice."""
     from gpu_warp.methods import get_renderer
+    from gpu_warp.slicer import HalfAngleRenderer
     scene, medium, r32, r64 = reference(name)
     w = render(scene, backend=BACKEND[device], medium=medium)
     assert w.info["kernel_version"] == 2
@@ -181,7 +182,8 @@ def test_sweep_matches_reference(device, name):
     err = float(np.abs(w.image - r32.image).max())
     assert err <= tol, f"image: {err:.3g} > {tol:.3g}"
     if "light_buffer" in r32.trace and name != "shadow_volume":
-        rd = get_renderer(scene, medium, scene.render.method, device, w.features, 2)
+        rd = get_renderer(HalfAngleRenderer, scene, medium, scene.render.method, device,
+                          w.features, 2)
         vol = rd.light_volume()                      # slot k + 1: after light pass k
         r32l, r64l = np.stack(r32.trace["light_buffer"]), np.stack(r64.trace["light_buffer"])
         assert np.abs(vol[1:] - r32l).max() <= tolerance(r32l, r64l)

@@ -11,6 +11,16 @@ import sys
 import time
 from pathlib import Path
 
+from bench.cli import add_parser as add_bench
+from bench.reference_cache import reference_image
+from bench.render_all import render_all
+
+from .imageio import save_npy, save_png
+from .registry import BACKENDS, GROUND_TRUTH_METHODS, METHODS, WARP_BACKENDS
+from .render import render
+from .scene_io import load_scene
+from .scenes import builtin_scenes, scene_path
+
 EPILOG = """examples:
   volgi scenes                                   list the built-in scenes
   volgi render cloud -o out/cloud.png            render a built-in scene with its own settings
@@ -32,8 +42,6 @@ def _positive_int(text: str) -> int:
 
 
 def _load(scene_arg: str, args):
-    from .scene_io import load_scene
-    from .scenes import scene_path
     scene = load_scene(scene_path(scene_arg))
     changes = {}
     if getattr(args, "method", None):
@@ -57,8 +65,6 @@ def _load(scene_arg: str, args):
 
 
 def cmd_render(args) -> int:
-    from .imageio import save_npy, save_png
-    from .methods import render
     out = Path(args.output)
     if out.suffix not in (".png", ".npy"):
         raise ValueError(f"--output: expected a .png or .npy file name, got {str(out)!r}")
@@ -77,8 +83,6 @@ def cmd_render(args) -> int:
 
 
 def cmd_scenes(args) -> int:
-    from .scene_io import load_scene
-    from .scenes import builtin_scenes
     for name, path in builtin_scenes().items():
         sc = load_scene(path)
         cam = sc.camera
@@ -88,14 +92,12 @@ def cmd_scenes(args) -> int:
 
 
 def cmd_render_all(args) -> int:
-    from .render_all import render_all
     render_all(Path(args.output), backend=args.backend, size=args.size, slices=args.slices,
                progress=not args.quiet)
     return 0
 
 
 def cmd_reference(args) -> int:
-    from .reference_cache import reference_image
     scene = _load(args.scene, args)
     ref = reference_image(scene, method=args.method or "pathtrace", backend=args.backend,
                           spp=scene.render.spp)
@@ -107,7 +109,6 @@ def cmd_reference(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .methods import BACKENDS, METHODS
     p = argparse.ArgumentParser(
         prog="volgi",
         description="Real-time global volume illumination: half-angle slicing with volumetric "
@@ -149,18 +150,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     f = sub.add_parser("reference", help="compute and cache a ground-truth image of a scene")
     f.add_argument("scene")
-    f.add_argument("--method", choices=["pathtrace", "raymarch_single"], default="pathtrace")
-    f.add_argument("--backend", default="warp", choices=["warp", "warp-cpu", "warp-cuda"])
+    f.add_argument("--method", choices=list(GROUND_TRUTH_METHODS), default="pathtrace")
+    f.add_argument("--backend", default="warp", choices=list(WARP_BACKENDS))
     f.add_argument("--spp", type=_positive_int)
     f.add_argument("--width", type=_positive_int)
     f.add_argument("--height", type=_positive_int)
     f.set_defaults(func=cmd_reference)
 
-    try:
-        from bench.cli import add_parser as add_bench
-        add_bench(sub)
-    except ImportError:
-        pass
+    add_bench(sub)
     return p
 
 

@@ -9,9 +9,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+from .registry import METHODS
 from .scene import Scene
-
-SLICER_METHODS = ("emission_absorption", "single", "shadowed", "multiple", "shadow_volume")
 
 
 @dataclass(frozen=True)
@@ -75,11 +74,11 @@ def method_features(method: str) -> Features:
     """The most a method can model: ``single`` has no light pass, only
     ``multiple`` and ``pathtrace`` carry indirect light, ``emission_absorption``
     no lighting at all. A forced feature set is intersected with this."""
-    if method == "emission_absorption":
+    info = METHODS[method]
+    if not info.lit:
         return Features(False, False, False, False, True, True, False, False, False)
-    lit = method in ("shadowed", "multiple", "shadow_volume", "raymarch_single", "pathtrace")
-    return Features(True, lit, lit, True, True, True, True,
-                    method in ("multiple", "pathtrace"), True)
+    return Features(True, info.light_pass, info.light_pass, True, True, True, True,
+                    info.indirect, True)
 
 
 def plan_features(scene: Scene, method: str | None = None, medium=None) -> Features:
@@ -95,15 +94,15 @@ def plan_features(scene: Scene, method: str | None = None, medium=None) -> Featu
         matching features on.
     """
     method = method or scene.render.method
+    info = METHODS[method]
     med = scene.medium
     albedo_zero = all(a == 0.0 for a in med.albedo) and (medium is None or medium.albedo is None)
-    lit = method != "emission_absorption"
+    lit = info.lit
     scattering = lit and not albedo_zero and any(e > 0 for e in scene.light.irradiance)
-    light_pass = scattering and method in ("shadowed", "multiple", "shadow_volume",
-                                           "raymarch_single", "pathtrace")
+    light_pass = scattering and info.light_pass
     emission = med.emission is not None or (medium is not None and medium.emission is not None)
     chromatic = light_pass and med.chromatic_extinction
-    indirect = scattering and method in ("multiple", "pathtrace")
+    indirect = scattering and info.indirect
     return Features(
         scattering=scattering,
         light_pass=light_pass,

@@ -17,9 +17,6 @@ from typing import Optional
 Vec3 = tuple[float, float, float]
 RGB = tuple[float, float, float]
 
-PHASE_TYPES = ("isotropic", "hg", "schlick", "cornette_shanks", "mie_hazy", "mie_murky", "mix")
-METHODS = ("emission_absorption", "single", "shadowed", "multiple", "shadow_volume",
-           "raymarch_single", "pathtrace")
 BLUR_PLACEMENTS = ("propagate", "lookup")
 JITTER_PATTERNS = ("fixed", "blue_noise", "rotated")
 INDIRECT_MODELS = ("absorption", "transport")
@@ -31,7 +28,7 @@ PRECISIONS = ("float32", "float16")
 class PhaseSpec:
     """A phase function by name.
 
-    ``type`` is one of :data:`PHASE_TYPES`; ``g`` is the asymmetry parameter of
+    ``type`` is one of :data:`volgi.registry.PHASE_TYPES`; ``g`` is the asymmetry parameter of
     ``hg``, ``schlick`` and ``cornette_shanks`` (|g| < 1). ``mix`` is
     ``weight * a + (1 - weight) * b``.
     """

@@ -35,9 +35,12 @@ import tomllib
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
-from .scene import (BLUR_PLACEMENTS, INDIRECT_MODELS, JITTER_PATTERNS, METHODS, PHASE_TYPES,
-                    PRECISIONS, SAMPLERS, CameraSpec, LightSpec, MediumSpec, PhaseSpec,
-                    RenderSpec, Scene, TransferSpec, VolumeSpec)
+from .errors import SceneError
+from .registry import METHODS, PHASE_TYPES
+from .scene import (BLUR_PLACEMENTS, INDIRECT_MODELS, JITTER_PATTERNS, PRECISIONS, SAMPLERS,
+                    CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, TransferSpec,
+                    VolumeSpec)
+from .volumes import BUILTIN_VOLUMES
 
 #: file suffixes a ``[volume] source`` may name (``.npy`` by NumPy, the rest by pyvista)
 VOLUME_SUFFIXES = (".npy", ".vti", ".vtk", ".nrrd", ".nhdr", ".mha", ".mhd")
@@ -60,13 +63,7 @@ _PHASE_G_TYPES = ("hg", "schlick", "cornette_shanks")
 _LABEL_KEYS = ("density", "albedo", "emission")
 
 
-class SceneError(ValueError):
-    """A scene file (or its volume) is invalid; the message is one line naming
-    the file, the key and what was expected."""
-
-
 def _builtin_volume_names() -> tuple[str, ...]:
-    from .volumes import BUILTIN_VOLUMES  # imported late: volumes imports SceneError
     return BUILTIN_VOLUMES
 
 

@@ -1,4 +1,4 @@
-"""The built-in scenes: ``bench/scenes/*.toml``, by name.
+"""The built-in scenes: ``volgi/scene_files/*.toml`` (package data), by name.
 
 Each reproduces a figure of the seed slides (see its ``description``).
 """
@@ -8,16 +8,12 @@ import difflib
 import os
 from pathlib import Path
 
-from .scene_io import SceneError
+from .errors import SceneError
 
 
 def scenes_dir() -> Path:
-    """The folder of the built-in scene files (``bench/scenes``)."""
-    try:
-        import bench
-        return Path(bench.__file__).resolve().parent / "scenes"
-    except ImportError:  # running from a checkout without bench importable
-        return Path(__file__).resolve().parents[1] / "bench" / "scenes"
+    """The folder of the built-in scene files (``volgi/scene_files``)."""
+    return Path(__file__).resolve().parent / "scene_files"
 
 
 def builtin_scenes() -> dict[str, Path]:

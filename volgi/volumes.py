@@ -32,7 +32,7 @@ import numpy as np
 
 from .medium import Volume
 from .scene import Scene
-from .scene_io import SceneError
+from .errors import SceneError
 
 
 

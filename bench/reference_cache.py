@@ -18,21 +18,24 @@ import hashlib
 import importlib
 import inspect
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
 
-from .imageio import save_npz
-from .methods import RenderResult
-from .scene import Scene
+from volgi.features import plan_features
+from volgi.imageio import save_npz
+from volgi.registry import GROUND_TRUTH_METHODS
+from volgi.render import RenderResult, render
+from volgi.scene import Scene
 
 DEFAULT_CACHE_DIR = Path(".cache/volgi-ref")
 
 #: modules whose source is part of the cache key
 REFERENCE_MODULES = ("gpu_warp.pathtrace", "gpu_warp.raymarch", "gpu_warp.phase",
                      "gpu_warp.medium_grid", "gpu_warp.rays", "cpu_reference.phase",
-                     "cpu_reference.transfer", "volgi.volumes", "volgi.camera")
+                     "volgi.transfer_functions", "volgi.volumes", "volgi.camera")
 
 
 def _file_sha256(path: Path) -> str:
@@ -59,7 +62,6 @@ def code_version(modules=REFERENCE_MODULES) -> str:
 def scene_key(scene: Scene) -> str:
     """SHA-256 of the scene's content: ``repr`` without the TOML path, plus the
     volume file's bytes."""
-    from dataclasses import replace
     h = hashlib.sha256(repr(replace(scene, path=None)).encode())
     path = scene.volume.path
     if path is not None and Path(path).is_file():
@@ -102,8 +104,9 @@ def reference_image(scene: Scene, method: str = "pathtrace", backend: str = "war
         ``info["cache"]`` is ``"hit"`` or ``"miss"`` and ``info["cache_path"]``
         the file.
     """
-    if method not in ("pathtrace", "raymarch_single"):
-        raise ValueError(f"method: expected pathtrace or raymarch_single, got {method!r}")
+    if method not in GROUND_TRUTH_METHODS:
+        raise ValueError(f"method: expected one of {', '.join(GROUND_TRUTH_METHODS)}, "
+                         f"got {method!r}")
     r = scene.render
     params = dict(options)
     if method == "pathtrace":
@@ -114,7 +117,6 @@ def reference_image(scene: Scene, method: str = "pathtrace", backend: str = "war
     key = cache_key(scene, method, backend, params)
     cache_dir = Path(cache_dir)
     path = cache_dir / f"{scene.name}-{method}-{key}.npz"
-    from .features import plan_features
     if path.is_file() and not refresh:
         with np.load(path, allow_pickle=False) as z:
             image = z["image"]
@@ -124,20 +126,7 @@ def reference_image(scene: Scene, method: str = "pathtrace", backend: str = "war
         return RenderResult(image=image, features=plan_features(scene, method),
                             std_error=std_error, info=info)
 
-    from .methods import resolve_backend
-    from gpu_warp.device import warp_device
-    dev = warp_device(resolve_backend(backend))
-    if medium is None:
-        from cpu_reference.transfer import prepare_medium
-        medium = prepare_medium(scene)
-    features = plan_features(scene, method, medium)
-    if method == "pathtrace":
-        from gpu_warp.pathtrace import render_pathtrace
-        result = render_pathtrace(scene, medium, dev, features, progress=progress, **params)
-    else:
-        from gpu_warp.raymarch import render_raymarch_single
-        result = render_raymarch_single(scene, medium, dev, features, progress=progress,
-                                        **params)
+    result = render(scene, method, backend, medium=medium, progress=progress, **params)
     arrays = dict(image=result.image,
                   info=np.array(json.dumps(result.info, default=str)))
     if result.std_error is not None:

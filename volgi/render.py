@@ -1,75 +1,42 @@
-"""The one registry of rendering methods and backends.
+"""The API: render a scene with a method on a backend.
 
-The CLI, the bench and the tests all read :data:`METHODS` and :data:`BACKENDS`
-and render through :func:`render`.
+This is the one module that reaches both backends. It validates the request
+against the registries (:mod:`volgi.registry`), prepares the medium, plans the
+features (:func:`volgi.features.plan_features`) and calls the function the
+method's registry entry names for the backend's family, imported by name so
+that rendering on NumPy never loads Warp.
 """
 from __future__ import annotations
 
+import importlib
 import weakref
-from dataclasses import dataclass, field
-from typing import Any, Callable, Optional
+from typing import Optional
 
 import numpy as np
 
+from .errors import MethodError
 from .features import Features, method_features, plan_features
+from .transfer_functions import prepare_medium
+from .registry import BACKENDS, CPU_BACKENDS, FAMILY_RUNNERS, METHODS, WARP_BACKENDS
+from .results import RenderResult
 from .scene import Scene
 
-
-@dataclass(frozen=True)
-class MethodInfo:
-    name: str
-    summary: str
-    backends: tuple[str, ...]
-    reference: bool = False
+__all__ = ["render", "resolve_backend", "entry_point", "RenderResult", "MethodError",
+           "METHODS", "BACKENDS", "CPU_BACKENDS", "WARP_BACKENDS"]
 
 
-CPU_BACKENDS = ("numpy", "torch", "torch-cuda")
-WARP_BACKENDS = ("warp", "warp-cpu", "warp-cuda")
-BACKENDS = CPU_BACKENDS + WARP_BACKENDS
-
-METHODS: dict[str, MethodInfo] = {m.name: m for m in (
-    MethodInfo("emission_absorption", "local emission and absorption, no light transport",
-               BACKENDS),
-    MethodInfo("single", "single scattering, unattenuated light (no shadows)", BACKENDS),
-    MethodInfo("shadowed", "single scattering with volumetric shadows (half-angle slicing)",
-               BACKENDS),
-    MethodInfo("multiple", "shadows + approximate multiple scattering (Kniss 2003)", BACKENDS),
-    MethodInfo("shadow_volume", "shadows from a light-attenuation volume swept first",
-               BACKENDS),
-    MethodInfo("raymarch_single", "ground truth: exact single scattering by ray marching",
-               WARP_BACKENDS, reference=True),
-    MethodInfo("pathtrace", "ground truth: Monte Carlo path tracing of the full RTE",
-               WARP_BACKENDS, reference=True),
-)}
-
-
-@dataclass
-class RenderResult:
-    """What every method returns.
-
-    ``image``: ``(H, W, 3)`` float32 linear radiance, finite. ``std_error``:
-    per-pixel standard error of ``image`` (Monte Carlo methods) or None.
-    ``trace``: per-stage buffers when tracing was asked for. ``info``: backend,
-    device, timings in seconds and whatever the method reports.
-    """
-
-    image: np.ndarray
-    features: Features
-    std_error: Optional[np.ndarray] = None
-    trace: Optional[dict] = None
-    info: dict[str, Any] = field(default_factory=dict)
-
-
-class MethodError(ValueError):
-    """A method or backend that cannot be used as asked."""
+def entry_point(spec: str):
+    """The function a registry entry names (``"module:function"``)."""
+    module, _, name = spec.partition(":")
+    return getattr(importlib.import_module(module), name)
 
 
 def resolve_backend(backend: str) -> str:
     """Turn ``warp`` into ``warp-cuda`` or ``warp-cpu`` by what is present."""
     if backend not in BACKENDS:
         raise MethodError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
-    if backend == "warp":
-        from gpu_warp.device import cuda_available
+    if BACKENDS[backend].device == "auto":
+        cuda_available = entry_point("gpu_warp.device:cuda_available")
         return "warp-cuda" if cuda_available() else "warp-cpu"
     return backend
 
@@ -125,20 +92,15 @@ def render(scene: Scene, method: Optional[str] = None, backend: str = "numpy", *
         raise MethodError(f"backend: method {method} runs on {', '.join(info.backends)}, "
                           f"not {backend}")
     if medium is None:
-        from cpu_reference.transfer import prepare_medium
         medium = prepare_medium(scene)
     _check_medium(medium)
     if features is None:
         features = plan_features(scene, method, medium)
     features = features & method_features(method)
-    if backend in CPU_BACKENDS:
-        from cpu_reference.methods import render_reference
-        result = render_reference(scene, medium, method, backend, features=features,
-                                  trace=trace, progress=progress, **options)
-    else:
-        from gpu_warp.methods import render_warp
-        result = render_warp(scene, medium, method, backend, features=features,
-                             trace=trace, progress=progress, **options)
+    family = BACKENDS[backend].family
+    run = entry_point(FAMILY_RUNNERS[family])
+    result = run(entry_point(info.entry[family]), scene, medium, method, backend,
+                 features=features, trace=trace, progress=progress, **options)
     img = result.image
     if not np.all(np.isfinite(img)):
         raise FloatingPointError(f"{method} on {backend} produced non-finite pixels")

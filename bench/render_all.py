@@ -8,9 +8,16 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import matplotlib
 import numpy as np
+from tqdm import tqdm
 
-SLICER_MODES = ("emission_absorption", "single", "shadowed", "multiple", "shadow_volume")
+from volgi.imageio import _atomic_target, save_png, to_srgb_float
+from volgi.registry import SLICER_METHODS as SLICER_MODES
+from volgi.render import render
+from volgi.scene_io import load_scene
+from volgi.scenes import builtin_scenes
+from volgi.transfer_functions import prepare_medium
 
 
 def scene_exposure(images) -> float:
@@ -22,11 +29,8 @@ def scene_exposure(images) -> float:
 def contact_sheet(path: Path, rows, exposure_by_row, title: str = "") -> Path:
     """Save a grid of sRGB images with labels; ``rows`` is a list of
     ``(row_label, [(label, image), ...])``."""
-    import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from .imageio import _atomic_target, to_srgb_float
     ncol = max(len(r[1]) for r in rows)
     fig, axes = plt.subplots(len(rows), ncol, figsize=(2.4 * ncol, 2.6 * len(rows)), squeeze=False)
     for r, (row_label, items) in enumerate(rows):
@@ -57,12 +61,6 @@ def contact_sheet(path: Path, rows, exposure_by_row, title: str = "") -> Path:
 def render_all(out: Path, backend: str = "numpy", size=None, slices=None, progress=True,
                scenes=None, modes=SLICER_MODES) -> list[Path]:
     """Render ``scenes`` (default: all built-ins) in ``modes`` to ``out``."""
-    from .imageio import save_png
-    from .methods import render
-    from .scene_io import load_scene
-    from .scenes import builtin_scenes
-    from cpu_reference.transfer import prepare_medium
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written, rows, exps = [], [], []
@@ -70,7 +68,6 @@ def render_all(out: Path, backend: str = "numpy", size=None, slices=None, progre
     names = scenes or list(items)
     it = names
     if progress:
-        from tqdm import tqdm
         it = tqdm(names, desc="scenes")
     for name in it:
         scene = load_scene(items[name])

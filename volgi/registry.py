@@ -1,0 +1,181 @@
+"""The registries: every fact about a method, a backend and a phase function.
+
+In the style of colour-science's ``*_METHODS`` mappings, each kind of thing has
+one mapping here and every list elsewhere is derived from it: the CLI's
+choices, the scene validator, the feature planner, ``render-all``, the bench's
+presets and the parametrised tests. Adding a method is one :class:`MethodInfo`
+entry plus its stage code; its ``entry`` names the function each backend family
+renders it with (``module:function``), resolved by :mod:`volgi.render`, so the
+core never imports a backend.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+# --- backends ---------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BackendInfo:
+    """A backend: its family (``cpu``: the NumPy/Torch reference, ``warp``: the
+    Warp kernels), the device it runs on and what it needs installed."""
+
+    name: str
+    family: str
+    device: str          # "cpu", "cuda" or "auto" (CUDA if present, else CPU)
+    summary: str
+
+
+BACKENDS: dict[str, BackendInfo] = {b.name: b for b in (
+    BackendInfo("numpy", "cpu", "cpu", "the CPU reference on NumPy"),
+    BackendInfo("torch", "cpu", "cpu", "the CPU reference on Torch tensors"),
+    BackendInfo("torch-cuda", "cpu", "cuda", "the CPU reference's code on Torch CUDA tensors"),
+    BackendInfo("warp", "warp", "auto", "Warp kernels, on CUDA if present, else CPU"),
+    BackendInfo("warp-cpu", "warp", "cpu", "Warp kernels on Warp's CPU device"),
+    BackendInfo("warp-cuda", "warp", "cuda", "Warp kernels on a CUDA GPU"),
+)}
+
+#: The function that renders a method on a family, given the method's entry.
+FAMILY_RUNNERS = MappingProxyType({
+    "cpu": "cpu_reference.methods:render_reference",
+    "warp": "gpu_warp.methods:render_warp",
+})
+
+
+def backends_of(family: str) -> tuple[str, ...]:
+    return tuple(n for n, b in BACKENDS.items() if b.family == family)
+
+
+CPU_BACKENDS = backends_of("cpu")
+WARP_BACKENDS = backends_of("warp")
+
+# --- methods ----------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MethodInfo:
+    """Every fact about a rendering method.
+
+    Attributes
+    ----------
+    name, summary : str
+    kind : str
+        ``local`` (no light transport), ``slicer`` (a real-time approximation)
+        or ``ground_truth`` (what the approximations are measured against).
+    lit : bool
+        Light from the sun is scattered towards the eye.
+    light_pass : bool
+        Light is attenuated through the volume before it scatters (shadows).
+    indirect : bool
+        Multiply scattered light is carried.
+    reference : str
+        The ground truth the bench measures it against first (every method is
+        also measured against ``pathtrace``).
+    entry : dict
+        Backend family -> ``"module:function"`` that renders it.
+    sweep : tuple of str
+        The scene ``[render]`` keys that change its image (the bench sweeps
+        these and drops the others from a run's settings).
+    """
+
+    name: str
+    summary: str
+    kind: str
+    lit: bool
+    light_pass: bool
+    indirect: bool
+    reference: str
+    entry: dict = field(default_factory=dict)
+    sweep: tuple[str, ...] = ()
+
+    @property
+    def backends(self) -> tuple[str, ...]:
+        return tuple(n for n, b in BACKENDS.items() if b.family in self.entry)
+
+    @property
+    def is_slicer(self) -> bool:
+        return self.kind in ("local", "slicer")
+
+    @property
+    def is_ground_truth(self) -> bool:
+        return self.kind == "ground_truth"
+
+
+_HALF_ANGLE = {"cpu": "cpu_reference.slicer:render_half_angle",
+               "warp": "gpu_warp.slicer:render_half_angle"}
+_SHADOW_VOLUME = {"cpu": "cpu_reference.shadow_volume:render_shadow_volume",
+                  "warp": "gpu_warp.shadow_volume:render_shadow_volume"}
+_SLICER_KEYS = ("slices", "surface_shading")
+_BLUR_KEYS = ("taps", "cone_angle", "jitter", "blur")
+
+METHODS: dict[str, MethodInfo] = {m.name: m for m in (
+    MethodInfo("emission_absorption", "local emission and absorption, no light transport",
+               "local", lit=False, light_pass=False, indirect=False,
+               reference="raymarch_single", entry=_HALF_ANGLE, sweep=("slices",)),
+    MethodInfo("single", "single scattering, unattenuated light (no shadows)",
+               "slicer", lit=True, light_pass=False, indirect=False,
+               reference="raymarch_single", entry=_HALF_ANGLE, sweep=_SLICER_KEYS),
+    MethodInfo("shadowed", "single scattering with volumetric shadows (half-angle slicing)",
+               "slicer", lit=True, light_pass=True, indirect=False,
+               reference="raymarch_single", entry=_HALF_ANGLE,
+               sweep=_SLICER_KEYS + ("light_buffer",)),
+    MethodInfo("multiple", "shadows + approximate multiple scattering (Kniss 2003)",
+               "slicer", lit=True, light_pass=True, indirect=True,
+               reference="pathtrace", entry=_HALF_ANGLE,
+               sweep=_SLICER_KEYS + ("light_buffer",) + _BLUR_KEYS),
+    MethodInfo("shadow_volume", "shadows from a light-attenuation volume swept first",
+               "slicer", lit=True, light_pass=True, indirect=False,
+               reference="raymarch_single", entry=_SHADOW_VOLUME,
+               sweep=_SLICER_KEYS + ("light_buffer",)),
+    MethodInfo("raymarch_single", "ground truth: exact single scattering by ray marching",
+               "ground_truth", lit=True, light_pass=True, indirect=False,
+               reference="pathtrace",
+               entry={"warp": "gpu_warp.raymarch:render_raymarch_single"}, sweep=("step",)),
+    MethodInfo("pathtrace", "ground truth: Monte Carlo path tracing of the full RTE",
+               "ground_truth", lit=True, light_pass=True, indirect=True,
+               reference="pathtrace",
+               entry={"warp": "gpu_warp.pathtrace:render_pathtrace"}, sweep=("spp",)),
+)}
+
+
+def method_names(kind: str | None = None) -> tuple[str, ...]:
+    """Method names in registry order, optionally of one ``kind`` (``slicer``
+    includes ``local``: every method that slices)."""
+    if kind is None:
+        return tuple(METHODS)
+    if kind == "slicer":
+        return tuple(n for n, m in METHODS.items() if m.is_slicer)
+    return tuple(n for n, m in METHODS.items() if m.kind == kind)
+
+
+SLICER_METHODS = method_names("slicer")
+GROUND_TRUTH_METHODS = method_names("ground_truth")
+
+# --- phase functions --------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PhaseInfo:
+    """A phase function: its parameters and whether it is a mixture of two."""
+
+    name: str
+    summary: str
+    params: tuple[str, ...] = ()
+    mixture: bool = False
+
+
+PHASES: dict[str, PhaseInfo] = {p.name: p for p in (
+    PhaseInfo("isotropic", "1 / (4 pi): every direction alike"),
+    PhaseInfo("hg", "Henyey-Greenstein, mean cosine g", ("g",)),
+    PhaseInfo("schlick", "Schlick's rational approximation of HG", ("g",)),
+    PhaseInfo("cornette_shanks", "Cornette-Shanks: HG with a Rayleigh-like factor", ("g",)),
+    PhaseInfo("mie_hazy", "Nishita's hazy Mie approximation, (0.5 + 4.5 ((1 + mu) / 2)^8) / (4 pi)"),
+    PhaseInfo("mie_murky", "Nishita's murky Mie approximation, (0.5 + 16.5 ((1 + mu) / 2)^32) / (4 pi)"),
+    PhaseInfo("mix", "weight * a + (1 - weight) * b of two lobes", ("weight", "a", "b"),
+              mixture=True),
+)}
+
+PHASE_TYPES = tuple(PHASES)
+#: Lobes a mixture may hold (everything but a mixture).
+LOBE_TYPES = tuple(n for n, p in PHASES.items() if not p.mixture)

@@ -1,0 +1,141 @@
+"""Transfer functions: from a volume's scalar to the medium both backends render.
+
+:func:`prepare_medium` applies a scene's ``[transfer]`` and ``[medium]`` to its
+volume once and returns a :class:`volgi.medium.GridMedium` (NumPy, float32)
+(``docs/ALGORITHM.md`` section 2):
+
+- density: piecewise linear in the scalar (:func:`numpy.interp`, clamped at the
+  end points), the identity when no map is given, or a per-label table lookup;
+- ``sigma_t = density_scale * density`` per world unit, ``(z, y, x)`` float32;
+- albedo: an ``(z, y, x, 3)`` grid only when it varies in space (an albedo map,
+  or labels with differing albedos), else None and ``albedo_const``;
+- emission: an ``(z, y, x, 3)`` grid of emitted radiance *per unit extinction*,
+  or None when nothing emits.
+
+Emission convention: a sample of opacity ``alpha`` emits premultiplied colour
+``alpha * emission``, so an optically thick region glows with exactly its
+emission radiance and an empty one (sigma_t = 0, alpha = 0) emits nothing. The
+density is therefore already "in" the emission through alpha and the grid holds
+the colour itself, not colour x density; a constant ``[medium] emission`` gives a
+constant grid.
+
+:func:`gradient_volume` is the one other per-medium precomputation: the
+extinction gradient that surface shading reads on both backends.
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from .medium import GridMedium, Volume
+from .scene import Scene
+from .volumes import load_volume
+
+
+def _interp_rgb(s: np.ndarray, points) -> np.ndarray:
+    """Per-channel piecewise-linear map of scalar ``s`` -> ``(..., 3)`` float32."""
+    pts = np.asarray(points, dtype=np.float64)  # (n, 4): s, r, g, b
+    out = np.empty(s.shape + (3,), dtype=np.float32)  # (z, y, x, 3)
+    for ch in range(3):
+        out[..., ch] = np.interp(s, pts[:, 0], pts[:, 1 + ch])
+    return out
+
+
+def _label_luts(scene: Scene, labels: np.ndarray):
+    """Per-label density ``(L,)``, albedo ``(L, 3)``, emission ``(L, 3)`` tables
+    covering ``0 .. labels.max()``. Labels missing from the table are empty
+    (density 0); with no table at all every non-zero label has density 1."""
+    n = int(labels.max()) + 1 if labels.size else 1
+    med = scene.medium
+    density = np.zeros(n, dtype=np.float64)            # (L,)
+    albedo = np.tile(np.asarray(med.albedo, dtype=np.float64), (n, 1))  # (L, 3)
+    emission = np.zeros((n, 3), dtype=np.float64)      # (L, 3)
+    if med.emission is not None:
+        emission[:] = med.emission
+    table = scene.transfer.labels
+    if table is None:
+        density[1:] = 1.0
+    else:
+        for label, (d, a, e) in table.items():
+            if label < n:
+                density[label], albedo[label], emission[label] = d, a, e
+    return density, albedo, emission
+
+
+def prepare_medium(scene: Scene, volume: Optional[Volume] = None) -> GridMedium:
+    """Apply the scene's transfer functions to its volume.
+
+    Parameters
+    ----------
+    scene : Scene
+    volume : Volume, optional
+        Loaded by :func:`volgi.volumes.load_volume` when not given.
+
+    Returns
+    -------
+    GridMedium
+        ``sigma_t`` ``(z, y, x)`` float32 per world unit; ``albedo`` and
+        ``emission`` ``(z, y, x, 3)`` float32 grids or None (see the module
+        docstring for when each is made).
+    """
+    if volume is None:
+        volume = load_volume(scene)
+    med, tf = scene.medium, scene.transfer
+    s = volume.scalar  # (z, y, x) float32
+    albedo_grid: Optional[np.ndarray] = None
+    emission_grid: Optional[np.ndarray] = None
+    albedo_const = tuple(float(a) for a in med.albedo)
+
+    if volume.is_labels:
+        labels = np.rint(s).astype(np.int64)  # (z, y, x)
+        d_lut, a_lut, e_lut = _label_luts(scene, labels)
+        density = d_lut[labels]  # (z, y, x) float64
+        present = np.unique(labels)
+        present = present[d_lut[present] > 0]  # only labels that are visible matter
+        if present.size and np.ptp(a_lut[present], axis=0).max() > 0:
+            albedo_grid = a_lut.astype(np.float32)[labels]  # (z, y, x, 3)
+        elif present.size:
+            albedo_const = tuple(float(a) for a in a_lut[present[0]])
+        if present.size and e_lut[present].max() > 0:
+            if np.ptp(e_lut[present], axis=0).max() > 0:
+                emission_grid = e_lut.astype(np.float32)[labels]  # (z, y, x, 3)
+            else:
+                emission_grid = np.empty(s.shape + (3,), dtype=np.float32)  # (z, y, x, 3)
+                emission_grid[:] = e_lut[present[0]]
+    else:
+        if tf.density is not None:
+            pts = np.asarray(tf.density, dtype=np.float64)  # (n, 2): s, d
+            density = np.interp(s, pts[:, 0], pts[:, 1])    # (z, y, x)
+        else:
+            density = s
+        if tf.albedo is not None:
+            albedo_grid = _interp_rgb(s, tf.albedo)          # (z, y, x, 3)
+        if tf.emission is not None:
+            emission_grid = _interp_rgb(s, tf.emission)      # (z, y, x, 3)
+            if not emission_grid.any():
+                emission_grid = None
+        elif med.emission is not None and any(e > 0 for e in med.emission):
+            emission_grid = np.empty(s.shape + (3,), dtype=np.float32)  # (z, y, x, 3)
+            emission_grid[:] = med.emission
+
+    sigma_t = np.ascontiguousarray(med.density_scale * np.asarray(density, dtype=np.float64),
+                                   dtype=np.float32)  # (z, y, x) per world unit
+    return GridMedium(sigma_t=sigma_t, box_min=tuple(volume.box_min),
+                      box_max=tuple(volume.box_max), albedo=albedo_grid,
+                      albedo_const=albedo_const, emission=emission_grid,  # type: ignore
+                      extinction=tuple(float(e) for e in med.extinction))  # type: ignore
+
+
+def gradient_volume(sigma_t: np.ndarray, voxel_size) -> tuple[np.ndarray, float]:
+    """World-space gradient of ``sigma_t`` by central differences, ``(z, y, x, 3)``
+    with components ``(d/dx, d/dy, d/dz)``, and the reference magnitude
+    ``g_ref`` (a quarter of the largest) that sets how surface-like a sample is."""
+    if min(sigma_t.shape) < 2:
+        g = np.zeros(sigma_t.shape + (3,), np.float32)
+        return g, 1.0
+    gz, gy, gx = np.gradient(sigma_t.astype(np.float32), voxel_size[2], voxel_size[1],
+                             voxel_size[0])
+    g = np.stack([gx, gy, gz], axis=-1).astype(np.float32)  # (z, y, x, 3)
+    gmax = float(np.sqrt((g * g).sum(-1)).max())
+    return g, (0.25 * gmax if gmax > 0 else 1.0)
