@@ -1,42 +1,34 @@
 """The scenes of a bench run and their ground truths.
 
-A :class:`SceneCase` is a scene as the bench renders it: resolved from a
+A :class:`~bench.config.SceneCase` is a scene as the bench renders it: resolved from a
 built-in name or a TOML path, with the config's overrides (image size, volume
 resolution, fixed render keys) applied, hashed, and later given its prepared
 medium (a file volume box-filtered to ``volume_max``). :func:`reference_render`
 renders a scene's ground truth (``raymarch_single`` or ``pathtrace``), cached
-on disk where :mod:`volgi.reference_cache` is there.
+on disk by :mod:`bench.reference_cache`. :func:`load_scenes` is stage 1 of
+the run.
 """
 from __future__ import annotations
 
 import hashlib
-import inspect
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Optional
+from typing import Optional
 
 import numpy as np
 
-from volgi import render as vm
+from volgi import volumes
 from volgi.imageio import save_npz
+from volgi.medium import Volume
+from volgi.scene import Scene
+from volgi.scene_io import load_scene
+from volgi.scenes import builtin_scenes
+from volgi.transfer_functions import prepare_medium as _prepare
 
+from .config import BenchConfig, SceneCase
 from .matrix import coerce_settings
-from .presets import REFERENCE_BACKEND
-
-if TYPE_CHECKING:
-    from .runner import BenchConfig
-
-
-@dataclass
-class SceneCase:
-    """A scene as the bench renders it (after overrides) and its prepared medium."""
-
-    name: str
-    scene: Any
-    scene_hash: str
-    medium: Any = None
-    medium_error: Optional[str] = None
-    notes: list = field(default_factory=list)
+from .presets import QUICK_SCENES, REFERENCE_BACKEND
+from .reference_cache import code_version, reference_image
 
 
 def prepare_medium(scene, cache_dir: Optional[Path] = None):
@@ -46,7 +38,6 @@ def prepare_medium(scene, cache_dir: Optional[Path] = None):
     through :func:`cached_volume`, so a resumed run does not decode it again
     and a machine without pyvista can run a scene whose volume was decoded
     elsewhere."""
-    from volgi.transfer_functions import prepare_medium as _prepare
     volume = cached_volume(scene, cache_dir) if cache_dir is not None else None
     return _prepare(scene, volume)
 
@@ -56,10 +47,8 @@ def volume_cache_path(scene, cache_dir: Path) -> Optional[Path]:
     procedural one, which is cheaper to make than to read). The key hashes the
     ``[volume]`` table, the file's size and modification time where it has a
     path, and the source of :mod:`volgi.volumes`."""
-    from bench.reference_cache import code_version
-    from volgi.volumes import PROCEDURAL
     vs = scene.volume
-    if vs.source in PROCEDURAL:
+    if vs.source in volumes.PROCEDURAL:
         return None
     h = hashlib.sha1(repr(vs).encode())
     h.update(_file_stamp(vs.path))
@@ -72,8 +61,6 @@ def cached_volume(scene, cache_dir: Path):
     """``volgi.volumes.load_volume(scene)``, stored in ``cache_dir`` as ``.npz``
     (temporary file, then renamed) and read back from there next time; None for
     a procedural volume (the caller makes it)."""
-    from volgi.medium import Volume
-    from volgi.volumes import load_volume
     path = volume_cache_path(scene, cache_dir)
     if path is None:
         return None
@@ -82,7 +69,7 @@ def cached_volume(scene, cache_dir: Path):
             return Volume(scalar=z["scalar"], box_min=tuple(map(float, z["box_min"])),
                           box_max=tuple(map(float, z["box_max"])),
                           is_labels=bool(z["is_labels"]))
-    vol = load_volume(scene)
+    vol = volumes.load_volume(scene)  # looked up at call time: a test counts the calls
     save_npz(path, scalar=vol.scalar, box_min=vol.box_min, box_max=vol.box_max,
              is_labels=vol.is_labels)
     return vol
@@ -90,25 +77,19 @@ def cached_volume(scene, cache_dir: Path):
 
 def resolve_scene(item):
     """A Scene from a Scene, a built-in name or a TOML path."""
-    from volgi.scene import Scene
     if isinstance(item, Scene):
         return item
     path = Path(str(item))
     if not path.suffix:
-        from volgi.scenes import builtin_scenes
         scenes = builtin_scenes()
         if str(item) not in scenes:
             raise ValueError(f"scene: no built-in scene {item!r} (have: {', '.join(sorted(scenes))})")
         path = Path(scenes[str(item)])
-    from volgi.scene_io import load_scene
     return load_scene(path)
 
 
 def default_scenes(max_scenes: Optional[int]) -> list:
     """Built-in scene names: those in :data:`bench.presets.QUICK_SCENES` first."""
-    from volgi.scenes import builtin_scenes
-
-    from .presets import QUICK_SCENES
     names = sorted(builtin_scenes())
     ordered = [n for n in QUICK_SCENES if n in names] + [n for n in names
                                                          if n not in QUICK_SCENES]
@@ -174,44 +155,29 @@ def reference_render(scene, medium, method: str, spp: int, max_depth: Optional[i
                      cache_dir: Path, refresh: bool = False):
     """Render a ground truth; returns ``(image, std_error or None, info)``.
 
-    Goes through :func:`volgi.reference_cache.reference_image` (cached on disk)
-    when it exists, else straight through :func:`volgi.render.render`.
+    Goes through :func:`bench.reference_cache.reference_image`, so a ground
+    truth is rendered once per scene, settings and code version.
     """
     changes = {"spp": int(spp)}
     if max_depth:
         changes["max_depth"] = int(max_depth)
     scene = scene.with_render(**changes)
-    try:
-        from bench.reference_cache import reference_image
-    except ImportError:
-        reference_image = None
-    if reference_image is not None:
-        kw = {"method": method, "backend": REFERENCE_BACKEND, "spp": int(spp),
-              "cache_dir": cache_dir}
-        params = inspect.signature(reference_image).parameters
-        if "medium" in params:
-            kw["medium"] = medium
-        if "max_depth" in params and max_depth:
-            kw["max_depth"] = int(max_depth)
-        if refresh:
-            kw["refresh"] = True
-        kw = {k: v for k, v in kw.items()
-              if k in params or any(p.kind is p.VAR_KEYWORD for p in params.values())}
-        out = reference_image(scene, **kw)
-    else:
-        out = vm.render(scene, method, REFERENCE_BACKEND, medium=medium)
-    return _unpack_reference(out)
+    out = reference_image(scene, method=method, backend=REFERENCE_BACKEND, spp=int(spp),
+                          cache_dir=cache_dir, medium=medium,
+                          max_depth=int(max_depth) if max_depth else None, refresh=refresh)
+    image = np.asarray(out.image, dtype=np.float32)
+    std = None if out.std_error is None else np.asarray(out.std_error, dtype=np.float32)
+    return image, std, dict(out.info or {})
 
 
-def _unpack_reference(out):
-    if isinstance(out, tuple):
-        image = out[0]
-        std = out[1] if len(out) > 1 else None
-        info = out[2] if len(out) > 2 and isinstance(out[2], dict) else {}
-    elif isinstance(out, dict):
-        image, std, info = out["image"], out.get("std_error"), dict(out.get("info", {}))
-    else:
-        image, std, info = out.image, getattr(out, "std_error", None), dict(getattr(out, "info", {}) or {})
-    image = np.asarray(image, dtype=np.float32)
-    std = None if std is None else np.asarray(std, dtype=np.float32)
-    return image, std, info
+def load_scenes(cfg: BenchConfig) -> list[SceneCase]:
+    """Stage 1: the scenes of the run, overridden, hashed (media prepared later)."""
+    items = list(cfg.scenes) or default_scenes(cfg.max_scenes)
+    cases = []
+    for item in items:
+        scene = apply_overrides(resolve_scene(item), cfg)
+        cases.append(SceneCase(scene.name, scene, scene_hash(scene)))
+    names = [c.name for c in cases]
+    if len(set(names)) != len(names):
+        raise ValueError(f"scene: names must be unique, got {names}")
+    return cases

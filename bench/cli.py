@@ -19,7 +19,10 @@ import shlex
 import sys
 from pathlib import Path
 
-from .presets import DEFAULT, PRESETS
+from .config import BenchConfig
+from .peers import PEERS
+from .presets import ALL_BACKENDS, DEFAULT, MODES, PRESETS
+from .runner import Bench
 
 
 def _csv_list(values) -> tuple:
@@ -81,9 +84,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     g.add_argument("--quick", action="store_true",
                    help="small sizes, CPU backends, slices 32,64,128: under 3 minutes on 2 cores")
     g.add_argument("--full", action="store_true", help="the GPU run: every backend, full sweep")
-    p.add_argument("--methods", nargs="+", help="modes (comma or space separated), or none")
-    p.add_argument("--backends", nargs="+",
-                   help="numpy, torch, torch-cuda, warp-cpu, warp-cuda, or none")
+    p.add_argument("--methods", nargs="+",
+                   help=f"modes ({', '.join(MODES)}; comma or space separated), or none")
+    p.add_argument("--backends", nargs="+", help=f"{', '.join(ALL_BACKENDS)}, or none")
     p.add_argument("--sweep", nargs="+", metavar="KEY=V1,V2",
                    help="[render] keys to sweep, e.g. slices=64,128 taps=1,4,8")
     p.add_argument("--sweep-mode", choices=("product", "axes"),
@@ -101,7 +104,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--max-depth", type=int, help="path depth of the pathtrace reference")
     p.add_argument("--max-scenes", type=int, help="how many built-ins when no scene is named")
     p.add_argument("--threads", type=int, help="torch.set_num_threads for the run")
-    p.add_argument("--peers", nargs="+", help="vtk, mitsuba, or none")
+    p.add_argument("--peers", nargs="+", help=f"{', '.join(PEERS)}, or none")
     p.add_argument("--no-features-check", action="store_true",
                    help="skip the full-pipeline (features=full_features()) comparison")
     p.add_argument("--no-resume", action="store_true",
@@ -113,9 +116,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def config_from_args(args):
-    """A :class:`bench.runner.BenchConfig` from the preset and the flags."""
-    from .runner import BenchConfig
-
+    """A :class:`bench.config.BenchConfig` from the preset and the flags."""
     preset = PRESETS["quick"] if args.quick else PRESETS["full"] if args.full else DEFAULT
     fixed = None
     if args.fixed:
@@ -148,8 +149,6 @@ def config_from_args(args):
 def run(args) -> int:
     """Run the bench for parsed ``args``; prints where the results went and the
     bench's own overhead. Returns the exit status (1 when no run succeeded)."""
-    from .runner import Bench
-
     cfg = config_from_args(args)
     bench = Bench(cfg)
     summary = bench.run()

@@ -1,14 +1,23 @@
-"""Contact sheets: per scene, the references, each mode and their error heat maps.
+"""Contact sheets, and the figure plumbing every bench figure shares.
 
-Top row: the sRGB display images (one exposure for the whole sheet, from the
-path-traced reference). Bottom row: per-pixel error heat maps,
-``|L(test) - L(ref)| * exposure`` on luminance against each image's primary
-reference (for ``pathtrace``, its own standard error), on one shared scale.
+:func:`contact_sheet` is the bench's, per scene: the references, each mode and
+their error heat maps. Top row: the sRGB display images (one exposure for the
+whole sheet, from the path-traced reference). Bottom row: per-pixel error heat
+maps, ``|L(test) - L(ref)| * exposure`` on luminance against each image's
+primary reference (for ``pathtrace``, its own standard error), on one shared
+scale.
+
+:func:`image_grid` is ``render-all``'s (:mod:`bench.render_all`): rows of
+labelled images, one exposure per row.
+
+:func:`pyplot` and :func:`save_figure` (matplotlib's Agg backend, a figure
+written to a temporary file and moved into place) serve these and
+:mod:`bench.plots`.
 """
 from __future__ import annotations
 
+import os
 import textwrap
-
 from pathlib import Path
 from typing import Optional
 
@@ -21,6 +30,29 @@ from .metrics import LUMINANCE
 #: Heat-map scale (display units, 1 = display white) when every error is zero.
 HEAT_FLOOR = 1e-3
 HEAT_CMAP = "inferno"
+
+
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend (no display needed)."""
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def save_figure(fig, path, **savefig) -> Path:
+    """Write ``fig`` as PNG to ``path`` through a temporary file in the same
+    folder (an interrupted run never leaves half a file) and close it."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp.png")
+    try:
+        fig.savefig(tmp, format="png", **savefig)
+        os.replace(tmp, path)
+    finally:
+        pyplot().close(fig)
+        if tmp.exists():
+            tmp.unlink()
+    return path
 
 
 def _load(out: Path, row: dict) -> Optional[np.ndarray]:
@@ -50,10 +82,7 @@ def pick_rows(rows: list[dict]) -> list[dict]:
 
 def contact_sheet(out, scene: str, rows: list[dict], exposure: float = 1.0) -> Optional[Path]:
     """Write ``contact_<scene>.png`` into ``out``; returns its path (None if no images)."""
-    import matplotlib
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     out = Path(out)
     picked = [(r, _load(out, r)) for r in pick_rows(rows)]
     picked = [(r, img) for r, img in picked if img is not None]
@@ -100,9 +129,35 @@ def contact_sheet(out, scene: str, rows: list[dict], exposure: float = 1.0) -> O
     if im is not None:
         fig.colorbar(im, ax=axes[1, :].tolist(), shrink=0.8, label="luminance error (display units)")
     fig.suptitle(f"{scene}: exposure {exposure:.3g}", fontsize=9, y=0.995)
-    path = out / f"contact_{scene}.png"
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return save_figure(fig, out / f"contact_{scene}.png", dpi=110)
+
+
+def image_grid(path, rows, exposure_by_row, title: str = "") -> Path:
+    """Save a grid of labelled sRGB images, one exposure per row.
+
+    Parameters
+    ----------
+    path : path-like
+        The PNG to write.
+    rows : list of (str, list of (str, ndarray))
+        ``(row_label, [(label, image), ...])``; images ``(H, W, 3)`` linear.
+    exposure_by_row : list of float
+    title : str
+    """
+    plt = pyplot()
+    ncol = max(len(r[1]) for r in rows)
+    fig, axes = plt.subplots(len(rows), ncol, figsize=(2.4 * ncol, 2.6 * len(rows)), squeeze=False)
+    for r, (row_label, items) in enumerate(rows):
+        for c in range(ncol):
+            ax = axes[r][c]
+            ax.axis("off")
+            if c < len(items):
+                label, img = items[c]
+                ax.imshow(to_srgb_float(img, exposure_by_row[r]), interpolation="nearest")
+                ax.set_title(label, fontsize=8)
+        axes[r][0].text(-0.08, 0.5, f"{row_label}\nexp {exposure_by_row[r]:.3g}", fontsize=8,
+                        ha="right", va="center", transform=axes[r][0].transAxes)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path, dpi=90)

@@ -1,8 +1,14 @@
-"""Where a bench run ran: library versions, the git commit, CPU and device names,
+"""Where a bench ran: library versions, the git commit, CPU and device names,
 and whether a backend can run here at all.
 
 Every row of the :class:`~bench.store.ResultStore` carries these (``versions``,
-``git_commit``, ``device``), so that two result folders can be compared.
+``git_commit``, ``device``), and every stand-alone bench script
+(:mod:`bench.gpu_slicer_bench`, :mod:`bench.gpu_pathtrace_bench`,
+:mod:`bench.torch_baseline`, :mod:`bench.cpu_reference_bench`) writes one
+:func:`run_record`, so that two result files can be compared.
+
+Backends are told apart by their registry entry
+(:data:`volgi.registry.BACKENDS`: family and device), never by name.
 """
 from __future__ import annotations
 
@@ -10,15 +16,19 @@ import importlib.metadata
 import os
 import platform
 import subprocess
+import sys
+import time
 from pathlib import Path
 from typing import Optional
 
-from volgi import render as vm
+from cpu_reference.backend import get_backend
+from gpu_warp.device import cuda_available, init_warp, warp_device
+from volgi.registry import BACKENDS
 
 REPO = Path(__file__).resolve().parents[1]
 #: Libraries whose installed versions every row records.
 LIBRARIES = ("numpy", "torch", "warp-lang", "scikit-image", "colour-science", "matplotlib",
-             "tqdm", "vtk", "pyvista", "mitsuba")
+             "tqdm", "vtk", "pyvista", "mitsuba", "drjit")
 
 
 def library_versions() -> dict:
@@ -57,35 +67,80 @@ def cpu_name() -> str:
     return f"{name} ({os.cpu_count()} cores)"
 
 
+def cuda_backend_of(backend: str) -> Optional[str]:
+    """The CUDA backend of ``backend``'s family (``torch`` -> ``torch-cuda``;
+    None for a name the registry does not hold)."""
+    if backend not in BACKENDS:
+        return None
+    family = BACKENDS[backend].family
+    return next((n for n, b in BACKENDS.items() if b.family == family and b.device == "cuda"),
+                None)
+
+
+def warp_device_name(device: str) -> str:
+    """The readable name of Warp device ``device`` (``cpu``, ``cuda:0``)."""
+    return init_warp().get_device(device).name
+
+
 def device_name(backend: str) -> str:
     """A readable name of the device a backend runs on."""
+    info = BACKENDS.get(backend)
     try:
-        if backend == "torch-cuda":
+        if info is not None and info.family == "cpu" and info.device == "cuda":
             import torch
             return torch.cuda.get_device_name(0)
-        if backend in ("warp-cuda", "warp"):
-            from gpu_warp.device import cuda_available, init_warp
-            if cuda_available():
-                return init_warp().get_device("cuda:0").name
+        if info is not None and info.family == "warp" and info.device != "cpu" \
+                and cuda_available():
+            return warp_device_name("cuda:0")
     except Exception:  # noqa: BLE001 - a name is best effort
         pass
     return cpu_name()
 
 
 def backend_unavailable(backend: str) -> Optional[str]:
-    """Why ``backend`` cannot run here, or None when it can."""
+    """Why ``backend`` cannot run here, or None when it can.
+
+    Asks the backend's own device choice (:func:`cpu_reference.backend.get_backend`,
+    :func:`gpu_warp.device.warp_device`), so the reason is the one a render
+    would fail with.
+    """
+    info = BACKENDS.get(backend)
+    if info is None:
+        return f"unknown backend {backend!r}"
     try:
-        if backend in ("torch", "torch-cuda"):
-            import torch
-            if backend == "torch-cuda" and not torch.cuda.is_available():
-                return "torch finds no CUDA device"
-        elif backend in ("warp", "warp-cpu", "warp-cuda"):
-            from gpu_warp.device import cuda_available, init_warp
+        if info.family == "warp":
             init_warp()
-            if backend == "warp-cuda" and not cuda_available():
-                return "Warp finds no CUDA device"
-        elif backend not in vm.BACKENDS:
-            return f"unknown backend {backend!r}"
+            warp_device(backend)
+        else:
+            get_backend(backend)
     except Exception as exc:  # noqa: BLE001 - any import failure is a reason
         return f"{type(exc).__name__}: {exc}"
     return None
+
+
+def run_record(module: str, argv=None, **devices) -> dict:
+    """What a stand-alone bench script records about where and how it ran.
+
+    Parameters
+    ----------
+    module : str
+        The script's module (``bench.gpu_slicer_bench``).
+    argv : list of str, optional
+        Its arguments (default ``sys.argv[1:]``).
+    **devices
+        Names of the devices it timed (``device="NVIDIA H100 80GB HBM3"``).
+
+    Returns
+    -------
+    dict
+        ``command``, ``date``, ``host``, ``cpu``, ``git_commit``, ``versions``
+        (:func:`library_versions`), the OpenBLAS settings that change NumPy's
+        speed, and ``devices``.
+    """
+    args = list(sys.argv[1:] if argv is None else argv)
+    return {"command": " ".join(["python", "-m", module] + args),
+            "date": time.strftime("%Y-%m-%d %H:%M:%S"), "host": platform.node(),
+            "cpu": cpu_name(), "git_commit": git_commit(), "versions": library_versions(),
+            "openblas": {k: os.environ.get(k) for k in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE",
+                                                       "OMP_NUM_THREADS")},
+            "devices": dict(devices)}

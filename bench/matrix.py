@@ -9,42 +9,17 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from volgi import render as vm
+from volgi import scene as vs
 
-from .presets import SWEEP_BACKENDS, SWEEP_METHODS
-
-if TYPE_CHECKING:
-    from .cases import SceneCase
-    from .runner import BenchConfig
-
-
-@dataclass(frozen=True)
-class Run:
-    """One cell of the matrix. ``settings`` are render keys (plus ``features:
-    full`` for the full-pipeline baseline); ``role`` is ``mode``,
-    ``full_features`` or ``peer``."""
-
-    scene: str
-    method: str
-    backend: str
-    settings: tuple  # sorted (key, value) pairs, hashable
-    role: str = "mode"
-
-    @property
-    def settings_dict(self) -> dict:
-        return dict(self.settings)
-
-    @property
-    def render_settings(self) -> dict:
-        return {k: v for k, v in self.settings if k != "features"}
+from .config import BenchConfig, Run, SceneCase
+from .peers import PEERS
+from .presets import PRIMARY_REFERENCE, SWEEP_BACKENDS, SWEEP_METHODS
 
 
 def coerce_settings(settings: dict, scene=None) -> dict:
     """Render keys with values of the :class:`~volgi.scene.RenderSpec` field types."""
-    from volgi import scene as vs
     spec = scene.render if scene is not None else vs.RenderSpec()
     choices = {"sampler": vs.SAMPLERS, "precision": vs.PRECISIONS, "blur": vs.BLUR_PLACEMENTS,
                "jitter": vs.JITTER_PATTERNS}
@@ -130,4 +105,16 @@ def build_runs(cases: list[SceneCase], cfg: BenchConfig) -> list[Run]:
 
 
 def peer_backend(peer: str) -> str:
-    return {"vtk": "pyvista", "mitsuba": "mitsuba"}.get(peer, peer)
+    """What a peer's rows name as backend (:attr:`bench.peers.PeerInfo.backend`)."""
+    return PEERS[peer].backend if peer in PEERS else peer
+
+
+def reference_methods(names) -> list[str]:
+    """The ground truths a run of methods and peers ``names`` needs: the primary
+    reference of each and ``pathtrace``, ``raymarch_single`` first."""
+    refs = []
+    for m in list(names) + ["pathtrace"]:
+        p = PRIMARY_REFERENCE.get(m, "pathtrace")
+        if p not in refs:
+            refs.append(p)
+    return sorted(refs, key=lambda m: (m != "raymarch_single", m))

@@ -21,6 +21,11 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
+from . import contact, plots
+from .metrics import exposure_for
+from .report import write_report
 from .store import ResultStore
 
 
@@ -69,11 +74,6 @@ def merge(dest, sources, roles=None, scenes=None) -> dict:
     store.update_meta(merged=merged)
     store.write()
     rows = store.all_rows()
-    import numpy as np
-
-    from . import contact, plots
-    from .metrics import exposure_for
-    from .report import write_report
     for scene in sorted({r["scene"] for r in rows}):
         srows = [r for r in rows if r["scene"] == scene]
         plots.error_vs_time(dest, scene, srows)

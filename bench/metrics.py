@@ -3,8 +3,9 @@
 All metrics take ``(image_true, image_test)`` in that order (as
 :mod:`skimage.metrics`). Images are ``(H, W, 3)`` linear radiance unless a
 metric says sRGB. PSNR and SSIM come from :mod:`skimage.metrics`, CIEDE2000
-from :func:`colour.difference.delta_E` with ``method="CIE 2000"``; nothing here
-re-implements them.
+from :func:`colour.difference.delta_E` with ``method="CIE 2000"``, relative L2
+and RMSE from :func:`skimage.metrics.normalized_root_mse` and
+:func:`~skimage.metrics.mean_squared_error`; nothing here re-implements them.
 
 The reference's own Monte Carlo noise is reported beside every error
 (:func:`noise_rel_l2`), so that an error at the level of the reference's
@@ -17,6 +18,8 @@ import warnings
 from typing import Optional, Sequence
 
 import numpy as np
+
+from volgi.imageio import to_srgb_float
 
 # --- constants (the only place they live) ----------------------------------
 #: Below this norm an image counts as black (relative errors fall back to RMSE).
@@ -59,23 +62,30 @@ def _pair(image_true, image_test):
 def rel_l2(image_true, image_test) -> float:
     """Relative L2 error ``||test - true|| / ||true||`` over all pixels and channels.
 
-    Returns the absolute L2 norm of the difference when ``true`` is black.
+    It is :func:`skimage.metrics.normalized_root_mse` with its default
+    ``normalization="euclidean"``. Returns the absolute L2 norm of the
+    difference when ``true`` is black (where the relative error has no value).
 
     Examples
     --------
     >>> rel_l2(np.ones((2, 2, 3)), np.full((2, 2, 3), 1.1))  # doctest: +ELLIPSIS
     0.1000...
     """
+    from skimage.metrics import normalized_root_mse
+
     a, b = _pair(image_true, image_test)
-    num = _norm(b - a)
-    den = _norm(a)
-    return num / den if den > TINY else num
+    if _norm(a) <= TINY:
+        return _norm(b - a)
+    return float(normalized_root_mse(a, b))
 
 
 def rmse(image_true, image_test) -> float:
-    """Root-mean-square error on linear radiance."""
+    """Root-mean-square error on linear radiance
+    (``sqrt`` of :func:`skimage.metrics.mean_squared_error`)."""
+    from skimage.metrics import mean_squared_error
+
     a, b = _pair(image_true, image_test)
-    return float(np.sqrt(np.mean((b - a) ** 2)))
+    return float(np.sqrt(mean_squared_error(a, b)))
 
 
 def data_range(image_true) -> float:
@@ -136,8 +146,6 @@ def delta_e_2000(image_true, image_test, exposure: float = 1.0) -> np.ndarray:
     ndarray, shape (H, W)
     """
     import colour
-
-    from volgi.imageio import to_srgb_float
 
     a, b = _pair(image_true, image_test)
     lab = [colour.XYZ_to_Lab(colour.sRGB_to_XYZ(to_srgb_float(x, exposure)))

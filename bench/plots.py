@@ -2,33 +2,30 @@
 error against slice count with the fitted convergence order, one figure per scene."""
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
 
-from .metrics import convergence_order, pareto_front
+from volgi.registry import BACKENDS
 
-MARKERS = {"numpy": "o", "torch": "s", "torch-cuda": "D", "warp-cpu": "^", "warp-cuda": "v",
-           "warp": "^", "pyvista": "X", "mitsuba": "P"}
+from .contact import pyplot as _plt
+from .contact import save_figure
+from .metrics import convergence_order, pareto_front
+from .peers import PEERS
+
+#: A marker per backend, in registry order (:data:`volgi.registry.BACKENDS`,
+#: then the peers' backends).
+MARKERS = dict(zip(list(BACKENDS) + [p.backend for p in PEERS.values()],
+                   itertools.cycle("osD^v<XPh*")))
 #: Panels of the error-time plot: (row key of the error, its noise key, title).
 PANELS = (("ref_rel_l2", "ref_noise_rel_l2", "against its primary reference"),
           ("pt_rel_l2", "pt_noise_rel_l2", "against pathtrace"))
 
 
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-    return plt
-
-
 def _save(fig, path: Path) -> Path:
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    _plt().close(fig)
-    tmp.replace(path)
-    return path
+    return save_figure(fig, path, dpi=110, bbox_inches="tight")
 
 
 def _num(v) -> Optional[float]:

@@ -10,47 +10,37 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Optional
 
-from volgi.render import BACKENDS
+from volgi.registry import BACKENDS, GROUND_TRUTH_METHODS, METHODS, SLICER_METHODS, WARP_BACKENDS
+
+from .peers import PEERS
 
 #: The rendering modes (the slicers), in the seed's ladder order.
-MODES = ("emission_absorption", "single", "shadowed", "multiple", "shadow_volume")
+MODES = SLICER_METHODS
 #: Ground truths.
-REFERENCES = ("raymarch_single", "pathtrace")
-#: Backend of the ground truths.
-REFERENCE_BACKEND = "warp"
-#: The reference each mode is measured against first (every mode is also
-#: measured against ``pathtrace``). ``emission_absorption`` against the exact
-#: ray marcher: equal for a scene that does not scatter, otherwise the gap is
-#: the light transport it leaves out.
-PRIMARY_REFERENCE = {
-    "emission_absorption": "raymarch_single",
-    "single": "raymarch_single",
-    "shadowed": "raymarch_single",
-    "shadow_volume": "raymarch_single",
-    "multiple": "pathtrace",
-    "raymarch_single": "pathtrace",
-    "pathtrace": "pathtrace",
-    # peers
-    "vtk": "raymarch_single",
-    "mitsuba": "pathtrace",
-}
-#: Backends in report order.
-ALL_BACKENDS = ("numpy", "torch", "torch-cuda", "warp-cpu", "warp-cuda")
+REFERENCES = GROUND_TRUTH_METHODS
+#: Backend of the ground truths: their family's backend that picks the device
+#: present (``warp``: CUDA if there is one, else CPU).
+REFERENCE_BACKEND = next(n for n, b in BACKENDS.items()
+                         if b.device == "auto" and all(b.family in METHODS[m].entry
+                                                      for m in REFERENCES))
+#: The reference each mode and peer is measured against first (every one is also
+#: measured against ``pathtrace``): :attr:`volgi.registry.MethodInfo.reference`
+#: and :attr:`bench.peers.PeerInfo.reference`. ``emission_absorption`` is
+#: measured against the exact ray marcher: equal for a scene that does not
+#: scatter, otherwise the gap is the light transport it leaves out.
+PRIMARY_REFERENCE = {**{m.name: m.reference for m in METHODS.values()},
+                     **{p.name: p.reference for p in PEERS.values()}}
+#: Backends in report order: every backend with a fixed device (``warp``, which
+#: picks one, renders the references).
+ALL_BACKENDS = tuple(n for n, b in BACKENDS.items() if b.device != "auto")
 #: Which sweep keys matter to which methods/backends: a key is dropped from a
 #: run's settings where it does not apply, and identical runs are merged.
-SWEEP_METHODS = {
-    "slices": MODES,
-    "light_buffer": ("shadowed", "multiple", "shadow_volume"),
-    "taps": ("multiple",),
-    "cone_angle": ("multiple",),
-    "jitter": ("multiple",),
-    "blur": ("multiple",),
-    "surface_shading": ("single", "shadowed", "multiple", "shadow_volume"),
-}
-SWEEP_BACKENDS = {
-    "sampler": ("warp", "warp-cpu", "warp-cuda"),
-    "precision": ("warp", "warp-cpu", "warp-cuda"),
-}
+#: From :attr:`volgi.registry.MethodInfo.sweep`: key -> the methods it changes.
+SWEEP_METHODS = {k: tuple(m.name for m in METHODS.values() if k in m.sweep)
+                 for k in dict.fromkeys(k for m in METHODS.values() for k in m.sweep)}
+#: Render keys only the Warp kernels read (the CPU reference samples one way,
+#: in one precision): key -> the backends it changes.
+SWEEP_BACKENDS = {"sampler": WARP_BACKENDS, "precision": WARP_BACKENDS}
 #: The sweep of ``--full`` (the issue's example).
 FULL_SWEEP = {
     "slices": (64, 128, 256, 512),
@@ -162,5 +152,3 @@ FULL = Preset(
 DEFAULT = Preset(name="default", backends=("numpy", "torch"), repeat=3, ref_spp=64)
 
 PRESETS = {p.name: p for p in (QUICK, FULL, DEFAULT)}
-
-assert set(ALL_BACKENDS) <= set(BACKENDS)

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+
 import numpy as np
 
 from volgi.imageio import write_text_atomic
 
 from .metrics import ERROR_TARGETS, pathtrace_time_to_error, rel_l2
 from .plots import convergence_groups
+from .presets import MODES, PRIMARY_REFERENCE
 
 
 def _f(v, spec: str = ".3g", none: str = "–") -> str:
@@ -138,14 +140,11 @@ def time_to_error(rows: list[dict]) -> list[list[str]]:
     return table
 
 
-def write_report(out, rows: list[dict], meta: dict) -> Path:
-    """Write ``report.md`` into ``out`` from the store's rows and meta."""
-    out = Path(out)
+def _run_section(rows: list[dict], meta: dict) -> list[str]:
+    """The run: preset, commit, merged folders, devices, libraries and times."""
     cfg = meta.get("config", {})
-    timing = meta.get("timing", {})
-    lines = ["# volgi bench report", ""]
-    lines.append(f"Preset **{cfg.get('preset', '?')}**; commit `{meta.get('git_commit', '?')}`; "
-                 f"CPU {meta.get('cpu', '?')}.")
+    lines = [f"Preset **{cfg.get('preset', '?')}**; commit `{meta.get('git_commit', '?')}`; "
+             f"CPU {meta.get('cpu', '?')}."]
     if cfg.get("command"):
         lines.append(f"\nCommand: `{cfg['command']}`")
     for m in meta.get("merged") or []:
@@ -160,6 +159,12 @@ def write_report(out, rows: list[dict], meta: dict) -> Path:
     lines.append(f"\nDevices: {', '.join(devices) or '–'}.")
     vers = meta.get("versions", {})
     lines.append("\nLibraries: " + ", ".join(f"{k} {v}" for k, v in vers.items()) + ".")
+    return lines + _timing_lines(meta)
+
+
+def _timing_lines(meta: dict) -> list[str]:
+    """Wall time, rendering and the bench's overhead, per invocation that filled the folder."""
+    lines = []
     history = meta.get("timing_history") or []
     if len(history) > 1:
         render = sum(h.get("render_s", 0.0) for h in history)
@@ -175,81 +180,103 @@ def write_report(out, rows: list[dict], meta: dict) -> Path:
                          f"{', '.join(h.get('devices') or []) or '–'} | {_t(h.get('total_s'))} | "
                          f"{_t(h.get('render_s'))} | {_f(h.get('overhead_pct'), '.1f')} % |")
         lines.append("\nThe last invocation:")
+    timing = meta.get("timing", {})
     if timing:
         b = timing.get("buckets", {})
         lines.append(f"\nWall time {_t(timing.get('total_s'))}: rendering (references, media, "
                      f"timed renders and warm-ups) {_t(timing.get('render_s'))}, bench overhead "
                      f"{_t(timing.get('overhead_s'))} ({_f(timing.get('overhead_pct'), '.1f')} %: "
                      + ", ".join(f"{k} {_t(v)}" for k, v in b.items() if k != "render") + ").")
-    lines += ["", "How to read this: times are the median of the timed repeats after one "
-              "warm-up call (the warm-up, which includes compilation, is the *first call* "
-              "column); errors are on linear radiance (relative L2, RMSE, PSNR and SSIM with "
-              "the reference's maximum as data range) and on the sRGB display images (mean "
-              "and 95th-percentile CIEDE2000). Each mode is scored against its primary "
-              "reference (`raymarch_single` for single-scattering modes and for "
-              "`emission_absorption`, whose gap to it is the light transport it leaves out; "
-              "`pathtrace` for `multiple`) and against `pathtrace`. The *noise* columns are the relative L2 "
-              "of the reference's own standard error: an error near it is Monte Carlo noise, "
-              "not a fault of the method.", ""]
+    return lines
 
+
+def _how_to_read() -> list[str]:
+    """What the columns mean; which reference scores which mode, from the registry."""
+    by_ref: dict[str, list[str]] = {}
+    for m in MODES:
+        by_ref.setdefault(PRIMARY_REFERENCE[m], []).append(f"`{m}`")
+    refs = "; ".join(f"`{r}` for {', '.join(ms)}" for r, ms in by_ref.items())
+    return ["", "How to read this: times are the median of the timed repeats after one "
+            "warm-up call (the warm-up, which includes compilation, is the *first call* "
+            "column); errors are on linear radiance (relative L2, RMSE, PSNR and SSIM with "
+            "the reference's maximum as data range) and on the sRGB display images (mean "
+            "and 95th-percentile CIEDE2000). Each mode is scored against its primary "
+            f"reference ({refs}; the gap of a mode without light transport to its reference "
+            "is the transport it leaves out) and against `pathtrace`. The *noise* columns are "
+            "the relative L2 of the reference's own standard error: an error near it is Monte "
+            "Carlo noise, not a fault of the method.", ""]
+
+
+def _runs_table(srows: list[dict]) -> str:
+    """Every finished mode and peer run of a scene with its errors."""
+    body = []
+    for r in sorted((r for r in srows if r.get("role") in ("mode", "peer") and r.get("status") == "ok"),
+                    key=_run_order):
+        body.append([r["method"], r["backend"], _settings(r),
+                     f"{_t(r.get('time_median'))} [{_t(r.get('time_min'))}, {_t(r.get('time_max'))}]",
+                     _t(r.get("compile_s")), r.get("ref_name") or "–", _f(r.get("ref_rel_l2")),
+                     _f(r.get("ref_rmse")), _f(r.get("ref_psnr"), ".1f"), _f(r.get("ref_ssim"), ".3f"),
+                     f"{_f(r.get('ref_de_mean'), '.2f')} / {_f(r.get('ref_de_p95'), '.2f')}",
+                     _f(r.get("ref_noise_rel_l2"), ".2g", "0"), _f(r.get("pt_rel_l2")),
+                     _f(r.get("pt_noise_rel_l2"), ".2g")])
+    return _table(["method", "backend", "settings", "time median [min, max]", "first call",
+                   "reference", "rel L2", "RMSE", "PSNR dB", "SSIM", "ΔE00 mean / p95",
+                   "ref noise", "rel L2 vs pathtrace", "pathtrace noise"], body)
+
+
+def _scene_section(out: Path, scene: str, srows: list[dict], smeta: dict) -> list[str]:
+    """One scene: references, planned features, runs, figures, convergence, peer notes."""
+    lines = [f"## {scene}", ""]
+    lines.append(f"Scene hash `{smeta.get('hash', '?')}`, {smeta.get('width', '?')}x"
+                 f"{smeta.get('height', '?')} pixels, display exposure "
+                 f"{_f(smeta.get('exposure'))}."
+                 + (" " + "; ".join(smeta.get("notes") or []) if smeta.get("notes") else ""))
+    lines += ["", "### References", ""]
+    lines.append(_table(
+        ["method", "backend", "settings", "volume", "time", "noise (rel L2 of std error)",
+         "status"],
+        [[r["method"], r["backend"], _settings(r), r.get("volume", ""), _t(r.get("time_median")),
+          _f(r.get("noise_rel_l2")), r.get("status", "") + (f": {r['reason']}" if r.get("reason") else "")]
+         for r in srows if r.get("role") == "reference"]))
+    lines += ["### Model only what the scene requires", "",
+              "Features the planner modelled, and the same run with the full pipeline "
+              "(`features=full_features()`); *image change* is the relative L2 between "
+              "the two images: 0 when the extra stages change nothing for this scene; "
+              "otherwise the full pipeline adds light the method does not model (e.g. the "
+              "indirect buffer under `shadowed`).", ""]
+    lines.append(_table(["method", "backend", "features modelled", "planned", "full pipeline",
+                         "saved", "saved %", "image change"], features_table(out, srows)))
+    lines += ["### Runs", "", _runs_table(srows)]
+    for fig, cap in ((f"contact_{scene}.png", "contact sheet (top: images; bottom: error heat maps)"),
+                     (f"err_time_{scene}.png", "error against time, Pareto front in black"),
+                     (f"err_slices_{scene}.png", "error against slice count, fitted order p")):
+        if (out / fig).exists():
+            lines += [f"![{scene}: {cap}]({fig})", "", f"_{scene}: {cap}._", ""]
+    groups = convergence_groups(srows)
+    if groups:
+        lines += ["### Convergence with slice count", "",
+                  "Order p of `err ~ c * slices^-p` (least-squares slope of log error "
+                  "against log slices). An error that stops falling (p ~ 0) has reached "
+                  "the model's bias against the reference, or the reference's noise.", ""]
+        lines.append(_table(["series", "reference", "slices", "errors", "order p"],
+                            [[g["label"], g["reference"] or "–", ", ".join(map(str, g["slices"])),
+                              ", ".join(_f(e) for e in g["errors"]),
+                              _f(round(g["order"], 2) + 0.0, ".2f")]
+                             for g in groups]))
+    notes = [r for r in srows if r.get("role") == "peer" and r.get("notes")]
+    if notes:
+        lines += ["### Peer notes (what could not be mapped)", ""]
+        lines += [f"- **{r['method']}**: {r['notes']}" for r in notes] + [""]
+    return lines
+
+
+def write_report(out, rows: list[dict], meta: dict) -> Path:
+    """Write ``report.md`` into ``out`` from the store's rows and meta."""
+    out = Path(out)
+    lines = ["# volgi bench report", ""] + _run_section(rows, meta) + _how_to_read()
     for scene in sorted({r["scene"] for r in rows}):
         srows = [r for r in rows if r["scene"] == scene]
-        smeta = meta.get("scenes", {}).get(scene, {})
-        lines += [f"## {scene}", ""]
-        lines.append(f"Scene hash `{smeta.get('hash', '?')}`, {smeta.get('width', '?')}x"
-                     f"{smeta.get('height', '?')} pixels, display exposure "
-                     f"{_f(smeta.get('exposure'))}."
-                     + (" " + "; ".join(smeta.get("notes") or []) if smeta.get("notes") else ""))
-        lines += ["", "### References", ""]
-        lines.append(_table(
-            ["method", "backend", "settings", "volume", "time", "noise (rel L2 of std error)",
-             "status"],
-            [[r["method"], r["backend"], _settings(r), r.get("volume", ""), _t(r.get("time_median")),
-              _f(r.get("noise_rel_l2")), r.get("status", "") + (f": {r['reason']}" if r.get("reason") else "")]
-             for r in srows if r.get("role") == "reference"]))
-        lines += ["### Model only what the scene requires", "",
-                  "Features the planner modelled, and the same run with the full pipeline "
-                  "(`features=full_features()`); *image change* is the relative L2 between "
-                  "the two images: 0 when the extra stages change nothing for this scene; "
-                  "otherwise the full pipeline adds light the method does not model (e.g. the "
-                  "indirect buffer under `shadowed`).", ""]
-        lines.append(_table(["method", "backend", "features modelled", "planned", "full pipeline",
-                             "saved", "saved %", "image change"], features_table(out, srows)))
-        lines += ["### Runs", ""]
-        body = []
-        for r in sorted((r for r in srows if r.get("role") in ("mode", "peer") and r.get("status") == "ok"),
-                        key=_run_order):
-            body.append([r["method"], r["backend"], _settings(r),
-                         f"{_t(r.get('time_median'))} [{_t(r.get('time_min'))}, {_t(r.get('time_max'))}]",
-                         _t(r.get("compile_s")), r.get("ref_name") or "–", _f(r.get("ref_rel_l2")),
-                         _f(r.get("ref_rmse")), _f(r.get("ref_psnr"), ".1f"), _f(r.get("ref_ssim"), ".3f"),
-                         f"{_f(r.get('ref_de_mean'), '.2f')} / {_f(r.get('ref_de_p95'), '.2f')}",
-                         _f(r.get("ref_noise_rel_l2"), ".2g", "0"), _f(r.get("pt_rel_l2")),
-                         _f(r.get("pt_noise_rel_l2"), ".2g")])
-        lines.append(_table(["method", "backend", "settings", "time median [min, max]", "first call",
-                             "reference", "rel L2", "RMSE", "PSNR dB", "SSIM", "ΔE00 mean / p95",
-                             "ref noise", "rel L2 vs pathtrace", "pathtrace noise"], body))
-        for fig, cap in ((f"contact_{scene}.png", "contact sheet (top: images; bottom: error heat maps)"),
-                         (f"err_time_{scene}.png", "error against time, Pareto front in black"),
-                         (f"err_slices_{scene}.png", "error against slice count, fitted order p")):
-            if (out / fig).exists():
-                lines += [f"![{scene}: {cap}]({fig})", "", f"_{scene}: {cap}._", ""]
-        groups = convergence_groups(srows)
-        if groups:
-            lines += ["### Convergence with slice count", "",
-                      "Order p of `err ~ c * slices^-p` (least-squares slope of log error "
-                      "against log slices). An error that stops falling (p ~ 0) has reached "
-                      "the model's bias against the reference, or the reference's noise.", ""]
-            lines.append(_table(["series", "reference", "slices", "errors", "order p"],
-                                [[g["label"], g["reference"] or "–", ", ".join(map(str, g["slices"])),
-                                  ", ".join(_f(e) for e in g["errors"]),
-                                  _f(round(g["order"], 2) + 0.0, ".2f")]
-                                 for g in groups]))
-        notes = [r for r in srows if r.get("role") == "peer" and r.get("notes")]
-        if notes:
-            lines += ["### Peer notes (what could not be mapped)", ""]
-            lines += [f"- **{r['method']}**: {r['notes']}" for r in notes] + [""]
-
+        lines += _scene_section(out, scene, srows, meta.get("scenes", {}).get(scene, {}))
     lines += ["## Time to reach an error", "",
               "Fastest run of each mode whose relative L2 against `pathtrace` is at most "
               "each target, and the time the path tracer itself needs (its relative error "

@@ -248,10 +248,9 @@ def test_end_to_end(fake_bench, tmp_path, monkeypatch):
 def test_cli_parses_and_runs(fake_bench, tmp_path, monkeypatch):
     import argparse
 
-    from bench import cli
-    import bench.runner as runner
+    from bench import cases, cli
 
-    monkeypatch.setattr(runner, "_resolve_scene", lambda item: _tiny_scene())
+    monkeypatch.setattr(cases, "resolve_scene", lambda item: _tiny_scene())
     parser = argparse.ArgumentParser()
     cli.add_parser(parser.add_subparsers(dest="cmd"))
     args = parser.parse_args(["bench", "tiny", "--methods", "fake_fast", "--backends", "numpy",
@@ -264,7 +263,7 @@ def test_cli_parses_and_runs(fake_bench, tmp_path, monkeypatch):
 
 
 def test_sweep_points_and_relevance():
-    from bench.runner import applies, coerce_settings, sweep_points
+    from bench.matrix import applies, coerce_settings, sweep_points
     pts = sweep_points({"slices": (32, 64), "taps": (1, 4)})
     assert len(pts) == 4
     axes = sweep_points({"slices": (32, 64), "taps": (1, 4, 8)}, "axes")

@@ -71,6 +71,8 @@ from volgi.medium import GridMedium
 from volgi.scene import PhaseSpec, Scene
 
 TABPHASE_SAMPLES = 2049
+#: Samples per pixel of the bench's Mitsuba row on its CPU (scalar) variant.
+BENCH_CPU_SPP = 64
 
 
 def mitsuba_max_depth(depth: int) -> int:
@@ -167,6 +169,50 @@ def _rgb(c) -> dict:
     return {"type": "rgb", "value": [float(v) for v in c]}
 
 
+def _interior_dict(scene: Scene, medium: GridMedium, grid_to_world, mi) -> dict:
+    """The box's ``heterogeneous`` medium: sigma_t (and an albedo grid) as
+    ``gridvolume`` s on the unit cube mapped to the box, and the phase."""
+    sig = np.ascontiguousarray(medium.sigma_t, dtype=np.float32)       # (z, y, x)
+    if len(set(medium.extinction)) > 1:
+        sig = sig[..., None] * np.asarray(medium.extinction, np.float32)  # (z, y, x, 3)
+        raw = True
+    else:
+        sig = sig[..., None] * np.float32(medium.extinction[0])          # (z, y, x, 1)
+        raw = False
+    sigma_t = {"type": "gridvolume", "data": mi.TensorXf(np.ascontiguousarray(sig)),
+               "to_world": grid_to_world, "filter_type": "trilinear", "raw": raw}
+    if medium.albedo is not None:
+        albedo = {"type": "gridvolume",
+                  "data": mi.TensorXf(np.ascontiguousarray(medium.albedo, dtype=np.float32)),
+                  "to_world": grid_to_world, "filter_type": "trilinear", "raw": True}
+    else:
+        albedo = {"type": "constvolume", "value": _rgb(medium.albedo_const)}
+    return {"type": "heterogeneous", "sigma_t": sigma_t, "albedo": albedo,
+            "scale": 1.0, "phase": _phase_dict(scene.medium.phase)}
+
+
+def _sensor_dict(scene: Scene, spp: int, seed: int, T) -> dict:
+    """Perspective (``fov`` on y) or orthographic sensor looking as our camera,
+    with a box-filtered float32 RGB film and an ``independent`` sampler."""
+    cam = scene.camera
+    frame = camera_frame(cam)
+    look = T().look_at(origin=list(map(float, cam.position)),
+                       target=list(map(float, cam.target)),
+                       up=list(map(float, cam.up)))
+    film = {"type": "hdrfilm", "width": int(cam.width), "height": int(cam.height),
+            "rfilter": {"type": "box"}, "pixel_format": "rgb",
+            "component_format": "float32"}
+    sampler = {"type": "independent", "sample_count": int(spp), "seed": int(seed)}
+    if cam.type == "orthographic":
+        sensor = {"type": "orthographic",
+                  "to_world": look.scale([frame.half_w, frame.half_w, 1.0])}
+    else:
+        sensor = {"type": "perspective", "fov_axis": "y", "fov": float(cam.fov),
+                  "to_world": look}
+    sensor.update(film=film, sampler=sampler)
+    return sensor
+
+
 def mitsuba_scene_dict(scene: Scene, medium: GridMedium, max_depth: int = 1,
                        spp: int = 64, seed: int = 0, variant: str = "scalar_rgb",
                        rr_depth: Optional[int] = None) -> dict:
@@ -210,42 +256,6 @@ def mitsuba_scene_dict(scene: Scene, medium: GridMedium, max_depth: int = 1,
     centre = 0.5 * (bmin + bmax)
     grid_to_world = T().translate(bmin.tolist()).scale(size.tolist())   # [0,1]^3 -> box
 
-    sig = np.ascontiguousarray(medium.sigma_t, dtype=np.float32)       # (z, y, x)
-    if len(set(medium.extinction)) > 1:
-        sig = sig[..., None] * np.asarray(medium.extinction, np.float32)  # (z, y, x, 3)
-        raw = True
-    else:
-        sig = sig[..., None] * np.float32(medium.extinction[0])          # (z, y, x, 1)
-        raw = False
-    sigma_t = {"type": "gridvolume", "data": mi.TensorXf(np.ascontiguousarray(sig)),
-               "to_world": grid_to_world, "filter_type": "trilinear", "raw": raw}
-    if medium.albedo is not None:
-        albedo = {"type": "gridvolume",
-                  "data": mi.TensorXf(np.ascontiguousarray(medium.albedo, dtype=np.float32)),
-                  "to_world": grid_to_world, "filter_type": "trilinear", "raw": True}
-    else:
-        albedo = {"type": "constvolume", "value": _rgb(medium.albedo_const)}
-
-    interior = {"type": "heterogeneous", "sigma_t": sigma_t, "albedo": albedo,
-                "scale": 1.0, "phase": _phase_dict(scene.medium.phase)}
-
-    cam = scene.camera
-    frame = camera_frame(cam)
-    look = T().look_at(origin=list(map(float, cam.position)),
-                       target=list(map(float, cam.target)),
-                       up=list(map(float, cam.up)))
-    film = {"type": "hdrfilm", "width": int(cam.width), "height": int(cam.height),
-            "rfilter": {"type": "box"}, "pixel_format": "rgb",
-            "component_format": "float32"}
-    sampler = {"type": "independent", "sample_count": int(spp), "seed": int(seed)}
-    if cam.type == "orthographic":
-        sensor = {"type": "orthographic",
-                  "to_world": look.scale([frame.half_w, frame.half_w, 1.0])}
-    else:
-        sensor = {"type": "perspective", "fov_axis": "y", "fov": float(cam.fov),
-                  "to_world": look}
-    sensor.update(film=film, sampler=sampler)
-
     mdepth = mitsuba_max_depth(max_depth)
     if rr_depth is None:
         rr_depth = (mdepth + 1) if mdepth > 0 else 5
@@ -257,10 +267,11 @@ def mitsuba_scene_dict(scene: Scene, medium: GridMedium, max_depth: int = 1,
         "type": "scene",
         "integrator": {"type": "volpath", "max_depth": mdepth, "rr_depth": int(rr_depth),
                        "hide_emitters": not show_ambient},
-        "sensor": sensor,
+        "sensor": _sensor_dict(scene, spp, seed, T),
         "box": {"type": "cube",
                 "to_world": T().translate(centre.tolist()).scale((0.5 * size).tolist()),
-                "bsdf": {"type": "null"}, "interior": interior},
+                "bsdf": {"type": "null"},
+                "interior": _interior_dict(scene, medium, grid_to_world, mi)},
         "sun": {"type": "directional", "direction": list(map(float, light.direction)),
                 "irradiance": _rgb(light.irradiance)},
     }
@@ -307,3 +318,24 @@ def render_mitsuba(scene: Scene, medium: GridMedium, spp: int = 64, max_depth: i
     seconds = time.perf_counter() - t0
     arr = arr.reshape(scene.camera.height, scene.camera.width, -1)[..., :3]
     return np.nan_to_num(arr, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32), seconds
+
+
+def bench_render(scene: Scene, medium: GridMedium, *, spp: int, max_depth: int,
+                 gpu: bool) -> tuple[np.ndarray, float, list[str]]:
+    """The :data:`bench.peers.PEERS` entry: :func:`render_mitsuba` on
+    ``cuda_ad_rgb`` where there is a GPU, else on ``scalar_rgb`` at no more than
+    :data:`BENCH_CPU_SPP` samples per pixel (the scalar variant renders one
+    path at a time); the scene's own seed.
+
+    Returns
+    -------
+    image, seconds
+        As :func:`render_mitsuba`.
+    notes : list of str
+        The variant and samples, then :func:`unmapped_features`.
+    """
+    variant = "cuda_ad_rgb" if gpu else "scalar_rgb"
+    spp = int(spp if gpu else min(spp, BENCH_CPU_SPP))
+    image, seconds = render_mitsuba(scene, medium, spp=spp, max_depth=int(max_depth),
+                                    seed=scene.render.seed, variant=variant)
+    return image, seconds, [f"variant {variant}, {spp} spp"] + unmapped_features(scene, medium)
