@@ -14,6 +14,7 @@ from pathlib import Path
 from bench.cli import add_parser as add_bench
 from bench.reference_cache import reference_image
 from bench.render_all import render_all
+from lessons.cli import add_parser as add_lesson
 
 from .imageio import save_npy, save_png
 from .registry import BACKENDS, GROUND_TRUTH_METHODS, METHODS, WARP_BACKENDS
@@ -158,6 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.set_defaults(func=cmd_reference)
 
     add_bench(sub)
+    add_lesson(sub)
     return p
 
 
