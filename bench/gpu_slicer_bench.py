@@ -17,44 +17,35 @@ the cpu device. Next to each time it prints the floors: bytes that must move /
 3.0 TB/s, and launches x per-launch cost (1 us per graph node, assumed).
 Writes ``DIR/gpu_slicer.json`` atomically and prints a table.
 """
+from __future__ import annotations
+
 import argparse
 import json
 import os
-import platform
-import sys
-import time
 
 import numpy as np
+
+from gpu_warp.device import init_warp
+from gpu_warp.slicer import HalfAngleRenderer
+from volgi.features import method_features, plan_features
+from volgi.imageio import write_text_atomic
+from volgi.medium import GridMedium
+from volgi.render import render
+from volgi.scene import CameraSpec, LightSpec, MediumSpec, RenderSpec, Scene, VolumeSpec
+from volgi.volumes import cloud
+
+from bench.environment import run_record, warp_device_name
+from bench.metrics import rel_l2
+from bench.timing import CudaEventClock, WallClock, benchmark
 
 HBM_BYTES_PER_S = 3.0e12
 GRAPH_NODE_S = 1.0e-6
 PY_LAUNCH_S = 33e-6
 
 
-def cloud_volume(n: int, seed: int = 0) -> np.ndarray:
-    """A cloud-like ``(z, y, x)`` density in [0, ~1.5]: a soft ellipsoid times
-    smoothed multi-octave noise (procedural NumPy, a few seconds at 256^3)."""
-    rng = np.random.default_rng(seed)
-    c = ((np.arange(n, dtype=np.float32) + 0.5) / n * 2.0 - 1.0)
-    z, y, x = c[:, None, None], c[None, :, None], c[None, None, :]
-    r = np.sqrt(x * x + (1.4 * y) ** 2 + z * z)
-    base = np.clip(1.0 - r / 0.85, 0.0, 1.0)                      # (z, y, x) by broadcasting
-    noise = np.zeros((n, n, n), np.float32)
-    for octave, amp in ((8, 0.6), (16, 0.3), (32, 0.15)):
-        m = min(octave, n)
-        lo = rng.random((m, m, m)).astype(np.float32)
-        rep = -(-n // m)
-        up = np.repeat(np.repeat(np.repeat(lo, rep, 0), rep, 1), rep, 2)[:n, :n, :n]
-        for ax in range(3):                                      # box blur: smooth the blocks
-            up = (np.roll(up, rep // 2, ax) + up + np.roll(up, -(rep // 2), ax)) / 3.0
-        noise += amp * up
-    return (base * (0.3 + noise)).astype(np.float32)
-
-
 def make_scene(n_vox: int, pixels: int, slices: int, light_buffer: int, method: str):
-    from volgi.medium import GridMedium
-    from volgi.scene import CameraSpec, LightSpec, MediumSpec, RenderSpec, Scene, VolumeSpec
-    sigma = 8.0 * cloud_volume(n_vox)
+    """The bench's cloud: ``n_vox``^3 voxels on [-1, 1]^3, ``pixels``^2 image."""
+    sigma = 8.0 * cloud(n_vox)   # (z, y, x): the built-in cumulus, densities in [0, 1]
     medium = GridMedium(sigma, (-1.0, -1.0, -1.0), (1.0, 1.0, 1.0), albedo_const=(0.9, 0.9, 0.9))
     w_l = np.array([0.4, -0.8, -0.45])
     w_l /= np.linalg.norm(w_l)
@@ -65,10 +56,9 @@ def make_scene(n_vox: int, pixels: int, slices: int, light_buffer: int, method: 
     return scene, medium
 
 
-def rel_l2(img, ref):
-    if ref is None:
-        return None
-    return float(np.linalg.norm((img - ref).ravel()) / max(np.linalg.norm(ref.ravel()), 1e-30))
+def rel_l2_or_none(ref, img):
+    """Relative L2 of ``img`` against ``ref`` (None without a reference)."""
+    return None if ref is None else rel_l2(ref, img)
 
 
 def floors(rd, n_vox, version):
@@ -93,48 +83,25 @@ def floors(rd, n_vox, version):
 
 
 def time_renderer(wp, rd, scene, frames, device):
-    """Median ms of ``frames`` frames (CUDA events around graph replays)."""
-    cuda = wp.get_device(device).is_cuda
-    t0 = time.perf_counter()
-    img, _ = rd.render(scene)                       # compiles, captures the graph
-    wp.synchronize_device(device)
-    compile_s = time.perf_counter() - t0
-    for _ in range(3):
-        rd.launch()
-    wp.synchronize_device(device)
-    ms = []
-    for _ in range(frames):
-        if cuda:
-            e0 = wp.Event(device, enable_timing=True)
-            e1 = wp.Event(device, enable_timing=True)
-            wp.record_event(e0)
-            rd.launch()
-            wp.record_event(e1)
-            wp.synchronize_event(e1)
-            ms.append(wp.get_event_elapsed_time(e0, e1))
-        else:
-            t = time.perf_counter()
-            rd.launch()
-            wp.synchronize_device(device)
-            ms.append((time.perf_counter() - t) * 1e3)
-    return img, compile_s, float(np.median(ms))
+    """Median ms of ``frames`` frames (CUDA events around graph replays; wall
+    clock on the cpu device), after a first render (compiles, captures the
+    graph: ``compile_s``) and three untimed launches."""
+    sync = lambda: wp.synchronize_device(device)  # noqa: E731
+    (img, _), compile_s = WallClock(sync)(lambda: rd.render(scene))
+    clock = CudaEventClock("warp", device) if wp.get_device(device).is_cuda else WallClock(sync)
+    t = benchmark(rd.launch, frames, warmup=3, clock=clock)
+    return img, compile_s, t.median_ms
 
 
 def reference_image(scene, medium, method, backend, frames):
-    """The cpu_reference image and its median eager time (s)."""
-    from volgi.render import render
-    times, img = [], None
-    for _ in range(frames):
-        t = time.perf_counter()
-        img = render(scene, method, backend, medium=medium).image
-        times.append(time.perf_counter() - t)
-    return img, float(np.median(times))
+    """The cpu_reference image and its median eager time (s): every frame
+    timed, the first included (the reference is not warmed up)."""
+    t = benchmark(lambda: render(scene, method, backend, medium=medium).image, frames, warmup=0)
+    return t.result, t.median_s
 
 
 def run_suite(wp, device, n_vox, pixels, slices, light_buffer, frames, ref_backend, ref_frames,
               versions=(1, 2), log=print):
-    from gpu_warp.slicer import HalfAngleRenderer
-    from volgi.features import method_features, plan_features
     rows = []
     for method in ("shadowed", "multiple"):
         scene, medium = make_scene(n_vox, pixels, slices, light_buffer, method)
@@ -156,7 +123,7 @@ def run_suite(wp, device, n_vox, pixels, slices, light_buffer, frames, ref_backe
                     byts, floor_bw, launches, floor_launch = floors(rd, n_vox, version)
                     row = dict(method=method, version=version, sampler=sampler,
                                precision=precision, ms=ms, compile_s=comp_s,
-                               rel_l2_vs_reference=rel_l2(img, ref),
+                               rel_l2_vs_reference=rel_l2_or_none(ref, img),
                                reference_backend=ref_backend, reference_ms=(ref_s * 1e3
                                                                             if ref_s else None),
                                warp_over_reference=(ms / (ref_s * 1e3) if ref_s else None),
@@ -164,7 +131,7 @@ def run_suite(wp, device, n_vox, pixels, slices, light_buffer, frames, ref_backe
                                floor_launch_ms=floor_launch,
                                python_launch_ms=launches * PY_LAUNCH_S * 1e3,
                                cuda_graph=bool(rd.use_graph), reference_error=ref_err,
-                               modelled=__import__("gpu_warp.slicer", fromlist=["modelled"]).modelled(rd.spec))
+                               modelled=rd.modelled())
                     rows.append(row)
                     log(_fmt(row))
                     del rd
@@ -188,44 +155,43 @@ def main(argv=None):
     ap.add_argument("--cpu", action="store_true", help="also Warp cpu vs NumPy at 128^3")
     ap.add_argument("--frames", type=int, default=50)
     args = ap.parse_args(argv)
-    from gpu_warp.device import init_warp
     wp = init_warp()
-    out = dict(command=" ".join([sys.executable, "-m", "bench.gpu_slicer_bench"] + (argv or sys.argv[1:])),
-               python=platform.python_version(), numpy=np.__version__, warp=wp.config.version,
-               floors=dict(hbm_bytes_per_s=HBM_BYTES_PER_S, graph_node_s=GRAPH_NODE_S,
-                           python_launch_s=PY_LAUNCH_S), runs={})
-    try:
-        import torch
-        out["torch"] = torch.__version__
-        if torch.cuda.is_available():
-            out["torch_device"] = torch.cuda.get_device_name(0)
-    except ImportError:
-        torch = None
+    cuda = wp.is_cuda_available()
+    if not (args.small or args.cpu or cuda):
+        raise SystemExit("no CUDA device for Warp (use --small on the cpu device)")
+    ref_backend = "torch-cuda" if cuda and _torch_cuda() else "numpy"
+    runs = {}
     if args.small:
-        dev = "cpu"
-        out["device"] = wp.get_device(dev).name
-        out["runs"]["small_cpu"] = dict(size=dict(volume=32, pixels=32, slices=32, light_buffer=32),
-                                        rows=run_suite(wp, dev, 32, 32, 32, 32, max(3, min(args.frames, 5)),
-                                                       "numpy", 1))
-    elif not wp.is_cuda_available() and args.cpu:
-        out["device"] = wp.get_device("cpu").name
-    else:
-        if not wp.is_cuda_available():
-            raise SystemExit("no CUDA device for Warp (use --small on the cpu device)")
-        dev = "cuda:0"
-        out["device"] = wp.get_device(dev).name
-        ref_backend = "torch-cuda" if (torch is not None and torch.cuda.is_available()) else "numpy"
-        out["runs"]["cuda"] = dict(size=dict(volume=256, pixels=512, slices=512, light_buffer=256),
-                                   rows=run_suite(wp, dev, 256, 512, 512, 256, max(args.frames, 50),
-                                                  ref_backend, 3))
+        runs["small_cpu"] = dict(size=dict(volume=32, pixels=32, slices=32, light_buffer=32),
+                                 rows=run_suite(wp, "cpu", 32, 32, 32, 32,
+                                                max(3, min(args.frames, 5)), "numpy", 1))
+    elif cuda:
+        runs["cuda"] = dict(size=dict(volume=256, pixels=512, slices=512, light_buffer=256),
+                            rows=run_suite(wp, "cuda:0", 256, 512, 512, 256, max(args.frames, 50),
+                                           ref_backend, 3))
     if args.cpu:
-        out["runs"]["warp_cpu_vs_numpy"] = dict(
+        runs["warp_cpu_vs_numpy"] = dict(
             size=dict(volume=128, pixels=256, slices=256, light_buffer=128),
             rows=run_suite(wp, "cpu", 128, 256, 256, 128, 3, "numpy", 1, versions=(2,)))
-    from volgi.imageio import write_text_atomic
+    devices = {"warp": warp_device_name("cuda:0" if cuda and not args.small else "cpu")}
+    if ref_backend == "torch-cuda":
+        import torch
+        devices["torch"] = torch.cuda.get_device_name(0)
+    out = dict(environment=run_record("bench.gpu_slicer_bench", argv, **devices),
+               floors=dict(hbm_bytes_per_s=HBM_BYTES_PER_S, graph_node_s=GRAPH_NODE_S,
+                           python_launch_s=PY_LAUNCH_S), runs=runs)
     path = write_text_atomic(os.path.join(args.out, "gpu_slicer.json"),
                              json.dumps(out, indent=2, default=str))
     print(f"wrote {path}")
+
+
+def _torch_cuda() -> bool:
+    """Whether Torch sees a CUDA device (the reference then runs there)."""
+    try:
+        import torch
+    except ImportError:
+        return False
+    return torch.cuda.is_available()
 
 
 if __name__ == "__main__":

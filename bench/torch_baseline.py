@@ -5,8 +5,8 @@ Run from the repository root::
     python -m bench.torch_baseline --out DIR            # cuda:0, 256^3, 512x512, 512 slices
     python -m bench.torch_baseline --out DIR --small    # cpu, 32^3, 64x64, 32 slices, no graph
 
-The same scene as :mod:`bench.gpu_slicer_bench` (its ``cloud_volume`` and
-``make_scene``). Per slice ``i`` (``docs/ALGORITHM.md`` section 3), everything
+The same scene as :mod:`bench.gpu_slicer_bench` (its ``make_scene``, on
+the built-in cloud of :func:`volgi.volumes.cloud`). Per slice ``i`` (``docs/ALGORITHM.md`` section 3), everything
 float32 on the device with no host synchronisation inside the loop:
 
 1. eye pass: per pixel ray-plane intersection ``t``, points -> normalised grid
@@ -34,13 +34,22 @@ import argparse
 import json
 import math
 import os
-import platform
-import sys
 import time
 
 import numpy as np
 
-from bench.gpu_slicer_bench import cloud_volume, make_scene, rel_l2  # noqa: F401  (same scene)
+from cpu_reference.geometry import light_texel_rays
+from cpu_reference.phase import phase_eval
+from volgi.camera import camera_frame, camera_rays
+from volgi.features import method_features, plan_features
+from volgi.frame import calc_vectors, light_frame, slice_planes, tap_pattern
+from volgi.imageio import write_text_atomic
+from volgi.render import render
+
+from bench.environment import run_record
+from bench.gpu_slicer_bench import make_scene  # the same scene
+from bench.metrics import rel_l2
+from bench.timing import CudaEventClock, WallClock, benchmark
 
 INV_4PI = 1.0 / (4.0 * math.pi)
 GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
@@ -50,77 +59,80 @@ GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
 # per-frame constants (float64 NumPy, as the reference computes them)
 
 
-def frame_constants(scene, medium, method, torch, device):
-    """Geometry of one frame, uploaded as float32 device tensors."""
-    from cpu_reference.geometry import (calc_vectors, light_frame, light_texel_rays,
-                                        slice_planes)
-    from volgi.camera import camera_frame, camera_rays
-
-    cam = scene.camera
-    d_v = camera_frame(cam).forward
-    w_l = np.asarray(scene.light.direction, np.float64)
-    w_l = w_l / np.linalg.norm(w_l)
-    vec = calc_vectors(d_v, w_l)
-    h = vec.h
-    bmin = np.asarray(medium.box_min, np.float64)
-    size = np.asarray(medium.box_max, np.float64) - bmin
-    s, dh = slice_planes(h, medium.box_min, medium.box_max, scene.render.slices)
-
-    # eye rays: t_i = (s_i - o.h) / (d.h); normalised grid coords affine in t
+def eye_constants(cam, h, bmin, size, dh) -> dict:
+    """Eye rays: ``t_i = (s_i - o.h) / (d.h)``; normalised grid coordinates
+    ``g0 + t gd`` (affine in ``t``) and the eye step ``ds_eye`` per pixel."""
     o, d = camera_rays(cam)
     o, d = o.reshape(-1, 3), d.reshape(-1, 3)                       # (P, 3)
     oh, dhp = o @ h, d @ h
     dhp = np.where(np.abs(dhp) < 1e-12, 1e-12, dhp)
-    g0 = (o - bmin) / size * 2.0 - 1.0                               # x, y, z in [-1, 1]
-    gd = d / size * 2.0
-    ds_eye = dh / np.abs(dhp)
+    return dict(o=o, d=d, oh=oh, inv_dh=1.0 / dhp,
+                g0=(o - bmin) / size * 2.0 - 1.0,                     # x, y, z in [-1, 1]
+                gd=d / size * 2.0, ds_eye=dh / np.abs(dhp))
 
-    # light frame: texel (a, b) centred at tu = a; normalised x = (tu + 0.5) / R * 2 - 1
-    lf = light_frame(w_l, medium.box_min, medium.box_max, scene.render.light_buffer)
-    R = lf.res_u
+
+def light_constants(lf, h, w_l, o, d, bmin, size, dh) -> dict:
+    """The light buffer seen from the eye rays (``l0 + t ld``, texel (a, b)
+    centred at tu = a: normalised x = (tu + 0.5) / R * 2 - 1) and the light
+    texel rays crossing ``dot(h, x) = s`` (``x = p0 + s w_l / (h.w_l)``)."""
     l0 = np.stack([(o @ lf.lu - lf.u_min) / lf.du / lf.res_u * 2.0 - 1.0,
                    (o @ lf.lv - lf.v_min) / lf.dv / lf.res_v * 2.0 - 1.0], axis=1)
     ld = np.stack([(d @ lf.lu) / lf.du / lf.res_u * 2.0,
                    (d @ lf.lv) / lf.dv / lf.res_v * 2.0], axis=1)
-
-    # light texel rays crossing dot(h, x) = s: x = p0 + s * w_l / (h.w_l)
     u, v = light_texel_rays(lf)
     u, v = u.reshape(-1), v.reshape(-1)                              # (Q,)
     hw = float(h @ w_l)
     tau0 = -(u * float(h @ lf.lu) + v * float(h @ lf.lv)) / hw
     p0 = u[:, None] * lf.lu + v[:, None] * lf.lv + tau0[:, None] * lf.w_l
-    tg0 = (p0 - bmin) / size * 2.0 - 1.0                             # (Q, 3)
-    tgs = (w_l / hw) / size * 2.0                                    # (3,)
-    ds_light = dh / max(hw, 1e-12)
     a_idx = (np.arange(lf.res_u) + 0.5) / lf.res_u * 2.0 - 1.0
     b_idx = (np.arange(lf.res_v) + 0.5) / lf.res_v * 2.0 - 1.0
-    tex_uv = np.stack(np.broadcast_arrays(a_idx[None, :], b_idx[:, None]), axis=-1)  # (R, R, 2)
+    return dict(l0=l0, ld=ld, tg0=(p0 - bmin) / size * 2.0 - 1.0,    # (Q, 3)
+                tgs=(w_l / hw) / size * 2.0,                          # (3,)
+                ds_light=dh / max(hw, 1e-12),
+                tex_uv=np.stack(np.broadcast_arrays(a_idx[None, :], b_idx[:, None]),
+                                axis=-1))                             # (R, R, 2)
 
-    # 8-tap Vogel disk, rotated by the golden angle per slice ("rotated" jitter)
-    rd = scene.render
-    K = rd.taps
-    if method == "multiple":
-        if rd.blur != "propagate" or rd.jitter not in ("rotated", "fixed"):
-            raise SystemExit("torch baseline: only blur=propagate, jitter rotated/fixed")
-        from cpu_reference.light_buffer import tap_pattern
-        pat = tap_pattern(K)                                         # (K, 2)
-        r_tex = ds_light * math.tan(math.radians(rd.cone_angle)) / min(lf.du, lf.dv)
-        rot = ((np.arange(len(s)) * GOLDEN_ANGLE) % (2.0 * math.pi) if rd.jitter == "rotated"
-               else np.zeros(len(s)))
-        c, sn = np.cos(rot)[:, None], np.sin(rot)[:, None]
-        off_u = r_tex * (pat[None, :, 0] * c - pat[None, :, 1] * sn)   # (N, K) texels
-        off_v = r_tex * (pat[None, :, 0] * sn + pat[None, :, 1] * c)
-        taps = np.stack([off_u / lf.res_u * 2.0, off_v / lf.res_v * 2.0], axis=-1)  # (N, K, 2)
-    else:
-        taps = np.zeros((len(s), 1, 2))
 
-    # phase per pixel: isotropic constant or evaluated once (HG etc.)
-    if scene.medium.phase.is_isotropic:
-        phase = np.full(len(o), INV_4PI)
-    else:
-        from cpu_reference.phase import phase_eval
-        phase = phase_eval(scene.medium.phase, np.clip(-(d @ w_l), -1.0, 1.0))
+def blur_taps(rd, lf, method: str, n: int, ds_light: float) -> np.ndarray:
+    """``(N, K, 2)`` normalised tap offsets per slice: the Vogel disk of radius
+    ``ds_light tan(cone)``, rotated by the golden angle per slice (``rotated``
+    jitter); one zero tap without indirect light."""
+    if method != "multiple":
+        return np.zeros((n, 1, 2))
+    if rd.blur != "propagate" or rd.jitter not in ("rotated", "fixed"):
+        raise SystemExit("torch baseline: only blur=propagate, jitter rotated/fixed")
+    pat = tap_pattern(rd.taps)                                       # (K, 2)
+    r_tex = ds_light * math.tan(math.radians(rd.cone_angle)) / min(lf.du, lf.dv)
+    rot = ((np.arange(n) * GOLDEN_ANGLE) % (2.0 * math.pi) if rd.jitter == "rotated"
+           else np.zeros(n))
+    c, sn = np.cos(rot)[:, None], np.sin(rot)[:, None]
+    off_u = r_tex * (pat[None, :, 0] * c - pat[None, :, 1] * sn)     # (N, K) texels
+    off_v = r_tex * (pat[None, :, 0] * sn + pat[None, :, 1] * c)
+    return np.stack([off_u / lf.res_u * 2.0, off_v / lf.res_v * 2.0], axis=-1)
 
+
+def pixel_phase(spec, d, w_l) -> np.ndarray:
+    """Phase per pixel: the isotropic constant or evaluated once (HG etc.)."""
+    if spec.is_isotropic:
+        return np.full(len(d), INV_4PI)
+    return phase_eval(spec, np.clip(-(d @ w_l), -1.0, 1.0))
+
+
+def frame_constants(scene, medium, method, torch, device):
+    """Geometry of one frame, uploaded as float32 device tensors."""
+    cam = scene.camera
+    w_l = np.asarray(scene.light.direction, np.float64)
+    w_l = w_l / np.linalg.norm(w_l)
+    vec = calc_vectors(camera_frame(cam).forward, w_l)
+    h = vec.h
+    bmin = np.asarray(medium.box_min, np.float64)
+    size = np.asarray(medium.box_max, np.float64) - bmin
+    s, dh = slice_planes(h, medium.box_min, medium.box_max, scene.render.slices)
+    eye = eye_constants(cam, h, bmin, size, dh)
+    lf = light_frame(w_l, medium.box_min, medium.box_max, scene.render.light_buffer)
+    light = light_constants(lf, h, w_l, eye["o"], eye["d"], bmin, size, dh)
+    taps = blur_taps(scene.render, lf, method, len(s), light["ds_light"])
+    phase = pixel_phase(scene.medium.phase, eye["d"], w_l)
     albedo = np.asarray(medium.albedo_const, np.float64)
     ch_ind = 1 if len(set(albedo.tolist())) == 1 else 3              # RGB only when it differs
 
@@ -128,11 +140,11 @@ def frame_constants(scene, medium, method, torch, device):
         return torch.as_tensor(np.ascontiguousarray(x), dtype=torch.float32, device=device)
 
     return dict(
-        front=vec.front_to_back, n=len(s), H=cam.height, W=cam.width, R=R, K=taps.shape[1],
-        ch_ind=ch_ind,
-        s=T(s), oh=T(oh), inv_dh=T(1.0 / dhp), g0=T(g0), gd=T(gd), ds_eye=T(ds_eye),
-        l0=T(l0), ld=T(ld), tg0=T(tg0), tgs=T(tgs), ds_light=float(ds_light),
-        tex_uv=T(tex_uv), taps=T(taps), phase=T(phase),
+        front=vec.front_to_back, n=len(s), H=cam.height, W=cam.width, R=lf.res_u,
+        K=taps.shape[1], ch_ind=ch_ind, s=T(s),
+        **{k: T(eye[k]) for k in ("oh", "inv_dh", "g0", "gd", "ds_eye")},
+        **{k: T(light[k]) for k in ("l0", "ld", "tg0", "tgs", "tex_uv")},
+        ds_light=float(light["ds_light"]), taps=T(taps), phase=T(phase),
         albedo=T(albedo), albedo_ind=T(albedo[:ch_ind]), E=T(np.asarray(scene.light.irradiance)),
         background=T(np.asarray(scene.render.background)),
         sigma=torch.as_tensor(medium.sigma_t, dtype=torch.float32, device=device)[None, None],
@@ -141,7 +153,6 @@ def frame_constants(scene, medium, method, torch, device):
 
 def check_scene(scene, medium, method):
     """The baseline models what the bench scene needs and no more."""
-    from volgi.features import method_features, plan_features
     f = plan_features(scene, method, medium) & method_features(method)
     unsupported = [k for k in ("chromatic", "emission", "heterogeneous_albedo", "surfaces",
                                "ambient") if getattr(f, k)]
@@ -211,30 +222,11 @@ def render_frame(torch, F, method):
 
 
 # ---------------------------------------------------------------------------
-# timing
+# timing (bench.timing: CUDA events on the GPU, wall clock on the CPU)
 
 
-def time_eager(torch, fn, frames, warmup, cuda):
-    for _ in range(warmup):
-        fn()
-    return _median_ms(torch, fn, frames, cuda)
-
-
-def _median_ms(torch, fn, frames, cuda):
-    ms = []
-    for _ in range(frames):
-        if cuda:
-            e0, e1 = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
-            e0.record()
-            fn()
-            e1.record()
-            e1.synchronize()
-            ms.append(e0.elapsed_time(e1))
-        else:
-            t = time.perf_counter()
-            fn()
-            ms.append((time.perf_counter() - t) * 1e3)
-    return float(np.median(ms)), ms
+def frame_clock(cuda: bool):
+    return CudaEventClock("torch") if cuda else WallClock()
 
 
 def capture_graph(torch, F, method):
@@ -253,9 +245,45 @@ def capture_graph(torch, F, method):
     return g, out
 
 
+def time_frames(torch, F, method, frames_eager, frames_graph, use_graph, cuda) -> dict:
+    """The first frame (``first_frame_s``), two more warm-ups, then the eager
+    frames; with ``use_graph`` the captured slice loop's replays (three
+    warm-ups, then ``frames_graph``). Also the eager image and the graph
+    image's relative L2 against it."""
+    H, W = F["H"], F["W"]
+
+    def fn():
+        return render_frame(torch, F, method)
+
+    with torch.no_grad():
+        eager = benchmark(fn, frames_eager, warmup=3, clock=frame_clock(cuda))
+        img = fn().reshape(H, W, 3).cpu().numpy()
+        out = dict(image=img, first_frame_s=eager.first_s, eager_ms=eager.median_ms,
+                   eager_frames_ms=eager.times_ms, graph_ms=None, graph_frames_ms=None,
+                   graph_vs_eager_rel_l2=None)
+        if use_graph:
+            g, static = capture_graph(torch, F, method)
+            graph = benchmark(g.replay, frames_graph, warmup=3, clock=CudaEventClock("torch"))
+            out.update(graph_ms=graph.median_ms, graph_frames_ms=graph.times_ms,
+                       graph_vs_eager_rel_l2=rel_l2(img, static.reshape(H, W, 3).cpu().numpy()))
+            del g, static
+    return out
+
+
+def reference_error(scene, medium, method, ref_backend, img, log) -> dict:
+    """Relative L2 of ``img`` against the project's reference render (and its time)."""
+    try:
+        ref, ref_s = WallClock()(lambda: render(scene, method, ref_backend, medium=medium).image)
+        return dict(rel_l2_vs_reference=rel_l2(ref, img), reference_s=ref_s,
+                    reference_error=None)
+    except Exception as e:  # noqa: BLE001  (e.g. no array_api_compat on the machine)
+        err = f"{type(e).__name__}: {e}"
+        log(f"reference {method} on {ref_backend} failed: {err}")
+        return dict(rel_l2_vs_reference=None, reference_s=None, reference_error=err)
+
+
 def run(torch, device, n_vox, pixels, slices, light_buffer, frames_eager, frames_graph,
         use_graph, ref_backend, log):
-    from volgi.render import render
     cuda = device.startswith("cuda")
     rows = []
     for method in ("shadowed", "multiple"):
@@ -264,54 +292,26 @@ def run(torch, device, n_vox, pixels, slices, light_buffer, frames_eager, frames
         check_scene(scene, medium, method)
         F = frame_constants(scene, medium, method, torch, device)
         setup_s = time.perf_counter() - t0
-        H, W = F["H"], F["W"]
-
-        def fn():
-            return render_frame(torch, F, method)
-
-        with torch.no_grad():
-            t0 = time.perf_counter()
-            img = fn()
-            if cuda:
-                torch.cuda.synchronize()
-            first_s = time.perf_counter() - t0
-            eager_ms, eager_all = time_eager(torch, fn, frames_eager, 2, cuda)
-            img = fn().reshape(H, W, 3).cpu().numpy()
-            graph_ms = graph_all = None
-            graph_l2 = None
-            if use_graph:
-                g, out = capture_graph(torch, F, method)
-                for _ in range(3):
-                    g.replay()
-                graph_ms, graph_all = _median_ms(torch, g.replay, frames_graph, True)
-                g_img = out.reshape(H, W, 3).cpu().numpy()
-                graph_l2 = rel_l2(g_img, img)
-                del g, out
-        ref_err = l2 = None
-        ref_s = None
-        try:
-            t0 = time.perf_counter()
-            ref = render(scene, method, ref_backend, medium=medium).image
-            ref_s = time.perf_counter() - t0
-            l2 = rel_l2(img, ref)
-        except Exception as e:  # noqa: BLE001  (e.g. no array_api_compat on the machine)
-            ref_err = f"{type(e).__name__}: {e}"
-            log(f"reference {method} on {ref_backend} failed: {ref_err}")
-        row = dict(method=method, eager_ms=eager_ms, graph_ms=graph_ms,
-                   rel_l2_vs_reference=l2, graph_vs_eager_rel_l2=graph_l2,
-                   reference_backend=ref_backend, reference_s=ref_s, reference_error=ref_err,
-                   setup_s=setup_s, first_frame_s=first_s, eager_frames_ms=eager_all,
-                   graph_frames_ms=graph_all, indirect_channels=(F["ch_ind"] if method == "multiple"
-                                                                else None),
+        timed = time_frames(torch, F, method, frames_eager, frames_graph, use_graph, cuda)
+        img = timed.pop("image")
+        ref = reference_error(scene, medium, method, ref_backend, img, log)
+        row = dict(method=method, eager_ms=timed["eager_ms"], graph_ms=timed["graph_ms"],
+                   rel_l2_vs_reference=ref["rel_l2_vs_reference"],
+                   graph_vs_eager_rel_l2=timed["graph_vs_eager_rel_l2"],
+                   reference_backend=ref_backend, reference_s=ref["reference_s"],
+                   reference_error=ref["reference_error"], setup_s=setup_s,
+                   first_frame_s=timed["first_frame_s"], eager_frames_ms=timed["eager_frames_ms"],
+                   graph_frames_ms=timed["graph_frames_ms"],
+                   indirect_channels=(F["ch_ind"] if method == "multiple" else None),
                    taps=(F["K"] if method == "multiple" else None),
-                   front_to_back=bool(F["front"]),
-                   image_mean=float(img.mean()))
+                   front_to_back=bool(F["front"]), image_mean=float(img.mean()))
         rows.append(row)
-        log(f"  {method}: eager {eager_ms:.3f} ms, graph "
+        l2, graph_ms, ref_s = row["rel_l2_vs_reference"], row["graph_ms"], row["reference_s"]
+        log(f"  {method}: eager {row['eager_ms']:.3f} ms, graph "
             f"{'-' if graph_ms is None else f'{graph_ms:.3f} ms'}, relL2 "
             f"{'-' if l2 is None else f'{l2:.2e}'} (setup {setup_s:.1f} s, "
             f"reference {'-' if ref_s is None else f'{ref_s:.1f} s'})")
-        del fn, F
+        del F
         if cuda:
             torch.cuda.empty_cache()
     return rows
@@ -337,9 +337,7 @@ def main(argv=None):
     def log(msg):
         print(msg, flush=True)
 
-    argv_list = sys.argv[1:] if argv is None else list(argv)
-    out = dict(command=" ".join(["python", "-m", "bench.torch_baseline"] + argv_list),
-               python=platform.python_version(), numpy=np.__version__, torch=torch.__version__)
+    out = {}
     if args.small:
         device, size = "cpu", dict(volume=32, pixels=64, slices=32, light_buffer=32)
         use_graph, ref_backend = False, "torch"
@@ -354,6 +352,7 @@ def main(argv=None):
         out["device"] = torch.cuda.get_device_name(0)
         out["cuda"] = torch.version.cuda
     torch.manual_seed(0)
+    out = dict(environment=run_record("bench.torch_baseline", argv, torch=out["device"]), **out)
     out["size"] = size
     out["frames"] = dict(eager=fe, graph=fg if use_graph else 0, warmup=2)
     log(f"torch baseline on {out['device']} (torch {torch.__version__}): "
@@ -363,7 +362,6 @@ def main(argv=None):
                size["light_buffer"], fe, fg, use_graph, ref_backend, log)
     out["rows"] = rows
     log(table(rows))
-    from volgi.imageio import write_text_atomic
     path = write_text_atomic(os.path.join(args.out, "torch_baseline.json"),
                              json.dumps(out, indent=2, default=str))
     log(f"wrote {path}")

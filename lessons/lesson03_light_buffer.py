@@ -13,7 +13,7 @@ slice count halves the error -- it converges with order 1. A homogeneous slab,
 whose single scattering has a closed form (section 6), measures the order.
 
 Reference. ``cpu_reference/light_buffer.py: draw_slice_light_view_direct``
-(called by the light pass in ``cpu_reference/slicer.py``); the slab's
+(called by the light pass, ``draw_slice_light_view``, in the same file); the slab's
 reflected single scattering ``L = w E p mu0 / (mu0 + mu) (1 - exp(-tau (1/mu0 +
 1/mu)))`` is section 6's closed form.
 
@@ -35,17 +35,16 @@ first check names it.)
 """
 from __future__ import annotations
 
-import math
 from unittest import mock
 
 import numpy as np
 
-import cpu_reference.slicer as _slicer
+import cpu_reference.light_buffer as _light_buffer
 from cpu_reference.light_buffer import draw_slice_light_view_direct as reference_attenuate
 from cpu_reference.phase import phase_eval
-from volgi.medium import GridMedium
+from volgi import closed_forms
 from volgi.render import render
-from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, VolumeSpec
+from volgi.scene import PhaseSpec
 
 SLICE_COUNTS = (32, 64, 128, 256)
 
@@ -84,26 +83,11 @@ def slab_scene(n_slices: int, tau: float = 1.0, albedo: float = 0.8, g: float = 
     from above at ``theta0`` from the normal, seen from above at ``theta`` by a
     16 x 16 orthographic camera. Returns ``(scene, medium, expected)``:
     ``expected`` is the closed-form reflected single scattering."""
-    thickness, width = 0.25, 4.0
-    t0, t1 = math.radians(theta0_deg), math.radians(theta_deg)
-    w_l = np.array([math.sin(t0), -math.cos(t0), 0.0])
-    d_v = np.array([math.sin(t1), -math.cos(t1), 0.0])
-    sigma_t = tau / thickness
-    half = (width / 2, thickness / 2, width / 2)
-    medium = GridMedium(np.full((4, 4, 4), sigma_t, np.float32), tuple(-h for h in half), half,
-                        albedo_const=(albedo,) * 3)
-    phase = PhaseSpec("hg", g=g)
-    scene = Scene(
-        "slab", VolumeSpec("slab", size=(width, thickness, width)),
-        MediumSpec(density_scale=sigma_t, albedo=(albedo,) * 3, phase=phase),
-        LightSpec(direction=tuple(w_l), irradiance=(1.0, 1.0, 1.0)),
-        CameraSpec(type="orthographic", position=tuple(-3.0 * d_v), target=(0.0, 0.0, 0.0),
-                   up=(0.0, 0.0, 1.0), extent=1.0, width=16, height=16),
-        RenderSpec(method="shadowed", slices=n_slices, light_buffer=64),
-    )
-    mu0, mu = math.cos(t0), math.cos(t1)
-    p = float(phase_eval(phase, np.array([float(np.dot(w_l, -d_v))]))[0])
-    expected = albedo * p * mu0 / (mu0 + mu) * (1.0 - math.exp(-tau * (1.0 / mu0 + 1.0 / mu)))
+    scene, medium, mu0, mu, cos_theta = closed_forms.slab_scene(
+        tau, 0.25, 4.0, theta0_deg, theta_deg, albedo, slices=n_slices, light_buffer=64,
+        pixels=16, method="shadowed", phase=PhaseSpec("hg", g=g))
+    p = float(phase_eval(scene.medium.phase, np.array([cos_theta]))[0])
+    expected = closed_forms.slab_reflected(albedo, 1.0, p, mu0, mu, tau)
     return scene, medium, expected
 
 
@@ -111,7 +95,7 @@ def slab_errors(attenuate, slice_counts=SLICE_COUNTS):
     """Signed relative errors ``(rendered - expected) / expected`` of the slab
     rendered by ``shadowed`` with ``attenuate`` as the light pass's attenuation."""
     errs = []
-    with mock.patch.object(_slicer, "draw_slice_light_view_direct", attenuate):
+    with mock.patch.object(_light_buffer, "draw_slice_light_view_direct", attenuate):
         for n in slice_counts:
             scene, medium, expected = slab_scene(n)
             value = float(render(scene, "shadowed", "numpy", medium=medium).image.mean())

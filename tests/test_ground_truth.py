@@ -17,6 +17,7 @@ from cpu_reference.phase import phase_eval
 from gpu_warp.device import available_warp_devices
 from gpu_warp.pathtrace import render_pathtrace
 from gpu_warp.raymarch import render_raymarch_single
+from volgi.closed_forms import slab_scene, slab_single_scattering
 from volgi.features import plan_features
 from volgi.medium import GridMedium
 from volgi.scene import (CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene,
@@ -40,32 +41,15 @@ def slab_case(sigma_t=2.0, albedo=0.8, theta0=30.0, theta=50.0, side="reflected"
     """Homogeneous slab ``|y| <= t/2``, light travelling down at ``theta0`` from
     the normal, orthographic camera at ``theta`` from the normal above
     (reflected) or below (transmitted) the slab, looking at its centre."""
-    th0, th = math.radians(theta0), math.radians(theta)
-    w_l = (math.sin(th0), -math.cos(th0), 0.0)
-    d_y = -math.cos(th) if side == "reflected" else math.cos(th)
-    d_v = _unit([0.0, d_y, math.sin(th)])
-    cam = CameraSpec(type="orthographic", position=tuple(-5.0 * d_v), target=(0.0, 0.0, 0.0),
-                     up=(1.0, 0.0, 0.0), extent=0.4, width=size_px, height=size_px)
-    scene = Scene("slab", VolumeSpec("slab"),
-                  medium=MediumSpec(albedo=(albedo,) * 3, phase=phase, extinction=extinction),
-                  light=LightSpec(direction=w_l, irradiance=irradiance, ambient=ambient),
-                  camera=cam, render=RenderSpec(method="pathtrace", background=background))
-    medium = GridMedium(sigma_t=np.full((2, 2, 2), sigma_t, np.float32),
-                        box_min=(-SLAB_HALF, -SLAB_T / 2, -SLAB_HALF),
-                        box_max=(SLAB_HALF, SLAB_T / 2, SLAB_HALF),
-                        albedo_const=(albedo,) * 3, extinction=extinction)
-    mu0, mu = math.cos(th0), math.cos(th)
-    p = float(phase_eval(phase, np.float64(np.dot(w_l, -d_v))))
-    return scene, medium, dict(mu0=mu0, mu=mu, tau=sigma_t * SLAB_T, w=albedo, p=p)
-
-
-def slab_single_scattering(side, mu0, mu, tau, w, p, E=1.0):
-    """Closed forms of ``docs/ALGORITHM.md`` section 6."""
-    if side == "reflected":
-        return w * E * p * mu0 / (mu0 + mu) * (1.0 - math.exp(-tau * (1 / mu0 + 1 / mu)))
-    if abs(mu - mu0) < 1e-12:
-        return w * E * p * (tau / mu) * math.exp(-tau / mu)
-    return w * E * p * mu0 / (mu0 - mu) * (math.exp(-tau / mu0) - math.exp(-tau / mu))
+    tau = sigma_t * SLAB_T
+    scene, medium, mu0, mu, cos_theta = slab_scene(
+        tau, thickness=SLAB_T, width=2 * SLAB_HALF, theta0_deg=theta0, theta_deg=theta,
+        albedo=albedo, transmitted=side == "transmitted", pixels=size_px, method="pathtrace",
+        n_xz=2, n_y=2, extent=0.4, phase=phase, view_azimuth_deg=90.0, distance=5.0,
+        up=(1.0, 0.0, 0.0), irradiance=irradiance, ambient=ambient, background=background,
+        extinction=extinction)
+    p = float(phase_eval(phase, np.float64(cos_theta)))
+    return scene, medium, dict(mu0=mu0, mu=mu, tau=tau, w=albedo, p=p)
 
 
 def _mean_and_error(result, channel=0):

@@ -13,7 +13,7 @@ from lessons import lesson01_compositing as L
 from lessons import lesson02_half_angle as L2
 from lessons import lesson03_light_buffer as L3
 from lessons import lesson04_phase_functions as L4
-from tests.closed_forms import slab_reflected, slab_scene
+from volgi.closed_forms import slab_reflected, slab_scene
 
 
 def _normalize(v):
@@ -80,7 +80,7 @@ def test_light_buffer_checkers_reject_mistakes():
 
 
 def test_light_buffer_lesson_slab_matches_closed_forms():
-    """The lesson's inline slab is tests.closed_forms' slab (same closed form)."""
+    """The lesson's slab is volgi.closed_forms' slab (same closed form)."""
     scene, medium, expected = L3.slab_scene(64)
     ref_scene, ref_medium, mu0, mu, ct = slab_scene(slices=64, pixels=16, g=0.5)
     p = float(hg_eval(np.array([ct]), 0.5)[0])

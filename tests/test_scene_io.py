@@ -314,3 +314,66 @@ def test_vti_volume_file(tmp_path):
     p2 = _write(tmp_path, '[volume]\nsource = "v.vti"\narray = "nope"\n', "s2.toml")
     with pytest.raises(SceneError, match="no array 'nope'"):
         load_volume(load_scene(p2))
+
+
+# ---- the schema: one table validates the files and writes the reference page
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_scene_format_page_is_current():
+    """docs/SCENE_FORMAT.md is what the schema generates: regenerate it with
+    ``python -m volgi.scene_schema`` after changing the table or a default."""
+    from volgi.scene_schema import REFERENCE_PAGE, format_reference
+    assert REFERENCE_PAGE == ROOT / "docs" / "SCENE_FORMAT.md"
+    committed = REFERENCE_PAGE.read_text(encoding="utf-8")
+    assert committed == format_reference(), (
+        "docs/SCENE_FORMAT.md is stale: run .venv/bin/python -m volgi.scene_schema")
+
+
+def test_scene_schema_command_writes_and_checks_the_page(tmp_path):
+    import subprocess
+    import sys
+    from volgi.scene_schema import format_reference
+    out = tmp_path / "page.md"
+    run = lambda *a: subprocess.run([sys.executable, "-m", "volgi.scene_schema", *a],  # noqa: E731
+                                    cwd=ROOT, capture_output=True, text=True)
+    assert run("--output", str(out)).returncode == 0
+    assert out.read_text(encoding="utf-8") == format_reference()
+    assert [p.name for p in tmp_path.iterdir()] == ["page.md"]   # no temporary file left
+    assert run("--check", "--output", str(out)).returncode == 0
+    out.write_text("stale\n")
+    assert run("--check", "--output", str(out)).returncode == 1
+
+
+def test_schema_names_every_dataclass_field():
+    """Every field a scene file can set has a key in the table, and every key
+    of a section is a field of that section's dataclass."""
+    import dataclasses
+    from volgi.scene_schema import SECTION_TYPES, keys_in
+    internal = {"": {"volume", "medium", "light", "camera", "render", "transfer", "path"},
+                "volume": {"path"}}
+    for section, cls in SECTION_TYPES.items():
+        fields = {f.name for f in dataclasses.fields(cls)} - internal.get(section, set())
+        names = set(keys_in(section)) - ({"volume", "transfer", "medium", "light", "camera",
+                                          "render"} if section == "" else set())
+        assert names == fields, section
+
+
+def test_defaults_come_from_the_dataclasses():
+    from volgi.scene import CameraSpec, LightSpec, MediumSpec, RenderSpec, TransferSpec
+    s = scene_from_dict({"volume": {"source": "sphere"}})
+    assert s.render == RenderSpec() and s.camera == CameraSpec() and s.light == LightSpec()
+    assert s.medium == MediumSpec() and s.transfer == TransferSpec()
+    mix = scene_from_dict(_with(medium__phase={"type": "mix", "a": "isotropic", "b": "mie_hazy"}))
+    from volgi.scene import PhaseSpec
+    assert mix.medium.phase.weight == PhaseSpec().weight == 0.5
+
+
+def test_unknown_key_lists_come_from_the_schema():
+    from volgi.scene_schema import keys_in
+    for section in ("volume", "medium", "light", "camera", "render"):
+        for name in keys_in(section):
+            msg = _error(_with(**{f"{section}__{name}x": 1}))
+            assert f"{section}.{name}x: unknown key" in msg, msg

@@ -13,7 +13,7 @@ import pytest
 
 from cpu_reference.phase import phase_eval
 from cpu_reference.sampling import trilinear
-from tests.closed_forms import slab_reflected, slab_scene, slab_transmitted
+from volgi.closed_forms import slab_reflected, slab_scene, slab_transmitted
 from volgi.features import full_features, plan_features
 from volgi.medium import GridMedium
 from volgi.render import render
@@ -44,14 +44,10 @@ def test_trilinear_zero_outside_box():
 def _normal_slab(tau, n_slices, transmitted_view=True):
     """A slab that *is* the box, light and view along its normal (-y): every
     slice lies inside it, so the slab's optical depth is summed exactly."""
-    t = 0.5
-    sig = np.full((2, 2, 2), tau / t, np.float32)
-    med = GridMedium(sig, (-1.0, -t / 2, -1.0), (1.0, t / 2, 1.0), albedo_const=(0.0,) * 3)
-    scene = Scene("normal_slab", VolumeSpec("slab"), MediumSpec(density_scale=tau / t, albedo=(0.0,) * 3),
-                  LightSpec(direction=(0.0, -1.0, 0.0)),
-                  CameraSpec(type="orthographic", position=(0.0, 3.0, 0.0), target=(0.0, 0.0, 0.0),
-                             up=(0.0, 0.0, -1.0), extent=1.0, width=4, height=4),
-                  RenderSpec(slices=n_slices, light_buffer=8, background=(1.0, 1.0, 1.0)))
+    scene, med, _, _, _ = slab_scene(tau, thickness=0.5, width=2.0, theta0_deg=0.0,
+                                     theta_deg=0.0, albedo=0.0, slices=n_slices,
+                                     light_buffer=8, pixels=4, n_xz=2, n_y=2,
+                                     up=(0.0, 0.0, -1.0), background=(1.0, 1.0, 1.0))
     return scene, med
 
 

@@ -149,3 +149,57 @@ def test_prepare_loads_volume():
     m = prepare_medium(scene)
     assert m.sigma_t.shape == (8, 8, 8) and m.sigma_t.max() == pytest.approx(2.0)
     assert m.box_min == (-1.0, -1.0, -1.0)
+
+
+# ---- the one extinction check, the slab closed forms and their scene
+
+
+@pytest.mark.parametrize("bad, words", [
+    (np.nan, "1 NaN voxel"), (np.inf, "1 inf voxel"), (-2.0, "minimum -2 (1 negative voxels)")])
+def test_check_extinction_names_what_is_wrong(bad, words):
+    from volgi.errors import MethodError, SceneError
+    from volgi.medium import check_extinction
+    sig = np.ones((2, 3, 4), np.float32)
+    check_extinction(sig)                       # finite, non-negative: silent
+    check_extinction(np.zeros((0, 2, 2)))       # empty: nothing to refuse
+    sig[1, 2, 3] = bad
+    with pytest.raises(MethodError) as info:
+        check_extinction(sig)
+    assert str(info.value) == f"medium.sigma_t: expected finite, non-negative extinction, got {words}"
+    with pytest.raises(SceneError, match=r"^s.toml: volume.source: expected finite, "
+                                         r"non-negative densities in v.npy, got"):
+        check_extinction(sig, "s.toml: volume.source", "densities in v.npy", SceneError)
+
+
+def test_slab_closed_forms_limits():
+    """Closed forms of docs/ALGORITHM.md section 6 at their limits: transmitted
+    is continuous at mu = mu0; a thick slab reflects w E p mu0 / (mu0 + mu)."""
+    from volgi.closed_forms import (slab_reflected, slab_single_scattering, slab_transmitted,
+                                    transmittance)
+    w, E, p, mu0, tau = 0.8, 2.0, 0.1, 0.7, 0.9
+    limit = slab_transmitted(w, E, p, mu0, mu0, tau)
+    assert limit == pytest.approx(w * E * p * tau / mu0 * np.exp(-tau / mu0), rel=1e-15)
+    assert slab_transmitted(w, E, p, mu0, mu0 * (1 + 1e-6), tau) == pytest.approx(limit, rel=1e-5)
+    assert slab_reflected(w, E, p, mu0, 0.5, 800.0) == pytest.approx(w * E * p * mu0 / 1.2)
+    assert transmittance(2.0) == np.exp(-2.0)
+    assert slab_single_scattering("reflected", mu0, 0.5, tau, w, p, E) == \
+        slab_reflected(w, E, p, mu0, 0.5, tau)
+    with pytest.raises(ValueError, match="side"):
+        slab_single_scattering("sideways", mu0, 0.5, tau, w, p)
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(tau=2.5, thickness=0.5, width=2.0, n_xz=3, n_y=2)])
+def test_slab_scene_medium_is_what_its_scene_prepares(kw):
+    """The builder's scene and medium describe one slab: preparing the scene's
+    own volume gives the medium the builder returns."""
+    from volgi.closed_forms import slab_scene
+    scene, medium, mu0, mu, cos_theta = slab_scene(**kw)
+    prepared = prepare_medium(scene)
+    np.testing.assert_allclose(prepared.sigma_t, medium.sigma_t, rtol=1e-7)
+    np.testing.assert_allclose(prepared.box_min, medium.box_min, rtol=1e-15)
+    np.testing.assert_allclose(prepared.box_max, medium.box_max, rtol=1e-15)
+    assert prepared.albedo_const == medium.albedo_const
+    d_v = np.subtract(scene.camera.target, scene.camera.position)
+    d_v /= np.linalg.norm(d_v)
+    assert cos_theta == pytest.approx(float(np.dot(scene.light.direction, -d_v)))
+    assert mu == pytest.approx(abs(d_v[1])) and mu0 == pytest.approx(-scene.light.direction[1])

@@ -22,7 +22,7 @@ for stages where the float32 and float64 runs happen to agree exactly). On top:
 - float16 buffers (one rounding of 2^-11 relative per store, up to one per
   slice): ``+ N_slices * 2^-11 * max|ref64|``.
 
-Closed forms (``tests/closed_forms.py``, ``docs/ALGORITHM.md`` section 6): the
+Closed forms (``volgi/closed_forms.py``, ``docs/ALGORITHM.md`` section 6): the
 Warp slicer converges to the single-scattering slab solution as the reference
 does.
 """
@@ -32,12 +32,13 @@ from functools import lru_cache
 import numpy as np
 import pytest
 
+from volgi import volumes
 from volgi.medium import GridMedium
 from volgi.render import render
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, VolumeSpec
 
 from gpu_warp.device import available_warp_devices
-from tests.closed_forms import slab_reflected, slab_scene
+from volgi.closed_forms import slab_reflected, slab_scene
 
 K_FP32 = 4.0
 TINY = 2.0 ** -20
@@ -50,22 +51,12 @@ DEVICES = available_warp_devices()
 BACKEND = {"cpu": "warp-cpu", "cuda:0": "warp-cuda"}
 
 
-def _smooth(a, passes=3):
-    for _ in range(passes):
-        for ax in range(3):
-            a = (np.roll(a, 1, ax) + a + np.roll(a, -1, ax)) / 3.0
-    return a
-
-
 @lru_cache(maxsize=None)
 def cloud(kind: str = "plain") -> GridMedium:
-    """A cloud-like (z, y, x) density: a soft ball times smoothed noise."""
-    rng = np.random.default_rng(1)
+    """The built-in cumulus cloud (:func:`volgi.volumes.cloud`) as (z, y, x) extinction."""
     c = (np.arange(N) + 0.5) / N * 2.0 - 1.0
     z, y, x = np.meshgrid(c, c, c, indexing="ij")
-    r = np.sqrt(x * x + (1.3 * y) ** 2 + z * z)
-    sigma = 6.0 * np.clip(1.0 - r / 0.85, 0.0, 1.0) * (0.4 + _smooth(rng.random((N,) * 3)))
-    sigma = sigma.astype(np.float32)
+    sigma = 6.0 * volumes.cloud(N, seed=1)
     albedo = emission = None
     if kind == "albedo":
         albedo = np.stack([0.5 + 0.4 * x, 0.7 + 0.2 * y, np.full_like(x, 0.8)], -1).astype(np.float32)

@@ -1,8 +1,10 @@
 """The medium on a grid: what the transfer functions make of a volume.
 
 Both backends render from a :class:`GridMedium`; it is built once per scene by
-:func:`cpu_reference.transfer.prepare_medium` (NumPy, float32) and uploaded by
-each backend as it needs.
+:func:`volgi.transfer_functions.prepare_medium` (NumPy, float32) and uploaded by
+each backend as it needs. :func:`check_extinction` is the one check that an
+extinction (or density) grid can be rendered: the volume loader, the API and
+the Warp upload all call it.
 """
 from __future__ import annotations
 
@@ -10,6 +12,8 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+
+from .errors import MethodError
 
 
 @dataclass(frozen=True)
@@ -73,3 +77,36 @@ class GridMedium:
     @property
     def sigma_t_max(self) -> float:
         return float(self.sigma_t.max()) * max(self.extinction) if self.sigma_t.size else 0.0
+
+
+def check_extinction(values: np.ndarray, where: str = "medium.sigma_t",
+                     what: str = "extinction", error: type[Exception] = MethodError) -> None:
+    """Refuse NaN, inf or negative extinction before it reaches a kernel.
+
+    Parameters
+    ----------
+    values : ndarray
+        Extinction per world unit, or the densities it is made from (any shape).
+    where : str
+        What the message starts with (``"scene.toml: volume.source"``).
+    what : str
+        What the values are, in the message (``"densities in v.npy"``).
+    error : exception type
+        Raised with one line, ``where: expected finite, non-negative what, got ...``.
+
+    Notes
+    -----
+    The fast path (all finite, minimum >= 0) is two reductions; the counts in
+    the message are only computed for a grid that fails.
+    """
+    if not values.size or (np.isfinite(values).all() and values.min() >= 0):
+        return
+    expected = f"{where}: expected finite, non-negative {what}"
+    nan = int(np.isnan(values).sum())
+    inf = int(np.isinf(values).sum())
+    if nan or inf:
+        parts = [f"{n} {kind} voxel{'s' if n > 1 else ''}"
+                 for n, kind in ((nan, "NaN"), (inf, "inf")) if n]
+        raise error(f"{expected}, got {' and '.join(parts)}")
+    raise error(f"{expected}, got minimum {float(values.min()):g} "
+                f"({int((values < 0).sum())} negative voxels)")

@@ -16,6 +16,7 @@ import numpy as np
 
 from .errors import MethodError
 from .features import Features, method_features, plan_features
+from .medium import check_extinction
 from .transfer_functions import prepare_medium
 from .registry import BACKENDS, CPU_BACKENDS, FAMILY_RUNNERS, METHODS, WARP_BACKENDS
 from .results import RenderResult
@@ -53,9 +54,7 @@ def _check_medium(medium) -> None:
         return
     if sig.ndim != 3:
         raise MethodError(f"medium.sigma_t: expected a 3-D (z, y, x) array, got shape {sig.shape}")
-    if sig.size and not (np.isfinite(sig).all() and sig.min() >= 0):
-        raise MethodError("medium.sigma_t: expected finite, non-negative extinction "
-                          "(found NaN, inf or a negative value)")
+    check_extinction(sig)
     if medium.albedo is not None and medium.albedo.size and not (
             np.isfinite(medium.albedo).all() and medium.albedo.min() >= 0
             and medium.albedo.max() <= 1):

@@ -22,6 +22,8 @@ JITTER_PATTERNS = ("fixed", "blue_noise", "rotated")
 INDIRECT_MODELS = ("absorption", "transport")
 SAMPLERS = ("array", "texture")
 PRECISIONS = ("float32", "float16")
+#: density of a label-table entry that gives none
+LABEL_DENSITY = 1.0
 
 
 @dataclass(frozen=True)
@@ -30,12 +32,12 @@ class PhaseSpec:
 
     ``type`` is one of :data:`volgi.registry.PHASE_TYPES`; ``g`` is the asymmetry parameter of
     ``hg``, ``schlick`` and ``cornette_shanks`` (|g| < 1). ``mix`` is
-    ``weight * a + (1 - weight) * b``.
+    ``weight * a + (1 - weight) * b`` (an even mixture unless weighted).
     """
 
     type: str = "isotropic"
     g: float = 0.0
-    weight: float = 1.0
+    weight: float = 0.5
     a: Optional["PhaseSpec"] = None
     b: Optional["PhaseSpec"] = None
 
@@ -81,7 +83,8 @@ class TransferSpec:
     ``(s, r, g, b)``. Each is None when the map is absent (density then equals
     the scalar; albedo and emission come from ``[medium]``). ``labels`` maps an
     integer label to ``(density, (r, g, b) albedo, (r, g, b) emission)`` for label
-    volumes; it excludes the piecewise-linear maps.
+    volumes (:data:`LABEL_DENSITY` when an entry gives no density); it excludes
+    the piecewise-linear maps.
     """
 
     density: Optional[tuple[tuple[float, float], ...]] = None

@@ -30,10 +30,13 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .medium import Volume
+from .medium import Volume, check_extinction
 from .scene import Scene
 from .errors import SceneError
 
+#: file suffixes a ``[volume] source`` may name (``.npy`` by NumPy, the rest by pyvista)
+VOLUME_SUFFIXES = (".npy", ".vti", ".vtk", ".nrrd", ".nhdr", ".mha", ".mhd")
+VTK_SUFFIXES = VOLUME_SUFFIXES[1:]
 
 
 def _res(resolution) -> tuple[int, int, int]:
@@ -404,14 +407,7 @@ def load_volume(scene: Scene) -> Volume:
         scalar, spacing = _downsample(scalar, spacing, vs.downsample, labels)
         scalar = np.ascontiguousarray(scalar, dtype=np.float32)
 
-    bad = ~np.isfinite(scalar)
-    if bad.any():
-        kind = "NaN" if np.isnan(scalar).any() else "inf"
-        raise fail(f"expected finite values in {origin}, got {int(bad.sum())} non-finite "
-                   f"({kind}) voxels")
-    if scalar.size and scalar.min() < 0.0:
-        raise fail(f"expected non-negative densities in {origin}, got minimum "
-                   f"{float(scalar.min()):g}")
+    check_extinction(scalar, f"{where}: volume.source", f"densities in {origin}", SceneError)
     if labels and not np.array_equal(scalar, np.rint(scalar)):
         raise fail(f"expected integer labels in {origin} (a label table is given)")
     nz, ny, nx = scalar.shape
