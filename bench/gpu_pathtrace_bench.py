@@ -47,11 +47,12 @@ Writes ``DIR/gpu_pathtrace.json`` atomically (temporary file + ``os.replace``)
 and prints a table. Mitsuba failures (import, variant, render) are recorded as
 error strings and the run goes on.
 """
+from __future__ import annotations
+
 import argparse
 import json
 import math
 import os
-import platform
 import sys
 import time
 import traceback
@@ -59,6 +60,19 @@ import warnings
 from dataclasses import replace
 
 import numpy as np
+
+from gpu_warp.device import init_warp
+from gpu_warp.pathtrace import render_pathtrace
+from volgi.features import plan_features
+from volgi.imageio import write_text_atomic
+from volgi.scene_io import load_scene
+from volgi.scenes import scene_path
+from volgi.transfer_functions import prepare_medium
+
+from bench.environment import run_record, warp_device_name
+from bench.metrics import rel_l2
+from bench.peers.mitsuba_peer import render_mitsuba
+from bench.timing import WallClock
 
 RR_MITSUBA = 8               # Mitsuba rr_depth (its vertex count) for full multiple scattering
 FULL_DEPTH = 1 << 20         # our "unbounded" depth (Mitsuba -1)
@@ -75,9 +89,6 @@ def _err(e: BaseException) -> str:
 
 # ----------------------------------------------------------------------------- scene
 def make_scene(n_vox: int, pixels: int):
-    from volgi.transfer_functions import prepare_medium
-    from volgi.scene_io import load_scene
-    from volgi.scenes import scene_path
     scene = load_scene(scene_path("cloud"))
     scene = replace(scene, volume=replace(scene.volume, resolution=(n_vox, n_vox, n_vox)),
                     light=replace(scene.light, ambient=(0.0, 0.0, 0.0)))
@@ -87,13 +98,25 @@ def make_scene(n_vox: int, pixels: int):
     return scene, medium
 
 
+def scene_record(scene, medium, n_vox: int, pixels: int, spp: int) -> dict:
+    """What the JSON says about the scene both renderers see."""
+    return dict(name="cloud", volume=[n_vox] * 3, pixels=[pixels, pixels], spp=spp,
+                density_scale=scene.medium.density_scale,
+                albedo=list(medium.albedo_const), phase=dict(type=scene.medium.phase.type,
+                                                            g=scene.medium.phase.g),
+                light_direction=list(scene.light.direction),
+                irradiance=list(scene.light.irradiance),
+                background=list(scene.render.background), ambient=list(scene.light.ambient),
+                note="background black and ambient removed (Mitsuba maps only a black or "
+                     "ambient-coloured background); otherwise the built-in cloud scene")
+
+
 # ----------------------------------------------------------------------------- lookups
 def lookups_per_sample(scene, medium, device: str, features, max_depth: int, rr_depth: int,
                        spp: int) -> dict:
     """Volume lookups per sample, counted by the path tracer's own kernel
     (``count_lookups=True``: the same code with a counter compiled in) over the
     whole image at a few samples per pixel."""
-    from gpu_warp.pathtrace import render_pathtrace
     t0 = time.perf_counter()
     r = render_pathtrace(scene, medium, device, features, spp=spp, max_depth=max_depth,
                          seed=12345, rr_depth=rr_depth, count_lookups=True)
@@ -104,19 +127,16 @@ def lookups_per_sample(scene, medium, device: str, features, max_depth: int, rr_
 
 # ----------------------------------------------------------------------------- renderers
 def run_ours(scene, medium, device, features, spp, max_depth, rr_depth, seed, batch_spp):
-    from gpu_warp.device import init_warp
-    from gpu_warp.pathtrace import render_pathtrace
+    """Our path tracer, timed on a wall clock with the Warp device synchronised
+    before and after (medium upload and image read-back included)."""
     wp = init_warp()
-    wp.synchronize_device(device)
-    t0 = time.perf_counter()
-    r = render_pathtrace(scene, medium, device, features, spp=spp, max_depth=max_depth,
-                         seed=seed, rr_depth=rr_depth, batch_spp=batch_spp)
-    wp.synchronize_device(device)
-    return r, time.perf_counter() - t0
+    return WallClock(lambda: wp.synchronize_device(device))(lambda: render_pathtrace(
+        scene, medium, device, features, spp=spp, max_depth=max_depth, seed=seed,
+        rr_depth=rr_depth, batch_spp=batch_spp))
 
 
 def run_mitsuba(scene, medium, spp, depth, seed, variant, rr_depth):
-    from bench.peers.mitsuba_peer import render_mitsuba
+    """Mitsuba's image and its own time (scene load + render, synchronised)."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         img, secs = render_mitsuba(scene, medium, spp=spp, max_depth=depth, seed=seed,
@@ -131,7 +151,7 @@ def compare(ours, se, mi, mi_var=None) -> dict:
     se2 = se.astype(np.float64) ** 2
     diff = ours - mi
     norm = max(float(np.linalg.norm(mi)), 1e-30)
-    out = dict(rel_l2=float(np.linalg.norm(diff) / norm),
+    out = dict(rel_l2=rel_l2(mi, ours),
                mean_ours=float(ours.mean()), mean_mitsuba=float(mi.mean()),
                mean_ratio=float(ours.mean() / mi.mean()) if mi.mean() > 0 else None)
 
@@ -153,18 +173,93 @@ def compare(ours, se, mi, mi_var=None) -> dict:
     return out
 
 
+# ----------------------------------------------------------------------------- one depth
+def depth_run(dname: str, samples: int) -> dict:
+    """Our and Mitsuba's depth and roulette settings for ``full`` or an integer depth."""
+    full = dname == "full"
+    depth = FULL_DEPTH if full else int(dname)
+    return dict(depth=dname, our_max_depth=depth,
+                our_rr_depth=RR_MITSUBA - 1 if full else depth + 1,  # Mitsuba's, in scatterings
+                mitsuba_max_depth=(-1 if full else depth + 1),
+                mitsuba_rr_depth=RR_MITSUBA if full else depth + 2,  # bounded: after the last vertex
+                samples=samples)
+
+
+def ours_at_depth(run: dict, scene, medium, device, features, spp, args, count_spp):
+    """Our timed render at ``run``'s depth and its lookup count; returns
+    ``(image, std_error)`` or ``(None, None)`` (the error is in ``run["ours"]``)."""
+    depth, our_rr = run["our_max_depth"], run["our_rr_depth"]
+    try:
+        r, secs = run_ours(scene, medium, device, features, spp, depth, our_rr, args.seed,
+                           args.batch_spp)
+    except Exception as e:  # noqa: BLE001
+        run["ours"] = dict(error=_err(e))
+        log(f"ours: FAILED {_err(e)}")
+        traceback.print_exc()
+        return None, None
+    info = {k: v for k, v in r.info.items() if k != "flags"}
+    info["flags"] = r.info.get("flags")
+    run["ours"] = dict(seconds=secs, samples_per_s=run["samples"] / secs, info=info,
+                       mean=float(r.image.mean()), rel_error=r.info.get("rel_error"))
+    log(f"ours: {secs:.3f} s, {run['samples'] / secs / 1e6:.1f} M samples/s, "
+        f"rel. error {r.info.get('rel_error'):.3g}")
+    try:
+        cnt = lookups_per_sample(scene, medium, device, features, depth, our_rr, count_spp)
+        cnt["lookups_per_s"] = cnt["lookups_per_sample"] * run["ours"]["samples_per_s"]
+        cnt["note"] = ("counted by the pathtrace kernel itself at count_spp samples; "
+                       "lookups = trilinear sigma_t reads (8 voxels each)")
+        run["ours"]["lookups"] = cnt
+        log(f"ours: {cnt['lookups_per_sample']:.1f} lookups/sample (counted on "
+            f"{cnt['pixels_counted']} px x {count_spp} spp) -> "
+            f"{cnt['lookups_per_s'] / 1e9:.2f} G lookups/s")
+    except Exception as e:  # noqa: BLE001
+        run["ours"]["lookups"] = dict(error=_err(e))
+        log(f"ours: lookup count FAILED {_err(e)}")
+    return r.image, r.std_error
+
+
+def mitsuba_at_depth(run: dict, scene, medium, spp, variant, args):
+    """Mitsuba's first (JIT) and timed call at ``run``'s depth, then two
+    half-spp renders for its noise; returns ``(image, variance)`` (None where
+    they failed or were not asked for)."""
+    m = run["mitsuba"] = dict(variant=variant)
+    # render_mitsuba takes our depth (it adds the one vertex Mitsuba counts more)
+    depth = -1 if run["depth"] == "full" else run["our_max_depth"]
+    rr = run["mitsuba_rr_depth"]
+    try:
+        _, first, notes = run_mitsuba(scene, medium, spp, depth, args.seed, variant, rr)
+        m["first_call_s"] = first
+        m["warnings"] = notes
+        log(f"mitsuba: first call (JIT compile + render) {first:.3f} s")
+        img, secs, _ = run_mitsuba(scene, medium, spp, depth, args.seed, variant, rr)
+        m.update(seconds=secs, samples_per_s=run["samples"] / secs, mean=float(img.mean()))
+        log(f"mitsuba: {secs:.3f} s, {run['samples'] / secs / 1e6:.1f} M samples/s")
+    except Exception as e:  # noqa: BLE001
+        m["error"] = _err(e)
+        log(f"mitsuba: FAILED {_err(e)}")
+        traceback.print_exc()
+        return None, None
+    if args.no_mitsuba_noise or spp < 2:
+        return img, None
+    try:
+        a, ta, _ = run_mitsuba(scene, medium, spp // 2, depth, args.seed + 1, variant, rr)
+        b, tb, _ = run_mitsuba(scene, medium, spp // 2, depth, args.seed + 2, variant, rr)
+        var = (a.astype(np.float64) - b.astype(np.float64)) ** 2 / 4.0
+        m["noise"] = dict(method="two half-spp renders, seeds +1 and +2: "
+                                 "var(mean) = (a - b)^2 / 4 per pixel",
+                          seconds=[ta, tb],
+                          rel_l2_halves=float(np.linalg.norm(a - b) /
+                                              max(np.linalg.norm(img), 1e-30)))
+        log(f"mitsuba: noise renders {ta:.2f} + {tb:.2f} s")
+        return img, var
+    except Exception as e:  # noqa: BLE001
+        m["noise"] = dict(error=_err(e))
+        log(f"mitsuba: noise renders FAILED {_err(e)}")
+        return img, None
+
+
 # ----------------------------------------------------------------------------- main
-def versions() -> dict:
-    v = dict(python=platform.python_version(), numpy=np.__version__)
-    for mod in ("warp", "mitsuba", "drjit", "torch"):
-        try:
-            v[mod] = __import__(mod).__version__
-        except Exception as e:  # noqa: BLE001
-            v[mod] = f"unavailable ({_err(e)})"
-    return v
-
-
-def main(argv=None) -> int:
+def parse_args(argv=None):
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", required=True, help="folder for gpu_pathtrace.json")
@@ -185,49 +280,21 @@ def main(argv=None) -> int:
     ap.add_argument("--count-spp", type=int, default=None, help="lookup-count spp (16)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
-
     small = args.small
-    device = args.device or ("cpu" if small else "cuda:0")
-    variant = args.variant or ("scalar_rgb" if small else "cuda_ad_rgb")
-    n_vox = args.volume or (32 if small else 256)
-    pixels = args.pixels or (32 if small else 512)
-    spp = args.spp or (16 if small else 1024)
-    count_spp = args.count_spp or (4 if small else 16)
-    t_all = time.perf_counter()
+    args.device = args.device or ("cpu" if small else "cuda:0")
+    args.variant = args.variant or ("scalar_rgb" if small else "cuda_ad_rgb")
+    args.volume = args.volume or (32 if small else 256)
+    args.pixels = args.pixels or (32 if small else 512)
+    args.spp = args.spp or (16 if small else 1024)
+    args.count_spp = args.count_spp or (4 if small else 16)
+    return args
 
-    from gpu_warp.device import init_warp
-    from volgi.features import plan_features
-    wp = init_warp()
-    card = wp.get_device(device).name
-    log(f"device {device}: {card}; Mitsuba variant {variant}")
 
-    t0 = time.perf_counter()
-    scene, medium = make_scene(n_vox, pixels)
-    features = plan_features(scene, "pathtrace", medium)
-    log(f"scene cloud {n_vox}^3, {pixels}x{pixels}, {spp} spp, built in "
-        f"{time.perf_counter() - t0:.1f} s (sigma_t max {medium.sigma_t_max:.3g}, "
-        f"albedo {medium.albedo_const}, phase {scene.medium.phase.type} g={scene.medium.phase.g})")
-
-    cmd = "python -m bench.gpu_pathtrace_bench " + " ".join(sys.argv[1:] if argv is None else argv)
-    result = dict(
-        command=cmd, date=time.strftime("%Y-%m-%d %H:%M:%S"), device=device, card=card,
-        machine=platform.node(), cpu_cores=os.cpu_count(), versions=versions(),
-        mitsuba_variant=variant,
-        scene=dict(name="cloud", volume=[n_vox] * 3, pixels=[pixels, pixels], spp=spp,
-                   density_scale=scene.medium.density_scale,
-                   albedo=list(medium.albedo_const), phase=dict(type=scene.medium.phase.type,
-                                                               g=scene.medium.phase.g),
-                   light_direction=list(scene.light.direction),
-                   irradiance=list(scene.light.irradiance),
-                   background=list(scene.render.background), ambient=list(scene.light.ambient),
-                   note="background black and ambient removed (Mitsuba maps only a black or "
-                        "ambient-coloured background); otherwise the built-in cloud scene"),
-        features=features.as_dict(), runs=[])
-
-    # --- our warm-up (compile): one kernel serves every depth
+def warm_up_ours(result: dict, scene, medium, device, features, seed) -> None:
+    """One call at 2 spp compiles the kernel (one kernel serves every depth)."""
     t0 = time.perf_counter()
     try:
-        run_ours(scene, medium, device, features, 2, 1, 2, args.seed + 99, None)
+        run_ours(scene, medium, device, features, 2, 1, 2, seed + 99, None)
         result["ours_first_call_s"] = time.perf_counter() - t0
         log(f"ours: first call (kernel compile + 2 spp) {result['ours_first_call_s']:.2f} s")
     except Exception as e:  # noqa: BLE001
@@ -235,100 +302,54 @@ def main(argv=None) -> int:
         log(f"ours: FAILED {result['ours_error']}")
         traceback.print_exc()
 
-    mitsuba_ok = not args.no_mitsuba
-    if mitsuba_ok:
-        try:
-            import mitsuba as mi
-            mi.set_variant(variant)
-        except Exception as e:  # noqa: BLE001
-            mitsuba_ok = False
-            result["mitsuba_error"] = _err(e)
-            log(f"mitsuba: unavailable: {result['mitsuba_error']}")
 
+def mitsuba_ready(result: dict, variant: str) -> bool:
+    """Whether Mitsuba imports and has ``variant`` (the reason goes into ``result``)."""
+    try:
+        import mitsuba as mi
+        mi.set_variant(variant)
+        return True
+    except Exception as e:  # noqa: BLE001
+        result["mitsuba_error"] = _err(e)
+        log(f"mitsuba: unavailable: {result['mitsuba_error']}")
+        return False
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    device, variant, spp, pixels = args.device, args.variant, args.spp, args.pixels
+    t_all = time.perf_counter()
+    card = warp_device_name(device)
+    log(f"device {device}: {card}; Mitsuba variant {variant}")
+    t0 = time.perf_counter()
+    scene, medium = make_scene(args.volume, pixels)
+    features = plan_features(scene, "pathtrace", medium)
+    log(f"scene cloud {args.volume}^3, {pixels}x{pixels}, {spp} spp, built in "
+        f"{time.perf_counter() - t0:.1f} s (sigma_t max {medium.sigma_t_max:.3g}, "
+        f"albedo {medium.albedo_const}, phase {scene.medium.phase.type} g={scene.medium.phase.g})")
+    result = dict(environment=run_record("bench.gpu_pathtrace_bench", argv, warp=card),
+                  device=device, card=card, mitsuba_variant=variant,
+                  scene=scene_record(scene, medium, args.volume, pixels, spp),
+                  features=features.as_dict(), runs=[])
+    warm_up_ours(result, scene, medium, device, features, args.seed)
+    mitsuba_ok = not args.no_mitsuba and mitsuba_ready(result, variant)
     for dname in args.depths:
-        full = dname == "full"
-        depth = FULL_DEPTH if full else int(dname)
-        mi_depth = -1 if full else depth
-        mi_rr = RR_MITSUBA if full else depth + 2          # bounded: after the last vertex
-        our_rr = RR_MITSUBA - 1 if full else depth + 1     # same count, in scatterings
-        run = dict(depth=dname, our_max_depth=depth, our_rr_depth=our_rr,
-                   mitsuba_max_depth=(-1 if full else depth + 1), mitsuba_rr_depth=mi_rr,
-                   samples=pixels * pixels * spp)
+        run = depth_run(dname, pixels * pixels * spp)
         result["runs"].append(run)
         log(f"--- depth {dname}")
-
-        ours_img = ours_se = None
+        ours_img = ours_se = mi_img = mi_var = None
         if "ours_error" not in result:
-            try:
-                r, secs = run_ours(scene, medium, device, features, spp, depth, our_rr,
-                                   args.seed, args.batch_spp)
-                ours_img, ours_se = r.image, r.std_error
-                info = {k: v for k, v in r.info.items() if k != "flags"}
-                info["flags"] = r.info.get("flags")
-                run["ours"] = dict(seconds=secs, samples_per_s=run["samples"] / secs, info=info,
-                                   mean=float(ours_img.mean()), rel_error=r.info.get("rel_error"))
-                log(f"ours: {secs:.3f} s, {run['samples'] / secs / 1e6:.1f} M samples/s, "
-                    f"rel. error {r.info.get('rel_error'):.3g}")
-            except Exception as e:  # noqa: BLE001
-                run["ours"] = dict(error=_err(e))
-                log(f"ours: FAILED {_err(e)}")
-                traceback.print_exc()
-            if ours_img is not None:
-                try:
-                    cnt = lookups_per_sample(scene, medium, device, features, depth, our_rr,
-                                             count_spp)
-                    cnt["lookups_per_s"] = cnt["lookups_per_sample"] * run["ours"]["samples_per_s"]
-                    cnt["note"] = ("counted by the pathtrace kernel itself at count_spp samples; "
-                                   "lookups = trilinear sigma_t reads (8 voxels each)")
-                    run["ours"]["lookups"] = cnt
-                    log(f"ours: {cnt['lookups_per_sample']:.1f} lookups/sample (counted on "
-                        f"{cnt['pixels_counted']} px x {count_spp} spp) -> "
-                        f"{cnt['lookups_per_s'] / 1e9:.2f} G lookups/s")
-                except Exception as e:  # noqa: BLE001
-                    run["ours"]["lookups"] = dict(error=_err(e))
-                    log(f"ours: lookup count FAILED {_err(e)}")
-
-        mi_img = mi_var = None
+            ours_img, ours_se = ours_at_depth(run, scene, medium, device, features, spp, args,
+                                              args.count_spp)
         if mitsuba_ok:
-            m = run["mitsuba"] = dict(variant=variant)
-            try:
-                _, first, notes = run_mitsuba(scene, medium, spp, mi_depth, args.seed, variant, mi_rr)
-                m["first_call_s"] = first
-                m["warnings"] = notes
-                log(f"mitsuba: first call (JIT compile + render) {first:.3f} s")
-                mi_img, secs, _ = run_mitsuba(scene, medium, spp, mi_depth, args.seed, variant, mi_rr)
-                m.update(seconds=secs, samples_per_s=run["samples"] / secs, mean=float(mi_img.mean()))
-                log(f"mitsuba: {secs:.3f} s, {run['samples'] / secs / 1e6:.1f} M samples/s")
-            except Exception as e:  # noqa: BLE001
-                m["error"] = _err(e)
-                log(f"mitsuba: FAILED {_err(e)}")
-                traceback.print_exc()
-            if mi_img is not None and not args.no_mitsuba_noise and spp >= 2:
-                try:
-                    a, ta, _ = run_mitsuba(scene, medium, spp // 2, mi_depth, args.seed + 1,
-                                           variant, mi_rr)
-                    b, tb, _ = run_mitsuba(scene, medium, spp // 2, mi_depth, args.seed + 2,
-                                           variant, mi_rr)
-                    mi_var = (a.astype(np.float64) - b.astype(np.float64)) ** 2 / 4.0
-                    m["noise"] = dict(method="two half-spp renders, seeds +1 and +2: "
-                                             "var(mean) = (a - b)^2 / 4 per pixel",
-                                      seconds=[ta, tb],
-                                      rel_l2_halves=float(np.linalg.norm(a - b) /
-                                                          max(np.linalg.norm(mi_img), 1e-30)))
-                    log(f"mitsuba: noise renders {ta:.2f} + {tb:.2f} s")
-                except Exception as e:  # noqa: BLE001
-                    m["noise"] = dict(error=_err(e))
-                    log(f"mitsuba: noise renders FAILED {_err(e)}")
-
+            mi_img, mi_var = mitsuba_at_depth(run, scene, medium, spp, variant, args)
         if ours_img is not None and mi_img is not None:
             run["compare"] = c = compare(ours_img, ours_se, mi_img, mi_var)
             run["speedup_vs_mitsuba"] = run["mitsuba"]["seconds"] / run["ours"]["seconds"]
             log(f"compare: rel L2 {c['rel_l2']:.4f} (noise alone "
                 f"{c.get('noise_rel_l2_measured', c.get('noise_rel_l2_equal_noise', float('nan'))):.4f}), "
                 f"mean ratio {c['mean_ratio']:.4f}, speed-up {run['speedup_vs_mitsuba']:.2f}x")
-
     result["total_s"] = time.perf_counter() - t_all
-    from volgi.imageio import write_text_atomic
     path = write_text_atomic(os.path.join(args.out, "gpu_pathtrace.json"),
                              json.dumps(result, indent=2, default=str))
     print_table(result)

@@ -51,7 +51,6 @@ What does not map (returned as ``notes``):
 """
 from __future__ import annotations
 
-import math
 import os
 import time
 
