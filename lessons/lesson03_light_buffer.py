@@ -40,6 +40,7 @@ from unittest import mock
 import numpy as np
 
 import cpu_reference.light_buffer as _light_buffer
+from bench.metrics import convergence_order  # the one fit of the order (lessons and bench)
 from cpu_reference.light_buffer import draw_slice_light_view_direct as reference_attenuate
 from cpu_reference.phase import phase_eval
 from volgi import closed_forms
@@ -101,11 +102,6 @@ def slab_errors(attenuate, slice_counts=SLICE_COUNTS):
             value = float(render(scene, "shadowed", "numpy", medium=medium).image.mean())
             errs.append((value - expected) / expected)
     return errs
-
-
-def convergence_order(slice_counts, errors) -> float:
-    """Least-squares slope of ``-log|error|`` against ``log(slices)``."""
-    return float(-np.polyfit(np.log(slice_counts), np.log(np.abs(errors)), 1)[0])
 
 
 def check_convergence(student_attenuate) -> tuple[float, list[float]]:

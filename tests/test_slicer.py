@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from skimage.metrics import normalized_root_mse
 
 from cpu_reference.phase import phase_eval
 from cpu_reference.sampling import trilinear
@@ -169,7 +170,7 @@ def test_float32_close_to_float64():
     for m in ("shadowed", "multiple"):
         a = render(scene, m, medium=med).image
         b = render(scene, m, medium=med, precision="float64").image
-        assert np.linalg.norm(a - b) / np.linalg.norm(b) < 1e-4
+        assert normalized_root_mse(b, a) < 1e-4  # relative L2: ||a - b|| / ||b||
 
 
 @pytest.mark.parametrize("blur", ["propagate", "lookup"])
