@@ -6,16 +6,42 @@ Indirect light: ``I_{i+1} = blur(I_i) (1 - alpha_indirect_i)``; ``blur`` average
 ``K`` taps jittered inside a disk of radius ``r = ds tan(cone_half_angle)``.
 Both start at 1 (in units of the light's irradiance E). A pass reads one
 buffer and returns a new one (ping-pong): it never reads what it writes.
+
+Stages (``gpu_warp/light_buffer.py`` has each under the same name):
+:func:`draw_slice_light_view` (the light pass of one slice) with
+:func:`draw_slice_light_view_direct` and :func:`blur_light_buffer`;
+:func:`sweep_light_buffer` (the light pass of every slice, keeping the light
+that reached each); :func:`lookup_indirect` (what the eye pass reads of the
+indirect light).
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from volgi.frame import pattern_rotation, tap_pattern  # noqa: F401  (the blur's taps)
+from volgi.frame import pattern_rotation, tap_pattern
+from volgi.scene import Scene
 
-from .sampling import bilinear
+from .backend import Backend
+from .frame import Frame
+from .sampling import bilinear, sample_albedo, trilinear
+from .transfer import opacity, slice_opacity
+
+
+@dataclass(frozen=True)
+class LightState:
+    """The light buffers after some slices: direct ``D`` ``(Q, 1|3)`` and
+    indirect ``I`` ``(Q, 3)`` (or None), in units of ``E``."""
+
+    D: object
+    I: object
+
+    def direct(self, B: Backend, F: Frame, idx, t, tu, tv):
+        """Direct light at eye samples: a bilinear lookup at their projection."""
+        R = (F.light.res_v, F.light.res_u)
+        return bilinear(B.xp, self.D, R, tu, tv, channels=self.D.shape[1])
 
 
 def draw_slice_light_view_direct(D, alpha):
@@ -36,9 +62,10 @@ def blur_light_buffer(xp, I, tu, tv, radius_texels: float, pattern: np.ndarray,
     radius_texels : float
         Disk radius in texels (``r / du``).
     pattern : (K, 2) ndarray
-        Unit-disk offsets (:func:`tap_pattern`).
+        Unit-disk offsets (:func:`volgi.frame.tap_pattern`).
     rotation : float or (R_v, R_u) ndarray
-        Rotation of the pattern (:func:`pattern_rotation`), broadcast against ``tu``.
+        Rotation of the pattern (:func:`volgi.frame.pattern_rotation`),
+        broadcast against ``tu``.
     """
     nv, nu, ch = I.shape
     flat = xp.reshape(I, (nv * nu, ch))
@@ -55,3 +82,76 @@ def blur_light_buffer(xp, I, tu, tv, radius_texels: float, pattern: np.ndarray,
         tap = bilinear(xp, flat, (nv, nu), tu + du, tv + dv, channels=ch)
         acc = tap if acc is None else acc + tap
     return acc / float(pattern.shape[0])
+
+
+def indirect_extinction(B: Backend, scene: Scene, sigma, albedo):
+    """Chromatic extinction of the indirect light, ``(P, 3)``: ``(1 - albedo)
+    sigma_t`` (chromatic absorption) or ``sigma_t (1 - transport_colour)``."""
+    med = scene.medium
+    if med.indirect == "transport" and med.transport_colour is not None:
+        return sigma[:, None] * (1.0 - B.asarray(np.asarray(med.transport_colour)))
+    return sigma[:, None] * (1.0 - albedo)
+
+
+def draw_slice_light_view(B: Backend, F: Frame, i: int, light: LightState,
+                          scene: Scene) -> LightState:
+    """Light pass of slice ``i``: ``D_{i+1} = D_i (1 - alpha_i)`` and, with
+    multiple scattering, ``I_{i+1} = blur(I_i) (1 - alpha_indirect_i)``.
+
+    Only texels whose light ray is inside the box at this slice change; the box
+    is convex, so the others are either still in front of the medium or past
+    it, where no eye sample reads them.
+    """
+    xp, X, M = B.xp, F.texels, F.medium
+    s_i = float(F.slicing.s[i])
+    idx = xp.nonzero((X.s_lo <= s_i) & (X.s_hi >= s_i))[0]
+    if idx.shape[0] == 0:
+        return light
+    g = [xp.take(X.g0[k], idx) + s_i * xp.take(X.gs[k], idx) for k in range(3)]
+    sigma = trilinear(xp, M.sigma, M.shape, g[0], g[1], g[2])
+    ds = F.slicing.ds_light
+    alpha = slice_opacity(sigma, ds, M.extinction_light)
+    D = xp.asarray(light.D, copy=True)                                  # ping-pong: new buffer
+    D[idx] = draw_slice_light_view_direct(xp.take(light.D, idx, axis=0), alpha)
+    I = light.I
+    if light.I is not None:
+        albedo = sample_albedo(xp, M.albedo, M.albedo_const, M.shape, g)
+        alpha_ind = opacity(indirect_extinction(B, scene, sigma, albedo), ds)
+        tu, tv = xp.take(X.uv[0], idx), xp.take(X.uv[1], idx)
+        I_img = xp.reshape(light.I, (F.light.res_v, F.light.res_u, 3))
+        if scene.render.blur == "propagate":
+            rot = pattern_rotation(scene.render.jitter, i, F.light.res_v, F.light.res_u)
+            if isinstance(rot, np.ndarray):
+                rot = rot.reshape(-1)[B.to_numpy(idx)]
+            blurred = blur_light_buffer(xp, I_img, tu, tv, F.slicing.blur_radius_texels,
+                                        tap_pattern(scene.render.taps), rot, B.asarray)
+        else:
+            blurred = xp.take(light.I, idx, axis=0)
+        I = xp.asarray(light.I, copy=True)
+        I[idx] = blurred * (1.0 - alpha_ind)
+    return LightState(D, I)
+
+
+def sweep_light_buffer(B: Backend, F: Frame, light: LightState, scene: Scene, n_slots: int):
+    """The light pass of slices ``0 .. n_slots - 1`` in turn; returns the
+    ``(n_slots * Q, C)`` stack of the direct light reaching each slice
+    (slot ``i``: ``D_i``)."""
+    planes = []
+    for i in range(n_slots):
+        planes.append(light.D)
+        light = draw_slice_light_view(B, F, i, light, scene)
+    return B.xp.concat(planes, axis=0)
+
+
+def lookup_indirect(B: Backend, F: Frame, i: int, light: LightState, tu, tv, scene: Scene):
+    """Indirect light at eye samples of slice ``i`` projected to ``(tu, tv)``:
+    bilinear, or blurred at lookup (radius growing as ``sqrt(i)``, a rotation
+    per slice) when ``render.blur`` is ``lookup``."""
+    xp = B.xp
+    if scene.render.blur == "lookup":
+        I_img = xp.reshape(light.I, (F.light.res_v, F.light.res_u, 3))
+        r_tex = F.slicing.blur_radius_texels * math.sqrt(max(i, 1))
+        jitter = scene.render.jitter if scene.render.jitter != "blue_noise" else "rotated"
+        return blur_light_buffer(xp, I_img, tu, tv, r_tex, tap_pattern(scene.render.taps),
+                                 pattern_rotation(jitter, i, 1, 1), B.asarray)
+    return bilinear(xp, light.I, (F.light.res_v, F.light.res_u), tu, tv, channels=3)

@@ -79,6 +79,14 @@ def trilinear(xp, flat, shape_zyx, gx, gy, gz, *, channels: int = 0):
     return (c0 + fz * (c1 - c0)) * mask
 
 
+def sample_albedo(xp, albedo_flat, albedo_const, shape_zyx, g):
+    """Albedo at grid coordinates ``g`` (3 arrays): trilinear from the
+    flattened ``(V, 3)`` grid, or ``albedo_const`` ``(3,)`` when there is none."""
+    if albedo_flat is None:
+        return albedo_const
+    return trilinear(xp, albedo_flat, shape_zyx, g[0], g[1], g[2], channels=3)
+
+
 def bilinear(xp, flat, shape_vu, tu, tv, *, channels: int = 0):
     """Bilinear lookup in a 2-D buffer ``(R_v, R_u)`` (flattened) at texel
     coordinates ``(tu, tv)`` (texel ``a`` centred at ``tu = a``), clamped at

@@ -3,11 +3,12 @@
 The slides' "shadow map for volume rendering" before half-angle slicing:
 
 1. :func:`sweep_shadow_volume` slices the volume perpendicular to the light
-   direction and stores the light that reaches every slice, a ``(N, R, R)``
+   direction and stores the light that reaches every slice
+   (:func:`cpu_reference.light_buffer.sweep_light_buffer`), a ``(N, R, R)``
    light-attenuation volume (memory: N times one light buffer).
 2. The eye pass slices perpendicular to the view direction, front to back,
    and reads the direct light of each sample from that volume trilinearly
-   (:class:`ShadowVolume.direct`).
+   (:meth:`ShadowVolume.direct`).
 
 It needs two sweeps and a 3-D buffer where half-angle slicing needs one sweep
 and a 2-D buffer; its light-space resolution along the light is exact slices.
@@ -19,21 +20,24 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from volgi.camera import camera_frame, camera_rays
+from volgi.camera import camera_frame
 from volgi.features import Features
 from volgi.medium import GridMedium
 from volgi.scene import Scene
 
 from .backend import Backend
 from .compositing import composite_result
+from .frame import Frame, setup_frame
+from .light_buffer import LightState, sweep_light_buffer
 from .sampling import trilinear
-from .slicer import Frame, LightState, _Recorder, draw_slice, draw_slice_light_view, setup_frame
+from .slicer import _Recorder, draw_slice
 
 
-@dataclass
+@dataclass(frozen=True)
 class ShadowVolume:
     """The swept light: ``volume`` flattened ``(N * R * R, C)``; plane ``k``
-    lies at ``dot(w_l, x) = s0 + k * dh`` and holds the light reaching it."""
+    lies at ``dot(w_l, x) = s0 + k * dh`` and holds the light reaching it.
+    ``I`` is None: the baseline carries no indirect light."""
 
     volume: object
     shape: tuple
@@ -42,10 +46,10 @@ class ShadowVolume:
     I: object = None
 
     def direct(self, B: Backend, F: Frame, idx, t, tu, tv):
+        """Direct light at eye samples: trilinear in the volume at their
+        projection and light-space depth ``dot(w_l, o + t d)`` (affine in ``t``)."""
         xp = B.xp
-        w_l = np.asarray(F.light.w_l)
-        # light-space depth of each sample, affine in t: dot(w_l, o + t d)
-        depth = xp.take(self._o_wl, idx) + t * xp.take(self._d_wl, idx)
+        depth = xp.take(F.eye.dot_wl[0], idx) + t * xp.take(F.eye.dot_wl[1], idx)
         gk = (depth - self.s0) / self.dh
         return trilinear(xp, self.volume, self.shape, tu, tv, gk, channels=self.volume.shape[1])
 
@@ -57,16 +61,12 @@ def sweep_shadow_volume(B: Backend, scene: Scene, medium: GridMedium, features: 
     xp = B.xp
     w_l = np.asarray(scene.light.direction, np.float64)
     FL = setup_frame(B, scene, medium, features, n_slices, slice_dir=w_l)
-    ca = 3 if FL.extinction_light is not None else 1
+    ca = 3 if FL.medium.extinction_light is not None else 1
     Q = FL.light.res_u * FL.light.res_v
     light = LightState(xp.ones((Q, ca), dtype=B.dtype, device=B.device), None)
-    planes = []
-    no_indirect = Features(**{**features.as_dict(), "indirect": False})
-    for i in range(n_slices):
-        planes.append(light.D)
-        light = draw_slice_light_view(B, FL, i, light, no_indirect, scene)
-    vol = xp.concat(planes, axis=0)                                 # (N * Q, C)
-    sv = ShadowVolume(vol, (n_slices, FL.light.res_v, FL.light.res_u), float(FL.s[0]), FL.dh)
+    vol = sweep_light_buffer(B, FL, light, scene, n_slices)            # (N * Q, C)
+    sv = ShadowVolume(vol, (n_slices, FL.light.res_v, FL.light.res_u), float(FL.slicing.s[0]),
+                      FL.slicing.dh)
     return sv, FL
 
 
@@ -78,26 +78,21 @@ def render_shadow_volume(B: Backend, scene: Scene, medium: GridMedium, method: s
     n = scene.render.slices
     sv = None
     if features.light_pass:
-        sv, FL = sweep_shadow_volume(B, scene, medium, features, n)
+        sv, _ = sweep_shadow_volume(B, scene, medium, features, n)
     d_v = camera_frame(scene.camera).forward
     F = setup_frame(B, scene, medium, features, n, slice_dir=d_v,
-                    with_light_buffer=features.light_pass, with_light_pass=False)
-    if sv is not None:
-        o, d = camera_rays(scene.camera)
-        w = np.asarray(F.light.w_l)
-        sv._o_wl = B.asarray(o.reshape(-1, 3) @ w)
-        sv._d_wl = B.asarray(d.reshape(-1, 3) @ w)
+                    light_buffer=features.light_pass, light_pass=False)
     H, W = F.shape_hw
-    ca = 3 if F.extinction is not None else 1
+    ce = 3 if F.medium.extinction is not None else 1
     C = xp.zeros((H * W, 3), dtype=B.dtype, device=B.device)
-    A = xp.ones((H * W, ca), dtype=B.dtype, device=B.device)     # transmittance
+    T = xp.ones((H * W, ce), dtype=B.dtype, device=B.device)     # transmittance
     rec = _Recorder(B, trace, (H, W), F)
     it = range(n)
     if progress:
         it = tqdm(it, desc="shadow_volume slices", leave=False)
     for i in it:
-        C, A = draw_slice(B, F, i, sv, C, A, "shadowed", features, scene)
-        rec.eye(C, A)
-    img = composite_result(C, A, F.background)
+        C, T = draw_slice(B, F, i, sv, C, T, "shadowed", features, scene)
+        rec.eye(C, T)
+    img = composite_result(C, T, F.background)
     B.synchronize()
     return B.to_numpy(xp.reshape(img, (H, W, 3))).astype(np.float32), rec.out

@@ -3,8 +3,8 @@
 
 The transfer functions themselves (scalar -> extinction, albedo, emission) are
 applied once per scene on the host by :func:`volgi.transfer_functions.prepare_medium`,
-which both backends share. The opacity helpers (:func:`opacity`, :func:`correct_opacity`,
-:func:`correct_premultiplied`) are written against the array API
+which both backends share. The opacity helpers (:func:`opacity`, :func:`slice_opacity`,
+:func:`correct_opacity`, :func:`correct_premultiplied`) are written against the array API
 (:func:`array_api_compat.array_namespace`), so the same code runs on NumPy
 arrays and Torch tensors.
 """
@@ -42,6 +42,15 @@ def opacity(sigma_t, ds):
         tau = sigma_t * ds
     tau = xp.where(xp.isnan(tau) & ~xp.isnan(sigma_t), xp.zeros_like(tau), tau)
     return -xp.expm1(-tau)
+
+
+def slice_opacity(sigma, ds, extinction):
+    """Opacity of one slice, ``alpha = 1 - exp(-sigma_t ds) = -expm1(-tau)``:
+    ``(P, 1)``, or ``(P, 3)`` with chromatic extinction (``(3,)`` scales of
+    ``sigma_t``; None when achromatic)."""
+    sigma = sigma[:, None] if extinction is None else sigma[:, None] * extinction
+    ds = ds[:, None] if hasattr(ds, "shape") else ds
+    return opacity(sigma, ds)
 
 
 def correct_opacity(alpha, ds, ds0):

@@ -1,25 +1,39 @@
 """The light buffer in Warp: direct attenuation and the indirect blur of
-Kniss et al. 2003 (mirrors :mod:`cpu_reference.light_buffer`).
+Kniss et al. 2003 (mirrors :mod:`cpu_reference.light_buffer`, stage for stage).
 
-The tap pattern (a Vogel spiral, :func:`cpu_reference.light_buffer.tap_pattern`)
-and its per-slice rotation (:func:`cpu_reference.light_buffer.pattern_rotation`)
-are the reference's own host functions; :func:`tap_offsets` turns them into a
-``(N, K)`` table of texel offsets per slice, uploaded once per frame (the
-radius depends on the frame). ``blue_noise`` jitter rotates the pattern per
-texel; :func:`blue_noise_rotation` is the same interleaved gradient noise,
-evaluated in the kernel in float64.
+- :func:`draw_slice_light_view_direct`: ``D (1 - alpha)``;
+- :func:`make_blur_light_buffer`: ``blur_light_buffer``, the average of ``K``
+  bilinear taps, used while propagating (light pass) and at lookup (eye pass);
+- :func:`make_draw_slice_light_view_kernel`: the light pass of one slice,
+  one thread per texel, ping-pong between two slots;
+- :func:`make_sweep_light_buffer_kernel`: the light pass of every slice for
+  one texel's light ray (direct light only: no neighbours needed), writing the
+  light reaching each slice into its own slot;
+- :func:`make_lookup_direct`, :func:`make_lookup_indirect`: what the eye pass
+  reads of the light that reached its slice.
 
-The kernels themselves (``draw_slice_light_view_kernel``,
-``blur_light_buffer`` as the inlined tap loop) are built in
-:mod:`gpu_warp.slicer`, specialised per feature set.
+The tap pattern (:func:`volgi.frame.tap_pattern`) and its per-slice rotation
+(:func:`volgi.frame.pattern_rotation`) are host functions; :func:`tap_offsets`
+turns them into a ``(N, K, 2)`` table of texel offsets per slice, uploaded once
+per frame (the radius depends on the frame). ``blue_noise`` jitter rotates the
+pattern per texel; :func:`blue_noise_rotation` is the same interleaved gradient
+noise, evaluated in the kernel in float64.
 """
 import math
+from typing import Any
 
 import numpy as np
 
 from volgi.frame import pattern_rotation, tap_pattern
 
 from .device import init_warp
+from .frame import LightTexels
+from .geometry import FrameConsts, slice_offset
+from .kernel_spec import KernelSpec, build_once
+from .medium_grid import MediumGrid
+from .sampling import (bilinear, bilinear3, make_sample_albedo, sample_sigma, store,
+                       trilinear_slots)
+from .transfer import make_slice_opacity, opacity3
 
 wp = init_warp()
 
@@ -54,7 +68,7 @@ def tap_offsets(jitter: str, n_slices: int, taps: int, radius_texels: float,
 @wp.func
 def blue_noise_rotation(a: int, b: int, slice_index: int):
     """Per-texel rotation of ``blue_noise`` jitter (interleaved gradient noise,
-    as :func:`cpu_reference.light_buffer.pattern_rotation`), float64."""
+    as :func:`volgi.frame.pattern_rotation`), float64."""
     sa = wp.float64(a) + wp.float64(5.588238) * wp.float64(slice_index)
     sb = wp.float64(b) + wp.float64(5.588238) * wp.float64(slice_index)
     x = wp.float64(0.06711056) * sa + wp.float64(0.00583715) * sb
@@ -68,3 +82,189 @@ def blue_noise_rotation(a: int, b: int, slice_index: int):
 def draw_slice_light_view_direct(D: float, alpha: float):
     """Attenuate the direct light by the slice's opacity: ``D (1 - alpha)``."""
     return D * (1.0 - alpha)
+
+
+@wp.func
+def draw_slice_light_view_direct(D: wp.vec3, alpha: wp.vec3):
+    """The same, per channel."""
+    return wp.cw_mul(D, wp.vec3(1.0) - alpha)
+
+
+@build_once
+def make_blur_light_buffer(taps: int, per_texel_rotation: bool):
+    """Build ``blur_light_buffer`` for ``taps`` taps (per-texel rotation of the
+    offsets by ``(cos_r, sin_r)`` only for ``blue_noise`` while propagating)."""
+    K = max(int(taps), 1)
+    INV_K = 1.0 / float(K)
+
+    @wp.func
+    def blur_light_buffer(I: wp.array3d(dtype=Any), slot: int, res_u: int, res_v: int,
+                          tu: float, tv: float, offsets: wp.array3d(dtype=float), slice_i: int,
+                          cos_r: wp.float64, sin_r: wp.float64):
+        """Average ``K`` bilinear taps of slot ``slot`` of ``I`` around texel
+        coordinates ``(tu, tv)``; the taps are row ``slice_i`` of ``offsets``
+        (:func:`tap_offsets`)."""
+        acc = wp.vec3(0.0)
+        for j in range(wp.static(K)):
+            du = offsets[slice_i, j, 0]
+            dv = offsets[slice_i, j, 1]
+            u = tu + du
+            v = tv + dv
+            if wp.static(per_texel_rotation):
+                u = float(wp.float64(tu) + (wp.float64(du) * cos_r - wp.float64(dv) * sin_r))
+                v = float(wp.float64(tv) + (wp.float64(du) * sin_r + wp.float64(dv) * cos_r))
+            acc = acc + bilinear3(I, slot, res_u, res_v, u, v)
+        return acc * wp.static(INV_K)
+
+    return blur_light_buffer
+
+
+@build_once
+def make_indirect_extinction(transport: bool):
+    """Build :func:`indirect_extinction` for either parametrisation."""
+
+    @wp.func
+    def indirect_extinction(sigma_t: float, albedo: wp.vec3, one_minus_transport: wp.vec3):
+        """Chromatic extinction of the indirect light: ``sigma_t (1 - transport
+        colour)`` or ``(1 - albedo) sigma_t`` (chromatic absorption)."""
+        if wp.static(transport):
+            return sigma_t * one_minus_transport
+        return sigma_t * (wp.vec3(1.0) - albedo)
+
+    return indirect_extinction
+
+
+@build_once
+def make_lookup_direct(k: KernelSpec):
+    """Build ``lookup_direct``: the direct light reaching an eye sample, in units
+    of ``E`` (:meth:`cpu_reference.light_buffer.LightState.direct`,
+    :meth:`cpu_reference.shadow_volume.ShadowVolume.direct`)."""
+    LDT = k.light_dtype
+
+    @wp.func
+    def lookup_direct(fc: FrameConsts, D: wp.array3d(dtype=LDT), slot: int, t: float,
+                      tu: float, tv: float, dot_wl: wp.vec2):
+        """Bilinear in slot ``slot`` of the light buffer at ``(tu, tv)``, or
+        trilinear in the swept shadow volume at the sample's light-space depth."""
+        if wp.static(not k.light):
+            return wp.vec3(1.0)                      # unattenuated
+        res_u = fc.light.res_u
+        res_v = fc.light.res_v
+        if wp.static(k.shadow_volume):
+            gk = (dot_wl[0] + t * dot_wl[1] - fc.sv_s0) / fc.sv_dh
+            if wp.static(k.chromatic):
+                return wp.vec3(trilinear_slots(D, res_u, res_v, 0, tu, tv, gk),
+                               trilinear_slots(D, res_u, res_v, 1, tu, tv, gk),
+                               trilinear_slots(D, res_u, res_v, 2, tu, tv, gk))
+            return wp.vec3(trilinear_slots(D, res_u, res_v, 0, tu, tv, gk))
+        if wp.static(k.chromatic):
+            return bilinear3(D, slot, res_u, res_v, tu, tv)
+        return wp.vec3(bilinear(D, slot, res_u, res_v, 0, tu, tv))
+
+    return lookup_direct
+
+
+@build_once
+def make_lookup_indirect(k: KernelSpec):
+    """Build ``lookup_indirect``: the indirect light at an eye sample, blurred
+    at lookup when the scene says so (:func:`cpu_reference.light_buffer.lookup_indirect`)."""
+    LDT = k.light_dtype
+    blur_light_buffer = make_blur_light_buffer(k.n_taps, False)
+
+    @wp.func
+    def lookup_indirect(fc: FrameConsts, I: wp.array3d(dtype=LDT), slot: int, i: int,
+                        tu: float, tv: float, tap_lookup: wp.array3d(dtype=float)):
+        if wp.static(k.lookup_blur and k.n_taps > 1):
+            return blur_light_buffer(I, slot, fc.light.res_u, fc.light.res_v, tu, tv,
+                                     tap_lookup, i, wp.float64(1.0), wp.float64(0.0))
+        return bilinear3(I, slot, fc.light.res_u, fc.light.res_v, tu, tv)
+
+    return lookup_indirect
+
+
+@build_once
+def make_draw_slice_light_view_kernel(k: KernelSpec):
+    """Build ``draw_slice_light_view_kernel`` (:func:`cpu_reference.light_buffer.draw_slice_light_view`)."""
+    LDT = k.light_dtype
+    slice_opacity = make_slice_opacity(k.chromatic)
+    sample_albedo = make_sample_albedo(k.het_albedo)
+    indirect_extinction = make_indirect_extinction(k.transport)
+    blur_light_buffer = make_blur_light_buffer(k.n_taps, k.blue_noise)
+    blur_while_propagating = (not k.lookup_blur) and k.n_taps > 1
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def draw_slice_light_view_kernel(fcs: wp.array(dtype=FrameConsts), slice_i: int, src: int,
+                                     dst: int, sigma: k.sigma_type, medium: MediumGrid,
+                                     tex: LightTexels, D: wp.array3d(dtype=LDT),
+                                     I: wp.array3d(dtype=LDT), tap_prop: wp.array3d(dtype=float)):
+        """Light pass of slice ``slice_i``: reads slot ``src``, writes slot
+        ``dst`` (ping-pong: never reads what it writes). ``D (1 - alpha)``; with
+        multiple scattering ``blur(I) (1 - alpha_indirect)``."""
+        q = wp.tid()
+        rng = tex.slice_range[q]
+        if slice_i < rng[0] or slice_i > rng[1]:
+            for c in range(wp.static(k.light_channels)):
+                D[dst, q, c] = D[src, q, c]
+            if wp.static(k.indirect):
+                for c in range(3):
+                    I[dst, q, c] = I[src, q, c]
+            return
+        fc = fcs[0]
+        g = tex.g0[q] + float(slice_offset(fc, slice_i)) * tex.gs[q]
+        sig = sample_sigma(sigma, g[0], g[1], g[2])
+        alpha = slice_opacity(sig, fc.ds_light, fc.extinction)
+        for c in range(wp.static(k.light_channels)):
+            store(D, dst, q, c, draw_slice_light_view_direct(float(D[src, q, c]), alpha[c]))
+        if wp.static(k.indirect):
+            albedo = sample_albedo(medium.albedo, fc.albedo_const, g)
+            alpha_ind = opacity3(indirect_extinction(sig, albedo, fc.transport) * fc.ds_light)
+            blurred = wp.vec3(0.0)
+            if wp.static(blur_while_propagating):
+                b = q // fc.light.res_u
+                a = q - b * fc.light.res_u
+                if fc.r_tex > wp.float64(0.0):
+                    cos_r = wp.float64(1.0)
+                    sin_r = wp.float64(0.0)
+                    if wp.static(k.blue_noise):
+                        rot = blue_noise_rotation(a, b, slice_i)
+                        cos_r = wp.cos(rot)
+                        sin_r = wp.sin(rot)
+                    blurred = blur_light_buffer(I, src, fc.light.res_u, fc.light.res_v, float(a),
+                                                float(b), tap_prop, slice_i, cos_r, sin_r)
+                else:
+                    blurred = bilinear3(I, src, fc.light.res_u, fc.light.res_v, float(a), float(b))
+            else:
+                blurred = wp.vec3(float(I[src, q, 0]), float(I[src, q, 1]), float(I[src, q, 2]))
+            for c in range(3):
+                store(I, dst, q, c, blurred[c] * (1.0 - alpha_ind[c]))
+
+    return draw_slice_light_view_kernel
+
+
+@build_once
+def make_sweep_light_buffer_kernel(k: KernelSpec):
+    """Build ``sweep_light_buffer_kernel`` (:func:`cpu_reference.light_buffer.sweep_light_buffer`)."""
+    LDT = k.light_dtype
+    slice_opacity = make_slice_opacity(k.chromatic)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def sweep_light_buffer_kernel(fcs: wp.array(dtype=FrameConsts), sigma: k.sigma_type,
+                                  tex: LightTexels, D: wp.array3d(dtype=LDT)):
+        """Direct light only: one thread per texel walks its light ray through
+        all slices; slot ``i`` of ``D`` receives the light that reaches slice
+        ``i`` (``D_i``; slot ``N``, if present, the light that leaves the last)."""
+        q = wp.tid()
+        fc = fcs[0]
+        rng = tex.slice_range[q]
+        g0 = tex.g0[q]
+        gs = tex.gs[q]
+        Dv = wp.vec3(1.0)
+        for i in range(D.shape[0]):
+            for c in range(wp.static(k.light_channels)):
+                store(D, i, q, c, Dv[c])
+            if i >= rng[0] and i <= rng[1]:
+                g = g0 + float(slice_offset(fc, i)) * gs
+                sig = sample_sigma(sigma, g[0], g[1], g[2])
+                Dv = draw_slice_light_view_direct(Dv, slice_opacity(sig, fc.ds_light, fc.extinction))
+
+    return sweep_light_buffer_kernel

@@ -1,11 +1,14 @@
 """A :class:`volgi.medium.GridMedium` on a Warp device, and point lookups.
 
-The ground-truth renderers (:mod:`gpu_warp.raymarch`, :mod:`gpu_warp.pathtrace`)
-sample the medium at arbitrary world points with exact float trilinear
-interpolation in the spec's cell-centred convention (``docs/ALGORITHM.md``
-section 2): voxel ``[k, j, i]`` is centred at
-``box_min + ((i, j, k) + 0.5) * voxel_size``, values are interpolated between
-centres, clamped at the border and zero outside the box.
+One upload (:func:`upload_medium`) serves every Warp renderer: the
+ground-truth renderers (:mod:`gpu_warp.raymarch`, :mod:`gpu_warp.pathtrace`)
+read the struct at arbitrary world points, the slicer passes it to its
+kernels (and, with the texture sampler, ``sigma_t`` again as a texture,
+:func:`sigma_texture`). Point lookups use exact float trilinear interpolation
+in the spec's cell-centred convention (``docs/ALGORITHM.md`` section 2):
+voxel ``[k, j, i]`` is centred at ``box_min + ((i, j, k) + 0.5) * voxel_size``,
+values are interpolated between centres, clamped at the border and zero
+outside the box.
 
 Arrays stay ``(z, y, x)`` on the device (``a[k, j, i]``); Warp ``vec3`` values
 (points, box corners, voxel sizes) are world ``(x, y, z)``. The conversion is
@@ -14,9 +17,13 @@ indexes the last array axis.
 """
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
 
-from volgi.medium import GridMedium
+from volgi.features import Features
+from volgi.medium import GridMedium, check_extinction
+from volgi.transfer_functions import gradient_volume
 
 from .device import init_warp
 from .sampling import trilinear
@@ -26,12 +33,15 @@ wp = init_warp()
 
 @wp.struct
 class MediumGrid:
-    """Device copy of a GridMedium. ``albedo``/``emission`` are 1-voxel dummies
-    when the medium has none (kernels then read ``albedo_const`` / nothing)."""
+    """Device copy of a GridMedium. ``albedo``/``emission``/``grad`` are 1-voxel
+    dummies when the medium has none or the plan does not sample them (kernels
+    then read ``albedo_const`` / nothing)."""
 
     sigma_t: wp.array3d(dtype=float)       # (z, y, x) achromatic extinction, 1/world unit
     albedo: wp.array3d(dtype=wp.vec3)      # (z, y, x) RGB, or (1, 1, 1) dummy
     emission: wp.array3d(dtype=wp.vec3)    # (z, y, x) RGB per unit extinction, or dummy
+    grad: wp.array3d(dtype=wp.vec3)        # (z, y, x) d sigma_t / d(x, y, z), or dummy
+    g_ref: float                           # reference gradient magnitude (surface shading)
     box_min: wp.vec3                       # world (x, y, z)
     box_max: wp.vec3                       # world (x, y, z)
     inv_voxel: wp.vec3                     # 1 / voxel size, (x, y, z)
@@ -40,21 +50,37 @@ class MediumGrid:
     sigma_t_max: float                     # max of sigma_t (achromatic part)
 
 
-def upload_medium(medium: GridMedium, device: str) -> MediumGrid:
+def _vec3_grid(a: Optional[np.ndarray], device: str):
+    """A ``(z, y, x, 3)`` grid as ``wp.array3d(dtype=wp.vec3)``, or the 1-voxel dummy."""
+    if a is None:
+        a = np.zeros((1, 1, 1, 3), dtype=np.float32)
+    return wp.array(np.ascontiguousarray(a, dtype=np.float32), dtype=wp.vec3, device=device)
+
+
+def upload_medium(medium: GridMedium, device: str,
+                  features: Optional[Features] = None) -> MediumGrid:
     """Copy ``medium`` to ``device``; numpy ``(z, y, x[, 3])`` arrays keep their
-    axis order, ``(x, y, z)`` tuples become ``vec3``."""
-    sigma_t = np.ascontiguousarray(medium.sigma_t, dtype=np.float32)
-    if not np.all(np.isfinite(sigma_t)) or np.any(sigma_t < 0):
-        raise ValueError("medium.sigma_t: expected finite, non-negative extinction")
-    dummy = np.zeros((1, 1, 1, 3), dtype=np.float32)
-    albedo = medium.albedo if medium.albedo is not None else dummy
-    emission = medium.emission if medium.emission is not None else dummy
+    axis order, ``(x, y, z)`` tuples become ``vec3``.
+
+    Without ``features`` every grid the medium has is uploaded (the ground-truth
+    renderers); with a plan only those it samples, and the gradient volume of
+    :func:`volgi.transfer_functions.gradient_volume` when it shades surfaces
+    (the slicer).
+    """
+    sigma_t = np.ascontiguousarray(medium.sigma_t, dtype=np.float32)    # (z, y, x)
+    check_extinction(sigma_t)
+    albedo, emission, grad, g_ref = medium.albedo, medium.emission, None, 1.0
+    if features is not None:
+        albedo = albedo if features.heterogeneous_albedo else None
+        emission = emission if features.emission else None
+        if features.surfaces:
+            grad, g_ref = gradient_volume(medium.sigma_t, medium.voxel_size)   # (z, y, x, 3)
     m = MediumGrid()
     m.sigma_t = wp.array(sigma_t, dtype=float, device=device)
-    m.albedo = wp.array(np.ascontiguousarray(albedo, dtype=np.float32), dtype=wp.vec3,
-                        device=device)
-    m.emission = wp.array(np.ascontiguousarray(emission, dtype=np.float32), dtype=wp.vec3,
-                          device=device)
+    m.albedo = _vec3_grid(albedo, device)
+    m.emission = _vec3_grid(emission, device)
+    m.grad = _vec3_grid(grad, device)
+    m.g_ref = float(g_ref)
     m.box_min = wp.vec3(*[float(v) for v in medium.box_min])
     m.box_max = wp.vec3(*[float(v) for v in medium.box_max])
     m.inv_voxel = wp.vec3(*[1.0 / float(v) for v in medium.voxel_size])
@@ -62,6 +88,16 @@ def upload_medium(medium: GridMedium, device: str) -> MediumGrid:
     m.albedo_const = wp.vec3(*[float(v) for v in medium.albedo_const])
     m.sigma_t_max = float(sigma_t.max()) if sigma_t.size else 0.0
     return m
+
+
+def sigma_texture(medium: GridMedium, device: str):
+    """``sigma_t`` as a ``wp.Texture3D`` for the hardware trilinear sampler:
+    (depth, height, width) = (z, y, x) data; unnormalised coordinates put texel
+    ``i`` at ``i + 0.5``; CLAMP is the reference's clamp at the border."""
+    return wp.Texture3D(np.ascontiguousarray(medium.sigma_t, np.float32),
+                        filter_mode=wp.TextureFilterMode.LINEAR,
+                        address_mode=wp.TextureAddressMode.CLAMP,
+                        normalized_coords=False, device=device)
 
 
 @wp.func

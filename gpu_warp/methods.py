@@ -71,8 +71,8 @@ def render_with_renderer(make, scene: Scene, medium: GridMedium, device: str,
             "device": device, "kernel_version": version, "sampler": rd.sampler,
             "precision": rd.precision, "modelled": rd.modelled(),
             "kernel_key": features.key(), "cuda_graph": bool(rd.use_graph and not trace)}
-    if rd.wm.note:
-        info["sampler_note"] = rd.wm.note
+    if rd.sampler_note:
+        info["sampler_note"] = rd.sampler_note
     return RenderResult(img, features, trace=tr, info=info)
 
 

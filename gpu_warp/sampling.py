@@ -19,6 +19,8 @@ Two samplers of the same volume:
   are 8-bit fixed point (1/256 steps); on Warp's CPU device the texture is
   filtered in software.
 
+:func:`sample_sigma` picks the one that matches the volume it is given.
+
 Light buffers are ``(slots, Q, C)`` arrays (``Q = R_v * R_u`` texels, ``C``
 channels, float32 or float16): slot 0/1 for the ping-pong of the naive
 per-slice kernels, one slot per slice for the sweeping kernels.
@@ -26,8 +28,16 @@ per-slice kernels, one slot per slice for the sweeping kernels.
 from typing import Any
 
 from .device import init_warp
+from .kernel_spec import build_once
 
 wp = init_warp()
+
+
+@wp.func
+def world_to_grid(p: Any, box_min: Any, voxel_size: Any):
+    """World ``(x, y, z)`` to continuous cell-centred grid coordinates
+    ``(gx, gy, gz)``: voxel ``i`` has its centre at ``gx = i``."""
+    return wp.cw_div(p - box_min, voxel_size) - type(p)(0.5, 0.5, 0.5)
 
 
 @wp.func
@@ -88,6 +98,32 @@ def trilinear_texture(tex: wp.Texture3D, gx: float, gy: float, gz: float):
     mask = inside_box(gx, gy, gz, tex.width, tex.height, tex.depth)
     v = wp.texture_sample(tex, wp.vec3(gx + 0.5, gy + 0.5, gz + 0.5), dtype=float)
     return v * mask
+
+
+@wp.func
+def sample_sigma(sigma: wp.array3d(dtype=float), gx: float, gy: float, gz: float):
+    """Extinction at grid coordinates: exact trilinear from an array..."""
+    return trilinear(sigma, gx, gy, gz)
+
+
+@wp.func
+def sample_sigma(sigma: wp.Texture3D, gx: float, gy: float, gz: float):
+    """... or hardware-filtered from a texture."""
+    return trilinear_texture(sigma, gx, gy, gz)
+
+
+@build_once
+def make_sample_albedo(heterogeneous: bool):
+    """Build :func:`sample_albedo` for a constant or a gridded albedo."""
+
+    @wp.func
+    def sample_albedo(albedo_grid: wp.array3d(dtype=wp.vec3), albedo_const: wp.vec3, g: wp.vec3):
+        """Albedo at grid coordinates ``g``: trilinear from the grid, or the constant."""
+        if wp.static(heterogeneous):
+            return trilinear(albedo_grid, g[0], g[1], g[2])
+        return albedo_const
+
+    return sample_albedo
 
 
 @wp.func

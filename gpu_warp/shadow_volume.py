@@ -1,13 +1,12 @@
 """The shadow-volume baseline in Warp (mirrors :mod:`cpu_reference.shadow_volume`).
 
-1. ``sweep_shadow_volume``: ``sweep_light_volume_kernel`` (one thread per light
-   texel) slices perpendicular to ``w_l`` and stores the light reaching every
-   plane, an ``(N, R*R, C)`` light-attenuation volume.
+1. :func:`sweep_shadow_volume`: ``sweep_light_buffer_kernel`` (one thread per
+   light texel) on slices perpendicular to ``w_l`` stores the light reaching
+   every plane, an ``(N, R*R, C)`` light-attenuation volume.
 2. The eye pass slices perpendicular to ``d_v``, front to back, and reads the
    direct light of each sample trilinearly from that volume
-   (``trilinear_slots``): ``draw_slice_kernel`` per slice (version 1) or the
-   ``draw_slices_kernel`` sweep (version 2), specialised with
-   ``shadow_volume=True``.
+   (``lookup_direct`` with ``shadow_volume=True``): ``draw_slice_kernel`` per
+   slice (version 1) or the ``draw_slices_kernel`` sweep (version 2).
 """
 import numpy as np
 
@@ -16,74 +15,58 @@ from volgi.features import Features
 from volgi.medium import GridMedium
 from volgi.scene import Scene
 
-from .backend import buffer_dtype, upload_medium
 from .device import init_warp
-from .geometry import FrameConsts, frame_consts, setup_frame_kernel, setup_light_texels_kernel
-from .phase import PhaseParams, phase_params
+from .frame import LightTexels, setup_frame, setup_light_texels_kernel
+from .geometry import FrameConsts
 from .methods import render_with_renderer
-from .slicer import HalfAngleRenderer, _Recorder, build_kernels, kernel_spec
+from .slicer import HalfAngleRenderer
 
 wp = init_warp()
+
+
+def sweep_shadow_volume(sweep_kernel, fcs_light, sigma, texels: LightTexels, D, device: str):
+    """Light sweep: the light rays of the light frame ``fcs_light`` (slices
+    perpendicular to ``w_l``) through every slice; plane ``k`` of ``D``
+    receives the light reaching light-slice ``k``."""
+    n_texels = texels.slice_range.shape[0]
+    wp.launch(setup_light_texels_kernel, dim=n_texels, device=device, inputs=[fcs_light, texels])
+    wp.launch(sweep_kernel, dim=n_texels, device=device, inputs=[fcs_light, sigma, texels, D])
 
 
 class ShadowVolumeRenderer(HalfAngleRenderer):
     """Light sweep into a volume, then a view-aligned eye pass."""
 
+    shadow_volume = True
+
     def __init__(self, scene: Scene, medium: GridMedium, method: str, device: str,
                  features: Features, version: int = 2, graph: bool = True):
         no_indirect = Features(**{**features.as_dict(), "indirect": False})
-        super().__init__(scene, medium, "shadowed", device, no_indirect, version=version,
+        super().__init__(scene, medium, "shadow_volume", device, no_indirect, version=version,
                          graph=graph)
-        self.method = "shadow_volume"
-        r = scene.render
-        self.spec = kernel_spec(scene, medium, "shadow_volume", no_indirect, r.sampler,
-                                r.precision, shadow_volume=True)
-        self.kernels = build_kernels(self.spec)
         self.fcs_light = wp.zeros(1, dtype=FrameConsts, device=device)
-        if self.spec.light:   # N planes: plane k holds the light reaching light-slice k
-            self.D = wp.zeros((self.n, self.Q, self.CH), dtype=buffer_dtype(r.precision),
-                              device=device)
+
+    def _light_slots(self) -> int:
+        return self.n          # plane k holds the light reaching light-slice k
 
     def _update_frame(self, scene: Scene):
         w_l = np.asarray(scene.light.direction, np.float64)
-        fl, _, s_l, _ = frame_consts(scene, self.medium, self.n, slice_dir=w_l, with_light=True)
+        fl, light_slicing = setup_frame(scene, self.medium, self.n, slice_dir=w_l)
         d_v = camera_frame(scene.camera).forward
-        fc, vec, s, lf = frame_consts(scene, self.medium, self.n, slice_dir=d_v,
-                                      with_light=self.spec.light)
-        fc.g_ref = self.wm.g_ref
-        fc.sv_s0, fc.sv_dh = float(s_l[0]), float(fl.dh)
-        self.frame_vectors = vec
+        fc, _ = setup_frame(scene, self.medium, self.n, slice_dir=d_v, light_pass=self.spec.light)
+        fc.sv_s0, fc.sv_dh = float(light_slicing.s[0]), float(fl.dh)
         wp.copy(self.fcs, wp.array([fc], dtype=FrameConsts, device="cpu"))
         wp.copy(self.fcs_light, wp.array([fl], dtype=FrameConsts, device="cpu"))
         self._fc_host = fc
 
     def _launch_frame(self, recorder=None):
-        kn, dev, n = self.kernels, self.device, self.n
-        if self.spec.light:   # sweep_shadow_volume
-            wp.launch(setup_light_texels_kernel, dim=self.Q, device=dev,
-                      inputs=[self.fcs_light, self.tex["tex_range"], self.tex["tex_g0"],
-                              self.tex["tex_gs"]])
-            wp.launch(kn["sweep_light_volume"], dim=self.Q, device=dev,
-                      inputs=[self.fcs_light, self.wm.sigma, self.tex["tex_range"],
-                              self.tex["tex_g0"], self.tex["tex_gs"], self.D])
-        wp.launch(setup_frame_kernel, dim=self.P, device=dev,
-                  inputs=[self.fcs] + [self.pix[k] for k in ("pix_range", "pix_oh", "pix_g0",
-                                                             "pix_gd", "pix_l", "pix_ds",
-                                                             "pix_dir", "pix_wl")])
+        if self.spec.light:
+            sweep_shadow_volume(self.kernels["sweep_light_buffer"], self.fcs_light, self.sigma,
+                                self.texels, self.D, self.device)
+        self._setup_eye_rays()
         if self.version == 1:
-            self.C.zero_()
-            self.A.fill_(1.0)
-            for i in range(n):
-                wp.launch(kn["draw_slice"], dim=self.P, device=dev,
-                          inputs=[self.fcs, self.phase, i, 0] + self._args_eye()
-                          + [self.C, self.A])
-                if recorder is not None:
-                    recorder.eye(self.C, self.A)
-            wp.launch(kn["composite_result"], dim=self.P, device=dev,
-                      inputs=[self.fcs, self.C, self.A, self.image])
-            return
-        wp.launch(kn["draw_slices"], dim=self.P, device=dev,
-                  inputs=[self.fcs, self.phase] + self._args_eye() + [self.image])
+            self._launch_per_slice(recorder, light_pass=False)
+        else:
+            self._launch_eye_sweep()
 
 
 def render_shadow_volume(scene: Scene, medium: GridMedium, device: str, features: Features, *,
@@ -92,4 +75,3 @@ def render_shadow_volume(scene: Scene, medium: GridMedium, device: str, features
     ``shadow_volume``; mirrors :func:`cpu_reference.shadow_volume.render_shadow_volume`)."""
     return render_with_renderer(ShadowVolumeRenderer, scene, medium, device, features,
                                 method=method, trace=trace, progress=progress, **options)
-

@@ -1,5 +1,5 @@
-"""Opacity as Warp functions (mirrors the opacity helpers of
-:mod:`cpu_reference.transfer`; the transfer functions themselves run once, in
+"""Opacity as Warp functions (mirrors the opacity helpers and
+:func:`cpu_reference.transfer.slice_opacity`; the transfer functions themselves run once, in
 NumPy, in :func:`cpu_reference.transfer.prepare_medium`, and both backends
 render the same :class:`volgi.medium.GridMedium`).
 
@@ -9,6 +9,7 @@ accurate to a few ulps in float32 for every ``x`` (no cancellation for small
 ``|x|``, exact 0 at ``x = 0``, -1 once ``exp`` underflows).
 """
 from .device import init_warp
+from .kernel_spec import build_once
 
 wp = init_warp()
 
@@ -47,3 +48,18 @@ def opacity_tau(tau: float):
 def opacity3(tau: wp.vec3):
     """Per-channel opacity of an RGB optical depth."""
     return wp.vec3(opacity_tau(tau[0]), opacity_tau(tau[1]), opacity_tau(tau[2]))
+
+
+@build_once
+def make_slice_opacity(chromatic: bool):
+    """Build :func:`slice_opacity` for achromatic or chromatic extinction."""
+
+    @wp.func
+    def slice_opacity(sigma_t: float, ds: float, extinction: wp.vec3):
+        """Opacity of one slice, ``alpha = 1 - exp(-sigma_t ds)``, as RGB (all
+        channels equal unless extinction is chromatic, ``sigma_t * extinction``)."""
+        if wp.static(chromatic):
+            return opacity3((sigma_t * extinction) * ds)
+        return wp.vec3(opacity_tau(sigma_t * ds))
+
+    return slice_opacity

@@ -10,8 +10,7 @@ direction overridden for view- or light-aligned slicing, as the shadow-volume
 baseline needs), with the light's path through one slice and the blur radius.
 Everything here is a handful of small vectors computed once per frame in
 float64 NumPy on the host; the per-pixel and per-texel arrays are made by each
-backend (:func:`cpu_reference.slicer.setup_frame`,
-:func:`gpu_warp.geometry.setup_frame_kernel`).
+backend (:func:`cpu_reference.frame.setup_frame`, :func:`gpu_warp.frame.setup_frame`).
 """
 from __future__ import annotations
 
@@ -132,7 +131,8 @@ class SlicingSetup:
     """The host-side constants of one frame (:func:`setup_slicing`).
 
     ``vectors``: the slice normal and compositing order; ``s``: ``(N,)`` slice
-    offsets in light order, spacing ``ds_plane`` along ``h``; ``light``: the
+    offsets in light order, spacing ``dh`` along ``h`` (``s_i = s_min + (i +
+    0.5) dh``); ``light``: the
     light-buffer frame; ``ds_light``: a light ray's path through one slice;
     ``blur_radius_texels``: the indirect blur radius ``ds_light tan(cone)`` in
     texels of the light buffer.
@@ -140,7 +140,7 @@ class SlicingSetup:
 
     vectors: SliceVectors
     s: np.ndarray
-    ds_plane: float
+    dh: float
     s_min: float
     light: LightFrame
     ds_light: float
