@@ -158,8 +158,9 @@ def refuse_memory(where: str, key: str, count: str, needed: int,
     if needed <= limit and (total is None or total <= limit):
         return
     in_all = f" ({total:.2g} in all)" if total is not None and total != needed else ""
+    source = " (this machine's memory)" if limit_bytes is None else ""
     raise SceneError(f"{where}: {key}: {count} need at least {needed:.2g} bytes{in_all}; "
-                     f"the limit is {limit:.2g} bytes (this machine's memory)")
+                     f"the limit is {limit:.2g} bytes{source}")
 
 
 def check_memory(scene: Scene, method: Optional[str] = None, *,

@@ -396,7 +396,7 @@ def _whole_scene() -> list[str]:
         "whose estimate exceeds the machine's physical memory is refused with the estimate, "
         "naming the key of the largest allocation, e.g. "
         "`scene.toml: volume.resolution: 100000^3 voxels need at least 1.6e+16 bytes; the "
-        "limit is ...`.",
+        "limit is ...`. A `.npy` file's header is checked the same way before it is read.",
         f"- **Element counts.** Voxels and pixels each index as int32: at most {INT32_MAX}.",
         "", "A scene built or changed in code is checked by the same rules with "
         "`volgi.scene_io.check_limits(scene)`.", ""]

@@ -28,6 +28,8 @@ from typing import Optional
 
 import numpy as np
 
+from .errors import SceneError
+from .limits import FLOAT32_MAX
 from .medium import GridMedium, Volume
 from .scene import Scene
 from .volumes import load_volume
@@ -119,8 +121,14 @@ def prepare_medium(scene: Scene, volume: Optional[Volume] = None) -> GridMedium:
             emission_grid = np.empty(s.shape + (3,), dtype=np.float32)  # (z, y, x, 3)
             emission_grid[:] = med.emission
 
-    sigma_t = np.ascontiguousarray(med.density_scale * np.asarray(density, dtype=np.float64),
-                                   dtype=np.float32)  # (z, y, x) per world unit
+    sigma64 = med.density_scale * np.asarray(density, dtype=np.float64)   # (z, y, x)
+    # refused here, not by the cast: float32(inf) would warn and reach the API's check
+    if sigma64.size and sigma64.max() > FLOAT32_MAX:
+        where = str(scene.path) if scene.path is not None else "<scene>"
+        raise SceneError(f"{where}: medium.density_scale: density_scale x density reaches "
+                         f"{sigma64.max():.3g} per world unit; expected at most "
+                         f"{FLOAT32_MAX:.8g} (float32)")
+    sigma_t = np.ascontiguousarray(sigma64, dtype=np.float32)  # (z, y, x) per world unit
     return GridMedium(sigma_t=sigma_t, box_min=tuple(volume.box_min),
                       box_max=tuple(volume.box_max), albedo=albedo_grid,
                       albedo_const=albedo_const, emission=emission_grid,  # type: ignore

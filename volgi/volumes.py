@@ -24,12 +24,14 @@ frog      pyvista's bundled ``frog_tissues.vti``: integer tissue labels
 """
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Callable, Optional
 
 import numpy as np
 
+from .limits import BYTES_PER_VOXEL, refuse_memory
 from .medium import Volume, check_extinction
 from .scene import Scene
 from .errors import SceneError
@@ -273,6 +275,35 @@ class _VolumeFileError(Exception):
     pass
 
 
+def npy_header(path: Path) -> Optional[tuple[tuple[int, ...], np.dtype]]:
+    """Shape and dtype of a ``.npy`` file from its header alone (None when the
+    header cannot be read this way; :func:`numpy.load` then says why)."""
+    try:
+        with open(path, "rb") as f:
+            version = np.lib.format.read_magic(f)
+            read = {(1, 0): np.lib.format.read_array_header_1_0,
+                    (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+            if read is None:
+                return None
+            shape, _, dtype = read(f)
+    except (OSError, ValueError):
+        return None
+    return tuple(int(n) for n in shape), np.dtype(dtype)
+
+
+def _check_npy_memory(path: Path, downsample: int, where: str) -> None:
+    """Refuse a ``.npy`` volume too large to load, before reading it: the file's
+    array as stored plus the medium made of the downsampled voxels."""
+    header = npy_header(path)
+    if header is None:
+        return
+    shape, dtype = header
+    count = math.prod(shape)
+    needed = count * dtype.itemsize + count // max(downsample, 1) ** 3 * BYTES_PER_VOXEL
+    refuse_memory(where, "volume.source", f"{path} holds {' x '.join(map(str, shape))} "
+                  f"voxels of {dtype}, which", needed)
+
+
 def _read_npy(path: Path) -> tuple[np.ndarray, tuple[float, float, float]]:
     try:
         a = np.load(path, allow_pickle=False)
@@ -392,6 +423,7 @@ def load_volume(scene: Scene) -> Volume:
         origin = str(path)
         try:
             if path.suffix.lower() == ".npy":
+                _check_npy_memory(path, vs.downsample, where)
                 scalar, spacing = _read_npy(path)
             else:
                 scalar, spacing = _read_vtk(path, vs.array)
