@@ -166,6 +166,9 @@ def _composite_hint(mistakes, Cb, Tb, cb, ab, which):
                     cand = np.broadcast_to(wrong(*args), np.shape(Cb[p] if which == "C" else Tb[p]))
                 if matches(got, cand[idx[1]], 1e-5) and not matches(got, want, 1e-5):
                     return text
+        if float(np.min(Tb[p])) < 1e-3 and abs(got - want) < 1e-4 * abs(want):
+            return ("with so little light left, every rounding of T counts: use T as it is "
+                    "(forming 1 - T and subtracting it from 1 again loses its digits)")
         return None
     return hint
 
@@ -266,7 +269,7 @@ def _correction_hint(alpha, ratio):
         if not np.isfinite(got):
             return ("a slice of length 0 is transparent, whatever its opacity, and an opaque "
                     "one stays opaque; check alpha = 1 with ds = 0 (0 times -inf is NaN)")
-        if ratio != 1 and matches(got, a * ratio, 1e-4):
+        if ratio != 1 and matches(got, a * ratio, 1e-4) and not matches(want, a * ratio, 1e-4):
             return "opacities do not add along a ray (optical depths do): scaling alpha is wrong"
         if ratio != 1 and matches(got, float(_true_corrected(np.array([a]), 1 / ratio)[0]), 1e-4):
             return "the exponent is inverted: a longer slice must be more opaque"
@@ -357,12 +360,12 @@ def check_render(opacity, composite_under, composite_over, slices: int = 24) -> 
     """
     tol = Tolerance(rtol=4 * (slices + 2) * EPS32, why="float32 roundings over the slices")
     worst = 0.0
-    for side, direction in (("light behind the viewer (under)", (0.6, -0.7, -0.2)),
-                            ("light facing the viewer (over)", (-0.3, 0.2, 1.0))):
+    for side, direction, operator in (
+            ("light behind the viewer (under)", (0.6, -0.7, -0.2), {"composite_under": composite_under}),
+            ("light facing the viewer (over)", (-0.3, 0.2, 1.0), {"composite_over": composite_over})):
         scene, medium = blob("emission_absorption", direction=direction, slices=slices)
         want = render(scene, "emission_absorption", "numpy", medium=medium).image
-        with student_stages(opacity=opacity, composite_under=composite_under,
-                            composite_over=composite_over):
+        with student_stages(opacity=opacity, **operator):
             got = render(scene, "emission_absorption", "numpy", medium=medium).image
         comp = compare("render", f"emission_absorption of the blob, {side}", "image", got, want,
                        tol, scale=np.full(want.shape, float(want.max())),

@@ -63,19 +63,23 @@ def reflecting_slab(n_slices: int, tau: float = 1.0, albedo: float = 0.8, g: flo
     return scene, medium, form(albedo, 1.0, p, mu0, mu, tau)
 
 
-def mirrored_slab(n_slices: int, tau: float = 0.7, tilt_deg: float = 35.0, pixels: int = 6):
+def mirrored_slab(n_slices: int, tau: float = 0.7, tilt_deg: float = 35.0, pixels: int = 6,
+                  facing: bool = False):
     """A slab that *is* the box, seen and lit at the same angle ``tilt`` from
     its normal on either side, so the half vector is the slab's normal and
     every slice lies wholly inside it. Albedo 0 and a white background: each
     pixel shows the eye's transmittance ``exp(-tau / cos(tilt))`` exactly, for
-    any slice count.
+    any slice count. ``facing``: the camera looks up from below, so the light
+    faces the viewer and the eye composites back to front; the half vector is
+    the normal again.
 
     Returns ``(scene, medium, expected)``.
     """
     t = 0.5
     a = math.radians(tilt_deg)
-    d_v = np.array([math.sin(a), -math.cos(a), 0.0])        # view: down and to +x
     w_l = np.array([-math.sin(a), -math.cos(a), 0.0])       # light: down and to -x
+    d_v = np.array([-math.sin(a), math.cos(a), 0.0]) if facing else \
+        np.array([math.sin(a), -math.cos(a), 0.0])          # view: up to -x, or down to +x
     sig = np.full((2, 2, 2), tau / t, np.float32)
     medium = GridMedium(sig, (-2.0, -t / 2, -2.0), (2.0, t / 2, 2.0), albedo_const=(0.0,) * 3)
     scene = Scene("mirrored_slab", VolumeSpec("slab"),

@@ -1,119 +1,178 @@
-"""The lesson checkers accept the reference and reject classic mistakes."""
-import math
+"""The course as a student meets it: ``volgi lesson list|start|check``, the
+starter files, the worked solutions, and what a check prints.
 
-import numpy as np
+The solutions in ``lessons/solutions/`` must pass every check of their lesson
+and the untouched starters must pass none; each lesson's wrong answers are
+kept in ``tests/test_lesson<NN>_*.py``.
+"""
+from __future__ import annotations
+
+import ast
+import importlib
+import inspect
+from pathlib import Path
+
 import pytest
 
-from cpu_reference.compositing import composite_under
-from cpu_reference.geometry import calc_vectors
-from cpu_reference.light_buffer import draw_slice_light_view_direct
-from cpu_reference.phase import hg_eval
-from cpu_reference.transfer import opacity
-from lessons import lesson01_compositing as L
-from lessons import lesson02_half_angle as L2
-from lessons import lesson03_light_buffer as L3
-from lessons import lesson04_phase_functions as L4
-from volgi.closed_forms import slab_reflected, slab_scene
+from lessons.checking import CheckFailed, NotDone, Passed
+from lessons.course import (LESSONS, lesson, load_functions, notebook_path, run_checks,
+                            solutions_dir, start, starters_dir)
+from volgi.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+BUILT = (1, 3, 4)
 
 
-def _normalize(v):
-    return v / np.linalg.norm(v)
+def test_the_course_has_ten_lessons_with_their_files():
+    assert sorted(LESSONS) == list(range(1, 11))
+    for n in BUILT:
+        les = LESSONS[n]
+        assert notebook_path(n).is_file(), les.notebook
+        for f in les.files:
+            assert (starters_dir(n) / f).is_file(), f"lesson {n}: starter {f}"
+            assert (solutions_dir(n) / f).is_file(), f"lesson {n}: solution {f}"
 
 
-def test_checkers_accept_reference():
-    L.check_opacity(opacity)
-    L.check_composite_under(composite_under)
+@pytest.mark.parametrize("n", BUILT)
+def test_solutions_pass_every_check(n):
+    outcomes = run_checks(n, solutions_dir(n))
+    failed = [str(o) for o in outcomes if not isinstance(o, Passed)]
+    assert not failed, "\n".join(failed)
+    assert len(outcomes) == len(importlib.import_module(LESSONS[n].module).CHECKS)
 
 
-def test_checkers_reject_classic_mistakes():
-    with pytest.raises(AssertionError):   # 1 - exp(-tau) cancels to 0 for thin slices
-        L.check_opacity(lambda s, ds: np.float32(1) - np.exp(-s * ds))
-    with pytest.raises(AssertionError):   # over instead of under
-        L.check_composite_under(lambda C, T, c, a: (c + (1 - a) * C, T * (1 - a)))
+@pytest.mark.parametrize("n", BUILT)
+def test_starters_pass_nothing_and_say_what_is_missing(n):
+    outcomes = run_checks(n, starters_dir(n))
+    assert outcomes and all(isinstance(o, NotDone) for o in outcomes), \
+        [str(o) for o in outcomes]
+    functions, problems = load_functions(n, starters_dir(n))
+    assert not problems
+    for name, fn in functions.items():
+        args = [None] * len(inspect.signature(fn).parameters)
+        with pytest.raises(NotImplementedError):
+            fn(*args)
 
 
-# --- lesson 2: half vector and compositing order ---------------------------------
-
-def test_half_angle_checker_accepts_reference():
-    L2.check_calc_vectors(calc_vectors)                      # SliceVectors as returned
-    L2.check_calc_vectors(lambda d, w: (calc_vectors(d, w).h, calc_vectors(d, w).front_to_back))
-
-
-def test_half_angle_checker_rejects_always_d_plus_w():
-    def always_sum(d_v, w_l):     # ignores the light facing the viewer
-        d_v, w_l = _normalize(d_v), _normalize(w_l)
-        with np.errstate(invalid="ignore"):
-            return _normalize(d_v + w_l), bool(np.dot(d_v, w_l) >= 0)
-    with pytest.raises(AssertionError, match="not finite"):
-        L2.check_calc_vectors(always_sum)
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            out.add(("." * node.level) + (node.module or ""))
+    return out
 
 
-def test_half_angle_checker_rejects_wrong_order_flag():
-    with pytest.raises(AssertionError, match="front_to_back"):
-        L2.check_calc_vectors(lambda d, w: (calc_vectors(d, w).h,
-                                            not calc_vectors(d, w).front_to_back))
-    def strict(d_v, w_l):         # dot > 0 instead of >= 0: wrong at exactly 90 degrees
-        d_v, w_l = _normalize(d_v), _normalize(w_l)
-        front = bool(np.dot(d_v, w_l) > 0)
-        return _normalize(d_v + w_l if front else w_l - d_v), front
-    with pytest.raises(AssertionError, match="90 degrees"):
-        L2.check_calc_vectors(strict)
+def test_no_lesson_module_imports_the_solutions():
+    for path in (ROOT / "lessons").rglob("*.py"):
+        if "solutions" in path.parts:
+            continue
+        assert not any("solutions" in m for m in _imports(path)), path
 
 
-# --- lesson 3: light buffer and the first-order bias -----------------------------
-
-def test_light_buffer_checkers_accept_reference():
-    L3.check_attenuate(draw_slice_light_view_direct)
-    order, errs = L3.check_convergence(draw_slice_light_view_direct)
-    assert 0.7 < order < 1.4 and errs[-1] < errs[0]
+#: where the answers live: a checker reaches them only under private names
+ANSWER_MODULES = ("cpu_reference", "gpu_warp", "volgi.frame", "volgi.closed_forms")
 
 
-def test_light_buffer_checkers_reject_mistakes():
-    with pytest.raises(AssertionError, match="expected D"):   # opacity taken for optical depth
-        L3.check_attenuate(lambda D, a: D * np.exp(-a))
-    with pytest.raises(AssertionError, match=r"\[0, D\]"):    # subtracting the opacity
-        L3.check_attenuate(lambda D, a: D - a)
-    with pytest.raises(AssertionError, match="convergence"):  # subtracting, in the renderer
-        L3.check_convergence(lambda D, a: D - a)
-    with pytest.raises(AssertionError, match="convergence"):  # no attenuation: no shadows
-        L3.check_convergence(lambda D, a: D.copy())
+@pytest.mark.parametrize("n", BUILT)
+def test_the_lesson_namespace_holds_checks_not_answers(n):
+    """What a student sees of a checker module (``dir`` without underscores)
+    holds checks and lesson helpers, never a reference function: the
+    issue's ``L.reference_opacity`` is gone."""
+    module = importlib.import_module(LESSONS[n].module)
+    for name in module.__all__:
+        obj = getattr(module, name)
+        if callable(obj):
+            assert obj.__module__.startswith("lessons."), (name, obj.__module__)
+    leaks = [k for k, v in vars(module).items() if not k.startswith("_") and callable(v)
+             and (getattr(v, "__module__", None) or "").startswith(ANSWER_MODULES)]
+    assert not leaks, leaks
 
 
-def test_light_buffer_lesson_slab_matches_closed_forms():
-    """The lesson's slab is volgi.closed_forms' slab (same closed form)."""
-    scene, medium, expected = L3.slab_scene(64)
-    ref_scene, ref_medium, mu0, mu, ct = slab_scene(slices=64, pixels=16, g=0.5)
-    p = float(hg_eval(np.array([ct]), 0.5)[0])
-    assert math.isclose(expected, slab_reflected(0.8, 1.0, p, mu0, mu, 1.0), rel_tol=1e-12)
-    assert scene.light == ref_scene.light and scene.camera == ref_scene.camera
-    assert scene.render == ref_scene.render and scene.medium == ref_scene.medium
-    np.testing.assert_array_equal(medium.sigma_t, ref_medium.sigma_t)
-    assert medium.box_min == ref_medium.box_min and medium.box_max == ref_medium.box_max
+def test_lesson_numbers_are_checked():
+    with pytest.raises(ValueError, match="1 to 10"):
+        lesson(11)
+    with pytest.raises(ValueError, match="1 to 10"):
+        lesson("one")
 
 
-# --- lesson 4: Henyey-Greenstein, stable -----------------------------------------
-
-def test_phase_checker_accepts_reference():
-    L4.check_hg(hg_eval)
+# --- the CLI ------------------------------------------------------------------------
 
 
-def test_phase_checker_rejects_naive_form():
-    def naive(mu, g):             # 1 + g^2 - 2 g mu cancels to 0 at g = 0.9999, mu = 1
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return (1 - g * g) / (4 * np.pi * (1 + g * g - 2 * g * mu) ** 1.5)
-    with pytest.raises(AssertionError, match="forward peak"):
-        L4.check_hg(naive)
-    assert not np.isfinite(naive(np.array([1.0], np.float32), L4.G_EXTREME)[0])
+def test_list_names_every_lesson(capsys):
+    assert main(["lesson", "list"]) == 0
+    out = capsys.readouterr().out
+    for les in LESSONS.values():
+        assert les.title in out and les.notebook in out
 
 
-def test_phase_checker_rejects_other_mistakes():
-    def forward_only(mu, g):      # stable for g >= 0 only: cancels at g = -0.9999, mu = -1
-        d = (1 - g) ** 2 + 2 * g * (1 - mu)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return (1 - g) * (1 + g) / (4 * np.pi) / (d * np.sqrt(d))
-    with pytest.raises(AssertionError, match="g < 0"):
-        L4.check_hg(forward_only)
-    with pytest.raises(AssertionError, match="4 pi"):        # normalised to 4 pi
-        L4.check_hg(lambda mu, g: 4 * np.pi * hg_eval(mu, g))
-    with pytest.raises(AssertionError):                      # mu sign flipped
-        L4.check_hg(lambda mu, g: hg_eval(-mu, g))
+def test_start_copies_the_starters_and_the_notebook(tmp_path, capsys):
+    target = tmp_path / "l1"
+    assert main(["lesson", "start", "1", str(target)]) == 0
+    names = sorted(p.name for p in target.iterdir())
+    assert names == sorted(LESSONS[1].files + (LESSONS[1].notebook,))
+    for f in LESSONS[1].files:
+        assert (target / f).read_text() == (starters_dir(1) / f).read_text()
+    assert "volgi lesson check 1" in capsys.readouterr().out
+
+
+def test_start_never_overwrites_a_students_file(tmp_path, capsys):
+    target = tmp_path / "l1"
+    target.mkdir()
+    (target / "under.py").write_text("my work\n")
+    assert main(["lesson", "start", "1", str(target)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("volgi: error: ") and "under.py" in err and "\n" not in err
+    assert (target / "under.py").read_text() == "my work\n"
+    assert not (target / "opacity.py").exists()
+
+
+def test_check_exits_0_on_pass_and_1_on_fail(tmp_path, capsys):
+    assert main(["lesson", "check", "1", str(solutions_dir(1))]) == 0
+    out = capsys.readouterr().out
+    assert "PASS lesson 1: 7 of 7 checks pass" in out and "largest relative error" in out
+    start(1, tmp_path / "l1")
+    assert main(["lesson", "check", "1", str(tmp_path / "l1")]) == 1
+    assert "not written yet" in capsys.readouterr().out
+
+
+def test_check_reports_a_wrong_answer_with_its_inputs(tmp_path, capsys):
+    start(1, tmp_path / "l1")
+    for f in LESSONS[1].files:
+        (tmp_path / "l1" / f).write_text((solutions_dir(1) / f).read_text())
+    (tmp_path / "l1" / "under.py").write_text(
+        "def composite_under(C, T, c, alpha):\n    return C + T * (c / alpha) * alpha, T * (1 - alpha)\n")
+    assert main(["lesson", "check", "1", str(tmp_path / "l1")]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL composite_under: transparent slices (alpha = 0, c = 0), slice 0" in out
+    assert "alpha = [0]" in out and "= nan, expected 0" in out and "0/0" in out
+    assert "PASS opacity" in out
+
+
+def test_check_reports_a_file_that_does_not_load(tmp_path, capsys):
+    start(1, tmp_path / "l1")
+    (tmp_path / "l1" / "over.py").write_text("def composite_over(C, T, c, alpha)\n")
+    assert main(["lesson", "check", "1", str(tmp_path / "l1")]) == 1
+    assert "over.py does not load: SyntaxError (line 1)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["lesson", "check", "12", "."], "expected a number from 1 to 10"),
+    (["lesson", "start", "x", "."], "expected a number from 1 to 10"),
+    (["lesson", "check", "1", "/no/such/folder"], "no such folder"),
+])
+def test_user_errors_are_one_line(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == err.splitlines()[0] and message in err and err.startswith("volgi: error: ")
+
+
+def test_a_failure_names_case_inputs_output_and_hint():
+    e = CheckFailed("composite_under", "slice 3", inputs={"alpha": "0"}, output="C[pixel 1]",
+                    got="nan", expected="0.5", error="not finite", hint="no 0/0")
+    text = str(e)
+    assert text.splitlines() == ["FAIL composite_under: slice 3", "  inputs: alpha = 0",
+                                 "  output C[pixel 1] = nan, expected 0.5 (not finite)",
+                                 "  hint: no 0/0"]

@@ -104,11 +104,11 @@ print("over, back to front: ", Cb.ravel(), Tb.ravel())
 scene, medium = scenes.builtin("cloud", pixels=pick(24, 96), slices=pick(24, 96),
                                volume=pick(24, 64))
 images, titles = [], []
-for side, direction in (("light behind the viewer: under", (0.2, -0.3, -1.0)),
-                        ("light facing the viewer: over", (0.2, -0.3, 1.0))):
+for side, direction, operator in (
+        ("light behind the viewer: under", (0.2, -0.3, -1.0), {"composite_under": composite_under}),
+        ("light facing the viewer: over", (0.2, -0.3, 1.0), {"composite_over": composite_over})):
     lit = scenes.with_light(scene, direction)
-    with student_stages(opacity=opacity, composite_under=composite_under,
-                        composite_over=composite_over):
+    with student_stages(opacity=opacity, **operator):
         images.append(render(lit, "emission_absorption", "numpy", medium=medium).image)
     titles.append(side)
 wb.panels("emission_absorption.png", images, titles, title="cloud, emission-absorption")
