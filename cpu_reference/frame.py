@@ -87,7 +87,7 @@ def setup_eye_rays(B: Backend, scene: Scene, medium: GridMedium, features: Featu
     """Per-pixel terms: box interval in slice offsets, ``h . o`` and ``h . d``,
     grid and light-buffer coordinates affine in ``t``, path length per slice,
     and what shading needs (phase value, direction)."""
-    A = B.asarray
+    up = B.asarray                                # upload in the working precision
     o, d = camera_rays(scene.camera)              # (H, W, 3) each, float64
     o, d = o.reshape(-1, 3), d.reshape(-1, 3)     # (P, 3)
     t_near, t_far = ray_box(o, d, medium.box_min, medium.box_max)
@@ -104,26 +104,26 @@ def setup_eye_rays(B: Backend, scene: Scene, medium: GridMedium, features: Featu
         # are uv0 + t duv with uv0 the origin's projection and duv the direction's part
         uv0 = project_to_light_buffer(light, o[:, 0], o[:, 1], o[:, 2])
         uv1 = project_to_light_buffer(light, o[:, 0] + d[:, 0], o[:, 1] + d[:, 1], o[:, 2] + d[:, 2])
-        duv = (A(uv1[0] - uv0[0]), A(uv1[1] - uv0[1]))
-        uv0 = (A(uv0[0]), A(uv0[1]))
-        dot_wl = (A(o @ light.w_l), A(d @ light.w_l))
+        duv = (up(uv1[0] - uv0[0]), up(uv1[1] - uv0[1]))
+        uv0 = (up(uv0[0]), up(uv0[1]))
+        dot_wl = (up(o @ light.w_l), up(d @ light.w_l))
     phase = None
     if features.anisotropic:
         mu = np.clip(-(d @ np.asarray(scene.light.direction, np.float64)), -1.0, 1.0)  # cos_theta
-        phase = A(phase_eval(scene.medium.phase, mu)[:, None])
+        phase = up(phase_eval(scene.medium.phase, mu)[:, None])
     return EyeRays(
-        s_lo=A(s_lo, np.float64), s_hi=A(s_hi, np.float64),
-        o_dot_h=A(o_dot_h, np.float64), d_dot_h=A(d_dot_h, np.float64),
-        g0=tuple(A(x) for x in g0), gd=tuple(A(d[:, k] / vox[k]) for k in range(3)),
-        uv0=uv0, duv=duv, ds=A(slicing.dh / np.abs(d_dot_h)), dot_wl=dot_wl, phase=phase,
-        dir=A(d) if features.surfaces else None)
+        s_lo=up(s_lo, np.float64), s_hi=up(s_hi, np.float64),
+        o_dot_h=up(o_dot_h, np.float64), d_dot_h=up(d_dot_h, np.float64),
+        g0=tuple(up(x) for x in g0), gd=tuple(up(d[:, k] / vox[k]) for k in range(3)),
+        uv0=uv0, duv=duv, ds=up(slicing.dh / np.abs(d_dot_h)), dot_wl=dot_wl, phase=phase,
+        dir=up(d) if features.surfaces else None)
 
 
 def setup_light_texels(B: Backend, medium: GridMedium, slicing: SlicingSetup) -> LightTexels:
     """Per-texel terms: the light ray of a texel, ``x = u lu + v lv + tau w_l``,
     crosses ``dot(h, x) = s`` at ``tau = (s - u h.lu - v h.lv) / h.w_l``, so its
     grid coordinates are affine in ``s``; and its slice interval inside the box."""
-    A = B.asarray
+    up = B.asarray
     lf, h = slicing.light, slicing.vectors.h
     u, v = light_texel_rays(lf)
     u, v = u.reshape(-1), v.reshape(-1)                                 # (Q,)
@@ -139,10 +139,10 @@ def setup_light_texels(B: Backend, medium: GridMedium, slicing: SlicingSetup) ->
     s_lo, s_hi = _interval_in_s(base, np.full_like(base, hw), t_near, t_far)
     tu = np.broadcast_to(np.arange(lf.res_u, dtype=np.float64)[None, :], (lf.res_v, lf.res_u))
     tv = np.broadcast_to(np.arange(lf.res_v, dtype=np.float64)[:, None], (lf.res_v, lf.res_u))
-    return LightTexels(s_lo=A(s_lo, np.float64), s_hi=A(s_hi, np.float64),
-                       g0=tuple(A(x) for x in g0),
-                       gs=tuple(A(np.full(p0.shape[0], gs[k])) for k in range(3)),
-                       uv=(A(tu.reshape(-1)), A(tv.reshape(-1))))
+    return LightTexels(s_lo=up(s_lo, np.float64), s_hi=up(s_hi, np.float64),
+                       g0=tuple(up(x) for x in g0),
+                       gs=tuple(up(np.full(p0.shape[0], gs[k])) for k in range(3)),
+                       uv=(up(tu.reshape(-1)), up(tv.reshape(-1))))
 
 
 def setup_frame(B: Backend, scene: Scene, medium: GridMedium, features: Features,
@@ -158,12 +158,12 @@ def setup_frame(B: Backend, scene: Scene, medium: GridMedium, features: Features
     light_pass = light_buffer and light_pass
     slicing = setup_slicing(scene, medium, n_slices, slice_dir, light_pass)
     light = slicing.light if light_buffer else None
-    A = B.asarray
+    up = B.asarray
     return Frame(
         slicing=slicing, light=light,
         eye=setup_eye_rays(B, scene, medium, features, slicing, light),
         texels=setup_light_texels(B, medium, slicing) if light_pass else None,
         medium=upload_medium(B, medium, features),
-        E=A(np.asarray(scene.light.irradiance)), ambient=A(np.asarray(scene.light.ambient)),
-        background=A(np.asarray(scene.render.background)),
+        E=up(np.asarray(scene.light.irradiance)), ambient=up(np.asarray(scene.light.ambient)),
+        background=up(np.asarray(scene.render.background)),
         shape_hw=(scene.camera.height, scene.camera.width))

@@ -36,21 +36,21 @@ class MediumArrays:
 
 def upload_medium(B: Backend, medium: GridMedium, features: Features) -> MediumArrays:
     """Upload what ``features`` samples of ``medium`` to the backend ``B``."""
-    A = B.asarray
+    up = B.asarray                                # upload in the working precision
     grad, g_ref = None, 1.0
     if features.surfaces:
         grad, g_ref = gradient_volume(medium.sigma_t, medium.voxel_size)    # (z, y, x, 3)
-        grad = A(grad.reshape(-1, 3))
+        grad = up(grad.reshape(-1, 3))
     # the eye sees chromatic extinction whenever the medium has it; the light
     # buffer carries three channels only when the plan says so
     chromatic_medium = len(set(medium.extinction)) > 1
-    ext = A(np.asarray(medium.extinction)) if chromatic_medium else None
+    ext = up(np.asarray(medium.extinction)) if chromatic_medium else None
     return MediumArrays(
-        sigma=A(medium.sigma_t.reshape(-1)),
-        albedo=(A(medium.albedo.reshape(-1, 3)) if medium.albedo is not None
+        sigma=up(medium.sigma_t.reshape(-1)),
+        albedo=(up(medium.albedo.reshape(-1, 3)) if medium.albedo is not None
                 and features.heterogeneous_albedo else None),
-        emission=(A(medium.emission.reshape(-1, 3)) if medium.emission is not None
+        emission=(up(medium.emission.reshape(-1, 3)) if medium.emission is not None
                   and features.emission else None),
         grad=grad, g_ref=g_ref, shape=medium.sigma_t.shape, extinction=ext,
         extinction_light=ext if features.chromatic else None,
-        albedo_const=A(np.asarray(medium.albedo_const)))
+        albedo_const=up(np.asarray(medium.albedo_const)))

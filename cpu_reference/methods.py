@@ -18,7 +18,7 @@ from volgi.scene import Scene
 from .backend import get_backend
 
 
-def render_reference(entry, scene: Scene, medium: GridMedium, method: str, backend: str, *,
+def run_method(entry, scene: Scene, medium: GridMedium, method: str, backend: str, *,
                      features: Features, trace=None, progress=False, precision="float32",
                      **options) -> RenderResult:
     """Render with the NumPy/Torch reference: ``entry(B, scene, medium, method,

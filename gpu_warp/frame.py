@@ -42,9 +42,13 @@ def _light_frame_params(sl: SlicingSetup) -> LightFrameParams:
 
 
 def setup_frame(scene: Scene, medium: GridMedium, n_slices: int, slice_dir=None,
-                light_pass: bool = True):
-    """Host side of the frame setup: returns ``(FrameConsts, SlicingSetup)``
-    (``slice_dir`` and ``light_pass`` as :func:`volgi.frame.setup_slicing`)."""
+                light_pass: bool = True, shadow_planes: tuple = (0.0, 1.0)):
+    """Host side of the frame setup: returns ``(FrameConsts, SlicingSetup)``.
+
+    ``slice_dir`` and ``light_pass`` as :func:`volgi.frame.setup_slicing`;
+    ``shadow_planes``: ``(s0, dh)`` of the swept shadow volume the eye pass
+    reads (:mod:`gpu_warp.shadow_volume`), plane ``k`` at ``dot(w_l, x) = s0 + k dh``.
+    """
     sl = setup_slicing(scene, medium, n_slices, slice_dir, light_pass)
     fc = FrameConsts()
     fc.camera = camera_params(scene.camera, wp.float64)
@@ -67,7 +71,7 @@ def setup_frame(scene: Scene, medium: GridMedium, n_slices: int, slice_dir=None,
     em = scene.medium.emission
     fc.emission_const = _v32(em if em is not None else (0, 0, 0))
     fc.surface_weight = float(scene.render.surface_shading)
-    fc.sv_s0, fc.sv_dh = 0.0, 1.0
+    fc.sv_s0, fc.sv_dh = float(shadow_planes[0]), float(shadow_planes[1])
     return fc, sl
 
 

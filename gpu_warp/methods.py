@@ -3,7 +3,7 @@ and the cache of slicer renderers.
 
 :func:`volgi.render.render` resolves a method's ``warp`` entry (for example
 :func:`gpu_warp.slicer.render_half_angle`, :func:`gpu_warp.pathtrace.render_pathtrace`)
-and hands it to :func:`render_warp` with the request. Slicer renderers are
+and hands it to :func:`run_method` with the request. Slicer renderers are
 cached per medium identity and settings (:func:`get_renderer`), so repeated
 frames reuse kernels, uploads and CUDA graphs.
 """
@@ -76,7 +76,7 @@ def render_with_renderer(make, scene: Scene, medium: GridMedium, device: str,
     return RenderResult(img, features, trace=tr, info=info)
 
 
-def render_warp(entry, scene: Scene, medium: GridMedium, method: str, backend: str, *,
+def run_method(entry, scene: Scene, medium: GridMedium, method: str, backend: str, *,
                 features: Features, trace=None, progress=False, **options) -> RenderResult:
     """Render with the Warp backend (``backend``: warp, warp-cpu or warp-cuda):
     ``entry(scene, medium, device, features, method=..., trace=..., progress=...,

@@ -52,8 +52,8 @@ class ShadowVolumeRenderer(HalfAngleRenderer):
         w_l = np.asarray(scene.light.direction, np.float64)
         fl, light_slicing = setup_frame(scene, self.medium, self.n, slice_dir=w_l)
         d_v = camera_frame(scene.camera).forward
-        fc, _ = setup_frame(scene, self.medium, self.n, slice_dir=d_v, light_pass=self.spec.light)
-        fc.sv_s0, fc.sv_dh = float(light_slicing.s[0]), float(fl.dh)
+        fc, _ = setup_frame(scene, self.medium, self.n, slice_dir=d_v, light_pass=self.spec.light,
+                            shadow_planes=(light_slicing.s[0], light_slicing.dh))
         wp.copy(self.fcs, wp.array([fc], dtype=FrameConsts, device="cpu"))
         wp.copy(self.fcs_light, wp.array([fl], dtype=FrameConsts, device="cpu"))
         self._fc_host = fc

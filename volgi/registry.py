@@ -38,8 +38,8 @@ BACKENDS: dict[str, BackendInfo] = {b.name: b for b in (
 
 #: The function that renders a method on a family, given the method's entry.
 FAMILY_RUNNERS = MappingProxyType({
-    "cpu": "cpu_reference.methods:render_reference",
-    "warp": "gpu_warp.methods:render_warp",
+    "cpu": "cpu_reference.methods:run_method",
+    "warp": "gpu_warp.methods:run_method",
 })
 
 

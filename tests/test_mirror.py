@@ -1,0 +1,102 @@
+"""The two backends mirror each other file for file and stage for stage.
+
+For every public function of ``cpu_reference/X.py``, ``gpu_warp/X.py`` defines
+one of the same name: a host function, a ``@wp.func``, a kernel
+``<name>_kernel``, or one of those built inside a ``make_*`` factory (the
+stages specialised per feature set). And every Warp kernel ``<name>_kernel``
+of a mirrored file is the twin of a reference function ``<name>``. The files
+are read with :mod:`ast`; nothing is imported.
+
+``python -m tests.test_mirror`` prints the stages of each file pair.
+"""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CPU, WARP = ROOT / "cpu_reference", ROOT / "gpu_warp"
+
+#: "file.py" or "file.py:name" -> why it has no twin in the other backend
+NOT_MIRRORED = {
+    "backend.py": "NumPy/Torch array namespaces; Warp's device choice is gpu_warp/device.py",
+    "transfer.py:correct_opacity": "opacity correction of transfer-function samples, "
+                                   "array-API only: no kernel resamples at another ds",
+    "transfer.py:correct_premultiplied": "the colour half of correct_opacity, array-API only",
+    "phase.py:isotropic_eval": "Warp's isotropic lobe is the constant INV_4PI in lobe_eval",
+    "phase.py:phase_mean_cosine": "a NumPy quadrature for the tests, not a rendering stage",
+    "slicer.py:draw_slices_kernel": "kernel version 2 walks every slice of a pixel in one "
+                                    "thread; the reference loops in render_half_angle",
+}
+
+
+def public_functions(path: Path) -> list[str]:
+    """Top-level functions not starting with ``_``, in file order."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    return [n.name for n in tree.body
+            if isinstance(n, ast.FunctionDef) and not n.name.startswith("_")]
+
+
+def all_functions(path: Path) -> set[str]:
+    """Every function defined in the file, nested ones (factories' kernels) included."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    return {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+
+
+def mirrored_files() -> list[str]:
+    return sorted(p.name for p in CPU.glob("*.py")
+                  if p.name != "__init__.py" and p.name not in NOT_MIRRORED)
+
+
+def test_every_reference_file_has_a_warp_file():
+    missing = [f for f in mirrored_files() if not (WARP / f).exists()]
+    assert not missing, f"cpu_reference files with no gpu_warp twin: {missing}"
+
+
+def test_every_reference_stage_has_a_warp_twin():
+    bad = []
+    for f in mirrored_files():
+        warp = all_functions(WARP / f)
+        for name in public_functions(CPU / f):
+            if f"{f}:{name}" in NOT_MIRRORED:
+                continue
+            if name not in warp and f"{name}_kernel" not in warp:
+                bad.append(f"cpu_reference/{f}:{name} has no {name} or {name}_kernel in gpu_warp/{f}")
+    assert not bad, "\n".join(bad)
+
+
+def test_every_warp_kernel_has_a_reference_stage():
+    bad = []
+    for f in mirrored_files():
+        cpu = set(public_functions(CPU / f))
+        for name in sorted(all_functions(WARP / f)):
+            if (name.endswith("_kernel") and not name.startswith("make_")
+                    and name[:-len("_kernel")] not in cpu and f"{f}:{name}" not in NOT_MIRRORED):
+                bad.append(f"gpu_warp/{f}:{name} has no {name[:-len('_kernel')]} in cpu_reference/{f}")
+    assert not bad, "\n".join(bad)
+
+
+def test_the_exceptions_are_still_needed():
+    stale = []
+    for key in NOT_MIRRORED:
+        f, _, name = key.partition(":")
+        if not name:
+            if (WARP / f).exists() and set(public_functions(CPU / f)) <= all_functions(WARP / f):
+                stale.append(key)
+        elif name.endswith("_kernel"):
+            if name not in all_functions(WARP / f) or name[:-len("_kernel")] in public_functions(CPU / f):
+                stale.append(key)
+        elif name not in public_functions(CPU / f) or name in all_functions(WARP / f):
+            stale.append(key)
+    assert not stale, f"listed as not mirrored but mirrored (or gone): {stale}"
+
+
+def test_the_walk_sees_stages():
+    """Guard against a walker that finds nothing and so passes everything."""
+    assert "draw_slice" in public_functions(CPU / "slicer.py")
+    assert "draw_slice_light_view_kernel" in all_functions(WARP / "light_buffer.py")
+
+
+if __name__ == "__main__":
+    for f in mirrored_files():
+        print(f"{f}: {', '.join(public_functions(CPU / f))}")
