@@ -77,6 +77,11 @@ def cuda_backend_of(backend: str) -> Optional[str]:
                 None)
 
 
+def cuda_present() -> bool:
+    """Whether a CUDA device is here (Warp finds one): a peer then renders on it."""
+    return cuda_available()
+
+
 def warp_device_name(device: str) -> str:
     """The readable name of Warp device ``device`` (``cpu``, ``cuda:0``)."""
     return init_warp().get_device(device).name

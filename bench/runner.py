@@ -41,7 +41,7 @@ from volgi.registry import BACKENDS
 from . import contact, plots
 from .cases import downsample_medium, load_scenes, prepare_medium, reference_render
 from .config import BenchConfig, Run, SceneCase
-from .environment import backend_unavailable, cpu_name
+from .environment import backend_unavailable, cpu_name, cuda_present
 from .matrix import build_runs, reference_methods
 from .metrics import noise_rel_l2
 from .peers import PEERS, peer_unavailable
@@ -267,13 +267,14 @@ class Bench:
         render = PEERS[run.method].load()
         kw = {"spp": int(self.cfg.ref_spp),
               "max_depth": int(self.cfg.ref_max_depth or case.scene.render.max_depth),
-              "gpu": backend_unavailable("warp-cuda") is None}
+              "gpu": cuda_present()}
 
         def call():
             return render(case.scene, case.medium, **kw)
 
         with self.clock.measure("render"):
-            out, compile_s, times, own = time_render(call, self.cfg.repeat, "numpy",
+            # the peer's backend is no registry backend: nothing to synchronise
+            out, compile_s, times, own = time_render(call, self.cfg.repeat, run.backend,
                                                      lambda r: float(r[1]), self.cfg.max_repeat_s)
         image = np.asarray(out[0], dtype=np.float32)
         if not np.all(np.isfinite(image)):

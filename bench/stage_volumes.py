@@ -11,9 +11,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .cases import cached_volume, volume_cache_path
+from .cases import cached_volume, load_scenes, volume_cache_path
+from .config import BenchConfig
 from .presets import FULL
-from .runner import BenchConfig, load_scenes
 
 
 def main(argv=None) -> int:
