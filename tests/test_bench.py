@@ -457,4 +457,3 @@ def test_cli_max_repeat_s_rejects(bad):
     with pytest.raises(SystemExit):
         parser.parse_args(["bench", "--max-repeat-s", bad])
     assert parser.parse_args(["bench", "--max-repeat-s", "2.5"]).max_repeat_s == 2.5
-
