@@ -16,7 +16,6 @@ roundings its correct answers may accumulate.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Callable, Optional, Sequence
 
@@ -307,14 +306,6 @@ def matches(got, candidate, rtol: float) -> bool:
             return bool(np.array_equal(np.isnan(g), np.isnan(c)) and
                         np.allclose(g[~np.isnan(g)], c[~np.isnan(c)], rtol=rtol, atol=0))
         return bool(np.allclose(g, c, rtol=rtol, atol=1e-30))
-
-
-def fit_order(ns: Sequence[float], errors: Sequence[float]) -> float:
-    """Convergence order: least-squares slope of ``-log|error|`` against ``log n``."""
-    e = np.abs(np.asarray(errors, np.float64))
-    if not np.all(np.isfinite(e)) or np.any(e == 0):
-        return math.nan
-    return float(-np.polyfit(np.log(np.asarray(ns, np.float64)), np.log(e), 1)[0])
 
 
 #: A lesson's checks: ``(check function, names of the student functions it takes)``.

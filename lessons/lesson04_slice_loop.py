@@ -14,14 +14,14 @@ from typing import Optional
 
 import numpy as np
 
+from bench.metrics import convergence_order
 import cpu_reference.compositing as _compositing
 import cpu_reference.frame as _frame_setup
 import cpu_reference.light_buffer as _light_buffer
 import cpu_reference.slicer as _slicer
 from volgi.render import render
 
-from .checking import EPS32, CheckFailed, Passed, Tolerance, call, compare, exact, fit_order, \
-    matches, summary
+from .checking import EPS32, CheckFailed, Passed, Tolerance, call, compare, exact, matches, summary
 from .plumbing import student_stages
 from .scenes import blob, reflecting_slab
 
@@ -305,7 +305,7 @@ def check_convergence(slice_loop, attenuate) -> Passed:
                           hint="too little light reaches the slices: either a slice is lit "
                           "through its own attenuation (its eye pass must read the light before "
                           "its light pass) or attenuate removes too much (check it first)")
-    order = fit_order(SLICE_COUNTS, errs)
+    order = convergence_order(SLICE_COUNTS, np.abs(errs))
     if not abs(errs[-1]) < 0.03:
         raise CheckFailed("convergence", case, inputs=inputs,
                           detail=f"error {errs[-1]:+.4f} at 256 slices (allowed 0.03)",
