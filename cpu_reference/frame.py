@@ -103,7 +103,8 @@ def setup_eye_rays(B: Backend, scene: Scene, medium: GridMedium, features: Featu
         # the projection is affine, so along a ray o + t d the texel coordinates
         # are uv0 + t duv with uv0 the origin's projection and duv the direction's part
         uv0 = project_to_light_buffer(light, o[:, 0], o[:, 1], o[:, 2])
-        uv1 = project_to_light_buffer(light, o[:, 0] + d[:, 0], o[:, 1] + d[:, 1], o[:, 2] + d[:, 2])
+        o1 = o + d                                # (P, 3) the point at t = 1
+        uv1 = project_to_light_buffer(light, o1[:, 0], o1[:, 1], o1[:, 2])
         duv = (up(uv1[0] - uv0[0]), up(uv1[1] - uv0[1]))
         uv0 = (up(uv0[0]), up(uv0[1]))
         dot_wl = (up(o @ light.w_l), up(d @ light.w_l))

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from array_api_compat import device as array_device
 
-from volgi.constants import P_INDIRECT, SHININESS, SPECULAR
+from volgi.constants import P_INDIRECT, SHININESS, SPECULAR  # noqa: F401 (P_INDIRECT)
 
 
 def surface_shading(xp, grad, g_ref: float, w_l, d, albedo, E, L_direct, weight: float,

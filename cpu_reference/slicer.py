@@ -33,7 +33,6 @@ from typing import Optional
 import numpy as np
 from tqdm import tqdm
 
-from volgi.constants import P_INDIRECT
 from volgi.features import Features
 from volgi.medium import GridMedium
 from volgi.scene import Scene
@@ -44,7 +43,7 @@ from .frame import Frame, setup_frame
 from .geometry import eye_rays_on_slice
 from .light_buffer import LightState, draw_slice_light_view, lookup_indirect
 from .sampling import sample_albedo, trilinear
-from .shading import surface_shading
+from .shading import P_INDIRECT, surface_shading
 from .transfer import slice_opacity
 
 
@@ -161,7 +160,8 @@ class _Recorder:
             return
         H, W = self.hw
         self.out.setdefault("eye_buffer", []).append(
-            (self.B.to_numpy(C).reshape(H, W, -1).copy(), self.B.to_numpy(T).reshape(H, W, -1).copy()))
+            (self.B.to_numpy(C).reshape(H, W, -1).copy(),
+             self.B.to_numpy(T).reshape(H, W, -1).copy()))
 
     def light(self, light):
         if self.out is None:

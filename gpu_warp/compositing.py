@@ -6,7 +6,7 @@ accumulated colour ``C`` and the transmittance ``T = 1 - A`` left behind the
 accumulated opacity (a product of ``(1 - alpha)`` factors, exact down to
 denormals where ``1 - A`` would cancel). ``T`` and ``alpha`` are RGB ``vec3``
 here (all channels equal when extinction is achromatic; the buffer in memory
-then stores one channel, :func:`make_load_eye_buffer`).
+then stores one channel, :func:`make_eye_buffer_access`).
 """
 from .device import init_warp
 from .geometry import FrameConsts
@@ -35,9 +35,11 @@ def composite_result(C: wp.vec3, T: wp.vec3, background: wp.vec3):
 
 
 @build_once
-def make_load_eye_buffer(k: KernelSpec):
-    """Build ``load_eye_buffer`` / ``store_eye_buffer``: pixel ``p`` of the eye
-    buffer in memory (version 1) as RGB ``(C, T)``, in either precision."""
+def make_eye_buffer_access(k: KernelSpec):
+    """Build ``load_eye_buffer`` and ``store_eye_buffer``: pixel ``p`` of the
+    eye buffer in memory (version 1) read and written as RGB ``(C, T)``, in
+    either precision; ``T`` is stored with one channel unless extinction is
+    chromatic."""
     EDT = k.eye_dtype
     CHE = k.eye_channels
 
@@ -64,7 +66,7 @@ def make_load_eye_buffer(k: KernelSpec):
 def make_composite_result_kernel(k: KernelSpec):
     """Build ``composite_result_kernel`` for the eye buffer of spec ``k``."""
     EDT = k.eye_dtype
-    load_eye_buffer, _ = make_load_eye_buffer(k)
+    load_eye_buffer, _ = make_eye_buffer_access(k)
 
     @wp.kernel(enable_backward=False, module="unique")
     def composite_result_kernel(fcs: wp.array(dtype=FrameConsts), C: wp.array2d(dtype=EDT),

@@ -174,6 +174,8 @@ def make_lookup_indirect(k: KernelSpec):
     @wp.func
     def lookup_indirect(fc: FrameConsts, I: wp.array3d(dtype=LDT), slot: int, i: int,
                         tu: float, tv: float, tap_lookup: wp.array3d(dtype=float)):
+        """Bilinear in slot ``slot`` of the indirect buffer at ``(tu, tv)``, or
+        the average of the taps of row ``i`` of ``tap_lookup`` around it."""
         if wp.static(k.lookup_blur and k.n_taps > 1):
             return blur_light_buffer(I, slot, fc.light.res_u, fc.light.res_v, tu, tv,
                                      tap_lookup, i, wp.float64(1.0), wp.float64(0.0))
@@ -184,7 +186,8 @@ def make_lookup_indirect(k: KernelSpec):
 
 @build_once
 def make_draw_slice_light_view_kernel(k: KernelSpec):
-    """Build ``draw_slice_light_view_kernel`` (:func:`cpu_reference.light_buffer.draw_slice_light_view`)."""
+    """Build ``draw_slice_light_view_kernel``, the light pass of one slice
+    (:func:`cpu_reference.light_buffer.draw_slice_light_view`)."""
     LDT = k.light_dtype
     slice_opacity = make_slice_opacity(k.chromatic)
     sample_albedo = make_sample_albedo(k.het_albedo)
@@ -203,6 +206,8 @@ def make_draw_slice_light_view_kernel(k: KernelSpec):
         q = wp.tid()
         rng = tex.slice_range[q]
         if slice_i < rng[0] or slice_i > rng[1]:
+            # the ray is outside the box at this slice: its light passes
+            # unchanged, but the other slot of the ping-pong must still get it
             for c in range(wp.static(k.light_channels)):
                 D[dst, q, c] = D[src, q, c]
             if wp.static(k.indirect):
@@ -243,7 +248,8 @@ def make_draw_slice_light_view_kernel(k: KernelSpec):
 
 @build_once
 def make_sweep_light_buffer_kernel(k: KernelSpec):
-    """Build ``sweep_light_buffer_kernel`` (:func:`cpu_reference.light_buffer.sweep_light_buffer`)."""
+    """Build ``sweep_light_buffer_kernel``, the light pass of every slice
+    (:func:`cpu_reference.light_buffer.sweep_light_buffer`)."""
     LDT = k.light_dtype
     slice_opacity = make_slice_opacity(k.chromatic)
 
@@ -265,6 +271,7 @@ def make_sweep_light_buffer_kernel(k: KernelSpec):
             if i >= rng[0] and i <= rng[1]:
                 g = g0 + float(slice_offset(fc, i)) * gs
                 sig = sample_sigma(sigma, g[0], g[1], g[2])
-                Dv = draw_slice_light_view_direct(Dv, slice_opacity(sig, fc.ds_light, fc.extinction))
+                alpha = slice_opacity(sig, fc.ds_light, fc.extinction)
+                Dv = draw_slice_light_view_direct(Dv, alpha)
 
     return sweep_light_buffer_kernel

@@ -1,21 +1,18 @@
 """Half-angle slicing in Warp: the stages of :mod:`cpu_reference.slicer` as kernels.
 
-Read side by side with ``cpu_reference/``; every stage has the same name in
-the same file (Warp: a ``@wp.func`` of that name, or a kernel ``<name>_kernel``):
+Read side by side with ``cpu_reference/``: every stage has the same name in
+the file of the same name (Warp: a ``@wp.func`` of that name, or a kernel
+``<name>_kernel``, built by a ``make_*`` factory when it is specialised):
 
-==================================  =========================================
-cpu_reference                       gpu_warp
-==================================  =========================================
-``frame.setup_frame``               ``frame.setup_frame`` (host, FrameConsts)
-``frame.setup_eye_rays``            ``frame.setup_eye_rays_kernel`` (per pixel)
-``frame.setup_light_texels``        ``frame.setup_light_texels_kernel`` (per texel)
-``slicer.draw_slice``               ``slicer.draw_slice`` (one pixel), in
-                                    ``draw_slice_kernel`` / ``draw_slices_kernel``
-``light_buffer.draw_slice_light_view``  ``light_buffer.draw_slice_light_view_kernel``
-``light_buffer.blur_light_buffer``  ``light_buffer.blur_light_buffer``
-``light_buffer.sweep_light_buffer`` ``light_buffer.sweep_light_buffer_kernel``
-``compositing.composite_result``    ``compositing.composite_result_kernel``
-==================================  =========================================
+- ``frame.py``: ``setup_frame`` (host, :class:`gpu_warp.geometry.FrameConsts`),
+  ``setup_eye_rays_kernel`` (per pixel), ``setup_light_texels_kernel`` (per texel);
+- ``slicer.py``: ``draw_slice`` (one pixel of one slice), run by
+  ``draw_slice_kernel`` (version 1) and ``draw_slices_kernel`` (version 2);
+- ``light_buffer.py``: ``draw_slice_light_view_kernel`` (one texel of one
+  slice), ``draw_slice_light_view_direct``, ``blur_light_buffer`` (while
+  propagating and at lookup), ``sweep_light_buffer_kernel``, ``lookup_indirect``;
+- ``compositing.py``: ``composite_under``, ``composite_over``,
+  ``composite_result`` and ``composite_result_kernel``.
 
 Kernel versions (numbered as llm.c numbers its kernels; every version is
 validated against the reference before it is timed):
@@ -52,7 +49,7 @@ from volgi.medium import GridMedium
 from volgi.scene import Scene
 
 from .compositing import (composite_over, composite_result, composite_under,
-                          make_composite_result_kernel, make_load_eye_buffer)
+                          make_composite_result_kernel, make_eye_buffer_access)
 from .device import init_warp
 from .frame import (EyeRays, eye_rays, light_texels, setup_eye_rays_kernel, setup_frame,
                     setup_light_texels_kernel)
@@ -148,7 +145,7 @@ def make_draw_slice_kernel(k: KernelSpec):
     LDT, EDT = k.light_dtype, k.eye_dtype
     draw_slice = make_draw_slice(k)
     pixel_phase = make_pixel_phase(k.anisotropic)
-    load_eye_buffer, store_eye_buffer = make_load_eye_buffer(k)
+    load_eye_buffer, store_eye_buffer = make_eye_buffer_access(k)
 
     @wp.kernel(enable_backward=False, module="unique")
     def draw_slice_kernel(fcs: wp.array(dtype=FrameConsts), phase: PhaseParams, slice_i: int,
@@ -236,7 +233,8 @@ class HalfAngleRenderer:
         1 (naive per-slice port, records traces) or 2 (sweeps; default).
     """
 
-    #: direct light read from a swept shadow volume (:class:`gpu_warp.shadow_volume.ShadowVolumeRenderer`)
+    #: direct light read from a swept shadow volume
+    #: (:class:`gpu_warp.shadow_volume.ShadowVolumeRenderer`)
     shadow_volume = False
 
     def __init__(self, scene: Scene, medium: GridMedium, method: str, device: str,

@@ -61,7 +61,7 @@ def test_every_reference_stage_has_a_warp_twin():
             if f"{f}:{name}" in NOT_MIRRORED:
                 continue
             if name not in warp and f"{name}_kernel" not in warp:
-                bad.append(f"cpu_reference/{f}:{name} has no {name} or {name}_kernel in gpu_warp/{f}")
+                bad.append(f"cpu_reference/{f}:{name}: no {name} or {name}_kernel in gpu_warp/{f}")
     assert not bad, "\n".join(bad)
 
 
@@ -72,7 +72,7 @@ def test_every_warp_kernel_has_a_reference_stage():
         for name in sorted(all_functions(WARP / f)):
             if (name.endswith("_kernel") and not name.startswith("make_")
                     and name[:-len("_kernel")] not in cpu and f"{f}:{name}" not in NOT_MIRRORED):
-                bad.append(f"gpu_warp/{f}:{name} has no {name[:-len('_kernel')]} in cpu_reference/{f}")
+                bad.append(f"gpu_warp/{f}:{name}: no {name[:-7]} in cpu_reference/{f}")
     assert not bad, "\n".join(bad)
 
 
@@ -84,7 +84,8 @@ def test_the_exceptions_are_still_needed():
             if (WARP / f).exists() and set(public_functions(CPU / f)) <= all_functions(WARP / f):
                 stale.append(key)
         elif name.endswith("_kernel"):
-            if name not in all_functions(WARP / f) or name[:-len("_kernel")] in public_functions(CPU / f):
+            if (name not in all_functions(WARP / f)
+                    or name[:-len("_kernel")] in public_functions(CPU / f)):
                 stale.append(key)
         elif name not in public_functions(CPU / f) or name in all_functions(WARP / f):
             stale.append(key)
