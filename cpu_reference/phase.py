@@ -49,11 +49,50 @@ def _g(spec: PhaseSpec) -> float:
     return g
 
 
-def hg_denominator(xp, g: float, mu):
-    """``1 + g^2 - 2 g mu`` without cancellation (see the module notes)."""
+def cosine_terms(w_l, d):
+    """``mu = dot(w_l, -d)`` with ``1 - mu`` and ``1 + mu`` formed without
+    cancellation.
+
+    Rounding ``mu`` first and subtracting it from 1 loses every digit of a
+    near-forward (or near-backward) angle: at ``1 - mu = 1e-9`` a float32 ``mu``
+    is exactly 1 and a forward-peaked lobe is evaluated at the wrong angle.
+    For unit vectors ``1 - mu = |w_l + d|^2 / 2`` and ``1 + mu = |w_l - d|^2 / 2``
+    are sums of squares, accurate to the last digit.
+
+    Parameters
+    ----------
+    w_l : array, (..., 3)
+        Unit direction the light travels.
+    d : array, (..., 3)
+        Unit view-ray directions (from the eye into the scene).
+
+    Returns
+    -------
+    mu, one_minus_mu, one_plus_mu : arrays, (...)
+    """
+    xp = array_namespace(w_l, d)
+    s, t = w_l + d, w_l - d
+    one_minus_mu = 0.5 * xp.sum(s * s, axis=-1)
+    one_plus_mu = 0.5 * xp.sum(t * t, axis=-1)
+    mu = xp.clip(0.5 * (one_plus_mu - one_minus_mu), -1.0, 1.0)
+    return mu, one_minus_mu, one_plus_mu
+
+
+def _one_minus(mu, one_minus_mu):
+    return 1.0 - mu if one_minus_mu is None else one_minus_mu
+
+
+def _one_plus(mu, one_plus_mu):
+    return 1.0 + mu if one_plus_mu is None else one_plus_mu
+
+
+def hg_denominator(xp, g: float, mu, one_minus_mu=None, one_plus_mu=None):
+    """``1 + g^2 - 2 g mu`` without cancellation (see the module notes); pass
+    ``one_minus_mu``/``one_plus_mu`` from :func:`cosine_terms` where the angle
+    comes from two directions."""
     if g >= 0.0:
-        return (1.0 - g) ** 2 + (2.0 * g) * (1.0 - mu)
-    return (1.0 + g) ** 2 - (2.0 * g) * (1.0 + mu)
+        return (1.0 - g) ** 2 + (2.0 * g) * _one_minus(mu, one_minus_mu)
+    return (1.0 + g) ** 2 - (2.0 * g) * _one_plus(mu, one_plus_mu)
 
 
 def schlick_k(g: float) -> float:
@@ -63,6 +102,9 @@ def schlick_k(g: float) -> float:
 
 
 # --- evaluation: p(mu) in 1/sr ------------------------------------------------
+# Every evaluator takes ``mu`` and, optionally, ``one_minus_mu`` and
+# ``one_plus_mu`` formed exactly (:func:`cosine_terms`); without them they are
+# ``1 - mu`` and ``1 + mu``.
 
 def isotropic_eval(mu, **_):
     """``1 / (4 pi)``."""
@@ -70,40 +112,40 @@ def isotropic_eval(mu, **_):
     return xp.zeros_like(mu) + INV_4PI
 
 
-def hg_eval(mu, g: float = 0.0):
+def hg_eval(mu, g: float = 0.0, one_minus_mu=None, one_plus_mu=None):
     """Henyey-Greenstein ``(1 - g^2) / (4 pi d^(3/2))``, stable for ``|g| -> 1``."""
     xp = array_namespace(mu)
-    d = hg_denominator(xp, g, mu)
+    d = hg_denominator(xp, g, mu, one_minus_mu, one_plus_mu)
     return ((1.0 - g) * (1.0 + g) * INV_4PI) / (d * xp.sqrt(d))
 
 
-def schlick_eval(mu, g: float = 0.0):
+def schlick_eval(mu, g: float = 0.0, one_minus_mu=None, one_plus_mu=None):
     """Schlick ``(1 - k^2) / (4 pi (1 - k mu)^2)``, ``k = 1.55 g - 0.55 g^3``."""
     k = schlick_k(g)
     if k >= 0.0:
-        den = (1.0 - k) + k * (1.0 - mu)      # 1 - k mu without cancellation
+        den = (1.0 - k) + k * _one_minus(mu, one_minus_mu)   # 1 - k mu without cancellation
     else:
-        den = (1.0 + k) - k * (1.0 + mu)
+        den = (1.0 + k) - k * _one_plus(mu, one_plus_mu)
     return ((1.0 - k) * (1.0 + k) * INV_4PI) / (den * den)
 
 
-def cornette_shanks_eval(mu, g: float = 0.0):
+def cornette_shanks_eval(mu, g: float = 0.0, one_minus_mu=None, one_plus_mu=None):
     """Cornette-Shanks ``3 (1 - g^2)(1 + mu^2) / (8 pi (2 + g^2) d^(3/2))``."""
     c = 1.5 * (1.0 + mu * mu) / (2.0 + g * g)
-    return c * hg_eval(mu, g)
+    return c * hg_eval(mu, g, one_minus_mu, one_plus_mu)
 
 
-def mie_hazy_eval(mu, **_):
+def mie_hazy_eval(mu, one_minus_mu=None, one_plus_mu=None, **_):
     """Nishita's hazy Mie approximation ``(0.5 + 4.5 ((1 + mu)/2)^8) / (4 pi)``."""
-    x = 0.5 * (1.0 + mu)
+    x = 0.5 * _one_plus(mu, one_plus_mu)
     x2 = x * x
     x4 = x2 * x2
     return (0.5 + 4.5 * (x4 * x4)) * INV_4PI
 
 
-def mie_murky_eval(mu, **_):
+def mie_murky_eval(mu, one_minus_mu=None, one_plus_mu=None, **_):
     """Nishita's murky Mie approximation ``(0.5 + 16.5 ((1 + mu)/2)^32) / (4 pi)``."""
-    x = 0.5 * (1.0 + mu)
+    x = 0.5 * _one_plus(mu, one_plus_mu)
     for _ in range(5):                         # x^32 by five squarings
         x = x * x
     return (0.5 + 16.5 * x) * INV_4PI
@@ -122,7 +164,7 @@ PHASE_FUNCTIONS: dict[str, tuple[Callable, tuple[str, ...]]] = {
 }
 
 
-def phase_eval(spec: PhaseSpec, mu):
+def phase_eval(spec: PhaseSpec, mu, one_minus_mu=None, one_plus_mu=None):
     """Evaluate the phase function ``spec`` at ``mu = cos_theta`` (1/sr).
 
     Parameters
@@ -131,6 +173,9 @@ def phase_eval(spec: PhaseSpec, mu):
         Type and parameters (``mix``: ``weight * a + (1 - weight) * b``).
     mu : array (NumPy, Torch, any array-API namespace)
         ``dot(w_l, -d_v)`` in [-1, 1]; float32 or float64.
+    one_minus_mu, one_plus_mu : array, optional
+        ``1 - mu`` and ``1 + mu`` formed without cancellation
+        (:func:`cosine_terms`); by default computed from ``mu``.
 
     Returns
     -------
@@ -141,13 +186,21 @@ def phase_eval(spec: PhaseSpec, mu):
         if spec.a is None or spec.b is None:
             raise ValueError("phase.mix: needs both lobes a and b")
         w = float(spec.weight)
-        return w * phase_eval(spec.a, mu) + (1.0 - w) * phase_eval(spec.b, mu)
+        return (w * phase_eval(spec.a, mu, one_minus_mu, one_plus_mu)
+                + (1.0 - w) * phase_eval(spec.b, mu, one_minus_mu, one_plus_mu))
     if spec.type not in PHASE_FUNCTIONS:
         raise ValueError(f"phase.type: expected one of {', '.join(PHASE_FUNCTIONS)}, "
                          f"got {spec.type!r}")
     fn, params = PHASE_FUNCTIONS[spec.type]
     kwargs = {"g": _g(spec)} if "g" in params else {}
-    return fn(mu, **kwargs)
+    return fn(mu, one_minus_mu=one_minus_mu, one_plus_mu=one_plus_mu, **kwargs)
+
+
+def phase_eval_directions(spec: PhaseSpec, w_l, d):
+    """``p`` for light travelling along ``w_l`` scattered towards ``-d``
+    (``d``: ``(..., 3)`` view directions), with the angle formed exactly by
+    :func:`cosine_terms` so forward-peaked lobes stay right near ``mu = +-1``."""
+    return phase_eval(spec, *cosine_terms(w_l, d))
 
 
 def phase_mean_cosine(spec: PhaseSpec, n: int = 200001) -> float:

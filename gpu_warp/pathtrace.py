@@ -36,6 +36,7 @@ import time
 
 import numpy as np
 
+from volgi.errors import MethodError
 from volgi.features import Features
 from volgi.medium import GridMedium
 from volgi.results import RenderResult
@@ -43,14 +44,23 @@ from volgi.scene import Scene
 
 from .device import init_warp
 from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t, upload_medium
-from .phase import INV_4PI, PhaseParams, direction_about, phase_eval, phase_params, \
-    phase_sample_direction
+from .phase import INV_4PI, PhaseParams, direction_about, phase_eval_directions, \
+    phase_params, phase_sample_direction
 from .rays import CameraParams, camera_params, camera_ray, ray_box
 from .raymarch import _device, ground_truth_flags
 
 wp = init_warp()
 
 RR_THRESHOLD_T = wp.constant(0.05)   # ratio tracking rouletted below this transmittance
+
+
+@wp.func
+def free_flight_step(t: float, dt: float):
+    """``t + dt`` that always moves forward: in float32 a step far below the
+    spacing of floats at ``t`` (a dense majorant in the empty margin of the
+    box) would round back to ``t`` and never leave; the floor of two ulps
+    (``t 2^-22``) keeps every step finite and forward."""
+    return wp.max(t + dt, t + wp.abs(t) * 2.384185791015625e-07 + 1.0e-30)
 
 
 @wp.func
@@ -65,7 +75,7 @@ def ratio_tracking(m: MediumGrid, x: wp.vec3, w: wp.vec3, scale: float, majorant
         t0, t1 = ray_box(x, w, m.box_min, m.box_max)
         t = t0
         while True:
-            t += -wp.log(1.0 - wp.randf(state)) / majorant
+            t = free_flight_step(t, -wp.log(1.0 - wp.randf(state)) / majorant)
             if t >= t1:
                 break
             n_look += 1
@@ -87,11 +97,13 @@ def uniform_sphere(state: wp.uint32):
 
 @functools.lru_cache(maxsize=None)
 def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_grid: bool,
-                          emission: bool, chromatic: bool, count_lookups: bool = False):
+                          emission: bool, chromatic: bool, count_lookups: bool = False,
+                          scatter: bool = True):
     """Build the path-tracing kernel for one feature set (cached). With
     ``count_lookups`` it also writes the volume lookups of each pixel (the
-    bench's lookups/s figure); otherwise the counter is compiled out."""
-    scatter = sun or ambient
+    bench's lookups/s figure); otherwise the counter is compiled out.
+    ``scatter``: paths continue after a collision (the medium scatters and some
+    light source, the sun, ambient light or emission, can reach it that way)."""
 
     @wp.kernel(enable_backward=False, module="unique")
     def pathtrace_kernel(m: MediumGrid, cam: CameraParams, phase: PhaseParams,
@@ -100,9 +112,11 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
                          spp: int, seed: int,
                          radiance_sum: wp.array2d(dtype=wp.vec3d),
                          radiance_sq_sum: wp.array2d(dtype=wp.vec3d),
-                         lookups: wp.array2d(dtype=wp.int64)):
+                         lookups: wp.array2d(dtype=wp.int64),
+                         truncated: wp.array2d(dtype=wp.int32)):
         row, col = wp.tid()
         n_look = wp.int64(0)
+        n_cut = int(0)
         state = wp.rand_init(seed, row * cam.width + col)
         o, d = camera_ray(cam, row, col)
         acc = wp.vec3d(0.0, 0.0, 0.0)
@@ -128,7 +142,7 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
                 if t1 > t0 and majorant > 0.0:
                     t = t0
                     while True:
-                        t += -wp.log(1.0 - wp.randf(state)) / majorant
+                        t = free_flight_step(t, -wp.log(1.0 - wp.randf(state)) / majorant)
                         if t >= t1:
                             break
                         x = pos + t * dir
@@ -150,6 +164,7 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
                 if wp.static(not scatter):
                     break
                 if n_scatter >= max_depth:
+                    n_cut += 1
                     break
                 albedo = m.albedo_const
                 if wp.static(albedo_grid):
@@ -159,7 +174,7 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
                 if wp.static(sun):
                     p = INV_4PI
                     if wp.static(anisotropic):
-                        p = phase_eval(phase, wp.dot(w_l, -dir))
+                        p = phase_eval_directions(phase, w_l, dir)
                     T_l, state, n_nee = ratio_tracking(m, x, -w_l, scale, majorant, state)
                     if wp.static(count_lookups):
                         n_look += wp.int64(n_nee)
@@ -186,6 +201,7 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
         radiance_sq_sum[row, col] = radiance_sq_sum[row, col] + acc_sq
         if wp.static(count_lookups):
             lookups[row, col] = lookups[row, col] + n_look
+        truncated[row, col] = truncated[row, col] + n_cut
 
     return pathtrace_kernel
 
@@ -254,9 +270,10 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     if spp < 2:
         raise ValueError("pathtrace: spp must be >= 2 for a standard error")
     flags = ground_truth_flags(scene, medium, features)
+    check_majorant_depth(scene, medium)
     kernel = make_pathtrace_kernel(flags["sun"], flags["ambient"], flags["anisotropic"],
                                    flags["albedo_grid"], flags["emission"], flags["chromatic"],
-                                   bool(count_lookups))
+                                   bool(count_lookups), flags["scatter"])
     m = upload_medium(medium, dev)
     cam = camera_params(scene.camera)
     light = scene.light
@@ -266,6 +283,7 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     radiance_sum = wp.zeros(shape, dtype=wp.vec3d, device=dev)     # (H, W) of RGB, float64
     radiance_sq_sum = wp.zeros(shape, dtype=wp.vec3d, device=dev)
     lookups = wp.zeros(shape if count_lookups else (1, 1), dtype=wp.int64, device=dev)
+    truncated = wp.zeros(shape, dtype=wp.int32, device=dev)      # paths cut at max_depth
     inputs = [m, cam, phase_params(scene.medium.phase), wp.vec3(*w_l.tolist()),
               wp.vec3(*light.irradiance), wp.vec3(*light.ambient),
               wp.vec3(*scene.render.background), max_depth, int(rr_depth)]
@@ -274,7 +292,8 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     while n < spp:
         k = min(batch_spp, spp - n)
         wp.launch(kernel, dim=shape, inputs=inputs + [k, _batch_seed(seed, batch),
-                                                      radiance_sum, radiance_sq_sum, lookups],
+                                                      radiance_sum, radiance_sq_sum, lookups,
+                                                      truncated],
                   device=dev)
         n += k
         batch += 1
@@ -288,10 +307,32 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     info = dict(backend="warp", device=dev, method="pathtrace", spp=n, batches=batch,
                 batch_spp=batch_spp, max_depth=max_depth, rr_depth=rr_depth, seed=seed,
                 rel_error=rel, target_rel_error=target_rel_error, flags=flags,
-                majorant="global", time_s=time.perf_counter() - t_start)
+                majorant="global", time_s=time.perf_counter() - t_start,
+                truncated_fraction=float(truncated.numpy().sum()) / float(n * shape[0] * shape[1]))
     if count_lookups:
         info["volume_lookups"] = int(lookups.numpy().sum())
     return RenderResult(image=image, features=features, std_error=std_error, info=info)
+
+
+#: Most optical depth of the majorant across the box's diagonal the path tracer
+#: takes on: delta tracking makes that many lookups per path segment on average,
+#: whatever the medium's real density where the path goes. 170 times the
+#: densest built-in scene (frog, 57).
+MAX_MAJORANT_DEPTH = 1.0e4
+
+
+def check_majorant_depth(scene: Scene, medium: GridMedium) -> None:
+    """Refuse a medium whose majorant makes every path segment cost more than
+    :data:`MAX_MAJORANT_DEPTH` lookups, naming the key that sets it."""
+    diag = float(np.linalg.norm(np.subtract(medium.box_max, medium.box_min)))
+    depth = medium.sigma_t_max * diag
+    if depth > MAX_MAJORANT_DEPTH:
+        where = f"{scene.path}: " if scene.path else ""
+        raise MethodError(
+            f"{where}medium.density_scale: pathtrace: the densest voxel's optical depth across "
+            f"the box is {depth:.3g}, so delta tracking would take about that many steps per "
+            f"path segment; the limit is {MAX_MAJORANT_DEPTH:.0e} (lower density_scale, or "
+            f"render this medium with raymarch_single or a slicer)")
 
 
 def _mean_and_std_error(radiance_sum, radiance_sq_sum, n: int):

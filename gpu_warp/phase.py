@@ -81,16 +81,29 @@ def phase_params(spec: PhaseSpec) -> PhaseParams:
 # --- evaluation ---------------------------------------------------------------
 
 @wp.func
-def hg_denominator(g: float, mu: float):
-    """``1 + g^2 - 2 g mu`` without cancellation for ``|g| -> 1``."""
-    if g >= 0.0:
-        return (1.0 - g) * (1.0 - g) + 2.0 * g * (1.0 - mu)
-    return (1.0 + g) * (1.0 + g) - 2.0 * g * (1.0 + mu)
+def cosine_terms(w_l: wp.vec3, d: wp.vec3):
+    """``(mu, 1 - mu, 1 + mu)`` for ``mu = dot(w_l, -d)``, the last two as
+    ``|w_l + d|^2 / 2`` and ``|w_l - d|^2 / 2`` (no cancellation; see
+    :func:`cpu_reference.phase.cosine_terms`)."""
+    s = w_l + d
+    t = w_l - d
+    one_minus_mu = 0.5 * wp.dot(s, s)
+    one_plus_mu = 0.5 * wp.dot(t, t)
+    mu = wp.clamp(0.5 * (one_plus_mu - one_minus_mu), -1.0, 1.0)
+    return mu, one_minus_mu, one_plus_mu
 
 
 @wp.func
-def hg_eval(g: float, mu: float):
-    d = hg_denominator(g, mu)
+def hg_denominator(g: float, one_minus_mu: float, one_plus_mu: float):
+    """``1 + g^2 - 2 g mu`` without cancellation for ``|g| -> 1``."""
+    if g >= 0.0:
+        return (1.0 - g) * (1.0 - g) + 2.0 * g * one_minus_mu
+    return (1.0 + g) * (1.0 + g) - 2.0 * g * one_plus_mu
+
+
+@wp.func
+def hg_eval(g: float, one_minus_mu: float, one_plus_mu: float):
+    d = hg_denominator(g, one_minus_mu, one_plus_mu)
     return (1.0 - g) * (1.0 + g) * INV_4PI / (d * wp.sqrt(d))
 
 
@@ -101,59 +114,74 @@ def schlick_k(g: float):
 
 
 @wp.func
-def schlick_eval(g: float, mu: float):
+def schlick_eval(g: float, one_minus_mu: float, one_plus_mu: float):
     k = schlick_k(g)
     den = float(0.0)
     if k >= 0.0:
-        den = (1.0 - k) + k * (1.0 - mu)
+        den = (1.0 - k) + k * one_minus_mu
     else:
-        den = (1.0 + k) - k * (1.0 + mu)
+        den = (1.0 + k) - k * one_plus_mu
     return (1.0 - k) * (1.0 + k) * INV_4PI / (den * den)
 
 
 @wp.func
-def cornette_shanks_eval(g: float, mu: float):
-    return 1.5 * (1.0 + mu * mu) / (2.0 + g * g) * hg_eval(g, mu)
+def cornette_shanks_eval(g: float, mu: float, one_minus_mu: float, one_plus_mu: float):
+    return 1.5 * (1.0 + mu * mu) / (2.0 + g * g) * hg_eval(g, one_minus_mu, one_plus_mu)
 
 
 @wp.func
-def mie_hazy_eval(mu: float):
-    x = 0.5 * (1.0 + mu)
+def mie_hazy_eval(one_plus_mu: float):
+    x = 0.5 * one_plus_mu
     x2 = x * x
     x4 = x2 * x2
     return (0.5 + 4.5 * x4 * x4) * INV_4PI
 
 
 @wp.func
-def mie_murky_eval(mu: float):
-    x = 0.5 * (1.0 + mu)
+def mie_murky_eval(one_plus_mu: float):
+    x = 0.5 * one_plus_mu
     for _i in range(5):   # x^32
         x = x * x
     return (0.5 + 16.5 * x) * INV_4PI
 
 
 @wp.func
-def lobe_eval(type_id: int, g: float, mu: float):
+def lobe_eval(type_id: int, g: float, mu: float, one_minus_mu: float, one_plus_mu: float):
     if type_id == 1:
-        return hg_eval(g, mu)
+        return hg_eval(g, one_minus_mu, one_plus_mu)
     if type_id == 2:
-        return schlick_eval(g, mu)
+        return schlick_eval(g, one_minus_mu, one_plus_mu)
     if type_id == 3:
-        return cornette_shanks_eval(g, mu)
+        return cornette_shanks_eval(g, mu, one_minus_mu, one_plus_mu)
     if type_id == 4:
-        return mie_hazy_eval(mu)
+        return mie_hazy_eval(one_plus_mu)
     if type_id == 5:
-        return mie_murky_eval(mu)
+        return mie_murky_eval(one_plus_mu)
     return INV_4PI
 
 
 @wp.func
-def phase_eval(p: PhaseParams, mu: float):
-    """p(mu) in 1/sr for ``mu = dot(w_l, -d_v)``."""
-    pa = lobe_eval(p.type_a, p.g_a, mu)
+def phase_eval_terms(p: PhaseParams, mu: float, one_minus_mu: float, one_plus_mu: float):
+    """p in 1/sr from ``mu`` and its exactly formed ``1 - mu``, ``1 + mu``."""
+    pa = lobe_eval(p.type_a, p.g_a, mu, one_minus_mu, one_plus_mu)
     if p.weight >= 1.0:
         return pa
-    return p.weight * pa + (1.0 - p.weight) * lobe_eval(p.type_b, p.g_b, mu)
+    return p.weight * pa + (1.0 - p.weight) * lobe_eval(p.type_b, p.g_b, mu, one_minus_mu,
+                                                        one_plus_mu)
+
+
+@wp.func
+def phase_eval(p: PhaseParams, mu: float):
+    """p(mu) in 1/sr for ``mu = dot(w_l, -d_v)`` given as a number (where the
+    angle comes from two directions, :func:`phase_eval_directions` keeps it exact)."""
+    return phase_eval_terms(p, mu, 1.0 - mu, 1.0 + mu)
+
+
+@wp.func
+def phase_eval_directions(p: PhaseParams, w_l: wp.vec3, d: wp.vec3):
+    """p for light travelling along unit ``w_l`` scattered towards ``-d``."""
+    mu, omm, opm = cosine_terms(w_l, d)
+    return phase_eval_terms(p, mu, omm, opm)
 
 
 # --- sampling -----------------------------------------------------------------

@@ -13,7 +13,9 @@ which is ``int T_eye sigma_s p E T_light ds`` (plus emission, a source
 ``T_light`` is a shadow march of the same step length from the sample to
 where the light enters the box (``-w_l``); ``mu = dot(w_l, -d_v)``. After the
 march the background is composited with the ray's transmittance. Constant
-ambient light is not modelled (``info["ambient"] = "ignored"``).
+ambient light is scattered once and unshadowed, ``albedo * ambient`` per unit
+opacity, exactly the slicers' model of it, so scenes with ambient light
+converge to this reference too (the path tracer handles ambient exactly).
 
 Sample positions: by default (``jitter=False``) sigma_t is read at the
 stratum midpoint and the light at the centroid of the stratum's weight
@@ -49,7 +51,7 @@ from volgi.scene import Scene
 
 from .device import init_warp, warp_device
 from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t, upload_medium
-from .phase import INV_4PI, PhaseParams, phase_eval, phase_params
+from .phase import INV_4PI, PhaseParams, phase_eval_directions, phase_params
 from .rays import CameraParams, camera_params, camera_ray, ray_box
 
 wp = init_warp()
@@ -101,13 +103,16 @@ def centroid_fraction(tau: float):
 
 @functools.lru_cache(maxsize=None)
 def make_raymarch_kernel(scatter: bool, anisotropic: bool, albedo_grid: bool,
-                         emission: bool, chromatic: bool, jitter: bool):
-    """Build the single-scattering kernel for one feature set (cached)."""
+                         emission: bool, chromatic: bool, jitter: bool, ambient: bool = False):
+    """Build the single-scattering kernel for one feature set (cached).
+    ``scatter``: the sun's single scattering; ``ambient``: the slicers' model
+    of ambient light, unshadowed ``albedo * ambient`` (a uniform radiance
+    scattered once by a normalised phase function)."""
 
     @wp.kernel(enable_backward=False, module="unique")
     def raymarch_single_kernel(m: MediumGrid, cam: CameraParams, phase: PhaseParams,
-                               w_l: wp.vec3, irradiance: wp.vec3, background: wp.vec3,
-                               step: float, seed: int,
+                               w_l: wp.vec3, irradiance: wp.vec3, ambient_radiance: wp.vec3,
+                               background: wp.vec3, step: float, seed: int,
                                image: wp.array2d(dtype=wp.vec3)):
         row, col = wp.tid()
         o, d = camera_ray(cam, row, col)
@@ -120,7 +125,7 @@ def make_raymarch_kernel(scatter: bool, anisotropic: bool, albedo_grid: bool,
             ds = (t1 - t0) / float(n)
             p = INV_4PI
             if wp.static(anisotropic):
-                p = phase_eval(phase, wp.dot(w_l, -d))
+                p = phase_eval_directions(phase, w_l, d)
             for i in range(n):
                 offset = 0.5
                 if wp.static(jitter):
@@ -131,10 +136,12 @@ def make_raymarch_kernel(scatter: bool, anisotropic: bool, albedo_grid: bool,
                     tau = sigma_t * ds * m.extinction
                     alpha = one_minus_exp3(tau)
                     source = wp.vec3(0.0, 0.0, 0.0)
+                    albedo = m.albedo_const
+                    if wp.static(albedo_grid and (scatter or ambient)):
+                        albedo = sample_rgb(m, m.albedo, x)
+                    if wp.static(ambient):
+                        source = wp.cw_mul(albedo, ambient_radiance)
                     if wp.static(scatter):
-                        albedo = m.albedo_const
-                        if wp.static(albedo_grid):
-                            albedo = sample_rgb(m, m.albedo, x)
                         shadow_offset = 0.5
                         x_l = x
                         if wp.static(jitter):
@@ -150,7 +157,7 @@ def make_raymarch_kernel(scatter: bool, anisotropic: bool, albedo_grid: bool,
                             T_l = exp3(-tau_l * m.extinction)
                         else:
                             T_l = wp.exp(-tau_l * m.extinction[0]) * T_l
-                        source = p * wp.cw_mul(wp.cw_mul(albedo, irradiance), T_l)
+                        source = source + p * wp.cw_mul(wp.cw_mul(albedo, irradiance), T_l)
                     if wp.static(emission):
                         source = source + sample_rgb(m, m.emission, x)
                     radiance = radiance + wp.cw_mul(T, wp.cw_mul(alpha, source))
@@ -169,9 +176,12 @@ def ground_truth_flags(scene: Scene, medium: GridMedium, features: Features) -> 
     needs it, or when ``features`` forces it (the bench's full pipeline)."""
     albedo_nonzero = medium.albedo is not None or any(a > 0 for a in medium.albedo_const)
     sun = any(e > 0 for e in scene.light.irradiance)
+    emits = medium.emission is not None or features.emission
     return dict(
         sun=albedo_nonzero and sun,
         ambient=albedo_nonzero and scene.light.has_ambient,
+        # light reaches a scattering medium from every source, emission included
+        scatter=albedo_nonzero and (sun or scene.light.has_ambient or emits),
         anisotropic=(not scene.medium.phase.is_isotropic) or features.anisotropic,
         albedo_grid=medium.albedo is not None or features.heterogeneous_albedo,
         emission=medium.emission is not None or features.emission,
@@ -222,7 +232,8 @@ def render_raymarch_single(scene: Scene, medium: GridMedium, device: str,
     t_start = time.perf_counter()
     flags = ground_truth_flags(scene, medium, features)
     kernel = make_raymarch_kernel(flags["sun"], flags["anisotropic"], flags["albedo_grid"],
-                                  flags["emission"], flags["chromatic"], bool(jitter))
+                                  flags["emission"], flags["chromatic"], bool(jitter),
+                                  flags["ambient"])
     m = upload_medium(medium, dev)
     cam = camera_params(scene.camera)
     light = scene.light
@@ -237,8 +248,9 @@ def render_raymarch_single(scene: Scene, medium: GridMedium, device: str,
         h = h0 / 2 ** level
         wp.launch(kernel, dim=(cam.height, cam.width),
                   inputs=[m, cam, phase_params(scene.medium.phase), wp.vec3(*w_l.tolist()),
-                          wp.vec3(*light.irradiance), wp.vec3(*scene.render.background),
-                          float(h), int(seed) + level, img], device=dev)
+                          wp.vec3(*light.irradiance), wp.vec3(*light.ambient),
+                          wp.vec3(*scene.render.background), float(h), int(seed) + level, img],
+                  device=dev)
         cur = img.numpy().astype(np.float64)             # (H, W, 3) linear radiance
         if prev is not None:
             norm = np.linalg.norm(cur)
@@ -253,6 +265,6 @@ def render_raymarch_single(scene: Scene, medium: GridMedium, device: str,
     info = dict(backend="warp", device=dev, method="raymarch_single", step=levels[-1][0],
                 level=level, rel_change=change, converged=bool(change < tol), tol=tol,
                 levels=levels, jitter=bool(jitter), flags=flags,
-                ambient="ignored" if light.has_ambient else "none",
+                ambient="unshadowed single scattering" if flags["ambient"] else "none",
                 time_s=time.perf_counter() - t_start)
     return RenderResult(image=image, features=features, info=info)

@@ -20,7 +20,9 @@ class Features:
     Attributes
     ----------
     scattering : bool
-        Light is scattered towards the eye (albedo > 0 and a lit method).
+        Light is scattered towards the eye: albedo > 0, a lit method and a
+        source that reaches the medium (sun, ambient, or emission for a
+        method that carries scattered light).
     light_pass : bool
         Light is attenuated through the volume (a light buffer / shadow volume).
     chromatic : bool
@@ -98,11 +100,16 @@ def plan_features(scene: Scene, method: str | None = None, medium=None) -> Featu
     med = scene.medium
     albedo_zero = all(a == 0.0 for a in med.albedo) and (medium is None or medium.albedo is None)
     lit = info.lit
-    scattering = lit and not albedo_zero and any(e > 0 for e in scene.light.irradiance)
-    light_pass = scattering and info.light_pass
+    sun = any(e > 0 for e in scene.light.irradiance)
     emission = med.emission is not None or (medium is not None and medium.emission is not None)
+    # light reaches a scattering medium from every source: the sun, ambient
+    # light and, for a method that carries scattered light, emission
+    sources = sun or scene.light.has_ambient or (emission and info.is_ground_truth)
+    scattering = lit and not albedo_zero and sources
+    # only the sun is attenuated slice by slice: ambient light is unshadowed
+    light_pass = scattering and info.light_pass and (sun or info.is_ground_truth)
     chromatic = light_pass and med.chromatic_extinction
-    indirect = scattering and info.indirect
+    indirect = scattering and info.indirect and (sun or info.is_ground_truth)
     return Features(
         scattering=scattering,
         light_pass=light_pass,
