@@ -183,7 +183,10 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
                     if wp.static(not (ambient or emission)):
                         break
                 if n_scatter >= rr_depth:
-                    q = wp.min(wp.max(wp.max(w[0], w[1]), w[2]), 0.95)
+                    # survival in proportion to the throughput, never capped below 1:
+                    # a cap kills conserving paths (albedo 1) at a fixed rate and
+                    # hands the survivors weights that grow without bound
+                    q = wp.min(wp.max(wp.max(w[0], w[1]), w[2]), 1.0)
                     if wp.randf(state) >= q:
                         break
                     w = w / q
@@ -316,9 +319,10 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
 
 #: Most optical depth of the majorant across the box's diagonal the path tracer
 #: takes on: delta tracking makes that many lookups per path segment on average,
-#: whatever the medium's real density where the path goes. 170 times the
-#: densest built-in scene (frog, 57).
-MAX_MAJORANT_DEPTH = 1.0e4
+#: whatever the medium's real density where the path goes. 17,000 times the
+#: densest built-in scene (frog, 57); a million lookups a segment is minutes a
+#: frame on a CPU at any image size.
+MAX_MAJORANT_DEPTH = 1.0e6
 
 
 def check_majorant_depth(scene: Scene, medium: GridMedium) -> None:

@@ -7,8 +7,8 @@ Design
 ------
 Warp functions cannot take a Python dataclass, so a :class:`volgi.scene.PhaseSpec`
 is flattened by :func:`phase_params` into a small :class:`PhaseParams` struct
-passed as a kernel argument: at most two lobes ``(type_a, g_a)``,
-``(type_b, g_b)`` and the weight of lobe a (a plain phase function is lobe a
+passed as a kernel argument: at most two lobes ``(type_a, shape_a)``,
+``(type_b, shape_b)`` and the weight of lobe a (a plain phase function is lobe a
 with weight 1). Type ids are :data:`PHASE_IDS`. The lobe type is a runtime
 switch, uniform over all threads of a launch (no divergence on a GPU), so one
 compiled kernel serves every phase function and the tests compile once. What
@@ -41,18 +41,37 @@ PHASE_IDS = {"isotropic": 0, "hg": 1, "schlick": 2, "cornette_shanks": 3,
 
 INV_4PI = wp.constant(1.0 / (4.0 * math.pi))
 TWO_PI = wp.constant(2.0 * math.pi)
-SCHLICK_K_MAX = wp.constant(1.0 - 2.0 ** -13)   # as cpu_reference.phase.SCHLICK_K_MAX
 
 
 @wp.struct
 class PhaseParams:
-    """Up to two lobes: ``weight * lobe_a + (1 - weight) * lobe_b``."""
+    """Up to two lobes: ``weight * lobe_a + (1 - weight) * lobe_b``.
+
+    A lobe's shape parameter ``c`` (``g`` for HG and Cornette-Shanks, Schlick's
+    ``k``) travels as ``(c, 1 - c, 1 + c)``, all three formed in float64 on the
+    host: at ``g = 0.9999`` a float32 ``g`` already carries a 6e-4 relative
+    error in ``1 - g``, which the lobe's peak height goes with squared.
+    """
 
     type_a: int
-    g_a: float
+    shape_a: wp.vec3
     type_b: int
-    g_b: float
+    shape_b: wp.vec3
     weight: float
+
+
+def schlick_k(g: float) -> float:
+    """Schlick's ``k = 1.55 g - 0.55 g^3``, clamped to ``|k| <= SCHLICK_K_MAX``
+    (float64, on the host; mirrors :func:`cpu_reference.phase.schlick_k`)."""
+    k = 1.55 * g - 0.55 * g ** 3
+    k_max = 1.0 - 2.0 ** -13
+    return max(-k_max, min(k_max, k))
+
+
+def lobe_shape(spec: PhaseSpec):
+    """``(c, 1 - c, 1 + c)`` of one lobe, in float64, as a Warp ``vec3``."""
+    c = schlick_k(float(spec.g)) if spec.type == "schlick" else float(spec.g)
+    return wp.vec3(c, 1.0 - c, 1.0 + c)
 
 
 def phase_params(spec: PhaseSpec) -> PhaseParams:
@@ -72,8 +91,8 @@ def phase_params(spec: PhaseSpec) -> PhaseParams:
                              f"got {lobe.type!r}")
         if not -1.0 < float(lobe.g) < 1.0:
             raise ValueError(f"phase.g: expected -1 < g < 1, got {lobe.g}")
-    p.type_a, p.g_a = PHASE_IDS[a.type], float(a.g)
-    p.type_b, p.g_b = PHASE_IDS[b.type], float(b.g)
+    p.type_a, p.shape_a = PHASE_IDS[a.type], lobe_shape(a)
+    p.type_b, p.shape_b = PHASE_IDS[b.type], lobe_shape(b)
     p.weight = w
     return p
 
@@ -94,39 +113,34 @@ def cosine_terms(w_l: wp.vec3, d: wp.vec3):
 
 
 @wp.func
-def hg_denominator(g: float, one_minus_mu: float, one_plus_mu: float):
-    """``1 + g^2 - 2 g mu`` without cancellation for ``|g| -> 1``."""
-    if g >= 0.0:
-        return (1.0 - g) * (1.0 - g) + 2.0 * g * one_minus_mu
-    return (1.0 + g) * (1.0 + g) - 2.0 * g * one_plus_mu
+def hg_denominator(c: wp.vec3, one_minus_mu: float, one_plus_mu: float):
+    """``1 + g^2 - 2 g mu`` without cancellation for ``|g| -> 1``; ``c`` is
+    ``(g, 1 - g, 1 + g)``."""
+    if c[0] >= 0.0:
+        return c[1] * c[1] + 2.0 * c[0] * one_minus_mu
+    return c[2] * c[2] - 2.0 * c[0] * one_plus_mu
 
 
 @wp.func
-def hg_eval(g: float, one_minus_mu: float, one_plus_mu: float):
-    d = hg_denominator(g, one_minus_mu, one_plus_mu)
-    return (1.0 - g) * (1.0 + g) * INV_4PI / (d * wp.sqrt(d))
+def hg_eval(c: wp.vec3, one_minus_mu: float, one_plus_mu: float):
+    d = hg_denominator(c, one_minus_mu, one_plus_mu)
+    return c[1] * c[2] * INV_4PI / (d * wp.sqrt(d))
 
 
 @wp.func
-def schlick_k(g: float):
-    k = 1.55 * g - 0.55 * g * g * g
-    return wp.clamp(k, -SCHLICK_K_MAX, SCHLICK_K_MAX)
-
-
-@wp.func
-def schlick_eval(g: float, one_minus_mu: float, one_plus_mu: float):
-    k = schlick_k(g)
+def schlick_eval(k: wp.vec3, one_minus_mu: float, one_plus_mu: float):
+    """``k`` is ``(k, 1 - k, 1 + k)`` (:func:`schlick_k`)."""
     den = float(0.0)
-    if k >= 0.0:
-        den = (1.0 - k) + k * one_minus_mu
+    if k[0] >= 0.0:
+        den = k[1] + k[0] * one_minus_mu
     else:
-        den = (1.0 + k) - k * one_plus_mu
-    return (1.0 - k) * (1.0 + k) * INV_4PI / (den * den)
+        den = k[2] - k[0] * one_plus_mu
+    return k[1] * k[2] * INV_4PI / (den * den)
 
 
 @wp.func
-def cornette_shanks_eval(g: float, mu: float, one_minus_mu: float, one_plus_mu: float):
-    return 1.5 * (1.0 + mu * mu) / (2.0 + g * g) * hg_eval(g, one_minus_mu, one_plus_mu)
+def cornette_shanks_eval(c: wp.vec3, mu: float, one_minus_mu: float, one_plus_mu: float):
+    return 1.5 * (1.0 + mu * mu) / (2.0 + c[0] * c[0]) * hg_eval(c, one_minus_mu, one_plus_mu)
 
 
 @wp.func
@@ -146,13 +160,13 @@ def mie_murky_eval(one_plus_mu: float):
 
 
 @wp.func
-def lobe_eval(type_id: int, g: float, mu: float, one_minus_mu: float, one_plus_mu: float):
+def lobe_eval(type_id: int, c: wp.vec3, mu: float, one_minus_mu: float, one_plus_mu: float):
     if type_id == 1:
-        return hg_eval(g, one_minus_mu, one_plus_mu)
+        return hg_eval(c, one_minus_mu, one_plus_mu)
     if type_id == 2:
-        return schlick_eval(g, one_minus_mu, one_plus_mu)
+        return schlick_eval(c, one_minus_mu, one_plus_mu)
     if type_id == 3:
-        return cornette_shanks_eval(g, mu, one_minus_mu, one_plus_mu)
+        return cornette_shanks_eval(c, mu, one_minus_mu, one_plus_mu)
     if type_id == 4:
         return mie_hazy_eval(one_plus_mu)
     if type_id == 5:
@@ -163,10 +177,10 @@ def lobe_eval(type_id: int, g: float, mu: float, one_minus_mu: float, one_plus_m
 @wp.func
 def phase_eval_terms(p: PhaseParams, mu: float, one_minus_mu: float, one_plus_mu: float):
     """p in 1/sr from ``mu`` and its exactly formed ``1 - mu``, ``1 + mu``."""
-    pa = lobe_eval(p.type_a, p.g_a, mu, one_minus_mu, one_plus_mu)
+    pa = lobe_eval(p.type_a, p.shape_a, mu, one_minus_mu, one_plus_mu)
     if p.weight >= 1.0:
         return pa
-    return p.weight * pa + (1.0 - p.weight) * lobe_eval(p.type_b, p.g_b, mu, one_minus_mu,
+    return p.weight * pa + (1.0 - p.weight) * lobe_eval(p.type_b, p.shape_b, mu, one_minus_mu,
                                                         one_plus_mu)
 
 
@@ -187,35 +201,34 @@ def phase_eval_directions(p: PhaseParams, w_l: wp.vec3, d: wp.vec3):
 # --- sampling -----------------------------------------------------------------
 
 @wp.func
-def hg_sample_mu(g: float, u: float):
+def hg_sample_mu(c: wp.vec3, u: float):
     """Inverse CDF, ``1 - mu = 2 (1 - g)^2 (1 - u)(1 + g u) / s^2``, ``s = 1 - g + 2 g u``."""
-    s = 1.0 - g + 2.0 * g * u
-    one_minus_mu = 2.0 * (1.0 - g) * (1.0 - g) * (1.0 - u) * (1.0 + g * u) / (s * s)
+    s = c[1] + 2.0 * c[0] * u
+    one_minus_mu = 2.0 * c[1] * c[1] * (1.0 - u) * (1.0 + c[0] * u) / (s * s)
     return wp.clamp(1.0 - one_minus_mu, -1.0, 1.0)
 
 
 @wp.func
-def schlick_sample_mu(g: float, u: float):
+def schlick_sample_mu(k: wp.vec3, u: float):
     """Inverse CDF, ``1 - mu = 2 (1 - k)(1 - u) / (2 k u + 1 - k)``."""
-    k = schlick_k(g)
-    one_minus_mu = 2.0 * (1.0 - k) * (1.0 - u) / (2.0 * k * u + 1.0 - k)
+    one_minus_mu = 2.0 * k[1] * (1.0 - u) / (2.0 * k[0] * u + k[1])
     return wp.clamp(1.0 - one_minus_mu, -1.0, 1.0)
 
 
 @wp.func
-def lobe_sample_mu(type_id: int, g: float, state: wp.uint32):
+def lobe_sample_mu(type_id: int, c: wp.vec3, state: wp.uint32):
     """Draw ``mu`` from one lobe; returns ``(mu, state)``."""
     u = wp.randf(state)
     mu = 2.0 * u - 1.0
     if type_id == 1:
-        mu = hg_sample_mu(g, u)
+        mu = hg_sample_mu(c, u)
     elif type_id == 2:
-        mu = schlick_sample_mu(g, u)
+        mu = schlick_sample_mu(c, u)
     elif type_id == 3:
         # Cornette-Shanks = 3 (1 + mu^2) / (2 (2 + g^2)) * HG <= 3 / (2 + g^2) * HG
-        mu = hg_sample_mu(g, u)
+        mu = hg_sample_mu(c, u)
         while wp.randf(state) >= 0.5 * (1.0 + mu * mu):
-            mu = hg_sample_mu(g, wp.randf(state))
+            mu = hg_sample_mu(c, wp.randf(state))
     elif type_id == 4 or type_id == 5:
         # 0.5 isotropic + 0.5 lobe; lobe density of x = (1 + mu)/2 is (n + 1) x^n
         if wp.randf(state) < 0.5:
@@ -230,12 +243,12 @@ def lobe_sample_mu(type_id: int, g: float, state: wp.uint32):
 def phase_sample_mu(p: PhaseParams, state: wp.uint32):
     """Draw ``mu`` from the (mixed) phase function; returns ``(mu, state)``."""
     t = p.type_a
-    g = p.g_a
+    c = p.shape_a
     if p.weight < 1.0:
         if wp.randf(state) >= p.weight:
             t = p.type_b
-            g = p.g_b
-    mu, state = lobe_sample_mu(t, g, state)
+            c = p.shape_b
+    mu, state = lobe_sample_mu(t, c, state)
     return mu, state
 
 
@@ -280,6 +293,26 @@ def phase_sample_kernel(p: PhaseParams, seed: int, w_in: wp.vec3,
     state = wp.rand_init(seed, tid)
     w_out, state = phase_sample_direction(p, w_in, state)
     out[tid] = wp.dot(w_in, w_out)
+
+
+@wp.kernel
+def phase_eval_directions_kernel(p: PhaseParams, w_l: wp.vec3, d: wp.array(dtype=wp.vec3),
+                                 out: wp.array(dtype=float)):
+    tid = wp.tid()
+    out[tid] = phase_eval_directions(p, w_l, d[tid])
+
+
+def eval_phase_directions_warp(spec: PhaseSpec, w_l, d: np.ndarray,
+                               device: str = "cpu") -> np.ndarray:
+    """Evaluate ``spec`` for light along ``w_l`` seen along float32 ``d``
+    ``(n, 3)`` with :func:`phase_eval_directions` on ``device``."""
+    d_wp = wp.array(np.ascontiguousarray(d, dtype=np.float32).reshape(-1, 3), dtype=wp.vec3,
+                    device=device)
+    out = wp.empty(d_wp.shape[0], dtype=float, device=device)
+    w = np.asarray(w_l, np.float32)
+    wp.launch(phase_eval_directions_kernel, dim=d_wp.shape[0],
+              inputs=[phase_params(spec), wp.vec3(*w.tolist()), d_wp, out], device=device)
+    return out.numpy()
 
 
 def eval_phase_warp(spec: PhaseSpec, mu: np.ndarray, device: str = "cpu") -> np.ndarray:

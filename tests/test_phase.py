@@ -46,14 +46,6 @@ def _name(spec):
     return f"{spec.type}({spec.g})" if "g" in PHASE_FUNCTIONS[spec.type][1] else spec.type
 
 
-def _round_g(spec):
-    """``spec`` with every g rounded to float32 (what a Warp kernel argument holds)."""
-    from dataclasses import replace
-    if spec.type == "mix":
-        return replace(spec, a=_round_g(spec.a), b=_round_g(spec.b))
-    return replace(spec, g=float(np.float32(spec.g)))
-
-
 def _sphere_integral(spec, lo=-1.0, hi=1.0, f=lambda mu: 1.0):
     """``2 pi int_lo^hi f(mu) p(mu) dmu`` by adaptive quadrature, split where the
     peaks are (mu = +-1)."""
@@ -123,8 +115,9 @@ class TestEvaluation:
         mu = np.concatenate([np.linspace(-1.0, 1.0, 513), [1 - 1e-4, -1 + 1e-4]])
         mu = mu.astype(np.float32)
         for spec in EVAL_SPECS:
-            # Warp holds g in float32: the reference takes the same rounded g
-            ref = phase_eval(_round_g(spec), mu.astype(np.float64))
+            # Warp forms g, 1 - g and 1 + g in float64 on the host: the
+            # reference is the exact g at the same float32 mu
+            ref = phase_eval(spec, mu.astype(np.float64))
             got = eval_phase_warp(spec, mu, device)
             assert np.all(np.isfinite(got)), _name(spec)
             np.testing.assert_allclose(got, ref, rtol=2e-5, err_msg=_name(spec))
@@ -169,5 +162,5 @@ class TestSampling:
             mu = sample_phase_warp(spec, self.N, seed=17 + i, device=device,
                                    w_in=(0.3, -0.8, 0.52))
             assert np.all(np.isfinite(mu)), _name(spec)
-            p_value = _chi_square_pvalue(_round_g(spec), mu.astype(np.float64))
+            p_value = _chi_square_pvalue(spec, mu.astype(np.float64))
             assert p_value > 1e-3, _name(spec)
