@@ -6,8 +6,9 @@ so ``std_error = sqrt(var / n)`` needs no Python per-sample work. A path:
 
 1. Camera ray through the pixel centre (``volgi.camera`` convention), clipped
    to the box.
-2. Free flight by delta tracking against a global majorant
-   ``sigma_bar = sigma_t_max * extinction_c``: tentative collisions at
+2. Free flight by delta tracking against a per-block majorant grid
+   (:mod:`gpu_warp.majorant`; ``majorant="global"``: one block)
+   ``sigma_bar = sigma_max(block) * extinction_c``: tentative collisions at
    exponential distances, real with probability ``sigma_t(x) / sigma_bar``.
 3. At a real collision: emission (source ``sigma_t * emission``, so the
    collision estimator adds ``w * emission``); the throughput takes the
@@ -43,7 +44,8 @@ from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .device import init_warp
-from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t, upload_medium
+from .majorant import DEFAULT_BLOCK, MajorantGrid, track, upload_majorant
+from .medium_grid import MediumGrid, sample_rgb, upload_medium
 from .phase import INV_4PI, PhaseParams, direction_about, phase_eval_directions, \
     phase_params, phase_sample_direction
 from .rays import CameraParams, camera_params, camera_ray, ray_box
@@ -51,41 +53,6 @@ from .raymarch import _device, ground_truth_flags
 
 wp = init_warp()
 
-RR_THRESHOLD_T = wp.constant(0.05)   # ratio tracking rouletted below this transmittance
-
-
-@wp.func
-def free_flight_step(t: float, dt: float):
-    """``t + dt`` that always moves forward: in float32 a step far below the
-    spacing of floats at ``t`` (a dense majorant in the empty margin of the
-    box) would round back to ``t`` and never leave; the floor of two ulps
-    (``t 2^-22``) keeps every step finite and forward."""
-    return wp.max(t + dt, t + wp.abs(t) * 2.384185791015625e-07 + 1.0e-30)
-
-
-@wp.func
-def ratio_tracking(m: MediumGrid, x: wp.vec3, w: wp.vec3, scale: float, majorant: float,
-                   state: wp.uint32):
-    """Unbiased transmittance from ``x`` along unit ``w`` to the box, for
-    extinction ``scale * sigma_t``; returns ``(T, state, lookups)`` (volume
-    lookups made, for the bench's lookups/s figure)."""
-    T = float(1.0)
-    n_look = int(0)
-    if majorant > 0.0:
-        t0, t1 = ray_box(x, w, m.box_min, m.box_max)
-        t = t0
-        while True:
-            t = free_flight_step(t, -wp.log(1.0 - wp.randf(state)) / majorant)
-            if t >= t1:
-                break
-            n_look += 1
-            T *= 1.0 - scale * sample_sigma_t(m, x + t * w) / majorant
-            if T < RR_THRESHOLD_T:
-                if wp.randf(state) * RR_THRESHOLD_T >= T:
-                    T = 0.0
-                    break
-                T = RR_THRESHOLD_T
-    return T, state, n_look
 
 
 @wp.func
@@ -106,7 +73,7 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
     light source, the sun, ambient light or emission, can reach it that way)."""
 
     @wp.kernel(enable_backward=False, module="unique")
-    def pathtrace_kernel(m: MediumGrid, cam: CameraParams, phase: PhaseParams,
+    def pathtrace_kernel(m: MediumGrid, mg: MajorantGrid, cam: CameraParams, phase: PhaseParams,
                          w_l: wp.vec3, irradiance: wp.vec3, ambient_radiance: wp.vec3,
                          background: wp.vec3, max_depth: int, rr_depth: int,
                          spp: int, seed: int,
@@ -130,28 +97,22 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
                 scale = m.extinction[c]
                 w = wp.vec3(0.0, 0.0, 0.0)
                 w[c] = 3.0
-            majorant = m.sigma_t_max * scale
             pos = o
             dir = d
             n_scatter = int(0)
             while True:
-                # --- free flight by delta tracking
+                # --- free flight by delta tracking, block by block
                 t0, t1 = ray_box(pos, dir, m.box_min, m.box_max)
-                collided = bool(False)
+                collided = int(0)
                 x = pos
-                if t1 > t0 and majorant > 0.0:
-                    t = t0
-                    while True:
-                        t = free_flight_step(t, -wp.log(1.0 - wp.randf(state)) / majorant)
-                        if t >= t1:
-                            break
+                if t1 > t0:
+                    hit, t, _T, state, n_ff = track(m, mg, pos, dir, t0, t1, scale, state, 0)
+                    if wp.static(count_lookups):
+                        n_look += wp.int64(n_ff)
+                    if hit == 1:
+                        collided = 1
                         x = pos + t * dir
-                        if wp.static(count_lookups):
-                            n_look += wp.int64(1)
-                        if wp.randf(state) * majorant < scale * sample_sigma_t(m, x):
-                            collided = True
-                            break
-                if not collided:
+                if collided == 0:
                     if n_scatter == 0:
                         L = L + wp.cw_mul(w, background)
                     else:
@@ -175,7 +136,8 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
                     p = INV_4PI
                     if wp.static(anisotropic):
                         p = phase_eval_directions(phase, w_l, dir)
-                    T_l, state, n_nee = ratio_tracking(m, x, -w_l, scale, majorant, state)
+                    s0, s1 = ray_box(x, -w_l, m.box_min, m.box_max)
+                    _hit, _t, T_l, state, n_nee = track(m, mg, x, -w_l, s0, s1, scale, state, 1)
                     if wp.static(count_lookups):
                         n_look += wp.int64(n_nee)
                     L = L + (p * T_l) * wp.cw_mul(w, irradiance)
@@ -229,7 +191,8 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
                      seed: int | None = None, target_rel_error: float | None = None,
                      progress: bool = False, *, batch_spp: int | None = None,
                      rr_depth: int = 3, trace=None, count_lookups: bool = False,
-                     method: str = "pathtrace", **options) -> RenderResult:
+                     majorant: str = "grid", method: str = "pathtrace",
+                     **options) -> RenderResult:
     """Monte Carlo path tracing of the full RTE, progressive, with std errors.
 
     Parameters
@@ -257,6 +220,10 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     count_lookups : bool
         Count volume lookups (free flight and next-event estimation) into
         ``info["volume_lookups"]`` (a separately compiled kernel).
+    majorant : {"grid", "global"}
+        Delta and ratio tracking against a per-block majorant grid
+        (:mod:`gpu_warp.majorant`, blocks of ``DEFAULT_BLOCK`` voxels) or against
+        the one global majorant; the same estimator, at different cost.
 
     Returns
     -------
@@ -273,11 +240,15 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     if spp < 2:
         raise ValueError("pathtrace: spp must be >= 2 for a standard error")
     flags = ground_truth_flags(scene, medium, features)
-    check_majorant_depth(scene, medium)
+    if majorant not in ("grid", "global"):
+        raise MethodError(f"majorant: expected grid or global, got {majorant!r}")
+    block = DEFAULT_BLOCK if majorant == "grid" else 0
+    check_majorant_depth(scene, medium, block)
     kernel = make_pathtrace_kernel(flags["sun"], flags["ambient"], flags["anisotropic"],
                                    flags["albedo_grid"], flags["emission"], flags["chromatic"],
                                    bool(count_lookups), flags["scatter"])
     m = upload_medium(medium, dev)
+    mg = upload_majorant(medium, dev, block)
     cam = camera_params(scene.camera)
     light = scene.light
     w_l = np.asarray(light.direction, dtype=np.float64)
@@ -287,7 +258,7 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     radiance_sq_sum = wp.zeros(shape, dtype=wp.vec3d, device=dev)
     lookups = wp.zeros(shape if count_lookups else (1, 1), dtype=wp.int64, device=dev)
     truncated = wp.zeros(shape, dtype=wp.int32, device=dev)      # paths cut at max_depth
-    inputs = [m, cam, phase_params(scene.medium.phase), wp.vec3(*w_l.tolist()),
+    inputs = [m, mg, cam, phase_params(scene.medium.phase), wp.vec3(*w_l.tolist()),
               wp.vec3(*light.irradiance), wp.vec3(*light.ambient),
               wp.vec3(*scene.render.background), max_depth, int(rr_depth)]
     n, batch, rel = 0, 0, math.inf
@@ -310,33 +281,37 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     info = dict(backend="warp", device=dev, method="pathtrace", spp=n, batches=batch,
                 batch_spp=batch_spp, max_depth=max_depth, rr_depth=rr_depth, seed=seed,
                 rel_error=rel, target_rel_error=target_rel_error, flags=flags,
-                majorant="global", time_s=time.perf_counter() - t_start,
+                majorant=majorant, time_s=time.perf_counter() - t_start,
                 truncated_fraction=float(truncated.numpy().sum()) / float(n * shape[0] * shape[1]))
     if count_lookups:
         info["volume_lookups"] = int(lookups.numpy().sum())
     return RenderResult(image=image, features=features, std_error=std_error, info=info)
 
 
-#: Most optical depth of the majorant across the box's diagonal the path tracer
-#: takes on: delta tracking makes that many lookups per path segment on average,
+#: Most optical depth of one majorant block across its diagonal the path tracer
+#: takes on: delta tracking makes about that many lookups to cross the block,
 #: whatever the medium's real density where the path goes. 17,000 times the
-#: densest built-in scene (frog, 57); a million lookups a segment is minutes a
-#: frame on a CPU at any image size.
+#: densest built-in scene's global figure (frog, 57); a million lookups a
+#: block is minutes a frame on a CPU at any image size.
 MAX_MAJORANT_DEPTH = 1.0e6
 
 
-def check_majorant_depth(scene: Scene, medium: GridMedium) -> None:
-    """Refuse a medium whose majorant makes every path segment cost more than
+def check_majorant_depth(scene: Scene, medium: GridMedium, block: int = DEFAULT_BLOCK) -> None:
+    """Refuse a medium whose majorant makes crossing one block cost more than
     :data:`MAX_MAJORANT_DEPTH` lookups, naming the key that sets it."""
-    diag = float(np.linalg.norm(np.subtract(medium.box_max, medium.box_min)))
-    depth = medium.sigma_t_max * diag
+    shape = medium.sigma_t.shape
+    block = max(shape) if block <= 0 else min(block, max(shape))
+    cell = np.asarray(medium.voxel_size, np.float64) * block
+    box = np.subtract(medium.box_max, medium.box_min)
+    diag = float(np.linalg.norm(np.minimum(cell, box)))
+    depth = float(medium.sigma_t_max) * max(medium.extinction) * diag
     if depth > MAX_MAJORANT_DEPTH:
         where = f"{scene.path}: " if scene.path else ""
         raise MethodError(
-            f"{where}medium.density_scale: pathtrace: the densest voxel's optical depth across "
-            f"the box is {depth:.3g}, so delta tracking would take about that many steps per "
-            f"path segment; the limit is {MAX_MAJORANT_DEPTH:.0e} (lower density_scale, or "
-            f"render this medium with raymarch_single or a slicer)")
+            f"{where}medium.density_scale: pathtrace: the densest block's optical depth is "
+            f"{depth:.3g}, so delta tracking would take about that many steps to cross it; "
+            f"the limit is {MAX_MAJORANT_DEPTH:.0e} (lower density_scale, or render this "
+            f"medium with raymarch_single or a slicer)")
 
 
 def _mean_and_std_error(radiance_sum, radiance_sq_sum, n: int):

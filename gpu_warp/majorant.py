@@ -1,0 +1,161 @@
+"""A coarse majorant grid for the path tracer's delta and ratio tracking.
+
+Delta tracking with one global majorant (the densest voxel's extinction) makes
+a path pay for the densest voxel everywhere: in the empty margin of a cloud's
+box, a flight of length ``l`` costs ``sigma_max l`` lookups for nothing. Here
+the box is cut into blocks of ``block`` voxels a side, each with the largest
+extinction any point inside it can interpolate; a ray walks the blocks with a
+3-D DDA (Amanatides and Woo) and draws its tentative collisions block by block
+with that block's majorant. The exponential distribution is memoryless, so
+restarting the draw at every block boundary with the new rate is exact: the
+estimator is the same unbiased one, and only its cost changes. Empty blocks
+cost nothing.
+
+A point's trilinear footprint reaches the voxel centres on either side of it,
+so a block's majorant is the maximum over the block dilated by one voxel
+(:func:`majorant_grid`). With ``block`` at least the volume's largest side
+there is one block and this is the global majorant.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from volgi.medium import GridMedium
+
+from .device import init_warp
+from .medium_grid import MediumGrid, sample_sigma_t
+
+wp = init_warp()
+
+#: voxels per block side of the default grid
+DEFAULT_BLOCK = 8
+#: below this transmittance, ratio tracking plays Russian roulette
+RR_THRESHOLD_T = 0.1
+
+
+@wp.struct
+class MajorantGrid:
+    """Per-block upper bounds of the achromatic extinction."""
+
+    sigma_max: wp.array3d(dtype=float)   # (bz, by, bx), 1 / world unit
+    box_min: wp.vec3                     # world (x, y, z)
+    cell: wp.vec3                        # world size of a block, (x, y, z)
+    inv_cell: wp.vec3
+    dims: wp.vec3i                       # blocks along (x, y, z)
+
+
+def majorant_grid(sigma_t: np.ndarray, block: int) -> np.ndarray:
+    """``(bz, by, bx)`` maxima of ``sigma_t`` ``(z, y, x)`` over blocks of
+    ``block`` voxels, each block dilated by one voxel on every side."""
+    if sigma_t.size == 0:
+        return np.zeros((1, 1, 1), np.float32)
+    dil = np.pad(sigma_t.astype(np.float32), 1, mode="edge")
+    for axis in range(3):          # one-voxel dilation: a running max of width 3
+        n = dil.shape[axis] - 2
+        a = np.take(dil, range(0, n), axis=axis)
+        b = np.take(dil, range(1, n + 1), axis=axis)
+        c = np.take(dil, range(2, n + 2), axis=axis)
+        dil = np.pad(np.maximum(np.maximum(a, b), c), [(1, 1) if k == axis else (0, 0)
+                                                       for k in range(3)], mode="edge")
+    dil = dil[1:-1, 1:-1, 1:-1]    # (z, y, x): max over the 3^3 neighbourhood
+    nb = [-(-s // block) for s in dil.shape]
+    padded = np.zeros([n * block for n in nb], np.float32)
+    padded[:dil.shape[0], :dil.shape[1], :dil.shape[2]] = dil
+    blocks = padded.reshape(nb[0], block, nb[1], block, nb[2], block)
+    return np.ascontiguousarray(blocks.max(axis=(1, 3, 5)))
+
+
+def upload_majorant(medium: GridMedium, device: str, block: int = DEFAULT_BLOCK) -> MajorantGrid:
+    """The :func:`majorant_grid` of ``medium`` on ``device``; ``block <= 0``
+    means one block (the global majorant)."""
+    shape = medium.sigma_t.shape
+    block = max(shape) if block <= 0 else min(int(block), max(max(shape), 1))
+    grid = majorant_grid(medium.sigma_t, max(block, 1))     # (bz, by, bx)
+    g = MajorantGrid()
+    g.sigma_max = wp.array(grid, dtype=float, device=device)
+    vox = np.asarray(medium.voxel_size, np.float64)
+    cell = vox * block
+    g.box_min = wp.vec3(*[float(v) for v in medium.box_min])
+    g.cell = wp.vec3(*cell.tolist())
+    g.inv_cell = wp.vec3(*(1.0 / cell).tolist())
+    g.dims = wp.vec3i(int(grid.shape[2]), int(grid.shape[1]), int(grid.shape[0]))
+    return g
+
+
+@wp.func
+def free_flight_step(t: float, dt: float):
+    """``t + dt`` that always moves forward: in float32 a step far below the
+    spacing of floats at ``t`` would round back to ``t`` and never leave; the
+    floor of two ulps (``t 2^-22``) keeps every step finite and forward."""
+    return wp.max(t + dt, t + wp.abs(t) * 2.384185791015625e-07 + 1.0e-30)
+
+
+@wp.func
+def _axis_setup(o: float, d: float, lo: float, cell: float, idx: int):
+    """DDA along one axis: ``(t of the next block boundary, t per block, step)``."""
+    if d > 0.0:
+        return (lo + float(idx + 1) * cell - o) / d, cell / d, 1
+    if d < 0.0:
+        return (lo + float(idx) * cell - o) / d, -cell / d, -1
+    return 1.0e30, 1.0e30, 0
+
+
+@wp.func
+def track(m: MediumGrid, g: MajorantGrid, o: wp.vec3, d: wp.vec3, t0: float, t1: float,
+          scale: float, state: wp.uint32, ratio: int):
+    """Walk ``o + t d`` over ``(t0, t1)`` block by block for extinction
+    ``scale * sigma_t``.
+
+    ``ratio == 0``: delta tracking, stops at the first real collision.
+    ``ratio == 1``: ratio tracking, multiplies the transmittance by
+    ``1 - sigma / majorant`` at every tentative collision (Russian roulette
+    below :data:`RR_THRESHOLD_T`). Returns ``(collided, t, T, state, lookups)``.
+    """
+    q = wp.cw_mul(o + t0 * d - g.box_min, g.inv_cell)
+    ix = wp.clamp(int(wp.floor(q[0])), 0, g.dims[0] - 1)
+    iy = wp.clamp(int(wp.floor(q[1])), 0, g.dims[1] - 1)
+    iz = wp.clamp(int(wp.floor(q[2])), 0, g.dims[2] - 1)
+    tnx, tsx, sx = _axis_setup(o[0], d[0], g.box_min[0], g.cell[0], ix)
+    tny, tsy, sy = _axis_setup(o[1], d[1], g.box_min[1], g.cell[1], iy)
+    tnz, tsz, sz = _axis_setup(o[2], d[2], g.box_min[2], g.cell[2], iz)
+    t = t0
+    T = float(1.0)
+    n_look = int(0)
+    while True:
+        t_exit = wp.min(wp.min(wp.min(tnx, tny), tnz), t1)
+        mu = scale * g.sigma_max[iz, iy, ix]
+        if mu > 0.0:
+            while True:
+                t = free_flight_step(t, -wp.log(1.0 - wp.randf(state)) / mu)
+                if t >= t_exit:
+                    break
+                n_look += 1
+                sigma = scale * sample_sigma_t(m, o + t * d)
+                if ratio == 0:
+                    if wp.randf(state) * mu < sigma:
+                        return int(1), t, T, state, n_look
+                else:
+                    T *= 1.0 - sigma / mu
+                    if T < RR_THRESHOLD_T:
+                        if wp.randf(state) * RR_THRESHOLD_T >= T:
+                            return int(0), t1, 0.0, state, n_look
+                        T = RR_THRESHOLD_T
+        t = wp.max(t_exit, t0)          # memoryless: draw afresh at the boundary
+        if t_exit >= t1:
+            break
+        if tnx <= tny and tnx <= tnz:
+            ix += sx
+            tnx += tsx
+            if ix < 0 or ix >= g.dims[0]:
+                break
+        elif tny <= tnz:
+            iy += sy
+            tny += tsy
+            if iy < 0 or iy >= g.dims[1]:
+                break
+        else:
+            iz += sz
+            tnz += tsz
+            if iz < 0 or iz >= g.dims[2]:
+                break
+    return int(0), t1, T, state, n_look
