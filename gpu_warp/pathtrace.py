@@ -31,9 +31,9 @@ Kernels are specialised per feature set at build time (``wp.static``).
 """
 from __future__ import annotations
 
-import functools
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -44,131 +44,14 @@ from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .device import init_warp
-from .majorant import DEFAULT_BLOCK, MajorantGrid, track, upload_majorant
-from .medium_grid import MediumGrid, sample_rgb, upload_medium
-from .phase import INV_4PI, PhaseParams, direction_about, phase_eval_directions, \
-    phase_params, phase_sample_direction
-from .rays import CameraParams, camera_params, camera_ray, ray_box
+from .majorant import DEFAULT_BLOCK, upload_majorant
+from .medium_grid import upload_medium
+from .pathtrace_kernel import make_pathtrace_kernel
+from .phase import phase_params
+from .rays import camera_params
 from .raymarch import _device, ground_truth_flags
 
 wp = init_warp()
-
-
-
-@wp.func
-def uniform_sphere(state: wp.uint32):
-    mu = 1.0 - 2.0 * wp.randf(state)
-    phi = 2.0 * wp.pi * wp.randf(state)
-    return direction_about(wp.vec3(0.0, 0.0, 1.0), mu, phi), state
-
-
-@functools.lru_cache(maxsize=None)
-def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_grid: bool,
-                          emission: bool, chromatic: bool, count_lookups: bool = False,
-                          scatter: bool = True):
-    """Build the path-tracing kernel for one feature set (cached). With
-    ``count_lookups`` it also writes the volume lookups of each pixel (the
-    bench's lookups/s figure); otherwise the counter is compiled out.
-    ``scatter``: paths continue after a collision (the medium scatters and some
-    light source, the sun, ambient light or emission, can reach it that way)."""
-
-    @wp.kernel(enable_backward=False, module="unique")
-    def pathtrace_kernel(m: MediumGrid, mg: MajorantGrid, cam: CameraParams, phase: PhaseParams,
-                         w_l: wp.vec3, irradiance: wp.vec3, ambient_radiance: wp.vec3,
-                         background: wp.vec3, max_depth: int, rr_depth: int,
-                         spp: int, seed: int,
-                         radiance_sum: wp.array2d(dtype=wp.vec3d),
-                         radiance_sq_sum: wp.array2d(dtype=wp.vec3d),
-                         lookups: wp.array2d(dtype=wp.int64),
-                         truncated: wp.array2d(dtype=wp.int32)):
-        row, col = wp.tid()
-        n_look = wp.int64(0)
-        n_cut = int(0)
-        state = wp.rand_init(seed, row * cam.width + col)
-        o, d = camera_ray(cam, row, col)
-        acc = wp.vec3d(0.0, 0.0, 0.0)
-        acc_sq = wp.vec3d(0.0, 0.0, 0.0)
-        for _s in range(spp):
-            L = wp.vec3(0.0, 0.0, 0.0)
-            w = wp.vec3(1.0, 1.0, 1.0)   # throughput per channel
-            scale = m.extinction[0]
-            if wp.static(chromatic):
-                c = wp.min(int(wp.randf(state) * 3.0), 2)
-                scale = m.extinction[c]
-                w = wp.vec3(0.0, 0.0, 0.0)
-                w[c] = 3.0
-            pos = o
-            dir = d
-            n_scatter = int(0)
-            while True:
-                # --- free flight by delta tracking, block by block
-                t0, t1 = ray_box(pos, dir, m.box_min, m.box_max)
-                collided = int(0)
-                x = pos
-                if t1 > t0:
-                    hit, t, _T, state, n_ff = track(m, mg, pos, dir, t0, t1, scale, state, 0)
-                    if wp.static(count_lookups):
-                        n_look += wp.int64(n_ff)
-                    if hit == 1:
-                        collided = 1
-                        x = pos + t * dir
-                if collided == 0:
-                    if n_scatter == 0:
-                        L = L + wp.cw_mul(w, background)
-                    else:
-                        if wp.static(ambient):
-                            L = L + wp.cw_mul(w, ambient_radiance)
-                    break
-                # --- real collision at x
-                if wp.static(emission):
-                    L = L + wp.cw_mul(w, sample_rgb(m, m.emission, x))
-                if wp.static(not scatter):
-                    break
-                if n_scatter >= max_depth:
-                    n_cut += 1
-                    break
-                albedo = m.albedo_const
-                if wp.static(albedo_grid):
-                    albedo = sample_rgb(m, m.albedo, x)
-                w = wp.cw_mul(w, albedo)
-                n_scatter += 1
-                if wp.static(sun):
-                    p = INV_4PI
-                    if wp.static(anisotropic):
-                        p = phase_eval_directions(phase, w_l, dir)
-                    s0, s1 = ray_box(x, -w_l, m.box_min, m.box_max)
-                    _hit, _t, T_l, state, n_nee = track(m, mg, x, -w_l, s0, s1, scale, state, 1)
-                    if wp.static(count_lookups):
-                        n_look += wp.int64(n_nee)
-                    L = L + (p * T_l) * wp.cw_mul(w, irradiance)
-                if n_scatter >= max_depth:
-                    if wp.static(not (ambient or emission)):
-                        break
-                if n_scatter >= rr_depth:
-                    # survival in proportion to the throughput, never capped below 1:
-                    # a cap kills conserving paths (albedo 1) at a fixed rate and
-                    # hands the survivors weights that grow without bound
-                    q = wp.min(wp.max(wp.max(w[0], w[1]), w[2]), 1.0)
-                    if wp.randf(state) >= q:
-                        break
-                    w = w / q
-                if wp.max(wp.max(w[0], w[1]), w[2]) <= 0.0:
-                    break
-                if wp.static(anisotropic):
-                    dir, state = phase_sample_direction(phase, dir, state)
-                else:
-                    dir, state = uniform_sphere(state)
-                pos = x
-            Ld = wp.vec3d(wp.float64(L[0]), wp.float64(L[1]), wp.float64(L[2]))
-            acc = acc + Ld
-            acc_sq = acc_sq + wp.cw_mul(Ld, Ld)
-        radiance_sum[row, col] = radiance_sum[row, col] + acc
-        radiance_sq_sum[row, col] = radiance_sq_sum[row, col] + acc_sq
-        if wp.static(count_lookups):
-            lookups[row, col] = lookups[row, col] + n_look
-        truncated[row, col] = truncated[row, col] + n_cut
-
-    return pathtrace_kernel
 
 
 def _batch_seed(seed: int, batch: int) -> int:
@@ -186,19 +69,77 @@ def relative_error(image: np.ndarray, std_error: np.ndarray) -> float:
     return rms / mean if mean > 0 else (0.0 if rms == 0 else math.inf)
 
 
+@dataclass
+class PathBuffers:
+    """The per-pixel sums a batch adds to, on the device (``(H, W)`` each)."""
+
+    radiance_sum: object       # vec3d, float64 RGB
+    radiance_sq_sum: object    # vec3d
+    lookups: object            # int64 (or a (1, 1) dummy)
+    truncated: object          # int32: paths cut at max_depth
+    aov_albedo: object         # vec3d (or a (1, 1) dummy)
+    aov_normal: object
+
+    @classmethod
+    def zeros(cls, shape, dev, count_lookups: bool, aov: bool) -> "PathBuffers":
+        one = (1, 1)
+        return cls(wp.zeros(shape, dtype=wp.vec3d, device=dev),
+                   wp.zeros(shape, dtype=wp.vec3d, device=dev),
+                   wp.zeros(shape if count_lookups else one, dtype=wp.int64, device=dev),
+                   wp.zeros(shape, dtype=wp.int32, device=dev),
+                   wp.zeros(shape if aov else one, dtype=wp.vec3d, device=dev),
+                   wp.zeros(shape if aov else one, dtype=wp.vec3d, device=dev))
+
+    def outputs(self) -> list:
+        return [self.radiance_sum, self.radiance_sq_sum, self.lookups, self.truncated,
+                self.aov_albedo, self.aov_normal]
+
+
+def _run_batches(kernel, inputs, buf: PathBuffers, shape, dev: str, spp: int, batch_spp: int,
+                 seed: int, target_rel_error, progress: bool):
+    """Launch batches of ``batch_spp`` samples until ``spp`` or the target
+    relative error; returns ``(n, batches, image, std_error, rel_error)``."""
+    n, batch, rel = 0, 0, math.inf
+    image = std_error = None
+    while n < spp:
+        k = min(batch_spp, spp - n)
+        wp.launch(kernel, dim=shape, inputs=inputs + [k, _batch_seed(seed, batch)]
+                  + buf.outputs(), device=dev)
+        n += k
+        batch += 1
+        if target_rel_error is not None or progress or n >= spp:
+            image, std_error = _mean_and_std_error(buf.radiance_sum, buf.radiance_sq_sum, n)
+            rel = relative_error(image, std_error)
+            if progress:
+                print(f"pathtrace: {n} spp, relative error {rel:.3g}")
+            if target_rel_error is not None and n >= 2 * batch_spp and rel < target_rel_error:
+                break
+    return n, batch, image, std_error, rel
+
+
+def _kernel_inputs(scene: Scene, medium: GridMedium, dev: str, block: int, max_depth: int,
+                   rr_depth: int):
+    """The kernel's leading arguments (medium, majorants, camera, light, limits)."""
+    light = scene.light
+    w_l = np.asarray(light.direction, dtype=np.float64)
+    w_l = w_l / np.linalg.norm(w_l)
+    return [upload_medium(medium, dev), upload_majorant(medium, dev, block),
+            camera_params(scene.camera), phase_params(scene.medium.phase),
+            wp.vec3(*w_l.tolist()), wp.vec3(*light.irradiance), wp.vec3(*light.ambient),
+            wp.vec3(*scene.render.background), max_depth, int(rr_depth)]
+
+
 def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Features,
                      spp: int | None = None, max_depth: int | None = None,
                      seed: int | None = None, target_rel_error: float | None = None,
                      progress: bool = False, *, batch_spp: int | None = None,
                      rr_depth: int = 3, trace=None, count_lookups: bool = False,
-                     majorant: str = "grid", method: str = "pathtrace",
+                     majorant: str = "grid", aov: bool = False, method: str = "pathtrace",
                      **options) -> RenderResult:
     """Monte Carlo path tracing of the full RTE, progressive, with std errors.
 
     Parameters
     ----------
-    scene : Scene
-    medium : GridMedium
     device : str
         Warp device (``"cpu"``, ``"cuda:0"``) or backend name.
     features : Features
@@ -224,12 +165,17 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
         Delta and ratio tracking against a per-block majorant grid
         (:mod:`gpu_warp.majorant`, blocks of ``DEFAULT_BLOCK`` voxels) or against
         the one global majorant; the same estimator, at different cost.
+    aov : bool
+        Also return the first collision's mean albedo and normal per pixel in
+        ``info["aov_albedo"]``, ``info["aov_normal"]`` (the denoiser's guides).
 
     Returns
     -------
     RenderResult
         ``image`` (H, W, 3) float32 mean radiance, ``std_error`` (H, W, 3)
-        float32, ``info`` with ``spp``, ``batches``, ``rel_error``, ``time_s``.
+        float32, ``info`` with ``spp``, ``batches``, ``rel_error``, ``time_s``,
+        ``truncated_fraction`` (paths cut at ``max_depth``: a bias the
+        standard error does not show).
     """
     dev = _device(device)
     t_start = time.perf_counter()
@@ -239,52 +185,30 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     batch_spp = int(batch_spp or min(spp, 16))
     if spp < 2:
         raise ValueError("pathtrace: spp must be >= 2 for a standard error")
-    flags = ground_truth_flags(scene, medium, features)
     if majorant not in ("grid", "global"):
         raise MethodError(f"majorant: expected grid or global, got {majorant!r}")
     block = DEFAULT_BLOCK if majorant == "grid" else 0
     check_majorant_depth(scene, medium, block)
+    flags = ground_truth_flags(scene, medium, features)
     kernel = make_pathtrace_kernel(flags["sun"], flags["ambient"], flags["anisotropic"],
                                    flags["albedo_grid"], flags["emission"], flags["chromatic"],
-                                   bool(count_lookups), flags["scatter"])
-    m = upload_medium(medium, dev)
-    mg = upload_majorant(medium, dev, block)
-    cam = camera_params(scene.camera)
-    light = scene.light
-    w_l = np.asarray(light.direction, dtype=np.float64)
-    w_l = w_l / np.linalg.norm(w_l)
-    shape = (cam.height, cam.width)
-    radiance_sum = wp.zeros(shape, dtype=wp.vec3d, device=dev)     # (H, W) of RGB, float64
-    radiance_sq_sum = wp.zeros(shape, dtype=wp.vec3d, device=dev)
-    lookups = wp.zeros(shape if count_lookups else (1, 1), dtype=wp.int64, device=dev)
-    truncated = wp.zeros(shape, dtype=wp.int32, device=dev)      # paths cut at max_depth
-    inputs = [m, mg, cam, phase_params(scene.medium.phase), wp.vec3(*w_l.tolist()),
-              wp.vec3(*light.irradiance), wp.vec3(*light.ambient),
-              wp.vec3(*scene.render.background), max_depth, int(rr_depth)]
-    n, batch, rel = 0, 0, math.inf
-    image = std_error = None
-    while n < spp:
-        k = min(batch_spp, spp - n)
-        wp.launch(kernel, dim=shape, inputs=inputs + [k, _batch_seed(seed, batch),
-                                                      radiance_sum, radiance_sq_sum, lookups,
-                                                      truncated],
-                  device=dev)
-        n += k
-        batch += 1
-        if target_rel_error is not None or progress or n >= spp:
-            image, std_error = _mean_and_std_error(radiance_sum, radiance_sq_sum, n)
-            rel = relative_error(image, std_error)
-            if progress:
-                print(f"pathtrace: {n} spp, relative error {rel:.3g}")
-            if target_rel_error is not None and n >= 2 * batch_spp and rel < target_rel_error:
-                break
+                                   bool(count_lookups), flags["scatter"], bool(aov))
+    inputs = _kernel_inputs(scene, medium, dev, block, max_depth, rr_depth)
+    shape = (scene.camera.height, scene.camera.width)
+    buf = PathBuffers.zeros(shape, dev, count_lookups, aov)
+    n, batch, image, std_error, rel = _run_batches(kernel, inputs, buf, shape, dev, spp,
+                                                   batch_spp, seed, target_rel_error, progress)
     info = dict(backend="warp", device=dev, method="pathtrace", spp=n, batches=batch,
                 batch_spp=batch_spp, max_depth=max_depth, rr_depth=rr_depth, seed=seed,
                 rel_error=rel, target_rel_error=target_rel_error, flags=flags,
                 majorant=majorant, time_s=time.perf_counter() - t_start,
-                truncated_fraction=float(truncated.numpy().sum()) / float(n * shape[0] * shape[1]))
+                truncated_fraction=float(buf.truncated.numpy().sum()) / float(n * shape[0]
+                                                                               * shape[1]))
     if count_lookups:
-        info["volume_lookups"] = int(lookups.numpy().sum())
+        info["volume_lookups"] = int(buf.lookups.numpy().sum())
+    if aov:
+        info["aov_albedo"] = (buf.aov_albedo.numpy() / n).astype(np.float32)
+        info["aov_normal"] = (buf.aov_normal.numpy() / n).astype(np.float32)
     return RenderResult(image=image, features=features, std_error=std_error, info=info)
 
 

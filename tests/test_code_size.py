@@ -18,7 +18,12 @@ MAX_FILE_LINES = 500
 MAX_FUNCTION_LINES = 80
 
 # "path:function" -> why it is one body
-LONG_KERNELS: dict[str, str] = {}
+_PATH_LOOP = ("the path loop carries throughput, position, direction and RNG state from "
+              "stage to stage, and Warp functions hand state back only by value")
+LONG_KERNELS: dict[str, str] = {
+    "gpu_warp/pathtrace_kernel.py:make_pathtrace_kernel": _PATH_LOOP,
+    "gpu_warp/pathtrace_kernel.py:pathtrace_kernel": _PATH_LOOP,
+}
 
 
 def python_files():
