@@ -109,7 +109,7 @@ def _run_batches(kernel, inputs, buf: PathBuffers, shape, dev: str, spp: int, ba
         batch += 1
         if target_rel_error is not None or progress or n >= spp:
             image, std_error = _mean_and_std_error(buf.radiance_sum, buf.radiance_sq_sum, n)
-            rel = relative_error(image, std_error)
+            rel = relative_error(image, std_error) if std_error is not None else math.inf
             if progress:
                 print(f"pathtrace: {n} spp, relative error {rel:.3g}")
             if target_rel_error is not None and n >= 2 * batch_spp and rel < target_rel_error:
@@ -183,10 +183,9 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     max_depth = int(scene.render.max_depth if max_depth is None else max_depth)
     seed = int(scene.render.seed if seed is None else seed)
     batch_spp = int(batch_spp or min(spp, 16))
-    if spp < 2:
-        raise ValueError("pathtrace: spp must be >= 2 for a standard error")
-    if majorant not in ("grid", "global"):
-        raise MethodError(f"majorant: expected grid or global, got {majorant!r}")
+    if spp < 1 or majorant not in ("grid", "global"):
+        raise MethodError("pathtrace: expected spp >= 1 and majorant grid or global, got "
+                          f"spp={spp}, majorant={majorant!r}")
     block = DEFAULT_BLOCK if majorant == "grid" else 0
     check_majorant_depth(scene, medium, block)
     flags = ground_truth_flags(scene, medium, features)
@@ -242,7 +241,9 @@ def _mean_and_std_error(radiance_sum, radiance_sq_sum, n: int):
     s = radiance_sum.numpy().astype(np.float64)        # (H, W, 3)
     s2 = radiance_sq_sum.numpy().astype(np.float64)
     mean = s / n
-    var = np.maximum(s2 - n * mean * mean, 0.0) / max(n - 1, 1)
+    if n < 2:     # one sample has no spread to measure: no standard error
+        return np.nan_to_num(mean, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32), None
+    var = np.maximum(s2 - n * mean * mean, 0.0) / (n - 1)
     std_error = np.sqrt(var / n)
     clean = lambda a: np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)  # noqa: E731
     return clean(mean), clean(std_error)

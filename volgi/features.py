@@ -104,12 +104,12 @@ def plan_features(scene: Scene, method: str | None = None, medium=None) -> Featu
     emission = med.emission is not None or (medium is not None and medium.emission is not None)
     # light reaches a scattering medium from every source: the sun, ambient
     # light and, for a method that carries scattered light, emission
-    sources = sun or scene.light.has_ambient or (emission and info.is_ground_truth)
+    sources = sun or scene.light.has_ambient or (emission and info.full_transport)
     scattering = lit and not albedo_zero and sources
     # only the sun is attenuated slice by slice: ambient light is unshadowed
-    light_pass = scattering and info.light_pass and (sun or info.is_ground_truth)
+    light_pass = scattering and info.light_pass and (sun or info.full_transport)
     chromatic = light_pass and med.chromatic_extinction
-    indirect = scattering and info.indirect and (sun or info.is_ground_truth)
+    indirect = scattering and info.indirect and (sun or info.full_transport)
     return Features(
         scattering=scattering,
         light_pass=light_pass,

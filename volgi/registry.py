@@ -61,8 +61,9 @@ class MethodInfo:
     ----------
     name, summary : str
     kind : str
-        ``local`` (no light transport), ``slicer`` (a real-time approximation)
-        or ``ground_truth`` (what the approximations are measured against).
+        ``local`` (no light transport), ``slicer`` (a real-time approximation),
+        ``denoised`` (a low-spp path tracer with a denoiser: the rival) or
+        ``ground_truth`` (what the approximations are measured against).
     lit : bool
         Light from the sun is scattered towards the eye.
     light_pass : bool
@@ -101,6 +102,11 @@ class MethodInfo:
     def is_ground_truth(self) -> bool:
         return self.kind == "ground_truth"
 
+    @property
+    def full_transport(self) -> bool:
+        """Light from every source takes every path (the path tracers)."""
+        return self.kind in ("ground_truth", "denoised")
+
 
 _HALF_ANGLE = {"cpu": "cpu_reference.slicer:render_half_angle",
                "warp": "gpu_warp.slicer:render_half_angle"}
@@ -136,6 +142,10 @@ METHODS: dict[str, MethodInfo] = {m.name: m for m in (
                "ground_truth", lit=True, light_pass=True, indirect=True,
                reference="pathtrace",
                entry={"warp": "gpu_warp.pathtrace:render_pathtrace"}, sweep=("spp",)),
+    MethodInfo("pathtrace_oidn", "the rival: path tracing at a few spp + Intel Open Image Denoise",
+               "denoised", lit=True, light_pass=True, indirect=True,
+               reference="pathtrace",
+               entry={"warp": "gpu_warp.denoise:render_pathtrace_denoised"}, sweep=("spp",)),
 )}
 
 

@@ -1,0 +1,77 @@
+"""The rival a user would pick today: a low-spp path tracer with a denoiser.
+
+``pathtrace_oidn`` renders :func:`gpu_warp.pathtrace.render_pathtrace` at a
+few samples per pixel and hands the image to Intel Open Image Denoise
+(``pyoidn``, its ``RT`` filter with ``hdr=True``: the input is linear
+radiance), optionally with the first collision's albedo and normal as guides
+(``aux``; measured on the cloud at 128x128 and 1-64 spp they do not help:
+relative L2 0.0953 with them against 0.0935 without at 4 spp, so they are off
+by default). On a CUDA backend the denoiser runs on OIDN's CUDA device
+(Torch CUDA tensors), elsewhere on its CPU device. The frame time includes the
+denoiser. The result is biased (a denoiser trades noise for blur), so it has
+no standard error; the bench scores it against the converged path tracer like
+any approximation.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from volgi.errors import MethodError
+from volgi.features import Features
+from volgi.medium import GridMedium
+from volgi.results import RenderResult
+from volgi.scene import Scene
+
+from .pathtrace import render_pathtrace
+
+
+def oidn_denoise(color: np.ndarray, albedo=None, normal=None, cuda: bool = False) -> np.ndarray:
+    """Denoise ``(H, W, 3)`` float32 linear radiance with OIDN's ``RT`` filter
+    (``hdr=True``), on OIDN's CUDA device when ``cuda`` (via Torch tensors)."""
+    try:
+        import pyoidn
+    except ImportError as exc:   # an optional dependency of the rival only
+        raise MethodError("pathtrace_oidn: needs pyoidn (pip install pyoidn)") from exc
+    guides = [np.ascontiguousarray(a, np.float32) if a is not None else None
+              for a in (albedo, normal)]
+    if guides[0] is not None:
+        guides[0] = np.clip(guides[0], 0.0, 1.0)
+    if guides[1] is not None:
+        guides[1] = np.clip(guides[1], -1.0, 1.0)
+    rgb = np.ascontiguousarray(np.maximum(color, 0.0), np.float32)
+    if cuda:
+        import torch
+        to = lambda a: None if a is None else torch.from_numpy(a).cuda()  # noqa: E731
+        out = pyoidn.denoise(to(rgb), to(guides[0]), to(guides[1]), hdr=True)
+        return out.cpu().numpy()
+    return pyoidn.denoise(rgb, guides[0], guides[1], hdr=True)
+
+
+def render_pathtrace_denoised(scene: Scene, medium: GridMedium, device: str,
+                              features: Features, *, method: str = "pathtrace_oidn",
+                              trace=None, progress: bool = False, spp: int | None = None,
+                              aux: bool = False, seed: int | None = None,
+                              **options) -> RenderResult:
+    """Path-trace at ``spp`` (default ``scene.render.spp``) and denoise.
+
+    ``aux``: pass the first collision's albedo and normal to the denoiser.
+    ``info`` has ``pathtrace_seconds`` and ``denoise_seconds``; ``seconds`` is
+    their sum (the frame time of the rival).
+    """
+    t0 = time.perf_counter()
+    spp = int(scene.render.spp if spp is None else spp)
+    noisy = render_pathtrace(scene, medium, device, features, spp=spp, seed=seed, aov=aux,
+                             progress=progress, **options)
+    t1 = time.perf_counter()
+    albedo = noisy.info.pop("aov_albedo", None)
+    normal = noisy.info.pop("aov_normal", None)
+    image = oidn_denoise(noisy.image, albedo, normal, cuda=str(device).startswith("cuda"))
+    t2 = time.perf_counter()
+    image = np.nan_to_num(image, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
+    info = {**noisy.info, "method": method, "aux": bool(aux), "noisy_rel_error":
+            noisy.info.get("rel_error"), "pathtrace_seconds": t1 - t0,
+            "denoise_seconds": t2 - t1, "seconds": t2 - t0}
+    info.pop("rel_error", None)
+    return RenderResult(image=image, features=features, std_error=None, info=info)
