@@ -142,8 +142,10 @@ def index_text(name: str, idx: tuple, axes: Sequence[str] = ()) -> str:
 # --- calling the student ---------------------------------------------------------
 
 
-def call(check: str, case: str, fn: Callable, *args, inputs: Optional[dict] = None, **kwargs):
-    """Call a student's function; its exceptions become failures of ``case``.
+def call(check: str, case: str, fn: Callable, *args, inputs: Optional[dict] = None,
+         hint: Optional[str] = None, **kwargs):
+    """Call a student's function; its exceptions become failures of ``case``
+    (with ``hint``, when the case suggests why it raised).
 
     Floating-point warnings are silenced (a NaN is judged in the output, where
     the message can say which element).
@@ -156,7 +158,7 @@ def call(check: str, case: str, fn: Callable, *args, inputs: Optional[dict] = No
     except CheckFailed:
         raise
     except Exception as e:  # the student's bug, reported as the case it broke
-        raise CheckFailed(check, case, inputs=inputs,
+        raise CheckFailed(check, case, inputs=inputs, hint=hint,
                           detail=f"raised {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
                           ) from e
 

@@ -403,24 +403,29 @@ def check_sample_mix(sample_mix, seed: int = 0, n: int = 200_000) -> Passed:
 
 
 def phase_with(hg, mie_hazy=None, mie_murky=None, mix=None):
-    """The renderer's ``phase_eval(spec, mu)`` with the student's functions for
-    the lobes they wrote (the reference's for the others)."""
+    """The renderer's per-pixel phase stage, ``phase_eval_directions(spec, w_l,
+    d)``, with the student's functions for the lobes they wrote (the
+    reference's for the others), evaluated at ``mu = dot(w_l, -d)``."""
     own = {"hg": lambda spec, mu: hg(mu, float(spec.g))}
     if mie_hazy is not None:
         own["mie_hazy"] = lambda spec, mu: mie_hazy(mu)
     if mie_murky is not None:
         own["mie_murky"] = lambda spec, mu: mie_murky(mu)
+    reference = _phase.phase_eval
 
     def phase_eval(spec, mu):
-        mu = np.asarray(mu)
         if spec.type == "mix":
             w = float(spec.weight)
             pa, pb = (lambda m: phase_eval(spec.a, m)), (lambda m: phase_eval(spec.b, m))
             return mix(mu, w, pa, pb) if mix is not None else w * pa(mu) + (1 - w) * pb(mu)
         if spec.type in own:
             return own[spec.type](spec, mu)
-        return _phase.phase_eval(spec, mu)
-    return phase_eval
+        return reference(spec, mu)
+
+    def phase_eval_directions(spec, w_l, d):
+        mu, _, _ = _phase.cosine_terms(w_l, d)
+        return phase_eval(spec, np.asarray(mu))
+    return phase_eval_directions
 
 
 def check_render(hg) -> Passed:
@@ -431,7 +436,7 @@ def check_render(hg) -> Passed:
     own error (``_hg_tolerance`` at g = 0.4, about 5e-6) doubled."""
     scene, medium = builtin("wax_back", pixels=20, slices=20, volume=20, light_buffer=20)
     want = render(scene, "multiple", "numpy", medium=medium).image
-    with student_stages(phase_eval=phase_with(hg)):
+    with student_stages(phase_eval_directions=phase_with(hg)):
         got = render(scene, "multiple", "numpy", medium=medium).image
     tol = Tolerance(rtol=2 * _hg_tolerance(0.4, F32).rtol, why="the phase values' float32 error")
     comp = compare("render", "wax lit from behind, multiple", "image", got, want, tol,

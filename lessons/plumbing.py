@@ -34,7 +34,7 @@ STAGES = {
     "calc_vectors": ((_frame, "calc_vectors"),),
     "slice_planes": ((_frame, "slice_planes"),),
     "attenuate": ((_light_buffer, "draw_slice_light_view_direct"),),
-    "phase_eval": ((_frame_setup, "phase_eval"),),
+    "phase_eval_directions": ((_frame_setup, "phase_eval_directions"),),
     "tap_pattern": ((_light_buffer, "tap_pattern"),),
     "blur_light_buffer": ((_light_buffer, "blur_light_buffer"),),
     "indirect_extinction": ((_light_buffer, "indirect_extinction"),),

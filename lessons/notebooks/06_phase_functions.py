@@ -115,7 +115,7 @@ setups = [("HG, lit from behind", -d_v + np.array([0.25, -0.35, 0.0])),
           ("HG, lit from the front", d_v + np.array([-0.2, -0.4, 0.0])),
           ("HG, lit 45 degrees from above", np.array([1.0, -1.0, 0.0]))]
 images, titles = [], []
-stages = {"phase_eval": phase_with(hg, mie_hazy, mie_murky, mix)}
+stages = {"phase_eval_directions": phase_with(hg, mie_hazy, mie_murky, mix)}
 for title, direction in setups:
     with student_stages(**stages):
         images.append(render(scenes.with_light(scene, direction), "multiple", "numpy",
