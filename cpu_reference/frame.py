@@ -24,7 +24,7 @@ from volgi.scene import Scene
 from .backend import Backend
 from .geometry import light_rays_on_slice, light_texel_rays, project_to_light_buffer
 from .medium_grid import MediumArrays, upload_medium
-from .phase import phase_eval
+from .phase import phase_eval_directions
 from .sampling import world_to_grid
 
 
@@ -110,8 +110,9 @@ def setup_eye_rays(B: Backend, scene: Scene, medium: GridMedium, features: Featu
         dot_wl = (up(o @ light.w_l), up(d @ light.w_l))
     phase = None
     if features.anisotropic:
-        mu = np.clip(-(d @ np.asarray(scene.light.direction, np.float64)), -1.0, 1.0)  # cos_theta
-        phase = up(phase_eval(scene.medium.phase, mu)[:, None])
+        # the angle from the two directions, 1 - mu formed without cancellation
+        w_l = np.asarray(scene.light.direction, np.float64)
+        phase = up(phase_eval_directions(scene.medium.phase, w_l[None, :], d)[:, None])
     return EyeRays(
         s_lo=up(s_lo, np.float64), s_hi=up(s_hi, np.float64),
         o_dot_h=up(o_dot_h, np.float64), d_dot_h=up(d_dot_h, np.float64),

@@ -68,8 +68,8 @@ def draw_slice(B: Backend, F: Frame, i: int, light: Optional[LightState], C, T,
         albedo = sample_albedo(xp, M.albedo, M.albedo_const, M.shape, g)
     if method == "emission_absorption":
         # local colour only: what the sample would scatter of unshadowed light,
-        # isotropically; no light transport, no phase function.
-        s = s + albedo * F.E * P_INDIRECT
+        # sun and ambient, isotropically; no light transport, no phase function.
+        s = s + albedo * (F.E * P_INDIRECT + F.ambient)
     elif features.scattering:
         if light is not None:
             tu = xp.take(E.uv0[0], idx) + t * xp.take(E.duv[0], idx)

@@ -59,7 +59,7 @@ from .light_buffer import (make_draw_slice_light_view_kernel, make_lookup_direct
                            make_lookup_indirect, make_sweep_light_buffer_kernel, tap_offsets)
 from .medium_grid import MediumGrid, sigma_texture, upload_medium
 from .methods import render_with_renderer
-from .phase import PhaseParams, phase_eval, phase_params
+from .phase import PhaseParams, phase_eval_terms, phase_params
 from .rays import camera_ray
 from .sampling import make_sample_albedo, sample_sigma, trilinear
 from .shading import P_INDIRECT, surface_shading
@@ -92,8 +92,8 @@ def make_draw_slice(k: KernelSpec):
         albedo = sample_albedo(medium.albedo, fc.albedo_const, g)
         s = wp.vec3(0.0)
         if wp.static(k.emission_absorption):
-            # local colour only: unshadowed light scattered isotropically
-            s = wp.cw_mul(albedo, fc.E) * P_INDIRECT
+            # local colour only: unshadowed light, sun and ambient, scattered isotropically
+            s = wp.cw_mul(albedo, fc.E * P_INDIRECT + fc.ambient)
         if wp.static(scatters):
             tu = uv[0] + t * uv[2]
             tv = uv[1] + t * uv[3]
@@ -132,8 +132,15 @@ def make_pixel_phase(anisotropic: bool):
         if wp.static(anisotropic):
             row = p // fc.camera.width
             o, d = camera_ray(fc.camera, row, p - row * fc.camera.width)
-            mu = wp.clamp(-wp.dot(d, fc.light.w_l), wp.float64(-1.0), wp.float64(1.0))  # cos_theta
-            return phase_eval(phase, float(mu))
+            # 1 - mu and 1 + mu from the float64 directions, without cancellation,
+            # before anything is rounded to float32 (cpu_reference.phase.cosine_terms)
+            s = fc.light.w_l + d
+            t = fc.light.w_l - d
+            one_minus_mu = wp.float64(0.5) * wp.dot(s, s)
+            one_plus_mu = wp.float64(0.5) * wp.dot(t, t)
+            mu = wp.clamp(wp.float64(0.5) * (one_plus_mu - one_minus_mu), wp.float64(-1.0),
+                          wp.float64(1.0))
+            return phase_eval_terms(phase, float(mu), float(one_minus_mu), float(one_plus_mu))
         return P_INDIRECT
 
     return pixel_phase

@@ -102,3 +102,16 @@ def test_reference_command_caches_a_ground_truth(scene_file, tmp_path, capsys, m
     assert "cache miss" in first and ".npz" in first
     assert main(args) == 0
     assert "cache hit" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("flags, name", [
+    (["--width", "100000", "--height", "100000"], "--width"),
+    (["--slices", "1000000000"], "--slices"),
+    (["--light-buffer", "100000"], "--light-buffer"),
+])
+def test_flags_past_the_limits_refused_naming_the_flag(flags, name, tmp_path, capsys):
+    """Sizes from the command line get the scene file's limits and memory
+    estimate before anything is allocated (issue 11, item 5)."""
+    assert main(["render", "cloud", *flags, "-o", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert name in err and "\n" not in err and not (tmp_path / "x.png").exists()

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from skimage.metrics import normalized_root_mse
 
 from cpu_reference.phase import cosine_terms, phase_eval
 from gpu_warp.pathtrace import MAX_MAJORANT_DEPTH
@@ -73,6 +74,26 @@ def test_raymarch_forward_peak_within_the_single_scattering_bound():
     assert img.max() > 0.01 * bound.max()        # not trivially dark
 
 
+@pytest.mark.parametrize("g, toward", [(0.9999, 1.0), (0.99999, 1.0), (-0.9999, -1.0), (0.999, 1.0)])
+@pytest.mark.parametrize("method", ["single", "shadowed"])
+def test_slicers_agree_on_forward_peaked_lobes(g, toward, method):
+    """numpy and warp-cpu on HG |g| -> 1, fov 1 degree, lit from behind (or
+    from the front for g < 0): the probe found 0.36 relative L2 between them;
+    with 1 - mu formed from the float64 directions on both sides they agree to
+    float32 rounding (1e-5), and stay within the bound albedo E p(mu)."""
+    cam = CameraSpec(position=(0.0, 0.0, 3.0), target=(0.0, 0.0, 0.0), fov=1.0,
+                     width=16, height=16)
+    light = LightSpec(direction=(0.0, 0.0, toward), irradiance=(1.0, 1.0, 1.0))
+    sc = _scene(phase=PhaseSpec("hg", g=g), camera=cam, light=light)
+    a = render(sc, method, "numpy").image
+    b = render(sc, method, "warp-cpu").image
+    assert normalized_root_mse(a, b) < 1e-5
+    _, d = camera_rays(cam)
+    bound = 0.9 * phase_eval(sc.medium.phase, *cosine_terms(
+        np.asarray(light.direction), d.reshape(-1, 3))).reshape(16, 16, 1)
+    assert np.all(b <= bound * (1 + 1e-4))
+
+
 # --- 2. the path tracer on dense media ----------------------------------------
 
 def test_pathtrace_refuses_a_majorant_it_cannot_traverse():
@@ -119,17 +140,18 @@ AMBIENT_ONLY = LightSpec(direction=(0.0, 0.0, 1.0), irradiance=(0.0, 0.0, 0.0),
                          ambient=(1.0, 1.0, 1.0))
 
 
-@pytest.mark.parametrize("method", ["single", "shadowed", "multiple", "shadow_volume",
-                                    "raymarch_single"])
+@pytest.mark.parametrize("method", ["emission_absorption", "single", "shadowed", "multiple",
+                                    "shadow_volume", "raymarch_single"])
 def test_ambient_light_is_kept_when_the_sun_is_off(method):
     """Furnace with the sun exactly off (irradiance 0): the slicers' ambient
     model (unshadowed albedo * ambient) over a white background gives 1
     everywhere, as it does at irradiance 1e-30 (it gave 0.0085)."""
     sc = _scene(albedo=1.0, light=AMBIENT_ONLY, size=8,
                 render_kw=dict(background=(1.0, 1.0, 1.0)))
-    backend = "warp-cpu" if method == "raymarch_single" else "numpy"
-    img = render(sc, method, backend).image
-    np.testing.assert_allclose(img, 1.0, atol=1e-5)
+    backends = ["warp-cpu"] if method == "raymarch_single" else ["numpy", "warp-cpu"]
+    for backend in backends:
+        img = render(sc, method, backend).image
+        np.testing.assert_allclose(img, 1.0, atol=1e-5, err_msg=backend)
 
 
 def test_emission_scatters_without_the_sun():

@@ -19,7 +19,7 @@ from lessons.cli import add_parser as add_lesson
 from .imageio import save_npy, save_png
 from .registry import BACKENDS, GROUND_TRUTH_METHODS, METHODS, WARP_BACKENDS
 from .render import render
-from .scene_io import load_scene
+from .scene_io import check_limits, load_scene
 from .scenes import builtin_scenes, scene_path
 
 EPILOG = """examples:
@@ -42,6 +42,11 @@ def _positive_int(text: str) -> int:
     return v
 
 
+#: what a scene key is called on the command line, for messages about a flag
+FLAG_NAMES = {"render.slices": "--slices", "render.light_buffer": "--light-buffer",
+              "render.spp": "--spp", "camera.width": "--width", "camera.height": "--height"}
+
+
 def _load(scene_arg: str, args):
     scene = load_scene(scene_path(scene_arg))
     changes = {}
@@ -62,6 +67,8 @@ def _load(scene_arg: str, args):
         cam["height"] = args.height
     if cam:
         scene = scene.with_camera(**cam)
+    if changes or cam:   # the flags get the scene file's limits and memory estimate
+        check_limits(scene, names=FLAG_NAMES)
     return scene
 
 
