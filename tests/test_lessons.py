@@ -20,7 +20,7 @@ from lessons.course import (LESSONS, lesson, load_functions, notebook_path, run_
 from volgi.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
-BUILT = (1, 2, 3, 4, 5, 6)
+BUILT = (1, 2, 3, 4, 5, 6, 7)
 
 
 def test_the_course_has_ten_lessons_with_their_files():
@@ -49,6 +49,8 @@ def test_starters_pass_nothing_and_say_what_is_missing(n):
     functions, problems = load_functions(n, starters_dir(n))
     assert not problems
     for name, fn in functions.items():
+        if not getattr(fn, "__module__", "").startswith("volgi_student_"):
+            continue                      # a helper the starter imports (lesson 7's lookup)
         args = [None] * len(inspect.signature(fn).parameters)
         with pytest.raises(NotImplementedError):
             fn(*args)

@@ -1,0 +1,120 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent,ipynb
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Lesson 7: Approximate multiple scattering, the blur
+#
+# The seed's next step: "light is scattered multiple times before it reaches the
+# eye". Kniss et al. carry a second quantity in the light buffer, the *indirect*
+# light, and approximate its many forward scatterings by a blur: in each light
+# pass, every texel of the next slice averages `K` taps of this slice's indirect
+# light over a disk of radius `r = ds tan(cone)` (the cone of forward-scattered
+# light), then attenuates it. The seed's slide shows the other placement too,
+# "sample light buffer multiple times jittered around the original position": blur
+# when the eye pass *reads* the light buffer. This project has both
+# (`render.blur = "propagate" | "lookup"`).
+#
+# Two things must hold whatever the pattern: a constant buffer stays constant (a
+# blur moves light, it makes none), and `K = 1` is no blur at all.
+#
+# Your files: `tap_pattern.py` (the taps) and `blur.py` (the radius and the blur).
+
+# %%
+import math
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+import array_api_compat.numpy as xp
+import cpu_reference.light_buffer as light_buffer
+import volgi.frame as frame
+from lessons import scenes
+from lessons.lesson07_blur import blur_from
+from lessons.plumbing import student_stages
+from lessons.workbook import Workbook, pick
+from volgi.render import render
+
+wb = Workbook(7, globals().get("__file__"))
+tap_pattern = wb.student("tap_pattern", frame.tap_pattern)
+blur_light_buffer = wb.student("blur_light_buffer", lambda I, tu, tv, r, p, rot=0.0:
+                               light_buffer.blur_light_buffer(xp, I, tu, tv, r, p, rot, np.asarray))
+blur_radius_texels = wb.student("blur_radius_texels",
+                                lambda ds, cone, du: ds * math.tan(math.radians(cone)) / du)
+
+# %% [markdown]
+# ## 1. The taps
+#
+# Your pattern for K = 8 and 64; the dashed circles split the disk into four rings
+# of equal area, so an even pattern puts a quarter of its taps in each.
+
+# %%
+fig, axes = plt.subplots(1, 2, figsize=(7, 3.6))
+for ax, K in zip(axes, (8, 64)):
+    p = np.asarray(tap_pattern(K))
+    ax.add_patch(plt.Circle((0, 0), 1, fill=False, color="k"))
+    for q in (0.25, 0.5, 0.75):
+        ax.add_patch(plt.Circle((0, 0), math.sqrt(q), fill=False, color="grey", ls="--", lw=0.8))
+    ax.scatter(p[:, 0], p[:, 1], s=12)
+    ax.set_aspect("equal")
+    ax.set_xlim(-1.1, 1.1)
+    ax.set_ylim(-1.1, 1.1)
+    ax.set_title(f"K = {K}", fontsize=9)
+wb.figure("tap_pattern.png", fig)
+
+# %% [markdown]
+# ## 2. Direct against indirect light on the cloud
+#
+# `shadowed` carries the direct light only; `multiple` adds the blurred, attenuated
+# indirect light (your pattern and blur in the renderer). Their difference is the
+# indirect light alone, shown at the same exposure: it fills the cloud's shadowed
+# side, where direct light does not reach.
+
+# %%
+scene, medium = scenes.builtin("cloud", pixels=pick(24, 128), slices=pick(24, 128),
+                               volume=pick(24, 64), light_buffer=pick(24, 128))
+stages = {"tap_pattern": tap_pattern, "blur_light_buffer": blur_from(blur_light_buffer)}
+direct = render(scene, "shadowed", "numpy", medium=medium).image
+with student_stages(**stages):
+    both = render(scene, "multiple", "numpy", medium=medium).image
+indirect = np.clip(both - direct, 0.0, None) + np.asarray(scene.render.background, np.float32)
+wb.panels("direct_vs_indirect.png", [direct, both, indirect],
+          ["direct (shadowed)", "direct + indirect (multiple)", "indirect alone"],
+          title="cloud, your blur")
+
+# %% [markdown]
+# ## 3. Where the blur goes: while the light propagates, or at lookup
+#
+# Blurring at lookup uses one disk of radius `r sqrt(i)` at slice `i`, whose
+# spread matches `i` successive blurs of radius `r`; it is cheaper (no blur per
+# light texel and slice) and blurs differently near edges.
+
+# %%
+images, titles = [], []
+for placement in ("propagate", "lookup"):
+    for taps in (1, 8):
+        s = scene.with_render(blur=placement, taps=taps)
+        with student_stages(**stages):
+            images.append(render(s, "multiple", "numpy", medium=medium).image)
+        titles.append(f"{placement}, K = {taps}")
+wb.panels("blur_placement.png", images, titles, title="cloud, multiple")
+print("blur radius of the cloud's slices:",
+      f"{blur_radius_texels(0.02, scene.render.cone_angle, 2.0 / scene.render.light_buffer):.2f} "
+      "texels (ds = 0.02)")
+
+# %% [markdown]
+# ## 4. Check
+#
+# Your pattern even in area and centred, `K = 1` the centre alone; the radius; the
+# blur keeping a constant buffer constant, plain for `K = 1` and radius 0, as the
+# reference on random buffers and rotations; your blur in the renderer, both
+# placements.
+
+# %%
+outcomes = wb.check()
