@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from volgi.constants import P_INDIRECT
 from volgi.frame import pattern_rotation, tap_pattern
 from volgi.scene import Scene
 
@@ -43,6 +44,17 @@ class LightState:
         R = (F.light.res_v, F.light.res_u)
         return bilinear(B.xp, self.D, R, tu, tv, channels=self.D.shape[1])
 
+    def in_scattered(self, B: Backend, F: Frame, i: int, idx, tu, tv, L_direct, albedo, p,
+                     scene: Scene):
+        """What the eye pass multiplies by ``albedo E``: the phase-weighted
+        direct light plus, with multiple scattering, the indirect light."""
+        if self.I is None:
+            return p * L_direct
+        return p * L_direct + P_INDIRECT * lookup_indirect(B, F, i, self, tu, tv, scene)
+
+    def next_slice(self, B: Backend, F: Frame, i: int, scene: Scene) -> "LightState":
+        return draw_slice_light_view(B, F, i, self, scene)
+
 
 def draw_slice_light_view_direct(D, alpha):
     """Attenuate the direct light by the slice's opacity: ``D (1 - alpha)``."""
@@ -59,8 +71,8 @@ def blur_light_buffer(xp, I, tu, tv, radius_texels: float, pattern: np.ndarray,
         The indirect buffer read (never written) by this pass.
     tu, tv : arrays
         Texel coordinates of the centres (texel ``a`` at ``a``).
-    radius_texels : float
-        Disk radius in texels (``r / du``).
+    radius_texels : float or array
+        Disk radius in texels (``r / du``), one for all centres or one each.
     pattern : (K, 2) ndarray
         Unit-disk offsets (:func:`volgi.frame.tap_pattern`).
     rotation : float or (R_v, R_u) ndarray
@@ -69,7 +81,7 @@ def blur_light_buffer(xp, I, tu, tv, radius_texels: float, pattern: np.ndarray,
     """
     nv, nu, ch = I.shape
     flat = xp.reshape(I, (nv * nu, ch))
-    if radius_texels <= 0.0 or pattern.shape[0] == 1:
+    if pattern.shape[0] == 1 or (not hasattr(radius_texels, "shape") and radius_texels <= 0.0):
         return bilinear(xp, flat, (nv, nu), tu, tv, channels=ch)
     acc = None
     if isinstance(rotation, np.ndarray):

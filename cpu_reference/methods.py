@@ -19,15 +19,17 @@ from .backend import get_backend
 
 
 def run_method(entry, scene: Scene, medium: GridMedium, method: str, backend: str, *,
-                     features: Features, trace=None, progress=False, precision="float32",
-                     **options) -> RenderResult:
+               features: Features, trace=None, progress=False, precision="float32",
+               params=None, **options) -> RenderResult:
     """Render with the NumPy/Torch reference: ``entry(B, scene, medium, method,
-    features, trace, progress)`` returns ``(image, trace)``."""
+    features, trace, progress)`` returns ``(image, trace)``; ``params`` (model
+    coefficients, :mod:`volgi.models`) go to the entry as a keyword."""
     if options:
         raise MethodError(f"options: the CPU reference takes none of {sorted(options)}")
     B = get_backend(backend, precision)
     t0 = time.perf_counter()
-    img, tr = entry(B, scene, medium, method, features, trace, progress)
+    extra = {} if params is None else {"params": params}
+    img, tr = entry(B, scene, medium, method, features, trace, progress, **extra)
     dt = time.perf_counter() - t0
     return RenderResult(img, features, trace=tr,
                         info={"seconds": dt, "device": str(B.device), "precision": precision})

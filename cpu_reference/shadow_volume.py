@@ -53,6 +53,11 @@ class ShadowVolume:
         gk = (depth - self.s0) / self.dh
         return trilinear(xp, self.volume, self.shape, tu, tv, gk, channels=self.volume.shape[1])
 
+    def in_scattered(self, B: Backend, F: Frame, i: int, idx, tu, tv, L_direct, albedo, p,
+                     scene: Scene):
+        """Single scattering of the swept light: ``p L_direct``."""
+        return p * L_direct
+
 
 def sweep_shadow_volume(B: Backend, scene: Scene, medium: GridMedium, features: Features,
                         n_slices: int):

@@ -35,13 +35,16 @@ from tqdm import tqdm
 
 from volgi.features import Features
 from volgi.medium import GridMedium
+from volgi.models import PARAMS as MODEL_PARAMS
+from volgi.models import model_params
 from volgi.scene import Scene
 
 from .backend import Backend
 from .compositing import composite_over, composite_result, composite_under
 from .frame import Frame, setup_frame
 from .geometry import eye_rays_on_slice
-from .light_buffer import LightState, draw_slice_light_view, lookup_indirect
+from .light_buffer import LightState
+from .light_models import initial_light
 from .sampling import sample_albedo, trilinear
 from .shading import P_INDIRECT, surface_shading
 from .transfer import slice_opacity
@@ -71,16 +74,15 @@ def draw_slice(B: Backend, F: Frame, i: int, light: Optional[LightState], C, T,
         # sun and ambient, isotropically; no light transport, no phase function.
         s = s + albedo * (F.E * P_INDIRECT + F.ambient)
     elif features.scattering:
+        p = xp.take(E.phase, idx, axis=0) if E.phase is not None else P_INDIRECT
         if light is not None:
             tu = xp.take(E.uv0[0], idx) + t * xp.take(E.duv[0], idx)
             tv = xp.take(E.uv0[1], idx) + t * xp.take(E.duv[1], idx)
             L_direct = light.direct(B, F, idx, t, tu, tv)
+            s_vol = light.in_scattered(B, F, i, idx, tu, tv, L_direct, albedo, p, scene)
         else:
             L_direct = xp.ones((idx.shape[0], 1), dtype=B.dtype, device=B.device)
-        p = xp.take(E.phase, idx, axis=0) if E.phase is not None else P_INDIRECT
-        s_vol = p * L_direct
-        if light is not None and light.I is not None:
-            s_vol = s_vol + P_INDIRECT * lookup_indirect(B, F, i, light, tu, tv, scene)
+            s_vol = p * L_direct
         s = albedo * F.E * s_vol
         if features.ambient:
             s = s + albedo * F.ambient
@@ -105,14 +107,29 @@ def draw_slice(B: Backend, F: Frame, i: int, light: Optional[LightState], C, T,
 
 
 def render_half_angle(B: Backend, scene: Scene, medium: GridMedium, method: str,
-                      features: Features, trace: Optional[set] = None, progress: bool = False):
+                      features: Features, trace: Optional[set] = None, progress: bool = False,
+                      params: Optional[dict] = None):
     """Render one frame by half-angle slicing.
+
+    ``params``: coefficients of a fast multiple-scattering model
+    (:func:`volgi.models.model_params`; ``octaves``, ``multiple_ec``).
 
     Returns
     -------
     image : (H, W, 3) NumPy float32 linear radiance
     trace : dict of stage name -> list of NumPy arrays per slice, or None
     """
+    img, rec = render_half_angle_array(B, scene, medium, method, features, trace, progress,
+                                       params)
+    H, W = scene.camera.height, scene.camera.width
+    return B.to_numpy(B.xp.reshape(img, (H, W, 3))).astype(np.float32), rec
+
+
+def render_half_angle_array(B: Backend, scene: Scene, medium: GridMedium, method: str,
+                            features: Features, trace: Optional[set] = None,
+                            progress: bool = False, params: Optional[dict] = None):
+    """:func:`render_half_angle` returning the backend's ``(P, 3)`` image array
+    (a Torch tensor keeps its autograd graph, for calibration)."""
     xp = B.xp
     n = scene.render.slices
     use_light = features.light_pass
@@ -124,7 +141,9 @@ def render_half_angle(B: Backend, scene: Scene, medium: GridMedium, method: str,
     C = xp.zeros((P, 3), dtype=B.dtype, device=B.device)                   # eye colour
     T = xp.ones((P, ce), dtype=B.dtype, device=B.device)                   # eye transmittance
     light = None
-    if use_light:
+    if use_light and method in MODEL_PARAMS:
+        light = initial_light(B, F, method, cl, model_params(method, params), scene)
+    elif use_light:
         Q = F.light.res_u * F.light.res_v
         light = LightState(xp.ones((Q, cl), dtype=B.dtype, device=B.device),
                            xp.ones((Q, 3), dtype=B.dtype, device=B.device)
@@ -137,11 +156,11 @@ def render_half_angle(B: Backend, scene: Scene, medium: GridMedium, method: str,
         C, T = draw_slice(B, F, i, light, C, T, method, features, scene)
         rec.eye(C, T)
         if use_light:
-            light = draw_slice_light_view(B, F, i, light, scene)
+            light = light.next_slice(B, F, i, scene)
             rec.light(light)
     img = composite_result(C, T, F.background)
     B.synchronize()
-    return B.to_numpy(xp.reshape(img, (H, W, 3))).astype(np.float32), rec.out
+    return img, rec.out
 
 
 class _Recorder:

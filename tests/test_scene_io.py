@@ -134,7 +134,7 @@ def test_scene_path_unknown_suggests():
     ({"render__light_buffer": 0}, "render.light_buffer", ">= 1"),
     ({"render__taps": 0}, "render.taps", ">= 1"),
     ({"render__cone_angle": 90}, "render.cone_angle", "[0, 90)"),
-    ({"render__method": "multiple_scattering"}, "render.method", "did you mean 'multiple'"),
+    ({"render__method": "multipel"}, "render.method", "did you mean 'multiple'"),
     ({"render__jitter": "random"}, "render.jitter", "unknown value"),
     ({"render__blur": "both"}, "render.blur", "unknown value"),
     ({"render__surface_shading": 1.5}, "render.surface_shading", "[0, 1]"),

@@ -130,6 +130,15 @@ METHODS: dict[str, MethodInfo] = {m.name: m for m in (
                "slicer", lit=True, light_pass=True, indirect=True,
                reference="pathtrace", entry=_HALF_ANGLE,
                sweep=_SLICER_KEYS + ("light_buffer",) + _BLUR_KEYS),
+    MethodInfo("octaves", "shadows + multiple scattering as octaves of single scattering "
+               "(Wrenninge et al. 2013)", "slicer", lit=True, light_pass=True, indirect=False,
+               reference="pathtrace", entry={"cpu": _HALF_ANGLE["cpu"]},
+               sweep=_SLICER_KEYS + ("light_buffer",)),
+    MethodInfo("multiple_ec", "shadows + energy-consistent multiple scattering (an indirect "
+               "buffer of scattered light, similarity-relation blur)", "slicer", lit=True,
+               light_pass=True, indirect=True, reference="pathtrace",
+               entry={"cpu": _HALF_ANGLE["cpu"]},
+               sweep=_SLICER_KEYS + ("light_buffer", "taps", "jitter")),
     MethodInfo("shadow_volume", "shadows from a light-attenuation volume swept first",
                "slicer", lit=True, light_pass=True, indirect=False,
                reference="raymarch_single", entry=_SHADOW_VOLUME,
