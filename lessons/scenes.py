@@ -127,3 +127,37 @@ def with_medium(scene: Scene, medium: GridMedium, **changes):
     if "albedo" in changes and medium.albedo is None:
         medium = dataclasses.replace(medium, albedo_const=tuple(changes["albedo"]))
     return scene, medium
+
+
+def leaves(method: str = "shadowed", *, n: int = 32, pixels: int = 32, slices: int = 32,
+           surface_shading: float = 1.0, seed: int = 5, albedo=(0.35, 0.75, 0.25)):
+    """The seed's "surface shading on the leaves only": a few thin, dense leaves
+    (discs of radius 0.4 and thickness 0.06, soft by one voxel) in a faint
+    haze, lit from above. Gradients are strong only at the leaves' surfaces, so
+    a gradient-weighted blend gives them surface light and leaves the haze
+    volume-lit. Returns ``(scene, medium)``.
+    """
+    rng = np.random.default_rng(seed)
+    z, y, x = np.meshgrid(*(np.linspace(-1, 1, n),) * 3, indexing="ij")
+    pts = np.stack([x, y, z], axis=-1)                                  # (z, y, x, 3) world xyz
+    soft = 2.0 / n
+    density = np.full(x.shape, 0.0015)                                  # the haze
+    for _ in range(6):
+        c = rng.uniform(-0.55, 0.55, 3)
+        nrm = rng.normal(size=3)
+        nrm /= np.linalg.norm(nrm)
+        rel = pts - c
+        h = rel @ nrm                                                    # height above the leaf
+        r = np.linalg.norm(rel - h[..., None] * nrm, axis=-1)            # distance in its plane
+        inside = np.clip((0.03 + soft - np.abs(h)) / soft, 0, 1) * np.clip((0.4 - r) / soft, 0, 1)
+        density = np.maximum(density, inside)
+    scale = 40.0
+    medium = GridMedium((scale * density).astype(np.float32), (-1.0, -1.0, -1.0), (1.0, 1.0, 1.0),
+                        albedo_const=tuple(albedo))
+    scene = Scene("leaves", VolumeSpec("leaves"),
+                  MediumSpec(density_scale=scale, albedo=tuple(albedo), phase=PhaseSpec("hg", g=0.3)),
+                  LightSpec(direction=(0.3, -1.0, -0.4), irradiance=(3.0, 3.0, 3.0)),
+                  CameraSpec(position=(0.4, 0.9, 3.4), width=pixels, height=pixels, fov=40.0),
+                  RenderSpec(method=method, slices=slices, light_buffer=pixels,
+                             surface_shading=surface_shading))
+    return scene, medium
