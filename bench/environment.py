@@ -42,8 +42,17 @@ def library_versions() -> dict:
     return out
 
 
+#: written by ``bench/gpu_session.sh``'s caller into the tree that travels to a
+#: machine without the repository's history (``git rev-parse HEAD`` > ``.commit``)
+COMMIT_FILE = REPO / ".commit"
+
+
 def git_commit() -> str:
-    """``HEAD`` of the repository, with ``+dirty`` when tracked files changed."""
+    """``HEAD`` of the repository, with ``+dirty`` when tracked files changed;
+    where there is no git history (the GPU machine gets a copy of the tree),
+    the hash written into :data:`COMMIT_FILE` before the copy was made."""
+    if not (REPO / ".git").exists() and COMMIT_FILE.is_file():
+        return COMMIT_FILE.read_text(encoding="utf-8").strip() or "unknown"
     try:
         head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=REPO,
                               capture_output=True, text=True, timeout=10).stdout.strip()

@@ -1,0 +1,119 @@
+"""The fast models against the rival, on one device: who reaches an error first?
+
+``python -m bench.rival_bench --backend warp-cuda --out DIR`` renders every
+built-in scene at its own size (or ``--size``) with:
+
+- the converged path tracer (``--ref-spp``, the reference; its noise floor as
+  relative L2 is recorded beside every figure),
+- the rival: ``pathtrace_oidn`` at 1, 2, 4, 8, 16, 64 spp (path tracing plus
+  OIDN's denoiser, on OIDN's CUDA device on a CUDA backend),
+- the slicer models (``multiple`` of the seed, ``octaves``, ``multiple_ec``,
+  and ``shadowed`` for scale) at the scene's slices,
+
+timing each as the bench does (one warm-up, then the median of ``--repeat``
+synchronised wall-clock calls; the rival's time includes the denoiser), and
+writes ``rival.json``: per scene, every row's error and time, and for a target
+error (10% relative L2 by default) the fastest setting of each family that
+reaches it and the ratio of the rival's time to the best fast model's.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from volgi.imageio import write_text_atomic
+from volgi.registry import METHODS
+from volgi.render import render, resolve_backend
+from volgi.scene_io import load_scene
+from volgi.scenes import builtin_scenes
+from volgi.transfer_functions import prepare_medium
+
+from .environment import run_record
+from .metrics import noise_rel_l2, rel_l2
+from .timing import time_render
+
+RIVAL_SPP = (1, 2, 4, 8, 16, 64)
+FAST = ("shadowed", "multiple", "octaves", "multiple_ec")
+
+
+def timed(fn, backend: str, repeat: int) -> tuple:
+    t = time_render(fn, repeat, backend, max_s=4.0)
+    return t.result, float(np.median(t.times))
+
+
+def scene_rows(name: str, backend: str, size, ref_spp: int, repeat: int) -> dict:
+    sc = load_scene(builtin_scenes()[name])
+    if size:
+        sc = sc.with_camera(width=size, height=size)
+    med = prepare_medium(sc)
+    t0 = time.perf_counter()
+    ref = render(sc, "pathtrace", backend, medium=med, spp=ref_spp, seed=12345)
+    out = {"reference": {"spp": ref_spp, "seconds": time.perf_counter() - t0,
+                         "noise_rel_l2": noise_rel_l2(ref.image, ref.std_error)},
+           "rows": []}
+    for spp in RIVAL_SPP:
+        for method in ("pathtrace", "pathtrace_oidn"):
+            res, sec = timed(lambda: render(sc, method, backend, medium=med, spp=spp, seed=7),
+                             backend, repeat)
+            out["rows"].append(dict(method=method, spp=spp, seconds=sec,
+                                    rel_l2=rel_l2(ref.image, res.image)))
+    for method in FAST:
+        if backend not in METHODS[method].backends:
+            out["rows"].append(dict(method=method, skipped=f"not on {backend}"))
+            continue
+        res, sec = timed(lambda: render(sc, method, backend, medium=med), backend, repeat)
+        out["rows"].append(dict(method=method, slices=sc.render.slices, seconds=sec,
+                                rel_l2=rel_l2(ref.image, res.image)))
+    return out
+
+
+def fastest_within(rows, families, target: float):
+    ok = [r for r in rows if r.get("method") in families and r.get("rel_l2", math.inf) <= target]
+    return min(ok, key=lambda r: r["seconds"]) if ok else None
+
+
+def summarise(scenes: dict, target: float) -> dict:
+    out = {}
+    for name, d in scenes.items():
+        rival = fastest_within(d["rows"], ("pathtrace_oidn",), target)
+        fast = fastest_within(d["rows"], ("octaves", "multiple_ec", "multiple"), target)
+        best = {m: min((r["rel_l2"] for r in d["rows"] if r.get("method") == m
+                        and "rel_l2" in r), default=None) for m in FAST + ("pathtrace_oidn",)}
+        out[name] = dict(target=target, rival=rival, fast=fast, best_error=best,
+                         rival_over_fast=(rival["seconds"] / fast["seconds"]
+                                          if rival and fast else None))
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--backend", default="warp")
+    ap.add_argument("--out", default="out/rival")
+    ap.add_argument("--scenes", default=",".join(builtin_scenes()))
+    ap.add_argument("--size", type=int, default=None, help="image side (default: the scene's)")
+    ap.add_argument("--ref-spp", type=int, default=4096)
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--target", type=float, default=0.10)
+    args = ap.parse_args(argv)
+    backend = resolve_backend(args.backend)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    scenes = {}
+    for name in args.scenes.split(","):
+        scenes[name] = scene_rows(name, backend, args.size, args.ref_spp, args.repeat)
+        print(name, json.dumps(summarise({name: scenes[name]}, args.target)[name], default=str),
+              flush=True)
+        doc = dict(environment=run_record("bench.rival_bench", argv, backend=backend),
+                   size=args.size, ref_spp=args.ref_spp, scenes=scenes,
+                   summary=summarise(scenes, args.target))
+        write_text_atomic(out / "rival.json", json.dumps(doc, indent=1, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
