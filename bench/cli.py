@@ -21,7 +21,7 @@ from pathlib import Path
 
 from .config import BenchConfig
 from .peers import PEERS
-from .presets import ALL_BACKENDS, DEFAULT, MODES, PRESETS
+from .presets import ALL_BACKENDS, DEFAULT, MODES, PRESETS, RIVAL_SPP, RIVALS
 from .runner import Bench
 
 
@@ -82,10 +82,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    "(default: the preset's; all built-ins)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--quick", action="store_true",
-                   help="small sizes, CPU backends, slices 32,64,128: under 3 minutes on 2 cores")
+                   help="small sizes, CPU backends, slices 32,64,128, the rival at spp "
+                        f"{','.join(map(str, RIVAL_SPP))}: under 2 minutes on 2 cores")
     g.add_argument("--full", action="store_true", help="the GPU run: every backend, full sweep")
     p.add_argument("--methods", nargs="+",
-                   help=f"modes ({', '.join(MODES)}; comma or space separated), or none")
+                   help=f"modes ({', '.join(MODES)}) and rivals ({', '.join(RIVALS)}; "
+                        "comma or space separated), or none")
     p.add_argument("--backends", nargs="+", help=f"{', '.join(ALL_BACKENDS)}, or none")
     p.add_argument("--sweep", nargs="+", metavar="KEY=V1,V2",
                    help="[render] keys to sweep, e.g. slices=64,128 taps=1,4,8")

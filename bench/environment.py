@@ -28,7 +28,7 @@ from volgi.registry import BACKENDS
 REPO = Path(__file__).resolve().parents[1]
 #: Libraries whose installed versions every row records.
 LIBRARIES = ("numpy", "torch", "warp-lang", "scikit-image", "colour-science", "matplotlib",
-             "tqdm", "vtk", "pyvista", "mitsuba", "drjit")
+             "tqdm", "vtk", "pyvista", "mitsuba", "drjit", "pyoidn")
 
 
 def library_versions() -> dict:

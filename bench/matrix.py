@@ -3,7 +3,10 @@
 A sweep (render key -> values) becomes points (every combination, or one key
 at a time); each point keeps only the keys that change the method on the
 backend (:data:`bench.presets.SWEEP_METHODS`, :data:`~bench.presets.SWEEP_BACKENDS`),
-so runs that would render the same image are merged.
+so runs that would render the same image are merged. A method is put only on
+the backends its registry entry runs on (the path tracers: Warp's), and the
+rival rows (:data:`bench.presets.RIVALS`) take the reference's path depth, so
+that their error against it is sampling and denoising error alone.
 """
 from __future__ import annotations
 
@@ -15,7 +18,7 @@ from volgi import scene as vs
 
 from .config import BenchConfig, Run, SceneCase
 from .peers import PEERS
-from .presets import PRIMARY_REFERENCE, SWEEP_BACKENDS, SWEEP_METHODS
+from .presets import PRIMARY_REFERENCE, RIVALS, SWEEP_BACKENDS, SWEEP_METHODS
 
 
 def coerce_settings(settings: dict, scene=None) -> dict:
@@ -71,9 +74,22 @@ def applies(key: str, method: str, backend: str) -> bool:
     """Whether sweep key ``key`` changes ``method`` on ``backend``."""
     if key in SWEEP_METHODS and method not in SWEEP_METHODS[key]:
         return False
-    if key in SWEEP_BACKENDS and backend not in SWEEP_BACKENDS[key]:
+    if key in SWEEP_BACKENDS and (backend not in SWEEP_BACKENDS[key] or
+                                  (method in vm.METHODS and not vm.METHODS[method].is_slicer)):
         return False
     return True
+
+
+def runs_on(method: str, backend: str) -> bool:
+    """Whether the registry puts ``method`` on ``backend`` (a name it does not
+    know stays in the matrix, to be skipped with its reason)."""
+    info = vm.METHODS.get(method)
+    return info is None or backend not in vm.BACKENDS or backend in info.backends
+
+
+def role_of(method: str) -> str:
+    """``rival`` for the low-spp path tracers, else ``mode``."""
+    return "rival" if method in RIVALS else "mode"
 
 
 def build_runs(cases: list[SceneCase], cfg: BenchConfig) -> list[Run]:
@@ -87,15 +103,22 @@ def build_runs(cases: list[SceneCase], cfg: BenchConfig) -> list[Run]:
 
     for case in cases:
         for method in cfg.methods:
-            for backend in cfg.backends:
+            role = role_of(method)
+            # the reference's path depth, so that depth truncation is no part of the error
+            depth = {"max_depth": int(cfg.ref_max_depth)} \
+                if role == "rival" and cfg.ref_max_depth else {}
+            for backend in (b for b in cfg.backends if runs_on(method, b)):
                 sweep = {**cfg.sweep, **cfg.backend_sweep.get(backend, {})}
                 points = [coerce_settings(p, case.scene) for p in sweep_points(sweep, cfg.sweep_mode)]
                 first = None
                 for p in points:
-                    s = tuple(sorted((k, v) for k, v in p.items() if applies(k, method, backend)))
+                    s = tuple(sorted({**depth, **{k: v for k, v in p.items()
+                                                  if applies(k, method, backend)}}.items()))
                     first = s if first is None else first
-                    add(Run(case.name, method, backend, s))
-                if cfg.features_check and method in vm.METHODS and first is not None and \
+                    add(Run(case.name, method, backend, s, role=role))
+                # the full-pipeline baseline is the slicers' (a path tracer plans nothing away)
+                if cfg.features_check and role == "mode" and method in vm.METHODS and \
+                        first is not None and \
                         (cfg.features_backends is None or backend in cfg.features_backends):
                     add(Run(case.name, method, backend, tuple(sorted(first + (("features", "full"),))),
                             role="full_features"))

@@ -8,8 +8,10 @@ and RMSE from :func:`skimage.metrics.normalized_root_mse` and
 :func:`~skimage.metrics.mean_squared_error`; nothing here re-implements them.
 
 The reference's own Monte Carlo noise is reported beside every error
-(:func:`noise_rel_l2`), so that an error at the level of the reference's
-standard error is read as noise, not as a fault of the method.
+(:func:`noise_rel_l2`, the *noise floor*), so that an error at the level of the
+reference's standard error is read as noise, not as a fault of the method:
+:func:`at_noise_floor` flags an error within :data:`NOISE_FLOOR_FACTOR` of it
+and :func:`noise_debiased` takes the floor out in quadrature.
 """
 from __future__ import annotations
 
@@ -36,6 +38,12 @@ DELTA_E_PERCENTILE = 95.0
 SSIM_WIN_SIZE = 7
 #: Relative-L2 targets of the time-to-error table.
 ERROR_TARGETS = (0.01, 0.05, 0.10)
+#: An error at most this many times the reference's noise floor is "at the
+#: reference's noise floor": against a reference of relative noise f, a perfect
+#: image already scores f, and an image of true error f scores about 1.4 f
+#: (independent errors add in quadrature), so below ~2 f the bench cannot tell
+#: a good method from a perfect one.
+NOISE_FLOOR_FACTOR = 2.0
 #: Rec. 709 luminance weights (linear sRGB primaries).
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 #: Metric names in report order, with whether larger is better.
@@ -171,6 +179,46 @@ def noise_rel_l2(image_true, std_error) -> Optional[float]:
     den = _norm(ref)
     num = _norm(std)
     return num / den if den > TINY else num
+
+
+def at_noise_floor(error: Optional[float], floor: Optional[float],
+                   factor: float = NOISE_FLOOR_FACTOR) -> Optional[bool]:
+    """Whether ``error`` is within ``factor`` times the reference's noise
+    ``floor`` (None when either is unknown; a deterministic reference has none).
+
+    Examples
+    --------
+    >>> at_noise_floor(0.09, 0.05), at_noise_floor(0.2, 0.05), at_noise_floor(0.2, None)
+    (True, False, None)
+    """
+    if not isinstance(error, (int, float)) or not isinstance(floor, (int, float)) \
+            or not math.isfinite(error) or floor <= 0:
+        return None
+    return bool(error <= factor * floor)
+
+
+def noise_debiased(error: Optional[float], floor: Optional[float]) -> Optional[float]:
+    """The relative L2 against the noise-free truth, estimated: ``sqrt(max(e^2 - f^2, 0))``.
+
+    Notes
+    -----
+    With reference ``r = t + n`` (truth ``t``, zero-mean noise ``n`` of
+    per-pixel standard error ``s``, independent of the test image ``x``),
+    ``E ||x - r||^2 = ||x - t||^2 + ||s||^2``; divided by ``||r||^2`` this is
+    ``e^2 = e_true^2 + f^2`` with ``f`` the :func:`noise_rel_l2` floor. An
+    estimate, not a measurement: near the floor it is dominated by the noise of
+    ``e`` itself (0 means "not resolved", not "exact").
+
+    Examples
+    --------
+    >>> round(noise_debiased(0.05, 0.03), 6)
+    0.04
+    """
+    if not isinstance(error, (int, float)) or not math.isfinite(error):
+        return None
+    if not isinstance(floor, (int, float)) or floor <= 0:
+        return float(error)
+    return float(math.sqrt(max(error * error - floor * floor, 0.0)))
 
 
 def all_metrics(image_true, image_test, *, exposure: Optional[float] = None,

@@ -1,5 +1,10 @@
 """Bench plots (matplotlib, Agg): error against time with the Pareto front, and
-error against slice count with the fitted convergence order, one figure per scene."""
+error against slice count with the fitted convergence order, one figure per scene.
+
+The rival rows (the path tracers at a few spp) are points of the error-time
+plot like the modes, joined in spp order and labelled with their spp; the band
+below twice the reference's noise floor is shaded (:data:`bench.metrics.NOISE_FLOOR_FACTOR`):
+an error in it is not resolved by the reference."""
 from __future__ import annotations
 
 import itertools
@@ -12,13 +17,15 @@ from volgi.registry import BACKENDS
 
 from .contact import pyplot as _plt
 from .contact import save_figure
-from .metrics import convergence_order, pareto_front
+from .metrics import NOISE_FLOOR_FACTOR, convergence_order, pareto_front
 from .peers import PEERS
 
 #: A marker per backend, in registry order (:data:`volgi.registry.BACKENDS`,
 #: then the peers' backends).
 MARKERS = dict(zip(list(BACKENDS) + [p.backend for p in PEERS.values()],
                    itertools.cycle("osD^v<XPh*")))
+#: Row roles that are points of the error-time plot.
+TIMED_ROLES = ("mode", "rival", "peer")
 #: Panels of the error-time plot: (row key of the error, its noise key, title).
 PANELS = (("ref_rel_l2", "ref_noise_rel_l2", "against its primary reference"),
           ("pt_rel_l2", "pt_noise_rel_l2", "against pathtrace"))
@@ -33,9 +40,25 @@ def _num(v) -> Optional[float]:
 
 
 def timed_rows(rows: list[dict], err_key: str) -> list[dict]:
-    """Mode and peer rows with a positive time and error under ``err_key``."""
-    return [r for r in rows if r.get("status") == "ok" and r.get("role") in ("mode", "peer")
+    """Mode, rival and peer rows with a positive time and error under ``err_key``."""
+    return [r for r in rows if r.get("status") == "ok" and r.get("role") in TIMED_ROLES
             and _num(r.get("time_median")) and _num(r.get(err_key))]
+
+
+def _rival_curves(ax, pts: list[dict], key: str, colours: dict) -> None:
+    """Join each rival series (method, backend) in spp order; label the spp."""
+    series: dict[tuple, list] = {}
+    for r in pts:
+        if r.get("role") == "rival" and "spp" in (r.get("settings") or {}):
+            series.setdefault((r["method"], r["backend"]), []).append(r)
+    for (method, _), rs in series.items():
+        rs.sort(key=lambda r: r["settings"]["spp"])
+        ax.plot([r["time_median"] for r in rs], [r[key] for r in rs], color=colours[method],
+                lw=0.9, alpha=0.7, ls="-" if method.endswith("oidn") else "--")
+        for r in rs:
+            ax.annotate(f"{r['settings']['spp']} spp", (r["time_median"], r[key]), fontsize=6,
+                        xytext=(5, -9 if method.endswith("oidn") else 4),
+                        textcoords="offset points", color=colours[method])
 
 
 def error_vs_time(out, scene: str, rows: list[dict]) -> Optional[Path]:
@@ -68,12 +91,19 @@ def error_vs_time(out, scene: str, rows: list[dict]) -> Optional[Path]:
                     lw=1.2, label="Pareto front")
             ax.scatter([t[i] for i in front], [e[i] for i in front], facecolors="none",
                        edgecolors="k", s=90, lw=1.2)
+        _rival_curves(ax, pts, key, colours)
         noise = [n for n in (_num(r.get(noise_key)) for r in pts) if n]
-        if noise:
-            ax.axhline(max(noise), color="grey", ls="--", lw=1,
-                       label=f"reference noise {max(noise):.2g}")
         ax.set_xscale("log")
         ax.set_yscale("log")
+        if noise:
+            ax.axhline(max(noise), color="grey", ls="--", lw=1,
+                       label=f"reference noise floor {max(noise):.2g}")
+            if key == "pt_rel_l2":  # the other panel mixes references, some noise-free
+                lo, hi = ax.get_ylim()
+                top = NOISE_FLOOR_FACTOR * max(noise)
+                ax.axhspan(min(lo, max(noise) / 2), top, color="grey", alpha=0.12, lw=0,
+                           label=f"within {NOISE_FLOOR_FACTOR:g}x the floor: not resolved")
+                ax.set_ylim(min(lo, max(noise) / 2), max(hi, 1.2 * top))
         ax.set_xlabel("median time per frame [s]")
         ax.set_ylabel("relative L2 error")
         ax.set_title(f"{scene}: {title}", fontsize=9)

@@ -1,8 +1,9 @@
 """Bench presets (``--quick``, ``--full``) and the tables the run matrix reads.
 
-``--quick`` is the README's main job: every mode, two or three built-in scenes,
-small images and volumes, a low-spp path-traced reference with its standard
-error shown; it finishes in under three minutes on a 2-core machine without a
+``--quick`` is the README's main job: every mode and the rival (the path
+tracer at a few samples per pixel, with and without OIDN), three built-in
+scenes, small images and volumes, a path-traced reference with its standard
+error shown; it finishes in under two minutes on a 2-core machine without a
 GPU. ``--full`` is the GPU run: every scene, every backend, the whole sweep.
 """
 from __future__ import annotations
@@ -16,6 +17,13 @@ from .peers import PEERS
 
 #: The rendering modes (the slicers), in the seed's ladder order.
 MODES = SLICER_METHODS
+#: The rival row family: the Monte Carlo methods whose image is set by the
+#: samples per pixel (``pathtrace`` raw and ``pathtrace_oidn`` denoised), run at
+#: a few spp as a user trading speed for accuracy would, and scored against the
+#: converged ``pathtrace`` reference like any approximation.
+RIVALS = tuple(n for n, m in METHODS.items() if m.full_transport and "spp" in m.sweep)
+#: Samples per pixel of the rival rows (the issue's low sample counts).
+RIVAL_SPP = (1, 2, 4, 8, 16, 64)
 #: Ground truths.
 REFERENCES = GROUND_TRUTH_METHODS
 #: Backend of the ground truths: their family's backend that picks the device
@@ -38,8 +46,9 @@ ALL_BACKENDS = tuple(n for n, b in BACKENDS.items() if b.device != "auto")
 #: From :attr:`volgi.registry.MethodInfo.sweep`: key -> the methods it changes.
 SWEEP_METHODS = {k: tuple(m.name for m in METHODS.values() if k in m.sweep)
                  for k in dict.fromkeys(k for m in METHODS.values() for k in m.sweep)}
-#: Render keys only the Warp kernels read (the CPU reference samples one way,
-#: in one precision): key -> the backends it changes.
+#: Render keys only the Warp slicer kernels read (the CPU reference samples one
+#: way, in one precision; the path tracers read neither): key -> the backends it
+#: changes.
 SWEEP_BACKENDS = {"sampler": WARP_BACKENDS, "precision": WARP_BACKENDS}
 #: The sweep of ``--full`` (the issue's example).
 FULL_SWEEP = {
@@ -48,6 +57,7 @@ FULL_SWEEP = {
     "light_buffer": (128, 256, 512),
     "sampler": ("texture", "array"),
     "precision": ("float32", "float16"),
+    "spp": RIVAL_SPP,
 }
 #: Built-in scenes ``--quick`` prefers, in order (the first ``max_scenes`` found).
 QUICK_SCENES = ("cloud", "sphere", "wax_back", "head", "slab", "wax_front", "frog")
@@ -118,12 +128,19 @@ class Preset:
     threads: Optional[int] = None
 
 
+# The quick preset's rival rows: all six sample counts on every scene, on
+# warp-cpu (the only backend here the path tracers run on). Measured on the
+# 2-core Xeon at 96x96: the 12 rows of a scene take 1.4 s a call set (64 spp is
+# two thirds of it), three calls each (warm-up at the second seed, 2 timed), so
+# about 13 s of the quick bench's ~100 s. Dropping 64 spp would save 9 s, but
+# it is the one point where the raw path tracer's error (0.15-0.23) is still
+# well above the reference's noise floor and shows its 1/sqrt(spp) fall.
 QUICK = Preset(
     name="quick",
     max_scenes=3,
-    methods=MODES,
+    methods=MODES + RIVALS,
     backends=("numpy", "torch", "warp-cpu"),
-    sweep={"slices": (32, 64, 128)},
+    sweep={"slices": (32, 64, 128), "spp": RIVAL_SPP},
     threads=1,  # steady Torch timings on a shared 2-core machine (--threads overrides)
     fixed={"light_buffer": 64, "taps": 4},
     repeat=2,
@@ -138,7 +155,7 @@ QUICK = Preset(
 FULL = Preset(
     name="full",
     max_scenes=None,
-    methods=MODES,
+    methods=MODES + RIVALS,
     backends=ALL_BACKENDS,
     sweep=FULL_SWEEP,
     repeat=5,

@@ -1,10 +1,12 @@
 """``report.md``: the bench's tables and plots, readable on its own.
 
 Sections: the run (preset, commit, devices, libraries, time and the bench's own
-overhead), then per scene the references, the features the planner modelled
-and the time that saved, every run with its errors beside the reference's own
-noise, the contact sheet and plots, the convergence orders; then the
-time-to-error table over all scenes, and what was skipped and why.
+overhead), the reference's noise floor per scene, then per scene the
+references, the features the planner modelled and the time that saved, the
+rival (the path tracer at a few spp, raw and denoised), every run with its
+errors beside the reference's own noise and its temporal stability, the
+contact sheet and plots, the convergence orders; then the time-to-error table
+over all scenes, and what was skipped and why.
 """
 from __future__ import annotations
 
@@ -15,9 +17,9 @@ import numpy as np
 
 from volgi.imageio import write_text_atomic
 
-from .metrics import ERROR_TARGETS, pathtrace_time_to_error, rel_l2
+from .metrics import ERROR_TARGETS, NOISE_FLOOR_FACTOR, pathtrace_time_to_error, rel_l2
 from .plots import convergence_groups
-from .presets import MODES, PRIMARY_REFERENCE
+from .presets import MODES, PRIMARY_REFERENCE, RIVALS
 
 
 def _f(v, spec: str = ".3g", none: str = "–") -> str:
@@ -102,42 +104,74 @@ def features_table(out: Path, rows: list[dict]) -> list[list[str]]:
     return table
 
 
+#: Roles of the rows the time-to-error table and the runs table list.
+SCORED_ROLES = ("mode", "rival", "peer")
+#: Marks an error within NOISE_FLOOR_FACTOR of the reference's noise floor.
+FLOOR_MARK = "‡"
+
+
+def _err(r: dict, key: str = "pt_rel_l2") -> str:
+    """An error with the noise-floor mark where the row has it."""
+    mark = f" {FLOOR_MARK}" if r.get(key.replace("rel_l2", "at_noise_floor")) else ""
+    return _f(r.get(key)) + mark
+
+
+def _label(r: dict) -> str:
+    return f"{r['method']} (rival)" if r.get("role") == "rival" else r["method"]
+
+
 def time_to_error(rows: list[dict]) -> list[list[str]]:
-    """Fastest run of each mode reaching each target (relative L2 against
-    pathtrace), and what the path tracer needs for the same target."""
+    """Fastest run of each mode, rival and peer reaching each target (relative L2
+    against pathtrace), and what the path tracer needs for the same target,
+    extrapolated from its reference. A target below the reference's noise floor
+    cannot be verified (``unresolved``); a hit within NOISE_FLOOR_FACTOR of it
+    is marked :data:`FLOOR_MARK`."""
     table = []
     for scene in sorted({r["scene"] for r in rows}):
         srows = [r for r in rows if r["scene"] == scene and r.get("status") == "ok"]
-        for method in sorted({r["method"] for r in srows if r.get("role") in ("mode", "peer")}):
-            cells = [scene, method]
-            scored = [r for r in srows if r["method"] == method and r.get("role") in ("mode", "peer")
-                      and isinstance(r.get("pt_rel_l2"), float)]
-            best_err = min(scored, key=lambda r: r["pt_rel_l2"]) if scored else None
-            for target in ERROR_TARGETS:
-                hits = [r for r in srows if r["method"] == method and r.get("role") in ("mode", "peer")
-                        and isinstance(r.get("pt_rel_l2"), float) and r["pt_rel_l2"] <= target
-                        and isinstance(r.get("time_median"), float)]
-                best = min(hits, key=lambda r: r["time_median"]) if hits else None
-                cells.append(f"{_t(best['time_median'])} ({best['backend']}, {_settings(best)})"
-                             if best else "not reached")
-            cells.append(f"{_f(best_err['pt_rel_l2'])} in {_t(best_err['time_median'])} "
-                         f"({best_err['backend']}, {_settings(best_err)})" if best_err else "–")
-            table.append(cells)
         pt = next((r for r in srows if r["method"] == "pathtrace" and r.get("role") == "reference"),
                   None)
-        if pt is not None:
-            cells = [scene, f"pathtrace (extrapolated from {pt.get('spp')} spp)"]
+        floor = pt.get("noise_rel_l2") if pt is not None else None
+        groups: dict[tuple, list] = {}
+        for r in srows:
+            if r.get("role") in SCORED_ROLES and isinstance(r.get("pt_rel_l2"), float):
+                rank = {"mode": 0, "peer": 1, "rival": 2}[r["role"]]  # the rival beside the truth
+                groups.setdefault((rank, _label(r)), []).append(r)
+        for (_, label), scored in sorted(groups.items()):
+            cells = [scene, label]
             for target in ERROR_TARGETS:
-                t = pathtrace_time_to_error(target, pt.get("noise_rel_l2"), pt.get("spp") or 0,
-                                            pt.get("time_median") or 0.0)
-                spp = (pt.get("spp") or 0) * (pt["noise_rel_l2"] / target) ** 2 \
-                    if t is not None else None
-                if spp is not None and spp < 1.0:  # one sample is the least it can take
-                    t, spp = t / spp, 1.0
-                cells.append(f"{_t(t)} ({_f(spp, '.0f')} spp)" if t is not None else "–")
-            cells.append(f"{_f(pt.get('noise_rel_l2'))} (own noise) in {_t(pt.get('time_median'))}")
+                hits = [r for r in scored if r["pt_rel_l2"] <= target
+                        and isinstance(r.get("time_median"), float)]
+                best = min(hits, key=lambda r: r["time_median"]) if hits else None
+                if best is not None:
+                    mark = f" {FLOOR_MARK}" if best.get("pt_at_noise_floor") else ""
+                    cells.append(f"{_t(best['time_median'])} ({best['backend']}, "
+                                 f"{_settings(best)}){mark}")
+                else:
+                    cells.append("unresolved (< ref noise)" if isinstance(floor, float)
+                                 and target < floor else "not reached")
+            best_err = min(scored, key=lambda r: r["pt_rel_l2"])
+            cells.append(f"{_err(best_err)} in {_t(best_err.get('time_median'))} "
+                         f"({best_err['backend']}, {_settings(best_err)})")
             table.append(cells)
+        if pt is not None:
+            table.append(_extrapolated(scene, pt))
     return table
+
+
+def _extrapolated(scene: str, pt: dict) -> list[str]:
+    """The path tracer's time to each target from its reference's noise (c/sqrt(spp))."""
+    cells = [scene, f"pathtrace (extrapolated from {pt.get('spp')} spp)"]
+    for target in ERROR_TARGETS:
+        t = pathtrace_time_to_error(target, pt.get("noise_rel_l2"), pt.get("spp") or 0,
+                                    pt.get("time_median") or 0.0)
+        spp = (pt.get("spp") or 0) * (pt["noise_rel_l2"] / target) ** 2 \
+            if t is not None else None
+        if spp is not None and spp < 1.0:  # one sample is the least it can take
+            t, spp = t / spp, 1.0
+        cells.append(f"{_t(t)} ({_f(spp, '.0f')} spp)" if t is not None else "–")
+    cells.append(f"{_f(pt.get('noise_rel_l2'))} (own noise) in {_t(pt.get('time_median'))}")
+    return cells
 
 
 def _run_section(rows: list[dict], meta: dict) -> list[str]:
@@ -204,24 +238,80 @@ def _how_to_read() -> list[str]:
             f"reference ({refs}; the gap of a mode without light transport to its reference "
             "is the transport it leaves out) and against `pathtrace`. The *noise* columns are "
             "the relative L2 of the reference's own standard error: an error near it is Monte "
-            "Carlo noise, not a fault of the method.", ""]
+            "Carlo noise, not a fault of the method. The rival rows "
+            f"({', '.join(f'`{m}`' for m in RIVALS)} at a few samples per pixel, the denoiser "
+            "inside the timed call) are scored against the converged `pathtrace` reference "
+            "like any approximation, at another seed than the reference's. *Flicker* is the "
+            "temporal-stability column: the relative L2 between two renders of the row that "
+            "differ only in seed (the warm-up call renders at the second seed), the change a "
+            "user sees from one frame of an animation to the next when nothing moves; 0 means "
+            "the two frames are identical.", ""]
+
+
+def noise_floor_lines(rows: list[dict]) -> list[str]:
+    """Where the reference's own noise limits what the bench can resolve, per scene."""
+    body = []
+    for r in sorted((r for r in rows if r.get("role") == "reference"
+                     and r["method"] == "pathtrace" and r.get("status") == "ok"),
+                    key=lambda r: r["scene"]):
+        f = r.get("noise_rel_l2")
+        flagged = sum(1 for x in rows if x["scene"] == r["scene"] and x.get("pt_at_noise_floor")
+                      and x.get("role") in SCORED_ROLES)
+        body.append([r["scene"], str(r.get("spp") or "–"), _f(f),
+                     _f(NOISE_FLOOR_FACTOR * f) if isinstance(f, float) else "–", str(flagged)])
+    return ["## The reference's noise floor", "",
+            "Every error is measured against the converged path tracer, which has noise of "
+            "its own: its floor is the relative L2 of its standard error, "
+            "`sqrt(sum(std_error^2)) / sqrt(sum(ref^2))`. A perfect image scores the floor "
+            "f, and a measured error e holds it in quadrature (e^2 ~ e_true^2 + f^2, the "
+            "*less ref noise* column), so the bench cannot tell apart errors below about "
+            f"{NOISE_FLOOR_FACTOR:g} f: rows there are marked {FLOOR_MARK} (*at the reference's "
+            "noise floor*), and targets below f are *unresolved*. Halving the floor takes a "
+            "reference of 4x the samples.", "",
+            _table(["scene", "reference spp", "noise floor f", f"{NOISE_FLOOR_FACTOR:g} f",
+                    f"rows at the floor ({FLOOR_MARK})"], body)]
+
+
+def rival_table(srows: list[dict]) -> str:
+    """The rival per backend and spp: raw and denoised path tracer side by side."""
+    ok = [r for r in srows if r.get("role") == "rival" and r.get("status") == "ok"]
+    by = {(r["backend"], (r.get("settings") or {}).get("spp"), r["method"]): r for r in ok}
+    body = []
+    for backend, spp in sorted({k[:2] for k in by}, key=lambda k: (k[0], k[1] or 0)):
+        raw, den = by.get((backend, spp, "pathtrace")), by.get((backend, spp, "pathtrace_oidn"))
+        cells = [backend, str(spp)]
+        cells += [_t(raw.get("time_median")), _err(raw), _f(raw.get("stability_rel_l2"))] \
+            if raw else ["–"] * 3
+        if den:
+            split = f" ({_t(den.get('pathtrace_seconds_median'))} + " \
+                    f"{_t(den.get('denoise_seconds_median'))})"
+            cells += [_t(den.get("time_median")) + split, _err(den),
+                      _f(den.get("pt_rel_l2_debiased")), _f(den.get("stability_rel_l2"))]
+        else:
+            cells += ["–"] * 4
+        body.append(cells)
+    return _table(["backend", "spp", "pathtrace time", "rel L2", "flicker",
+                   "pathtrace_oidn time (trace + denoise)", "rel L2", "less ref noise",
+                   "flicker"], body)
 
 
 def _runs_table(srows: list[dict]) -> str:
-    """Every finished mode and peer run of a scene with its errors."""
+    """Every finished mode, rival and peer run of a scene with its errors."""
     body = []
-    for r in sorted((r for r in srows if r.get("role") in ("mode", "peer") and r.get("status") == "ok"),
+    for r in sorted((r for r in srows if r.get("role") in SCORED_ROLES and r.get("status") == "ok"),
                     key=_run_order):
         body.append([r["method"], r["backend"], _settings(r),
                      f"{_t(r.get('time_median'))} [{_t(r.get('time_min'))}, {_t(r.get('time_max'))}]",
                      _t(r.get("compile_s")), r.get("ref_name") or "–", _f(r.get("ref_rel_l2")),
                      _f(r.get("ref_rmse")), _f(r.get("ref_psnr"), ".1f"), _f(r.get("ref_ssim"), ".3f"),
                      f"{_f(r.get('ref_de_mean'), '.2f')} / {_f(r.get('ref_de_p95'), '.2f')}",
-                     _f(r.get("ref_noise_rel_l2"), ".2g", "0"), _f(r.get("pt_rel_l2")),
-                     _f(r.get("pt_noise_rel_l2"), ".2g")])
+                     _f(r.get("ref_noise_rel_l2"), ".2g", "0"), _err(r),
+                     _f(r.get("pt_noise_rel_l2"), ".2g"), _f(r.get("pt_rel_l2_debiased")),
+                     _f(r.get("stability_rel_l2"))])
     return _table(["method", "backend", "settings", "time median [min, max]", "first call",
                    "reference", "rel L2", "RMSE", "PSNR dB", "SSIM", "ΔE00 mean / p95",
-                   "ref noise", "rel L2 vs pathtrace", "pathtrace noise"], body)
+                   "ref noise", "rel L2 vs pathtrace", "pathtrace noise", "less ref noise",
+                   "flicker"], body)
 
 
 def _scene_section(out: Path, scene: str, srows: list[dict], smeta: dict) -> list[str]:
@@ -234,10 +324,26 @@ def _scene_section(out: Path, scene: str, srows: list[dict], smeta: dict) -> lis
     lines += ["", "### References", ""]
     lines.append(_table(
         ["method", "backend", "settings", "volume", "time", "noise (rel L2 of std error)",
-         "status"],
+         "flicker", "status"],
         [[r["method"], r["backend"], _settings(r), r.get("volume", ""), _t(r.get("time_median")),
-          _f(r.get("noise_rel_l2")), r.get("status", "") + (f": {r['reason']}" if r.get("reason") else "")]
+          _f(r.get("noise_rel_l2")), r.get("stability_note") or "–",
+          r.get("status", "") + (f": {r['reason']}" if r.get("reason") else "")]
          for r in srows if r.get("role") == "reference"]))
+    pt = next((r for r in srows if r.get("role") == "reference" and r["method"] == "pathtrace"
+               and isinstance(r.get("noise_rel_l2"), float)), None)
+    if pt is not None:
+        f = pt["noise_rel_l2"]
+        lines += [f"Noise floor of this scene's reference: **{_f(f)}** (relative L2 of its "
+                  f"standard error at {pt.get('spp')} spp); errors against it up to "
+                  f"{NOISE_FLOOR_FACTOR:g} f = {_f(NOISE_FLOOR_FACTOR * f)} are at the "
+                  f"reference's noise floor ({FLOOR_MARK}).", ""]
+    if any(r.get("role") == "rival" for r in srows):
+        lines += ["### The rival: the path tracer at a few spp, raw and denoised", "",
+                  "`pathtrace` at a few samples per pixel and `pathtrace_oidn` (the same "
+                  "samples through Intel Open Image Denoise's RT filter, `hdr=True`), at the "
+                  "reference's path depth; the time includes the denoiser (its split in "
+                  "brackets). Errors against the converged reference.", "",
+                  rival_table(srows)]
     lines += ["### Model only what the scene requires", "",
               "Features the planner modelled, and the same run with the full pipeline "
               "(`features=full_features()`); *image change* is the relative L2 between "
@@ -247,7 +353,9 @@ def _scene_section(out: Path, scene: str, srows: list[dict], smeta: dict) -> lis
     lines.append(_table(["method", "backend", "features modelled", "planned", "full pipeline",
                          "saved", "saved %", "image change"], features_table(out, srows)))
     lines += ["### Runs", "", _runs_table(srows)]
-    for fig, cap in ((f"contact_{scene}.png", "contact sheet (top: images; bottom: error heat maps)"),
+    for fig, cap in ((f"contact_{scene}.png", "contact sheet (top: images; below: error "
+                      "against the path-traced truth and against the primary reference, "
+                      "log scale relative to display white)"),
                      (f"err_time_{scene}.png", "error against time, Pareto front in black"),
                      (f"err_slices_{scene}.png", "error against slice count, fitted order p")):
         if (out / fig).exists():
@@ -274,6 +382,7 @@ def write_report(out, rows: list[dict], meta: dict) -> Path:
     """Write ``report.md`` into ``out`` from the store's rows and meta."""
     out = Path(out)
     lines = ["# volgi bench report", ""] + _run_section(rows, meta) + _how_to_read()
+    lines += noise_floor_lines(rows)
     for scene in sorted({r["scene"] for r in rows}):
         srows = [r for r in rows if r["scene"] == scene]
         lines += _scene_section(out, scene, srows, meta.get("scenes", {}).get(scene, {}))
@@ -281,8 +390,11 @@ def write_report(out, rows: list[dict], meta: dict) -> Path:
               "Fastest run of each mode whose relative L2 against `pathtrace` is at most "
               "each target, and the time the path tracer itself needs (its relative error "
               "falls as c/sqrt(spp): spp = spp0 (noise0 / target)^2 at the measured time "
-              "per spp). A target below the reference's own noise cannot be verified.", ""]
-    lines.append(_table(["scene", "mode"] + [f"≤ {int(t * 100)} %" for t in ERROR_TARGETS]
+              "per spp). The rival rows are the path tracer measured at a few spp, raw and "
+              "denoised. A target below the reference's own noise cannot be verified "
+              f"(*unresolved*); {FLOOR_MARK}: the run's error is at the reference's noise "
+              "floor.", ""]
+    lines.append(_table(["scene", "method"] + [f"≤ {int(t * 100)} %" for t in ERROR_TARGETS]
                         + ["least error reached"],
                         time_to_error(rows)))
     skipped = [r for r in rows if r.get("status") in ("skipped", "failed")]

@@ -10,11 +10,16 @@ Stages, in the order :meth:`Bench.run` runs them:
 3. per scene, ``reference``: ``raymarch_single`` and ``pathtrace`` (through
    :func:`bench.reference_cache.reference_image`), kept as rows.
 4. per run, ``execute``: a warm-up call (its time is the compile/first-call
-   time), then ``repeat`` timed calls, CUDA synchronised (:mod:`bench.timing`);
-   the image is checked finite, scored against its primary reference and
-   ``pathtrace`` (:mod:`bench.scoring`) and saved (PNG + NPY). A peer is run
-   through its :data:`bench.peers.PEERS` entry.
-5. ``finish``: missing scores filled in, contact sheets, plots, ``report.md``.
+   time; it renders at a second seed, for the temporal-stability column of
+   :mod:`bench.stability`), then ``repeat`` timed calls, CUDA synchronised
+   (:mod:`bench.timing`); the image is checked finite, scored against its
+   primary reference and ``pathtrace`` (:mod:`bench.scoring`, with the
+   reference's noise floor) and saved (PNG + NPY). The rival rows (the path
+   tracers at a few spp, :data:`bench.presets.RIVALS`) run like the modes, the
+   denoiser inside the timed call. A peer is run through its
+   :data:`bench.peers.PEERS` entry.
+5. ``finish``: missing scores filled in, contact sheets (per scene and one of
+   every scene, ``contact_sheet.png``), plots, ``report.md``.
 
 Every row is written to the :class:`~bench.store.ResultStore` as soon as it is
 finished (:mod:`bench.recorder`); a rerun into the same folder skips rows
@@ -48,7 +53,8 @@ from .peers import PEERS, peer_unavailable
 from .presets import REFERENCE_BACKEND
 from .recorder import Recorder
 from .report import write_report
-from .scoring import Scorer
+from .scoring import Scorer, floor_flags
+from .stability import frame_seeds, method_note, reference_stability, stability_fields
 from .timing import WallClock, info_seconds, seconds_from_info, time_render, timing_fields
 
 #: Exceptions that mean "this method/backend is not available here" (row skipped,
@@ -130,6 +136,9 @@ class Bench:
         self.scorer.refs[(case.name, method)] = (img, std, row)
         self.rec.save(case, f"ref_{method}", img, row, self.exposure(case), std)
         row["noise_rel_l2"] = noise_rel_l2(img, std)
+        row.update(reference_stability(method, row["noise_rel_l2"]))
+        if method == "pathtrace":
+            floor_flags(row, row["noise_rel_l2"])
         self.rec.add(row)
         self._score_reference(case)
 
@@ -194,6 +203,7 @@ class Bench:
         row = self.rec.base_row(case, run.method, run.backend, settings, run.role)
         if self.store.done(row["key"]):
             return
+        row["noise_floor"] = self.scorer.noise_floor(case.name)
         if pbar is not None:
             pbar.set_postfix_str(f"{case.name} {run.method} {run.backend}")
         if not _on_gpu(run):
@@ -240,26 +250,36 @@ class Bench:
             self._pending.pop(0).result()
 
     def _run_method(self, case: SceneCase, run: Run):
+        """Warm-up at the second frame seed, timed calls at the first; returns
+        ``(image, timing fields, extra fields)`` (stability and own times in extra)."""
         scene = case.scene.with_render(**run.render_settings)
+        seed, other = frame_seeds(case.scene.render.seed)
+        frames = {s: scene.with_render(seed=s) for s in (seed, other)}
         kw = {"features": full_features()} if run.role == "full_features" else {}
+        infos: list[dict] = []
 
-        def call():
-            return vm.render(scene, run.method, run.backend, medium=case.medium, **kw)
+        def call(s=seed):
+            return vm.render(frames[s], run.method, run.backend, medium=case.medium, **kw)
+
+        def own_seconds(result):
+            infos.append(result.info)
+            return info_seconds(result)
 
         with self.clock.measure("render"):
-            result, compile_s, times, own = time_render(call, self.cfg.repeat, run.backend,
-                                                        info_seconds, self.cfg.max_repeat_s)
-        image = np.asarray(result.image, dtype=np.float32)
-        if image.shape != (scene.camera.height, scene.camera.width, 3):
-            raise ValueError(f"{run.method} returned an image of shape {image.shape}")
-        if not np.all(np.isfinite(image)):
-            raise FloatingPointError(f"{run.method} on {run.backend} produced non-finite pixels")
+            t = time_render(call, self.cfg.repeat, run.backend, own_seconds,
+                            self.cfg.max_repeat_s, first=lambda: call(other))
+            result = t.result if infos else call()  # no timed call: a frame at the first seed
+        image = _checked(result.image, scene, run)
+        warm = _checked(t.first_result.image, scene, run)
         feats = result.features
         extra = {"features": feats.describe() if feats is not None else "",
                  "features_key": feats.key() if feats is not None else "",
                  "device": self.rec.readable_device(result.info.get("device"),
-                                                    self.rec.device(run.backend), run.backend)}
-        return image, timing_fields(compile_s, times, own), extra
+                                                    self.rec.device(run.backend), run.backend),
+                 "seed": seed, **_own_medians(infos),
+                 **stability_fields(warm, image, (seed, other),
+                                    method_note(run.method, scene.render))}
+        return image, timing_fields(t.first_s, t.times, t.own), extra
 
     def _run_peer(self, case: SceneCase, run: Run):
         """A peer's render through its registry entry, timed like a method; its
@@ -274,15 +294,18 @@ class Bench:
 
         with self.clock.measure("render"):
             # the peer's backend is no registry backend: nothing to synchronise
-            out, compile_s, times, own = time_render(call, self.cfg.repeat, run.backend,
-                                                     lambda r: float(r[1]), self.cfg.max_repeat_s)
+            t = time_render(call, self.cfg.repeat, run.backend, lambda r: float(r[1]),
+                            self.cfg.max_repeat_s)
+        out = t.result
         image = np.asarray(out[0], dtype=np.float32)
         if not np.all(np.isfinite(image)):
             raise FloatingPointError(f"peer {run.method} produced non-finite pixels")
-        timing = timing_fields(compile_s, own or times, [])
-        timing["wall_median"] = float(np.median(times))
+        timing = timing_fields(t.first_s, t.own or t.times, [])
+        timing["wall_median"] = float(np.median(t.times))
         notes = "; ".join(map(str, out[2]))
-        return image, timing, {"notes": notes, "features": "peer"}
+        stable = stability_fields(np.asarray(t.first_result[0], dtype=np.float32), image, None,
+                                  "same inputs (a peer takes no seed)")
+        return image, timing, {"notes": notes, "features": "peer", **stable}
 
     # -- stage 5
     def fill_missing_scores(self) -> None:
@@ -307,11 +330,14 @@ class Bench:
         rows = [r for r in self.store.all_rows() if r.get("scene") in self.cases]
         if self.cfg.plots:
             with self.clock.measure("plots"):
+                sheets = {}
                 for case in cases:
                     srows = [r for r in rows if r["scene"] == case.name]
+                    sheets[case.name] = (srows, self.exposure(case))
                     contact.contact_sheet(self.out, case.name, srows, self.exposure(case))
                     plots.error_vs_time(self.out, case.name, srows)
                     plots.error_vs_slices(self.out, case.name, srows)
+                contact.summary_sheet(self.out, sheets, self.out / "contact_sheet.png")
         history = list(self.store.meta.get("timing_history", []))
         self.rec.record_timing(history)  # the report quotes it
         with self.clock.measure("report"):
@@ -356,6 +382,25 @@ class Bench:
             self._pool.shutdown()
         self.fill_missing_scores()
         return self.finish(cases)
+
+
+def _checked(image, scene, run: Run) -> np.ndarray:
+    """``image`` as float32 ``(H, W, 3)``, refused when its shape is wrong or a pixel
+    is not finite."""
+    image = np.asarray(image, dtype=np.float32)
+    if image.shape != (scene.camera.height, scene.camera.width, 3):
+        raise ValueError(f"{run.method} returned an image of shape {image.shape}")
+    if not np.all(np.isfinite(image)):
+        raise FloatingPointError(f"{run.method} on {run.backend} produced non-finite pixels")
+    return image
+
+
+def _own_medians(infos: list[dict]) -> dict:
+    """Median of every ``*_seconds`` part a method reports (``pathtrace_oidn``:
+    ``pathtrace_seconds``, ``denoise_seconds``) over the timed calls."""
+    keys = {k for info in infos for k, v in info.items()
+            if k.endswith("_seconds") and isinstance(v, (int, float))}
+    return {f"{k}_median": float(np.median([i[k] for i in infos if k in i])) for k in sorted(keys)}
 
 
 def _unsupported(run: Run) -> Optional[str]:

@@ -3,7 +3,11 @@
 A :class:`Scorer` holds the ground-truth images of a run (filled by the
 runner's reference stage) and writes a row's ``ref_*`` metrics (against
 :data:`bench.presets.PRIMARY_REFERENCE` of its method) and ``pt_*`` metrics
-(against ``pathtrace``) with :func:`bench.metrics.all_metrics`.
+(against ``pathtrace``) with :func:`bench.metrics.all_metrics`, and where the
+``pathtrace`` reference's own noise limits them: ``noise_floor`` (its relative
+L2 ``sqrt(sum(std_error^2)) / sqrt(sum(ref^2))``), ``*_at_noise_floor`` (the
+error is within :data:`bench.metrics.NOISE_FLOOR_FACTOR` of the floor) and
+``pt_rel_l2_debiased`` (the floor taken out in quadrature).
 """
 from __future__ import annotations
 
@@ -43,6 +47,12 @@ class Scorer:
         ref = self.refs.get((scene, "pathtrace")) or self.refs.get((scene, "raymarch_single"))
         return bm.exposure_for(ref[0]) if ref else 1.0
 
+    def noise_floor(self, scene: str) -> Optional[float]:
+        """Relative L2 of the ``pathtrace`` reference's standard error (None before
+        it exists or where it has none)."""
+        ref = self.refs.get((scene, "pathtrace"))
+        return bm.noise_rel_l2(ref[0], ref[1]) if ref is not None else None
+
     def score(self, scene: str, method: str, image, row: dict) -> None:
         """Metrics against the primary reference (``ref_*``) and pathtrace (``pt_*``)."""
         with self.clock.measure("metrics"):
@@ -61,8 +71,20 @@ class Scorer:
                 # looked up at call time: a test counts the calls
                 row.update(bm.all_metrics(ref[0], image, exposure=exposure, std_error=ref[1],
                                           prefix=prefix))
+            floor_flags(row, self.noise_floor(scene))
 
     def can_score(self, row: dict) -> bool:
         """Whether a reference ``row``'s method is scored against is here."""
         scene = row["scene"]
         return self.has(scene, "pathtrace") or self.has(scene, self.primary(row["method"]))
+
+
+def floor_flags(row: dict, floor: Optional[float]) -> None:
+    """Put the scene's noise floor and what it means for the row's errors in ``row``."""
+    row["noise_floor"] = floor
+    for prefix in ("ref_", "pt_"):
+        if prefix + "rel_l2" in row:
+            row[prefix + "at_noise_floor"] = bm.at_noise_floor(row[prefix + "rel_l2"],
+                                                               row.get(prefix + "noise_rel_l2"))
+    if "pt_rel_l2" in row:
+        row["pt_rel_l2_debiased"] = bm.noise_debiased(row["pt_rel_l2"], floor)

@@ -10,8 +10,10 @@ compile / first-call time), then timed calls, each measured by a clock:
   ``replay``/``launch`` is timed the same way.
 
 :func:`time_render` is the bench's use of it (one warm-up, backend-synchronised
-wall clock), :func:`timing_fields` the fields a row stores, and :class:`Clock`
-splits a bench run's wall time into rendering and the bench's own overhead.
+wall clock; the warm-up may be a different call, e.g. the same render at
+another seed, whose result the bench keeps for its temporal-stability column),
+:func:`timing_fields` the fields a row stores, and :class:`Clock` splits a
+bench run's wall time into rendering and the bench's own overhead.
 """
 from __future__ import annotations
 
@@ -163,6 +165,8 @@ class Timing:
     ----------
     result : Any
         The last call's result.
+    first_result : Any
+        The first warm-up call's result (None without warm-up).
     first_s : float or None
         Wall time of the first warm-up call (compile / first-call time; None
         without warm-up).
@@ -175,6 +179,7 @@ class Timing:
     result: Any
     first_s: Optional[float]
     times: list = field(default_factory=list)
+    first_result: Any = None
     own: list = field(default_factory=list)
 
     @property
@@ -192,7 +197,8 @@ class Timing:
 
 def benchmark(fn: Callable[[], Any], repeat: int, *, warmup: int = 1,
               clock: Optional[Callable] = None, max_s: Optional[float] = None,
-              seconds_of: Optional[Callable[[Any], Optional[float]]] = None) -> Timing:
+              seconds_of: Optional[Callable[[Any], Optional[float]]] = None,
+              first: Optional[Callable[[], Any]] = None) -> Timing:
     """``warmup`` untimed calls, then ``repeat`` calls timed by ``clock``.
 
     Parameters
@@ -214,6 +220,10 @@ def benchmark(fn: Callable[[], Any], repeat: int, *, warmup: int = 1,
         median than one of milliseconds.
     seconds_of : callable, optional
         The callee's own time from its result (collected in ``own``).
+    first : callable, optional
+        Made instead of ``fn`` for the first warm-up call (its result is
+        ``first_result``): the same work on other inputs (it must compile what
+        ``fn`` needs, or the first timed call pays for it).
 
     Returns
     -------
@@ -224,7 +234,8 @@ def benchmark(fn: Callable[[], Any], repeat: int, *, warmup: int = 1,
     out = Timing(result=None, first_s=None)
     for i in range(max(int(warmup), 0)):
         if i == 0:
-            out.result, out.first_s = WallClock(sync)(fn)
+            out.result, out.first_s = WallClock(sync)(first or fn)
+            out.first_result = out.result
         else:
             out.result = fn()
     if warmup > 0 and sync is not None:
@@ -242,24 +253,25 @@ def benchmark(fn: Callable[[], Any], repeat: int, *, warmup: int = 1,
 
 def time_render(fn: Callable[[], Any], repeat: int, backend: str,
                 seconds_of: Callable[[Any], Optional[float]] = lambda r: None,
-                max_s: Optional[float] = None):
-    """The bench's timing of a render: one warm-up call, then ``repeat`` timed
-    calls, each on a wall clock synchronised on ``backend`` (:func:`benchmark`).
+                max_s: Optional[float] = None,
+                first: Optional[Callable[[], Any]] = None) -> Timing:
+    """The bench's timing of a render: one warm-up call (``first`` if given),
+    then ``repeat`` timed calls, each on a wall clock synchronised on
+    ``backend`` (:func:`benchmark`).
 
     Returns
     -------
-    result : Any
-        The last call's result.
-    compile_s : float
-        Wall time of the warm-up (compile / first-call time).
-    times : list of float
-        Wall time of each timed call (the warm-up's alone when ``repeat`` is 0).
-    own : list of float
-        The method's own timings (``seconds_of(result)``) where it reports them.
+    Timing
+        ``result`` (the last call's), ``first_result`` (the warm-up's),
+        ``first_s`` (the warm-up's wall time: compile / first call), ``times``
+        (each timed call's wall time; the warm-up's alone when ``repeat`` is 0)
+        and ``own`` (the method's own timings, ``seconds_of(result)``).
     """
     t = benchmark(fn, repeat, warmup=1, clock=WallClock(backend_sync(backend)), max_s=max_s,
-                  seconds_of=seconds_of)
-    return t.result, t.first_s, t.times or [t.first_s], t.own
+                  seconds_of=seconds_of, first=first)
+    if not t.times:
+        t.times = [t.first_s]
+    return t
 
 
 def timing_fields(compile_s, times, own) -> dict:

@@ -417,12 +417,9 @@ def test_time_render_stops_at_max_s():
         _time.sleep(0.02)
         return 1
 
-    _, _, times, _ = time_render(slow, 10, "numpy", max_s=0.05)
-    assert 2 <= len(times) <= 3
-    _, _, times, _ = time_render(lambda: 1, 4, "numpy")
-    assert len(times) == 4
-    _, _, times, _ = time_render(slow, 3, "numpy", max_s=0.0)
-    assert len(times) == 1
+    assert 2 <= len(time_render(slow, 10, "numpy", max_s=0.05).times) <= 3
+    assert len(time_render(lambda: 1, 4, "numpy").times) == 4
+    assert len(time_render(slow, 3, "numpy", max_s=0.0).times) == 1
 
 
 def test_primary_pathtrace_scored_once(fake_bench, tmp_path, monkeypatch):
