@@ -185,3 +185,18 @@ def test_raymarch_ambient_matches_the_slab_closed_form():
     img = render(sc, "raymarch_single", "warp-cpu").image
     expect = albedo * (1 - np.exp(-tau)) + bg * np.exp(-tau)
     np.testing.assert_allclose(img, expect, rtol=1e-4)
+
+
+def test_light_buffer_too_small_for_a_shadow_is_refused():
+    """light_buffer = 1 gave shadowed without shadows and a black shadow_volume:
+    refused at load, naming the key; the smallest accepted buffer shadows."""
+    from volgi.errors import SceneError
+    from volgi.scene_io import check_limits
+    with pytest.raises(SceneError, match="render.light_buffer"):
+        check_limits(_scene(render_kw=dict(light_buffer=1)))
+    sc = _scene(size=8, render_kw=dict(light_buffer=4))
+    check_limits(sc)
+    lit = render(sc, "single", "numpy").image
+    for method in ("shadowed", "shadow_volume"):
+        img = render(sc, method, "numpy").image
+        assert img.max() > 0 and img.sum() < 0.95 * lit.sum(), method

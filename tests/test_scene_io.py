@@ -131,7 +131,7 @@ def test_scene_path_unknown_suggests():
     ({"camera__type": "fisheye"}, "camera.type", "unknown value"),
     ({"camera__extent": 2.0}, "camera.extent", "orthographic"),
     ({"render__slices": 0}, "render.slices", ">= 1"),
-    ({"render__light_buffer": 0}, "render.light_buffer", ">= 1"),
+    ({"render__light_buffer": 0}, "render.light_buffer", ">= 4"),
     ({"render__taps": 0}, "render.taps", ">= 1"),
     ({"render__cone_angle": 90}, "render.cone_angle", "[0, 90)"),
     ({"render__method": "multipel"}, "render.method", "did you mean 'multiple'"),

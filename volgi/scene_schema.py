@@ -217,7 +217,9 @@ _KEYS = (
         f"`{n}` {m.summary}" for n, m in METHODS.items()) + ".", choices=tuple(METHODS)),
     Key("render.slices", "integer", "Slice count of the slicers (steps of the shadow volume).",
         lo=1, limit=MAX_SAMPLES_PER_RAY, why="samples along a ray"),
-    Key("render.light_buffer", "integer", "Light-buffer side.", "texels", lo=1,
+    Key("render.light_buffer", "integer", "Light-buffer side; at least 4: the buffer keeps a "
+        "texel of margin on each side for bilinear lookups at the rim, and a shadow needs "
+        "texels inside the box's outline.", "texels", lo=4,
         limit=MAX_LIGHT_BUFFER, why="side^2 texels index as int32"),
     Key("render.taps", "integer", "Blur taps of the indirect light (`multiple`).", lo=1,
         limit=MAX_TAPS, why="a K-tap disk average errs ~1/K"),
