@@ -153,8 +153,8 @@ def call(check: str, case: str, fn: Callable, *args, inputs: Optional[dict] = No
     try:
         with np.errstate(all="ignore"):
             return fn(*args, **kwargs)
-    except NotImplementedError:
-        raise NotDone(check, getattr(fn, "__name__", "the function")) from None
+    except NotImplementedError as e:      # the starter names its function in the message
+        raise NotDone(check, str(e) or getattr(fn, "__name__", "the function")) from None
     except CheckFailed:
         raise
     except Exception as e:  # the student's bug, reported as the case it broke

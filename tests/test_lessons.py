@@ -20,7 +20,7 @@ from lessons.course import (LESSONS, lesson, load_functions, notebook_path, run_
 from volgi.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
-BUILT = (1, 2, 3, 4, 5, 6, 7, 8, 9)
+BUILT = tuple(range(1, 11))
 
 
 def test_the_course_has_ten_lessons_with_their_files():
