@@ -30,6 +30,7 @@ from gpu_warp.slicer import HalfAngleRenderer
 from volgi.features import method_features, plan_features
 from volgi.imageio import write_text_atomic
 from volgi.medium import GridMedium
+from volgi.registry import METHODS as METHODS_REGISTRY
 from volgi.render import render
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, RenderSpec, Scene, VolumeSpec
 from volgi.volumes import cloud
@@ -100,10 +101,18 @@ def reference_image(scene, medium, method, backend, frames):
     return t.result, t.median_s
 
 
+#: the methods timed, and which of them get the full sampler x precision sweep
+METHODS = ("shadowed", "multiple", "octaves", "multiple_ec")
+FULL_SWEEP = ("shadowed", "multiple")
+
+
 def run_suite(wp, device, n_vox, pixels, slices, light_buffer, frames, ref_backend, ref_frames,
-              versions=(1, 2), log=print):
+              versions=(1, 2), log=print, methods=METHODS):
     rows = []
-    for method in ("shadowed", "multiple"):
+    for method in methods:
+        if "warp-cpu" not in METHODS_REGISTRY[method].backends:
+            log(f"{method}: no Warp kernels (skipped)")
+            continue
         scene, medium = make_scene(n_vox, pixels, slices, light_buffer, method)
         feats = plan_features(scene, method, medium) & method_features(method)
         ref, ref_s, ref_err = None, None, None
@@ -115,7 +124,8 @@ def run_suite(wp, device, n_vox, pixels, slices, light_buffer, frames, ref_backe
         for version in versions:
             for sampler in ("array", "texture"):
                 for precision in ("float32", "float16"):
-                    if version == 1 and (sampler, precision) != ("array", "float32"):
+                    if (version == 1 or method not in FULL_SWEEP) and \
+                            (sampler, precision) != ("array", "float32"):
                         continue
                     sc = scene.with_render(sampler=sampler, precision=precision)
                     rd = HalfAngleRenderer(sc, medium, method, device, feats, version=version)
