@@ -1,10 +1,21 @@
-"""Course exercises with checkers.
+"""The course: ten lessons on real-time global volume illumination.
 
-Each lesson is one module: motivation (its docstring), the reference it
-builds on, an exercise (a function for the student to write), and ``check``,
-which compares a student's function with the reference on random and extreme
-inputs and raises ``AssertionError`` naming the first failing case.
+Each lesson is a notebook (``lessons/notebooks/NN_*.py``, percent cells that
+run as a script and open in Jupyter through jupytext), starter files for its
+exercises (``lessons/starters/lessonNN/``), and a checker module
+(``lessons/lessonNN_*.py``) whose checks run the student's functions against
+the reference, closed forms and independent libraries, and, where a step
+fits, inside the real renderer. Start and check from a shell::
 
-    >>> from lessons import lesson01_compositing as L
-    >>> L.check(my_composite_under)   # doctest: +SKIP
+    volgi lesson list
+    volgi lesson start 1 my_course/lesson01
+    volgi lesson check 1 my_course/lesson01
+
+or from Python::
+
+    >>> from lessons.course import run_checks, report
+    >>> print(report(1, run_checks(1, "my_course/lesson01")))   # doctest: +SKIP
+
+``lessons/README.md`` lists the lessons; ``lessons/solutions/`` holds worked
+answers (no lesson module imports them).
 """

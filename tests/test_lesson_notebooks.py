@@ -1,0 +1,70 @@
+"""Every lesson's notebook runs headless, top to bottom, at small size, with
+the worked solutions as the student's files, and saves pictures that are not
+blank. One notebook also goes through jupytext and nbclient, as a student
+opening it in Jupyter would.
+
+A picture is blank when its pixels barely vary (a black render, an empty
+plot): the standard deviation of its grey levels must exceed 2% of the range.
+"""
+from __future__ import annotations
+
+import runpy
+
+import numpy as np
+import pytest
+
+from lessons.course import LESSONS, notebook_path, solutions_dir
+
+
+def _not_blank(path) -> bool:
+    import matplotlib.image as mpimg
+    img = np.asarray(mpimg.imread(path), np.float64)
+    grey = img[..., :3].mean(axis=-1) if img.ndim == 3 else img
+    return float(grey.std()) > 0.02 * max(float(grey.max() - grey.min()), 1e-12) and \
+        float(grey.max() - grey.min()) > 0.05
+
+
+@pytest.fixture
+def lesson_env(tmp_path, monkeypatch):
+    monkeypatch.setenv("VOLGI_LESSON_SMALL", "1")
+    monkeypatch.setenv("VOLGI_LESSON_OUT", str(tmp_path / "pictures"))
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+@pytest.mark.parametrize("n", sorted(LESSONS))
+def test_notebook_runs_as_a_script_and_its_pictures_are_not_blank(n, lesson_env, monkeypatch,
+                                                                   capsys):
+    monkeypatch.setenv("VOLGI_LESSON_DIR", str(solutions_dir(n)))
+    ns = runpy.run_path(str(notebook_path(n)), run_name="__main__")
+    out = capsys.readouterr().out
+    assert f"PASS lesson {n}:" in out, out[-2000:]
+    saved = ns["wb"].saved
+    assert saved, "the notebook saved no picture"
+    blank = [p.name for p in saved if not _not_blank(p)]
+    assert not blank, blank
+
+
+def test_a_notebook_runs_without_a_student_folder(lesson_env, monkeypatch, capsys):
+    """Opened straight from the repository, the notebook falls back to the
+    reference and says so, and still runs to the end."""
+    monkeypatch.delenv("VOLGI_LESSON_DIR", raising=False)
+    runpy.run_path(str(notebook_path(1)), run_name="__main__")
+    out = capsys.readouterr().out
+    assert "using the reference" in out and "no lesson folder" in out
+
+
+def test_a_notebook_executes_through_jupytext_and_nbclient(lesson_env, monkeypatch):
+    jupytext = pytest.importorskip("jupytext")
+    nbclient = pytest.importorskip("nbclient")
+    pytest.importorskip("ipykernel")
+    monkeypatch.setenv("VOLGI_LESSON_DIR", str(solutions_dir(1)))
+    nb = jupytext.read(notebook_path(1))
+    assert sum(c.cell_type == "markdown" for c in nb.cells) >= 4
+    client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
+                                     resources={"metadata": {"path": str(lesson_env)}})
+    client.execute()
+    text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
+                   for o in c.get("outputs", []))
+    assert "PASS lesson 1: 7 of 7 checks pass" in text
+    assert (lesson_env / "pictures" / "emission_absorption.png").is_file()
