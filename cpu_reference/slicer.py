@@ -186,7 +186,11 @@ class _Recorder:
         if self.out is None:
             return
         R = (self.F.light.res_v, self.F.light.res_u)
-        if self._on("light_buffer"):
+        tau = getattr(light, "tau", None)            # the octaves' light buffer
+        if tau is not None and self._on("optical_depth"):
+            self.out.setdefault("optical_depth", []).append(
+                self.B.to_numpy(tau).reshape(*R, -1).copy())
+        if tau is None and self._on("light_buffer"):
             self.out.setdefault("light_buffer", []).append(
                 self.B.to_numpy(light.D).reshape(*R, -1).copy())
         if light.I is not None and self._on("indirect_buffer"):

@@ -13,7 +13,7 @@ Warp ``vec3``/``vec3d`` are world ``(x, y, z)``; grid coordinates are
 ``(gx, gy, gz)``, i.e. (column, row, plane) of the ``(z, y, x)`` arrays.
 """
 from .device import init_warp
-from .rays import CameraParams64
+from .rays import CameraParams64, camera_ray
 
 wp = init_warp()
 
@@ -126,3 +126,19 @@ def project_to_light_buffer(lf: LightFrameParams, p: wp.vec3d):
     tu = (wp.dot(p, lf.lu) - lf.u_min) / lf.du - wp.float64(0.5)
     tv = (wp.dot(p, lf.lv) - lf.v_min) / lf.dv - wp.float64(0.5)
     return tu, tv
+
+
+@wp.func
+def pixel_cosine_terms(fc: FrameConsts, p: int):
+    """``(mu, 1 - mu, 1 + mu)`` of pixel ``p``'s ray, ``mu = dot(w_l, -d)``: the
+    last two from the float64 directions, without cancellation, before
+    anything is rounded to float32 (:func:`cpu_reference.phase.cosine_terms`)."""
+    row = p // fc.camera.width
+    o, d = camera_ray(fc.camera, row, p - row * fc.camera.width)
+    s = fc.light.w_l + d
+    t = fc.light.w_l - d
+    one_minus_mu = wp.float64(0.5) * wp.dot(s, s)
+    one_plus_mu = wp.float64(0.5) * wp.dot(t, t)
+    mu = wp.clamp(wp.float64(0.5) * (one_plus_mu - one_minus_mu), wp.float64(-1.0),
+                  wp.float64(1.0))
+    return float(mu), float(one_minus_mu), float(one_plus_mu)

@@ -8,6 +8,12 @@ branch the scene does not need is not compiled (no light lookup without a light
 pass, one channel for achromatic light, no phase evaluation for isotropic
 media, no indirect buffer without multiple scattering). The factories are
 cached by spec (:func:`build_once`): a spec is compiled once per process.
+
+The light model (:class:`LightModel`: Kniss's light buffer, or one of the fast
+multiple-scattering models of :mod:`gpu_warp.light_models`) and the octave
+count are build-time constants too; the models' continuous coefficients are
+not (they travel in :class:`gpu_warp.light_models.ModelParams`, so a new
+coefficient set does not recompile).
 """
 from __future__ import annotations
 
@@ -31,6 +37,18 @@ def buffer_dtype(precision: str):
     if precision not in BUFFER_DTYPES:
         raise ValueError(f"render.precision: expected float32 or float16, got {precision!r}")
     return BUFFER_DTYPES[precision]
+
+
+class LightModel(enum.Enum):
+    """What the light buffer carries (the reference's light-state classes)."""
+
+    KNISS = "kniss"             # LightState: direct (and Kniss's indirect) light
+    OCTAVES = "octaves"         # OctaveLight: optical depth; N octaves summed at lookup
+    SCATTERED = "scattered"     # ScatteredLight: direct + light scattered out of it
+
+
+#: method -> its light model (every other slicer method: Kniss's light buffer)
+LIGHT_MODELS = {"octaves": LightModel.OCTAVES, "multiple_ec": LightModel.SCATTERED}
 
 
 class Emission(enum.Enum):
@@ -64,6 +82,8 @@ class KernelSpec:
     light_half: bool            # light buffers float16
     eye_half: bool              # eye buffer float16 (version 1)
     shadow_volume: bool         # direct light from a swept (N, R*R, C) volume
+    light_model: LightModel = LightModel.KNISS
+    octaves: int = 0            # octaves summed at lookup (LightModel.OCTAVES)
 
     @property
     def light_channels(self) -> int:
@@ -98,11 +118,15 @@ def build_once(factory):
 
 
 def kernel_spec(scene: Scene, medium: GridMedium, method: str, features: Features,
-                sampler: str, precision: str, shadow_volume: bool = False) -> KernelSpec:
+                sampler: str, precision: str, shadow_volume: bool = False,
+                octaves: int = 0) -> KernelSpec:
     """The :class:`KernelSpec` of a scene rendered with ``method`` (mirrors the
-    reference's run-time branches in ``draw_slice`` / ``draw_slice_light_view``)."""
+    reference's run-time branches in ``draw_slice`` / ``draw_slice_light_view``
+    and its choice of light state); ``octaves``: the octave count of ``octaves``."""
     ea = method == "emission_absorption"
     use_light = features.light_pass
+    model = LIGHT_MODELS.get(method, LightModel.KNISS) if use_light else LightModel.KNISS
+    scattered = model == LightModel.SCATTERED   # always blurs while propagating
     emission = Emission.NONE
     if features.emission and medium.emission is not None:
         emission = Emission.GRID
@@ -116,12 +140,14 @@ def kernel_spec(scene: Scene, medium: GridMedium, method: str, features: Feature
         eye_chromatic=len(set(medium.extinction)) > 1, anisotropic=features.anisotropic and not ea,
         emission=emission, het_albedo=(medium.albedo is not None and features.heterogeneous_albedo),
         surfaces=features.surfaces and features.scattering and not ea,
-        indirect=features.indirect and use_light, ambient=features.ambient and not ea,
-        lookup_blur=r.blur == "lookup", blue_noise=r.jitter == "blue_noise",
-        transport=(scene.medium.indirect == "transport"
+        indirect=(features.indirect and use_light) or scattered,
+        ambient=features.ambient and not ea,
+        lookup_blur=r.blur == "lookup" and not scattered, blue_noise=r.jitter == "blue_noise",
+        transport=(scene.medium.indirect == "transport" and not scattered
                    and scene.medium.transport_colour is not None),
-        taps=int(r.taps) if features.indirect else 1, texture=sampler == "texture",
-        light_half=half, eye_half=half, shadow_volume=shadow_volume)
+        taps=int(r.taps) if features.indirect or scattered else 1, texture=sampler == "texture",
+        light_half=half, eye_half=half, shadow_volume=shadow_volume, light_model=model,
+        octaves=int(octaves) if model == LightModel.OCTAVES else 0)
 
 
 def modelled(k: KernelSpec) -> dict:
@@ -130,4 +156,6 @@ def modelled(k: KernelSpec) -> dict:
                 phase_evaluated=k.anisotropic, indirect_buffer=k.indirect,
                 blur=("lookup" if k.lookup_blur else "propagate") if k.indirect else None,
                 taps=k.taps if k.indirect else 0, emission=k.emission.value,
-                albedo_grid=k.het_albedo, surfaces=k.surfaces, ambient=k.ambient)
+                albedo_grid=k.het_albedo, surfaces=k.surfaces, ambient=k.ambient,
+                light_model=k.light_model.value if k.light else None,
+                octaves=k.octaves if k.light_model == LightModel.OCTAVES else 0)

@@ -100,14 +100,15 @@ def make_blur_light_buffer(taps: int, per_texel_rotation: bool):
     @wp.func
     def blur_light_buffer(I: wp.array3d(dtype=Any), slot: int, res_u: int, res_v: int,
                           tu: float, tv: float, offsets: wp.array3d(dtype=float), slice_i: int,
-                          cos_r: wp.float64, sin_r: wp.float64):
+                          cos_r: wp.float64, sin_r: wp.float64, radius: float):
         """Average ``K`` bilinear taps of slot ``slot`` of ``I`` around texel
         coordinates ``(tu, tv)``; the taps are row ``slice_i`` of ``offsets``
-        (:func:`tap_offsets`)."""
+        (:func:`tap_offsets`) times ``radius`` (1 where the table holds the
+        frame's radius; a per-texel radius where it holds the unit pattern)."""
         acc = wp.vec3(0.0)
         for j in range(wp.static(K)):
-            du = offsets[slice_i, j, 0]
-            dv = offsets[slice_i, j, 1]
+            du = offsets[slice_i, j, 0] * radius
+            dv = offsets[slice_i, j, 1] * radius
             u = tu + du
             v = tv + dv
             if wp.static(per_texel_rotation):
@@ -178,7 +179,7 @@ def make_lookup_indirect(k: KernelSpec):
         the average of the taps of row ``i`` of ``tap_lookup`` around it."""
         if wp.static(k.lookup_blur and k.n_taps > 1):
             return blur_light_buffer(I, slot, fc.light.res_u, fc.light.res_v, tu, tv,
-                                     tap_lookup, i, wp.float64(1.0), wp.float64(0.0))
+                                     tap_lookup, i, wp.float64(1.0), wp.float64(0.0), 1.0)
         return bilinear3(I, slot, fc.light.res_u, fc.light.res_v, tu, tv)
 
     return lookup_indirect
@@ -235,7 +236,7 @@ def make_draw_slice_light_view_kernel(k: KernelSpec):
                         cos_r = wp.cos(rot)
                         sin_r = wp.sin(rot)
                     blurred = blur_light_buffer(I, src, fc.light.res_u, fc.light.res_v, float(a),
-                                                float(b), tap_prop, slice_i, cos_r, sin_r)
+                                                float(b), tap_prop, slice_i, cos_r, sin_r, 1.0)
                 else:
                     blurred = bilinear3(I, src, fc.light.res_u, fc.light.res_v, float(a), float(b))
             else:

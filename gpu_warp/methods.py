@@ -14,6 +14,8 @@ import time
 from volgi.errors import MethodError
 from volgi.features import Features
 from volgi.medium import GridMedium
+from volgi.models import PARAMS as MODEL_PARAMS
+from volgi.models import model_params
 from volgi.results import RenderResult
 from volgi.scene import Scene
 
@@ -24,23 +26,25 @@ _MAX_CACHED = 8
 
 
 def renderer_key(scene: Scene, medium: GridMedium, method: str, device: str,
-                 features: Features, version: int):
-    """Cache key: medium identity + everything but camera pose and light."""
+                 features: Features, version: int, params=None):
+    """Cache key: medium identity + everything but camera pose, light and a
+    model's continuous coefficients (its octave count is built in)."""
     r = scene.render
+    octaves = model_params(method, params).get("octaves") if method in MODEL_PARAMS else None
     return (id(medium), method, device, features.key(), repr(scene.medium), version,
             r.slices, r.light_buffer, r.taps, r.cone_angle, r.jitter, r.blur,
             r.surface_shading, r.background, r.sampler, r.precision,
-            scene.camera.width, scene.camera.height)
+            scene.camera.width, scene.camera.height, octaves)
 
 
 def get_renderer(make, scene: Scene, medium: GridMedium, method: str, device: str,
-                 features: Features, version: int = 2):
+                 features: Features, version: int = 2, params=None):
     """The cached renderer for these settings, built by ``make(scene, medium,
-    method, device, features, version=version)`` on first use."""
-    key = renderer_key(scene, medium, method, device, features, version)
+    method, device, features, version=version, params=params)`` on first use."""
+    key = renderer_key(scene, medium, method, device, features, version, params)
     rd = _RENDERERS.get(key)
     if rd is None or rd.medium is not medium:
-        rd = make(scene, medium, method, device, features, version=version)
+        rd = make(scene, medium, method, device, features, version=version, params=params)
         if len(_RENDERERS) >= _MAX_CACHED:
             _RENDERERS.pop(next(iter(_RENDERERS)))
         _RENDERERS[key] = rd
@@ -49,10 +53,12 @@ def get_renderer(make, scene: Scene, medium: GridMedium, method: str, device: st
 
 def render_with_renderer(make, scene: Scene, medium: GridMedium, device: str,
                          features: Features, *, method: str, trace=None, progress=False,
-                         version=None, **options) -> RenderResult:
+                         version=None, params=None, **options) -> RenderResult:
     """One slicer frame with a cached renderer built by ``make``.
 
     ``version``: 1 naive per-slice port, 2 sweeps (default; a trace forces 1).
+    ``params``: a fast model's coefficients over its defaults (every call
+    renders with exactly these: the renderer is shared, its coefficients not).
     """
     if options:
         raise MethodError(f"options: the Warp slicer takes none of {sorted(options)}")
@@ -62,9 +68,9 @@ def render_with_renderer(make, scene: Scene, medium: GridMedium, device: str,
         raise MethodError("trace: stage buffers are recorded by kernel version 1 only")
     wp = init_warp()
     t0 = time.perf_counter()
-    rd = get_renderer(make, scene, medium, method, device, features, version)
+    rd = get_renderer(make, scene, medium, method, device, features, version, params)
     t1 = time.perf_counter()
-    img, tr = rd.render(scene, trace=trace)
+    img, tr = rd.render(scene, trace=trace, params=params or {})
     wp.synchronize_device(device)
     t2 = time.perf_counter()
     info = {"seconds": t2 - t0, "build_seconds": t1 - t0, "frame_seconds": t2 - t1,
@@ -77,11 +83,14 @@ def render_with_renderer(make, scene: Scene, medium: GridMedium, device: str,
 
 
 def run_method(entry, scene: Scene, medium: GridMedium, method: str, backend: str, *,
-                features: Features, trace=None, progress=False, **options) -> RenderResult:
+               features: Features, trace=None, progress=False, params=None,
+               **options) -> RenderResult:
     """Render with the Warp backend (``backend``: warp, warp-cpu or warp-cuda):
     ``entry(scene, medium, device, features, method=..., trace=..., progress=...,
-    **options)`` returns the :class:`RenderResult`."""
+    **options)`` returns the :class:`RenderResult`; ``params`` (model
+    coefficients, :mod:`volgi.models`) go to the entry as a keyword."""
     init_warp()
     device = warp_device(backend)
+    extra = {} if params is None else {"params": params}
     return entry(scene, medium, device, features, method=method, trace=trace,
-                 progress=progress, **options)
+                 progress=progress, **extra, **options)

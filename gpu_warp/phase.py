@@ -58,14 +58,19 @@ class PhaseParams:
     type_b: int
     shape_b: wp.vec3
     weight: float
+    g_a: wp.float64     # the lobes' g, for a lobe rescaled on the device (lobe_shape64)
+    g_b: wp.float64
+
+
+SCHLICK_K_MAX = 1.0 - 2.0 ** -13
+SCHLICK_K_MAX64 = wp.constant(wp.float64(SCHLICK_K_MAX))
 
 
 def schlick_k(g: float) -> float:
     """Schlick's ``k = 1.55 g - 0.55 g^3``, clamped to ``|k| <= SCHLICK_K_MAX``
     (float64, on the host; mirrors :func:`cpu_reference.phase.schlick_k`)."""
     k = 1.55 * g - 0.55 * g ** 3
-    k_max = 1.0 - 2.0 ** -13
-    return max(-k_max, min(k_max, k))
+    return max(-SCHLICK_K_MAX, min(SCHLICK_K_MAX, k))
 
 
 def lobe_shape(spec: PhaseSpec):
@@ -94,7 +99,20 @@ def phase_params(spec: PhaseSpec) -> PhaseParams:
     p.type_a, p.shape_a = PHASE_IDS[a.type], lobe_shape(a)
     p.type_b, p.shape_b = PHASE_IDS[b.type], lobe_shape(b)
     p.weight = w
+    p.g_a, p.g_b = float(a.g), float(b.g)
     return p
+
+
+@wp.func
+def lobe_shape64(type_id: int, g: wp.float64):
+    """:func:`lobe_shape` on the device: ``(c, 1 - c, 1 + c)`` of a lobe of type
+    ``type_id`` with parameter ``g``, formed in float64 as the host forms it
+    (for lobes rescaled in a kernel: the octaves' ``g c^k``)."""
+    c = g
+    if type_id == 2:      # Schlick's k
+        c = wp.float64(1.55) * g - wp.float64(0.55) * (g * g * g)
+        c = wp.clamp(c, -SCHLICK_K_MAX64, SCHLICK_K_MAX64)
+    return wp.vec3(float(c), float(wp.float64(1.0) - c), float(wp.float64(1.0) + c))
 
 
 # --- evaluation ---------------------------------------------------------------

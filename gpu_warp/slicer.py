@@ -46,6 +46,8 @@ import numpy as np
 
 from volgi.features import Features
 from volgi.medium import GridMedium
+from volgi.models import PARAMS as MODEL_PARAMS
+from volgi.models import model_params
 from volgi.scene import Scene
 
 from .compositing import (composite_over, composite_result, composite_under,
@@ -53,14 +55,17 @@ from .compositing import (composite_over, composite_result, composite_under,
 from .device import init_warp
 from .frame import (EyeRays, eye_rays, light_texels, setup_eye_rays_kernel, setup_frame,
                     setup_light_texels_kernel)
-from .geometry import FrameConsts, eye_rays_on_slice, slice_offset
-from .kernel_spec import Emission, KernelSpec, build_once, buffer_dtype, kernel_spec, modelled
-from .light_buffer import (make_draw_slice_light_view_kernel, make_lookup_direct,
-                           make_lookup_indirect, make_sweep_light_buffer_kernel, tap_offsets)
+from .geometry import FrameConsts, eye_rays_on_slice, pixel_cosine_terms, slice_offset
+from .kernel_spec import (Emission, KernelSpec, LightModel, build_once, buffer_dtype, kernel_spec,
+                          modelled)
+from .light_buffer import (make_draw_slice_light_view_kernel, make_sweep_light_buffer_kernel,
+                           tap_offsets)
+from .light_models import (ModelParams, initial_light, make_direct, make_in_scattered,
+                           make_next_slice_kernel, make_next_slices_kernel, model_consts,
+                           octave_phase_table_kernel)
 from .medium_grid import MediumGrid, sigma_texture, upload_medium
 from .methods import render_with_renderer
 from .phase import PhaseParams, phase_eval_terms, phase_params
-from .rays import camera_ray
 from .sampling import make_sample_albedo, sample_sigma, trilinear
 from .shading import P_INDIRECT, surface_shading
 from .transfer import make_slice_opacity
@@ -73,20 +78,22 @@ def make_draw_slice(k: KernelSpec):
     LDT = k.light_dtype
     slice_opacity = make_slice_opacity(k.eye_chromatic)
     sample_albedo = make_sample_albedo(k.het_albedo)
-    lookup_direct = make_lookup_direct(k)
-    lookup_indirect = make_lookup_indirect(k)
+    direct = make_direct(k)
+    in_scattered = make_in_scattered(k)
     scatters = k.scattering and not k.emission_absorption
 
     @wp.func
-    def draw_slice(fc: FrameConsts, i: int, slot: int, t: float, g: wp.vec3, ds: float,
-                   uv: wp.vec4, dot_wl: wp.vec2, d: wp.vec3, p_phase: float, sigma: k.sigma_type,
+    def draw_slice(fc: FrameConsts, mp: ModelParams, i: int, slot: int, t: float, g: wp.vec3,
+                   ds: float, uv: wp.vec4, dot_wl: wp.vec2, d: wp.vec3, p_phase: float,
+                   phase_table: wp.array2d(dtype=float), p: int, sigma: k.sigma_type,
                    medium: MediumGrid, D: wp.array3d(dtype=LDT), I: wp.array3d(dtype=LDT),
                    tap_lookup: wp.array3d(dtype=float), C: wp.vec3, T: wp.vec3):
         """Sample slice ``i`` at ray parameter ``t`` (grid coordinates ``g``),
         shade with the light that reached the slice (slot ``slot``), composite
         into the eye buffer ``(C, T)``; returns the new ``(C, T)``. ``uv``:
         light-buffer coordinates of the ray at ``t = 0`` and their change per
-        unit ``t``; ``dot_wl``: ``(w_l.o, w_l.d)``."""
+        unit ``t``; ``dot_wl``: ``(w_l.o, w_l.d)``; ``p``: the pixel (its row of
+        the octaves' ``phase_table``)."""
         sig = sample_sigma(sigma, g[0], g[1], g[2])
         alpha = slice_opacity(sig, ds, fc.extinction)
         albedo = sample_albedo(medium.albedo, fc.albedo_const, g)
@@ -97,10 +104,9 @@ def make_draw_slice(k: KernelSpec):
         if wp.static(scatters):
             tu = uv[0] + t * uv[2]
             tv = uv[1] + t * uv[3]
-            L_direct = lookup_direct(fc, D, slot, t, tu, tv, dot_wl)
-            s_vol = p_phase * L_direct
-            if wp.static(k.indirect):
-                s_vol = s_vol + P_INDIRECT * lookup_indirect(fc, I, slot, i, tu, tv, tap_lookup)
+            L_direct = direct(fc, D, slot, t, tu, tv, dot_wl)
+            s_vol = in_scattered(fc, mp, D, I, slot, i, tu, tv, L_direct, albedo, p_phase,
+                                 phase_table, p, tap_lookup)
             s = wp.cw_mul(wp.cw_mul(albedo, fc.E), s_vol)
             if wp.static(k.ambient):
                 s = s + wp.cw_mul(albedo, fc.ambient)
@@ -130,17 +136,8 @@ def make_pixel_phase(anisotropic: bool):
     @wp.func
     def pixel_phase(fc: FrameConsts, phase: PhaseParams, p: int):
         if wp.static(anisotropic):
-            row = p // fc.camera.width
-            o, d = camera_ray(fc.camera, row, p - row * fc.camera.width)
-            # 1 - mu and 1 + mu from the float64 directions, without cancellation,
-            # before anything is rounded to float32 (cpu_reference.phase.cosine_terms)
-            s = fc.light.w_l + d
-            t = fc.light.w_l - d
-            one_minus_mu = wp.float64(0.5) * wp.dot(s, s)
-            one_plus_mu = wp.float64(0.5) * wp.dot(t, t)
-            mu = wp.clamp(wp.float64(0.5) * (one_plus_mu - one_minus_mu), wp.float64(-1.0),
-                          wp.float64(1.0))
-            return phase_eval_terms(phase, float(mu), float(one_minus_mu), float(one_plus_mu))
+            mu, one_minus_mu, one_plus_mu = pixel_cosine_terms(fc, p)
+            return phase_eval_terms(phase, mu, one_minus_mu, one_plus_mu)
         return P_INDIRECT
 
     return pixel_phase
@@ -158,7 +155,8 @@ def make_draw_slice_kernel(k: KernelSpec):
     def draw_slice_kernel(fcs: wp.array(dtype=FrameConsts), phase: PhaseParams, slice_i: int,
                           read_slot: int, sigma: k.sigma_type, medium: MediumGrid, eye: EyeRays,
                           D: wp.array3d(dtype=LDT), I: wp.array3d(dtype=LDT),
-                          tap_lookup: wp.array3d(dtype=float),
+                          tap_lookup: wp.array3d(dtype=float), models: wp.array(dtype=ModelParams),
+                          phase_table: wp.array2d(dtype=float),
                           C: wp.array2d(dtype=EDT), T: wp.array2d(dtype=EDT)):
         """Eye pass of slice ``slice_i``: one thread per pixel, eye buffer
         ``(C, T)`` read and written in memory."""
@@ -170,9 +168,10 @@ def make_draw_slice_kernel(k: KernelSpec):
         dot_h = eye.dot_h[p]
         t = float(eye_rays_on_slice(dot_h[0], dot_h[1], slice_offset(fc, slice_i)))
         Cv, Tv = load_eye_buffer(C, T, p)
-        Cv, Tv = draw_slice(fc, slice_i, read_slot, t, eye.g0[p] + t * eye.gd[p], eye.ds[p],
-                            eye.uv[p], eye.dot_wl[p], eye.dir[p], pixel_phase(fc, phase, p),
-                            sigma, medium, D, I, tap_lookup, Cv, Tv)
+        Cv, Tv = draw_slice(fc, models[0], slice_i, read_slot, t, eye.g0[p] + t * eye.gd[p],
+                            eye.ds[p], eye.uv[p], eye.dot_wl[p], eye.dir[p],
+                            pixel_phase(fc, phase, p), phase_table, p, sigma, medium, D, I,
+                            tap_lookup, Cv, Tv)
         store_eye_buffer(C, T, p, Cv, Tv)
 
     return draw_slice_kernel
@@ -189,7 +188,8 @@ def make_draw_slices_kernel(k: KernelSpec):
     def draw_slices_kernel(fcs: wp.array(dtype=FrameConsts), phase: PhaseParams,
                            sigma: k.sigma_type, medium: MediumGrid, eye: EyeRays,
                            D: wp.array3d(dtype=LDT), I: wp.array3d(dtype=LDT),
-                           tap_lookup: wp.array3d(dtype=float), image: wp.array(dtype=wp.vec3)):
+                           tap_lookup: wp.array3d(dtype=float), models: wp.array(dtype=ModelParams),
+                           phase_table: wp.array2d(dtype=float), image: wp.array(dtype=wp.vec3)):
         """One thread per pixel walks all its slices in light order, reading
         slot ``i`` of the light volume; the eye buffer stays in registers;
         writes the composited image (``composite_result``)."""
@@ -204,12 +204,13 @@ def make_draw_slices_kernel(k: KernelSpec):
         d = eye.dir[p]
         ds = eye.ds[p]
         ph = pixel_phase(fc, phase, p)
+        mp = models[0]
         C = wp.vec3(0.0)
         T = wp.vec3(1.0)                                   # transmittance
         for i in range(rng[0], rng[1] + 1):
             t = float(eye_rays_on_slice(dot_h[0], dot_h[1], slice_offset(fc, i)))
-            C, T = draw_slice(fc, i, i, t, g0 + t * gd, ds, uv, dot_wl, d, ph, sigma, medium,
-                              D, I, tap_lookup, C, T)
+            C, T = draw_slice(fc, mp, i, i, t, g0 + t * gd, ds, uv, dot_wl, d, ph, phase_table, p,
+                              sigma, medium, D, I, tap_lookup, C, T)
         image[p] = composite_result(C, T, fc.background)
 
     return draw_slices_kernel
@@ -238,6 +239,10 @@ class HalfAngleRenderer:
     ----------
     version : int
         1 (naive per-slice port, records traces) or 2 (sweeps; default).
+    params : dict, optional
+        Coefficients of a fast multiple-scattering model over its shipped
+        defaults (:func:`volgi.models.model_params`); the octave count is built
+        in, the others may change per :meth:`render`.
     """
 
     #: direct light read from a swept shadow volume
@@ -245,19 +250,24 @@ class HalfAngleRenderer:
     shadow_volume = False
 
     def __init__(self, scene: Scene, medium: GridMedium, method: str, device: str,
-                 features: Features, version: int = 2, graph: bool = True):
+                 features: Features, version: int = 2, graph: bool = True, params=None):
         self.method, self.device, self.features = method, device, features
         self.version = int(version)
         r = scene.render
         self.n = int(r.slices)
         self.sampler, self.precision = r.sampler, r.precision
+        self.params = model_params(method, params) if method in MODEL_PARAMS else None
         self.spec = k = kernel_spec(scene, medium, method, features, r.sampler, r.precision,
-                                    shadow_volume=self.shadow_volume)
+                                    shadow_volume=self.shadow_volume,
+                                    octaves=(self.params or {}).get("octaves", 0))
+        kniss, octaves = k.light_model == LightModel.KNISS, k.light_model == LightModel.OCTAVES
         self.kernels = dict(draw_slice=make_draw_slice_kernel(k),
                             draw_slices=make_draw_slices_kernel(k),
                             composite_result=make_composite_result_kernel(k),
-                            draw_slice_light_view=make_draw_slice_light_view_kernel(k),
-                            sweep_light_buffer=make_sweep_light_buffer_kernel(k))
+                            draw_slice_light_view=(make_draw_slice_light_view_kernel(k) if kniss
+                                                   else make_next_slice_kernel(k)),
+                            sweep_light_buffer=(make_next_slices_kernel(k) if octaves
+                                                else make_sweep_light_buffer_kernel(k)))
         self.grid = upload_medium(medium, device, features)
         self.sigma, self.sampler_note = sigma_sampler(self.grid, medium, device, r.sampler)
         self.medium, self.scene = medium, scene
@@ -286,33 +296,51 @@ class HalfAngleRenderer:
         self.tap_lookup = z((n, K, 2), float)
         self.D = z((slots, self.Q, self.CH), dtype) if self.spec.light else z((1, 1, 1), dtype)
         self.I = z((slots, self.Q, 3), dtype) if self.spec.indirect else z((1, 1, 3), dtype)
+        self.models = z(1, ModelParams)                    # the model's coefficients
+        self.phase_table = z((self.P, self.spec.octaves) if self._octave_phases() else (1, 1),
+                             float)                         # (P, N) phase per pixel and octave
         self.C = z((self.P, 3), dtype)                     # eye colour
         self.T = z((self.P, self.CHE), dtype)              # eye transmittance
         self.image = z(self.P, wp.vec3)
 
+    def _octave_phases(self) -> bool:
+        return self.spec.light_model == LightModel.OCTAVES and self.spec.anisotropic
+
     # -- per frame -----------------------------------------------------------
 
     def _update_frame(self, scene: Scene):
-        """Host: the frame constants (:func:`gpu_warp.frame.setup_frame`)."""
+        """Host: the frame constants (:func:`gpu_warp.frame.setup_frame`) and
+        the model's coefficients (:func:`gpu_warp.light_models.model_consts`)."""
         fc, _ = setup_frame(scene, self.medium, self.n, light_pass=self.spec.light)
         wp.copy(self.fcs, wp.array([fc], dtype=FrameConsts, device="cpu"))
+        if self.params is not None:
+            mc = model_consts(self.method, self.params, scene.medium.phase)
+            wp.copy(self.models, wp.array([mc], dtype=ModelParams, device="cpu"))
         if self.spec.indirect:
             r = scene.render
-            self.tap_prop.assign(tap_offsets(r.jitter, self.n, self.spec.taps, fc.r_tex))
+            # multiple_ec scales the unit pattern by its radius per texel
+            scattered = self.spec.light_model == LightModel.SCATTERED
+            self.tap_prop.assign(tap_offsets(r.jitter, self.n, self.spec.taps,
+                                             1.0 if scattered else fc.r_tex))
             self.tap_lookup.assign(tap_offsets(r.jitter, self.n, self.spec.taps, fc.r_tex,
                                                lookup=True))
         self._fc_host = fc
 
     def _eye_args(self):
-        return [self.sigma, self.grid, self.eye, self.D, self.I, self.tap_lookup]
+        return [self.sigma, self.grid, self.eye, self.D, self.I, self.tap_lookup, self.models,
+                self.phase_table]
 
     def _light_args(self, i, src, dst):
+        extra = [] if self.spec.light_model == LightModel.KNISS else [self.models]
         return [self.fcs, i, src, dst, self.sigma, self.grid, self.texels, self.D, self.I,
-                self.tap_prop]
+                self.tap_prop] + extra
 
     def _setup_eye_rays(self):
         wp.launch(setup_eye_rays_kernel, dim=self.P, device=self.device,
                   inputs=[self.fcs, self.eye])
+        if self._octave_phases():
+            wp.launch(octave_phase_table_kernel, dim=self.phase_table.shape, device=self.device,
+                      inputs=[self.fcs, self.phase, self.models, self.phase_table])
 
     def _launch_frame(self, recorder=None):
         """Every launch of one frame (captured as a graph on CUDA)."""
@@ -333,9 +361,7 @@ class HalfAngleRenderer:
         self.C.zero_()
         self.T.fill_(1.0)
         if light_pass:
-            self.D.fill_(1.0)
-            if self.spec.indirect:
-                self.I.fill_(1.0)
+            initial_light(self.spec, self.D, self.I)
         for i in range(self.n):
             slot = i % 2 if light_pass else 0
             wp.launch(kn["draw_slice"], dim=self.P, device=dev,
@@ -355,8 +381,7 @@ class HalfAngleRenderer:
         kn, dev = self.kernels, self.device
         if self.spec.light and self.spec.indirect:
             # the blur needs neighbours: one launch per slice, slot i -> i + 1
-            self.D.fill_(1.0)
-            self.I.fill_(1.0)
+            initial_light(self.spec, self.D, self.I)
             for i in range(self.n):
                 wp.launch(kn["draw_slice_light_view"], dim=self.Q, device=dev,
                           inputs=self._light_args(i, i, i + 1))
@@ -372,17 +397,25 @@ class HalfAngleRenderer:
     def modelled(self) -> dict:
         return modelled(self.spec)
 
-    def render(self, scene: Optional[Scene] = None, trace: Optional[set] = None):
+    def render(self, scene: Optional[Scene] = None, trace: Optional[set] = None, params=None):
         """Render a frame; ``scene`` may differ from the built one only in camera
-        (same image size) and light. Returns ``(image (H, W, 3) float32, trace)``."""
+        (same image size) and light; ``params``: the model's coefficients over
+        its defaults (None: as last time). Returns ``(image (H, W, 3) float32, trace)``."""
         scene = scene or self.scene
+        if params is not None and self.params is not None:
+            new = model_params(self.method, params)
+            if new.get("octaves", 0) != self.spec.octaves:
+                raise ValueError(f"params.octaves: this renderer sums {self.spec.octaves} "
+                                 f"octaves (built in), got {new['octaves']}")
+            self.params = new
         self._update_frame(scene)
         rec = None
         if trace:
             if self.version != 1:
                 raise ValueError("trace: recorded by kernel version 1 (naive port) only")
             lf = self._fc_host.light
-            rec = _Recorder(trace, self.hw, lf.res_v, lf.res_u)
+            key = "optical_depth" if self.spec.light_model == LightModel.OCTAVES else None
+            rec = _Recorder(trace, self.hw, lf.res_v, lf.res_u, key or "light_buffer")
             self._launch_frame(rec)
         else:
             self._replay()
@@ -423,9 +456,10 @@ class _Recorder:
     """Stage buffers per slice, with the keys and layout of
     :class:`cpu_reference.slicer._Recorder`."""
 
-    def __init__(self, trace, hw, res_v, res_u):
+    def __init__(self, trace, hw, res_v, res_u, light_key="light_buffer"):
         self.want = set(trace or ())
         self.hw, self.R = hw, (res_v, res_u)
+        self.light_key = light_key          # optical_depth: the octaves' light buffer
         self.out = {}
 
     def _on(self, key):
@@ -439,8 +473,8 @@ class _Recorder:
                  T.numpy().astype(np.float32).reshape(H, W, -1)))
 
     def light(self, D, I, slot):
-        if self._on("light_buffer"):
-            self.out.setdefault("light_buffer", []).append(
+        if self._on(self.light_key):
+            self.out.setdefault(self.light_key, []).append(
                 D.numpy()[slot].astype(np.float32).reshape(*self.R, -1))
         if I.shape[1] > 1 and self._on("indirect_buffer"):
             self.out.setdefault("indirect_buffer", []).append(
@@ -448,8 +482,10 @@ class _Recorder:
 
 
 def render_half_angle(scene: Scene, medium: GridMedium, device: str, features: Features, *,
-                      method: str, trace=None, progress=False, **options):
+                      method: str, trace=None, progress=False, params=None, **options):
     """Render one frame by half-angle slicing (the ``warp`` entry of the slicer
-    methods; mirrors :func:`cpu_reference.slicer.render_half_angle`)."""
+    methods; mirrors :func:`cpu_reference.slicer.render_half_angle`); ``params``:
+    coefficients of a fast multiple-scattering model (``octaves``, ``multiple_ec``)."""
     return render_with_renderer(HalfAngleRenderer, scene, medium, device, features,
-                                method=method, trace=trace, progress=progress, **options)
+                                method=method, trace=trace, progress=progress, params=params,
+                                **options)

@@ -27,6 +27,17 @@ NOT_MIRRORED = {
     "phase.py:phase_mean_cosine": "a NumPy quadrature for the tests, not a rendering stage",
     "slicer.py:draw_slices_kernel": "kernel version 2 walks every slice of a pixel in one "
                                     "thread; the reference loops in render_half_angle",
+    "slicer.py:render_half_angle_array": "the image as a backend array that keeps its Torch "
+                                         "autograd graph (calibration); Warp differentiates "
+                                         "its stage functions under wp.Tape instead "
+                                         "(tests/test_light_models.py)",
+    "light_models.py:next_slice_kernel": "the light pass of OctaveLight.next_slice and "
+                                         "ScatteredLight.next_slice, methods of the "
+                                         "reference's light states (this walk sees top-level "
+                                         "functions only)",
+    "light_models.py:next_slices_kernel": "kernel version 2: OctaveLight.next_slice for every "
+                                          "slice of a texel's light ray in one thread (optical "
+                                          "depth needs no neighbours)",
 }
 
 

@@ -132,12 +132,13 @@ METHODS: dict[str, MethodInfo] = {m.name: m for m in (
                sweep=_SLICER_KEYS + ("light_buffer",) + _BLUR_KEYS),
     MethodInfo("octaves", "shadows + multiple scattering as octaves of single scattering "
                "(Wrenninge et al. 2013)", "slicer", lit=True, light_pass=True, indirect=False,
-               reference="pathtrace", entry={"cpu": _HALF_ANGLE["cpu"]},
+               reference="pathtrace",
+               entry={"cpu": _HALF_ANGLE["cpu"], "warp": "gpu_warp.slicer:render_half_angle"},
                sweep=_SLICER_KEYS + ("light_buffer",)),
     MethodInfo("multiple_ec", "shadows + energy-consistent multiple scattering (an indirect "
                "buffer of scattered light, similarity-relation blur)", "slicer", lit=True,
                light_pass=True, indirect=True, reference="pathtrace",
-               entry={"cpu": _HALF_ANGLE["cpu"]},
+               entry={"cpu": _HALF_ANGLE["cpu"], "warp": "gpu_warp.slicer:render_half_angle"},
                sweep=_SLICER_KEYS + ("light_buffer", "taps", "jitter")),
     MethodInfo("shadow_volume", "shadows from a light-attenuation volume swept first",
                "slicer", lit=True, light_pass=True, indirect=False,

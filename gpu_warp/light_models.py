@@ -1,0 +1,360 @@
+"""Fast multiple-scattering models on the light buffer, in Warp (mirrors
+:mod:`cpu_reference.light_models`, stage for stage).
+
+The reference carries each model as a light state with three stages,
+``direct``, ``in_scattered`` and ``next_slice``; here each is a Warp function
+or kernel of the same name, built for a :class:`gpu_warp.kernel_spec.KernelSpec`
+whose ``light_model`` (:class:`gpu_warp.kernel_spec.LightModel`) picks the
+model at build time (Kniss's light buffer of :mod:`gpu_warp.light_buffer`
+stays as it was):
+
+- :func:`make_direct`: ``direct``, the sun's transmittance at an eye sample
+  (``exp(-tau)`` for ``octaves``);
+- :func:`make_in_scattered`: ``in_scattered``, what the eye pass multiplies by
+  ``albedo E`` (for ``octaves`` the sum of :func:`octave_term` over the
+  octaves, with the per-pixel phase of each octave from
+  ``octave_phase_table_kernel``);
+- :func:`make_next_slice_kernel`: ``next_slice_kernel``, the light pass of one
+  slice (``tau + sigma_t ds``, or ``D (1 - alpha)`` with :func:`make_scatter_light`'s
+  ``scatter_light``); :func:`make_next_slices_kernel`: the optical depth of
+  every slice for one texel's light ray (kernel version 2; no neighbours needed);
+- :func:`initial_light`, :func:`mean_cosine`, :func:`scaled_phase`.
+
+The continuous coefficients (:data:`volgi.models.PARAMS`) are run-time values
+in a one-element :class:`ModelParams` array, written per frame by
+:func:`model_consts`: a new coefficient set does not recompile, and a captured
+CUDA graph reads the new values. The octave count is a build-time constant.
+Every stage function is differentiable (``wp.Tape`` through a kernel built
+with ``enable_backward=True``; the renderers' kernels are built without).
+
+``octaves`` (Wrenninge et al. 2013)::
+
+    in_scattered = sum_k b^k albedo^(q k) p(mu; g c^k) exp(-a^k tau)
+
+``multiple_ec``::
+
+    I_{i+1} = blur_r(I_i) exp(-(sigma_a + c_s sigma_s (1 - g)) ds) + gain albedo D_i alpha_i
+
+with the per-texel blur radius ``r = c_r min(sqrt(2 ds / (3 sigma_s (1 - g))), ds)``.
+"""
+import functools
+import math
+
+import numpy as np
+
+from volgi.models import model_params
+from volgi.scene import PhaseSpec
+
+from .device import init_warp
+from .frame import LightTexels
+from .geometry import FrameConsts, pixel_cosine_terms, slice_offset
+from .kernel_spec import KernelSpec, LightModel, build_once
+from .light_buffer import (blue_noise_rotation, draw_slice_light_view_direct,
+                           make_blur_light_buffer, make_lookup_direct, make_lookup_indirect)
+from .medium_grid import MediumGrid
+from .phase import PhaseParams, eval_phase_warp, lobe_shape64, phase_eval_terms
+from .sampling import bilinear3, make_sample_albedo, sample_sigma, store
+from .shading import P_INDIRECT
+from .transfer import make_slice_opacity
+
+wp = init_warp()
+
+#: Gauss-Legendre nodes for the mean cosine of a lobe with no closed form
+MEAN_COSINE_NODES = 1024
+
+
+@wp.struct
+class ModelParams:
+    """One frame's coefficients of a fast model (:data:`volgi.models.PARAMS`)."""
+
+    a: float                # octaves: extinction of octave k, a^k
+    b: float                # octaves: weight of octave k, b^k
+    c: wp.float64           # octaves: anisotropy of octave k, g c^k (formed in float64)
+    q: float                # octaves: albedo^(q k)
+    gain: float             # multiple_ec: share of the scattered light carried on
+    c_s: float              # multiple_ec: loss in units of sigma_s (1 - g)
+    c_r: float              # multiple_ec: blur radius in diffusion lengths
+    one_minus_g: float      # 1 - mean cosine, formed in float64
+
+
+@functools.lru_cache(maxsize=64)
+def mean_cosine(spec: PhaseSpec) -> float:
+    """The phase function's mean cosine ``g`` (exact for isotropic, HG and
+    their mixtures, else Gauss-Legendre quadrature of Warp's own ``phase_eval``),
+    for the similarity relation."""
+    if spec.type == "isotropic":
+        return 0.0
+    if spec.type == "hg":
+        return float(spec.g)
+    if spec.type == "mix":
+        w = float(spec.weight)
+        return w * mean_cosine(spec.a) + (1.0 - w) * mean_cosine(spec.b)
+    mu, weights = np.polynomial.legendre.leggauss(MEAN_COSINE_NODES)
+    p = eval_phase_warp(spec, mu).astype(np.float64)
+    return float(2.0 * math.pi * np.sum(weights * mu * p))
+
+
+def model_consts(method: str, params, phase: PhaseSpec) -> ModelParams:
+    """The :class:`ModelParams` of ``method`` with ``params`` over the shipped
+    defaults (:func:`volgi.models.model_params`)."""
+    P, m = model_params(method, params), ModelParams()
+    for name in ("a", "b", "q", "gain", "c_s", "c_r"):
+        if name in P:
+            setattr(m, name, float(P[name]))
+    if "c" in P:
+        m.c = float(P["c"])
+    m.one_minus_g = 1.0 - mean_cosine(phase)
+    return m
+
+
+def initial_light(k: KernelSpec, D, I):
+    """The light before the first slice, in every slot: direct light 1 (Kniss,
+    ``multiple_ec``) or optical depth 0 (``octaves``); indirect light 1 (Kniss)
+    or 0 (``multiple_ec``: nothing has scattered yet)."""
+    if not k.light:
+        return
+    D.fill_(0.0 if k.light_model == LightModel.OCTAVES else 1.0)
+    if k.indirect:
+        I.fill_(0.0 if k.light_model == LightModel.SCATTERED else 1.0)
+
+
+# --- octaves: phase per octave, the sum at lookup ---------------------------------
+
+@wp.func
+def scaled_phase(p: PhaseParams, factor: wp.float64):
+    """``p`` with every lobe's ``g`` times ``factor`` (octave anisotropy),
+    the lobes re-formed in float64 (:func:`gpu_warp.phase.lobe_shape64`)."""
+    s = PhaseParams()
+    s.type_a = p.type_a
+    s.type_b = p.type_b
+    s.weight = p.weight
+    s.g_a = p.g_a * factor
+    s.g_b = p.g_b * factor
+    s.shape_a = lobe_shape64(p.type_a, s.g_a)
+    s.shape_b = lobe_shape64(p.type_b, s.g_b)
+    return s
+
+
+@wp.func
+def octave_phase(p: PhaseParams, c: wp.float64, k: int, mu: float, one_minus_mu: float,
+                 one_plus_mu: float):
+    """Phase value of octave ``k``: ``p(mu; g c^k)``."""
+    factor = wp.float64(1.0)
+    if k > 0:
+        factor = wp.pow(c, wp.float64(k))
+    return phase_eval_terms(scaled_phase(p, factor), mu, one_minus_mu, one_plus_mu)
+
+
+@wp.kernel(enable_backward=False)
+def octave_phase_table_kernel(fcs: wp.array(dtype=FrameConsts), phase: PhaseParams,
+                              models: wp.array(dtype=ModelParams),
+                              table: wp.array2d(dtype=float)):
+    """``(P, N)`` phase value of every pixel's ray in every octave
+    (:func:`cpu_reference.light_models.octave_phase_table`); once per frame."""
+    p, k = wp.tid()
+    mu, one_minus_mu, one_plus_mu = pixel_cosine_terms(fcs[0], p)
+    table[p, k] = octave_phase(phase, models[0].c, k, mu, one_minus_mu, one_plus_mu)
+
+
+@wp.func
+def octave_term(k: int, tau: wp.vec3, albedo: wp.vec3, a: float, b: float, q: float,
+                p_k: float):
+    """Octave ``k`` of the sum at lookup: ``b^k albedo^(q k) p_k exp(-a^k tau)``
+    per channel (the reference's order of operations)."""
+    if k == 0:
+        return wp.vec3(p_k * wp.exp(-tau[0]), p_k * wp.exp(-tau[1]), p_k * wp.exp(-tau[2]))
+    kf = float(k)
+    bk = wp.pow(b, kf)
+    ak = wp.pow(a, kf)
+    out = wp.vec3(0.0)
+    for c in range(3):
+        w = bk * wp.pow(albedo[c], q * kf)
+        out[c] = w * p_k * wp.exp(-ak * tau[c])
+    return out
+
+
+@build_once
+def make_direct(k: KernelSpec):
+    """Build ``direct``: the sun's transmittance at an eye sample, in units of
+    ``E`` (the light states' ``direct``)."""
+    LDT = k.light_dtype
+    lookup_direct = make_lookup_direct(k)
+    octaves = k.light_model == LightModel.OCTAVES
+
+    @wp.func
+    def direct(fc: FrameConsts, D: wp.array3d(dtype=LDT), slot: int, t: float, tu: float,
+               tv: float, dot_wl: wp.vec2):
+        """The light buffer at ``(tu, tv)``; for ``octaves`` ``exp(-tau)``."""
+        L = lookup_direct(fc, D, slot, t, tu, tv, dot_wl)
+        if wp.static(octaves):
+            return wp.vec3(wp.exp(-L[0]), wp.exp(-L[1]), wp.exp(-L[2]))
+        return L
+
+    return direct
+
+
+@build_once
+def make_in_scattered(k: KernelSpec):
+    """Build ``in_scattered``: what the eye pass multiplies by ``albedo E``
+    (the light states' ``in_scattered``)."""
+    LDT = k.light_dtype
+    lookup_direct = make_lookup_direct(k)
+    lookup_indirect = make_lookup_indirect(k)
+    model, N = k.light_model, k.octaves
+
+    @wp.func
+    def in_scattered(fc: FrameConsts, mp: ModelParams, D: wp.array3d(dtype=LDT),
+                     I: wp.array3d(dtype=LDT), slot: int, i: int, tu: float, tv: float,
+                     L_direct: wp.vec3, albedo: wp.vec3, p_phase: float,
+                     phase_table: wp.array2d(dtype=float), p: int,
+                     tap_lookup: wp.array3d(dtype=float)):
+        """Kniss: ``p L_direct`` (+ ``P_INDIRECT`` times the indirect light);
+        ``octaves``: the octave sum; ``multiple_ec``: ``p L_direct +
+        P_INDIRECT I``. ``p``: the pixel, its row of ``phase_table``."""
+        if wp.static(model == LightModel.OCTAVES):
+            tau = lookup_direct(fc, D, slot, 0.0, tu, tv, wp.vec2(0.0))
+            acc = wp.vec3(0.0)
+            for j in range(wp.static(N)):
+                p_k = P_INDIRECT
+                if wp.static(k.anisotropic):
+                    p_k = phase_table[p, j]
+                acc = acc + octave_term(j, tau, albedo, mp.a, mp.b, mp.q, p_k)
+            return acc
+        s_vol = p_phase * L_direct
+        if wp.static(model == LightModel.SCATTERED):
+            return s_vol + P_INDIRECT * bilinear3(I, slot, fc.light.res_u, fc.light.res_v, tu, tv)
+        if wp.static(k.indirect):
+            s_vol = s_vol + P_INDIRECT * lookup_indirect(fc, I, slot, i, tu, tv, tap_lookup)
+        return s_vol
+
+    return in_scattered
+
+
+# --- the light pass -----------------------------------------------------------------
+
+@build_once
+def make_next_optical_depth(chromatic: bool):
+    """Build ``next_optical_depth`` for achromatic or chromatic extinction."""
+
+    @wp.func
+    def next_optical_depth(tau: wp.vec3, sigma_t: float, extinction: wp.vec3, ds: float):
+        """``tau_{i+1} = tau_i + sigma_t ds`` (per channel with chromatic extinction)."""
+        if wp.static(chromatic):
+            return tau + (sigma_t * extinction) * ds
+        return tau + wp.vec3(sigma_t * ds)
+
+    return next_optical_depth
+
+
+@build_once
+def make_scatter_light(k: KernelSpec):
+    """Build ``scatter_light`` (:func:`cpu_reference.light_models.scatter_light`)."""
+    LDT = k.light_dtype
+    blur_light_buffer = make_blur_light_buffer(k.n_taps, k.blue_noise)
+
+    @wp.func
+    def scatter_light(fc: FrameConsts, I: wp.array3d(dtype=LDT), src: int, q: int, i: int,
+                      sig: wp.vec3, albedo: wp.vec3, removed: wp.vec3, gain: float, c_s: float,
+                      c_r: float, one_minus_g: float, tap_prop: wp.array3d(dtype=float)):
+        """Scattered light of texel ``q`` after slice ``i``: slot ``src`` blurred
+        over the diffusion radius, attenuated by ``sigma_a + c_s sigma_s (1 - g)``,
+        plus ``gain albedo`` times the ``removed`` direct light. ``sig``:
+        ``sigma_t`` per channel; ``tap_prop``: the unit tap pattern per slice."""
+        ds = fc.ds_light
+        sigma_s = wp.cw_mul(sig, albedo)
+        loss = (sig - sigma_s) + (c_s * sigma_s) * one_minus_g
+        # diffusion length of one slice, at most the slice's own path length
+        reduced = wp.max((sigma_s[0] + sigma_s[1] + sigma_s[2]) / 3.0 * one_minus_g, 1.0e-6)
+        r_world = wp.min(wp.sqrt(2.0 * ds / (3.0 * reduced)), ds) * c_r
+        r_tex = r_world / float(wp.min(fc.light.du, fc.light.dv))
+        b = q // fc.light.res_u
+        a = q - b * fc.light.res_u
+        cos_r = wp.float64(1.0)
+        sin_r = wp.float64(0.0)
+        if wp.static(k.blue_noise):
+            rot = blue_noise_rotation(a, b, i)
+            cos_r = wp.cos(rot)
+            sin_r = wp.sin(rot)
+        blurred = blur_light_buffer(I, src, fc.light.res_u, fc.light.res_v, float(a), float(b),
+                                    tap_prop, i, cos_r, sin_r, r_tex)
+        att = wp.vec3(wp.exp(-loss[0] * ds), wp.exp(-loss[1] * ds), wp.exp(-loss[2] * ds))
+        return wp.cw_mul(blurred, att) + wp.cw_mul(gain * albedo, removed)
+
+    return scatter_light
+
+
+@build_once
+def make_next_slice_kernel(k: KernelSpec):
+    """Build ``next_slice_kernel``, the light pass of one slice for ``octaves``
+    or ``multiple_ec`` (the light states' ``next_slice``)."""
+    LDT, CH = k.light_dtype, k.light_channels
+    octaves = k.light_model == LightModel.OCTAVES
+    slice_opacity = make_slice_opacity(k.chromatic)
+    sample_albedo = make_sample_albedo(k.het_albedo)
+    next_optical_depth = make_next_optical_depth(k.chromatic)
+    scatter_light = make_scatter_light(k)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def next_slice_kernel(fcs: wp.array(dtype=FrameConsts), slice_i: int, src: int, dst: int,
+                          sigma: k.sigma_type, medium: MediumGrid, tex: LightTexels,
+                          D: wp.array3d(dtype=LDT), I: wp.array3d(dtype=LDT),
+                          tap_prop: wp.array3d(dtype=float), models: wp.array(dtype=ModelParams)):
+        """Light pass of slice ``slice_i``: reads slot ``src``, writes slot ``dst``."""
+        q = wp.tid()
+        rng = tex.slice_range[q]
+        Dv = wp.vec3(float(D[src, q, 0]))
+        if wp.static(CH == 3):
+            Dv = wp.vec3(float(D[src, q, 0]), float(D[src, q, 1]), float(D[src, q, 2]))
+        Dn = Dv
+        Iv = wp.vec3(0.0)
+        if wp.static(not octaves):
+            Iv = wp.vec3(float(I[src, q, 0]), float(I[src, q, 1]), float(I[src, q, 2]))
+        if slice_i >= rng[0] and slice_i <= rng[1]:
+            fc = fcs[0]
+            g = tex.g0[q] + float(slice_offset(fc, slice_i)) * tex.gs[q]
+            sig = sample_sigma(sigma, g[0], g[1], g[2])
+            if wp.static(octaves):
+                Dn = next_optical_depth(Dv, sig, fc.extinction, fc.ds_light)
+            else:
+                mp = models[0]
+                alpha = slice_opacity(sig, fc.ds_light, fc.extinction)
+                sig3 = wp.vec3(sig)
+                if wp.static(k.chromatic):
+                    sig3 = sig * fc.extinction
+                Dn = draw_slice_light_view_direct(Dv, alpha)
+                Iv = scatter_light(fc, I, src, q, slice_i, sig3,
+                                   sample_albedo(medium.albedo, fc.albedo_const, g),
+                                   wp.cw_mul(Dv, alpha), mp.gain, mp.c_s, mp.c_r, mp.one_minus_g,
+                                   tap_prop)
+        for c in range(wp.static(CH)):
+            store(D, dst, q, c, Dn[c])
+        if wp.static(not octaves):
+            for c in range(3):
+                store(I, dst, q, c, Iv[c])
+
+    return next_slice_kernel
+
+
+@build_once
+def make_next_slices_kernel(k: KernelSpec):
+    """Build ``next_slices_kernel`` (version 2): the optical depth reaching
+    every slice of one texel's light ray, slot ``i`` receiving ``tau_i``."""
+    LDT, CH = k.light_dtype, k.light_channels
+    next_optical_depth = make_next_optical_depth(k.chromatic)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def next_slices_kernel(fcs: wp.array(dtype=FrameConsts), sigma: k.sigma_type,
+                           tex: LightTexels, D: wp.array3d(dtype=LDT)):
+        q = wp.tid()
+        fc = fcs[0]
+        rng = tex.slice_range[q]
+        tau = wp.vec3(0.0)
+        for i in range(D.shape[0]):
+            for c in range(wp.static(CH)):
+                store(D, i, q, c, tau[c])
+            if i >= rng[0] and i <= rng[1]:
+                g = tex.g0[q] + float(slice_offset(fc, i)) * tex.gs[q]
+                tau = next_optical_depth(tau, sample_sigma(sigma, g[0], g[1], g[2]),
+                                         fc.extinction, fc.ds_light)
+
+    return next_slices_kernel
