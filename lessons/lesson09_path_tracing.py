@@ -85,8 +85,9 @@ def _distances_cdf_test(label, case, d, tau_of, t_max, inputs):
     if p < P_MIN:
         raise CheckFailed(label, case, inputs=inputs, output="chi-square p-value of the "
                           "collision distances", got=f"{p:.3g}", expected=f">= {P_MIN:g}",
-                          hint="a tentative collision is real with probability sigma_t / majorant "
-                          "at the tentative point; keep flying from there otherwise")
+                          hint="a tentative collision is real in the proportion the real "
+                          "extinction at that point bears to the majorant; otherwise keep flying "
+                          "from there")
     return p
 
 
@@ -141,13 +142,13 @@ def check_ratio_tracking(ratio_tracking, seed: int = 0) -> Passed:
                 f"{T_est.size} estimates for {N_PATHS} paths")
         require("ratio_tracking", name, bool(np.all((T_est >= 0) & (T_est <= 1))),
                 f"estimates from {exact(T_est.min())} to {exact(T_est.max())}, outside [0, 1]",
-                inputs=inputs, hint="each tentative collision keeps the fraction of the light "
-                "the null part of the majorant lets through")
+                inputs=inputs, hint="each tentative collision keeps a fraction of the light, "
+                "never more than all of it")
         T = math.exp(-float(tau_of(t_max)))
         se = float(np.std(T_est) / math.sqrt(N_PATHS))
         z = _z("ratio_tracking", name, float(np.mean(T_est)), se, T, inputs,
-               "multiply by the null-collision probability, 1 - sigma_t / majorant, at each "
-               "tentative collision")
+               "at each tentative collision keep the share of the light the null (fictitious) "
+               "part of the majorant would let through, up to t_max and not past it")
         worst = max(worst, abs(z))
     return Passed("ratio_tracking", f"means within {worst:.2f} standard errors of exp(-tau) "
                   f"(allowed {Z_MAX:.2f})", worst)

@@ -16,8 +16,8 @@ Environment (the test suite sets all three):
 """
 from __future__ import annotations
 
+import inspect
 import os
-import sys
 from pathlib import Path
 from typing import Callable, Optional, Sequence
 
@@ -107,6 +107,22 @@ class Workbook:
         run.__name__ = name
         return run
 
+    def written(self, *names: str) -> bool:
+        """True when the student's files define every function in ``names`` and
+        none of them is still the starter's (whose body raises
+        ``NotImplementedError``); a Warp kernel counts as written when found."""
+        for name in names:
+            fn = self.functions.get(name)
+            if fn is None:
+                return False
+            try:
+                source = inspect.getsource(getattr(fn, "func", fn))
+            except (OSError, TypeError):
+                continue
+            if "raise NotImplementedError" in source:
+                return False
+        return True
+
     def check(self) -> list:
         """Run the lesson's checks on the student's files and print the report."""
         if self.folder is None:
@@ -161,7 +177,3 @@ class Workbook:
         print(f"  saved {path}")
         return path
 
-
-def running_in_notebook() -> bool:
-    """True inside Jupyter (an IPython kernel), False as a script."""
-    return "ipykernel" in sys.modules

@@ -79,10 +79,10 @@ def _ratio_one_step_too_many(sigma_t, t_max, majorant, rng, n):
 
 
 WRONG_RATIO = [
-    ("keeps sigma_t / majorant", _ratio_kept_fraction_inverted, "null-collision"),
-    ("weights the step past t_max", _ratio_one_step_too_many, "null-collision"),
+    ("keeps sigma_t / majorant", _ratio_kept_fraction_inverted, "null"),
+    ("weights the step past t_max", _ratio_one_step_too_many, "not past it"),
     ("the majorant's transmittance", lambda s, t_max, m, rng, n: np.full(n, np.exp(-m * t_max)),
-     "null-collision"),
+     "null"),
 ]
 
 
@@ -193,6 +193,18 @@ def test_wrong_furnace_fails(label, wrong, hint):
 def test_wrong_budget_fails(label, pair, hint):
     with pytest.raises(CheckFailed, match=hint):
         L.check_budget(*pair)
+
+
+FORMULAS = ("sigma_t / majorant", "1 - sigma", "exp(-")
+
+
+def test_messages_never_print_the_formula():
+    for check, wrongs in ((L.check_delta_tracking, WRONG_DELTA), (L.check_ratio_tracking, WRONG_RATIO)):
+        for _, wrong, _ in wrongs:
+            with pytest.raises(CheckFailed) as e:
+                check(wrong)
+            hint = str(e.value).split("hint:")[-1]
+            assert not any(f in hint for f in FORMULAS), hint
 
 
 def test_brute_force_front_agrees_with_the_bench():

@@ -45,6 +45,19 @@ def test_notebook_runs_as_a_script_and_its_pictures_are_not_blank(n, lesson_env,
     assert not blank, blank
 
 
+@pytest.mark.parametrize("n", sorted(LESSONS))
+def test_notebook_runs_on_the_untouched_starters(n, lesson_env, monkeypatch, capsys):
+    """A student who runs the notebook before writing anything sees it run to
+    the end, with the reference standing in, and the checks fail (not crash)."""
+    from lessons.course import starters_dir
+    monkeypatch.setenv("VOLGI_LESSON_DIR", str(starters_dir(n)))
+    ns = runpy.run_path(str(notebook_path(n)), run_name="__main__")
+    out = capsys.readouterr().out
+    assert f"FAIL lesson {n}: 0 of" in out and "not written yet" in out, out[-2000:]
+    blank = [p.name for p in ns["wb"].saved if not _not_blank(p)]
+    assert not blank, blank
+
+
 def test_a_notebook_runs_without_a_student_folder(lesson_env, monkeypatch, capsys):
     """Opened straight from the repository, the notebook falls back to the
     reference and says so, and still runs to the end."""

@@ -56,8 +56,6 @@ def reference_trilinear(grid, box_min, box_max, points):
 
 
 trilinear = wb.student("trilinear", reference_trilinear)
-transmittance = wb.student("transmittance", lambda s, t0, t1, n: float(np.exp(-np.sum(
-    s(t0 + (np.arange(n) + 0.5) * (t1 - t0) / n)) * (t1 - t0) / n)))
 slab_reflected = wb.student("slab_reflected", closed_forms.slab_reflected)
 slab_transmitted = wb.student("slab_transmitted", closed_forms.slab_transmitted)
 
@@ -94,12 +92,18 @@ wb.figure("trilinear_slice.png", fig)
 # %%
 sigma, tau_of = PROFILES["sinusoid sigma_t = 2 + 1.5 sin(5 t)"]
 exact_T = np.exp(-tau_of(0.2, 1.7))
-errors = [abs(transmittance(sigma, 0.2, 1.7, k) / exact_T - 1) for k in STEP_COUNTS]
-order = convergence_order(STEP_COUNTS, errors)
 fig, ax = plt.subplots(figsize=(6, 3.5))
-ax.loglog(STEP_COUNTS, errors, "o-", label=f"yours (order {order:.2f})")
+start = 0.05
+if wb.written("transmittance"):
+    errors = [abs(wb.functions["transmittance"](sigma, 0.2, 1.7, k) / exact_T - 1)
+              for k in STEP_COUNTS]
+    ax.loglog(STEP_COUNTS, errors, "o-",
+              label=f"yours (order {convergence_order(STEP_COUNTS, errors):.2f})")
+    start = errors[0]
+else:
+    print("  transmittance: not written yet; only the slopes are drawn")
 for p, style in ((1, ":"), (2, "--")):
-    ax.loglog(STEP_COUNTS, errors[0] * (STEP_COUNTS[0] / np.array(STEP_COUNTS)) ** p, "k" + style,
+    ax.loglog(STEP_COUNTS, start * (STEP_COUNTS[0] / np.array(STEP_COUNTS)) ** p, "k" + style,
               lw=1, label=f"slope -{p}")
 ax.set_xlabel("steps")
 ax.set_ylabel("relative error of T")

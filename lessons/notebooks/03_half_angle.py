@@ -41,8 +41,9 @@ from lessons.workbook import Workbook, pick
 from volgi.render import render
 
 wb = Workbook(3, globals().get("__file__"))
-calc_vectors = wb.student("calc_vectors",
-                          lambda d, w: (frame.calc_vectors(d, w).h, frame.calc_vectors(d, w).front_to_back))
+reference_vectors = frame.calc_vectors        # bound now: the renderer's stage is swapped below
+calc_vectors = wb.student("calc_vectors", lambda d, w: (lambda v: (v.h, v.front_to_back))(
+    reference_vectors(d, w)))
 slice_planes = wb.student("slice_planes", frame.slice_planes)
 
 # %% [markdown]

@@ -49,14 +49,9 @@ attenuate = wb.student("attenuate", draw_slice_light_view_direct)
 # shadow. (Until your `slice_loop` is written, the reference's loop runs.)
 
 # %%
-loop = wb.functions.get("slice_loop")
-try:
-    if loop is None:
-        raise NotImplementedError
-    loop(0, None, None, None, [None, None])              # a starter raises at once
-except NotImplementedError:
+loop = wb.functions["slice_loop"] if wb.written("slice_loop") else None
+if loop is None:
     print("  slice_loop: not written yet; the renderer's own loop runs")
-    loop = None
 scene, medium = scenes.builtin("cloud", pixels=pick(24, 96), slices=pick(24, 128),
                                volume=pick(24, 64), light_buffer=pick(24, 96))
 images = []

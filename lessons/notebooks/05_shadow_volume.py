@@ -36,14 +36,9 @@ from lessons.workbook import Workbook, pick
 from volgi.render import render
 
 wb = Workbook(5, globals().get("__file__"))
-sweep = wb.functions.get("sweep_shadow_volume")
-try:
-    if sweep is None:
-        raise NotImplementedError
-    sweep(1, lambda i, D: D, np.ones((1, 1), np.float32))
-except NotImplementedError:
+sweep = wb.functions["sweep_shadow_volume"] if wb.written("sweep_shadow_volume") else None
+if sweep is None:
     print("  sweep_shadow_volume: not written yet; the renderer's own sweep runs")
-    sweep = None
 stages = {} if sweep is None else {"sweep_light_buffer": sweep_from(sweep)}
 
 # %% [markdown]

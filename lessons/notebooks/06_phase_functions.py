@@ -43,7 +43,7 @@ wb = Workbook(6, globals().get("__file__"))
 hg = wb.student("hg", phase.hg_eval)
 mie_hazy = wb.student("mie_hazy", phase.mie_hazy_eval)
 mie_murky = wb.student("mie_murky", phase.mie_murky_eval)
-mix = wb.student("mix", lambda mu, w, pa, pb: w * pa(mu) + (1 - w) * pb(mu))
+mix = wb.functions["mix"] if wb.written("mix") else None
 sample_hg = wb.student("sample_hg", phase.hg_sample_mu)
 
 # %% [markdown]
@@ -71,7 +71,9 @@ theta = np.linspace(0, 2 * np.pi, 721)
 mu = np.cos(theta)
 lobes = {"HG g = 0.8": hg(mu, 0.8), "HG g = -0.5": hg(mu, -0.5), "Mie hazy": mie_hazy(mu),
          "Mie murky": mie_murky(mu),
-         "0.5 HG 0.8 + 0.5 murky": mix(mu, 0.5, lambda m: hg(m, 0.8), mie_murky)}
+         "0.5 HG 0.8 + 0.5 murky": mix(mu, 0.5, lambda m: hg(m, 0.8), mie_murky) if mix else
+         phase.phase_eval(PhaseSpec("mix", weight=0.5, a=PhaseSpec("hg", g=0.8),
+                                    b=PhaseSpec("mie_murky")), mu)}
 fig = plt.figure(figsize=(5.5, 5))
 ax = fig.add_subplot(projection="polar")
 for label, p in lobes.items():

@@ -43,10 +43,9 @@ from volgi.render import render
 
 wb = Workbook(7, globals().get("__file__"))
 tap_pattern = wb.student("tap_pattern", frame.tap_pattern)
+reference_blur = light_buffer.blur_light_buffer   # bound now: the renderer's stage is swapped below
 blur_light_buffer = wb.student("blur_light_buffer", lambda I, tu, tv, r, p, rot=0.0:
-                               light_buffer.blur_light_buffer(xp, I, tu, tv, r, p, rot, np.asarray))
-blur_radius_texels = wb.student("blur_radius_texels",
-                                lambda ds, cone, du: ds * math.tan(math.radians(cone)) / du)
+                               reference_blur(xp, I, tu, tv, r, p, rot, np.asarray))
 
 # %% [markdown]
 # ## 1. The taps
@@ -104,9 +103,12 @@ for placement in ("propagate", "lookup"):
             images.append(render(s, "multiple", "numpy", medium=medium).image)
         titles.append(f"{placement}, K = {taps}")
 wb.panels("blur_placement.png", images, titles, title="cloud, multiple")
-print("blur radius of the cloud's slices:",
-      f"{blur_radius_texels(0.02, scene.render.cone_angle, 2.0 / scene.render.light_buffer):.2f} "
-      "texels (ds = 0.02)")
+if wb.written("blur_radius_texels"):
+    setup = frame.setup_slicing(scene, medium, scene.render.slices)
+    mine = wb.functions["blur_radius_texels"](setup.ds_light, scene.render.cone_angle,
+                                              min(setup.light.du, setup.light.dv))
+    print(f"blur radius of the cloud's slices: yours {mine:.3f} texels, the renderer's "
+          f"{setup.blur_radius_texels:.3f}")
 
 # %% [markdown]
 # ## 4. Check

@@ -33,10 +33,14 @@ from lessons.workbook import Workbook, pick
 from volgi.render import render
 
 wb = Workbook(8, globals().get("__file__"))
-indirect_extinction = wb.student("indirect_extinction", lambda s, a, c=None: s[:, None] * (
-    1.0 - (a if c is None else c)))
-surface_blend = wb.student("surface_blend", lambda sv, ss, m, g, w: (1 - w * np.clip(m / g, 0, 1))
-                           * sv + w * np.clip(m / g, 0, 1) * ss)
+# until an exercise is written, the renderer's own stage runs in its place
+stages = {"indirect_extinction": indirect_from(wb.functions["indirect_extinction"])} \
+    if wb.written("indirect_extinction") else {}
+blend = {"surface_shading": blend_from(wb.functions["surface_blend"])} \
+    if wb.written("surface_blend") else {}
+for name in ("indirect_extinction", "surface_blend"):
+    if not wb.written(name):
+        print(f"  {name}: not written yet; the renderer's own stage runs")
 size = dict(pixels=pick(20, 112), slices=pick(20, 112), volume=pick(20, 64),
             light_buffer=pick(20, 112))
 
@@ -53,7 +57,6 @@ size = dict(pixels=pick(20, 112), slices=pick(20, 112), volume=pick(20, 64),
 scene, medium = scenes.builtin("wax_back", **size)
 blue = (0.35, 0.6, 0.95)
 scene, medium = scenes.with_medium(scene, medium, albedo=blue, indirect="absorption")
-stages = {"indirect_extinction": indirect_from(indirect_extinction)}
 images = [render(scene, "shadowed", "numpy", medium=medium).image]
 with student_stages(**stages):
     images.append(render(scene, "multiple", "numpy", medium=medium).image)
@@ -91,7 +94,7 @@ images, titles = [], []
 for weight in (0.0, 0.5, 1.0):
     s, m = scenes.leaves(pixels=pick(24, 128), slices=pick(24, 128), n=pick(24, 64),
                          surface_shading=weight)
-    with student_stages(**({"surface_shading": blend_from(surface_blend)} if weight else {})):
+    with student_stages(**(blend if weight else {})):
         images.append(render(s, "shadowed", "numpy", medium=m).image)
     titles.append(f"surface shading {weight}")
 wb.panels("leaves.png", images, titles, title="leaves, shadowed")

@@ -46,22 +46,16 @@ from volgi.render import render
 
 wb = Workbook(9, globals().get("__file__"))
 missing = [f for f in ("delta_tracking", "ratio_tracking", "single_scatter_nee", "furnace_walk")
-           if f not in wb.functions]
-print("  Monte Carlo cells need your trackers;", "missing: " + ", ".join(missing) if missing else
-      "all found")
+           if not wb.written(f)]
+print("  the Monte Carlo cells run your functions;", "not written yet: " + ", ".join(missing)
+      if missing else "all written")
 rng = np.random.default_rng(7)
 n = pick(20_000, 200_000)
 
 
 def have(*names):
-    """True when the student's functions are written (a starter raises at once)."""
-    try:
-        for name in names:
-            wb.functions[name]
-        wb.functions["delta_tracking"](lambda t: np.ones_like(t), 1.0, 1.0, rng, 1)
-        return True
-    except (KeyError, NotImplementedError):
-        return False
+    """True when the student has written ``names`` and the trackers they use."""
+    return wb.written("delta_tracking", *names)
 
 
 # %% [markdown]

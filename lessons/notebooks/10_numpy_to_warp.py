@@ -34,14 +34,9 @@ from lessons.workbook import Workbook, pick
 from volgi.render import render
 
 wb = Workbook(10, globals().get("__file__"))
-kernel = wb.functions.get("light_pass_kernel")
-sweep = wb.functions.get("light_sweep")
-try:
-    if kernel is None or sweep is None:
-        raise NotImplementedError
-    sweep(lambda i, s, d: None, 0, (None, None), lambda i, b: None)
-except NotImplementedError:
-    print("  light_kernel.py: not written yet; the cells below need it")
+kernel, sweep = wb.functions.get("light_pass_kernel"), wb.functions.get("light_sweep")
+if not wb.written("light_pass_kernel", "light_sweep"):
+    print("  light_kernel.py: not written yet; the cells below show the reference alone")
     kernel = None
 
 # %% [markdown]
