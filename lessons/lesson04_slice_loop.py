@@ -264,8 +264,8 @@ def check_render(slice_loop, attenuate, slices: int = 24) -> Passed:
         comp = compare("render", f"{method} blob, {side}, {slices} slices", "image", got, want, tol,
                        scale=np.full(want.shape, float(want.max())),
                        axes=("row", "column", "channel"),
-                       hint=lambda *_: "run the loop and attenuate checks first; NaN here means "
-                       "an eye pass read the second light buffer before any light pass wrote it")
+                       hint=lambda *_: "the loop and attenuate checks above say which part "
+                       "differs from the reference")
         worst = max(worst, comp.largest)
     return Passed("render", f"your loop renders shadowed (both orders) and single to within "
                   f"{worst:.2g} of the reference (allowed {tol.describe()})", worst)
