@@ -67,6 +67,18 @@ def test_a_notebook_runs_without_a_student_folder(lesson_env, monkeypatch, capsy
     assert "using the reference" in out and "no lesson folder" in out
 
 
+@pytest.mark.parametrize("n", sorted(LESSONS))
+def test_every_notebook_opens_as_a_notebook(n):
+    """jupytext reads each percent file into markdown and code cells, with the
+    motivation first and the check last."""
+    jupytext = pytest.importorskip("jupytext")
+    nb = jupytext.read(notebook_path(n))
+    kinds = [c.cell_type for c in nb.cells]
+    assert kinds[0] == "markdown" and kinds.count("markdown") >= 4 and kinds.count("code") >= 3
+    assert nb.cells[0].source.startswith(f"# Lesson {n}:")
+    assert "wb.check()" in nb.cells[-1].source
+
+
 def test_a_notebook_executes_through_jupytext_and_nbclient(lesson_env, monkeypatch):
     jupytext = pytest.importorskip("jupytext")
     nbclient = pytest.importorskip("nbclient")

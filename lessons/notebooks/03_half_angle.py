@@ -100,6 +100,15 @@ for n in (1, 2, 7, 64, pick(64, 300)):
 for n, op, value, expected in rows:
     print(f"{n:4d} slices, {op:5s}: T = {value:.7f}, closed form {expected:.7f}, "
           f"relative error {abs(value / expected - 1):.1e}")
+if wb.written("slice_ds"):
+    # the same identity from your path per slice: N slices of ds each cross tau / mu
+    scene, medium, expected = scenes.mirrored_slab(7)
+    v = frame.slice_vectors(scene)
+    s, dh = slice_planes(v.h, medium.box_min, medium.box_max, 7)
+    d_v = -np.asarray(scene.camera.position) / np.linalg.norm(scene.camera.position)
+    tau_eye = 7 * float(medium.sigma_t.max()) * wb.functions["slice_ds"](v.h, d_v, dh)
+    print(f"7 slices of your ds: exp(-N sigma_t ds) = {np.exp(-tau_eye):.7f}, closed form "
+          f"{expected:.7f}")
 
 # %% [markdown]
 # ## 4. Check
