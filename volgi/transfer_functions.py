@@ -138,12 +138,22 @@ def prepare_medium(scene: Scene, volume: Optional[Volume] = None) -> GridMedium:
 def gradient_volume(sigma_t: np.ndarray, voxel_size) -> tuple[np.ndarray, float]:
     """World-space gradient of ``sigma_t`` by central differences, ``(z, y, x, 3)``
     with components ``(d/dx, d/dy, d/dz)``, and the reference magnitude
-    ``g_ref`` (a quarter of the largest) that sets how surface-like a sample is."""
+    ``g_ref`` (a quarter of the largest) that sets how surface-like a sample is.
+
+    Surface shading reads only the gradient's direction and ``|grad| / g_ref``,
+    so both are divided by the largest magnitude: the stored gradient is at
+    most 1 long and ``g_ref`` is 0.25. Kept in world units, ``|grad|^2`` of a
+    dense medium overflowed float32 in the shaders (density 1e30 on 0.25-unit
+    voxels: inf / inf = NaN pixels) and a faint one (1e-25) fell under their
+    1e-20 floor on ``|grad|``, leaving normals far shorter than 1.
+    """
     if min(sigma_t.shape) < 2:
         g = np.zeros(sigma_t.shape + (3,), np.float32)
         return g, 1.0
-    gz, gy, gx = np.gradient(sigma_t.astype(np.float32), voxel_size[2], voxel_size[1],
+    gz, gy, gx = np.gradient(sigma_t.astype(np.float64), voxel_size[2], voxel_size[1],
                              voxel_size[0])
-    g = np.stack([gx, gy, gz], axis=-1).astype(np.float32)  # (z, y, x, 3)
+    g = np.stack([gx, gy, gz], axis=-1)                       # (z, y, x, 3) float64
     gmax = float(np.sqrt((g * g).sum(-1)).max())
-    return g, (0.25 * gmax if gmax > 0 else 1.0)
+    if not gmax > 0 or not np.isfinite(gmax):
+        return g.astype(np.float32), 1.0
+    return (g / gmax).astype(np.float32), 0.25

@@ -1,0 +1,151 @@
+"""Failing examples the property suite (:mod:`tests.test_properties`) found,
+each as a fixed, minimal regression test with its physical expectation.
+
+Fixed at the root: the surface-shading gradient overflowing float32. Marked
+``xfail(strict=True)`` where the root is in ``cpu_reference/`` or
+``gpu_warp/`` (being restructured): each fails today as stated, and fails
+loudly (XPASS) once fixed, so the mark and the matching ``run=False`` mark in
+:mod:`tests.test_properties` are removed together.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cpu_reference.phase import phase_mean_cosine
+from volgi.render import render
+from volgi.scene import PhaseSpec
+from volgi.scene_io import scene_from_dict
+from volgi.transfer_functions import gradient_volume, prepare_medium
+
+
+def _scene(**sections):
+    """A 4^3 sphere filling a unit box, seen from inside, at 6x6 pixels."""
+    d = {"volume": {"source": "sphere", "resolution": 4, "size": [1.0, 1.0, 1.0]},
+         "medium": {"density_scale": 1.0, "albedo": 1.0, "phase": {"type": "isotropic"}},
+         "light": {"direction": [0.0, -1.0, 0.0], "irradiance": 1.0},
+         "camera": {"position": [0.0, 0.0, 0.25], "target": [0.0, -1.0, 0.25],
+                    "up": [1.0, 0.0, 0.0], "fov": 179.9, "width": 6, "height": 6},
+         "render": {"slices": 1, "light_buffer": 8}}
+    for name, keys in sections.items():
+        d[name].update(keys)
+    return scene_from_dict(d, "regression.toml")
+
+
+# --- fixed: surface shading on a dense medium ---------------------------------
+
+@pytest.mark.parametrize("backend", ["numpy", "warp-cpu"])
+@pytest.mark.parametrize("density", [1e30, 1e-25])
+def test_surface_shading_of_a_dense_or_faint_medium_is_finite(backend, density):
+    """Found by the bound property: density_scale 1e30, surface_shading 1,
+    ambient 1 (sun off) gave NaN pixels on both backends, because |grad|^2
+    (grad ~ 4e30 per world unit on 0.25-unit voxels) overflowed float32 in
+    the shader and g_ref was inf. The blend only reads the gradient's
+    direction and |grad| / g_ref, so the gradient is stored normalised (the
+    same image at any density scale); expected: finite, within [0, ambient]
+    (each sample blends albedo * ambient = 1 with a sun-lit surface term of 0)."""
+    sc = _scene(medium={"density_scale": density},
+                light={"irradiance": 0.0, "ambient": 1.0}, render={"surface_shading": 1.0})
+    img = render(sc, "single", backend).image
+    assert np.all(np.isfinite(img)) and img.min() >= 0.0 and img.max() <= 1.0 + 1e-6
+
+
+def test_gradient_is_stored_normalised():
+    """The largest stored gradient is 1 long and g_ref a quarter of it, for
+    densities whose world-space gradient squared overflows float32 (1e30 on
+    0.25-unit voxels) or underflows the shaders' 1e-20 floor (1e-25)."""
+    for scale in (1e30, 1.0, 1e-25):
+        med = prepare_medium(_scene(medium={"density_scale": scale}))
+        g, g_ref = gradient_volume(med.sigma_t, med.voxel_size)
+        mag = np.sqrt((g.astype(np.float64) ** 2).sum(-1))
+        assert g.dtype == np.float32 and abs(mag.max() - 1.0) < 1e-6 and g_ref == 0.25
+
+
+# --- xfail: roots in cpu_reference/ or gpu_warp/ --------------------------------
+
+@pytest.mark.xfail(strict=True, reason="cpu_reference.phase.phase_mean_cosine integrates by "
+                   "Simpson on a uniform 1e-5 grid in mu; HG's peak is (1 - g)^2 wide")
+@pytest.mark.parametrize("spec", [PhaseSpec("hg", g=0.999), PhaseSpec("cornette_shanks", g=0.9999),
+                                  PhaseSpec("hg", g=-0.9999)], ids=str)
+def test_mean_cosine_of_a_peaked_lobe(spec):
+    """|<mu>| <= 1 for any normalised phase function (|mu| <= 1), and HG's
+    mean cosine is g (closed form). Got 3.64 for HG g = 0.999 and 333 for
+    Cornette-Shanks g = 0.9999; the similarity relation of multiple_ec then
+    takes 1 - g < 0, its loss turns negative and exp overflows."""
+    m = phase_mean_cosine(spec)
+    assert abs(m) <= 1.0
+    if spec.type == "hg":
+        assert abs(m - spec.g) < 1e-6
+
+
+@pytest.mark.xfail(strict=True, reason="the mean cosine above: NaN pixels")
+def test_multiple_ec_with_a_peaked_cornette_shanks_lobe():
+    """Found by the linearity property: multiple_ec on numpy, density 1000,
+    albedo 1, Cornette-Shanks g = 0.9999, light along +z, 2 slices: expected
+    finite pixels (warp-cpu gives them: max 0.0395); got FloatingPointError."""
+    sc = _scene(medium={"density_scale": 1000.0,
+                        "phase": {"type": "cornette_shanks", "g": 0.9999}},
+                light={"direction": [0.0, 0.0, 1.0]},
+                camera={"position": [0.0, 0.0, 0.0], "target": [0.0, -1.0, 0.0]},
+                render={"slices": 2})
+    img = render(sc, "multiple_ec", "numpy").image
+    assert np.all(np.isfinite(img))
+
+
+@pytest.mark.xfail(strict=True, raises=ValueError,
+                   reason="gpu_warp: octaves built without a light pass sums 0 octaves, "
+                          "and the parameter check refuses the default 6")
+@pytest.mark.parametrize("ambient", [0.0, 1.0])
+def test_octaves_on_warp_with_the_sun_off(ambient):
+    """Found by the linearity and furnace properties: octaves at irradiance 0
+    on warp-cpu; expected the NumPy reference's image (0, or the unshadowed
+    albedo * ambient of the other slicers: mean 0.174 here); got ValueError
+    'params.octaves: this renderer sums 0 octaves (built in), got 6'."""
+    sc = _scene(medium={"albedo": 0.9, "phase": {"type": "hg", "g": 0.5}},
+                light={"irradiance": 0.0, "ambient": ambient},
+                camera={"position": [0.0, 0.0, 4.0], "target": [0.0, 0.0, 0.0],
+                        "up": [0.0, 1.0, 0.0], "fov": 40.0})
+    ref = render(sc, "octaves", "numpy").image
+    got = render(sc, "octaves", "warp-cpu").image
+    np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.xfail(strict=True, reason="OIDN's RT filter (gpu_warp/denoise.py) is a CNN "
+                   "that does not map a constant image to itself")
+@pytest.mark.parametrize("n", [8, 32])
+def test_denoiser_keeps_a_constant_image(n):
+    """Found by the furnace property: pathtrace_oidn in the white furnace.
+    The path tracer returns exactly 1 per pixel there (no noise to remove),
+    and a denoiser given a noise-free constant image should return it;
+    got [0.81, 1.13] at 8x8 and up to 5.5 % off at 32x32 (in the furnace, as
+    from oidn_denoise on np.ones directly)."""
+    sc = _scene(light={"irradiance": 0.0, "ambient": 1.0},
+                render={"background": 1.0, "max_depth": 2 ** 31 - 1},
+                camera={"width": n, "height": n})
+    try:
+        img = render(sc, "pathtrace_oidn", "warp-cpu", spp=2).image
+    except ImportError:  # pragma: no cover - pyoidn is in the dev extra
+        pytest.skip("needs pyoidn")
+    assert np.abs(img - 1.0).max() <= 1e-3
+
+
+@pytest.mark.xfail(strict=True, reason="cpu_reference/gpu_warp surface shading blends towards "
+                   "a sun-lit Blinn-Phong term that leaves ambient light out")
+@pytest.mark.parametrize("backend", ["numpy", "warp-cpu"])
+def test_surface_shading_keeps_the_furnace(backend):
+    """Found by the furnace property (before it set surface_shading to 0):
+    the white furnace (albedo 1, ambient 1, background 1, sun off) with
+    surface_shading 1 on a 16^3 sphere seen from outside: expected 1 per
+    pixel as with surface_shading 0; the blend replaces up to all of a
+    surface sample's albedo * ambient by E (...) / pi = 0 (got min 0.848)."""
+    sc = _scene(volume={"resolution": 16},
+                light={"irradiance": 0.0, "ambient": 1.0},
+                camera={"position": [0.0, 0.0, 4.0], "target": [0.0, 0.0, 0.0],
+                        "up": [0.0, 1.0, 0.0], "fov": 30.0, "width": 8, "height": 8},
+                render={"background": 1.0, "surface_shading": 1.0, "slices": 32})
+    assert math.isclose(float(render(sc.with_render(surface_shading=0.0), "single",
+                                     backend).image.min()), 1.0, rel_tol=1e-5)
+    img = render(sc, "single", backend).image
+    np.testing.assert_allclose(img, 1.0, atol=1e-4)
