@@ -43,10 +43,13 @@ SCHLICK_K_MAX = 1.0 - 2.0 ** -13   # exact in float32, so both backends clamp al
 
 
 def _g(spec: PhaseSpec) -> float:
-    g = float(spec.g)
-    if not -1.0 < g < 1.0:
-        raise ValueError(f"phase.g: expected -1 < g < 1 for {spec.type}, got {g}")
-    return g
+    # a 0-d Torch tensor (the octave model's g c^k in a calibration) passes
+    # through, so the phase value keeps its autograd graph
+    g = spec.g
+    value = float(g.detach()) if hasattr(g, "detach") else float(g)
+    if not -1.0 < value < 1.0:
+        raise ValueError(f"phase.g: expected -1 < g < 1 for {spec.type}, got {value}")
+    return g if hasattr(g, "detach") else value
 
 
 def cosine_terms(w_l, d):

@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+from bench.calibrate import add_parser as add_calibrate
 from bench.cli import add_parser as add_bench
 from bench.reference_cache import reference_image
 from bench.render_all import render_all
@@ -166,6 +167,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.set_defaults(func=cmd_reference)
 
     add_bench(sub)
+    add_calibrate(sub)
     add_lesson(sub)
     return p
 
