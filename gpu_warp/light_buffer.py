@@ -78,6 +78,22 @@ def blue_noise_rotation(a: int, b: int, slice_index: int):
     return TWO_PI64 * y
 
 
+@build_once
+def make_tap_rotation(per_texel: bool):
+    """Build ``tap_rotation`` (per texel only for ``blue_noise`` while propagating)."""
+
+    @wp.func
+    def tap_rotation(a: int, b: int, slice_i: int):
+        """``(cos, sin)`` of texel ``(a, b)``'s rotation of the tap pattern at
+        slice ``slice_i`` (none where the offsets table holds the per-slice one)."""
+        if wp.static(per_texel):
+            rot = blue_noise_rotation(a, b, slice_i)
+            return wp.cos(rot), wp.sin(rot)
+        return wp.float64(1.0), wp.float64(0.0)
+
+    return tap_rotation
+
+
 @wp.func
 def draw_slice_light_view_direct(D: float, alpha: float):
     """Attenuate the direct light by the slice's opacity: ``D (1 - alpha)``."""
@@ -194,6 +210,7 @@ def make_draw_slice_light_view_kernel(k: KernelSpec):
     sample_albedo = make_sample_albedo(k.het_albedo)
     indirect_extinction = make_indirect_extinction(k.transport)
     blur_light_buffer = make_blur_light_buffer(k.n_taps, k.blue_noise)
+    tap_rotation = make_tap_rotation(k.blue_noise)
     blur_while_propagating = (not k.lookup_blur) and k.n_taps > 1
 
     @wp.kernel(enable_backward=False, module="unique")
@@ -229,12 +246,7 @@ def make_draw_slice_light_view_kernel(k: KernelSpec):
                 b = q // fc.light.res_u
                 a = q - b * fc.light.res_u
                 if fc.r_tex > wp.float64(0.0):
-                    cos_r = wp.float64(1.0)
-                    sin_r = wp.float64(0.0)
-                    if wp.static(k.blue_noise):
-                        rot = blue_noise_rotation(a, b, slice_i)
-                        cos_r = wp.cos(rot)
-                        sin_r = wp.sin(rot)
+                    cos_r, sin_r = tap_rotation(a, b, slice_i)
                     blurred = blur_light_buffer(I, src, fc.light.res_u, fc.light.res_v, float(a),
                                                 float(b), tap_prop, slice_i, cos_r, sin_r, 1.0)
                 else:

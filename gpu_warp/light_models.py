@@ -49,8 +49,8 @@ from .device import init_warp
 from .frame import LightTexels
 from .geometry import FrameConsts, pixel_cosine_terms, slice_offset
 from .kernel_spec import KernelSpec, LightModel, build_once
-from .light_buffer import (blue_noise_rotation, draw_slice_light_view_direct,
-                           make_blur_light_buffer, make_lookup_direct, make_lookup_indirect)
+from .light_buffer import (draw_slice_light_view_direct, make_blur_light_buffer,
+                           make_lookup_direct, make_lookup_indirect, make_tap_rotation)
 from .medium_grid import MediumGrid
 from .phase import PhaseParams, eval_phase_warp, lobe_shape64, phase_eval_terms
 from .sampling import bilinear3, make_sample_albedo, sample_sigma, store
@@ -251,6 +251,7 @@ def make_scatter_light(k: KernelSpec):
     """Build ``scatter_light`` (:func:`cpu_reference.light_models.scatter_light`)."""
     LDT = k.light_dtype
     blur_light_buffer = make_blur_light_buffer(k.n_taps, k.blue_noise)
+    tap_rotation = make_tap_rotation(k.blue_noise)
 
     @wp.func
     def scatter_light(fc: FrameConsts, I: wp.array3d(dtype=LDT), src: int, q: int, i: int,
@@ -269,12 +270,7 @@ def make_scatter_light(k: KernelSpec):
         r_tex = r_world / float(wp.min(fc.light.du, fc.light.dv))
         b = q // fc.light.res_u
         a = q - b * fc.light.res_u
-        cos_r = wp.float64(1.0)
-        sin_r = wp.float64(0.0)
-        if wp.static(k.blue_noise):
-            rot = blue_noise_rotation(a, b, i)
-            cos_r = wp.cos(rot)
-            sin_r = wp.sin(rot)
+        cos_r, sin_r = tap_rotation(a, b, i)
         blurred = blur_light_buffer(I, src, fc.light.res_u, fc.light.res_v, float(a), float(b),
                                     tap_prop, i, cos_r, sin_r, r_tex)
         att = wp.vec3(wp.exp(-loss[0] * ds), wp.exp(-loss[1] * ds), wp.exp(-loss[2] * ds))

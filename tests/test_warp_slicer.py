@@ -2,9 +2,11 @@
 
 For every slicer method on a small cloud (24^3 voxels, 24x24 pixels, 16
 slices, 24^2 light buffer) and on every available Warp device, the traced
-stage buffers (``light_buffer``, ``indirect_buffer``, ``eye_buffer`` after each
-slice; kernel version 1) and the final images of both kernel versions match
-the NumPy reference.
+stage buffers (``light_buffer``, ``optical_depth`` for ``octaves``,
+``indirect_buffer``, ``eye_buffer`` after each slice; kernel version 1) and the
+final images of both kernel versions match the NumPy reference. The fast
+multiple-scattering models (``octaves``, ``multiple_ec``) are also rendered with
+coefficients other than their defaults, which must not rebuild a kernel.
 
 Tolerances are derived, not picked (as FlashAttention's tests do): the same
 frame is rendered by the reference in float32 and in float64, and per stage
@@ -104,16 +106,37 @@ CASES = {
                transport_colour=(0.2, 0.4, 0.6),
                render_kw=dict(blur="lookup", jitter="rotated", taps=8)), cloud()),
     "shadow_volume": lambda: (_scene("shadow_volume"), cloud()),
+    # octaves: per-pixel octave phases (HG; Schlick re-formed per octave), chromatic
+    # optical depth, surfaces lit by exp(-tau), both compositing orders
+    "octaves_hg_albedo_ambient": lambda: (
+        _with_ambient(_scene("octaves", phase=PhaseSpec("hg", g=0.6)), (0.1, 0.1, 0.2)),
+        cloud("albedo")),
+    "octaves_schlick_chromatic_surface": lambda: (
+        _scene("octaves", light=(0.2, -0.3, 1.0), extinction=(1.0, 0.8, 0.6),
+               phase=PhaseSpec("schlick", g=0.7), render_kw=dict(surface_shading=0.5)),
+        cloud("chromatic")),
+    # multiple_ec: per-texel blur radius, rotated and blue-noise taps, chromatic loss,
+    # a mixture's mean cosine by quadrature
+    "multiple_ec_rotated_chromatic": lambda: (
+        _scene("multiple_ec", light=(0.2, -0.3, 1.0), extinction=(1.0, 0.8, 0.6),
+               phase=PhaseSpec("hg", g=0.5), render_kw=dict(jitter="rotated", taps=8)),
+        cloud("chromatic")),
+    "multiple_ec_blue_noise_albedo": lambda: (
+        _scene("multiple_ec", phase=PhaseSpec("mix", weight=0.7, a=PhaseSpec("hg", g=0.7),
+                                              b=PhaseSpec("mie_hazy")),
+               render_kw=dict(jitter="blue_noise", taps=4)), cloud("albedo")),
 }
-STAGES = ("light_buffer", "indirect_buffer", "eye_buffer")
+STAGES = ("light_buffer", "optical_depth", "indirect_buffer", "eye_buffer")
 
 
 @lru_cache(maxsize=None)
-def reference(name, sampler="array", precision="float32"):
+def reference(name, sampler="array", precision="float32", params=None):
     scene, medium = CASES[name]()
     scene = scene.with_render(sampler=sampler, precision=precision)
-    r32 = render(scene, backend="numpy", medium=medium, trace=set(STAGES))
-    r64 = render(scene, backend="numpy", medium=medium, trace=set(STAGES), precision="float64")
+    kw = {} if params is None else {"params": dict(params)}
+    r32 = render(scene, backend="numpy", medium=medium, trace=set(STAGES), **kw)
+    r64 = render(scene, backend="numpy", medium=medium, trace=set(STAGES), precision="float64",
+                 **kw)
     return scene, medium, r32, r64
 
 
@@ -172,11 +195,12 @@ def test_sweep_matches_reference(device, name):
     tol = tolerance(r32.image, r64.image)
     err = float(np.abs(w.image - r32.image).max())
     assert err <= tol, f"image: {err:.3g} > {tol:.3g}"
-    if "light_buffer" in r32.trace and name != "shadow_volume":
+    key = "optical_depth" if "optical_depth" in r32.trace else "light_buffer"
+    if key in r32.trace and name != "shadow_volume":
         rd = get_renderer(HalfAngleRenderer, scene, medium, scene.render.method, device,
                           w.features, 2)
         vol = rd.light_volume()                      # slot k + 1: after light pass k
-        r32l, r64l = np.stack(r32.trace["light_buffer"]), np.stack(r64.trace["light_buffer"])
+        r32l, r64l = np.stack(r32.trace[key]), np.stack(r64.trace[key])
         assert np.abs(vol[1:] - r32l).max() <= tolerance(r32l, r64l)
         if "indirect_buffer" in r32.trace:
             ivol = rd.indirect_volume()
@@ -234,3 +258,45 @@ def test_slab_closed_form(device):
         assert np.abs(got - ref).max() <= tolerance(ref, ref64)
         errs.append(abs(float(got[2:-2, 2:-2].mean()) - exact) / exact)
     assert errs[1] < errs[0] and errs[1] < 0.05, errs
+
+
+#: coefficients other than the shipped defaults (same octave count: no new kernel)
+OTHER_PARAMS = {"octaves": (("a", 0.3), ("b", 0.7), ("c", 0.8), ("q", 0.5)),
+                "multiple_ec": (("gain", 0.6), ("c_s", 2.0), ("c_r", 2.5))}
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("name", ["octaves_hg_albedo_ambient", "multiple_ec_rotated_chromatic"])
+def test_model_params_match_reference(device, name):
+    """Other coefficients: both kernel versions still match the reference
+    (stages of version 1 too), through the renderer already built for the
+    defaults: a new coefficient set is data, not a new kernel."""
+    from gpu_warp.methods import get_renderer
+    from gpu_warp.slicer import HalfAngleRenderer
+    scene, medium, d32, _ = reference(name)
+    method = scene.render.method
+    params = OTHER_PARAMS[method]
+    _, _, r32, r64 = reference(name, params=params)
+    assert np.abs(r32.image - d32.image).max() > 100 * tolerance(r32.image, r64.image)
+    w2 = render(scene, backend=BACKEND[device], medium=medium)             # defaults first
+    rd = get_renderer(HalfAngleRenderer, scene, medium, method, device, w2.features, 2)
+    kernels = dict(rd.kernels)
+    w2 = render(scene, backend=BACKEND[device], medium=medium, params=dict(params))
+    assert get_renderer(HalfAngleRenderer, scene, medium, method, device, w2.features, 2) is rd
+    assert rd.kernels == kernels
+    tol = tolerance(r32.image, r64.image)
+    assert np.abs(w2.image - r32.image).max() <= tol
+    w1 = render(scene, backend=BACKEND[device], medium=medium, trace=set(STAGES),
+                params=dict(params))
+    check_stages(r32.trace, r64.trace, w1.trace)
+    assert np.abs(w1.image - r32.image).max() <= tol
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_octave_count_is_built_in(device):
+    """The octave count is a build-time constant: another count is another
+    renderer (and kernel), and it matches the reference too."""
+    scene, medium, r32, r64 = reference("octaves_hg_albedo_ambient", params=(("octaves", 2),))
+    w = render(scene, backend=BACKEND[device], medium=medium, params={"octaves": 2})
+    assert w.info["modelled"]["octaves"] == 2
+    assert np.abs(w.image - r32.image).max() <= tolerance(r32.image, r64.image)
