@@ -112,6 +112,7 @@ def setup_eye_rays(B: Backend, scene: Scene, medium: GridMedium, features: Featu
     if features.anisotropic:
         # the angle from the two directions, 1 - mu formed without cancellation
         w_l = np.asarray(scene.light.direction, np.float64)
+        w_l = w_l / np.linalg.norm(w_l)          # a Scene built in code may not be unit
         phase = up(phase_eval_directions(scene.medium.phase, w_l[None, :], d)[:, None])
     return EyeRays(
         s_lo=up(s_lo, np.float64), s_hi=up(s_hi, np.float64),

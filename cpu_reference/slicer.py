@@ -50,6 +50,15 @@ from .shading import P_INDIRECT, surface_shading
 from .transfer import slice_opacity
 
 
+def ray_forward(d_dot_h):
+    """Whether each eye ray ``o + t d`` meets the slices, taken in light order
+    (increasing ``h . x``), front to back: ``h . d > 0``. Such a ray composites
+    with the under operator, the others with over. Within 90 degrees of the
+    view direction every ray agrees with the half-angle choice; a wide-angle
+    view from inside the volume has rays of both kinds."""
+    return d_dot_h > 0
+
+
 def draw_slice(B: Backend, F: Frame, i: int, light: Optional[LightState], C, T,
                method: str, features: Features, scene: Scene):
     """Eye pass of slice ``i``: sample, shade with the light that reached the
@@ -97,10 +106,16 @@ def draw_slice(B: Backend, F: Frame, i: int, light: Optional[LightState], C, T,
         s = s + B.asarray(np.asarray(scene.medium.emission))
     c = alpha * s                                                           # premultiplied
     Ci, Ti = xp.take(C, idx, axis=0), xp.take(T, idx, axis=0)
-    if F.slicing.vectors.front_to_back:
+    forward = ray_forward(xp.take(E.d_dot_h, idx))                          # (P',) bool
+    n_forward = int(xp.sum(xp.astype(forward, xp.int64)))
+    if n_forward == idx.shape[0]:
         Ci, Ti = composite_under(Ci, Ti, c, alpha)
-    else:
+    elif n_forward == 0:
         Ci, Ti = composite_over(Ci, Ti, c, alpha)
+    else:   # a wide-angle view from inside: rays meet the slices in both orders
+        Cu, Tu = composite_under(Ci, Ti, c, alpha)
+        Co, To = composite_over(Ci, Ti, c, alpha)
+        Ci, Ti = xp.where(forward[:, None], Cu, Co), xp.where(forward[:, None], Tu, To)
     C[idx] = Ci
     T[idx] = Ti
     return C, T

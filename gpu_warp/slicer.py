@@ -72,6 +72,16 @@ from .transfer import make_slice_opacity
 
 wp = init_warp()
 
+@wp.func
+def ray_forward(dot_h: wp.vec2d):
+    """1 where the eye ray ``o + t d`` meets the slices, taken in light order,
+    front to back (``h . d > 0``), else 0: the compositing operator per ray
+    (:func:`cpu_reference.slicer.ray_forward`)."""
+    if dot_h[1] > wp.float64(0.0):
+        return 1
+    return 0
+
+
 @build_once
 def make_draw_slice(k: KernelSpec):
     """Build ``draw_slice``: one eye sample of :func:`cpu_reference.slicer.draw_slice`."""
@@ -85,9 +95,10 @@ def make_draw_slice(k: KernelSpec):
     @wp.func
     def draw_slice(fc: FrameConsts, mp: ModelParams, i: int, slot: int, t: float, g: wp.vec3,
                    ds: float, uv: wp.vec4, dot_wl: wp.vec2, d: wp.vec3, p_phase: float,
-                   phase_table: wp.array2d(dtype=float), p: int, sigma: k.sigma_type,
-                   medium: MediumGrid, D: wp.array3d(dtype=LDT), I: wp.array3d(dtype=LDT),
-                   tap_lookup: wp.array3d(dtype=float), C: wp.vec3, T: wp.vec3):
+                   phase_table: wp.array2d(dtype=float), p: int, forward: int,
+                   sigma: k.sigma_type, medium: MediumGrid, D: wp.array3d(dtype=LDT),
+                   I: wp.array3d(dtype=LDT), tap_lookup: wp.array3d(dtype=float), C: wp.vec3,
+                   T: wp.vec3):
         """Sample slice ``i`` at ray parameter ``t`` (grid coordinates ``g``),
         shade with the light that reached the slice (slot ``slot``), composite
         into the eye buffer ``(C, T)``; returns the new ``(C, T)``. ``uv``:
@@ -120,7 +131,10 @@ def make_draw_slice(k: KernelSpec):
         c = wp.cw_mul(alpha, s)                                        # premultiplied
         C_new = C
         T_new = T
-        if fc.front_to_back != 0:
+        # per ray: a ray that meets the slices (light order) front to back
+        # composites under; one that meets them back to front (a wide-angle
+        # view from inside the volume) composites over
+        if forward != 0:
             C_new, T_new = composite_under(C, T, c, alpha)
         else:
             C_new, T_new = composite_over(C, T, c, alpha)
@@ -170,8 +184,8 @@ def make_draw_slice_kernel(k: KernelSpec):
         Cv, Tv = load_eye_buffer(C, T, p)
         Cv, Tv = draw_slice(fc, models[0], slice_i, read_slot, t, eye.g0[p] + t * eye.gd[p],
                             eye.ds[p], eye.uv[p], eye.dot_wl[p], eye.dir[p],
-                            pixel_phase(fc, phase, p), phase_table, p, sigma, medium, D, I,
-                            tap_lookup, Cv, Tv)
+                            pixel_phase(fc, phase, p), phase_table, p, ray_forward(dot_h),
+                            sigma, medium, D, I, tap_lookup, Cv, Tv)
         store_eye_buffer(C, T, p, Cv, Tv)
 
     return draw_slice_kernel
@@ -204,13 +218,14 @@ def make_draw_slices_kernel(k: KernelSpec):
         d = eye.dir[p]
         ds = eye.ds[p]
         ph = pixel_phase(fc, phase, p)
+        forward = ray_forward(dot_h)
         mp = models[0]
         C = wp.vec3(0.0)
         T = wp.vec3(1.0)                                   # transmittance
         for i in range(rng[0], rng[1] + 1):
             t = float(eye_rays_on_slice(dot_h[0], dot_h[1], slice_offset(fc, i)))
             C, T = draw_slice(fc, mp, i, i, t, g0 + t * gd, ds, uv, dot_wl, d, ph, phase_table, p,
-                              sigma, medium, D, I, tap_lookup, C, T)
+                              forward, sigma, medium, D, I, tap_lookup, C, T)
         image[p] = composite_result(C, T, fc.background)
 
     return draw_slices_kernel

@@ -200,3 +200,25 @@ def test_light_buffer_too_small_for_a_shadow_is_refused():
     for method in ("shadowed", "shadow_volume"):
         img = render(sc, method, "numpy").image
         assert img.max() > 0 and img.sum() < 0.95 * lit.sum(), method
+
+
+def _inside(slices):
+    cam = CameraSpec(position=(0.1, 0.05, 0.2), target=(0.0, 0.0, -1.0), fov=179.9,
+                     width=24, height=24)
+    return _scene(camera=cam, light=LightSpec(direction=(0.3, -1.0, -0.2),
+                                              irradiance=(1.0, 1.0, 1.0)),
+                  render_kw=dict(slices=slices))
+
+
+def test_camera_inside_with_a_wide_view_converges():
+    """Camera inside the volume, fov 179.9: rays at the rim meet the slices in
+    the opposite order to the central ray, and compositing them with the
+    central ray's operator kept shadowed 1.0-1.5 away from raymarch_single at
+    any slice count. Per-ray operators make it converge (measured 0.18, 0.05
+    at 64, 512 slices), on both backends alike."""
+    ref = render(_inside(64), "raymarch_single", "warp-cpu").image
+    errs = [normalized_root_mse(ref, render(_inside(n), "shadowed", "numpy").image)
+            for n in (64, 512)]
+    assert errs[1] < 0.5 * errs[0] and errs[1] < 0.1, errs
+    w = render(_inside(64), "shadowed", "warp-cpu").image
+    assert normalized_root_mse(render(_inside(64), "shadowed", "numpy").image, w) < 1e-4

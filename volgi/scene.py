@@ -10,11 +10,23 @@ y up; vectors here are ``(x, y, z)``; volume arrays are ``(z, y, x)``.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Optional
 
 Vec3 = tuple[float, float, float]
+
+
+def unit_vector(v) -> tuple[float, float, float]:
+    """``v / |v|`` without overflow or underflow: scaled by the power of two
+    nearest its largest component first (exact, so a vector of ordinary size
+    normalises to the same bits as without), so ``[1e200, 1e200, 0]`` and
+    ``[1e-300, 0, 0]`` both work. ``v`` must not be all zeros."""
+    exponent = math.frexp(max(abs(c) for c in v))[1]
+    s = [math.ldexp(c, -exponent) for c in v]
+    n = math.sqrt(sum(c * c for c in s))
+    return tuple(c / n for c in s)  # type: ignore[return-value]
 RGB = tuple[float, float, float]
 
 BLUR_PLACEMENTS = ("propagate", "lookup")
@@ -128,6 +140,13 @@ class LightSpec:
     direction: Vec3 = (0.0, -1.0, 0.0)
     irradiance: RGB = (1.0, 1.0, 1.0)
     ambient: RGB = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        # every consumer takes the direction as a unit vector, also for a
+        # scene built in code (a zero or non-finite one is left to the checks)
+        d = tuple(float(c) for c in self.direction)
+        if all(math.isfinite(c) for c in d) and any(c != 0.0 for c in d):
+            object.__setattr__(self, "direction", unit_vector(d))
 
     @property
     def has_ambient(self) -> bool:

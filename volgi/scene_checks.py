@@ -40,17 +40,6 @@ def did_you_mean(word: str, options: Sequence[str]) -> str:
     return f"; expected one of {', '.join(options)}"
 
 
-def unit_vector(v: Sequence[float]) -> tuple[float, float, float]:
-    """``v / |v|`` without overflow or underflow: scaled by the power of two
-    nearest its largest component first (exact, so a vector of ordinary size
-    normalises to the same bits as without), so ``[1e200, 1e200, 0]`` and
-    ``[1e-300, 0, 0]`` both work. ``v`` must not be all zeros."""
-    exponent = math.frexp(max(abs(c) for c in v))[1]
-    s = [math.ldexp(c, -exponent) for c in v]
-    n = math.sqrt(sum(c * c for c in s))
-    return tuple(c / n for c in s)  # type: ignore[return-value]
-
-
 def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 

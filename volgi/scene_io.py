@@ -32,8 +32,8 @@ from typing import Any, Mapping, Optional
 from .errors import SceneError
 from .limits import MAX_SAMPLES_PER_RAY, box_diagonal, check_memory
 from .scene import (CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene,
-                    TransferSpec, VolumeSpec)
-from .scene_checks import Checker, show, unit_vector
+                    TransferSpec, VolumeSpec, unit_vector)
+from .scene_checks import Checker, show
 from .scene_schema import (KEYS, PHASE_G_TYPES, SECTION_TYPES, SIMPLE_KINDS, default_of,
                            keys_in, range_words)
 from .volumes import BUILTIN_VOLUMES, VOLUME_SUFFIXES, VTK_SUFFIXES
