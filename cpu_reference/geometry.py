@@ -46,3 +46,12 @@ def project_to_light_buffer(frame: LightFrame, p_x, p_y, p_z):
     u = p_x * frame.lu[0] + p_y * frame.lu[1] + p_z * frame.lu[2]
     v = p_x * frame.lv[0] + p_y * frame.lv[1] + p_z * frame.lv[2]
     return (u - frame.u_min) / frame.du - 0.5, (v - frame.v_min) / frame.dv - 0.5
+
+
+def ray_forward(d_dot_h):
+    """Whether each eye ray ``o + t d`` meets the slices, taken in light order
+    (increasing ``h . x``), front to back: ``h . d > 0``. Such a ray composites
+    with the under operator, the others with over. Within 90 degrees of the
+    view direction every ray agrees with the half-angle choice; a wide-angle
+    view from inside the volume has rays of both kinds."""
+    return d_dot_h > 0

@@ -42,21 +42,12 @@ from volgi.scene import Scene
 from .backend import Backend
 from .compositing import composite_over, composite_result, composite_under
 from .frame import Frame, setup_frame
-from .geometry import eye_rays_on_slice
+from .geometry import eye_rays_on_slice, ray_forward
 from .light_buffer import LightState
 from .light_models import initial_light
 from .sampling import sample_albedo, trilinear
 from .shading import P_INDIRECT, surface_shading
 from .transfer import slice_opacity
-
-
-def ray_forward(d_dot_h):
-    """Whether each eye ray ``o + t d`` meets the slices, taken in light order
-    (increasing ``h . x``), front to back: ``h . d > 0``. Such a ray composites
-    with the under operator, the others with over. Within 90 degrees of the
-    view direction every ray agrees with the half-angle choice; a wide-angle
-    view from inside the volume has rays of both kinds."""
-    return d_dot_h > 0
 
 
 def draw_slice(B: Backend, F: Frame, i: int, light: Optional[LightState], C, T,

@@ -142,3 +142,13 @@ def pixel_cosine_terms(fc: FrameConsts, p: int):
     mu = wp.clamp(wp.float64(0.5) * (one_plus_mu - one_minus_mu), wp.float64(-1.0),
                   wp.float64(1.0))
     return float(mu), float(one_minus_mu), float(one_plus_mu)
+
+
+@wp.func
+def ray_forward(dot_h: wp.vec2d):
+    """1 where the eye ray ``o + t d`` meets the slices, taken in light order,
+    front to back (``h . d > 0``), else 0: the compositing operator per ray
+    (:func:`cpu_reference.geometry.ray_forward`)."""
+    if dot_h[1] > wp.float64(0.0):
+        return 1
+    return 0

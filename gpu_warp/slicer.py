@@ -55,7 +55,8 @@ from .compositing import (composite_over, composite_result, composite_under,
 from .device import init_warp
 from .frame import (EyeRays, eye_rays, light_texels, setup_eye_rays_kernel, setup_frame,
                     setup_light_texels_kernel)
-from .geometry import FrameConsts, eye_rays_on_slice, pixel_cosine_terms, slice_offset
+from .geometry import (FrameConsts, eye_rays_on_slice, pixel_cosine_terms, ray_forward,
+                       slice_offset)
 from .kernel_spec import (Emission, KernelSpec, LightModel, build_once, buffer_dtype, kernel_spec,
                           modelled)
 from .light_buffer import (make_draw_slice_light_view_kernel, make_sweep_light_buffer_kernel,
@@ -71,16 +72,6 @@ from .shading import P_INDIRECT, surface_shading
 from .transfer import make_slice_opacity
 
 wp = init_warp()
-
-@wp.func
-def ray_forward(dot_h: wp.vec2d):
-    """1 where the eye ray ``o + t d`` meets the slices, taken in light order,
-    front to back (``h . d > 0``), else 0: the compositing operator per ray
-    (:func:`cpu_reference.slicer.ray_forward`)."""
-    if dot_h[1] > wp.float64(0.0):
-        return 1
-    return 0
-
 
 @build_once
 def make_draw_slice(k: KernelSpec):
