@@ -70,21 +70,24 @@ def error_vs_time(out, scene: str, rows: list[dict]) -> Optional[Path]:
         return None
     fig, axes = plt.subplots(1, len(panels), figsize=(6.2 * len(panels), 4.6), squeeze=False)
     methods = sorted({r["method"] for r in rows})
-    colours = {m: plt.cm.tab10(i % 10) for i, m in enumerate(methods)}
+    cmap = plt.cm.tab10 if len(methods) <= 10 else plt.cm.tab20
+    colours = {m: cmap(i % cmap.N) for i, m in enumerate(methods)}
     for ax, (key, noise_key, title) in zip(axes[0], panels):
         pts = timed_rows(rows, key)
         t = [r["time_median"] for r in pts]
         e = [r[key] for r in pts]
-        labelled = set()
+        groups: dict[tuple, list] = {}
         for r in pts:
-            lab = f"{r['method']} / {r['backend']}"
-            ax.scatter(r["time_median"], r[key], color=colours[r["method"]],
-                       marker=MARKERS.get(r["backend"], "o"), s=28, alpha=0.8,
-                       label=None if lab in labelled else lab)
-            labelled.add(lab)
-            lo, hi = r.get("time_min"), r.get("time_max")
-            if _num(lo) and _num(hi):
-                ax.plot([lo, hi], [r[key]] * 2, color=colours[r["method"]], lw=0.8, alpha=0.6)
+            groups.setdefault((r["method"], r["backend"]), []).append(r)
+        for (method, backend), rs in groups.items():  # one artist per series: hundreds of rows
+            ax.scatter([r["time_median"] for r in rs], [r[key] for r in rs],
+                       color=colours[method], marker=MARKERS.get(backend, "o"), s=28, alpha=0.8,
+                       label=f"{method} / {backend}")
+            spans = [r for r in rs if _num(r.get("time_min")) and _num(r.get("time_max"))]
+            if spans:
+                ax.hlines([r[key] for r in spans], [r["time_min"] for r in spans],
+                          [r["time_max"] for r in spans], color=colours[method], lw=0.8,
+                          alpha=0.6)
         front = pareto_front(t, e)
         if front:
             ax.step([t[i] for i in front], [e[i] for i in front], where="post", color="k",
@@ -108,7 +111,14 @@ def error_vs_time(out, scene: str, rows: list[dict]) -> Optional[Path]:
         ax.set_ylabel("relative L2 error")
         ax.set_title(f"{scene}: {title}", fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=6, loc="best")
+    # one legend beside the panels: with every mode, backend and the rival it would hide points
+    entries = {}
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            entries.setdefault(lab, h)
+    fig.legend(list(entries.values()), list(entries), fontsize=6, loc="center left",
+               bbox_to_anchor=(1.0, 0.5), frameon=False)
+    fig.tight_layout()
     return _save(fig, Path(out) / f"err_time_{scene}.png")
 
 

@@ -128,19 +128,27 @@ class Preset:
     threads: Optional[int] = None
 
 
-# The quick preset's rival rows: all six sample counts on every scene, on
-# warp-cpu (the only backend here the path tracers run on). Measured on the
-# 2-core Xeon at 96x96: the 12 rows of a scene take 1.4 s a call set (64 spp is
-# two thirds of it), three calls each (warm-up at the second seed, 2 timed), so
-# about 13 s of the quick bench's ~100 s. Dropping 64 spp would save 9 s, but
-# it is the one point where the raw path tracer's error (0.15-0.23) is still
-# well above the reference's noise floor and shows its 1/sqrt(spp) fall.
+# The quick preset fits in two minutes of this 2-core Xeon's CPU time (the
+# bench is single-threaded: its CPU time is its wall time on an idle machine).
+# Measured (user + sys CPU seconds of `make bench-quick`): 84 s before the
+# rival, 126 s with it and the two light models added since (octaves,
+# multiple_ec), of which the rival's 36 rows take about 8 s (64 spp is 5 s of
+# it), the new modes about 28 s, Torch's rows about 40 s. So:
+# - the rival keeps all six sample counts on every scene (warp-cpu, the only
+#   backend here the path tracers run on): 64 spp is the one point where the
+#   raw path tracer's error (0.15-0.23) stands well above the reference's
+#   noise floor and still falls as 1/sqrt(spp);
+# - Torch, which runs the CPU reference's code and gives NumPy's errors to
+#   three digits or more, is timed at one slice count (64) and has no
+#   full-pipeline twin (NumPy and warp-cpu show what planning saves).
 QUICK = Preset(
     name="quick",
     max_scenes=3,
     methods=MODES + RIVALS,
     backends=("numpy", "torch", "warp-cpu"),
     sweep={"slices": (32, 64, 128), "spp": RIVAL_SPP},
+    backend_sweep={"torch": {"slices": (64,)}},
+    features_backends=("numpy", "warp-cpu"),
     threads=1,  # steady Torch timings on a shared 2-core machine (--threads overrides)
     fixed={"light_buffer": 64, "taps": 4},
     repeat=2,
