@@ -165,9 +165,9 @@ def _sheet_rows(out):
 
     rng = np.random.default_rng(1)
     truth = 0.2 + rng.random((10, 12, 3))                     # (H, W, 3)
+    noisy = truth + 0.3 * rng.standard_normal(truth.shape)
     images = {"ref_pathtrace": truth, "ref_raymarch_single": truth * 0.7,
-              "shadowed": truth * 0.75, "pathtrace_4": truth + 0.3 * rng.standard_normal(truth.shape),
-              "pathtrace_oidn_4": truth * 1.03}
+              "shadowed": truth * 0.75, "pathtrace_4": noisy, "pathtrace_oidn_4": truth * 1.03}
     for stem, img in images.items():
         save_npy(out / "images" / f"{stem}.npy", np.abs(img).astype(np.float32))
     save_npy(out / "images" / "ref_pathtrace.std.npy", np.full_like(truth, 0.02, np.float32))
