@@ -7,7 +7,8 @@ could write; the knobs cover the extremes the loader accepts (density 0 and
 a direction of scale 1e200, the camera inside the box at fov 179.9,
 irradiance 1e30). Volumes are the procedural built-ins at 4-12 voxels a side.
 
-Two families of strategies:
+Optional ``[transfer]`` maps put albedo and emission on the grid. Two
+families of strategies:
 
 - :func:`scene_dicts`: everything the CPU reference renders, for the
   properties checked on NumPy (no compile cost per feature set);
@@ -107,6 +108,24 @@ def cameras(draw, px=(6, 12), inside=True):
 
 
 @st.composite
+def control_points(draw, width: int, hi: float):
+    """2-4 points ``[s, v...]`` of a piecewise-linear map, sorted by ``s``."""
+    n = draw(st.integers(2, 4))
+    s = sorted(draw(st.lists(floats(0.0, 1.0), min_size=n, max_size=n, unique=True)))
+    return [[x] + draw(st.lists(floats(0.0, hi), min_size=width, max_size=width)) for x in s]
+
+
+@st.composite
+def transfers(draw):
+    """Optional density, albedo and emission maps of the volume's scalar."""
+    t = {}
+    for key, width, hi in (("density", 1, 3.0), ("albedo", 3, 1.0), ("emission", 3, 3.0)):
+        if draw(st.integers(0, 3)) == 0:
+            t[key] = draw(control_points(width, hi))
+    return t
+
+
+@st.composite
 def scene_dicts(draw, sun=True, px=(6, 12)):
     """A scene the CPU reference renders; ``sun=False``: irradiance 0."""
     emission = draw(st.one_of(st.none(), grey_or_rgb(floats(0.0, 5.0)),
@@ -132,7 +151,7 @@ def scene_dicts(draw, sun=True, px=(6, 12)):
               "surface_shading": draw(st.one_of(st.just(0.0), floats(0.0, 1.0))),
               "background": draw(grey_or_rgb(floats(0.0, 1.0)))}
     return {"volume": draw(volumes()), "medium": medium, "light": light,
-            "camera": draw(cameras(px)), "render": render}
+            "camera": draw(cameras(px)), "render": render, "transfer": draw(transfers())}
 
 
 @st.composite

@@ -28,12 +28,14 @@ test states the expectation it holds a render to:
 7. the sliced result converges to ``raymarch_single`` at first order;
 8. the white furnace (albedo 1, ambient 1, background 1, sun off) gives 1.
 
-Runs derandomised, without a database, so CI sees the same examples every time.
+Runs derandomised, without a database, so CI sees the same examples every
+time; ``VOLGI_PROPERTY_EXPLORE=10`` draws ten times as many fresh ones.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
 
 import numpy as np
 import pytest
@@ -56,6 +58,9 @@ K_FP32 = 4.0                # Warp's float32 error vs NumPy's: same size, 4x mar
 TINY = 2.0 ** -20           # a few float32 ulps at the image's scale
 INV_4PI = 1.0 / (4.0 * math.pi)
 
+#: a RuntimeWarning (overflow, invalid value) is silent numeric trouble: an error here
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
 CPU_SLICERS = tuple(n for n, m in METHODS.items() if m.is_slicer and "cpu" in m.entry)
 WARP_SLICERS = tuple(n for n, m in METHODS.items() if m.is_slicer and "warp" in m.entry)
 
@@ -72,13 +77,17 @@ FURNACE_KNOWN = {("octaves", "warp-cpu"): OCTAVES_WARP_SUN_OFF,
                  ("pathtrace_oidn", "warp-cpu"): DENOISER_NOT_CONSTANT}
 
 
-MEAN_COSINE_QUADRATURE = ("multiple_ec on numpy: NaN pixels for cornette_shanks/schlick/mix "
+MEAN_COSINE_QUADRATURE = ("multiple_ec on numpy: exp overflow and NaN pixels for cornette_shanks/schlick/mix "
                           "lobes with |g| >= 0.999 (cpu_reference.phase.phase_mean_cosine "
                           "gives 3.64 at HG g = 0.999, 333 at 0.9999: Simpson on a 1e-5 grid "
                           "does not resolve a 1e-6-wide peak; pinned by "
                           "test_mean_cosine_of_a_peaked_lobe, strict)")
+EA_ALBEDO_MAP = ("emission_absorption ignores an albedo map (uses medium.albedo): the planner "
+                 "turns heterogeneous_albedo on only when scattering (volgi/features.py; "
+                 "pinned by test_emission_absorption_reads_the_albedo_map, strict)")
 #: method -> why a property is known to fail for it, per property
 LINEAR64_KNOWN = {"multiple_ec": MEAN_COSINE_QUADRATURE}
+FINITE_KNOWN = {"multiple_ec": MEAN_COSINE_QUADRATURE, "emission_absorption": EA_ALBEDO_MAP}
 LINEAR_WARP_KNOWN = {"octaves": OCTAVES_WARP_SUN_OFF}
 
 
@@ -91,8 +100,14 @@ def _case(*args, known=None):
 
 
 
+#: ``VOLGI_PROPERTY_EXPLORE=k``: k times the examples, freshly random (a bug
+#: hunt, not CI); unset, every run draws the same examples
+EXPLORE = int(os.environ.get("VOLGI_PROPERTY_EXPLORE", "0") or 0)
+
+
 def prop_settings(n: int, **kw):
-    return settings(max_examples=n, deadline=None, derandomize=True, database=None,
+    return settings(max_examples=n * max(EXPLORE, 1), deadline=None, derandomize=not EXPLORE,
+                    database=None, print_blob=bool(EXPLORE),
                     suppress_health_check=[HealthCheck.too_slow,
                                            HealthCheck.filter_too_much], **kw)
 
@@ -148,12 +163,17 @@ SUN_TERM = {
 
 def source_bound(scene, method: str) -> np.ndarray:
     """``S_c`` of the module notes: the most one sample's source can be, RGB."""
-    m, light = scene.medium, scene.light
+    m, light, tf = scene.medium, scene.light, scene.transfer
     a, E = np.asarray(m.albedo), np.asarray(light.irradiance)
+    if tf.albedo is not None:                 # a map: at most its largest point
+        a = np.asarray(tf.albedo)[:, 1:].max(axis=0)
+    emission = np.asarray(m.emission) if m.emission is not None else np.zeros(3)
+    if tf.emission is not None:
+        emission = np.asarray(tf.emission)[:, 1:].max(axis=0)
     vol = a * (E * SUN_TERM[method](p_max(m.phase)) + np.asarray(light.ambient))
     if scene.render.surface_shading > 0 and METHODS[method].is_slicer and METHODS[method].lit:
         vol = np.maximum(vol, E * (a + SPECULAR) / math.pi)
-    return vol + (np.asarray(m.emission) if m.emission is not None else 0.0)
+    return vol + emission
 
 
 def march_samples(scene, medium, step=None, level=0) -> int:
@@ -167,7 +187,7 @@ def march_samples(scene, medium, step=None, level=0) -> int:
 
 # --- 1, 2: finite, non-negative, bounded ---------------------------------------
 
-@pytest.mark.parametrize("method", CPU_SLICERS)
+@pytest.mark.parametrize("method", [_case(m, known=FINITE_KNOWN) for m in CPU_SLICERS])
 @prop_settings(15)
 @given(d=scene_dicts())
 def test_slicers_finite_non_negative_and_bounded(method, d):
@@ -438,6 +458,8 @@ def _furnace(d: dict, method: str) -> dict:
     so paths leave, no depth cap."""
     d["medium"].update(albedo=1.0)
     d["medium"].pop("emission", None)
+    for key in ("albedo", "emission"):
+        d.get("transfer", {}).pop(key, None)
     d["light"].update(irradiance=0.0, ambient=1.0)
     d["render"].update(background=1.0, surface_shading=0.0)
     if METHODS[method].full_transport:

@@ -1,7 +1,8 @@
 """Failing examples the property suite (:mod:`tests.test_properties`) found,
 each as a fixed, minimal regression test with its physical expectation.
 
-Fixed at the root: the surface-shading gradient overflowing float32. Marked
+Fixed at the root: the surface-shading gradient overflowing float32, and
+ray_box dividing by a denormal direction component. Marked
 ``xfail(strict=True)`` where the root is in ``cpu_reference/`` or
 ``gpu_warp/`` (being restructured): each fails today as stated, and fails
 loudly (XPASS) once fixed, so the mark and the matching ``run=False`` mark in
@@ -30,7 +31,11 @@ def _scene(**sections):
                     "up": [1.0, 0.0, 0.0], "fov": 179.9, "width": 6, "height": 6},
          "render": {"slices": 1, "light_buffer": 8}}
     for name, keys in sections.items():
-        d[name].update(keys)
+        for key, value in keys.items():           # None removes a key
+            if value is None:
+                d.setdefault(name, {}).pop(key, None)
+            else:
+                d.setdefault(name, {})[key] = value
     return scene_from_dict(d, "regression.toml")
 
 
@@ -61,6 +66,25 @@ def test_gradient_is_stored_normalised():
         g, g_ref = gradient_volume(med.sigma_t, med.voxel_size)
         mag = np.sqrt((g.astype(np.float64) ** 2).sum(-1))
         assert g.dtype == np.float32 and abs(mag.max() - 1.0) < 1e-6 and g_ref == 0.25
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+@pytest.mark.parametrize("method", ["shadowed", "shadow_volume"])
+def test_denormal_light_component_renders_without_a_warning(method):
+    """Found by the bound property with RuntimeWarnings as errors: light
+    direction (1e-320, -1, 0) (a denormal left after normalising) made
+    ray_box divide by 1e-320 (overflow warning). Expected: no warning and
+    the image of (0, -1, 0), which it is to float32 rounding."""
+    base = _scene(camera={"position": [0.0, 0.0, 4.0], "target": [0.0, 0.0, 0.0],
+                          "up": [0.0, 1.0, 0.0], "fov": 40.0, "width": 8, "height": 8},
+                  render={"slices": 16, "light_buffer": 16}, volume={"resolution": 8})
+    tiny = _scene(camera={"position": [0.0, 0.0, 4.0], "target": [0.0, 0.0, 0.0],
+                          "up": [0.0, 1.0, 0.0], "fov": 40.0, "width": 8, "height": 8},
+                  render={"slices": 16, "light_buffer": 16}, volume={"resolution": 8},
+                  light={"direction": [1e-320, -1.0, 0.0]})
+    assert tiny.light.direction[0] != 0.0
+    a, b = (render(s, method, "numpy").image for s in (base, tiny))
+    np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-9)
 
 
 # --- xfail: roots in cpu_reference/ or gpu_warp/ --------------------------------
@@ -149,3 +173,25 @@ def test_surface_shading_keeps_the_furnace(backend):
                                      backend).image.min()), 1.0, rel_tol=1e-5)
     img = render(sc, "single", backend).image
     np.testing.assert_allclose(img, 1.0, atol=1e-4)
+
+
+@pytest.mark.xfail(strict=True, reason="volgi.features.plan_features turns heterogeneous_albedo "
+                   "on only when scattering, which emission_absorption never is, so its local "
+                   "colour reads medium.albedo (the lead's module)")
+@pytest.mark.parametrize("backend", ["numpy", "warp-cpu"])
+@pytest.mark.parametrize("irradiance, ambient", [(0.0, 1.0), (1.0, 0.0)])
+def test_emission_absorption_reads_the_albedo_map(backend, irradiance, ambient):
+    """Found by the bound property: a slab 2 units deep (density 1), medium
+    albedo 1 but a transfer albedo map of 0.2 everywhere, seen head on. The
+    local colour is albedo (E / 4 pi + ambient) per unit opacity, so the pixel
+    is 0.2 (E / 4 pi + ambient)(1 - e^-2) (closed form); got it with albedo 1
+    (0.865 under ambient 1, five times too bright) on both backends."""
+    sc = _scene(volume={"source": "slab", "size": [2.0, 2.0, 2.0]},
+                light={"irradiance": irradiance, "ambient": ambient},
+                camera={"type": "orthographic", "position": [0.0, 0.0, 4.0], "fov": None,
+                        "target": [0.0, 0.0, 0.0], "up": [0.0, 1.0, 0.0], "extent": 1.0},
+                render={"slices": 8},
+                transfer={"albedo": [[0.0, 0.2, 0.2, 0.2], [1.0, 0.2, 0.2, 0.2]]})
+    expect = 0.2 * (irradiance / (4 * math.pi) + ambient) * (1 - math.exp(-2.0))
+    img = render(sc, "emission_absorption", backend).image
+    np.testing.assert_allclose(img, expect, rtol=1e-4)

@@ -70,8 +70,11 @@ def ray_box(origins: np.ndarray, dirs: np.ndarray, box_min, box_max):
     box starts at 0); rays that miss get ``t_near > t_far``."""
     bmin = np.asarray(box_min, dtype=np.float64)
     bmax = np.asarray(box_max, dtype=np.float64)
+    # components under 1e-30 (0, or a denormal left by normalising a direction
+    # such as (1e-320, -1, 0)) count as 1e-30: 1 / d stays finite (no overflow
+    # warning, no 0 * inf = NaN below) and the slab is as good as parallel
     with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / np.where(dirs == 0.0, 1e-30, dirs)
+        inv = 1.0 / np.where(np.abs(dirs) < 1e-30, np.copysign(1e-30, dirs), dirs)
     t0 = (bmin - origins) * inv
     t1 = (bmax - origins) * inv
     t_near = np.maximum(np.minimum(t0, t1).max(axis=-1), 0.0)
