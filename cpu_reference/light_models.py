@@ -47,7 +47,7 @@ from volgi.scene import PhaseSpec, Scene
 
 from .backend import Backend
 from .frame import Frame
-from .light_buffer import blur_light_buffer, draw_slice_light_view_direct
+from .light_buffer import LightState, blur_light_buffer, draw_slice_light_view_direct
 from .phase import cosine_terms, phase_eval, phase_mean_cosine
 from .sampling import bilinear, sample_albedo, trilinear
 from .transfer import slice_opacity
@@ -159,9 +159,7 @@ class ScatteredLight:
     I: object
     params: dict
 
-    def direct(self, B: Backend, F: Frame, idx, t, tu, tv):
-        R = (F.light.res_v, F.light.res_u)
-        return bilinear(B.xp, self.D, R, tu, tv, channels=self.D.shape[1])
+    direct = LightState.direct
 
     def in_scattered(self, B: Backend, F: Frame, i: int, idx, tu, tv, L_direct, albedo, p,
                      scene: Scene):

@@ -16,6 +16,17 @@ import numpy as np
 from .errors import MethodError
 
 
+def shape_xyz(grid: np.ndarray) -> tuple[int, int, int]:
+    """Voxel counts ``(x, y, z)`` of a ``(z, y, x[, C])`` grid."""
+    nz, ny, nx = grid.shape[:3]
+    return (nx, ny, nz)
+
+
+def voxel_size(grid: np.ndarray, box_min, box_max) -> tuple[float, float, float]:
+    """World size ``(x, y, z)`` of one voxel of ``grid`` spanning the box."""
+    return tuple((box_max[a] - box_min[a]) / n for a, n in enumerate(shape_xyz(grid)))
+
+
 @dataclass(frozen=True)
 class Volume:
     """A scalar field on a box.
@@ -33,14 +44,11 @@ class Volume:
 
     @property
     def shape_xyz(self) -> tuple[int, int, int]:
-        nz, ny, nx = self.scalar.shape
-        return (nx, ny, nz)
+        return shape_xyz(self.scalar)
 
     @property
     def voxel_size(self) -> tuple[float, float, float]:
-        nx, ny, nz = self.shape_xyz
-        return tuple((self.box_max[a] - self.box_min[a]) / n
-                     for a, n in enumerate((nx, ny, nz)))
+        return voxel_size(self.scalar, self.box_min, self.box_max)
 
 
 @dataclass(frozen=True)
@@ -65,14 +73,11 @@ class GridMedium:
 
     @property
     def shape_xyz(self) -> tuple[int, int, int]:
-        nz, ny, nx = self.sigma_t.shape
-        return (nx, ny, nz)
+        return shape_xyz(self.sigma_t)
 
     @property
     def voxel_size(self) -> tuple[float, float, float]:
-        nx, ny, nz = self.shape_xyz
-        return tuple((self.box_max[a] - self.box_min[a]) / n
-                     for a, n in enumerate((nx, ny, nz)))
+        return voxel_size(self.sigma_t, self.box_min, self.box_max)
 
     @property
     def sigma_t_max(self) -> float:
