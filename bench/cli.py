@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from .config import BenchConfig
+from .locking import EXIT_BUSY, BenchBusy, BenchInterrupted, stop_on_signals
 from .peers import PEERS
 from .presets import ALL_BACKENDS, DEFAULT, MODES, PRESETS, RIVAL_SPP, RIVALS
 from .runner import Bench
@@ -150,10 +151,22 @@ def config_from_args(args):
 
 def run(args) -> int:
     """Run the bench for parsed ``args``; prints where the results went and the
-    bench's own overhead. Returns the exit status (1 when no run succeeded)."""
+    bench's own overhead. Returns the exit status: 1 when no run succeeded,
+    75 when another bench holds the output folder, 128 + the signal number
+    when SIGINT or SIGTERM stopped it (see :mod:`bench.locking`)."""
     cfg = config_from_args(args)
-    bench = Bench(cfg)
-    summary = bench.run()
+    try:
+        bench = Bench(cfg)
+    except BenchBusy as exc:            # another bench writes this folder
+        print(f"bench: {exc}", file=sys.stderr)
+        return EXIT_BUSY
+    try:
+        with stop_on_signals():
+            summary = bench.run()
+    except BenchInterrupted as exc:     # the store is written: a rerun resumes
+        print(f"bench: stopped by {exc.name}; {len(bench.store.rows)} rows kept in "
+              f"{cfg.out}; run the same command again to resume", file=sys.stderr)
+        return 128 + exc.signum
     rows = [r for r in bench.store.all_rows() if r.get("scene") in bench.cases]
     counts = {s: sum(r.get("status") == s for r in rows) for s in ("ok", "skipped", "failed")}
     print(f"bench: {counts['ok']} ok, {counts['skipped']} skipped, {counts['failed']} failed "

@@ -35,7 +35,7 @@ class Recorder:
     def __init__(self, cfg: BenchConfig):
         self.cfg = cfg
         self.out = Path(cfg.out)
-        self.store = ResultStore(self.out, resume=cfg.resume)
+        self.store = ResultStore(self.out, resume=cfg.resume, owner=cfg.command)
         self.clock = Clock()
         self.started = time.strftime("%Y-%m-%dT%H:%M:%S")
         # an earlier invocation that was killed left its times in timing_running

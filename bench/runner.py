@@ -113,6 +113,7 @@ class Bench:
             settings["max_depth"] = int(self.cfg.ref_max_depth)
         row = self.rec.base_row(case, method, REFERENCE_BACKEND, settings, "reference")
         if self._reload_reference(case, method, row):
+            self._score_reference(case)  # a run stopped before scoring it left it unscored
             return
         if pbar is not None:
             pbar.set_postfix_str(f"{case.name} {method} {REFERENCE_BACKEND} (reference)")
@@ -244,6 +245,13 @@ class Bench:
         else:
             finish()
 
+    def close(self) -> None:
+        """Stop: the row being scored is finished, queued ones are dropped (a
+        rerun renders them), the store is written and the folder let go."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+        self.store.close()
+
     def drain(self) -> None:
         """Wait for rows still being scored (before a CPU timing, and at the end)."""
         while self._pending:
@@ -348,7 +356,15 @@ class Bench:
         return summary
 
     def run(self) -> dict:
-        """Run every stage; returns the timing summary (also stored in ``meta``)."""
+        """Run every stage; returns the timing summary (also stored in ``meta``).
+        However it ends (an exception, a signal as :class:`~bench.locking.BenchInterrupted`),
+        the store is written and the folder let go (:meth:`close`)."""
+        try:
+            return self._run()
+        finally:
+            self.close()
+
+    def _run(self) -> dict:
         from tqdm import tqdm
 
         cfg = self.cfg

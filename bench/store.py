@@ -12,6 +12,10 @@ each row is first appended (one JSON line, flushed) to ``results.journal.jsonl``
 and the two files are rewritten at most every :data:`WRITE_INTERVAL_S`
 seconds and at the end; loading replays the journal over ``results.json``
 (a line cut short by a crash is ignored), then the journal is emptied.
+
+One bench at a time: the store holds ``.bench.lock`` in the folder while it
+is open (:mod:`bench.locking`; a second bench is refused in one line), and
+its writes finish before a SIGINT/SIGTERM is acted on (:func:`~bench.locking.critical`).
 """
 from __future__ import annotations
 
@@ -25,6 +29,8 @@ from pathlib import Path
 from typing import Iterable, Optional
 
 from volgi.imageio import write_text_atomic
+
+from .locking import acquire, critical, release
 
 SCHEMA = 1
 #: Least time between two rewrites of results.json/csv while rows arrive.
@@ -87,17 +93,34 @@ class ResultStore:
     resume : bool
         Load the rows already there (default). With False an existing file is
         replaced at the first write.
+    owner : str
+        What holds the folder (the bench command), for another bench's refusal.
+
+    Raises
+    ------
+    bench.locking.BenchBusy
+        Another process holds the folder.
     """
 
-    def __init__(self, out_dir, resume: bool = True):
+    def __init__(self, out_dir, resume: bool = True, owner: str = ""):
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
+        acquire(self.out_dir, owner)             # before anything is read
+        self._open, self._dirty, self._journal_checked = True, False, False
         self.json_path = self.out_dir / "results.json"
         self.csv_path = self.out_dir / "results.csv"
         self.journal_path = self.out_dir / "results.journal.jsonl"
         self.rows: dict[str, dict] = {}
         self.meta: dict = {}
         self._last_write = 0.0
+        try:
+            self._load(resume)
+        except BaseException:
+            self.close()
+            raise
+
+    def _load(self, resume: bool) -> None:
+        """The rows of ``results.json`` with the journal replayed over them."""
         if resume and self.json_path.exists():
             data = json.loads(self.json_path.read_text(encoding="utf-8"))
             self.meta = data.get("meta", {})
@@ -137,27 +160,54 @@ class ResultStore:
         if "key" not in row:
             raise KeyError("store: a row needs a 'key'")
         self.rows[row["key"]] = row
+        self._dirty = True
         if not write:
             return
-        with open(self.journal_path, "a", encoding="utf-8") as f:
-            f.write(json.dumps(_encode(row)) + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-        if time.monotonic() - self._last_write >= WRITE_INTERVAL_S:
-            self.write()
+        with critical():
+            with open(self.journal_path, "a", encoding="utf-8") as f:
+                f.write(self._journal_gap() + json.dumps(_encode(row)) + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+            if time.monotonic() - self._last_write >= WRITE_INTERVAL_S:
+                self.write()
+
+    def _journal_gap(self) -> str:
+        """A newline when the journal ends in a line a crash cut short, so that
+        the next row starts a line of its own (checked once per store)."""
+        if self._journal_checked:
+            return ""
+        self._journal_checked = True
+        if not self.journal_path.exists() or self.journal_path.stat().st_size == 0:
+            return ""
+        with open(self.journal_path, "rb") as f:
+            f.seek(-1, os.SEEK_END)
+            return "" if f.read(1) == b"\n" else "\n"
 
     def update_meta(self, **meta) -> None:
         self.meta.update(meta)
+        self._dirty = True
 
     def write(self) -> None:
         """Write ``results.json`` and ``results.csv`` atomically."""
         rows = list(self.rows.values())
         doc = {"schema": SCHEMA, "meta": _encode(self.meta), "rows": _encode(rows)}
-        write_text_atomic(self.json_path, json.dumps(doc, indent=1, sort_keys=False))
-        write_text_atomic(self.csv_path, to_csv(rows))
-        if self.journal_path.exists():  # everything in it is in results.json now
-            self.journal_path.unlink()
+        with critical():
+            write_text_atomic(self.json_path, json.dumps(doc, indent=1, sort_keys=False))
+            write_text_atomic(self.csv_path, to_csv(rows))
+            if self.journal_path.exists():  # everything in it is in results.json now
+                self.journal_path.unlink()
         self._last_write = time.monotonic()
+        self._dirty = False
+        self._journal_checked = True     # the journal is gone: the next line starts it
+
+    def close(self) -> None:
+        """Write what is not on disk yet and let the folder go (idempotent)."""
+        if not self._open:
+            return
+        if self._dirty:
+            self.write()
+        self._open = False
+        release(self.out_dir)
 
 
 def _csv_cell(v) -> str:
