@@ -107,11 +107,35 @@ def draw_slice_light_view_direct(D: wp.vec3, alpha: wp.vec3):
 
 
 @build_once
+def make_tap_coords(per_texel_rotation: bool):
+    """Build ``tap_coords``: where tap ``j`` of a blur lands (shared by the
+    blur over a light buffer and over a block's tile, :mod:`gpu_warp.light_fused`)."""
+
+    @wp.func
+    def tap_coords(tu: float, tv: float, offsets: wp.array3d(dtype=float), slice_i: int, j: int,
+                   cos_r: wp.float64, sin_r: wp.float64, radius: float):
+        """Texel coordinates of tap ``j`` around ``(tu, tv)``: row ``slice_i``
+        of ``offsets`` times ``radius``, rotated by ``(cos_r, sin_r)`` for
+        ``blue_noise`` while propagating (in float64)."""
+        du = offsets[slice_i, j, 0] * radius
+        dv = offsets[slice_i, j, 1] * radius
+        u = tu + du
+        v = tv + dv
+        if wp.static(per_texel_rotation):
+            u = float(wp.float64(tu) + (wp.float64(du) * cos_r - wp.float64(dv) * sin_r))
+            v = float(wp.float64(tv) + (wp.float64(du) * sin_r + wp.float64(dv) * cos_r))
+        return u, v
+
+    return tap_coords
+
+
+@build_once
 def make_blur_light_buffer(taps: int, per_texel_rotation: bool):
     """Build ``blur_light_buffer`` for ``taps`` taps (per-texel rotation of the
     offsets by ``(cos_r, sin_r)`` only for ``blue_noise`` while propagating)."""
     K = max(int(taps), 1)
     INV_K = 1.0 / float(K)
+    tap_coords = make_tap_coords(per_texel_rotation)
 
     @wp.func
     def blur_light_buffer(I: wp.array3d(dtype=Any), slot: int, res_u: int, res_v: int,
@@ -123,13 +147,7 @@ def make_blur_light_buffer(taps: int, per_texel_rotation: bool):
         frame's radius; a per-texel radius where it holds the unit pattern)."""
         acc = wp.vec3(0.0)
         for j in range(wp.static(K)):
-            du = offsets[slice_i, j, 0] * radius
-            dv = offsets[slice_i, j, 1] * radius
-            u = tu + du
-            v = tv + dv
-            if wp.static(per_texel_rotation):
-                u = float(wp.float64(tu) + (wp.float64(du) * cos_r - wp.float64(dv) * sin_r))
-                v = float(wp.float64(tv) + (wp.float64(du) * sin_r + wp.float64(dv) * cos_r))
+            u, v = tap_coords(tu, tv, offsets, slice_i, j, cos_r, sin_r, radius)
             acc = acc + bilinear3(I, slot, res_u, res_v, u, v)
         return acc * wp.static(INV_K)
 

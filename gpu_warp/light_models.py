@@ -246,6 +246,22 @@ def make_next_optical_depth(chromatic: bool):
     return next_optical_depth
 
 
+@wp.func
+def scatter_terms(fc: FrameConsts, sig: wp.vec3, albedo: wp.vec3, c_s: float, c_r: float,
+                  one_minus_g: float):
+    """Per-texel terms of ``scatter_light``: the blur radius in texels (``c_r``
+    diffusion lengths of one slice, at most the slice's own path length) and
+    the attenuation ``exp(-(sigma_a + c_s sigma_s (1 - g)) ds)``."""
+    ds = fc.ds_light
+    sigma_s = wp.cw_mul(sig, albedo)
+    loss = (sig - sigma_s) + (c_s * sigma_s) * one_minus_g
+    reduced = wp.max((sigma_s[0] + sigma_s[1] + sigma_s[2]) / 3.0 * one_minus_g, 1.0e-6)
+    r_world = wp.min(wp.sqrt(2.0 * ds / (3.0 * reduced)), ds) * c_r
+    r_tex = r_world / float(wp.min(fc.light.du, fc.light.dv))
+    att = wp.vec3(wp.exp(-loss[0] * ds), wp.exp(-loss[1] * ds), wp.exp(-loss[2] * ds))
+    return r_tex, att
+
+
 @build_once
 def make_scatter_light(k: KernelSpec):
     """Build ``scatter_light`` (:func:`cpu_reference.light_models.scatter_light`)."""
@@ -261,19 +277,12 @@ def make_scatter_light(k: KernelSpec):
         over the diffusion radius, attenuated by ``sigma_a + c_s sigma_s (1 - g)``,
         plus ``gain albedo`` times the ``removed`` direct light. ``sig``:
         ``sigma_t`` per channel; ``tap_prop``: the unit tap pattern per slice."""
-        ds = fc.ds_light
-        sigma_s = wp.cw_mul(sig, albedo)
-        loss = (sig - sigma_s) + (c_s * sigma_s) * one_minus_g
-        # diffusion length of one slice, at most the slice's own path length
-        reduced = wp.max((sigma_s[0] + sigma_s[1] + sigma_s[2]) / 3.0 * one_minus_g, 1.0e-6)
-        r_world = wp.min(wp.sqrt(2.0 * ds / (3.0 * reduced)), ds) * c_r
-        r_tex = r_world / float(wp.min(fc.light.du, fc.light.dv))
+        r_tex, att = scatter_terms(fc, sig, albedo, c_s, c_r, one_minus_g)
         b = q // fc.light.res_u
         a = q - b * fc.light.res_u
         cos_r, sin_r = tap_rotation(a, b, i)
         blurred = blur_light_buffer(I, src, fc.light.res_u, fc.light.res_v, float(a), float(b),
                                     tap_prop, i, cos_r, sin_r, r_tex)
-        att = wp.vec3(wp.exp(-loss[0] * ds), wp.exp(-loss[1] * ds), wp.exp(-loss[2] * ds))
         return wp.cw_mul(blurred, att) + wp.cw_mul(gain * albedo, removed)
 
     return scatter_light
@@ -329,6 +338,38 @@ def make_next_slice_kernel(k: KernelSpec):
                 store(I, dst, q, c, Iv[c])
 
     return next_slice_kernel
+
+
+@build_once
+def make_light_step(k: KernelSpec):
+    """Build ``light_step``, ``light_identity`` and ``light_combine``: one
+    slice of a texel's direct light pass (``D (1 - alpha)``, or ``tau + sigma_t
+    ds`` for ``octaves``), the light before any slice, and how the light
+    passes of two runs of slices combine (a product, or a sum): the monoid
+    the scan of :mod:`gpu_warp.light_scan` folds."""
+    octaves = k.light_model == LightModel.OCTAVES
+    slice_opacity = make_slice_opacity(k.chromatic)
+    next_optical_depth = make_next_optical_depth(k.chromatic)
+
+    @wp.func
+    def light_step(fc: FrameConsts, L: wp.vec3, sigma_t: float):
+        if wp.static(octaves):
+            return next_optical_depth(L, sigma_t, fc.extinction, fc.ds_light)
+        return draw_slice_light_view_direct(L, slice_opacity(sigma_t, fc.ds_light, fc.extinction))
+
+    @wp.func
+    def light_identity():
+        if wp.static(octaves):
+            return wp.vec3(0.0)
+        return wp.vec3(1.0)
+
+    @wp.func
+    def light_combine(a: wp.vec3, b: wp.vec3):
+        if wp.static(octaves):
+            return a + b
+        return wp.cw_mul(a, b)
+
+    return light_step, light_identity, light_combine
 
 
 @build_once

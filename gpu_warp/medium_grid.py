@@ -100,6 +100,18 @@ def sigma_texture(medium: GridMedium, device: str):
                         normalized_coords=False, device=device)
 
 
+def sigma_sampler(grid: MediumGrid, medium: GridMedium, device: str, sampler: str):
+    """The extinction volume the kernels sample, and a note on how: ``(sigma, note)``."""
+    if sampler not in ("array", "texture"):
+        raise ValueError(f"render.sampler: expected array or texture, got {sampler!r}")
+    if sampler == "array":
+        return grid.sigma_t, None
+    note = "texture sampler: sigma_t by hardware trilinear; albedo/emission/gradient by array"
+    if device == "cpu":
+        note += " (Warp cpu device: textures filtered in software)"
+    return sigma_texture(medium, device), note
+
+
 @wp.func
 def grid_coords(m: MediumGrid, p: wp.vec3):
     """World ``p`` (x, y, z) to cell-centred grid coordinates (gx, gy, gz)."""

@@ -127,17 +127,24 @@ def make_sample_albedo(heterogeneous: bool):
 
 
 @wp.func
+def bilinear_corners(res_u: int, res_v: int, tu: float, tv: float):
+    """The four texels (columns ``u0, u1``, rows ``v0, v1``) and the weights
+    ``(fu, fv)`` of a bilinear lookup at texel coordinates ``(tu, tv)`` (texel
+    ``a`` centred at ``tu = a``), clamped at the border."""
+    u0 = axis_lo(tu, res_u)
+    v0 = axis_lo(tv, res_v)
+    fu = axis_frac(tu, res_u)
+    fv = axis_frac(tv, res_v)
+    return u0, wp.min(u0 + 1, res_u - 1), v0, wp.min(v0 + 1, res_v - 1), fu, fv
+
+
+@wp.func
 def bilinear(buf: wp.array3d(dtype=Any), slot: int, res_u: int, res_v: int, c: int,
              tu: float, tv: float):
     """Bilinear lookup of channel ``c`` of slot ``slot`` of a light buffer at
     texel coordinates ``(tu, tv)`` (texel ``a`` centred at ``tu = a``),
     clamped at the border. Returns float32 whatever the storage precision."""
-    u0 = axis_lo(tu, res_u)
-    v0 = axis_lo(tv, res_v)
-    fu = axis_frac(tu, res_u)
-    fv = axis_frac(tv, res_v)
-    u1 = wp.min(u0 + 1, res_u - 1)
-    v1 = wp.min(v0 + 1, res_v - 1)
+    u0, u1, v0, v1, fu, fv = bilinear_corners(res_u, res_v, tu, tv)
     a = wp.float32(buf[slot, v0 * res_u + u0, c])
     b = wp.float32(buf[slot, v0 * res_u + u1, c])
     cc = wp.float32(buf[slot, v1 * res_u + u0, c])

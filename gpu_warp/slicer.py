@@ -29,6 +29,12 @@ validated against the reference before it is timed):
    Then ``draw_slices_kernel`` (one thread per pixel, all slices) keeps the
    eye accumulation in registers. The numbers are those of version 1 (same
    per-sample functions), only the loop order changes.
+3. *scan and fused slices*: the same light volume, the direct light (and the
+   octaves' optical depth) as a chunked scan along each light ray
+   (:mod:`gpu_warp.light_scan`: every slice of every texel in flight), the
+   indirect light ``S`` slices per launch with a shared-memory tile and halo
+   per block (:mod:`gpu_warp.light_fused`); the eye pass as version 2. Equal
+   to version 2 up to float32 reassociation of the light's product or sum.
 
 Specialisation: every kernel is built by the ``make_*`` factory of its stage
 from a :class:`gpu_warp.kernel_spec.KernelSpec` and cached by it (see
@@ -64,7 +70,8 @@ from .light_buffer import (make_draw_slice_light_view_kernel, make_sweep_light_b
 from .light_models import (ModelParams, initial_light, make_direct, make_in_scattered,
                            make_next_slice_kernel, make_next_slices_kernel, model_consts,
                            octave_phase_table_kernel)
-from .medium_grid import MediumGrid, sigma_texture, upload_medium
+from .light_pass import LightPass
+from .medium_grid import MediumGrid, sigma_sampler, upload_medium
 from .methods import render_with_renderer
 from .phase import PhaseParams, phase_eval_terms, phase_params
 from .sampling import make_sample_albedo, sample_sigma, trilinear
@@ -222,18 +229,6 @@ def make_draw_slices_kernel(k: KernelSpec):
     return draw_slices_kernel
 
 
-def sigma_sampler(grid: MediumGrid, medium: GridMedium, device: str, sampler: str):
-    """The extinction volume the kernels sample, and a note on how: ``(sigma, note)``."""
-    if sampler not in ("array", "texture"):
-        raise ValueError(f"render.sampler: expected array or texture, got {sampler!r}")
-    if sampler == "array":
-        return grid.sigma_t, None
-    note = "texture sampler: sigma_t by hardware trilinear; albedo/emission/gradient by array"
-    if device == "cpu":
-        note += " (Warp cpu device: textures filtered in software)"
-    return sigma_texture(medium, device), note
-
-
 class HalfAngleRenderer:
     """Half-angle slicing of one medium on one Warp device, reusable across frames.
 
@@ -244,7 +239,13 @@ class HalfAngleRenderer:
     Parameters
     ----------
     version : int
-        1 (naive per-slice port, records traces) or 2 (sweeps; default).
+        1 (naive per-slice port, records traces), 2 (sweeps; default) or 3
+        (scan and fused slices).
+    fuse : (int, int)
+        Version 3: texels a side of a block's tile, and slices per launch.
+    scan_chunk : int, optional
+        Version 3: slices per chunk of the scan (None: enough chunks to fill
+        the card, :func:`gpu_warp.light_scan.scan_chunk`).
     params : dict, optional
         Coefficients of a fast multiple-scattering model over its shipped
         defaults (:func:`volgi.models.model_params`); the octave count is built
@@ -256,7 +257,8 @@ class HalfAngleRenderer:
     shadow_volume = False
 
     def __init__(self, scene: Scene, medium: GridMedium, method: str, device: str,
-                 features: Features, version: int = 2, graph: bool = True, params=None):
+                 features: Features, version: int = 2, graph: bool = True, params=None,
+                 fuse=(16, 8), scan_chunk=None):
         self.method, self.device, self.features = method, device, features
         self.version = int(version)
         r = scene.render
@@ -286,13 +288,14 @@ class HalfAngleRenderer:
         self.eye = eye_rays(self.P, device)
         self.texels = light_texels(self.Q, device)
         self._allocate_buffers(buffer_dtype(r.precision))
+        self.light_pass = LightPass(self, scene, fuse, scan_chunk) if self.version > 1 else None
         self.use_graph = graph and wp.get_device(device).is_cuda
         self.graph = None
         self._fc_host = None
 
     def _light_slots(self) -> int:
         """Slots of the light buffers: a ping-pong pair (version 1), or one per
-        slice plus the light that leaves the last (version 2)."""
+        slice plus the light that leaves the last (versions 2 and 3)."""
         return 2 if self.version == 1 else self.n + 1
 
     def _allocate_buffers(self, dtype):
@@ -323,20 +326,26 @@ class HalfAngleRenderer:
             mc = model_consts(self.method, self.params, scene.medium.phase)
             wp.copy(self.models, wp.array([mc], dtype=ModelParams, device="cpu"))
         if self.spec.indirect:
-            r = scene.render
-            # multiple_ec scales the unit pattern by its radius per texel
-            scattered = self.spec.light_model == LightModel.SCATTERED
-            self.tap_prop.assign(tap_offsets(r.jitter, self.n, self.spec.taps,
-                                             1.0 if scattered else fc.r_tex))
-            self.tap_lookup.assign(tap_offsets(r.jitter, self.n, self.spec.taps, fc.r_tex,
-                                               lookup=True))
+            prop = self.tap_table(scene, fc)
+            self.tap_prop.assign(prop)
+            self.tap_lookup.assign(tap_offsets(scene.render.jitter, self.n, self.spec.taps,
+                                               fc.r_tex, lookup=True))
+            if self.light_pass is not None and self.light_pass.update(fc, prop):
+                self.graph = None                      # another launch sequence: capture again
         self._fc_host = fc
+
+    def tap_table(self, scene: Scene, fc: FrameConsts):
+        """The ``(N, K, 2)`` tap table while propagating (``multiple_ec``: the
+        unit pattern, scaled per texel by its radius)."""
+        scattered = self.spec.light_model == LightModel.SCATTERED
+        return tap_offsets(scene.render.jitter, self.n, self.spec.taps,
+                           1.0 if scattered else fc.r_tex)
 
     def _eye_args(self):
         return [self.sigma, self.grid, self.eye, self.D, self.I, self.tap_lookup, self.models,
                 self.phase_table]
 
-    def _light_args(self, i, src, dst):
+    def light_args(self, i, src, dst):
         extra = [] if self.spec.light_model == LightModel.KNISS else [self.models]
         return [self.fcs, i, src, dst, self.sigma, self.grid, self.texels, self.D, self.I,
                 self.tap_prop] + extra
@@ -376,24 +385,16 @@ class HalfAngleRenderer:
                 recorder.eye(self.C, self.T)
             if light_pass:
                 wp.launch(kn["draw_slice_light_view"], dim=self.Q, device=dev,
-                          inputs=self._light_args(i, slot, 1 - slot))
+                          inputs=self.light_args(i, slot, 1 - slot))
                 if recorder is not None:
                     recorder.light(self.D, self.I, 1 - slot)
         wp.launch(kn["composite_result"], dim=self.P, device=dev,
                   inputs=[self.fcs, self.C, self.T, self.image])
 
     def _launch_sweeps(self):
-        """Version 2: the light volume, then one eye sweep."""
-        kn, dev = self.kernels, self.device
-        if self.spec.light and self.spec.indirect:
-            # the blur needs neighbours: one launch per slice, slot i -> i + 1
-            initial_light(self.spec, self.D, self.I)
-            for i in range(self.n):
-                wp.launch(kn["draw_slice_light_view"], dim=self.Q, device=dev,
-                          inputs=self._light_args(i, i, i + 1))
-        elif self.spec.light:
-            wp.launch(kn["sweep_light_buffer"], dim=self.Q, device=dev,
-                      inputs=[self.fcs, self.sigma, self.texels, self.D])
+        """Versions 2 and 3: the light volume (:class:`gpu_warp.light_pass.LightPass`),
+        then one eye sweep."""
+        self.light_pass.launch()
         self._launch_eye_sweep()
 
     def _launch_eye_sweep(self):

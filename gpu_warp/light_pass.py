@@ -1,0 +1,83 @@
+"""The light pass of kernel versions 2 and 3: every slot of the light volume.
+
+:class:`LightPass` fills the ``(N + 1, R*R, C)`` direct light ``D`` (and the
+indirect ``I``) of a :class:`gpu_warp.slicer.HalfAngleRenderer` before its eye
+sweep reads them, with the launches of its version:
+
+- version 2: ``sweep_light_buffer_kernel`` (one thread per texel walks every
+  slice; ``octaves``: ``next_slices_kernel``) for direct light alone; with an
+  indirect buffer (the blur needs neighbours) one ``draw_slice_light_view``
+  launch per slice;
+- version 3: the scan of :mod:`gpu_warp.light_scan` for ``D``, then, with an
+  indirect buffer, :mod:`gpu_warp.light_fused`'s ``S`` slices per launch for
+  ``I``; a frame whose blur reaches past the fused kernel's halo takes
+  version 2's per-slice launches (:meth:`LightPass.update` says when the
+  launch sequence changes, so that a captured graph is captured again).
+"""
+from volgi.scene import Scene
+
+from .device import init_warp
+from .frame import setup_frame
+from .kernel_spec import LightModel
+from .light_fused import FusedIndirect
+from .light_models import initial_light
+from .light_scan import LightScan
+
+wp = init_warp()
+
+
+class LightPass:
+    """The light pass of renderer ``rd`` (versions 2 and 3). ``fuse``: texels
+    a side of a block's tile and slices per launch of the fused indirect pass;
+    ``scan_chunk``: slices per chunk of the scan (None: fill the card)."""
+
+    def __init__(self, rd, scene: Scene, fuse=(16, 8), scan_chunk=None):
+        k = rd.spec
+        self.rd, self.scan, self.fused, self.fused_ok = rd, None, None, True
+        if rd.version == 3 and k.light:
+            self.scan = LightScan(k, rd.n + 1, rd.Q, rd.device, scan_chunk)
+            if k.indirect:                       # the halo for the built scene's blur
+                fc, _ = setup_frame(scene, rd.medium, rd.n)
+                reach = FusedIndirect.reach(k, fc, rd.params, rd.tap_table(scene, fc))
+                self.fused = FusedIndirect(k, rd.n, scene.render.light_buffer, rd.device,
+                                           *fuse, reach=reach)
+
+    def update(self, fc, tap_prop_host) -> bool:
+        """A new frame's constants and tap table: whether the launch sequence
+        changed (the fused pass's halo fits this frame's blur, or no longer)."""
+        if self.fused is None:
+            return False
+        ok = self.fused.fits(FusedIndirect.reach(self.rd.spec, fc, self.rd.params,
+                                                 tap_prop_host))
+        changed, self.fused_ok = ok != self.fused_ok, ok
+        return changed
+
+    def launches(self) -> int:
+        """Launches of the light pass of one frame (for the bench's floors)."""
+        k, n = self.rd.spec, self.rd.n
+        if not k.light:
+            return 0
+        if self.scan is not None and (self.fused is None or self.fused_ok):
+            return self.scan.launches + (1 + self.fused.launches if self.fused else 0)
+        return 2 + n if k.indirect else 1
+
+    def launch(self):
+        rd = self.rd
+        k, kn, dev = rd.spec, rd.kernels, rd.device
+        if not k.light:
+            return
+        if self.scan is not None and (self.fused is None or self.fused_ok):
+            self.scan.launch(rd.fcs, rd.sigma, rd.texels, rd.D)
+            if self.fused is not None:
+                rd.I[0].fill_(0.0 if k.light_model == LightModel.SCATTERED else 1.0)
+                self.fused.launch(rd.fcs, rd.sigma, rd.grid, rd.texels, rd.D, rd.I,
+                                  rd.tap_prop, rd.models)
+        elif k.indirect:
+            # the blur needs neighbours: one launch per slice, slot i -> i + 1
+            initial_light(k, rd.D, rd.I)
+            for i in range(rd.n):
+                wp.launch(kn["draw_slice_light_view"], dim=rd.Q, device=dev,
+                          inputs=rd.light_args(i, i, i + 1))
+        else:
+            wp.launch(kn["sweep_light_buffer"], dim=rd.Q, device=dev,
+                      inputs=[rd.fcs, rd.sigma, rd.texels, rd.D])
