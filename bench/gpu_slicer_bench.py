@@ -7,14 +7,20 @@ Run from the repository root::
     python -m bench.gpu_slicer_bench --out DIR --small    # smoke test on Warp's cpu device
 
 For ``shadowed`` and ``multiple`` (8 taps) x sampler (array, texture) x buffer
-precision (float32, float16), and kernel versions 1 (naive per-slice port, in a
-CUDA graph) and 2 (sweeps): compile/warm-up time, then the median of
-``--frames`` timed frames (CUDA events around a graph replay; wall clock on
-the cpu device), and the relative L2 error against the reference image. The
-reference is :mod:`cpu_reference` at the same size on ``torch-cuda`` (also the
-eager Torch baseline: median of a few frames, ratio warp/torch), or NumPy on
-the cpu device. Next to each time it prints the floors: bytes that must move /
-3.0 TB/s, and launches x per-launch cost (1 us per graph node, assumed).
+precision (float32, float16), ``octaves`` and ``multiple_ec``, and kernel
+versions 1 (naive per-slice port, in a CUDA graph), 2 (sweeps) and 3 (the light
+pass as a scan, the indirect pass fused over ``S`` slices per launch; with an
+indirect buffer also at the tile/slice variants of :data:`FUSE_VARIANTS`):
+compile/warm-up time, then the median of ``--frames`` timed frames (CUDA events
+around a graph replay; wall clock on the cpu device), the light pass alone
+(its own graph) for versions 2 and 3, and the relative L2 error against the
+reference image. The reference is :mod:`cpu_reference` at the same size on
+``torch-cuda`` (also the eager Torch baseline: median of a few frames, ratio
+warp/torch), or NumPy on the cpu device. Beside each time it prints the floors
+(the fewest bytes that must move / the copy bandwidth; launches x the cost of
+one graph node) and the ratio of the time to the larger floor. On CUDA both
+rates are measured first (a device-to-device copy of 1 GiB, bytes read plus
+written; a graph of empty launches); elsewhere 3.0 TB/s and 1 us are assumed.
 Writes ``DIR/gpu_slicer.json`` atomically and prints a table.
 """
 from __future__ import annotations
@@ -39,9 +45,14 @@ from bench.environment import run_record, warp_device_name
 from bench.metrics import rel_l2
 from bench.timing import CudaEventClock, WallClock, benchmark
 
-HBM_BYTES_PER_S = 3.0e12
+wp = init_warp()
+
+HBM_BYTES_PER_S = 3.0e12     # assumed where not measured (cpu device)
 GRAPH_NODE_S = 1.0e-6
 PY_LAUNCH_S = 33e-6
+#: version 3 with an indirect buffer: (texels a side of a block, slices per launch)
+FUSE_DEFAULT = (16, 8)
+FUSE_VARIANTS = ((8, 4), (16, 4), (16, 16))
 
 
 def make_scene(n_vox: int, pixels: int, slices: int, light_buffer: int, method: str):
@@ -62,8 +73,12 @@ def rel_l2_or_none(ref, img):
     return None if ref is None else rel_l2(ref, img)
 
 
-def floors(rd, n_vox, version):
-    """Bytes that must move and launches of one frame."""
+def floors(rd, n_vox, version, rates):
+    """Bytes that must move and launches of one frame, and the floors they
+    give at ``rates`` (``hbm_bytes_per_s``, ``graph_node_s``): ``(bytes, ms,
+    launches, ms)``. Bytes: the volume and the image once, the light volume
+    written once and read once (versions 2 and 3), the ping-pong buffers and
+    the eye buffer per slice (version 1)."""
     spec = rd.spec
     lb = 2 if rd.precision == "float16" else 4
     vol = n_vox ** 3 * 4
@@ -72,15 +87,61 @@ def floors(rd, n_vox, version):
     light = 0
     if spec.light:
         per_slot = rd.Q * (rd.CH + (3 if spec.indirect else 0)) * lb
-        light = per_slot * (n + 1) * 2 if version == 2 else per_slot * 2 * n
-    eye = 0 if version == 2 else rd.P * (3 + rd.CHE) * lb * 2 * n
-    launches = 2 + (1 if version == 2 else 0)
+        light = per_slot * (n + 1) * 2 if version > 1 else per_slot * 2 * n
+    eye = 0 if version > 1 else rd.P * (3 + rd.CHE) * lb * 2 * n
+    setup = 2 + (1 if rd._octave_phases() else 0)      # eye rays, light texels, phase table
     if version == 1:
-        launches += n * (2 if spec.light else 1) + 1
-    elif spec.indirect:
-        launches += n + 2
+        launches = setup + n * (2 if spec.light else 1) + 3    # + C, T clears, composite
+        launches += (1 + int(spec.indirect)) if spec.light else 0     # initial light fills
+    else:
+        launches = setup + rd.light_pass.launches() + 1       # + the eye sweep
     byts = vol + img + light + eye
-    return byts, byts / HBM_BYTES_PER_S * 1e3, launches, launches * GRAPH_NODE_S * 1e3
+    return (byts, byts / rates["hbm_bytes_per_s"] * 1e3, launches,
+            launches * rates["graph_node_s"] * 1e3)
+
+
+@wp.kernel
+def _empty_kernel():
+    pass
+
+
+def measure_rates(wp, device, log=print):
+    """The two ceilings of the floors, measured on a CUDA device: copy
+    bandwidth (1 GiB device to device, bytes read plus written, median of 20)
+    and the cost of one graph node (a graph of 500 empty launches, median of
+    20 replays over 500). Assumed values on the cpu device."""
+    if not wp.get_device(device).is_cuda:
+        return dict(hbm_bytes_per_s=HBM_BYTES_PER_S, graph_node_s=GRAPH_NODE_S, measured=False)
+    n = 1 << 28                                           # 1 GiB of float32
+    a = wp.full(n, 1.0, dtype=float, device=device)
+    b = wp.empty(n, dtype=float, device=device)
+    clock = CudaEventClock("warp", device)
+    t_copy = benchmark(lambda: wp.copy(b, a), 20, warmup=3, clock=clock)
+    del a, b
+    with wp.ScopedCapture(device=device) as cap:
+        for _ in range(500):
+            wp.launch(_empty_kernel, dim=1, device=device)
+    t_graph = benchmark(lambda: wp.capture_launch(cap.graph), 20, warmup=3, clock=clock)
+    rates = dict(hbm_bytes_per_s=2 * 4 * n / t_copy.median_s,
+                 graph_node_s=t_graph.median_s / 500, measured=True)
+    log(f"measured: copy {rates['hbm_bytes_per_s'] / 1e12:.2f} TB/s (read + write), "
+        f"graph node {rates['graph_node_s'] * 1e6:.2f} us")
+    return rates
+
+
+def time_light_pass(wp, rd, frames, device):
+    """Median ms of the light pass alone (versions 2 and 3, after a frame):
+    its launches captured as their own graph on CUDA, called on the cpu device."""
+    if rd.light_pass is None or not rd.spec.light:
+        return None
+    sync = lambda: wp.synchronize_device(device)  # noqa: E731
+    if wp.get_device(device).is_cuda:
+        with wp.ScopedCapture(device=device) as cap:
+            rd.light_pass.launch()
+        fn, clock = (lambda: wp.capture_launch(cap.graph)), CudaEventClock("warp", device)
+    else:
+        fn, clock = rd.light_pass.launch, WallClock(sync)
+    return benchmark(fn, frames, warmup=2, clock=clock).median_ms
 
 
 def time_renderer(wp, rd, scene, frames, device):
@@ -104,10 +165,28 @@ def reference_image(scene, medium, method, backend, frames):
 #: the methods timed, and which of them get the full sampler x precision sweep
 METHODS = ("shadowed", "multiple", "octaves", "multiple_ec")
 FULL_SWEEP = ("shadowed", "multiple")
+INDIRECT = ("multiple", "multiple_ec")
+
+
+def configs(method, versions):
+    """``(version, sampler, precision, fuse)`` of every row of ``method``:
+    version 1 and the fast models at array/float32 only; version 3 with an
+    indirect buffer also at the fuse variants (array/float32)."""
+    for version in versions:
+        for sampler in ("array", "texture"):
+            for precision in ("float32", "float16"):
+                if (version == 1 or method not in FULL_SWEEP) and \
+                        (sampler, precision) != ("array", "float32"):
+                    continue
+                yield version, sampler, precision, FUSE_DEFAULT
+        if version == 3 and method in INDIRECT:
+            for fuse in FUSE_VARIANTS:
+                yield version, "array", "float32", fuse
 
 
 def run_suite(wp, device, n_vox, pixels, slices, light_buffer, frames, ref_backend, ref_frames,
-              versions=(1, 2), log=print, methods=METHODS):
+              versions=(1, 2, 3), log=print, methods=METHODS, rates=None):
+    rates = rates or measure_rates(wp, device, log)
     rows = []
     for method in methods:
         if "warp-cpu" not in METHODS_REGISTRY[method].backends:
@@ -121,40 +200,45 @@ def run_suite(wp, device, n_vox, pixels, slices, light_buffer, frames, ref_backe
         except Exception as e:   # e.g. no array_api_compat / torch CUDA on the machine
             ref_err = f"{type(e).__name__}: {e}"
             log(f"reference {method} on {ref_backend} failed: {ref_err}")
-        for version in versions:
-            for sampler in ("array", "texture"):
-                for precision in ("float32", "float16"):
-                    if (version == 1 or method not in FULL_SWEEP) and \
-                            (sampler, precision) != ("array", "float32"):
-                        continue
-                    sc = scene.with_render(sampler=sampler, precision=precision)
-                    rd = HalfAngleRenderer(sc, medium, method, device, feats, version=version)
-                    img, comp_s, ms = time_renderer(wp, rd, sc, frames, device)
-                    byts, floor_bw, launches, floor_launch = floors(rd, n_vox, version)
-                    row = dict(method=method, version=version, sampler=sampler,
-                               precision=precision, ms=ms, compile_s=comp_s,
-                               rel_l2_vs_reference=rel_l2_or_none(ref, img),
-                               reference_backend=ref_backend, reference_ms=(ref_s * 1e3
-                                                                            if ref_s else None),
-                               warp_over_reference=(ms / (ref_s * 1e3) if ref_s else None),
-                               bytes=byts, floor_bandwidth_ms=floor_bw, launches=launches,
-                               floor_launch_ms=floor_launch,
-                               python_launch_ms=launches * PY_LAUNCH_S * 1e3,
-                               cuda_graph=bool(rd.use_graph), reference_error=ref_err,
-                               modelled=rd.modelled())
-                    rows.append(row)
-                    log(_fmt(row))
-                    del rd
+        for version, sampler, precision, fuse in configs(method, versions):
+            sc = scene.with_render(sampler=sampler, precision=precision)
+            rd = HalfAngleRenderer(sc, medium, method, device, feats, version=version, fuse=fuse)
+            img, comp_s, ms = time_renderer(wp, rd, sc, frames, device)
+            light_ms = time_light_pass(wp, rd, frames, device)
+            byts, floor_bw, launches, floor_launch = floors(rd, n_vox, version, rates)
+            lp = rd.light_pass
+            fused = lp is not None and lp.fused is not None and lp.fused_ok
+            row = dict(method=method, version=version, sampler=sampler, precision=precision,
+                       fuse=list(fuse) if fused else None,
+                       halo=lp.fused.halo if fused else None,
+                       scan_chunk=lp.scan.chunk if lp is not None and lp.scan else None,
+                       ms=ms, light_ms=light_ms, compile_s=comp_s,
+                       rel_l2_vs_reference=rel_l2_or_none(ref, img),
+                       reference_backend=ref_backend,
+                       reference_ms=(ref_s * 1e3 if ref_s else None),
+                       warp_over_reference=(ms / (ref_s * 1e3) if ref_s else None),
+                       bytes=byts, floor_bandwidth_ms=floor_bw, launches=launches,
+                       floor_launch_ms=floor_launch,
+                       over_floor=ms / max(floor_bw, floor_launch),
+                       python_launch_ms=launches * PY_LAUNCH_S * 1e3,
+                       cuda_graph=bool(rd.use_graph), reference_error=ref_err,
+                       modelled=rd.modelled())
+            rows.append(row)
+            log(_fmt(row, rates))
+            del rd
     return rows
 
 
-def _fmt(r):
+def _fmt(r, rates):
     e = r["rel_l2_vs_reference"]
     ratio = r["warp_over_reference"]
-    return (f"{r['method']:9s} v{r['version']} {r['sampler']:7s} {r['precision']:7s} "
-            f"{r['ms']:9.3f} ms  (floor bw {r['floor_bandwidth_ms']:.3f} ms, launches "
-            f"{r['launches']} x 1us = {r['floor_launch_ms']:.3f} ms)  compile {r['compile_s']:.1f} s  "
-            f"relL2 {'-' if e is None else f'{e:.2e}'}  "
+    light = "-" if r["light_ms"] is None else f"{r['light_ms']:.3f}"
+    fuse = "" if r["fuse"] is None else f" T{r['fuse'][0]}S{r['fuse'][1]}"
+    return (f"{r['method']:11s} v{r['version']}{fuse:8s} {r['sampler']:7s} {r['precision']:7s} "
+            f"{r['ms']:9.3f} ms (light {light} ms)  floors: bw {r['floor_bandwidth_ms']:.3f} ms, "
+            f"{r['launches']} launches x {rates['graph_node_s'] * 1e6:.2f} us = "
+            f"{r['floor_launch_ms']:.3f} ms; x{r['over_floor']:.1f} the floor  "
+            f"compile {r['compile_s']:.1f} s  relL2 {'-' if e is None else f'{e:.2e}'}  "
             f"warp/ref {'-' if ratio is None else f'{ratio:.2e}'}")
 
 
@@ -164,32 +248,43 @@ def main(argv=None):
     ap.add_argument("--small", action="store_true", help="smoke test on Warp's cpu device")
     ap.add_argument("--cpu", action="store_true", help="also Warp cpu vs NumPy at 128^3")
     ap.add_argument("--frames", type=int, default=50)
+    ap.add_argument("--versions", default="1,2,3", help="kernel versions to time, e.g. 2,3")
+    ap.add_argument("--methods", default=",".join(METHODS), help="methods, comma-separated")
     args = ap.parse_args(argv)
     wp = init_warp()
     cuda = wp.is_cuda_available()
     if not (args.small or args.cpu or cuda):
         raise SystemExit("no CUDA device for Warp (use --small on the cpu device)")
     ref_backend = "torch-cuda" if cuda and _torch_cuda() else "numpy"
-    runs = {}
+    versions = tuple(int(v) for v in args.versions.split(","))
+    methods = tuple(args.methods.split(","))
+    runs, rates = {}, {}
     if args.small:
+        rates["cpu"] = measure_rates(wp, "cpu")
         runs["small_cpu"] = dict(size=dict(volume=32, pixels=32, slices=32, light_buffer=32),
                                  rows=run_suite(wp, "cpu", 32, 32, 32, 32,
-                                                max(3, min(args.frames, 5)), "numpy", 1))
+                                                max(3, min(args.frames, 5)), "numpy", 1,
+                                                versions, methods=methods, rates=rates["cpu"]))
     elif cuda:
+        rates["cuda:0"] = measure_rates(wp, "cuda:0")
         runs["cuda"] = dict(size=dict(volume=256, pixels=512, slices=512, light_buffer=256),
                             rows=run_suite(wp, "cuda:0", 256, 512, 512, 256, max(args.frames, 50),
-                                           ref_backend, 3))
+                                           ref_backend, 3, versions, methods=methods,
+                                           rates=rates["cuda:0"]))
     if args.cpu:
+        rates.setdefault("cpu", measure_rates(wp, "cpu"))
         runs["warp_cpu_vs_numpy"] = dict(
             size=dict(volume=128, pixels=256, slices=256, light_buffer=128),
-            rows=run_suite(wp, "cpu", 128, 256, 256, 128, 3, "numpy", 1, versions=(2,)))
+            rows=run_suite(wp, "cpu", 128, 256, 256, 128, 3, "numpy", 1, versions=(2, 3),
+                           methods=methods, rates=rates["cpu"]))
     devices = {"warp": warp_device_name("cuda:0" if cuda and not args.small else "cpu")}
     if ref_backend == "torch-cuda":
         import torch
         devices["torch"] = torch.cuda.get_device_name(0)
     out = dict(environment=run_record("bench.gpu_slicer_bench", argv, **devices),
-               floors=dict(hbm_bytes_per_s=HBM_BYTES_PER_S, graph_node_s=GRAPH_NODE_S,
-                           python_launch_s=PY_LAUNCH_S), runs=runs)
+               floors=dict(rates=rates, assumed_hbm_bytes_per_s=HBM_BYTES_PER_S,
+                           assumed_graph_node_s=GRAPH_NODE_S, python_launch_s=PY_LAUNCH_S),
+               runs=runs)
     path = write_text_atomic(os.path.join(args.out, "gpu_slicer.json"),
                              json.dumps(out, indent=2, default=str))
     print(f"wrote {path}")

@@ -117,10 +117,13 @@ def make_light_chunk_scan_kernel(k: KernelSpec):
 class LightScan:
     """The two launches of the scan for one renderer's light volume ``D``
     (``(N + 1, Q, C)``), with its ``(C, Q)`` chunk totals; ``chunk``: slices
-    per chunk (None: :func:`scan_chunk`)."""
+    per chunk (None: :func:`scan_chunk` on CUDA; one chunk per ray on the cpu
+    device, whose few cores the texels alone keep busy: the sweep's order)."""
 
     def __init__(self, k: KernelSpec, n_slots: int, n_texels: int, device: str, chunk=None):
-        self.chunk = int(chunk or scan_chunk(n_slots, n_texels))
+        if chunk is None:
+            chunk = scan_chunk(n_slots, n_texels) if wp.get_device(device).is_cuda else n_slots
+        self.chunk = int(chunk)
         self.C, self.Q, self.n_slots, self.device = n_chunks(n_slots, self.chunk), n_texels, \
             n_slots, device
         self.totals = wp.zeros((self.C, self.Q), dtype=wp.vec3, device=device)   # (C, Q)

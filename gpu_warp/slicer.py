@@ -29,12 +29,9 @@ validated against the reference before it is timed):
    Then ``draw_slices_kernel`` (one thread per pixel, all slices) keeps the
    eye accumulation in registers. The numbers are those of version 1 (same
    per-sample functions), only the loop order changes.
-3. *scan and fused slices*: the same light volume, the direct light (and the
-   octaves' optical depth) as a chunked scan along each light ray
-   (:mod:`gpu_warp.light_scan`: every slice of every texel in flight), the
-   indirect light ``S`` slices per launch with a shared-memory tile and halo
-   per block (:mod:`gpu_warp.light_fused`); the eye pass as version 2. Equal
-   to version 2 up to float32 reassociation of the light's product or sum.
+3. *scan and fused slices*: the light volume's direct light as a chunked scan
+   along each light ray (:mod:`gpu_warp.light_scan`), the indirect light ``S``
+   slices per launch (:mod:`gpu_warp.light_fused`); eye pass of version 2.
 
 Specialisation: every kernel is built by the ``make_*`` factory of its stage
 from a :class:`gpu_warp.kernel_spec.KernelSpec` and cached by it (see
@@ -121,7 +118,8 @@ def make_draw_slice(k: KernelSpec):
                 s = s + wp.cw_mul(albedo, fc.ambient)
             if wp.static(k.surfaces):
                 s = surface_shading(trilinear(medium.grad, g[0], g[1], g[2]), medium.g_ref,
-                                    fc.w_l32, d, albedo, fc.E, L_direct, fc.surface_weight, s)
+                                    fc.w_l32, d, albedo, fc.E, L_direct, fc.surface_weight, s,
+                                    fc.ambient)
         if wp.static(k.emission == Emission.GRID):
             s = s + trilinear(medium.emission, g[0], g[1], g[2])
         if wp.static(k.emission == Emission.CONSTANT):
@@ -240,12 +238,8 @@ class HalfAngleRenderer:
     ----------
     version : int
         1 (naive per-slice port, records traces), 2 (sweeps; default) or 3
-        (scan and fused slices).
-    fuse : (int, int)
-        Version 3: texels a side of a block's tile, and slices per launch.
-    scan_chunk : int, optional
-        Version 3: slices per chunk of the scan (None: enough chunks to fill
-        the card, :func:`gpu_warp.light_scan.scan_chunk`).
+        (scan and fused slices: ``fuse`` and ``scan_chunk`` as
+        :class:`gpu_warp.light_pass.LightPass`).
     params : dict, optional
         Coefficients of a fast multiple-scattering model over its shipped
         defaults (:func:`volgi.models.model_params`); the octave count is built
@@ -261,6 +255,8 @@ class HalfAngleRenderer:
                  fuse=(16, 8), scan_chunk=None):
         self.method, self.device, self.features = method, device, features
         self.version = int(version)
+        if self.version not in (1, 2, 3):
+            raise ValueError(f"version: expected 1, 2 or 3, got {version!r}")
         r = scene.render
         self.n = int(r.slices)
         self.sampler, self.precision = r.sampler, r.precision
@@ -411,7 +407,9 @@ class HalfAngleRenderer:
         scene = scene or self.scene
         if params is not None and self.params is not None:
             new = model_params(self.method, params)
-            if new.get("octaves", 0) != self.spec.octaves:
+            # the octave count is built in (a renderer without a light pass sums none)
+            if self.spec.light_model == LightModel.OCTAVES and \
+                    new.get("octaves", 0) != self.spec.octaves:
                 raise ValueError(f"params.octaves: this renderer sums {self.spec.octaves} "
                                  f"octaves (built in), got {new['octaves']}")
             self.params = new
