@@ -57,12 +57,9 @@ _G_TYPES = ("hg", "schlick", "cornette_shanks")
 
 @lru_cache(maxsize=64)
 def mean_cosine(spec: PhaseSpec) -> float:
-    """The phase function's mean cosine ``g`` (exact for HG and isotropic,
-    else by quadrature), for the similarity relation."""
-    if spec.type == "isotropic":
-        return 0.0
-    if spec.type == "hg":
-        return float(spec.g)
+    """The phase function's mean cosine ``g`` for the similarity relation
+    (:func:`cpu_reference.phase.phase_mean_cosine`: closed forms where they
+    exist, else a quadrature that resolves narrow lobes)."""
     return phase_mean_cosine(spec)
 
 

@@ -206,11 +206,29 @@ def phase_eval_directions(spec: PhaseSpec, w_l, d):
     return phase_eval(spec, *cosine_terms(w_l, d))
 
 
-def phase_mean_cosine(spec: PhaseSpec, n: int = 200001) -> float:
-    """``<mu> = 2 pi int mu p(mu) dmu`` by composite Simpson in float64."""
-    mu = np.linspace(-1.0, 1.0, n)
-    from scipy.integrate import simpson
-    return float(2.0 * math.pi * simpson(mu * phase_eval(spec, mu), x=mu))
+def phase_mean_cosine(spec: PhaseSpec) -> float:
+    """``<mu> = 2 pi int mu p(mu) dmu``: closed forms for isotropic (0), HG
+    (``g``), Cornette-Shanks (``3 g (4 + g^2) / (5 (2 + g^2))``) and mixtures of
+    those, else the trapezoid rule on a grid dense near ``mu = +-1`` (down to
+    ``1e-14`` from the ends), so lobes as narrow as ``(1 - g)^2`` are resolved."""
+    t = spec.type
+    if t == "isotropic":
+        return 0.0
+    if t == "hg":
+        return float(spec.g)
+    if t == "cornette_shanks":
+        g = float(spec.g)
+        return 3.0 * g * (4.0 + g * g) / (5.0 * (2.0 + g * g))
+    if t == "mix":
+        w = float(spec.weight)
+        return w * phase_mean_cosine(spec.a) + (1.0 - w) * phase_mean_cosine(spec.b)
+    ends = np.geomspace(1e-14, 1.0, 4000)
+    mu = np.unique(np.concatenate([-1.0 + ends, np.linspace(-1.0, 1.0, 20001), 1.0 - ends]))
+    omm, opm = 1.0 - mu, 1.0 + mu
+    omm[-1], opm[0] = 0.0, 0.0
+    f = mu * phase_eval(spec, mu, omm, opm)
+    m = float(2.0 * math.pi * np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(mu)))
+    return max(-1.0, min(1.0, m))
 
 
 # --- sampling (NumPy): mu drawn exactly from p ----------------------------------

@@ -17,7 +17,7 @@ from volgi.constants import P_INDIRECT, SHININESS, SPECULAR  # noqa: F401 (P_IND
 
 
 def surface_shading(xp, grad, g_ref: float, w_l, d, albedo, E, L_direct, weight: float,
-                    s_volume):
+                    s_volume, ambient=0.0):
     """Blend gradient Blinn-Phong into the volume shading.
 
     ``grad``: ``(P, 3)`` sampled gradients; ``d``: ``(P, 3)`` view directions;
@@ -34,7 +34,8 @@ def surface_shading(xp, grad, g_ref: float, w_l, d, albedo, E, L_direct, weight:
     half = half / xp.clip(xp.sqrt(xp.sum(half * half, axis=-1, keepdims=True)), 1e-20, None)
     spec = xp.clip(xp.sum(n * half, axis=-1, keepdims=True), 0.0, None) ** SHININESS
     spec = xp.where(diffuse > 0.0, spec, 0.0)
-    s_surf = E * L_direct * (albedo * diffuse + SPECULAR * spec) / math.pi
+    # a Lambertian surface under uniform ambient radiance reflects albedo * ambient
+    s_surf = E * L_direct * (albedo * diffuse + SPECULAR * spec) / math.pi + albedo * ambient
     w = weight * xp.clip(mag / g_ref, 0.0, 1.0)
     return (1.0 - w) * s_volume + w * s_surf
 

@@ -90,7 +90,7 @@ def draw_slice(B: Backend, F: Frame, i: int, light: Optional[LightState], C, T,
             grad = trilinear(xp, M.grad, M.shape, g[0], g[1], g[2], channels=3)
             s = surface_shading(xp, grad, M.g_ref, scene.light.direction,
                                 xp.take(E.dir, idx, axis=0), albedo, F.E, L_direct,
-                                scene.render.surface_shading, s)
+                                scene.render.surface_shading, s, F.ambient)
     if features.emission and M.emission is not None:
         s = s + trilinear(xp, M.emission, M.shape, g[0], g[1], g[2], channels=3)
     elif features.emission and scene.medium.emission is not None:

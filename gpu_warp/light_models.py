@@ -79,19 +79,24 @@ class ModelParams:
 
 @functools.lru_cache(maxsize=64)
 def mean_cosine(spec: PhaseSpec) -> float:
-    """The phase function's mean cosine ``g`` (exact for isotropic, HG and
-    their mixtures, else Gauss-Legendre quadrature of Warp's own ``phase_eval``),
+    """The phase function's mean cosine ``g`` (exact for isotropic, HG,
+    Cornette-Shanks and their mixtures, else Gauss-Legendre quadrature of Warp's
+    own ``phase_eval``, clamped to [-1, 1]),
     for the similarity relation."""
     if spec.type == "isotropic":
         return 0.0
     if spec.type == "hg":
         return float(spec.g)
+    if spec.type == "cornette_shanks":
+        g = float(spec.g)
+        return 3.0 * g * (4.0 + g * g) / (5.0 * (2.0 + g * g))
     if spec.type == "mix":
         w = float(spec.weight)
         return w * mean_cosine(spec.a) + (1.0 - w) * mean_cosine(spec.b)
     mu, weights = np.polynomial.legendre.leggauss(MEAN_COSINE_NODES)
     p = eval_phase_warp(spec, mu).astype(np.float64)
-    return float(2.0 * math.pi * np.sum(weights * mu * p))
+    # a lobe narrower than the nodes resolve must still give a mean cosine
+    return max(-1.0, min(1.0, float(2.0 * math.pi * np.sum(weights * mu * p))))
 
 
 def model_consts(method: str, params, phase: PhaseSpec) -> ModelParams:

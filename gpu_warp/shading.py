@@ -22,7 +22,8 @@ INV_PI = wp.constant(1.0 / math.pi)
 
 @wp.func
 def surface_shading(grad: wp.vec3, g_ref: float, w_l: wp.vec3, d: wp.vec3, albedo: wp.vec3,
-                    E: wp.vec3, L_direct: wp.vec3, weight: float, s_volume: wp.vec3):
+                    E: wp.vec3, L_direct: wp.vec3, weight: float, s_volume: wp.vec3,
+                    ambient: wp.vec3):
     """Blend gradient Blinn-Phong into the volume shading ``s_volume``; the
     weight is ``weight * min(|grad| / g_ref, 1)`` (world vectors ``(x, y, z)``)."""
     mag = wp.sqrt(wp.dot(grad, grad))
@@ -34,6 +35,8 @@ def surface_shading(grad: wp.vec3, g_ref: float, w_l: wp.vec3, d: wp.vec3, albed
     spec = wp.pow(wp.max(wp.dot(n, half), 0.0), SHININESS)
     if not (diffuse > 0.0):
         spec = 0.0
-    s_surf = wp.cw_mul(wp.cw_mul(E, L_direct), albedo * diffuse + wp.vec3(SPECULAR * spec)) * INV_PI
+    # a Lambertian surface under uniform ambient radiance reflects albedo * ambient
+    s_surf = wp.cw_mul(wp.cw_mul(E, L_direct), albedo * diffuse + wp.vec3(SPECULAR * spec)) * INV_PI \
+        + wp.cw_mul(albedo, ambient)
     w = weight * wp.clamp(mag / g_ref, 0.0, 1.0)
     return (1.0 - w) * s_volume + w * s_surf

@@ -65,30 +65,18 @@ CPU_SLICERS = tuple(n for n, m in METHODS.items() if m.is_slicer and "cpu" in m.
 WARP_SLICERS = tuple(n for n, m in METHODS.items() if m.is_slicer and "warp" in m.entry)
 
 
-OCTAVES_WARP_SUN_OFF = ("octaves on warp-cpu with irradiance 0 raises ValueError 'params.octaves: "
-                        "this renderer sums 0 octaves (built in), got 6' (gpu_warp; pinned by "
-                        "test_octaves_on_warp_with_the_sun_off, strict)")
 DENOISER_NOT_CONSTANT = ("OIDN's RT filter does not keep a constant image: 1.0 everywhere comes "
                          "back in [0.81, 1.13] at 8x8 (gpu_warp/denoise.py; pinned by "
                          "test_denoiser_keeps_a_constant_image, strict)")
 #: (method, backend) -> why its furnace is known to fail; run=False: the
 #: strict regression test named in the reason fails first when it is fixed
-FURNACE_KNOWN = {("octaves", "warp-cpu"): OCTAVES_WARP_SUN_OFF,
-                 ("pathtrace_oidn", "warp-cpu"): DENOISER_NOT_CONSTANT}
-
-
-MEAN_COSINE_QUADRATURE = ("multiple_ec on numpy: exp overflow and NaN pixels for cornette_shanks/schlick/mix "
-                          "lobes with |g| >= 0.999 (cpu_reference.phase.phase_mean_cosine "
-                          "gives 3.64 at HG g = 0.999, 333 at 0.9999: Simpson on a 1e-5 grid "
-                          "does not resolve a 1e-6-wide peak; pinned by "
-                          "test_mean_cosine_of_a_peaked_lobe, strict)")
-EA_ALBEDO_MAP = ("emission_absorption ignores an albedo map (uses medium.albedo): the planner "
-                 "turns heterogeneous_albedo on only when scattering (volgi/features.py; "
-                 "pinned by test_emission_absorption_reads_the_albedo_map, strict)")
-#: method -> why a property is known to fail for it, per property
-LINEAR64_KNOWN = {"multiple_ec": MEAN_COSINE_QUADRATURE}
-FINITE_KNOWN = {"multiple_ec": MEAN_COSINE_QUADRATURE, "emission_absorption": EA_ALBEDO_MAP}
-LINEAR_WARP_KNOWN = {"octaves": OCTAVES_WARP_SUN_OFF}
+FURNACE_KNOWN = {("pathtrace_oidn", "warp-cpu"): DENOISER_NOT_CONSTANT}
+#: method -> why a property is known to fail for it, per property (the mean
+#: cosine of peaked lobes, octaves with the sun off on Warp and the albedo map of
+#: emission_absorption were, and are fixed: tests/test_property_regressions.py)
+LINEAR64_KNOWN: dict = {}
+FINITE_KNOWN: dict = {}
+LINEAR_WARP_KNOWN: dict = {}
 
 
 def _case(*args, known=None):

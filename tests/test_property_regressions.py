@@ -87,10 +87,8 @@ def test_denormal_light_component_renders_without_a_warning(method):
     np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-9)
 
 
-# --- xfail: roots in cpu_reference/ or gpu_warp/ --------------------------------
+# --- found by the properties, fixed at their roots ---------------------------------
 
-@pytest.mark.xfail(strict=True, reason="cpu_reference.phase.phase_mean_cosine integrates by "
-                   "Simpson on a uniform 1e-5 grid in mu; HG's peak is (1 - g)^2 wide")
 @pytest.mark.parametrize("spec", [PhaseSpec("hg", g=0.999), PhaseSpec("cornette_shanks", g=0.9999),
                                   PhaseSpec("hg", g=-0.9999)], ids=str)
 def test_mean_cosine_of_a_peaked_lobe(spec):
@@ -104,7 +102,6 @@ def test_mean_cosine_of_a_peaked_lobe(spec):
         assert abs(m - spec.g) < 1e-6
 
 
-@pytest.mark.xfail(strict=True, reason="the mean cosine above: NaN pixels")
 def test_multiple_ec_with_a_peaked_cornette_shanks_lobe():
     """Found by the linearity property: multiple_ec on numpy, density 1000,
     albedo 1, Cornette-Shanks g = 0.9999, light along +z, 2 slices: expected
@@ -118,9 +115,6 @@ def test_multiple_ec_with_a_peaked_cornette_shanks_lobe():
     assert np.all(np.isfinite(img))
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError,
-                   reason="gpu_warp: octaves built without a light pass sums 0 octaves, "
-                          "and the parameter check refuses the default 6")
 @pytest.mark.parametrize("ambient", [0.0, 1.0])
 def test_octaves_on_warp_with_the_sun_off(ambient):
     """Found by the linearity and furnace properties: octaves at irradiance 0
@@ -155,8 +149,6 @@ def test_denoiser_keeps_a_constant_image(n):
     assert np.abs(img - 1.0).max() <= 1e-3
 
 
-@pytest.mark.xfail(strict=True, reason="cpu_reference/gpu_warp surface shading blends towards "
-                   "a sun-lit Blinn-Phong term that leaves ambient light out")
 @pytest.mark.parametrize("backend", ["numpy", "warp-cpu"])
 def test_surface_shading_keeps_the_furnace(backend):
     """Found by the furnace property (before it set surface_shading to 0):
@@ -175,9 +167,6 @@ def test_surface_shading_keeps_the_furnace(backend):
     np.testing.assert_allclose(img, 1.0, atol=1e-4)
 
 
-@pytest.mark.xfail(strict=True, reason="volgi.features.plan_features turns heterogeneous_albedo "
-                   "on only when scattering, which emission_absorption never is, so its local "
-                   "colour reads medium.albedo (the lead's module)")
 @pytest.mark.parametrize("backend", ["numpy", "warp-cpu"])
 @pytest.mark.parametrize("irradiance, ambient", [(0.0, 1.0), (1.0, 0.0)])
 def test_emission_absorption_reads_the_albedo_map(backend, irradiance, ambient):
@@ -186,8 +175,11 @@ def test_emission_absorption_reads_the_albedo_map(backend, irradiance, ambient):
     local colour is albedo (E / 4 pi + ambient) per unit opacity, so the pixel
     is 0.2 (E / 4 pi + ambient)(1 - e^-2) (closed form); got it with albedo 1
     (0.865 under ambient 1, five times too bright) on both backends."""
+    # light along the view: slices face the camera, every ray crosses all of
+    # them and the sliced slab is exact
     sc = _scene(volume={"source": "slab", "size": [2.0, 2.0, 2.0]},
-                light={"irradiance": irradiance, "ambient": ambient},
+                light={"irradiance": irradiance, "ambient": ambient,
+                       "direction": [0.0, 0.0, -1.0]},
                 camera={"type": "orthographic", "position": [0.0, 0.0, 4.0], "fov": None,
                         "target": [0.0, 0.0, 0.0], "up": [0.0, 1.0, 0.0], "extent": 1.0},
                 render={"slices": 8},

@@ -116,7 +116,9 @@ def plan_features(scene: Scene, method: str | None = None, medium=None) -> Featu
         chromatic=chromatic,
         anisotropic=scattering and not med.phase.is_isotropic,
         emission=emission,
-        heterogeneous_albedo=scattering and medium is not None and medium.albedo is not None,
+        # emission_absorption's local colour reads the albedo too, lit or not
+        heterogeneous_albedo=(scattering or not lit) and medium is not None
+        and medium.albedo is not None,
         surfaces=lit and scene.render.surface_shading > 0.0,
         indirect=indirect,
         ambient=lit and scene.light.has_ambient,
