@@ -46,6 +46,10 @@ class BenchConfig:
     backend_sweep: dict = field(default_factory=dict)
     threads: Optional[int] = None
     async_scoring: bool = True
+    #: :data:`bench.scoring.METRICS_ENGINES`; worker threads scoring GPU rows
+    #: (NumPy engine only: ``torch-cuda`` scores on the main thread).
+    metrics_engine: str = "auto"
+    score_workers: int = 2
     resume: bool = True
     progress: bool = True
     images: bool = True

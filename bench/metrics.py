@@ -257,6 +257,129 @@ def all_metrics(image_true, image_test, *, exposure: Optional[float] = None,
     return {prefix + k: v for k, v in out.items()}
 
 
+class Reference:
+    """A reference image with the parts of every metric that depend only on it.
+
+    :func:`all_metrics` against one reference for many test images repeats
+    the reference's share of the work each time: its CIE L*a*b* display image
+    (the larger half of CIEDE2000) and its SSIM local means and variances
+    (two of skimage's five filters). :meth:`prepare` computes them once;
+    :meth:`metrics` gives what :func:`all_metrics` gives, with the same
+    library calls for the rest (``tests/test_bench_metrics_pace.py`` checks
+    the two agree to 1e-12 relative).
+
+    Examples
+    --------
+    >>> ref = Reference.prepare(np.ones((8, 8, 3)))
+    >>> round(ref.metrics(np.full((8, 8, 3), 1.1))["rel_l2"], 6)
+    0.1
+    """
+
+    def __init__(self, image_true, exposure: Optional[float] = None, std_error=None):
+        import colour
+
+        a = np.asarray(image_true, dtype=np.float64)  # (H, W, 3) linear radiance
+        if not np.all(np.isfinite(a)):
+            raise ValueError("metrics: images must be finite")
+        self.a = a
+        self.exposure = exposure_for(a) if exposure is None else float(exposure)
+        self.data_range = data_range(a)
+        self.lab = colour.XYZ_to_Lab(colour.sRGB_to_XYZ(to_srgb_float(a, self.exposure)))
+        self.noise_rel_l2 = noise_rel_l2(a, std_error)
+        side = min(a.shape[0], a.shape[1])
+        self.win = min(SSIM_WIN_SIZE, side if side % 2 else side - 1)
+        self._ssim = _ssim_reference(a, self.win) if self.win >= 3 else None
+
+    @classmethod
+    def prepare(cls, image_true, exposure: Optional[float] = None,
+                std_error=None) -> "Reference":
+        return cls(image_true, exposure, std_error)
+
+    def metrics(self, image_test, prefix: str = "", shared: Optional[dict] = None) -> dict:
+        """:func:`all_metrics` of ``image_test`` against this reference.
+
+        ``shared``: a dict kept across the references one test image is scored
+        against, holding the test image's own parts (its float64 copy, its
+        L*a*b* at this exposure, its SSIM terms at this window), so that the
+        second reference of a scene does not compute them again.
+        """
+        import colour
+        from skimage.metrics import mean_squared_error, normalized_root_mse
+
+        shared = {} if shared is None else shared
+        a = self.a
+        b = shared.get("b64")
+        if b is None:
+            b = shared["b64"] = np.asarray(image_test, dtype=np.float64)
+            if not np.all(np.isfinite(b)):
+                raise ValueError("metrics: images must be finite")
+        if a.shape != b.shape:
+            raise ValueError(f"metrics: shapes differ: {a.shape} vs {b.shape}")
+        lab = shared.get(("lab", self.exposure))
+        if lab is None:
+            lab = shared[("lab", self.exposure)] = \
+                colour.XYZ_to_Lab(colour.sRGB_to_XYZ(to_srgb_float(b, self.exposure)))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            de = colour.difference.delta_E(self.lab, lab, method="CIE 2000")
+        de = np.nan_to_num(np.asarray(de, dtype=np.float64), nan=0.0)
+        mse = float(mean_squared_error(a, b))
+        same = mse == 0.0
+        out = {
+            "rel_l2": _norm(b - a) if _norm(a) <= TINY else float(normalized_root_mse(a, b)),
+            "rmse": float(np.sqrt(mse)),
+            "psnr": math.inf if same else float(10 * np.log10((self.data_range ** 2) / mse)),
+            "ssim": (1.0 if same else 0.0) if self._ssim is None
+            else _ssim_against(self._ssim, b, self.data_range, shared),
+            "de_mean": float(de.mean()) if de.size else 0.0,
+            "de_p95": float(np.percentile(de, DELTA_E_PERCENTILE)) if de.size else 0.0,
+            "noise_rel_l2": self.noise_rel_l2,
+        }
+        return {prefix + k: v for k, v in out.items()}
+
+
+def _ssim_reference(a: np.ndarray, win: int) -> dict:
+    """skimage's SSIM terms of the reference alone: per channel, the local mean
+    ``ux`` and sample variance ``vx`` (uniform ``win`` window), cropped by
+    ``(win - 1) / 2`` as skimage crops before its mean."""
+    pad = (win - 1) // 2
+    cov_norm = win * win / (win * win - 1)
+    crop = (slice(pad, a.shape[0] - pad), slice(pad, a.shape[1] - pad))
+    chans = [_ssim_reference_channel(a, ch, win, crop, cov_norm) for ch in range(a.shape[2])]
+    return {"win": win, "crop": crop, "cov_norm": cov_norm, "channels": chans}
+
+
+def _ssim_reference_channel(a: np.ndarray, ch: int, win: int, crop, cov_norm: float):
+    """Channel ``ch`` of ``a``, its local mean and sample variance (cropped)."""
+    from scipy.ndimage import uniform_filter
+
+    x = np.ascontiguousarray(a[..., ch])
+    ux = uniform_filter(x, size=win)
+    vx = cov_norm * (uniform_filter(x * x, size=win) - ux * ux)
+    return x, ux[crop], vx[crop]
+
+
+def _ssim_against(ref: dict, b: np.ndarray, data_range_: float, shared: dict) -> float:
+    """Mean SSIM of ``b`` against :func:`_ssim_reference`'s terms, as
+    :func:`skimage.metrics.structural_similarity` (K1 = 0.01, K2 = 0.03,
+    ``channel_axis=-1``) computes it; ``b``'s own terms are kept in ``shared``."""
+    from scipy.ndimage import uniform_filter
+
+    win, crop, cov_norm = ref["win"], ref["crop"], ref["cov_norm"]
+    C1, C2 = (0.01 * data_range_) ** 2, (0.03 * data_range_) ** 2
+    own = shared.get(("ssim", win))
+    if own is None:
+        own = shared[("ssim", win)] = [_ssim_reference_channel(b, ch, win, crop, cov_norm)
+                                       for ch in range(b.shape[2])]
+    mssim = np.empty(len(ref["channels"]))
+    for ch, (x, ux, vx) in enumerate(ref["channels"]):
+        y, uy, vy = own[ch]
+        vxy = cov_norm * (uniform_filter(x * y, size=win)[crop] - ux * uy)
+        S = ((2 * ux * uy + C1) * (2 * vxy + C2)) / ((ux ** 2 + uy ** 2 + C1) * (vx + vy + C2))
+        mssim[ch] = S.mean(dtype=np.float64)
+    return float(mssim.mean())
+
+
 def pareto_front(times: Sequence[float], errors: Sequence[float]) -> list[int]:
     """Indices of the points no other point beats in both time and error.
 

@@ -6,12 +6,20 @@ everything that says where it ran (:func:`Recorder.base_row`: key, settings,
 device, library versions, commit), saves its image (PNG for the eye, NPY for
 the scores) and stores it. The runner (:mod:`bench.runner`) decides what to
 render; the recorder only writes down what happened.
+
+Images and rows go to disk on a :class:`Writer` thread, in the order they were
+queued, so that no timed render waits on PNG encoding, ``fsync`` or the
+rewrite of ``results.json``; a row is stored only after its images, so a bench
+killed at any point leaves no stored row without them (a resumed run renders
+the rows the writer had not stored yet again).
 """
 from __future__ import annotations
 
+import queue
 import threading
 import time
 from pathlib import Path
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -47,6 +55,7 @@ class Recorder:
         self.commit = git_commit()
         self._devices: dict[str, str] = {}
         self._lock = threading.Lock()
+        self.writer = Writer()
 
     # -- where a row ran
     def device(self, backend: str) -> str:
@@ -90,27 +99,46 @@ class Recorder:
 
     def save(self, case: SceneCase, stem: str, image, row: dict, exposure: float,
              std=None) -> None:
-        """PNG (at ``exposure``) and NPY of ``image``, their paths put in ``row``."""
+        """PNG (at ``exposure``) and NPY of ``image``, their paths put in ``row`` now
+        and the files written by the writer thread (before ``row`` is stored)."""
         if not self.cfg.images:
             return
+        d = self.image_dir(case.name)
+        row["image"] = str((d / f"{stem}.png").relative_to(self.out))
+        row["npy"] = str((d / f"{stem}.npy").relative_to(self.out))
+        self.writer.put(self._write_images, row["key"], d / stem, image, exposure, std)
+
+    def _write_images(self, base: Path, image, exposure: float, std) -> None:
         with self.clock.measure("images"):
-            d = self.image_dir(case.name)
-            row["image"] = str(save_png(d / f"{stem}.png", image, exposure).relative_to(self.out))
-            row["npy"] = str(save_npy(d / f"{stem}.npy", image.astype(np.float32))
-                             .relative_to(self.out))
+            save_png(base.with_name(base.name + ".png"), image, exposure)
+            save_npy(base.with_name(base.name + ".npy"), np.asarray(image, dtype=np.float32))
             if std is not None:
-                save_npy(d / f"{stem}.std.npy", std.astype(np.float32))
+                save_npy(base.with_name(base.name + ".std.npy"),
+                         np.asarray(std, dtype=np.float32))
 
     # -- the store
     def add(self, row: dict, write: bool = True) -> None:
-        """Store a row (the scoring thread and the main thread share the store).
+        """Store a row, after every image queued before it is on disk.
 
-        The meta's ``timing_running`` follows the clock with every row, so that
-        an invocation killed before its end (a device lease running out) still
+        The writer thread stores it (a copy: the caller may go on changing
+        ``row``), so that a killed bench never has a stored row without its
+        images; a row whose images failed is stored as ``failed``. The meta's
+        ``timing_running`` follows the clock with every row, so that an
+        invocation killed before its end (a device lease running out) still
         leaves its wall, render and overhead times behind for the next one."""
+        self.writer.put(self._add_now, ("row", row.get("key")), dict(row), write)
+
+    def _add_now(self, row: dict, write: bool) -> None:
+        error = self.writer.take_error(row.get("key"))  # its images' write
+        if error and row.get("status") == "ok":
+            row.update(status="failed", reason=f"images: {error}")
         with self._lock, self.clock.measure("store"):
             self.store.update_meta(timing_running=self.timing_entry())
             self.store.add(row, write=write)
+
+    def flush(self) -> None:
+        """Wait until every queued image and row is written."""
+        self.writer.flush()
 
     def timing_entry(self) -> dict:
         """The clock's summary, with what ran: command, start time, devices."""
@@ -119,7 +147,53 @@ class Recorder:
 
     def record_timing(self, history: list) -> dict:
         """This invocation's times, finished (no longer ``timing_running``)."""
+        self.flush()
         summary = self.timing_entry()
         self.store.meta.pop("timing_running", None)
         self.store.update_meta(timing=summary, timing_history=list(history) + [summary])
         return summary
+
+
+class Writer:
+    """A thread that runs queued writes one after another, in the order queued.
+
+    ``put(fn, key, *args)`` queues ``fn(*args)``. A write that raises is kept
+    under ``key``: :meth:`take_error` hands it to a later write of the same
+    key (the row's own store write), and :meth:`flush` raises the first one
+    nobody took.
+    """
+
+    def __init__(self):
+        self._q: queue.Queue = queue.Queue()
+        self._errors: dict = {}
+        self._thread: Optional[threading.Thread] = None
+
+    def put(self, fn: Callable, key, *args) -> None:
+        if self._thread is None or not self._thread.is_alive():
+            self._thread = threading.Thread(target=self._loop, name="bench-writer", daemon=True)
+            self._thread.start()
+        self._q.put((fn, key, args))
+
+    def _loop(self) -> None:
+        while True:
+            fn, key, args = self._q.get()
+            try:
+                fn(*args)
+            except BaseException as exc:  # noqa: BLE001 - reported by take_error / flush
+                self._errors.setdefault(key, exc)
+            finally:
+                self._q.task_done()
+
+    def take_error(self, key) -> Optional[str]:
+        """The error of an earlier write of ``key`` (None if there was none)."""
+        exc = self._errors.pop(key, None)
+        return None if exc is None else f"{type(exc).__name__}: {exc}"
+
+    def flush(self) -> None:
+        """Wait for every queued write; raise a write's error that no row took."""
+        if self._thread is not None:
+            self._q.join()
+        if self._errors:
+            key, exc = next(iter(self._errors.items()))
+            del self._errors[key]
+            raise exc

@@ -220,7 +220,10 @@ def _timing_lines(meta: dict) -> list[str]:
         lines.append(f"\nWall time {_t(timing.get('total_s'))}: rendering (references, media, "
                      f"timed renders and warm-ups) {_t(timing.get('render_s'))}, bench overhead "
                      f"{_t(timing.get('overhead_s'))} ({_f(timing.get('overhead_pct'), '.1f')} %: "
-                     + ", ".join(f"{k} {_t(v)}" for k, v in b.items() if k != "render") + ").")
+                     + ", ".join(f"{k} {_t(v)}" for k, v in b.items() if k != "render") + ")."
+                     + (" Images and rows are written on a writer thread and GPU rows may be "
+                        "scored on worker threads, beside rendering: their buckets overlap it, "
+                        "and *wait* is the time the run waited for them." if "wait" in b else ""))
     return lines
 
 

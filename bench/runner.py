@@ -63,8 +63,10 @@ UNAVAILABLE = (ImportError, NotImplementedError, vm.MethodError)
 #: Samples per pixel of the second, compiled, path-tracer call that measures its
 #: time per sample.
 TIMING_SPP = 32
-#: Backends whose rows are scored on a worker thread while the next GPU run goes
-#: on (CPU timings never share the CPU with scoring: the queue is drained first).
+#: Backends whose rows are scored on worker threads while the next GPU run goes
+#: on (CPU timings never share the CPU with scoring or image writing: both
+#: queues are drained first). With the ``torch-cuda`` metrics engine every row
+#: is scored on the main thread, in milliseconds, while the GPU waits.
 GPU_BACKENDS = tuple(n for n, b in BACKENDS.items() if b.device == "cuda")
 
 
@@ -77,12 +79,15 @@ class Bench:
         self.rec = Recorder(cfg)
         self.store = self.rec.store
         self.clock = self.rec.clock
-        self.scorer = Scorer(self.clock)
+        self.scorer = Scorer(self.clock, cfg.metrics_engine)
         self.cases: dict[str, SceneCase] = {}
         self.unavailable: dict[tuple[str, str], str] = {}
         self._pending: list = []
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bench-score") \
-            if cfg.async_scoring else None
+        # the GPU engine scores on the main thread, between GPU renders: on a worker
+        # its kernels would share the GPU with the next timed render
+        self._pool = ThreadPoolExecutor(max_workers=max(int(cfg.score_workers), 1),
+                                        thread_name_prefix="bench-score") \
+            if cfg.async_scoring and not self.scorer.on_gpu else None
 
     def exposure(self, case: SceneCase) -> float:
         return self.scorer.exposure(case.name)
@@ -230,12 +235,13 @@ class Bench:
             self.rec.add(row)
             return
         row.update(status="ok", reason="", **timing, **extra)
-        stem = self.rec.file_stem(run.method, run.backend, settings)
+        # written on the writer thread while the row is scored
+        self.rec.save(case, self.rec.file_stem(run.method, run.backend, settings), image, row,
+                      self.exposure(case))
 
         def finish():
             try:
                 self.scorer.score(case.name, run.method, image, row)
-                self.rec.save(case, stem, image, row, self.exposure(case))
             except Exception as exc:  # noqa: BLE001 - a row that cannot be scored says why
                 row.update(status="failed", reason=f"scoring: {type(exc).__name__}: {exc}")
             self.rec.add(row)
@@ -247,15 +253,22 @@ class Bench:
 
     def close(self) -> None:
         """Stop: the row being scored is finished, queued ones are dropped (a
-        rerun renders them), the store is written and the folder let go."""
+        rerun renders them), the writer's queue is written, then the store, and
+        the folder let go."""
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
-        self.store.close()
+        try:
+            self.rec.flush()  # rows finished before the stop, with their images
+        finally:
+            self.store.close()
 
     def drain(self) -> None:
-        """Wait for rows still being scored (before a CPU timing, and at the end)."""
-        while self._pending:
-            self._pending.pop(0).result()
+        """Wait for rows still being scored and for the writer (before a CPU
+        timing, and at the end); the wait is the ``wait`` bucket of the clock."""
+        with self.clock.measure("wait"):
+            while self._pending:
+                self._pending.pop(0).result()
+            self.rec.flush()
 
     def _run_method(self, case: SceneCase, run: Run):
         """Warm-up at the second frame seed, timed calls at the first; returns
@@ -328,6 +341,7 @@ class Bench:
                 continue
             self.scorer.score(row["scene"], row["method"], np.load(self.out / npy), row)
             self.rec.add(row, write=False)
+        self.rec.flush()
         self.store.write()
 
     def finish(self, cases: list[SceneCase]) -> dict:

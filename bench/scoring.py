@@ -3,7 +3,9 @@
 A :class:`Scorer` holds the ground-truth images of a run (filled by the
 runner's reference stage) and writes a row's ``ref_*`` metrics (against
 :data:`bench.presets.PRIMARY_REFERENCE` of its method) and ``pt_*`` metrics
-(against ``pathtrace``) with :func:`bench.metrics.all_metrics`, and where the
+(against ``pathtrace``) with :class:`bench.metrics.Reference` (the values of
+:func:`bench.metrics.all_metrics`, each reference prepared once) or its Torch
+twin :class:`bench.metrics_torch.TorchReference`, and where the
 ``pathtrace`` reference's own noise limits them: ``noise_floor`` (its relative
 L2 ``sqrt(sum(std_error^2)) / sqrt(sum(ref^2))``), ``*_at_noise_floor`` (the
 error is within :data:`bench.metrics.NOISE_FLOOR_FACTOR` of the floor) and
@@ -11,25 +13,76 @@ error is within :data:`bench.metrics.NOISE_FLOOR_FACTOR` of the floor) and
 """
 from __future__ import annotations
 
+import threading
 from typing import Optional
 
+import torch
+
 from . import metrics as bm
+from .environment import cuda_present
+from .metrics_torch import TorchReference
 from .presets import PRIMARY_REFERENCE
 from .timing import Clock
+
+#: Where a row's metrics are computed: ``numpy`` (:class:`bench.metrics.Reference`,
+#: the spec's libraries), ``torch-cuda`` / ``torch-cpu``
+#: (:class:`bench.metrics_torch.TorchReference`, float64), ``auto``: ``torch-cuda``
+#: where a CUDA device is, else ``numpy`` (Torch on the CPU is the slower of the two).
+METRICS_ENGINES = ("auto", "numpy", "torch-cuda", "torch-cpu")
+
+
+def resolve_engine(engine: str) -> str:
+    """The engine ``auto`` stands for here (other names are returned checked)."""
+    if engine not in METRICS_ENGINES:
+        raise ValueError(f"metrics engine: expected one of {METRICS_ENGINES}, got {engine!r}")
+    if engine != "auto":
+        return engine
+    # a CPU-only Torch build has no CUDA even where Warp finds a GPU
+    return "torch-cuda" if cuda_present() and torch.cuda.is_available() else "numpy"
 
 
 class Scorer:
     """Ground truths of a run and the metrics of each row against them.
 
+    Every reference is prepared once per scene (:meth:`prepared`: its L*a*b*
+    display image and SSIM terms), and a row's own parts are computed once for
+    both of its references.
+
     Attributes
     ----------
     refs : dict
         ``(scene, method) -> (image, std_error or None, row or None)``.
+    engine : str
+        One of :data:`METRICS_ENGINES` but ``auto``.
     """
 
-    def __init__(self, clock: Clock):
+    def __init__(self, clock: Clock, engine: str = "numpy"):
         self.clock = clock
         self.refs: dict[tuple[str, str], tuple] = {}
+        self.engine = resolve_engine(engine)
+        self._prepared: dict[tuple, tuple] = {}
+        self._lock = threading.Lock()
+
+    @property
+    def on_gpu(self) -> bool:
+        """Whether rows are scored on the GPU (then never beside a timed GPU render)."""
+        return self.engine == "torch-cuda"
+
+    def prepared(self, scene: str, method: str, exposure: float):
+        """The reference ``(scene, method)`` prepared for the metrics at ``exposure``
+        (once; again only if the reference image or the exposure changes)."""
+        image, std, _ = self.refs[(scene, method)]
+        key = (scene, method, exposure)
+        with self._lock:
+            hit = self._prepared.get(key)
+            if hit is None or hit[0] is not image:
+                if self.engine == "numpy":
+                    ref = bm.Reference.prepare(image, exposure, std)
+                else:
+                    ref = TorchReference.prepare(image, exposure, std,
+                                                 device="cuda" if self.on_gpu else "cpu")
+                hit = self._prepared[key] = (image, ref)
+        return hit[1]
 
     def primary(self, method: str) -> str:
         """The ground truth ``method`` is scored against first."""
@@ -59,6 +112,7 @@ class Scorer:
             primary = self.primary(method)
             row["ref_name"] = primary
             exposure = self.exposure(scene)
+            shared: dict = {}  # the row image's own parts, for both references
             for prefix, ref_method in (("ref_", primary), ("pt_", "pathtrace")):
                 ref = self.refs.get((scene, ref_method))
                 if ref is None or ref[0].shape != image.shape:
@@ -68,9 +122,8 @@ class Scorer:
                     row.update({"pt_" + k[4:]: v for k, v in list(row.items())
                                 if k.startswith("ref_") and k != "ref_name"})
                     continue
-                # looked up at call time: a test counts the calls
-                row.update(bm.all_metrics(ref[0], image, exposure=exposure, std_error=ref[1],
-                                          prefix=prefix))
+                row.update(self.prepared(scene, ref_method, exposure)
+                           .metrics(image, prefix=prefix, shared=shared))
             floor_flags(row, self.noise_floor(scene))
 
     def can_score(self, row: dict) -> bool:

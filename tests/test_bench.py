@@ -431,17 +431,19 @@ def test_primary_pathtrace_scored_once(fake_bench, tmp_path, monkeypatch):
 
     monkeypatch.setitem(presets.PRIMARY_REFERENCE, "fake_fast", "pathtrace")
     calls = []
-    inner = bm.all_metrics
-    monkeypatch.setattr(bm, "all_metrics", lambda *a, **k: calls.append(k["prefix"]) or inner(*a, **k))
+    inner = bm.Reference.metrics
+    monkeypatch.setattr(bm.Reference, "metrics",
+                        lambda self, *a, **k: calls.append(k["prefix"]) or inner(self, *a, **k))
     cfg = BenchConfig(out=tmp_path, scenes=[_tiny_scene()], methods=("fake_fast",),
                       backends=("numpy",), sweep={"slices": (8,)}, repeat=1, ref_spp=4,
-                      peers=(), progress=False, plots=False, features_check=False)
+                      peers=(), progress=False, plots=False, features_check=False,
+                      metrics_engine="numpy")
     Bench(cfg).run()
     rows = json.loads((tmp_path / "results.json").read_text())["rows"]
     mode = next(r for r in rows if r["role"] == "mode")
     assert mode["ref_name"] == "pathtrace" and mode["ref_rel_l2"] == mode["pt_rel_l2"]
     assert mode["ref_de_mean"] == mode["pt_de_mean"] and mode["pt_noise_rel_l2"] > 0
-    assert calls == ["ref_"] * len(calls), calls  # every pt_ was copied
+    assert calls and calls == ["ref_"] * len(calls), calls  # every pt_ was copied
 
 
 @pytest.mark.parametrize("bad", ["-1", "nan", "inf", "x"])

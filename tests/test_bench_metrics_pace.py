@@ -1,0 +1,248 @@
+"""Bench scoring that keeps pace with millisecond frames (issue 13).
+
+Expected values come from the libraries the spec (:mod:`bench.metrics`) calls:
+colour-science's ``delta_E(method="CIE 2000")`` and colour's sRGB -> XYZ -> Lab,
+scikit-image's metrics through :func:`bench.metrics.all_metrics`; and three
+pairs of Sharma, Wu and Dalal's (2005) CIEDE2000 test data. The Torch twin
+(:mod:`bench.metrics_torch`, float64) must agree with colour to 1e-4 in
+Delta E (as the issue asks; it agrees to ~1e-12) and with every row metric to
+1e-6 relative; the NumPy :class:`bench.metrics.Reference` makes the same
+library calls and must agree to 1e-12.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import warnings
+
+import colour
+import numpy as np
+import pytest
+import torch
+
+from bench import metrics as bm
+from bench import metrics_torch as mt
+from bench.recorder import Writer
+
+#: Delta E tolerance the issue sets for the Torch CIEDE2000 against colour.
+DE_TOL = 1e-4
+#: Row metrics of an engine against :func:`bench.metrics.all_metrics` (relative).
+ROW_TOL = {"torch": 1e-6, "numpy": 1e-12}
+#: Sharma, Wu and Dalal (2005), Table 1: pairs 1, 7 and 17 (Lab_1, Lab_2, Delta E00).
+SHARMA = [((50.0, 2.6772, -79.7751), (50.0, 0.0, -82.7485), 2.0425),
+          ((50.0, 0.0, 0.0), (50.0, -1.0, 2.0), 2.3669),
+          ((50.0, 2.5, 0.0), (73.0, 25.0, -18.0), 27.1492)]
+
+
+def _colour_de(lab_1, lab_2):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return np.asarray(colour.difference.delta_E(lab_1, lab_2, method="CIE 2000"))
+
+
+def _t(x):
+    return torch.as_tensor(np.asarray(x, dtype=np.float64))
+
+
+def _edge_labs():
+    """Lab pairs on the formula's case boundaries: grey (a = b = 0, hue undefined),
+    equal colours, hue differences at and around +-180, hue sums at 360, the
+    a' = 0 axis, very large and very small chroma."""
+    pairs = [((50, 0, 0), (50, 0, 0)), ((50, 0, 0), (60, 0, 0)), ((50, 0, 0), (50, 10, 0)),
+             ((50, 10, 0), (50, -10, 0)), ((50, 0, 10), (50, 0, -10)),
+             ((50, 10, 1e-9), (50, -10, -1e-9)), ((50, 10, 1), (50, 10, -1)),
+             ((50, -10, 1), (50, -10, -1)), ((50, 1, 1), (50, -1, -1)),
+             ((0, 0, 0), (100, 0, 0)), ((50, 120, -90), (55, -100, 110)),
+             ((50, 1e-6, 0), (50, 0, 1e-6)), ((20, 0, 30), (20, 0, 30.001))]
+    for h in (179.0, 180.0, 181.0, 359.0, 0.5):  # hue pairs straddling 180 and 360
+        r = math.radians(h)
+        pairs.append(((50, 30, 0), (50, 30 * math.cos(r), 30 * math.sin(r))))
+    a, b = zip(*pairs)
+    return np.array(a, dtype=np.float64), np.array(b, dtype=np.float64)
+
+
+class TestDeltaE2000Torch:
+    def test_random_lab_against_colour(self):
+        rng = np.random.default_rng(2000)
+        n = 20000
+        lab_1 = np.column_stack([rng.uniform(0, 100, n), rng.uniform(-128, 128, (n, 2))])
+        lab_2 = lab_1 + rng.normal(0, 1, (n, 3)) * rng.choice([0.01, 1, 30], (n, 1))
+        got = mt.delta_e_2000(_t(lab_1), _t(lab_2)).numpy()
+        ref = _colour_de(lab_1, lab_2)
+        assert np.max(np.abs(got - ref)) <= DE_TOL
+
+    def test_edge_cases_against_colour(self):
+        lab_1, lab_2 = _edge_labs()
+        got = mt.delta_e_2000(_t(lab_1), _t(lab_2)).numpy()
+        np.testing.assert_allclose(got, _colour_de(lab_1, lab_2), rtol=0, atol=DE_TOL)
+        # and symmetric, as the formula is
+        back = mt.delta_e_2000(_t(lab_2), _t(lab_1)).numpy()
+        np.testing.assert_allclose(back, got, rtol=0, atol=DE_TOL)
+
+    def test_sharma_2005_pairs(self):
+        lab_1, lab_2, want = (np.array(x, dtype=np.float64) for x in zip(*SHARMA))
+        got = mt.delta_e_2000(_t(lab_1), _t(lab_2)).numpy()
+        np.testing.assert_allclose(got, want, atol=1e-4)
+        np.testing.assert_allclose(_colour_de(lab_1, lab_2), want, atol=1e-4)
+
+    def test_display_lab_against_colour(self):
+        rng = np.random.default_rng(5)
+        img = rng.random((9, 11, 3)) ** 3 * 3  # past display white: clipped
+        img[0, 0] = 0.0
+        for exposure in (1.0, 0.37):
+            want = colour.XYZ_to_Lab(colour.sRGB_to_XYZ(
+                bm.to_srgb_float(img, exposure)))
+            got = mt.srgb_lab(_t(img), exposure).numpy()
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+
+
+def _cases():
+    rng = np.random.default_rng(13)
+    a = (rng.random((40, 33, 3)) ** 3 * 2).astype(np.float32)
+    noisy = (a * (1 + 0.1 * rng.standard_normal(a.shape))).astype(np.float32)
+    return {"noisy": (a, noisy), "same": (a, a.copy()), "black_ref": (np.zeros_like(a), noisy),
+            "small_5": (a[:5, :6], noisy[:5, :6]), "tiny_2": (a[:2, :2], noisy[:2, :2]),
+            "tiny_same": (a[:2, :2], a[:2, :2].copy())}
+
+
+def _prepare(engine, a, exposure, std=None):
+    if engine == "numpy":
+        return bm.Reference.prepare(a, exposure, std)
+    return mt.TorchReference.prepare(a, exposure, std)
+
+
+def _agree(got: dict, want: dict, tol: float) -> None:
+    assert got.keys() == want.keys()
+    for k, w in want.items():
+        g = got[k]
+        if w is None or (isinstance(w, float) and math.isinf(w)):
+            assert g == w, k
+        else:
+            assert g == pytest.approx(w, rel=tol, abs=tol * 1e-3), (k, g, w)
+
+
+@pytest.mark.parametrize("engine", ["numpy", "torch"])
+class TestReferenceMetrics:
+    @pytest.mark.parametrize("case", list(_cases()))
+    def test_matches_all_metrics(self, engine, case):
+        a, b = _cases()[case]
+        std = np.full_like(a, 0.01)
+        exposure = bm.exposure_for(a)
+        want = bm.all_metrics(a, b, exposure=exposure, std_error=std, prefix="pt_")
+        got = _prepare(engine, a, exposure, std).metrics(b, prefix="pt_")
+        _agree(got, want, ROW_TOL[engine])
+
+    def test_shared_parts_across_references(self, engine):
+        """One row against two references (the second reusing the row's Lab and
+        SSIM terms) scores as two separate calls do."""
+        a, b = _cases()["noisy"]
+        a2 = (a * 1.05).astype(np.float32)
+        exposure = bm.exposure_for(a)
+        shared: dict = {}
+        r1 = _prepare(engine, a, exposure).metrics(b, "ref_", shared)
+        r2 = _prepare(engine, a2, exposure).metrics(b, "pt_", shared)
+        assert shared  # the row's parts were kept
+        _agree(r1, bm.all_metrics(a, b, exposure=exposure, prefix="ref_"), ROW_TOL[engine])
+        _agree(r2, bm.all_metrics(a2, b, exposure=exposure, prefix="pt_"), ROW_TOL[engine])
+
+    def test_refuses_what_all_metrics_refuses(self, engine):
+        a, b = _cases()["noisy"]
+        ref = _prepare(engine, a, 1.0)
+        with pytest.raises(ValueError):
+            ref.metrics(b[:-1])
+        bad = b.copy()
+        bad[0, 0, 0] = np.nan
+        with pytest.raises(ValueError):
+            ref.metrics(bad)
+
+
+def test_scorer_prepares_each_reference_once(monkeypatch):
+    """Rows of a scene reuse its prepared references; a new reference image is
+    prepared again (and, since the scene's exposure comes from it, so is the
+    other reference)."""
+    from bench.scoring import Scorer
+    from bench.timing import Clock
+
+    calls = []
+    inner = bm.Reference.prepare.__func__
+    monkeypatch.setattr(bm.Reference, "prepare",
+                        classmethod(lambda cls, *a, **k: calls.append(1) or inner(cls, *a, **k)))
+    a, b = _cases()["noisy"]
+    sc = Scorer(Clock(), "numpy")
+    sc.refs[("s", "raymarch_single")] = (a, None, None)
+    sc.refs[("s", "pathtrace")] = (a * 1.01, np.full_like(a, 0.01), None)
+    rows = [{} for _ in range(4)]
+    for row in rows:
+        sc.score("s", "shadowed", b, row)
+    assert len(calls) == 2
+    want = bm.all_metrics(a, b, exposure=sc.exposure("s"), prefix="ref_")
+    _agree({k: rows[-1][k] for k in want}, want, 1e-12)
+    sc.refs[("s", "pathtrace")] = (a * 1.02, None, None)
+    sc.score("s", "shadowed", b, {})
+    assert len(calls) == 4  # the new pathtrace, and raymarch_single at the new exposure
+
+
+def test_resolve_engine():
+    from bench.scoring import resolve_engine
+
+    assert resolve_engine("numpy") == "numpy"
+    assert resolve_engine("auto") in ("numpy", "torch-cuda")
+    with pytest.raises(ValueError):
+        resolve_engine("gpu")
+
+
+class TestWriter:
+    def test_runs_in_order_off_the_calling_thread(self):
+        w, seen = Writer(), []
+        for i in range(50):
+            w.put(lambda i=i: seen.append((i, threading.current_thread().name)), i)
+        w.flush()
+        assert [i for i, _ in seen] == list(range(50))
+        assert {name for _, name in seen} == {"bench-writer"}
+
+    def test_an_error_goes_to_the_rows_own_write(self):
+        w, got = Writer(), []
+
+        def boom():
+            raise OSError("disk full")
+
+        w.put(boom, "k")
+        w.put(lambda: got.append(w.take_error("k")), ("row", "k"))
+        w.flush()  # taken: nothing left to raise
+        assert got == ["OSError: disk full"]
+        w.put(boom, "other")
+        with pytest.raises(OSError):
+            w.flush()
+
+
+def test_row_stored_after_its_images(tmp_path, monkeypatch):
+    """A row reaches the store only once its PNG and NPY are on disk; a row
+    whose images failed is stored as failed."""
+    import bench.recorder as recorder
+    from bench.config import BenchConfig, SceneCase
+    from volgi.scene import CameraSpec, Scene, VolumeSpec
+
+    rec = recorder.Recorder(BenchConfig(out=tmp_path, progress=False))
+    scene = Scene(name="t", volume=VolumeSpec(source="sphere", resolution=(4, 4, 4)),
+                  camera=CameraSpec(width=4, height=4))
+    case = SceneCase("t", scene, "h")
+    img = np.ones((4, 4, 3), np.float32)
+    seen = []
+    inner = rec.store.add
+    monkeypatch.setattr(rec.store, "add", lambda row, write=True: seen.append(
+        (tmp_path / row["npy"]).exists() if "npy" in row else None) or inner(row, write))
+    row = {"key": "a", "status": "ok"}
+    rec.save(case, "a", img, row, 1.0)
+    rec.add(row)
+    rec.flush()
+    monkeypatch.setattr(recorder, "save_png", lambda *a, **k: (_ for _ in ()).throw(
+        OSError("no space")))
+    bad = {"key": "b", "status": "ok"}
+    rec.save(case, "b", img, bad, 1.0)
+    rec.add(bad)
+    rec.flush()
+    assert seen == [True, False]
+    assert rec.store.get("a")["status"] == "ok"
+    assert rec.store.get("b")["status"] == "failed" and "no space" in rec.store.get("b")["reason"]
+    np.testing.assert_array_equal(np.load(tmp_path / row["npy"]), img)
+    rec.store.close()
