@@ -27,7 +27,10 @@ from bench.recorder import Writer
 #: Delta E tolerance the issue sets for the Torch CIEDE2000 against colour.
 DE_TOL = 1e-4
 #: Row metrics of an engine against :func:`bench.metrics.all_metrics` (relative).
-ROW_TOL = {"torch": 1e-6, "numpy": 1e-12}
+ROW_TOL = {"torch": 1e-6, "torch-cuda": 1e-6, "numpy": 1e-12}
+#: Engines under test: the CUDA one where a CUDA device is (same test bodies).
+ENGINES = ["numpy", "torch", pytest.param("torch-cuda", marks=pytest.mark.skipif(
+    not torch.cuda.is_available(), reason="no CUDA device"))]
 #: Sharma, Wu and Dalal (2005), Table 1: pairs 1, 7 and 17 (Lab_1, Lab_2, Delta E00).
 SHARMA = [((50.0, 2.6772, -79.7751), (50.0, 0.0, -82.7485), 2.0425),
           ((50.0, 0.0, 0.0), (50.0, -1.0, 2.0), 2.3669),
@@ -108,7 +111,8 @@ def _cases():
 def _prepare(engine, a, exposure, std=None):
     if engine == "numpy":
         return bm.Reference.prepare(a, exposure, std)
-    return mt.TorchReference.prepare(a, exposure, std)
+    return mt.TorchReference.prepare(a, exposure, std,
+                                     device="cuda" if engine == "torch-cuda" else "cpu")
 
 
 def _agree(got: dict, want: dict, tol: float) -> None:
@@ -121,7 +125,7 @@ def _agree(got: dict, want: dict, tol: float) -> None:
             assert g == pytest.approx(w, rel=tol, abs=tol * 1e-3), (k, g, w)
 
 
-@pytest.mark.parametrize("engine", ["numpy", "torch"])
+@pytest.mark.parametrize("engine", ENGINES)
 class TestReferenceMetrics:
     @pytest.mark.parametrize("case", list(_cases()))
     def test_matches_all_metrics(self, engine, case):
