@@ -129,11 +129,14 @@ class LightScan:
         self.totals = wp.zeros((self.C, self.Q), dtype=wp.vec3, device=device)   # (C, Q)
         self.kernels = (make_light_chunk_totals_kernel(k), make_light_chunk_scan_kernel(k))
 
+    @property
+    def launches(self) -> int:
+        return 2 if self.C > 1 else 1      # one chunk: no totals to combine, the sweep
+
     def launch(self, fcs, sigma, texels, D):
         totals_k, scan_k = self.kernels
-        wp.launch(totals_k, dim=(self.C, self.Q), device=self.device,
-                  inputs=[fcs, sigma, texels, self.n_slots, self.chunk, self.totals])
+        if self.C > 1:
+            wp.launch(totals_k, dim=(self.C, self.Q), device=self.device,
+                      inputs=[fcs, sigma, texels, self.n_slots, self.chunk, self.totals])
         wp.launch(scan_k, dim=(self.C, self.Q), device=self.device,
                   inputs=[fcs, sigma, texels, self.chunk, self.totals, D])
-
-    launches = 2
