@@ -3,7 +3,7 @@
 Scenes are drawn as the dict a TOML file parses to and validated by
 :func:`volgi.scene_io.scene_from_dict`, so every example is a scene a user
 could write; the knobs cover the extremes the loader accepts (density 0 and
-1e30, g = +-0.9999, one slice, a 1-texel light buffer, light along an axis,
+1e30, g = +-0.9999, one slice, the smallest light buffer, light along an axis,
 a direction of scale 1e200, the camera inside the box at fov 179.9,
 irradiance 1e30). Volumes are the procedural built-ins at 4-12 voxels a side.
 
@@ -28,10 +28,14 @@ from hypothesis import strategies as st
 
 from volgi.errors import MethodError, SceneError
 from volgi.scene_io import scene_from_dict
+from volgi.scene_schema import KEYS
 
 #: the procedural volumes a scene may name (``frog`` is a file: too big here)
 SOURCES = ("sphere", "cloud", "slab", "empty", "voxel", "wax_block", "head_phantom")
 G_EXTREMES = (0.0, 0.9999, -0.9999)
+#: the smallest light buffer the loader accepts, its neighbour, and two usual sides
+LB_MIN = int(KEYS["render.light_buffer"].lo)
+LIGHT_BUFFERS = (LB_MIN, LB_MIN + 1, 8, 16)
 AXES = ([0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0],
         [1e200, 1e200, 0.0])
 
@@ -144,7 +148,7 @@ def scene_dicts(draw, sun=True, px=(6, 12)):
              "irradiance": irradiance if sun else [0.0, 0.0, 0.0],
              "ambient": draw(st.one_of(st.just([0.0, 0.0, 0.0]), grey_or_rgb(floats(0.0, 2.0))))}
     render = {"slices": draw(st.one_of(st.sampled_from([1, 2, 3]), st.integers(4, 24))),
-              "light_buffer": draw(st.sampled_from([1, 2, 3, 8, 16])),
+              "light_buffer": draw(st.sampled_from(LIGHT_BUFFERS)),
               "taps": draw(st.integers(1, 8)), "cone_angle": draw(floats(0.0, 89.0)),
               "jitter": draw(st.sampled_from(["fixed", "rotated", "blue_noise"])),
               "blur": draw(st.sampled_from(["propagate", "lookup"])),
@@ -169,7 +173,7 @@ def warp_scene_dicts(draw, chromatic=True):
     light = {"direction": draw(vectors()), "irradiance": draw(grey_or_rgb(floats(0.1, 10.0))),
              "ambient": draw(grey_or_rgb(floats(0.01, 1.0)))}
     render = {"slices": draw(st.integers(1, 24)),
-              "light_buffer": draw(st.sampled_from([2, 4, 8, 16])),
+              "light_buffer": draw(st.sampled_from(LIGHT_BUFFERS)),
               "taps": 4, "jitter": "rotated", "blur": "propagate",
               "background": draw(grey_or_rgb(floats(0.0, 1.0)))}
     return {"volume": draw(volumes(n=(4, 10))), "medium": medium, "light": light,

@@ -13,8 +13,8 @@ test states the expectation it holds a render to:
    scattering (shadows only lower ``L_direct <= 1``), plus ``albedo E / 4 pi``
    for the indirect term of ``multiple`` (its buffer only loses light),
    ``albedo (E / 4 pi + ambient) + emission`` for ``emission_absorption``, and
-   at most ``E (albedo + SPECULAR) / pi`` for the surface term it is blended
-   with. ``p_max`` is the phase function's maximum in closed form;
+   at most ``E (albedo + SPECULAR) / pi + albedo ambient`` for the surface
+   term it is blended with. ``p_max`` is the phase function's maximum in closed form;
 3. linear in irradiance: ``I(kE) - I(0) = k (I(E) - I(0))`` (the model is
    ``albedo E (...) + E-free terms``), exact in float64 up to the final
    float32 rounding, on Warp within the float32 error measured on NumPy;
@@ -160,7 +160,7 @@ def source_bound(scene, method: str) -> np.ndarray:
         emission = np.asarray(tf.emission)[:, 1:].max(axis=0)
     vol = a * (E * SUN_TERM[method](p_max(m.phase)) + np.asarray(light.ambient))
     if scene.render.surface_shading > 0 and METHODS[method].is_slicer and METHODS[method].lit:
-        vol = np.maximum(vol, E * (a + SPECULAR) / math.pi)
+        vol = np.maximum(vol, E * (a + SPECULAR) / math.pi + a * np.asarray(light.ambient))
     return vol + emission
 
 
@@ -441,15 +441,14 @@ FURNACE_CASES = [_case(m, b, known=FURNACE_KNOWN) for m, info in METHODS.items()
 
 def _furnace(d: dict, method: str) -> dict:
     """The scene made a white furnace: albedo 1, ambient 1, background 1, no
-    sun, no emission, no surface shading (a blend towards sun-lit Blinn-Phong:
-    see test_surface_shading_keeps_the_furnace); path tracers: density <= 4
-    so paths leave, no depth cap."""
+    sun, no emission (surface shading stays: its Lambertian term reflects
+    albedo * ambient); path tracers: density <= 4 so paths leave, no depth cap."""
     d["medium"].update(albedo=1.0)
     d["medium"].pop("emission", None)
     for key in ("albedo", "emission"):
         d.get("transfer", {}).pop(key, None)
     d["light"].update(irradiance=0.0, ambient=1.0)
-    d["render"].update(background=1.0, surface_shading=0.0)
+    d["render"].update(background=1.0)
     if METHODS[method].full_transport:
         d["medium"]["density_scale"] = min(d["medium"]["density_scale"], 4.0)
         d["render"].update(max_depth=2 ** 31 - 1, spp=2)

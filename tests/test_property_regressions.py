@@ -1,8 +1,9 @@
 """Failing examples the property suite (:mod:`tests.test_properties`) found,
 each as a fixed, minimal regression test with its physical expectation.
 
-Fixed at the root: the surface-shading gradient overflowing float32, and
-ray_box dividing by a denormal direction component. Marked
+Fixed at the root: the surface-shading gradient overflowing float32,
+ray_box dividing by a denormal direction component, and an all-zero emission
+map letting [medium] emission through. Marked
 ``xfail(strict=True)`` where the root is in ``cpu_reference/`` or
 ``gpu_warp/`` (being restructured): each fails today as stated, and fails
 loudly (XPASS) once fixed, so the mark and the matching ``run=False`` mark in
@@ -85,6 +86,22 @@ def test_denormal_light_component_renders_without_a_warning(method):
     assert tiny.light.direction[0] != 0.0
     a, b = (render(s, method, "numpy").image for s in (base, tiny))
     np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "warp-cpu"])
+def test_zero_emission_map_overrides_medium_emission(backend):
+    """Found by the bound property: [medium] emission 1 with a [transfer]
+    emission map of 0 everywhere. The map replaces [medium] emission, so
+    nothing emits (and with albedo 0 and no light the image is black, its
+    bound); prepare_medium dropped the all-zero grid, and both backends then
+    fell back on [medium] emission (0.00135 at density 1e-6)."""
+    sc = _scene(medium={"density_scale": 1e-6, "albedo": 0.0, "emission": 1.0},
+                light={"irradiance": 0.0},
+                transfer={"emission": [[0.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]]})
+    assert render(sc, "single", backend).image.max() == 0.0
+    lit = _scene(medium={"density_scale": 1e-6, "albedo": 0.0, "emission": 1.0},
+                 light={"irradiance": 0.0})
+    assert render(lit, "single", backend).image.max() > 0.0     # the map is what darkens it
 
 
 # --- found by the properties, fixed at their roots ---------------------------------

@@ -120,6 +120,10 @@ def prepare_medium(scene: Scene, volume: Optional[Volume] = None) -> GridMedium:
         elif med.emission is not None and any(e > 0 for e in med.emission):
             emission_grid = np.empty(s.shape + (3,), dtype=np.float32)  # (z, y, x, 3)
             emission_grid[:] = med.emission
+    if emission_grid is None and med.emission is not None and any(e > 0 for e in med.emission):
+        # an emission map or label table gave zero where [medium] emission is set:
+        # a zero grid says so (without a grid the backends fall back on [medium])
+        emission_grid = np.zeros(s.shape + (3,), dtype=np.float32)
 
     sigma64 = med.density_scale * np.asarray(density, dtype=np.float64)   # (z, y, x)
     # refused here, not by the cast: float32(inf) would warn and reach the API's check
