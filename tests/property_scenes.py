@@ -1,4 +1,5 @@
-"""Random small scenes for the property suite (:mod:`tests.test_properties`).
+"""Random small scenes for the property suite (:mod:`tests.test_properties`),
+and the closed forms its bounds are made of.
 
 Scenes are drawn as the dict a TOML file parses to and validated by
 :func:`volgi.scene_io.scene_from_dict`, so every example is a scene a user
@@ -26,10 +27,15 @@ import numpy as np
 from hypothesis import assume
 from hypothesis import strategies as st
 
+from cpu_reference.phase import SCHLICK_K_MAX
+from volgi.constants import SPECULAR
 from volgi.errors import MethodError, SceneError
+from volgi.registry import METHODS
+from volgi.scene import PhaseSpec
 from volgi.scene_io import scene_from_dict
 from volgi.scene_schema import KEYS
 
+INV_4PI = 1.0 / (4.0 * math.pi)
 #: the procedural volumes a scene may name (``frog`` is a file: too big here)
 SOURCES = ("sphere", "cloud", "slab", "empty", "voxel", "wax_block", "head_phantom")
 G_EXTREMES = (0.0, 0.9999, -0.9999)
@@ -197,3 +203,55 @@ def refused(exc: Exception) -> bool:
         assert "\n" not in msg and ":" in msg, msg
         return True
     return False
+
+
+# --- closed forms of the bound -----------------------------------------------
+
+def p_max(ph: PhaseSpec) -> float:
+    """The phase function's maximum over mu, in closed form (float64)."""
+    if ph.type == "mix":
+        return ph.weight * p_max(ph.a) + (1.0 - ph.weight) * p_max(ph.b)
+    g = abs(ph.g)
+    if ph.type == "isotropic":
+        return INV_4PI
+    if ph.type == "hg":                       # at mu = sign(g)
+        return (1.0 + g) * INV_4PI / (1.0 - g) ** 2
+    if ph.type == "cornette_shanks":          # HG times 1.5 (1 + mu^2)/(2 + g^2), both max there
+        return 3.0 / (2.0 + g * g) * (1.0 + g) * INV_4PI / (1.0 - g) ** 2
+    if ph.type == "schlick":                  # (1 - k^2) / (4 pi (1 - |k|)^2), k clamped
+        k = min(abs(1.55 * ph.g - 0.55 * ph.g ** 3), SCHLICK_K_MAX)
+        return (1.0 + k) * INV_4PI / (1.0 - k)
+    return {"mie_hazy": 5.0, "mie_murky": 17.0}[ph.type] * INV_4PI   # at mu = 1
+
+
+#: what one sample can scatter per unit E, by method (see the module notes)
+SUN_TERM = {
+    "emission_absorption": lambda pm: INV_4PI,
+    "single": lambda pm: pm, "shadowed": lambda pm: pm, "shadow_volume": lambda pm: pm,
+    "raymarch_single": lambda pm: pm,
+    "multiple": lambda pm: pm + INV_4PI,
+}
+
+
+def source_bound(scene, method: str) -> np.ndarray:
+    """``S_c`` of the module notes: the most one sample's source can be, RGB."""
+    m, light, tf = scene.medium, scene.light, scene.transfer
+    a, E = np.asarray(m.albedo), np.asarray(light.irradiance)
+    if tf.albedo is not None:                 # a map: at most its largest point
+        a = np.asarray(tf.albedo)[:, 1:].max(axis=0)
+    emission = np.asarray(m.emission) if m.emission is not None else np.zeros(3)
+    if tf.emission is not None:
+        emission = np.asarray(tf.emission)[:, 1:].max(axis=0)
+    vol = a * (E * SUN_TERM[method](p_max(m.phase)) + np.asarray(light.ambient))
+    if scene.render.surface_shading > 0 and METHODS[method].is_slicer and METHODS[method].lit:
+        vol = np.maximum(vol, E * (a + SPECULAR) / math.pi + a * np.asarray(light.ambient))
+    return vol + emission
+
+
+def march_samples(scene, medium, step=None, level=0) -> int:
+    """Most samples raymarch_single composites along a ray: box diagonal /
+    step, with the step of ``level`` (the smallest voxel side / 2^level)."""
+    if step is None:
+        step = (scene.render.step or min(medium.voxel_size)) / 2 ** level
+    diag = float(np.linalg.norm(np.subtract(medium.box_max, medium.box_min)))
+    return int(math.ceil(diag / step)) + 1

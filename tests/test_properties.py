@@ -33,6 +33,7 @@ time; ``VOLGI_PROPERTY_EXPLORE=10`` draws ten times as many fresh ones.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import os
@@ -42,21 +43,20 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from cpu_reference.phase import SCHLICK_K_MAX
-from volgi.constants import SPECULAR
 from volgi.medium import GridMedium
 from volgi.registry import METHODS
 from volgi.render import render
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, \
     VolumeSpec
+from volgi.scene_io import scene_from_dict
 from volgi.transfer_functions import prepare_medium
 
-from .property_scenes import floats, load, refused, scene_dicts, unit, warp_scene_dicts
+from .property_scenes import SUN_TERM, floats, load, march_samples, refused, scene_dicts, \
+    source_bound, unit, warp_scene_dicts
 
 EPS32 = 2.0 ** -24          # float32 unit roundoff
 K_FP32 = 4.0                # Warp's float32 error vs NumPy's: same size, 4x margin
 TINY = 2.0 ** -20           # a few float32 ulps at the image's scale
-INV_4PI = 1.0 / (4.0 * math.pi)
 
 #: a RuntimeWarning (overflow, invalid value) is silent numeric trouble: an error here
 pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
@@ -121,56 +121,13 @@ def render_or_refuse(scene, method, backend, medium, **kw):
     return img.astype(np.float64)
 
 
-# --- closed forms of the bound -----------------------------------------------
-
-def p_max(ph: PhaseSpec) -> float:
-    """The phase function's maximum over mu, in closed form (float64)."""
-    if ph.type == "mix":
-        return ph.weight * p_max(ph.a) + (1.0 - ph.weight) * p_max(ph.b)
-    g = abs(ph.g)
-    if ph.type == "isotropic":
-        return INV_4PI
-    if ph.type == "hg":                       # at mu = sign(g)
-        return (1.0 + g) * INV_4PI / (1.0 - g) ** 2
-    if ph.type == "cornette_shanks":          # HG times 1.5 (1 + mu^2)/(2 + g^2), both max there
-        return 3.0 / (2.0 + g * g) * (1.0 + g) * INV_4PI / (1.0 - g) ** 2
-    if ph.type == "schlick":                  # (1 - k^2) / (4 pi (1 - |k|)^2), k clamped
-        k = min(abs(1.55 * ph.g - 0.55 * ph.g ** 3), SCHLICK_K_MAX)
-        return (1.0 + k) * INV_4PI / (1.0 - k)
-    return {"mie_hazy": 5.0, "mie_murky": 17.0}[ph.type] * INV_4PI   # at mu = 1
-
-
-#: what one sample can scatter per unit E, by method (see the module notes)
-SUN_TERM = {
-    "emission_absorption": lambda pm: INV_4PI,
-    "single": lambda pm: pm, "shadowed": lambda pm: pm, "shadow_volume": lambda pm: pm,
-    "raymarch_single": lambda pm: pm,
-    "multiple": lambda pm: pm + INV_4PI,
-}
-
-
-def source_bound(scene, method: str) -> np.ndarray:
-    """``S_c`` of the module notes: the most one sample's source can be, RGB."""
-    m, light, tf = scene.medium, scene.light, scene.transfer
-    a, E = np.asarray(m.albedo), np.asarray(light.irradiance)
-    if tf.albedo is not None:                 # a map: at most its largest point
-        a = np.asarray(tf.albedo)[:, 1:].max(axis=0)
-    emission = np.asarray(m.emission) if m.emission is not None else np.zeros(3)
-    if tf.emission is not None:
-        emission = np.asarray(tf.emission)[:, 1:].max(axis=0)
-    vol = a * (E * SUN_TERM[method](p_max(m.phase)) + np.asarray(light.ambient))
-    if scene.render.surface_shading > 0 and METHODS[method].is_slicer and METHODS[method].lit:
-        vol = np.maximum(vol, E * (a + SPECULAR) / math.pi + a * np.asarray(light.ambient))
-    return vol + emission
-
-
-def march_samples(scene, medium, step=None, level=0) -> int:
-    """Most samples raymarch_single composites along a ray: box diagonal /
-    step, with the step of ``level`` (the smallest voxel side / 2^level)."""
-    if step is None:
-        step = (scene.render.step or min(medium.voxel_size)) / 2 ** level
-    diag = float(np.linalg.norm(np.subtract(medium.box_max, medium.box_min)))
-    return int(math.ceil(diag / step)) + 1
+@prop_settings(100)
+@given(d=st.one_of(scene_dicts(), scene_dicts(sun=False), warp_scene_dicts()))
+def test_the_scenes_are_ones_the_loader_accepts(d):
+    """Every drawn scene loads: a change to the schema that starts refusing
+    them (light_buffer >= 4 once refused half) would otherwise leave the
+    properties checking ever fewer examples while passing."""
+    scene_from_dict(copy.deepcopy(d), "property.toml")
 
 
 # --- 1, 2: finite, non-negative, bounded ---------------------------------------
