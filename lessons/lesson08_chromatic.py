@@ -152,8 +152,9 @@ def blend_from(surface_blend):
     gradient), then the student mixes it with the volume light."""
     reference = _shading.surface_shading
 
-    def stage(xp, grad, g_ref, w_l, d, albedo, E, L_direct, weight, s_volume):
-        s_surf = reference(xp, grad, 1e-30, w_l, d, albedo, E, L_direct, 1.0, xp.zeros_like(s_volume))
+    def stage(xp, grad, g_ref, w_l, d, albedo, E, L_direct, weight, s_volume, ambient=0.0):
+        s_surf = reference(xp, grad, 1e-30, w_l, d, albedo, E, L_direct, 1.0,
+                           xp.zeros_like(s_volume), ambient)
         mag = xp.sqrt(xp.sum(grad * grad, axis=-1, keepdims=True))               # (P, 1)
         return surface_blend(np.asarray(s_volume), np.asarray(s_surf), np.asarray(mag),
                              float(g_ref), float(weight))
