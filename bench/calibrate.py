@@ -38,12 +38,11 @@ import tomllib
 from pathlib import Path
 from typing import Optional
 
-import numpy as np
-
 from volgi.imageio import save_npz, write_text_atomic
 from volgi.models import PARAMS
 
-from .calibration_fit import OPTIMIZERS, PRIOR, FitResult, Target, evaluate, fit, load_targets
+from .calibration_fit import (LOSSES, OPTIMIZERS, PRIOR, FitResult, Target, evaluate, fit,
+                              load_targets)
 from .calibration_report import report_markdown, summary
 from .calibration_sets import resolve_groups
 from .reference_cache import DEFAULT_CACHE_DIR
@@ -53,6 +52,7 @@ MODELS = tuple(PARAMS)
 BASELINE = "multiple"
 DEFAULT_SPP = 8192
 DEFAULT_MAX_DEPTH = 1024
+LOSS_WORDS = {"rel_l2": "relative L2", "rel_l2_squared": "squared relative L2"}
 
 
 def _positive_int(text: str) -> int:
@@ -91,9 +91,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=_positive_int, default=20,
                    help="optimiser iterations (default 20)")
     p.add_argument("--optimizer", default="lbfgs", choices=OPTIMIZERS)
+    p.add_argument("--loss", default="rel_l2", choices=tuple(LOSSES),
+                   help="per-scene term: relative L2 (default) or its square, averaged")
     p.add_argument("--lr", type=float, default=0.1, help="Adam's step size (default 0.1)")
     p.add_argument("--octaves", type=_positive_int,
-                   help=f"octave count held fixed in the fit (default {PRIOR['octaves']['octaves']})")
+                   help="octave count held fixed in the fit "
+                        f"(default {PRIOR['octaves']['octaves']})")
     p.add_argument("--size", type=_positive_int, help="image side of every scene (default: the "
                                                       "set's own, 32 generated, 48 built-in)")
     p.add_argument("--ref-backend", default="warp", help="Warp backend of the references "
@@ -112,7 +115,8 @@ def command_line(args) -> str:
     if args.model != "all":
         parts.append(f"--model {args.model}")
     parts += [f"--spp {args.spp}", f"--max-depth {args.max_depth}",
-              f"--iterations {args.iterations}", f"--optimizer {args.optimizer}"]
+              f"--iterations {args.iterations}", f"--optimizer {args.optimizer}",
+              f"--loss {args.loss}"]
     if args.optimizer == "adam":
         parts.append(f"--lr {args.lr:g}")
     for flag, value in (("--octaves", args.octaves), ("--size", args.size)):
@@ -142,8 +146,9 @@ def fitted_text(res: FitResult, args, train: list[Target]) -> str:
     opt = {"lbfgs": "L-BFGS (strong-Wolfe line search)", "adam": f"Adam (lr {args.lr:g})"}
     fixed = {k: v for k, v in res.start.items() if isinstance(v, int)}
     return (f"{opt[res.optimizer]} on {args.train} ({len(train)} scenes, {_sizes(train)}; "
-            f"pathtrace {args.spp} spp, max_depth {args.max_depth}), loss = mean squared "
-            f"relative L2, {res.iterations} iterations ({len(res.history)} evaluations), loss "
+            f"pathtrace {args.spp} spp, max_depth {args.max_depth}), loss = mean "
+            f"{LOSS_WORDS[res.loss]}, {res.iterations} iterations ({len(res.history)} "
+            f"evaluations), loss "
             f"{res.loss_before:.4f} -> {res.loss_after:.4f}, from "
             + ", ".join(f"{k} = {v:g}" for k, v in res.start.items())
             + (f" ({', '.join(fixed)} held fixed)" if fixed else "")
@@ -225,7 +230,8 @@ def _calibrate_model(model: str, args, train, test, log) -> tuple[dict, dict]:
         start["octaves"] = args.octaves
     print(f"\n== {model}: fitting {', '.join(p.name for p in PARAMS[model] if not p.integer)} "
           f"on {len(train)} scenes", flush=True)
-    res = fit(model, train, start, args.iterations, args.optimizer, args.lr, log=log)
+    res = fit(model, train, start, args.iterations, args.optimizer, args.lr, loss=args.loss,
+              log=log)
     params = rounded(res.params)
     everything = train + test
     rows = error_rows(everything, evaluate(model, everything, start),
@@ -235,7 +241,8 @@ def _calibrate_model(model: str, args, train, test, log) -> tuple[dict, dict]:
     print("  coefficients: " + ", ".join(f"{k} {start[k]:g} -> {v:g}" for k, v in params.items()))
     text = fitted_text(res, args, train)
     record = {"model": model, "command": command_line(args), "fitted": text, "prior": start,
-              "params": params, "loss_before": res.loss_before, "loss_after": res.loss_after,
+              "params": params, "loss": args.loss, "loss_before": res.loss_before,
+              "loss_after": res.loss_after,
               "fit_seconds": res.seconds, "history": res.history,
               "reference": {"method": "pathtrace", "spp": args.spp, "max_depth": args.max_depth,
                             "backend": sorted({t.info.get("backend", "?") for t in everything})},

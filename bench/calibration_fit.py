@@ -1,13 +1,22 @@
 """Fitting a fast model's coefficients to the path tracer (the core of ``volgi calibrate``).
 
-The loss is the mean over the training scenes of the squared relative L2
-error of the model's image against the ``pathtrace`` reference::
+The loss is the mean over the training scenes of the relative L2 error
+``e_s = ||x_s(theta) - r_s|| / ||r_s||`` of the model's image against the
+``pathtrace`` reference (:data:`LOSSES`)::
 
-    loss = mean_s ||x_s(theta) - r_s||^2 / ||r_s||^2
+    rel_l2:          loss = mean_s e_s          (the default)
+    rel_l2_squared:  loss = mean_s e_s^2
 
-Each scene counts the same whatever its brightness. The reference's noise adds
-``f_s^2`` (its squared noise floor, :func:`bench.metrics.noise_rel_l2`) to every
-term in expectation, a constant that moves the loss but not its minimiser.
+Each scene counts the same whatever its brightness. The squared form lets the
+few scenes a model gets several times too bright (forward-peaked media seen
+from the lit side, where both models show their indirect light isotropically)
+outweigh all others: on the generated training set it dims every model to pay
+for them, and the held-out scenes get worse. The mean of ``e_s`` is the figure
+the tables report, and it gives every scene's gradient the same weight. The
+reference's noise adds ``f_s^2`` (its squared noise floor,
+:func:`bench.metrics.noise_rel_l2`) to ``e_s^2`` in expectation: a constant
+for the squared form, a small pull towards the better-resolved scenes for the
+other.
 
 The model is rendered by the CPU reference on the Torch backend with the
 coefficients as tensors (:func:`cpu_reference.slicer.render_half_angle_array`),
@@ -47,6 +56,8 @@ PRIOR = {"octaves": {"a": 0.5, "b": 0.5, "c": 0.5, "q": 1.0, "octaves": 6},
          "multiple_ec": {"gain": 1.0, "c_s": 1.0, "c_r": 1.0}}
 
 OPTIMIZERS = ("lbfgs", "adam")
+#: per-scene term of the training loss, from the squared relative L2 ``e^2``
+LOSSES = {"rel_l2": lambda sq: sq.sqrt(), "rel_l2_squared": lambda sq: sq}
 
 
 @dataclass
@@ -139,6 +150,7 @@ class FitResult:
     iterations: int
     optimizer: str
     seconds: float
+    loss: str = "rel_l2"
 
     @property
     def loss_before(self) -> float:
@@ -149,20 +161,22 @@ class FitResult:
         return min(h["loss"] for h in self.history)
 
 
-def training_loss(B, coef: Coefficients, targets: list[Target]) -> float:
-    """Mean squared relative L2 over ``targets``; accumulates its gradient in
-    ``coef.u.grad`` one scene at a time (one scene's graph in memory at once)."""
+def training_loss(B, coef: Coefficients, targets: list[Target], loss: str = "rel_l2") -> float:
+    """The mean of :data:`LOSSES` ``[loss]`` over ``targets``; accumulates its
+    gradient in ``coef.u.grad`` one scene at a time (one scene's graph in
+    memory at once)."""
+    term = LOSSES[loss]
     total = 0.0
     for t in targets:
-        loss = scene_loss(B, t, coef.model, coef.tensors()) / len(targets)
-        loss.backward()
-        total += float(loss.detach())
+        loss_t = term(scene_loss(B, t, coef.model, coef.tensors())) / len(targets)
+        loss_t.backward()
+        total += float(loss_t.detach())
     return total
 
 
 def fit(model: str, targets: list[Target], start: Optional[dict] = None, iterations: int = 30,
         optimizer: str = "lbfgs", lr: float = 0.1, precision: str = "float32",
-        log: Callable[[str], None] = print) -> FitResult:
+        loss: str = "rel_l2", log: Callable[[str], None] = print) -> FitResult:
     """Fit ``model``'s continuous coefficients to ``targets`` from ``start``
     (default :data:`PRIOR`) by ``iterations`` optimiser steps.
 
@@ -178,6 +192,8 @@ def fit(model: str, targets: list[Target], start: Optional[dict] = None, iterati
     warnings.filterwarnings("ignore", message="torch.asarray: unspecified requires_grad")
     if optimizer not in OPTIMIZERS:
         raise ValueError(f"optimizer: expected one of {', '.join(OPTIMIZERS)}, got {optimizer!r}")
+    if loss not in LOSSES:
+        raise ValueError(f"loss: expected one of {', '.join(LOSSES)}, got {loss!r}")
     start = dict(PRIOR[model] if start is None else start)
     B = get_backend("torch", precision)
     coef = Coefficients(model, start, B.dtype)
@@ -186,11 +202,11 @@ def fit(model: str, targets: list[Target], start: Optional[dict] = None, iterati
 
     def closure():
         opt.zero_grad()
-        loss = training_loss(B, coef, targets)
-        history.append({"loss": loss, "params": coef.values()})
+        value = training_loss(B, coef, targets, loss)
+        history.append({"loss": value, "params": coef.values()})
         shown = ", ".join(f"{k} {v:.4g}" for k, v in coef.values().items())
-        log(f"  {model} eval {len(history):3d}: loss {loss:.5f}  ({shown})")
-        return torch.tensor(loss, dtype=coef.u.dtype)
+        log(f"  {model} eval {len(history):3d}: loss {value:.5f}  ({shown})")
+        return torch.tensor(value, dtype=coef.u.dtype)
 
     if optimizer == "lbfgs":
         opt = torch.optim.LBFGS([coef.u], lr=1.0, max_iter=iterations, history_size=10,
@@ -203,7 +219,7 @@ def fit(model: str, targets: list[Target], start: Optional[dict] = None, iterati
             opt.step(closure)
     best = min(history, key=lambda h: h["loss"])
     return FitResult(model, dict(best["params"]), start, history, iterations, optimizer,
-                     time.perf_counter() - t0)
+                     time.perf_counter() - t0, loss)
 
 
 def evaluate(model: str, targets: list[Target], params: Optional[dict]) -> list[float]:
