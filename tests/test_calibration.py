@@ -30,6 +30,7 @@ from bench.calibration_sets import (ALBEDO_RANGE, G_RANGE, LIGHTS, SOURCES, TAU_
                                     builtin_set, case_dict, draw_cases, generated_set)
 from cpu_reference.backend import get_backend
 from cpu_reference.slicer import render_half_angle_array
+from volgi.cli import main as volgi_main
 from volgi.closed_forms import slab_scene
 from volgi.features import plan_features
 from volgi.models import PARAMS, load_defaults
@@ -166,6 +167,17 @@ def test_params_toml_round_trips(tmp_path):
     path.write_text(params_toml(tables, "volgi calibrate ..."), encoding="utf-8")
     assert load_defaults(path) == {m: t["values"] for m, t in tables.items()}
     assert tomllib.loads(path.read_text())["octaves"]["fitted"] == 'by "test", 1 iteration'
+
+
+def test_cli_refuses_a_test_scene_that_is_trained_on(tmp_path, capsys):
+    """``volgi calibrate`` exits 2 with one line naming the flag and the scene,
+    before any reference is rendered."""
+    rc = volgi_main(["calibrate", "--train", "sphere,cloud", "--test", "cloud",
+               "-o", str(tmp_path / "p.toml")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and err == ("volgi: error: --test: scene cloud is also a training "
+                               "scene (--train)")
+    assert not (tmp_path / "p.toml").exists()
 
 
 # --- energy: the white-furnace-like slab ------------------------------------------
