@@ -32,24 +32,28 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional
+from functools import lru_cache
+from typing import TYPE_CHECKING, Optional
 
-import colour
 import numpy as np
-import torch
-import torch.nn.functional as F
 
 from . import metrics as bm
 
+if TYPE_CHECKING:   # torch and colour load on first use: a second of every CLI's start-up
+    import torch
+
 #: Every metric is computed in this precision (the libraries' float64).
-DTYPE = torch.float64
+DTYPE = "float64"
 #: SSIM constants (skimage's defaults).
 SSIM_K1, SSIM_K2 = 0.01, 0.03
 
 
-def _srgb_constants():
-    """The sRGB -> XYZ matrix (with colour's D65 -> D65 CAT02 adaptation), the
-    sRGB decoding threshold and the D65 white XYZ, all from colour-science."""
+@lru_cache(maxsize=1)
+def srgb_constants():
+    """The (3, 3) linear sRGB -> XYZ matrix (with colour's D65 -> D65 CAT02
+    adaptation), the sRGB code value below which decoding is linear and the
+    (3,) XYZ of the Lab white, all from colour-science (computed once)."""
+    import colour
     cs = colour.models.RGB_COLOURSPACE_sRGB
     white = colour.xyY_to_XYZ(colour.xy_to_xyY(cs.whitepoint))
     cat = colour.adaptation.matrix_chromatic_adaptation_VonKries(white, white, transform="CAT02")
@@ -59,14 +63,10 @@ def _srgb_constants():
     return np.asarray(cat @ cs.matrix_RGB_to_XYZ, np.float64), decode_at, np.asarray(lab_white)
 
 
-#: (3, 3) linear sRGB -> XYZ; sRGB code value below which decoding is linear;
-#: (3,) XYZ of the Lab white.
-RGB_TO_XYZ, SRGB_DECODE_AT, LAB_WHITE = _srgb_constants()
-
-
 def as_tensor(image, device) -> torch.Tensor:
     """``image`` as a float64 tensor on ``device`` (a NumPy array is copied)."""
-    return torch.as_tensor(np.asarray(image), device=device).to(DTYPE)
+    import torch
+    return torch.as_tensor(np.asarray(image), device=device).to(getattr(torch, DTYPE))
 
 
 # --- display image in CIE L*a*b* ---------------------------------------------------
@@ -75,13 +75,15 @@ def srgb_lab(image: torch.Tensor, exposure: float) -> torch.Tensor:
 
     :func:`volgi.imageio.to_srgb_float` then ``colour.XYZ_to_Lab(colour.sRGB_to_XYZ(.))``.
     """
+    import torch
+    rgb_to_xyz, srgb_decode_at, lab_white = srgb_constants()
     lin = torch.nan_to_num(image * float(exposure), nan=0.0, posinf=1.0, neginf=0.0)
     lin = lin.clamp(0.0, 1.0)
     v = torch.where(lin <= 0.0031308, lin * 12.92, 1.055 * lin.pow(1 / 2.4) - 0.055)
     v = v.clamp(0.0, 1.0)  # (H, W, 3) sRGB code values
-    rgb = torch.where(v <= SRGB_DECODE_AT, v / 12.92, ((v + 0.055) / 1.055).pow(2.4))
-    xyz = rgb @ torch.as_tensor(RGB_TO_XYZ.T, dtype=DTYPE, device=image.device)
-    t = xyz / torch.as_tensor(LAB_WHITE, dtype=DTYPE, device=image.device)
+    rgb = torch.where(v <= srgb_decode_at, v / 12.92, ((v + 0.055) / 1.055).pow(2.4))
+    xyz = rgb @ torch.as_tensor(rgb_to_xyz.T, dtype=torch.float64, device=image.device)
+    t = xyz / torch.as_tensor(lab_white, dtype=torch.float64, device=image.device)
     f = torch.where(t > (24 / 116) ** 3, t.abs().pow(1 / 3) * t.sign(),
                     (841 / 108) * t + 16 / 116)
     fx, fy, fz = f.unbind(-1)
@@ -90,6 +92,7 @@ def srgb_lab(image: torch.Tensor, exposure: float) -> torch.Tensor:
 
 def _hue_degrees(b: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
     """Hue angle in [0, 360) degrees, 0 where ``a = b = 0``."""
+    import torch
     h = torch.remainder(torch.rad2deg(torch.atan2(b, a)), 360.0)
     return torch.where((b == 0) & (a == 0), torch.zeros_like(h), h)
 
@@ -104,11 +107,13 @@ def delta_e_2000(lab_1: torch.Tensor, lab_2: torch.Tensor) -> torch.Tensor:
 
     Examples
     --------
+    >>> import torch
     >>> lab_1 = torch.tensor([48.99183622, -0.10561667, 400.65619925], dtype=torch.float64)
     >>> lab_2 = torch.tensor([50.65907324, -0.11671910, 402.82235718], dtype=torch.float64)
     >>> round(float(delta_e_2000(lab_1, lab_2)), 6)  # colour's docstring: 1.6709303...
     1.67093
     """
+    import torch
     L_1, a_1, b_1 = lab_1.unbind(-1)
     L_2, a_2, b_2 = lab_2.unbind(-1)
     C_bar_ab = (torch.hypot(a_1, b_1) + torch.hypot(a_2, b_2)) / 2
@@ -164,6 +169,7 @@ def ssim_window(shape) -> int:
 
 def _box_mean(x: torch.Tensor, win: int) -> torch.Tensor:
     """Mean over every ``win`` x ``win`` window inside (1, 3, H, W) ``x``."""
+    import torch.nn.functional as F
     return F.avg_pool2d(x, win, stride=1)
 
 
@@ -214,6 +220,7 @@ class TorchReference:
     def prepare(cls, image_true, exposure: Optional[float] = None, std_error=None,
                 device="cpu") -> "TorchReference":
         """Everything of ``image_true`` (H, W, 3) the metrics need, on ``device``."""
+        import torch
         a_np = np.asarray(image_true, dtype=np.float64)
         if not np.all(np.isfinite(a_np)):
             raise ValueError("metrics: images must be finite")
@@ -235,6 +242,7 @@ def torch_metrics(ref: TorchReference, image_test, prefix: str = "",
     the same values. ``shared`` keeps the test image's own parts (the tensor,
     its L*a*b*, its SSIM terms) across the references it is scored against.
     """
+    import torch
     shared = {} if shared is None else shared
     b = shared.get("tensor")
     if b is None:
