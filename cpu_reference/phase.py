@@ -211,15 +211,10 @@ def phase_mean_cosine(spec: PhaseSpec) -> float:
     (``g``), Cornette-Shanks (``3 g (4 + g^2) / (5 (2 + g^2))``) and mixtures of
     those, else the trapezoid rule on a grid dense near ``mu = +-1`` (down to
     ``1e-14`` from the ends), so lobes as narrow as ``(1 - g)^2`` are resolved."""
-    t = spec.type
-    if t == "isotropic":
-        return 0.0
-    if t == "hg":
-        return float(spec.g)
-    if t == "cornette_shanks":
-        g = float(spec.g)
-        return 3.0 * g * (4.0 + g * g) / (5.0 * (2.0 + g * g))
-    if t == "mix":
+    closed = spec.mean_cosine_closed_form
+    if closed is not None:
+        return closed
+    if spec.type == "mix":
         w = float(spec.weight)
         return w * phase_mean_cosine(spec.a) + (1.0 - w) * phase_mean_cosine(spec.b)
     ends = np.geomspace(1e-14, 1.0, 4000)

@@ -83,13 +83,9 @@ def mean_cosine(spec: PhaseSpec) -> float:
     Cornette-Shanks and their mixtures, else Gauss-Legendre quadrature of Warp's
     own ``phase_eval``, clamped to [-1, 1]),
     for the similarity relation."""
-    if spec.type == "isotropic":
-        return 0.0
-    if spec.type == "hg":
-        return float(spec.g)
-    if spec.type == "cornette_shanks":
-        g = float(spec.g)
-        return 3.0 * g * (4.0 + g * g) / (5.0 * (2.0 + g * g))
+    closed = spec.mean_cosine_closed_form
+    if closed is not None:
+        return closed
     if spec.type == "mix":
         w = float(spec.weight)
         return w * mean_cosine(spec.a) + (1.0 - w) * mean_cosine(spec.b)

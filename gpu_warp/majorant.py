@@ -65,11 +65,18 @@ def majorant_grid(sigma_t: np.ndarray, block: int) -> np.ndarray:
     return np.ascontiguousarray(blocks.max(axis=(1, 3, 5)))
 
 
+def block_side(shape, block: int) -> int:
+    """Voxels per block side for a ``(z, y, x)`` grid: ``block`` capped at the
+    largest side, and ``block <= 0`` meaning one block (the global majorant)."""
+    largest = max(max(shape), 1)
+    return largest if block <= 0 else min(int(block), largest)
+
+
 def upload_majorant(medium: GridMedium, device: str, block: int = DEFAULT_BLOCK) -> MajorantGrid:
     """The :func:`majorant_grid` of ``medium`` on ``device``; ``block <= 0``
     means one block (the global majorant)."""
     shape = medium.sigma_t.shape
-    block = max(shape) if block <= 0 else min(int(block), max(max(shape), 1))
+    block = block_side(shape, block)
     grid = majorant_grid(medium.sigma_t, max(block, 1))     # (bz, by, bx)
     g = MajorantGrid()
     g.sigma_max = wp.array(grid, dtype=float, device=device)

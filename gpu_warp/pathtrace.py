@@ -44,7 +44,7 @@ from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .device import init_warp
-from .majorant import DEFAULT_BLOCK, upload_majorant
+from .majorant import DEFAULT_BLOCK, block_side, upload_majorant
 from .medium_grid import upload_medium
 from .pathtrace_kernel import make_pathtrace_kernel
 from .phase import phase_params
@@ -222,8 +222,7 @@ MAX_MAJORANT_DEPTH = 1.0e6
 def check_majorant_depth(scene: Scene, medium: GridMedium, block: int = DEFAULT_BLOCK) -> None:
     """Refuse a medium whose majorant makes crossing one block cost more than
     :data:`MAX_MAJORANT_DEPTH` lookups, naming the key that sets it."""
-    shape = medium.sigma_t.shape
-    block = max(shape) if block <= 0 else min(block, max(shape))
+    block = block_side(medium.sigma_t.shape, block)
     cell = np.asarray(medium.voxel_size, np.float64) * block
     box = np.subtract(medium.box_max, medium.box_min)
     diag = float(np.linalg.norm(np.minimum(cell, box)))

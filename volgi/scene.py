@@ -63,6 +63,25 @@ class PhaseSpec:
             return bool(self.a and self.b and self.a.is_isotropic and self.b.is_isotropic)
         return False
 
+    @property
+    def mean_cosine_closed_form(self) -> Optional[float]:
+        """The mean cosine ``<mu>`` where a closed form exists: 0 (isotropic),
+        ``g`` (HG), ``3 g (4 + g^2) / (5 (2 + g^2))`` (Cornette-Shanks) and
+        mixtures of those; None otherwise (a quadrature's job)."""
+        if self.type == "isotropic":
+            return 0.0
+        if self.type == "hg":
+            return float(self.g)
+        if self.type == "cornette_shanks":
+            g = float(self.g)
+            return 3.0 * g * (4.0 + g * g) / (5.0 * (2.0 + g * g))
+        if self.type == "mix" and self.a is not None and self.b is not None:
+            ma, mb = self.a.mean_cosine_closed_form, self.b.mean_cosine_closed_form
+            if ma is not None and mb is not None:
+                w = float(self.weight)
+                return w * ma + (1.0 - w) * mb
+        return None
+
 
 @dataclass(frozen=True)
 class VolumeSpec:

@@ -42,13 +42,11 @@ class SceneStats:
 
 
 def _mean_cosine(spec: PhaseSpec) -> float:
-    """Closed forms where they exist (HG, Cornette-Shanks, mixtures), else 0:
-    a statistic, not a renderer's input."""
-    if spec.type == "hg":
-        return float(spec.g)
-    if spec.type == "cornette_shanks":
-        g = float(spec.g)
-        return 3.0 * g * (4.0 + g * g) / (5.0 * (2.0 + g * g))
+    """The closed form where one exists, each lobe of a mixture on its own,
+    else 0: a statistic, not a renderer's input."""
+    closed = spec.mean_cosine_closed_form
+    if closed is not None:
+        return closed
     if spec.type == "mix" and spec.a is not None and spec.b is not None:
         w = float(spec.weight)
         return w * _mean_cosine(spec.a) + (1.0 - w) * _mean_cosine(spec.b)
