@@ -20,15 +20,14 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
-import matplotlib
-import numpy as np
-
 from volgi.frame import setup_slicing
 from volgi.imageio import write_text_atomic
 from volgi.render import render
 from volgi.scene_io import load_scene
 from volgi.scenes import builtin_scenes
 from volgi.transfer_functions import prepare_medium
+
+from .contact import pyplot, save_figure
 
 ALBEDOS = (0.5, 0.8, 0.95, 0.99, 0.999)
 
@@ -71,8 +70,7 @@ def albedo_sweep(name: str, size: int, spp: int) -> dict:
 
 
 def plot(path: Path, profiles: dict, sweeps: dict) -> None:
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     names = list(profiles)
     fig, axes = plt.subplots(2, len(names), figsize=(5.2 * len(names), 7.5), squeeze=False)
     for c, name in enumerate(names):
@@ -97,8 +95,7 @@ def plot(path: Path, profiles: dict, sweeps: dict) -> None:
         ax.set_title(f"{name}: indirect light against albedo")
         ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    save_figure(fig, path, dpi=90)
 
 
 def main(argv=None) -> int:

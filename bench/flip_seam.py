@@ -20,7 +20,6 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
-import matplotlib
 import numpy as np
 
 from volgi.imageio import write_text_atomic
@@ -29,6 +28,7 @@ from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec
     VolumeSpec
 from volgi.transfer_functions import prepare_medium
 
+from .contact import pyplot, save_figure
 from .metrics import rel_l2
 
 SIZES = (32, 64, 128, 256)
@@ -87,8 +87,7 @@ def main(argv=None) -> int:
     for m in METHODS:
         print(m, {s: f"{v['seam']:.2e} (away {v['away']:.1e})" for s, v in result[m].items()},
               "by slices at 128^2:", {n: f"{v:.2e}" for n, v in by_slices[m].items()})
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     fig, axes = plt.subplots(1, 4, figsize=(20, 4.2))
     for ax, m in zip(axes[:2], METHODS):
         for s, ys in curves[m].items():
@@ -117,8 +116,7 @@ def main(argv=None) -> int:
     ax.set_title("the seam against slices (128^2 light buffer)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "flip_seam.png", dpi=90)
-    plt.close(fig)
+    save_figure(fig, out / "flip_seam.png", dpi=90)
     write_text_atomic(out / "flip_seam.json", json.dumps(dict(
         eps=EPS, sizes=SIZES, seam=result, slices=SLICES, seam_by_slices=by_slices, angles=angles.tolist(), curves=curves), indent=1))
     return 0
