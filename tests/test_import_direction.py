@@ -19,7 +19,7 @@ PACKAGES = ("volgi", "cpu_reference", "gpu_warp", "bench", "lessons")
 
 # layer of a module; a module may import only from its own layer or below
 API_MODULES = {"volgi.render"}
-TOP_MODULES = {"volgi.cli"}
+TOP_MODULES = {"volgi.cli", "volgi.cli_plan"}
 
 
 def layer(module: str) -> int:

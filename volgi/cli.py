@@ -17,6 +17,9 @@ from bench.reference_cache import reference_image
 from bench.render_all import render_all
 from lessons.cli import add_parser as add_lesson
 
+from .cli_plan import add_budget_args, render_budget
+from .cli_plan import add_parser as add_plan
+from .cli_plan import cmd_plan
 from .imageio import save_npy, save_png
 from .registry import BACKENDS, GROUND_TRUTH_METHODS, METHODS, WARP_BACKENDS
 from .render import render
@@ -29,6 +32,8 @@ EPILOG = """examples:
   volgi render cloud --method shadowed --slices 256 -o out/cloud_shadowed.png
   volgi render my_scene.toml --backend torch --width 512 --height 512 -o out/img.npy
   volgi render-all -o out/render                 every built-in scene in every mode + contact sheets
+  volgi plan cloud --max-error 0.1              rank methods by predicted error and time
+  volgi render cloud --max-error 0.1 --verify -o out/cloud.png   the cheapest plan that meets it
   volgi bench --quick                            the quick speed/accuracy benchmark (CPU)
 """
 
@@ -48,9 +53,14 @@ FLAG_NAMES = {"render.slices": "--slices", "render.light_buffer": "--light-buffe
               "render.spp": "--spp", "camera.width": "--width", "camera.height": "--height"}
 
 
-def _load(scene_arg: str, args):
+def _load(scene_arg: str, args, planned: bool = True):
+    """The scene with the command line's flags applied (``planned=False``: not
+    the method, slices and spp, which the error-budget planner chooses)."""
     scene = load_scene(scene_path(scene_arg))
     changes = {}
+    if not planned:
+        args = argparse.Namespace(**{k: v for k, v in vars(args).items()
+                                     if k not in ("method", "slices", "spp")})
     if getattr(args, "method", None):
         changes["method"] = args.method
     if getattr(args, "slices", None):
@@ -77,16 +87,25 @@ def cmd_render(args) -> int:
     out = Path(args.output)
     if out.suffix not in (".png", ".npy"):
         raise ValueError(f"--output: expected a .png or .npy file name, got {str(out)!r}")
-    scene = _load(args.scene, args)
-    t0 = time.perf_counter()
-    result = render(scene, backend=args.backend, progress=not args.quiet)
-    dt = time.perf_counter() - t0
+    if args.max_error is None:
+        for flag in ("verify", "max_ms", "device", "error_model"):
+            if getattr(args, flag) not in (None, False):
+                raise ValueError(f"--{flag.replace('_', '-')}: needs --max-error")
+    if args.max_error is not None:
+        result, dt, lines = render_budget(_load(args.scene, args, planned=False), args)
+    else:
+        scene, lines = _load(args.scene, args), []
+        t0 = time.perf_counter()
+        result = render(scene, backend=args.backend or "numpy", progress=not args.quiet)
+        dt = time.perf_counter() - t0
     if out.suffix == ".npy":
         save_npy(out, result.image)
     else:
         save_png(out, result.image, exposure=args.exposure)
+    for line in lines:
+        print(line)
     if not args.quiet:
-        print(f"{scene.name}: {result.info['method']} on {result.info['backend']} in {dt:.2f} s "
+        print(f"{args.scene}: {result.info['method']} on {result.info['backend']} in {dt:.2f} s "
               f"-> {out} (exposure {args.exposure:g}; modelled: {result.features.describe()})")
     return 0
 
@@ -133,9 +152,10 @@ def build_parser() -> argparse.ArgumentParser:
                                    "are sRGB-encoded after scaling by --exposure.")
     r.add_argument("scene", help="built-in scene name (see `volgi scenes`) or path to a .toml file")
     r.add_argument("--method", choices=list(METHODS), help="lighting method (default: the scene's)")
-    r.add_argument("--backend", default="numpy", choices=list(BACKENDS),
+    r.add_argument("--backend", choices=list(BACKENDS),
                    help="numpy/torch: CPU reference; torch-cuda: reference on a GPU; warp: Warp "
-                        "kernels on CUDA if present else CPU (default: numpy)")
+                        "kernels on CUDA if present else CPU (default: numpy; with --max-error, "
+                        "any backend of the device)")
     r.add_argument("--slices", type=_positive_int, help="slice count (default: the scene's)")
     r.add_argument("--light-buffer", type=_positive_int, help="light-buffer side in texels")
     r.add_argument("--spp", type=_positive_int, help="samples per pixel (pathtrace)")
@@ -144,6 +164,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--exposure", type=float, default=1.0, help="PNG exposure multiplier (default 1)")
     r.add_argument("-o", "--output", required=True, help="output file, .png or .npy")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+    add_budget_args(r, render_command=True)
+    r.add_argument("--verify", action="store_true",
+                   help="with --max-error: also render the path-traced reference and print the "
+                        "real error")
     r.set_defaults(func=cmd_render)
 
     s = sub.add_parser("scenes", help="list the built-in scenes")
@@ -165,6 +189,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--width", type=_positive_int)
     f.add_argument("--height", type=_positive_int)
     f.set_defaults(func=cmd_reference)
+
+    pl = add_plan(sub)
+    pl.set_defaults(func=lambda a: cmd_plan(a, _load(a.scene, a)))
 
     add_bench(sub)
     add_calibrate(sub)

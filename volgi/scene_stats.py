@@ -12,7 +12,16 @@ anything is rendered (the inputs an error predictor needs, issue 14):
   scattering thickness ``albedo (1 - g) tau`` along the light: where the
   latter passes about 1, light scatters many times and multiple scattering
   matters;
-- the fraction of the image the medium covers.
+- the fraction of the image the medium covers;
+- the cosine between the light's travel and the view direction (+1: lit from
+  behind the camera; -1: lit from behind the medium, towards the eye);
+- with ``pilot=True``, a pilot path trace (:data:`PILOT_SIDE` pixels a side,
+  :data:`PILOT_SPP` samples per pixel, a few milliseconds once Warp's kernels
+  are compiled): the share of the light that scattered more than once
+  (``1 - single / all``, from a second pilot with one scattering event), and
+  the path tracer's relative noise at one sample per pixel
+  (``rms(std error) / mean`` times ``sqrt(spp)``), which sets what a low-spp
+  path tracer costs.
 """
 from __future__ import annotations
 
@@ -22,12 +31,16 @@ import numpy as np
 
 from .camera import camera_rays, ray_box
 from .medium import GridMedium
+from .render import render
 from .scene import PhaseSpec, Scene
 
 PERCENTILES = (10, 50, 90)
 #: a ray meets the medium where it crosses more optical thickness than this
 #: (0.1% attenuation): empty parts of the box do not count
 TAU_MIN = 1e-3
+PILOT_SIDE = 16
+PILOT_SPP = 32
+PILOT_SEED = 104729
 
 
 @dataclass(frozen=True)
@@ -39,6 +52,9 @@ class SceneStats:
     tau_similar: float    # (1 - albedo g) tau_light, median
     tau_scatter: float    # albedo (1 - g) tau_light, median
     coverage: float       # fraction of pixels whose ray meets the medium
+    cos_view_light: float = 0.0   # dot(light travel, view direction)
+    ms_fraction: float = 0.0      # pilot: share of the light scattered more than once
+    path_noise: float = 0.0       # pilot: relative noise of one sample per pixel
 
 
 def _mean_cosine(spec: PhaseSpec) -> float:
@@ -92,9 +108,31 @@ def light_rays(medium: GridMedium, w_l, n: int = 32) -> tuple[np.ndarray, np.nda
     return o, np.broadcast_to(w, o.shape).copy()
 
 
-def scene_stats(scene: Scene, medium: GridMedium, n: int = 32) -> SceneStats:
+def pilot(scene: Scene, medium: GridMedium, backend: str = "warp") -> tuple[float, float]:
+    """``(ms_fraction, path_noise)`` from two small path traces (module docstring)."""
+    small = scene.with_camera(width=PILOT_SIDE, height=PILOT_SIDE)
+    runs = [render(small, "pathtrace", backend, medium=medium, spp=PILOT_SPP, seed=PILOT_SEED,
+                   **kw) for kw in ({}, {"max_depth": 1})]
+    total, single = (float(r.image.sum()) for r in runs)
+    if total <= 0.0:
+        return 0.0, 0.0
+    noise = float(runs[0].info.get("rel_error", 0.0))
+    noise = noise * np.sqrt(PILOT_SPP) if np.isfinite(noise) else 0.0
+    return float(np.clip(1.0 - single / total, 0.0, 1.0)), float(noise)
+
+
+def view_light_cosine(scene: Scene) -> float:
+    cam = scene.camera
+    v = np.asarray(cam.target, float) - np.asarray(cam.position, float)
+    w = np.asarray(scene.light.direction, float)
+    return float(v @ w / (np.linalg.norm(v) * np.linalg.norm(w)))
+
+
+def scene_stats(scene: Scene, medium: GridMedium, n: int = 32, pilot_run: bool = False,
+                backend: str = "warp") -> SceneStats:
     """The statistics of the module docstring (``n`` rays a side for the light,
-    the camera's own pixels, subsampled to about ``n x n``, for the view)."""
+    the camera's own pixels, subsampled to about ``n x n``, for the view; the
+    pilot path traces on the Warp ``backend`` when ``pilot_run``)."""
     tl = optical_thickness(medium, *light_rays(medium, scene.light.direction, n))
     o, d = camera_rays(scene.camera)
     step = max(1, int(np.sqrt(o.shape[0] * o.shape[1] / (n * n))))
@@ -112,7 +150,9 @@ def scene_stats(scene: Scene, medium: GridMedium, n: int = 32) -> SceneStats:
     pct = lambda x: tuple(float(v) for v in np.percentile(x, PERCENTILES)) if x.size \
         else (0.0,) * len(PERCENTILES)  # noqa: E731
     tau_med = float(np.median(tl_hit)) if tl_hit.size else 0.0
+    ms, noise = pilot(scene, medium, backend) if pilot_run else (0.0, 0.0)
     return SceneStats(tau_light=pct(tl_hit), tau_view=pct(tv_hit), albedo=albedo, g=g,
                       tau_similar=(1.0 - albedo * g) * tau_med,
                       tau_scatter=albedo * (1.0 - g) * tau_med,
-                      coverage=float(meets.mean()))
+                      coverage=float(meets.mean()), cos_view_light=view_light_cosine(scene),
+                      ms_fraction=ms, path_noise=noise)

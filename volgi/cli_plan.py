@@ -1,0 +1,142 @@
+"""``volgi plan`` and ``volgi render --max-error``: the error-budget planner on
+the command line (the model is :mod:`volgi.error_budget`).
+
+``volgi plan SCENE --max-error E`` prints every plan ranked: those predicted to
+meet the budget (their upper error bound at most ``E``, and their time at most
+``--max-ms`` when given) cheapest first, then the rest by error. ``volgi render
+SCENE --max-error E`` renders the first and prints it; ``--verify`` also renders
+the converged path tracer and reports the real error.
+"""
+from __future__ import annotations
+
+import time
+
+from bench.metrics import noise_rel_l2
+from bench.reference_cache import reference_image
+from skimage.metrics import normalized_root_mse
+
+from .error_budget import DEVICE_CLASSES, Prediction, choose, load_model
+from .errors import MethodError
+from .registry import BACKENDS, METHODS
+from .render import render, resolve_backend
+from .scene_stats import scene_stats
+from .transfer_functions import prepare_medium
+
+#: flags that fix what the planner chooses: refused beside --max-error
+PLANNED_FLAGS = {"method": "--method", "slices": "--slices", "spp": "--spp"}
+TABLE_ROWS = 12
+
+
+def add_budget_args(p, render_command: bool) -> None:
+    p.add_argument("--max-error", type=float, required=not render_command,
+                   help="error budget: relative L2 against the converged path tracer"
+                        + (" (the planner then chooses method and settings)" if render_command
+                           else ""))
+    p.add_argument("--max-ms", type=float, help="time limit per frame in milliseconds")
+    p.add_argument("--device", choices=DEVICE_CLASSES,
+                   help="device class to plan for (default: the --backend's, else cpu)")
+    p.add_argument("--error-model", help="error-model TOML (default: the shipped one)")
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser(
+        "plan", help="rank methods and settings by predicted error and time for a budget",
+        description="Predict, from cheap statistics of the scene, each method's relative L2 "
+                    "error against the converged path tracer and its frame time, and rank the "
+                    "plans: those meeting --max-error cheapest first.")
+    p.add_argument("scene", help="built-in scene name or path to a .toml file")
+    p.add_argument("--backend", choices=list(BACKENDS), help="plan for this backend only")
+    p.add_argument("--width", type=int, help="image width in pixels (default: the scene's)")
+    p.add_argument("--height", type=int, help="image height in pixels (default: the scene's)")
+    p.add_argument("--all", action="store_true", help=f"every plan, not the first {TABLE_ROWS}")
+    add_budget_args(p, render_command=False)
+    return p
+
+
+def device_of(args) -> str:
+    if args.backend is not None:
+        dev = BACKENDS[resolve_backend(args.backend)].device
+        if args.device is not None and args.device != dev:
+            raise MethodError(f"--device: {args.device} does not match --backend {args.backend} "
+                              f"({dev})")
+        return dev
+    return args.device or "cpu"
+
+
+def plan_scene(scene, args) -> tuple[list[Prediction], object]:
+    medium = prepare_medium(scene)
+    stats = scene_stats(scene, medium, pilot_run=True)
+    size = (scene.camera.width, scene.camera.height, scene.render.light_buffer, scene.render.taps)
+    backend = resolve_backend(args.backend) if args.backend else None
+    preds = choose(load_model(args.error_model), stats, size, args.max_error, device_of(args),
+                   backend, args.max_ms)
+    return preds, medium
+
+
+def _row(p: Prediction) -> str:
+    mark = "yes" if p.meets else "no"
+    return (f"{p.plan.label:44s} {p.error:7.3f} [{p.error_lo:.3f}, {p.error_hi:.3f}] "
+            f"{p.ms:10.1f} {mark:>5s}  {p.why}")
+
+
+def print_table(preds: list[Prediction], limit) -> None:
+    print(f"{'plan':44s} {'error':>7s} {'80% interval':>16s} {'ms':>10s} {'meets':>5s}  why")
+    for p in preds[:limit]:
+        print(_row(p))
+
+
+def failure(preds: list[Prediction], args) -> str:
+    best = preds[0]
+    limit = f" within {args.max_ms:g} ms" if args.max_ms is not None else ""
+    return (f"no plan is predicted to meet --max-error {args.max_error:g}{limit}; the closest is "
+            f"{best.plan.label} (predicted {best.error:.3f}, up to {best.error_upper:.3f} at 90%, "
+            f"{best.ms:.1f} ms)")
+
+
+def cmd_plan(args, scene) -> int:
+    preds, _ = plan_scene(scene, args)
+    print(f"{scene.name}: budget relative L2 {args.max_error:g}"
+          + (f", {args.max_ms:g} ms" if args.max_ms is not None else "")
+          + f", device {device_of(args)}")
+    print_table(preds, None if args.all else TABLE_ROWS)
+    if not preds[0].meets:
+        print(failure(preds, args))
+        return 1
+    print(f"chosen: {preds[0].plan.label}")
+    return 0
+
+
+def check_budget_flags(args) -> None:
+    for key, flag in PLANNED_FLAGS.items():
+        if getattr(args, key, None) is not None:
+            raise MethodError(f"{flag}: the planner chooses it under --max-error; give one or "
+                              "the other")
+
+
+def verify(scene, medium, image, pred: Prediction) -> str:
+    ref = reference_image(scene, "pathtrace", "warp", spp=scene.render.spp, medium=medium)
+    err = float(normalized_root_mse(ref.image, image))
+    floor = noise_rel_l2(ref.image, ref.std_error) or 0.0
+    return (f"verified: relative L2 {err:.4f} against pathtrace at {scene.render.spp} spp "
+            f"(its noise floor {floor:.4f}); predicted {pred.error:.4f} "
+            f"[{pred.error_lo:.4f}, {pred.error_hi:.4f}]")
+
+
+def render_budget(scene, args):
+    """Choose the plan, render it; returns (result, seconds, lines to print)."""
+    check_budget_flags(args)
+    preds, medium = plan_scene(scene, args)
+    best = preds[0]
+    if not best.meets:
+        raise MethodError(failure(preds, args))
+    plan = best.plan
+    chosen = scene.with_render(method=plan.method, **plan.scene_changes())
+    t0 = time.perf_counter()
+    result = render(chosen, backend=plan.backend, medium=medium, progress=not args.quiet)
+    dt = time.perf_counter() - t0
+    lines = [f"plan: {plan.label}: predicted error {best.error:.3f} [{best.error_lo:.3f}, "
+             f"{best.error_hi:.3f}], {best.ms:.1f} ms ({best.why}); "
+             f"{METHODS[plan.method].summary}"]
+    if getattr(args, "verify", False):
+        lines.append(verify(scene, medium, result.image, best))   # the scene's own reference
+    return result, dt, lines
