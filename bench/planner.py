@@ -36,7 +36,7 @@ from volgi.error_budget import MODEL_FILE, error_features, time_columns
 from volgi.imageio import write_text_atomic
 from volgi.registry import METHODS
 from volgi.scene_io import load_scene
-from volgi.scene_stats import scene_stats
+from volgi.pilot import planning_stats
 from volgi.scenes import scene_path
 from volgi.transfer_functions import prepare_medium
 
@@ -133,7 +133,7 @@ def cuda_rows(path: Path = CUDA_ROWS) -> list[dict]:
         if name not in scenes:
             sc = load_scene(scene_path(name)).with_camera(width=r["width"], height=r["height"])
             scenes[name] = sc
-            stats[name] = stats_dict(scene_stats(sc, prepare_medium(sc), pilot_run=True))
+            stats[name] = stats_dict(planning_stats(sc, prepare_medium(sc)))
     return [x for x in (_cuda_row(r, stats, scenes) for r in doc["rows"]) if x is not None]
 
 

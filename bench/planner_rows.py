@@ -35,7 +35,10 @@ from volgi.error_budget import planned_methods, settings_grid
 from volgi.imageio import write_text_atomic
 from volgi.registry import METHODS
 from volgi.render import render
-from volgi.scene_stats import SceneStats, scene_stats
+from volgi.scene_io import load_scene
+from volgi.pilot import planning_stats
+from volgi.scene_stats import SceneStats
+from volgi.scenes import scene_path
 from volgi.transfer_functions import prepare_medium
 
 from .calibrate import DEFAULT_MAX_DEPTH, DEFAULT_SPP
@@ -76,9 +79,9 @@ def render_plan(scene, medium, method: str, settings: tuple, backend: str):
 
 
 def timed_stats(scene, medium) -> tuple[dict, float]:
-    scene_stats(scene, medium, pilot_run=True)           # Warp compiles on the first call
+    planning_stats(scene, medium)           # Warp compiles on the first call
     t0 = time.perf_counter()
-    st = scene_stats(scene, medium, pilot_run=True)
+    st = planning_stats(scene, medium)
     return stats_dict(st), 1e3 * (time.perf_counter() - t0)
 
 
@@ -126,6 +129,27 @@ def time_rows(scene, methods, log) -> list[dict]:
     return rows
 
 
+def builtin_time_rows(methods, log) -> list[dict]:
+    """Each built-in scene at its own size (up to 256^2 and 112^3 voxels, far
+    above the generated scenes'), each method at one setting of its grid: the
+    time model must see the work of real scenes, not only small ones."""
+    rows = []
+    for group, scenes in resolve_groups("builtin"):
+        for sc in (load_scene(scene_path(s.name)) for s in scenes):
+            med = prepare_medium(sc)
+            st = timed_stats(sc, med)[0]
+            for b in TIME_BACKENDS:
+                for m in methods:
+                    if b in METHODS[m].backends:
+                        s = settings_grid(m)[1]
+                        rows.append({"kind": "time", "scene": f"{sc.name}@own", "method": m,
+                                     "settings": dict(s), "backend": b, "device": "cpu",
+                                     "seconds": seconds_of(sc, med, m, s, b), "stats": st,
+                                     **size_of(sc)})
+            log(f"  time {sc.name} at its own size: {len(rows)} rows so far")
+    return rows
+
+
 def restat(rows: list[dict], stats: dict) -> list[dict]:
     """Kept rows with the statistics just measured for their (scene, width)."""
     return [{**r, "stats": stats.get((r["scene"], r["width"]), r["stats"])} for r in rows]
@@ -145,20 +169,30 @@ def main(argv=None) -> int:
     ap.add_argument("-o", "--output", default="bench/results/planner/rows.json")
     ap.add_argument("--groups", default=ERROR_GROUPS)
     ap.add_argument("--no-time", action="store_true", help="error rows only")
+    ap.add_argument("--builtin-time-only", action="store_true",
+                    help="measure the built-in scenes' time rows alone and add them to --output")
     ap.add_argument("--methods", help="measure these methods only (comma-separated) and keep "
                                       "the other methods' rows of --output")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     methods = tuple(args.methods.split(",")) if args.methods else planned_methods()
+    out = Path(args.output)
+    if args.builtin_time_only:
+        kept = [r for r in json.loads(out.read_text())["rows"] if not r["scene"].endswith("@own")]
+        return write_rows(out, kept + builtin_time_rows(methods, print), argv, t0)
     targets = load_targets(resolve_groups(args.groups), DEFAULT_SPP, DEFAULT_MAX_DEPTH,
                            log=lambda s: None)
     rows = [r for t in targets for r in error_rows(t, methods, print)]
     if not args.no_time:
         rows += [r for sc in time_scenes() for r in time_rows(sc, methods, print)]
-    out = Path(args.output)
+        rows += builtin_time_rows(methods, print)
     if args.methods and out.exists():
         kept = [r for r in json.loads(out.read_text())["rows"] if r["method"] not in methods]
         rows = restat(kept, {(r["scene"], r["width"]): r["stats"] for r in rows}) + rows
+    return write_rows(out, rows, argv, t0)
+
+
+def write_rows(out: Path, rows: list[dict], argv, t0: float) -> int:
     doc = {"command": "python -m bench.planner_rows " + " ".join(argv or sys.argv[1:]),
            "reference": {"method": "pathtrace", "spp": DEFAULT_SPP, "max_depth": DEFAULT_MAX_DEPTH},
            "seconds": time.perf_counter() - t0, "rows": rows}

@@ -19,6 +19,7 @@ from volgi.closed_forms import slab_scene
 from volgi.error_budget import (ERROR_FEATURES, TIME_COLUMNS, Plan, choose, error_features,
                                 load_model, plans, predict_plan, time_columns)
 from volgi.errors import MethodError
+from volgi.pilot import planning_stats
 from volgi.scene_stats import SceneStats, scene_stats
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,6 +50,23 @@ def test_statistics_match_the_slab_closed_forms(tau, theta0, theta, albedo, g):
     assert st.tau_scatter == pytest.approx(albedo * (1 - g) * tl, rel=1e-6)
     assert st.tau_similar == pytest.approx((1 - albedo * g) * tl, rel=1e-6)
     assert st.coverage == pytest.approx(1.0)
+
+
+def test_pilot_multiple_scattering_share_follows_albedo_and_thickness():
+    """The limits of the multiply scattered share: in a thin, dark slab a second
+    event costs another factor ~ albedo tau (lengthened by the slab's width for
+    grazing paths), so the share is small; in a thick white slab most light
+    that leaves has scattered more than once; between them it grows with the
+    albedo."""
+    shares = {}
+    for tau, albedo in ((0.05, 0.2), (0.05, 0.9), (20.0, 0.999)):
+        sc, med, *_ = slab_scene(tau=tau, albedo=albedo, pixels=16)
+        st = planning_stats(sc, med)
+        assert st.path_noise > 0
+        shares[tau, albedo] = st.ms_fraction
+    assert 0.0 <= shares[0.05, 0.2] < 0.1
+    assert shares[0.05, 0.2] < shares[0.05, 0.9] < shares[20.0, 0.999]
+    assert shares[20.0, 0.999] > 0.6
 
 
 def test_error_fit_recovers_known_coefficients():

@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("volgi", "cpu_reference", "gpu_warp", "bench", "lessons")
 
 # layer of a module; a module may import only from its own layer or below
-API_MODULES = {"volgi.render"}
+API_MODULES = {"volgi.render", "volgi.pilot"}
 TOP_MODULES = {"volgi.cli", "volgi.cli_plan"}
 
 

@@ -19,12 +19,13 @@ from .error_budget import DEVICE_CLASSES, Prediction, choose, load_model
 from .errors import MethodError
 from .registry import BACKENDS, METHODS
 from .render import render, resolve_backend
-from .scene_stats import scene_stats
+from .pilot import planning_stats
 from .transfer_functions import prepare_medium
 
 #: flags that fix what the planner chooses: refused beside --max-error
 PLANNED_FLAGS = {"method": "--method", "slices": "--slices", "spp": "--spp"}
 TABLE_ROWS = 12
+VERIFY_MAX_SPP = 16384
 
 
 def add_budget_args(p, render_command: bool) -> None:
@@ -65,7 +66,7 @@ def device_of(args) -> str:
 
 def plan_scene(scene, args) -> tuple[list[Prediction], object]:
     medium = prepare_medium(scene)
-    stats = scene_stats(scene, medium, pilot_run=True)
+    stats = planning_stats(scene, medium)
     size = (scene.camera.width, scene.camera.height, scene.render.light_buffer, scene.render.taps)
     backend = resolve_backend(args.backend) if args.backend else None
     preds = choose(load_model(args.error_model), stats, size, args.max_error, device_of(args),
@@ -113,11 +114,14 @@ def check_budget_flags(args) -> None:
                               "the other")
 
 
-def verify(scene, medium, image, pred: Prediction) -> str:
-    ref = reference_image(scene, "pathtrace", "warp", spp=scene.render.spp, medium=medium)
+def verify(scene, medium, image, pred: Prediction, budget: float) -> str:
+    """The real error against a path-traced reference converged until its own
+    noise is a quarter of the budget (or :data:`VERIFY_MAX_SPP` samples)."""
+    ref = reference_image(scene, "pathtrace", "warp", spp=VERIFY_MAX_SPP, medium=medium,
+                          target_rel_error=budget / 4)
     err = float(normalized_root_mse(ref.image, image))
     floor = noise_rel_l2(ref.image, ref.std_error) or 0.0
-    return (f"verified: relative L2 {err:.4f} against pathtrace at {scene.render.spp} spp "
+    return (f"verified: relative L2 {err:.4f} against pathtrace at {ref.info.get('spp')} spp "
             f"(its noise floor {floor:.4f}); predicted {pred.error:.4f} "
             f"[{pred.error_lo:.4f}, {pred.error_hi:.4f}]")
 
@@ -138,5 +142,5 @@ def render_budget(scene, args):
              f"{best.error_hi:.3f}], {best.ms:.1f} ms ({best.why}); "
              f"{METHODS[plan.method].summary}"]
     if getattr(args, "verify", False):
-        lines.append(verify(scene, medium, result.image, best))   # the scene's own reference
+        lines.append(verify(scene, medium, result.image, best, args.max_error))   # the scene's own reference
     return result, dt, lines

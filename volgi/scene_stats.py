@@ -15,9 +15,8 @@ anything is rendered (the inputs an error predictor needs, issue 14):
 - the fraction of the image the medium covers;
 - the cosine between the light's travel and the view direction (+1: lit from
   behind the camera; -1: lit from behind the medium, towards the eye);
-- with ``pilot=True``, a pilot path trace (:data:`PILOT_SIDE` pixels a side,
-  :data:`PILOT_SPP` samples per pixel, a few milliseconds once Warp's kernels
-  are compiled): the share of the light that scattered more than once
+- from a pilot path trace (:mod:`volgi.pilot`, which renders, so it is not part
+  of this leaf module): the share of the light that scattered more than once
   (``1 - single / all``, from a second pilot with one scattering event), and
   the path tracer's relative noise at one sample per pixel
   (``rms(std error) / mean`` times ``sqrt(spp)``), which sets what a low-spp
@@ -31,16 +30,12 @@ import numpy as np
 
 from .camera import camera_rays, ray_box
 from .medium import GridMedium
-from .render import render
 from .scene import PhaseSpec, Scene
 
 PERCENTILES = (10, 50, 90)
 #: a ray meets the medium where it crosses more optical thickness than this
 #: (0.1% attenuation): empty parts of the box do not count
 TAU_MIN = 1e-3
-PILOT_SIDE = 16
-PILOT_SPP = 32
-PILOT_SEED = 104729
 
 
 @dataclass(frozen=True)
@@ -108,19 +103,6 @@ def light_rays(medium: GridMedium, w_l, n: int = 32) -> tuple[np.ndarray, np.nda
     return o, np.broadcast_to(w, o.shape).copy()
 
 
-def pilot(scene: Scene, medium: GridMedium, backend: str = "warp") -> tuple[float, float]:
-    """``(ms_fraction, path_noise)`` from two small path traces (module docstring)."""
-    small = scene.with_camera(width=PILOT_SIDE, height=PILOT_SIDE)
-    runs = [render(small, "pathtrace", backend, medium=medium, spp=PILOT_SPP, seed=PILOT_SEED,
-                   **kw) for kw in ({}, {"max_depth": 1})]
-    total, single = (float(r.image.sum()) for r in runs)
-    if total <= 0.0:
-        return 0.0, 0.0
-    noise = float(runs[0].info.get("rel_error", 0.0))
-    noise = noise * np.sqrt(PILOT_SPP) if np.isfinite(noise) else 0.0
-    return float(np.clip(1.0 - single / total, 0.0, 1.0)), float(noise)
-
-
 def view_light_cosine(scene: Scene) -> float:
     cam = scene.camera
     v = np.asarray(cam.target, float) - np.asarray(cam.position, float)
@@ -128,11 +110,10 @@ def view_light_cosine(scene: Scene) -> float:
     return float(v @ w / (np.linalg.norm(v) * np.linalg.norm(w)))
 
 
-def scene_stats(scene: Scene, medium: GridMedium, n: int = 32, pilot_run: bool = False,
-                backend: str = "warp") -> SceneStats:
+def scene_stats(scene: Scene, medium: GridMedium, n: int = 32) -> SceneStats:
     """The statistics of the module docstring (``n`` rays a side for the light,
-    the camera's own pixels, subsampled to about ``n x n``, for the view; the
-    pilot path traces on the Warp ``backend`` when ``pilot_run``)."""
+    the camera's own pixels, subsampled to about ``n x n``, for the view), the
+    pilot's left at 0 (:func:`volgi.pilot.planning_stats` adds them)."""
     tl = optical_thickness(medium, *light_rays(medium, scene.light.direction, n))
     o, d = camera_rays(scene.camera)
     step = max(1, int(np.sqrt(o.shape[0] * o.shape[1] / (n * n))))
@@ -150,9 +131,7 @@ def scene_stats(scene: Scene, medium: GridMedium, n: int = 32, pilot_run: bool =
     pct = lambda x: tuple(float(v) for v in np.percentile(x, PERCENTILES)) if x.size \
         else (0.0,) * len(PERCENTILES)  # noqa: E731
     tau_med = float(np.median(tl_hit)) if tl_hit.size else 0.0
-    ms, noise = pilot(scene, medium, backend) if pilot_run else (0.0, 0.0)
     return SceneStats(tau_light=pct(tl_hit), tau_view=pct(tv_hit), albedo=albedo, g=g,
                       tau_similar=(1.0 - albedo * g) * tau_med,
                       tau_scatter=albedo * (1.0 - g) * tau_med,
-                      coverage=float(meets.mean()), cos_view_light=view_light_cosine(scene),
-                      ms_fraction=ms, path_noise=noise)
+                      coverage=float(meets.mean()), cos_view_light=view_light_cosine(scene))
