@@ -32,8 +32,10 @@ from bench.locking import EXIT_BUSY, LOCK_NAME, BenchBusy, acquire, release
 from .test_bench import _tiny_scene, fake_bench  # noqa: F401 (a fixture)
 
 ROOT = Path(__file__).resolve().parents[1]
+#: slice counts up to 256 so that rows take milliseconds each: with 4-32 slices a
+#: loaded machine could see the whole matrix finish between two polls of the stopper
 ARGS = ["bench", "sphere", "--methods", "single,shadowed,multiple", "--backends", "numpy",
-        "--sweep", "slices=4,8,16,32", "--size", "8x8", "--volume-res", "8", "--spp", "4",
+        "--sweep", "slices=8,32,128,256", "--size", "8x8", "--volume-res", "8", "--spp", "4",
         "--repeat", "1", "--peers", "none", "--no-progress", "--no-plots",
         "--no-features-check"]
 #: row fields that differ between two runs of the same matrix
