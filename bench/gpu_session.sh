@@ -40,7 +40,7 @@ if step slicer; then
 fi
 if step pathtrace; then
   echo "== path tracer vs mitsuba (majorant grid)"
-  timeout ${T_PT:-100} python3 -m bench.gpu_pathtrace_bench --out "$OUT" 2>&1 | tail -30 | tee "$OUT/gpu_pathtrace.txt"
+  timeout ${T_PT:-100} python3 -m bench.gpu_pathtrace_bench --out "$OUT" ${PT_ARGS:-} 2>&1 | tail -30 | tee "$OUT/gpu_pathtrace.txt"
 fi
 if step rival; then
   echo "== fast models vs the denoised path tracer"

@@ -200,3 +200,21 @@ def test_plan_labels_name_method_settings_and_backend():
     p = Plan("multiple", "warp-cpu", (("slices", 128),))
     assert p.label == "multiple slices=128 on warp-cpu"
     assert replace(p, backend="numpy").scene_changes() == {"slices": 128}
+
+
+def test_plan_and_render_to_a_loose_budget_and_verify(tmp_path, capsys):
+    """A loose budget on a small built-in scene: plan exits 0 naming the chosen
+    plan; render writes the image, prints the plan and, with --verify, an error
+    measured against a path-traced reference."""
+    assert volgi_main(["plan", "slab", "--max-error", "0.5", "--width", "24",
+                       "--height", "24"]) == 0
+    assert "chosen: " in capsys.readouterr().out
+    out = tmp_path / "slab.npy"
+    assert volgi_main(["render", "slab", "--max-error", "0.5", "--width", "24", "--height", "24",
+                       "--verify", "-q", "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith("plan: ") and "verified: relative L2 " in text
+    img = np.load(out)
+    assert img.shape == (24, 24, 3) and np.isfinite(img).all() and img.max() > 0
+    measured = float(text.split("verified: relative L2 ")[1].split()[0])
+    assert 0.0 <= measured < 1.0
