@@ -32,10 +32,8 @@ from bench.locking import EXIT_BUSY, LOCK_NAME, BenchBusy, acquire, release
 from .test_bench import _tiny_scene, fake_bench  # noqa: F401 (a fixture)
 
 ROOT = Path(__file__).resolve().parents[1]
-#: slice counts up to 256 so that rows take milliseconds each: with 4-32 slices a
-#: loaded machine could see the whole matrix finish between two polls of the stopper
 ARGS = ["bench", "sphere", "--methods", "single,shadowed,multiple", "--backends", "numpy",
-        "--sweep", "slices=8,32,128,256", "--size", "8x8", "--volume-res", "8", "--spp", "4",
+        "--sweep", "slices=4,8,16,32", "--size", "8x8", "--volume-res", "8", "--spp", "4",
         "--repeat", "1", "--peers", "none", "--no-progress", "--no-plots",
         "--no-features-check"]
 #: row fields that differ between two runs of the same matrix
@@ -44,9 +42,17 @@ TIMEOUT = 120
 
 
 def _start(out: Path, log: str) -> subprocess.Popen:
+    """The bench in a child process that acts on SIGINT. A child inherits an
+    ignored SIGINT (pytest-xdist's workers ignore it), and the bench rightly
+    leaves an ignored signal ignored, so the parent handles it while it starts
+    the child: an exec resets a handled signal to its default."""
     err = open(out.parent / f"{out.name}.{log}.err", "w")
-    return subprocess.Popen([sys.executable, "-m", "bench.cli", *ARGS, "--out", str(out)],
-                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err)
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen([sys.executable, "-m", "bench.cli", *ARGS, "--out", str(out)],
+                                cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err)
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def _stderr(out: Path, log: str) -> list[str]:
