@@ -57,8 +57,29 @@ def settings_tuple(settings: dict) -> tuple:
     return tuple(sorted(settings.items()))
 
 
+def _solve(X: np.ndarray, y: np.ndarray) -> np.ndarray:
+    reg = RIDGE * np.eye(X.shape[1])
+    reg[0, 0] = 0.0
+    return np.linalg.solve(X.T @ X + reg, X.T @ y)
+
+
+def held_out_sigma(X: np.ndarray, y: np.ndarray, scenes: list) -> float:
+    """The spread of log error on scenes a fit has not seen: leave each training
+    scene out in turn, predict its rows, and take the RMS of those residuals (an
+    in-sample sigma under-covers new scenes)."""
+    names = np.array(scenes)
+    resid = []
+    for name in sorted(set(scenes)):
+        out = names == name
+        coef = _solve(X[~out], y[~out])
+        resid.append(y[out] - X[out] @ coef)
+    r = np.concatenate(resid)
+    return float(np.sqrt(r @ r / len(r)))
+
+
 def fit_error(rows: list[dict]) -> dict:
-    """One log-linear error model per method from the training rows."""
+    """One log-linear error model per method from the training rows; its sigma
+    from leave-one-scene-out residuals (:func:`held_out_sigma`)."""
     out = {}
     by_method = defaultdict(list)
     for r in rows:
@@ -66,12 +87,9 @@ def fit_error(rows: list[dict]) -> dict:
     for m, rs in by_method.items():
         X = np.array([error_features(stats_of(r), m, settings_tuple(r["settings"])) for r in rs])
         y = np.log(np.maximum([r["rel_l2"] for r in rs], MIN_ERROR))
-        reg = RIDGE * np.eye(X.shape[1])
-        reg[0, 0] = 0.0
-        coef = np.linalg.solve(X.T @ X + reg, X.T @ y)
-        resid = y - X @ coef
-        dof = max(len(y) - X.shape[1], 1)
-        out[m] = {"coef": coef.tolist(), "sigma": float(np.sqrt(resid @ resid / dof)),
+        coef = _solve(X, y)
+        scenes = [r.get("scene", str(i)) for i, r in enumerate(rs)]
+        out[m] = {"coef": coef.tolist(), "sigma": held_out_sigma(X, y, scenes),
                   "mean": X.mean(axis=0).tolist(), "lo": X.min(axis=0).tolist(),
                   "hi": X.max(axis=0).tolist(), "rows": len(rs)}
     return out

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from volgi.error_budget import Plan, choose, load_model, predict_plan
+from volgi.error_budget import Z_UPPER, Plan, choose, load_model, predict_plan
 from volgi.imageio import write_text_atomic
 
 from .contact import pyplot, save_figure
@@ -40,20 +40,20 @@ def _key(method: str, settings: dict) -> tuple:
     return (method, tuple(sorted(settings.items())))
 
 
-def scene_tables(rows: list[dict]) -> dict:
-    """group -> scene -> {(method, settings): row} of the held-out error rows."""
+def scene_tables(rows: list[dict], groups=HELD_OUT) -> dict:
+    """group -> scene -> {(method, settings): row} of the error rows of ``groups``."""
     out = defaultdict(lambda: defaultdict(dict))
     for r in rows:
-        if r["kind"] == "error" and r["group"] in HELD_OUT:
+        if r["kind"] == "error" and r["group"] in groups:
             out[r["group"]][r["scene"]][_key(r["method"], r["settings"])] = r
     return out
 
 
-def pair(model, table: dict, budget: float) -> dict:
+def pair(model, table: dict, budget: float, z_upper: float = Z_UPPER) -> dict:
     """One (scene, budget) pair: the chosen plan and the oracle, both measured."""
     any_row = next(iter(table.values()))
     size = (any_row["width"], any_row["height"], any_row["light_buffer"], any_row["taps"])
-    preds = choose(model, stats_of(any_row), size, budget, "cpu", BACKEND)
+    preds = choose(model, stats_of(any_row), size, budget, "cpu", BACKEND, z_upper=z_upper)
     feasible = [r for r in table.values() if r["rel_l2"] <= budget]
     oracle = min(feasible, key=lambda r: r["seconds"]) if feasible else None
     top = preds[0]
@@ -153,6 +153,31 @@ def report(summary: dict, pairs: list[dict], coverage: float) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: the bounds :func:`z_sweep` tries on the training scenes
+Z_SWEEP = (0.0, 0.5, 0.84, 1.28, 1.64)
+
+
+def z_sweep(model, rows: list[dict]) -> list[dict]:
+    """The decision rule's bound on the *training* scenes, where it is chosen:
+    for each z, how many feasible budgets the chosen plan met and at what cost."""
+    tables = scene_tables(rows, ("calib-train",))["calib-train"]
+    out = []
+    for z in Z_SWEEP:
+        s = summarise([pair(model, t, b, z) for t in tables.values() for b in BUDGETS])
+        out.append({"z": z, **s})
+    return out
+
+
+def sweep_lines(sweep: list[dict]) -> list[str]:
+    lines = ["## The bound, chosen on the training scenes", "",
+             f"`volgi.error_budget.Z_UPPER` = {Z_UPPER}: the most budgets met on calib-train, "
+             "ties to the lower cost.", "",
+             "| z | met / feasible | cost <= 2x oracle | median cost ratio |", "|---|---|---|---|"]
+    lines += [f"| {s['z']} | {s['met']}/{s['feasible']} | {s['cost_within_2x']:.0%} | "
+              f"{s['cost_ratio_median']:.2f} |" for s in sweep]
+    return lines + [""]
+
+
 def evaluate(rows: list[dict], model_path: Path, out: Path) -> dict:
     model = load_model(model_path)
     out.mkdir(parents=True, exist_ok=True)
@@ -167,9 +192,12 @@ def evaluate(rows: list[dict], model_path: Path, out: Path) -> dict:
     points = scatter_points(model, rows)
     cov = interval_coverage(points)
     plot(points, out / PLOT)
-    doc = {"summary": summary, "interval_coverage": cov, "pairs": pairs, "points": points}
+    sweep = z_sweep(model, rows)
+    doc = {"summary": summary, "interval_coverage": cov, "z_sweep": sweep, "pairs": pairs,
+           "points": points}
     write_text_atomic(out / "eval.json", json.dumps(doc, indent=1, default=float))
-    write_text_atomic(out / "report.md", report(summary, pairs, cov))
+    text = report(summary, pairs, cov).split("## Every pair")
+    write_text_atomic(out / "report.md", text[0] + "\n".join(sweep_lines(sweep)) + "\n## Every pair" + text[1])
     for group, s in summary.items():
         a = s["all"]
         print(f"{group}: met {a['met']}/{a['feasible']} feasible pairs ({a['met_fraction']:.0%}), "

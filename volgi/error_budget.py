@@ -17,8 +17,8 @@ bench.planner`` from measured bench rows (the calibration training scenes;
 the held-out scenes are never fitted on). This module only reads them: it is
 part of the leaf core and imports no backend.
 
-:func:`choose` ranks the plans: those whose *upper* error bound (a one-sided 90%
-interval) meets the budget first, cheapest first; then the rest by predicted
+:func:`choose` ranks the plans: those whose *upper* error bound (:data:`Z_UPPER`)
+meets the budget first, cheapest first; then the rest by predicted
 error, so that an impossible budget still names the closest plan.
 """
 from __future__ import annotations
@@ -38,12 +38,14 @@ from .scene_stats import SceneStats
 #: the settings each kind of method is planned over
 SLICES = (32, 64, 128, 256)
 SPP = {"ground_truth": (4, 16, 64, 256, 1024, 4096), "denoised": (1, 4, 16, 64, 256)}
-#: the upper error bound a plan must meet: the one-sided 80% normal quantile of
-#: the log error. Chosen on the training scenes (``python -m bench.planner``
-#: prints the sweep): 0.84 met the most budgets there (70 of 81 feasible pairs,
-#: against 66 at 1.28, where too many feasible budgets were declined)
-Z_UPPER = 0.8416
-#: the interval printed beside a prediction (central 80%)
+#: the upper error bound a plan must meet: predicted log error + Z_UPPER sigma
+#: (sigma from leave-one-scene-out residuals), about a one-sided 70% bound.
+#: Chosen on the training scenes (``python -m bench.planner``'s rows; the sweep in
+#: its report): 0.5 and 0.84 met the most budgets there (68 of 81 feasible
+#: pairs, against 63 at 1.28, which declines too many) and 0.5 cost less
+Z_UPPER = 0.5
+#: the interval printed beside a prediction (central 80%; 88% of the held-out
+#: measured errors fall inside it)
 Z_INTERVAL = 1.2816
 DEVICE_CLASSES = ("cpu", "cuda")
 MODEL_FILE = "error_model.toml"
@@ -242,7 +244,7 @@ def _why(em: ErrorModel, x: np.ndarray, method: str) -> str:
 
 
 def predict_plan(model: Model, stats: SceneStats, plan: Plan, size: tuple,
-                 device: str) -> Optional[Prediction]:
+                 device: str, z_upper: float = Z_UPPER) -> Optional[Prediction]:
     """The prediction of one plan; None where no model covers it."""
     em = model.error.get(plan.method)
     tc = model.time.get((device, plan.backend, plan.method))
@@ -254,7 +256,7 @@ def predict_plan(model: Model, stats: SceneStats, plan: Plan, size: tuple,
     cols = time_columns(stats, plan.method, plan.settings, width, height, light_buffer, taps)
     ms = 1e3 * float(tc @ cols)
     return Prediction(plan, math.exp(mu), math.exp(mu - Z_INTERVAL * em.sigma),
-                      math.exp(mu + Z_INTERVAL * em.sigma), math.exp(mu + Z_UPPER * em.sigma),
+                      math.exp(mu + Z_INTERVAL * em.sigma), math.exp(mu + z_upper * em.sigma),
                       ms, _why(em, x, plan.method))
 
 
@@ -270,7 +272,8 @@ def plans(model: Model, device: str, backend: Optional[str] = None,
 
 
 def choose(model: Model, stats: SceneStats, size: tuple, max_error: float, device: str = "cpu",
-           backend: Optional[str] = None, max_ms: Optional[float] = None) -> list[Prediction]:
+           backend: Optional[str] = None, max_ms: Optional[float] = None,
+           z_upper: float = Z_UPPER) -> list[Prediction]:
     """Every plan's prediction, ranked: those meeting the budget (upper error
     bound <= ``max_error`` and, when given, time <= ``max_ms``) cheapest first,
     then the others by predicted error."""
@@ -278,7 +281,7 @@ def choose(model: Model, stats: SceneStats, size: tuple, max_error: float, devic
         raise MethodError(f"--max-error: expected a positive relative L2 error, got {max_error!r}")
     if max_ms is not None and not (max_ms > 0 and math.isfinite(max_ms)):
         raise MethodError(f"--max-ms: expected a positive time in milliseconds, got {max_ms!r}")
-    preds = [p for p in (predict_plan(model, stats, pl, size, device)
+    preds = [p for p in (predict_plan(model, stats, pl, size, device, z_upper)
                          for pl in plans(model, device, backend)) if p is not None]
     if not preds:
         raise MethodError(f"--device: the error model has no plans for {device}"
