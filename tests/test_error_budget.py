@@ -218,3 +218,13 @@ def test_plan_and_render_to_a_loose_budget_and_verify(tmp_path, capsys):
     assert img.shape == (24, 24, 3) and np.isfinite(img).all() and img.max() > 0
     measured = float(text.split("verified: relative L2 ")[1].split()[0])
     assert 0.0 <= measured < 1.0
+
+
+def test_a_bad_error_model_file_is_named_in_one_line(tmp_path, capsys):
+    bad = tmp_path / "model.toml"
+    bad.write_text("x = [")
+    for path, words in ((bad, "expected error and time tables"),
+                        (tmp_path / "none.toml", "no such error model")):
+        assert volgi_main(["plan", "slab", "--max-error", "0.1", "--error-model", str(path)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and str(path) in err[0] and words in err[0]

@@ -203,15 +203,15 @@ def _parse(doc: dict) -> Model:
 
 def load_model(path=None) -> Model:
     """The shipped model (``volgi/data/error_model.toml``) or the file ``path``."""
+    where = f"volgi/data/{MODEL_FILE}" if path is None else str(path)
     try:
         if path is None:
             text = resources.files("volgi").joinpath("data", MODEL_FILE).read_text()
-            where = f"volgi/data/{MODEL_FILE}"
         else:
-            text, where = open(path, encoding="utf-8").read(), str(path)
+            text = open(path, encoding="utf-8").read()
         return _parse(tomllib.loads(text))
     except FileNotFoundError:
-        raise MethodError(f"{MODEL_FILE}: no error model found; make one with "
+        raise MethodError(f"{where}: no such error model; make one with "
                           "`python -m bench.planner`") from None
     except (tomllib.TOMLDecodeError, KeyError, TypeError, ValueError) as exc:
         raise MethodError(f"{where}: expected error and time tables of coefficients "
