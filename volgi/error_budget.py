@@ -37,12 +37,15 @@ from .scene_stats import SceneStats
 
 #: the settings each kind of method is planned over
 SLICES = (32, 64, 128, 256)
-SPP = {"ground_truth": (4, 16, 64, 256, 1024, 4096), "denoised": (1, 4, 16, 64, 256)}
+#: factor-2 steps, so that a plan one step more careful than the oracle costs
+#: about 2x, not 4x
+SPP = {"ground_truth": (4, 8, 16, 32, 64, 128, 256, 512, 1024, 2048, 4096),
+       "denoised": (1, 2, 4, 8, 16, 32, 64, 128, 256)}
 #: the upper error bound a plan must meet: predicted log error + Z_UPPER sigma
 #: (sigma from leave-one-scene-out residuals), about a one-sided 70% bound.
 #: Chosen on the training scenes (``python -m bench.planner``'s rows; the sweep in
-#: its report): 0.5 and 0.84 met the most budgets there (68 of 81 feasible
-#: pairs, against 63 at 1.28, which declines too many) and 0.5 cost less
+#: its report): 0.5 and 0.84 met the most budgets there (67 of 81 feasible
+#: pairs, against 65 at 1.28, which declines too many) and 0.5 cost less
 Z_UPPER = 0.5
 #: the interval printed beside a prediction (central 80%; 88% of the held-out
 #: measured errors fall inside it)
