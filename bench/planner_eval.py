@@ -18,7 +18,6 @@ Written to ``report.md``, ``eval.json`` and the predicted-against-measured plot
 from __future__ import annotations
 
 import json
-import math
 from collections import defaultdict
 from pathlib import Path
 
