@@ -124,7 +124,7 @@ def interval_coverage(points: list[dict]) -> float:
     return float(np.mean([p["lo"] <= p["measured"] <= p["hi"] for p in points]))
 
 
-def report(summary: dict, pairs: list[dict], coverage: float) -> str:
+def report(summary: dict, pairs: list[dict], coverage: float, sweep: list[dict]) -> str:
     lines = ["# Error-budget planner on held-out scenes", "",
              "Made by `python -m bench.planner --results bench/results/planner` "
              "(rows: `python -m bench.planner_rows`).", ""]
@@ -142,7 +142,7 @@ def report(summary: dict, pairs: list[dict], coverage: float) -> str:
               "`bench.metrics.noise_rel_l2`) cannot be resolved: the measured error of a plan "
               "there is mostly the reference's noise.", "",
               f"Measured error inside the predicted 80% interval: {coverage:.0%} of held-out "
-              "(scene, method, setting) points.", "", "## Every pair", "",
+              "(scene, method, setting) points.", ""] + sweep_lines(sweep) + ["## Every pair", "",
               "| scene | budget | chosen | measured | oracle | cost ratio |", "|---|---|---|---|---|---|"]
     for p in pairs:
         ch = p.get("chosen") or f"declined (closest {p['closest']})"
@@ -195,8 +195,7 @@ def evaluate(rows: list[dict], model_path: Path, out: Path) -> dict:
     doc = {"summary": summary, "interval_coverage": cov, "z_sweep": sweep, "pairs": pairs,
            "points": points}
     write_text_atomic(out / "eval.json", json.dumps(doc, indent=1, default=float))
-    text = report(summary, pairs, cov).split("## Every pair")
-    write_text_atomic(out / "report.md", text[0] + "\n".join(sweep_lines(sweep)) + "\n## Every pair" + text[1])
+    write_text_atomic(out / "report.md", report(summary, pairs, cov, sweep))
     for group, s in summary.items():
         a = s["all"]
         print(f"{group}: met {a['met']}/{a['feasible']} feasible pairs ({a['met_fraction']:.0%}), "

@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -44,6 +43,7 @@ from volgi.transfer_functions import prepare_medium
 from .calibrate import DEFAULT_MAX_DEPTH, DEFAULT_SPP
 from .calibration_fit import load_targets
 from .calibration_sets import SOURCES, resolve_groups
+from .timing import benchmark
 
 ERROR_GROUPS = "calib-train,calib-test,builtin"
 TIME_SIZES = (32, 64, 128)
@@ -104,10 +104,11 @@ def error_rows(target, methods, log) -> list[dict]:
 def seconds_of(sc, med, m, s, b) -> float:
     """The median of :data:`REPEATS` renders after a warm-up, or the warm-up
     alone where it took over :data:`LONG_S` (nothing left to compile by then)."""
-    first = render_plan(sc, med, m, s, b)[1]
-    if first > LONG_S:
-        return first
-    return statistics.median(render_plan(sc, med, m, s, b)[1] for _ in range(REPEATS))
+    call = lambda: render_plan(sc, med, m, s, b)     # noqa: E731
+    warm = benchmark(call, 0)
+    if warm.first_s > LONG_S:
+        return warm.first_s
+    return benchmark(call, REPEATS, warmup=0).median_s
 
 
 def time_rows(scene, methods, log) -> list[dict]:

@@ -13,7 +13,6 @@ import time
 
 from bench.metrics import noise_rel_l2
 from bench.reference_cache import reference_image
-from skimage.metrics import normalized_root_mse
 
 from .error_budget import DEVICE_CLASSES, Prediction, choose, load_model
 from .errors import MethodError
@@ -117,6 +116,7 @@ def check_budget_flags(args) -> None:
 def verify(scene, medium, image, pred: Prediction, budget: float) -> str:
     """The real error against a path-traced reference converged until its own
     noise is a quarter of the budget (or :data:`VERIFY_MAX_SPP` samples)."""
+    from skimage.metrics import normalized_root_mse   # 0.6 s of scipy.stats: not at start-up
     ref = reference_image(scene, "pathtrace", "warp", spp=VERIFY_MAX_SPP, medium=medium,
                           target_rel_error=budget / 4)
     err = float(normalized_root_mse(ref.image, image))
