@@ -53,7 +53,10 @@ from .reference_cache import DEFAULT_CACHE_DIR, reference_image
 #: octaves; unit coefficients of the energy-consistent buffer), so that the
 #: command gives the same fit whatever the shipped defaults are
 PRIOR = {"octaves": {"a": 0.5, "b": 0.5, "c": 0.5, "q": 1.0, "octaves": 6},
-         "multiple_ec": {"gain": 1.0, "c_s": 1.0, "c_r": 1.0}}
+         "multiple_ec": {"gain": 1.0, "c_s": 1.0, "c_r": 1.0},
+         # the physical values: in-scattering (F+ + F-) / (2 pi), a hemisphere's
+         # diffusivity 2, the back-scattered share (1 - g) / 2
+         "two_stream": {"gain": 1.0, "c_d": 2.0, "c_b": 0.999, "c_a": 0.5}}
 
 OPTIMIZERS = ("lbfgs", "adam")
 #: per-scene term of the training loss, from the squared relative L2 ``e^2``

@@ -163,7 +163,7 @@ def reference_image(scene, medium, method, backend, frames):
 
 
 #: the methods timed, and which of them get the full sampler x precision sweep
-METHODS = ("shadowed", "multiple", "octaves", "multiple_ec")
+METHODS = ("shadowed", "multiple", "octaves", "multiple_ec", "two_stream")
 FULL_SWEEP = ("shadowed", "multiple")
 INDIRECT = ("multiple", "multiple_ec")
 

@@ -38,7 +38,7 @@ from .metrics import noise_rel_l2, rel_l2
 from .timing import time_render
 
 RIVAL_SPP = (1, 2, 4, 8, 16, 64)
-FAST = ("shadowed", "multiple", "octaves", "multiple_ec")
+FAST = ("shadowed", "multiple", "octaves", "multiple_ec", "two_stream")
 
 
 def timed(fn, backend: str, repeat: int) -> tuple:
@@ -81,7 +81,8 @@ def summarise(scenes: dict, target: float) -> dict:
     out = {}
     for name, d in scenes.items():
         rival = fastest_within(d["rows"], ("pathtrace_oidn",), target)
-        fast = fastest_within(d["rows"], ("octaves", "multiple_ec", "multiple"), target)
+        fast = fastest_within(d["rows"], ("octaves", "multiple_ec", "two_stream", "multiple"),
+                              target)
         best = {m: min((r["rel_l2"] for r in d["rows"] if r.get("method") == m
                         and "rel_l2" in r), default=None) for m in FAST + ("pathtrace_oidn",)}
         out[name] = dict(target=target, rival=rival, fast=fast, best_error=best,

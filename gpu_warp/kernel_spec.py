@@ -45,10 +45,12 @@ class LightModel(enum.Enum):
     KNISS = "kniss"             # LightState: direct (and Kniss's indirect) light
     OCTAVES = "octaves"         # OctaveLight: optical depth; N octaves summed at lookup
     SCATTERED = "scattered"     # ScatteredLight: direct + light scattered out of it
+    TWO_STREAM = "two_stream"   # TwoStreamLight: direct, its forward peak, two diffuse fluxes
 
 
 #: method -> its light model (every other slicer method: Kniss's light buffer)
-LIGHT_MODELS = {"octaves": LightModel.OCTAVES, "multiple_ec": LightModel.SCATTERED}
+LIGHT_MODELS = {"octaves": LightModel.OCTAVES, "multiple_ec": LightModel.SCATTERED,
+                "two_stream": LightModel.TWO_STREAM}
 
 
 class Emission(enum.Enum):

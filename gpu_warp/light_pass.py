@@ -34,7 +34,7 @@ class LightPass:
     def __init__(self, rd, scene: Scene, fuse=(16, 8), scan_chunk=None):
         k = rd.spec
         self.rd, self.scan, self.fused, self.fused_ok = rd, None, None, True
-        if rd.version == 3 and k.light:
+        if rd.version == 3 and k.light and not rd.two_stream:
             self.scan = LightScan(k, rd.n + 1, rd.Q, rd.device, scan_chunk)
             if k.indirect:                       # the halo for the built scene's blur
                 fc, _ = setup_frame(scene, rd.medium, rd.n)
@@ -57,6 +57,8 @@ class LightPass:
         k, n = self.rd.spec, self.rd.n
         if not k.light:
             return 0
+        if self.rd.two_stream:
+            return 1
         if self.scan is not None and (self.fused is None or self.fused_ok):
             return self.scan.launches + (1 + self.fused.launches if self.fused else 0)
         return 2 + n if k.indirect else 1
@@ -65,6 +67,9 @@ class LightPass:
         rd = self.rd
         k, kn, dev = rd.spec, rd.kernels, rd.device
         if not k.light:
+            return
+        if rd.two_stream:
+            rd.launch_two_stream()
             return
         if self.scan is not None and (self.fused is None or self.fused_ok):
             self.scan.launch(rd.fcs, rd.sigma, rd.texels, rd.D)

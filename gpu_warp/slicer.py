@@ -64,8 +64,9 @@ from .kernel_spec import (Emission, KernelSpec, LightModel, build_once, buffer_d
                           modelled)
 from .light_buffer import (make_draw_slice_light_view_kernel, make_sweep_light_buffer_kernel,
                            tap_offsets)
-from .light_models import (ModelParams, initial_light, make_direct, make_in_scattered,
-                           make_next_slice_kernel, make_next_slices_kernel, model_consts,
+from .light_models import (ModelParams, flux_phase_table_kernel, initial_light, make_direct,
+                           make_in_scattered, make_next_slice_kernel, make_next_slices_kernel,
+                           make_two_stream_fluxes_kernel, model_consts,
                            octave_phase_table_kernel)
 from .light_pass import LightPass
 from .medium_grid import MediumGrid, sigma_sampler, upload_medium
@@ -265,13 +266,18 @@ class HalfAngleRenderer:
                                     shadow_volume=self.shadow_volume,
                                     octaves=(self.params or {}).get("octaves", 0))
         kniss, octaves = k.light_model == LightModel.KNISS, k.light_model == LightModel.OCTAVES
+        self.two_stream = k.light and k.light_model == LightModel.TWO_STREAM
         self.kernels = dict(draw_slice=make_draw_slice_kernel(k),
                             draw_slices=make_draw_slices_kernel(k),
-                            composite_result=make_composite_result_kernel(k),
-                            draw_slice_light_view=(make_draw_slice_light_view_kernel(k) if kniss
-                                                   else make_next_slice_kernel(k)),
-                            sweep_light_buffer=(make_next_slices_kernel(k) if octaves
-                                                else make_sweep_light_buffer_kernel(k)))
+                            composite_result=make_composite_result_kernel(k))
+        if self.two_stream:      # every slot at once, whatever the version
+            self.kernels["two_stream_fluxes"] = make_two_stream_fluxes_kernel(k)
+        else:
+            self.kernels.update(
+                draw_slice_light_view=(make_draw_slice_light_view_kernel(k) if kniss
+                                       else make_next_slice_kernel(k)),
+                sweep_light_buffer=(make_next_slices_kernel(k) if octaves
+                                    else make_sweep_light_buffer_kernel(k)))
         self.grid = upload_medium(medium, device, features)
         self.sigma, self.sampler_note = sigma_sampler(self.grid, medium, device, r.sampler)
         self.medium, self.scene = medium, scene
@@ -291,8 +297,9 @@ class HalfAngleRenderer:
 
     def _light_slots(self) -> int:
         """Slots of the light buffers: a ping-pong pair (version 1), or one per
-        slice plus the light that leaves the last (versions 2 and 3)."""
-        return 2 if self.version == 1 else self.n + 1
+        slice plus the light that leaves the last (versions 2 and 3, and
+        ``two_stream``, whose fluxes need the whole ray before the first slice)."""
+        return 2 if self.version == 1 and not self.two_stream else self.n + 1
 
     def _allocate_buffers(self, dtype):
         z = lambda shape, dt: wp.zeros(shape, dtype=dt, device=self.device)  # noqa: E731
@@ -300,16 +307,21 @@ class HalfAngleRenderer:
         self.tap_prop = z((n, K, 2), float)                 # (N, K, 2) blur offsets, texels
         self.tap_lookup = z((n, K, 2), float)
         self.D = z((slots, self.Q, self.CH), dtype) if self.spec.light else z((1, 1, 1), dtype)
-        self.I = z((slots, self.Q, 3), dtype) if self.spec.indirect else z((1, 1, 3), dtype)
+        # two_stream: the flux with the light, against it, and the forward peak
+        i_slots = 3 * slots if self.two_stream else slots
+        self.I = z((i_slots, self.Q, 3), dtype) if self.spec.indirect else z((1, 1, 3), dtype)
         self.models = z(1, ModelParams)                    # the model's coefficients
-        self.phase_table = z((self.P, self.spec.octaves) if self._octave_phases() else (1, 1),
-                             float)                         # (P, N) phase per pixel and octave
+        # (P, N) phase per pixel and octave; two_stream: (P, 2), per flux
+        cols = 2 if self.two_stream else self.spec.octaves
+        self.phase_table = z((self.P, cols) if self._pixel_phases() else (1, 1), float)
         self.C = z((self.P, 3), dtype)                     # eye colour
         self.T = z((self.P, self.CHE), dtype)              # eye transmittance
         self.image = z(self.P, wp.vec3)
 
-    def _octave_phases(self) -> bool:
-        return self.spec.light_model == LightModel.OCTAVES and self.spec.anisotropic
+    def _pixel_phases(self) -> bool:
+        """A per-pixel phase table: the octaves' or the two fluxes'."""
+        return self.spec.anisotropic and (self.two_stream or
+                                          self.spec.light_model == LightModel.OCTAVES)
 
     # -- per frame -----------------------------------------------------------
 
@@ -349,7 +361,10 @@ class HalfAngleRenderer:
     def _setup_eye_rays(self):
         wp.launch(setup_eye_rays_kernel, dim=self.P, device=self.device,
                   inputs=[self.fcs, self.eye])
-        if self._octave_phases():
+        if self._pixel_phases() and self.two_stream:
+            wp.launch(flux_phase_table_kernel, dim=self.P, device=self.device,
+                      inputs=[self.fcs, self.phase, self.models, self.phase_table])
+        elif self._pixel_phases():
             wp.launch(octave_phase_table_kernel, dim=self.phase_table.shape, device=self.device,
                       inputs=[self.fcs, self.phase, self.models, self.phase_table])
 
@@ -371,21 +386,32 @@ class HalfAngleRenderer:
         light_pass = light_pass and self.spec.light
         self.C.zero_()
         self.T.fill_(1.0)
-        if light_pass:
+        if self.two_stream:
+            self.launch_two_stream()
+        elif light_pass:
             initial_light(self.spec, self.D, self.I)
         for i in range(self.n):
-            slot = i % 2 if light_pass else 0
+            slot = i if self.two_stream else (i % 2 if light_pass else 0)
             wp.launch(kn["draw_slice"], dim=self.P, device=dev,
                       inputs=[self.fcs, self.phase, i, slot] + self._eye_args() + [self.C, self.T])
             if recorder is not None:
                 recorder.eye(self.C, self.T)
-            if light_pass:
+            if self.two_stream:
+                if recorder is not None:
+                    recorder.light(self.D, None, i + 1)
+            elif light_pass:
                 wp.launch(kn["draw_slice_light_view"], dim=self.Q, device=dev,
                           inputs=self.light_args(i, slot, 1 - slot))
                 if recorder is not None:
                     recorder.light(self.D, self.I, 1 - slot)
         wp.launch(kn["composite_result"], dim=self.P, device=dev,
                   inputs=[self.fcs, self.C, self.T, self.image])
+
+    def launch_two_stream(self):
+        """``two_stream``: one thread per texel solves its whole light ray."""
+        wp.launch(self.kernels["two_stream_fluxes"], dim=self.Q, device=self.device,
+                  inputs=[self.fcs, self.sigma, self.grid, self.texels, self.D, self.I,
+                          self.models])
 
     def _launch_sweeps(self):
         """Versions 2 and 3: the light volume (:class:`gpu_warp.light_pass.LightPass`),
@@ -481,7 +507,7 @@ class _Recorder:
         if self._on(self.light_key):
             self.out.setdefault(self.light_key, []).append(
                 D.numpy()[slot].astype(np.float32).reshape(*self.R, -1))
-        if I.shape[1] > 1 and self._on("indirect_buffer"):
+        if I is not None and I.shape[1] > 1 and self._on("indirect_buffer"):
             self.out.setdefault("indirect_buffer", []).append(
                 I.numpy()[slot].astype(np.float32).reshape(*self.R, 3))
 

@@ -41,6 +41,16 @@ PARAMS: dict[str, tuple[ParamInfo, ...]] = {
         ParamInfo("c_r", 0.0, 10.0, "blur radius in units of the diffusion length "
                   "sqrt(2 ds / (3 sigma_s (1 - g))) per slice"),
     ),
+    "two_stream": (
+        ParamInfo("gain", 0.0, 10.0, "share of the diffuse fluxes' in-scattering the eye "
+                  "sees ((F+ + F-) / (2 pi) at 1)"),
+        ParamInfo("c_d", 0.1, 10.0, "diffusivity: the diffuse fluxes' path length per unit "
+                  "depth (2 for a hemisphere of isotropic radiance)"),
+        ParamInfo("c_b", 0.0, 1.0, "share of the direct light's scattering sent back, in units "
+                  "of (1 - g) / 2"),
+        ParamInfo("c_a", 0.0, 1.0, "anisotropy the diffuse fluxes keep: the eye sees each "
+                  "through the phase function with g c_a"),
+    ),
 }
 
 

@@ -140,6 +140,10 @@ METHODS: dict[str, MethodInfo] = {m.name: m for m in (
                light_pass=True, indirect=True, reference="pathtrace",
                entry={"cpu": _HALF_ANGLE["cpu"], "warp": "gpu_warp.slicer:render_half_angle"},
                sweep=_SLICER_KEYS + ("light_buffer", "taps", "jitter")),
+    MethodInfo("two_stream", "shadows + multiple scattering as two diffuse fluxes along each "
+               "light ray, one with the light and one against it (solved per ray)", "slicer",
+               lit=True, light_pass=True, indirect=True, reference="pathtrace",
+               entry=_HALF_ANGLE, sweep=_SLICER_KEYS + ("light_buffer",)),
     MethodInfo("shadow_volume", "shadows from a light-attenuation volume swept first",
                "slicer", lit=True, light_pass=True, indirect=False,
                reference="raymarch_single", entry=_SHADOW_VOLUME,
