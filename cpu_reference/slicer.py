@@ -45,6 +45,7 @@ from .frame import Frame, setup_frame
 from .geometry import eye_rays_on_slice, ray_forward
 from .light_buffer import LightState
 from .light_models import initial_light
+from .two_stream import initial_two_stream
 from .sampling import sample_albedo, trilinear
 from .shading import P_INDIRECT, surface_shading
 from .transfer import slice_opacity
@@ -148,7 +149,8 @@ def render_half_angle_array(B: Backend, scene: Scene, medium: GridMedium, method
     T = xp.ones((P, ce), dtype=B.dtype, device=B.device)                   # eye transmittance
     light = None
     if use_light and method in MODEL_PARAMS:
-        light = initial_light(B, F, method, cl, model_params(method, params), scene)
+        init = initial_two_stream if method == "two_stream" else initial_light
+        light = init(B, F, method, cl, model_params(method, params), scene)
     elif use_light:
         Q = F.light.res_u * F.light.res_v
         light = LightState(xp.ones((Q, cl), dtype=B.dtype, device=B.device),

@@ -55,7 +55,7 @@ from .medium_grid import MediumGrid
 from .phase import PhaseParams, eval_phase_warp, lobe_shape64, phase_eval_terms
 from .sampling import bilinear3, make_sample_albedo, sample_sigma, store
 from .shading import P_INDIRECT
-from .transfer import make_slice_opacity, opacity3
+from .transfer import make_slice_opacity
 
 wp = init_warp()
 
@@ -110,20 +110,9 @@ def model_consts(method: str, params, phase: PhaseSpec) -> ModelParams:
     for name in ("c", "c_a"):
         if name in P:
             setattr(m, name, float(P[name]))
-    g = mean_cosine(phase)
-    m.one_minus_g = 1.0 - g
-    if method == "two_stream":
-        f, g_rest = delta_scaling(g)
-        m.peak, m.one_minus_g_rest = f, 1.0 - g_rest
-        m.back = min(max(0.5 * (1.0 - g_rest), 0.0), 1.0) * float(P["c_b"])
+    m.one_minus_g = 1.0 - mean_cosine(phase)
     return m
 
-
-def delta_scaling(g: float):
-    """The delta-Eddington split (:func:`cpu_reference.light_models.delta_scaling`):
-    the forward peak ``f = max(g, 0)^2`` and the mean cosine of the rest."""
-    f = max(g, 0.0) ** 2
-    return f, (g - f) / (1.0 - f) if f < 1.0 else 0.0
 
 
 def initial_light(k: KernelSpec, D, I):
@@ -424,151 +413,3 @@ def make_next_slices_kernel(k: KernelSpec):
                                          fc.extinction, fc.ds_light)
 
     return next_slices_kernel
-
-
-# --- two_stream: the fluxes of every slice boundary, per light ray ------------------
-
-@wp.kernel(enable_backward=False)
-def flux_phase_table_kernel(fcs: wp.array(dtype=FrameConsts), phase: PhaseParams,
-                            models: wp.array(dtype=ModelParams),
-                            table: wp.array2d(dtype=float)):
-    """``(P, 2)`` phase, with ``c_a`` of the anisotropy, of every pixel's ray for
-    light with the sun and against it
-    (:func:`cpu_reference.light_models.flux_phase_table`); once per frame."""
-    p = wp.tid()
-    mu, one_minus_mu, one_plus_mu = pixel_cosine_terms(fcs[0], p)
-    lobe = scaled_phase(phase, models[0].c_a)
-    table[p, 0] = phase_eval_terms(lobe, mu, one_minus_mu, one_plus_mu)
-    table[p, 1] = phase_eval_terms(lobe, -mu, one_plus_mu, one_minus_mu)
-
-
-@wp.func
-def scaled_medium(sig: wp.vec3, albedo: wp.vec3, f: float):
-    """Extinction and albedo once the forward peak counts as unscattered:
-    ``sigma_t (1 - albedo f)``, ``albedo (1 - f) / (1 - albedo f)``."""
-    keep = wp.vec3(1.0) - albedo * f
-    return wp.cw_mul(sig, keep), wp.cw_div(albedo * (1.0 - f), keep)
-
-
-@wp.func
-def layer_terms(sigma_t: float, albedo: float, ds: float, one_minus_g: float, c_d: float):
-    """Diffuse reflectance and transmittance of one slice in the two-stream
-    equations (:func:`cpu_reference.light_models.layer_terms`), one channel."""
-    sigma_s = sigma_t * albedo
-    back = 0.5 * c_d * sigma_s * one_minus_g
-    g1 = c_d * (sigma_t - sigma_s) + back
-    k2 = (g1 - back) * (g1 + back)
-    th = float(0.0)
-    k = float(0.0)
-    if k2 * (ds * ds) < 1.0e-8:
-        th = ds * (1.0 - k2 * (ds * ds) / 3.0)
-    else:
-        k = wp.sqrt(k2)
-        th = wp.tanh(k * ds) / k
-    e = wp.exp(-k * ds)
-    sech = 2.0 * e / (1.0 + e * e)
-    den = 1.0 + g1 * th
-    return back * th / den, sech / den
-
-
-@build_once
-def make_two_stream_layer(k: KernelSpec):
-    """Build ``two_stream_layer``: slice ``i`` of texel ``q``'s light ray (zero
-    medium outside the box): its true and delta-scaled opacity, and per
-    channel ``R``, ``T`` and the scattering of the light ``Dp`` reaching it."""
-    sample_albedo = make_sample_albedo(k.het_albedo)
-
-    @wp.func
-    def two_stream_layer(fc: FrameConsts, mp: ModelParams, sigma: k.sigma_type,
-                         medium: MediumGrid, tex: LightTexels, q: int, i: int, Dp: wp.vec3):
-        rng = tex.slice_range[q]
-        sig = wp.vec3(0.0)
-        alb = wp.vec3(0.0)
-        if i >= rng[0] and i <= rng[1]:
-            g = tex.g0[q] + float(slice_offset(fc, i)) * tex.gs[q]
-            s0 = sample_sigma(sigma, g[0], g[1], g[2])
-            sig = wp.vec3(s0)
-            if wp.static(k.chromatic):
-                sig = s0 * fc.extinction
-            alb = sample_albedo(medium.albedo, fc.albedo_const, g)
-        sig_p, alb_p = scaled_medium(sig, alb, mp.peak)
-        ds = fc.ds_light
-        R = wp.vec3(0.0)
-        T = wp.vec3(0.0)
-        for c in range(3):
-            r, t = layer_terms(sig_p[c], alb_p[c], ds, mp.one_minus_g_rest, mp.c_d)
-            R[c] = r
-            T[c] = t
-        alpha_p = opacity3(sig_p * ds)
-        scattered = wp.cw_mul(wp.cw_mul(alb_p, Dp), alpha_p)
-        return opacity3(sig * ds), alpha_p, R, T, scattered
-
-    return two_stream_layer
-
-
-@build_once
-def make_two_stream_fluxes_kernel(k: KernelSpec):
-    """Build ``two_stream_fluxes_kernel``: one thread per texel solves its light
-    ray (:func:`cpu_reference.light_models.two_stream_fluxes` with
-    ``solve_two_stream``). ``D``: the direct light of every slot; ``I``: three
-    runs of ``N + 1`` slots, the flux with the light, the flux against it, the
-    forward peak. The sweep with the light leaves ``U`` and ``Rt`` in the two
-    flux slots; the sweep against it reads them back and overwrites them with
-    the fluxes (recomputing each slice's ``R``, ``T`` and sources), so it
-    needs no scratch memory."""
-    LDT, CH = k.light_dtype, k.light_channels
-    layer = make_two_stream_layer(k)
-
-    @wp.kernel(enable_backward=False, module="unique")
-    def two_stream_fluxes_kernel(fcs: wp.array(dtype=FrameConsts), sigma: k.sigma_type,
-                                 medium: MediumGrid, tex: LightTexels,
-                                 D: wp.array3d(dtype=LDT), I: wp.array3d(dtype=LDT),
-                                 models: wp.array(dtype=ModelParams)):
-        q = wp.tid()
-        fc = fcs[0]
-        mp = models[0]
-        n = D.shape[0] - 1
-        up0 = n + 1
-        pk0 = 2 * (n + 1)
-        Dv = wp.vec3(1.0)
-        Dp = wp.vec3(1.0)
-        U = wp.vec3(0.0)
-        Rt = wp.vec3(0.0)
-        for i in range(n):
-            for c in range(3):
-                store(I, i, q, c, U[c])
-                store(I, up0 + i, q, c, Rt[c])
-                store(I, pk0 + i, q, c, Dp[c] - Dv[c])
-            for c in range(wp.static(CH)):
-                store(D, i, q, c, Dv[c])
-            alpha, alpha_p, R, T, sc = layer(fc, mp, sigma, medium, tex, q, i, Dp)
-            for c in range(3):
-                inv = 1.0 / (1.0 - R[c] * Rt[c])
-                U[c] = T[c] * (U[c] + Rt[c] * (sc[c] * mp.back)) * inv + sc[c] * (1.0 - mp.back)
-                Rt[c] = R[c] + T[c] * T[c] * Rt[c] * inv
-            Dp = wp.cw_mul(Dp, wp.vec3(1.0) - alpha_p)
-            Dv = wp.cw_mul(Dv, wp.vec3(1.0) - alpha)
-        for c in range(3):
-            store(I, n, q, c, U[c])
-            store(I, up0 + n, q, c, 0.0)
-            store(I, pk0 + n, q, c, Dp[c] - Dv[c])
-        for c in range(wp.static(CH)):
-            store(D, n, q, c, Dv[c])
-        F_up = wp.vec3(0.0)
-        for j in range(n):
-            i = n - 1 - j
-            Dpi = wp.vec3(float(I[pk0 + i, q, 0]), float(I[pk0 + i, q, 1]),
-                          float(I[pk0 + i, q, 2]))
-            Dvi = wp.vec3(float(D[i, q, 0]))
-            if wp.static(CH == 3):
-                Dvi = wp.vec3(float(D[i, q, 0]), float(D[i, q, 1]), float(D[i, q, 2]))
-            alpha, alpha_p, R, T, sc = layer(fc, mp, sigma, medium, tex, q, i, Dpi + Dvi)
-            for c in range(3):
-                Ui = float(I[i, q, c])
-                Rti = float(I[up0 + i, q, c])
-                inv = 1.0 / (1.0 - R[c] * Rti)
-                F_up[c] = (T[c] * F_up[c] + R[c] * Ui + sc[c] * mp.back) * inv
-                store(I, i, q, c, Ui + Rti * F_up[c])
-                store(I, up0 + i, q, c, F_up[c])
-
-    return two_stream_fluxes_kernel

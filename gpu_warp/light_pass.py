@@ -22,6 +22,7 @@ from .kernel_spec import LightModel
 from .light_fused import FusedIndirect
 from .light_models import initial_light
 from .light_scan import LightScan
+from .two_stream import initial_two_stream
 
 wp = init_warp()
 
@@ -69,7 +70,7 @@ class LightPass:
         if not k.light:
             return
         if rd.two_stream:
-            rd.launch_two_stream()
+            initial_two_stream(rd)
             return
         if self.scan is not None and (self.fused is None or self.fused_ok):
             self.scan.launch(rd.fcs, rd.sigma, rd.texels, rd.D)

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from volgi.errors import MethodError
 from volgi.features import Features
 from volgi.medium import GridMedium
@@ -94,3 +96,32 @@ def run_method(entry, scene: Scene, medium: GridMedium, method: str, backend: st
     extra = {} if params is None else {"params": params}
     return entry(scene, medium, device, features, method=method, trace=trace,
                  progress=progress, **extra, **options)
+
+
+class StageRecorder:
+    """Stage buffers per slice of a slicer frame (kernel version 1), with the
+    keys and layout of :class:`cpu_reference.slicer._Recorder`."""
+
+    def __init__(self, trace, hw, res_v, res_u, light_key="light_buffer"):
+        self.want = set(trace or ())
+        self.hw, self.R = hw, (res_v, res_u)
+        self.light_key = light_key          # optical_depth: the octaves' light buffer
+        self.out = {}
+
+    def _on(self, key):
+        return "all" in self.want or key in self.want
+
+    def eye(self, C, T):
+        if self._on("eye_buffer"):
+            H, W = self.hw
+            self.out.setdefault("eye_buffer", []).append(
+                (C.numpy().astype(np.float32).reshape(H, W, -1),
+                 T.numpy().astype(np.float32).reshape(H, W, -1)))
+
+    def light(self, D, I, slot):
+        if self._on(self.light_key):
+            self.out.setdefault(self.light_key, []).append(
+                D.numpy()[slot].astype(np.float32).reshape(*self.R, -1))
+        if I is not None and I.shape[1] > 1 and self._on("indirect_buffer"):
+            self.out.setdefault("indirect_buffer", []).append(
+                I.numpy()[slot].astype(np.float32).reshape(*self.R, 3))

@@ -64,17 +64,18 @@ from .kernel_spec import (Emission, KernelSpec, LightModel, build_once, buffer_d
                           modelled)
 from .light_buffer import (make_draw_slice_light_view_kernel, make_sweep_light_buffer_kernel,
                            tap_offsets)
-from .light_models import (ModelParams, flux_phase_table_kernel, initial_light, make_direct,
-                           make_in_scattered, make_next_slice_kernel, make_next_slices_kernel,
-                           make_two_stream_fluxes_kernel, model_consts,
+from .light_models import (ModelParams, initial_light, make_direct, make_in_scattered,
+                           make_next_slice_kernel, make_next_slices_kernel, model_consts,
                            octave_phase_table_kernel)
 from .light_pass import LightPass
 from .medium_grid import MediumGrid, sigma_sampler, upload_medium
-from .methods import render_with_renderer
+from .methods import StageRecorder, render_with_renderer
 from .phase import PhaseParams, phase_eval_terms, phase_params
 from .sampling import make_sample_albedo, sample_sigma, trilinear
 from .shading import P_INDIRECT, surface_shading
 from .transfer import make_slice_opacity
+from .two_stream import (flux_phase_table_kernel, initial_two_stream,
+                         make_two_stream_fluxes_kernel, two_stream_consts)
 
 wp = init_warp()
 
@@ -332,6 +333,8 @@ class HalfAngleRenderer:
         wp.copy(self.fcs, wp.array([fc], dtype=FrameConsts, device="cpu"))
         if self.params is not None:
             mc = model_consts(self.method, self.params, scene.medium.phase)
+            if self.two_stream:
+                mc = two_stream_consts(mc, self.params, scene.medium.phase)
             wp.copy(self.models, wp.array([mc], dtype=ModelParams, device="cpu"))
         if self.spec.indirect:
             prop = self.tap_table(scene, fc)
@@ -361,11 +364,10 @@ class HalfAngleRenderer:
     def _setup_eye_rays(self):
         wp.launch(setup_eye_rays_kernel, dim=self.P, device=self.device,
                   inputs=[self.fcs, self.eye])
-        if self._pixel_phases() and self.two_stream:
-            wp.launch(flux_phase_table_kernel, dim=self.P, device=self.device,
-                      inputs=[self.fcs, self.phase, self.models, self.phase_table])
-        elif self._pixel_phases():
-            wp.launch(octave_phase_table_kernel, dim=self.phase_table.shape, device=self.device,
+        if self._pixel_phases():
+            table = flux_phase_table_kernel if self.two_stream else octave_phase_table_kernel
+            wp.launch(table, dim=self.P if self.two_stream else self.phase_table.shape,
+                      device=self.device,
                       inputs=[self.fcs, self.phase, self.models, self.phase_table])
 
     def _launch_frame(self, recorder=None):
@@ -387,7 +389,7 @@ class HalfAngleRenderer:
         self.C.zero_()
         self.T.fill_(1.0)
         if self.two_stream:
-            self.launch_two_stream()
+            initial_two_stream(self)
         elif light_pass:
             initial_light(self.spec, self.D, self.I)
         for i in range(self.n):
@@ -406,12 +408,6 @@ class HalfAngleRenderer:
                     recorder.light(self.D, self.I, 1 - slot)
         wp.launch(kn["composite_result"], dim=self.P, device=dev,
                   inputs=[self.fcs, self.C, self.T, self.image])
-
-    def launch_two_stream(self):
-        """``two_stream``: one thread per texel solves its whole light ray."""
-        wp.launch(self.kernels["two_stream_fluxes"], dim=self.Q, device=self.device,
-                  inputs=[self.fcs, self.sigma, self.grid, self.texels, self.D, self.I,
-                          self.models])
 
     def _launch_sweeps(self):
         """Versions 2 and 3: the light volume (:class:`gpu_warp.light_pass.LightPass`),
@@ -446,7 +442,7 @@ class HalfAngleRenderer:
                 raise ValueError("trace: recorded by kernel version 1 (naive port) only")
             lf = self._fc_host.light
             key = "optical_depth" if self.spec.light_model == LightModel.OCTAVES else None
-            rec = _Recorder(trace, self.hw, lf.res_v, lf.res_u, key or "light_buffer")
+            rec = StageRecorder(trace, self.hw, lf.res_v, lf.res_u, key or "light_buffer")
             self._launch_frame(rec)
         else:
             self._replay()
@@ -481,35 +477,6 @@ class HalfAngleRenderer:
     def indirect_volume(self) -> np.ndarray:
         R = int(math.isqrt(self.Q))
         return self.I.numpy().astype(np.float32).reshape(self.I.shape[0], R, R, 3)
-
-
-class _Recorder:
-    """Stage buffers per slice, with the keys and layout of
-    :class:`cpu_reference.slicer._Recorder`."""
-
-    def __init__(self, trace, hw, res_v, res_u, light_key="light_buffer"):
-        self.want = set(trace or ())
-        self.hw, self.R = hw, (res_v, res_u)
-        self.light_key = light_key          # optical_depth: the octaves' light buffer
-        self.out = {}
-
-    def _on(self, key):
-        return "all" in self.want or key in self.want
-
-    def eye(self, C, T):
-        if self._on("eye_buffer"):
-            H, W = self.hw
-            self.out.setdefault("eye_buffer", []).append(
-                (C.numpy().astype(np.float32).reshape(H, W, -1),
-                 T.numpy().astype(np.float32).reshape(H, W, -1)))
-
-    def light(self, D, I, slot):
-        if self._on(self.light_key):
-            self.out.setdefault(self.light_key, []).append(
-                D.numpy()[slot].astype(np.float32).reshape(*self.R, -1))
-        if I is not None and I.shape[1] > 1 and self._on("indirect_buffer"):
-            self.out.setdefault("indirect_buffer", []).append(
-                I.numpy()[slot].astype(np.float32).reshape(*self.R, 3))
 
 
 def render_half_angle(scene: Scene, medium: GridMedium, device: str, features: Features, *,

@@ -44,7 +44,8 @@ RESULTS = Path(__file__).resolve().parents[1] / "bench" / "results" / "calibrati
 CONTINUOUS = [(m, p.name) for m, ps in PARAMS.items() for p in ps if not p.integer]
 #: a point inside every range, away from the prior (and from 0, where a^k has a kink at k = 0)
 POINT = {"octaves": {"a": 0.45, "b": 0.6, "c": 0.7, "q": 1.3, "octaves": 4},
-         "multiple_ec": {"gain": 0.8, "c_s": 1.4, "c_r": 1.7}}
+         "multiple_ec": {"gain": 0.8, "c_s": 1.4, "c_r": 1.7},
+         "two_stream": {"gain": 0.7, "c_d": 1.5, "c_b": 0.6, "c_a": 0.4}}
 
 
 def _tiny_scene(source="wax_block", light="side", albedo=0.95, g=0.5, tau=4.0):
@@ -208,15 +209,19 @@ def furnace_references():
 ENERGY_MEASURED = {("octaves", "reflected"): (0.544, -302),
                    ("octaves", "transmitted"): (0.513, -299),
                    ("multiple_ec", "reflected"): (0.511, -324),
-                   ("multiple_ec", "transmitted"): (0.515, -298)}
+                   ("multiple_ec", "transmitted"): (0.515, -298),
+                   ("two_stream", "reflected"): (0.603, -264),
+                   ("two_stream", "transmitted"): (0.576, -260)}
 
 
 def _energy_case(model: str, side: str):
+    if (model, side) not in ENERGY_MEASURED:          # expected to hold
+        return pytest.param(model, side)
     ratio, z = ENERGY_MEASURED[(model, side)]
     return pytest.param(model, side, marks=pytest.mark.xfail(strict=True, reason=(
         f"{model} loses light on the albedo-1 slab ({side}): {ratio:.3f} of the path "
         f"tracer's energy, {z} standard errors (before the fit: octaves 0.937/0.916, "
-        f"multiple_ec 0.568/0.586 reflected/transmitted)")))
+        f"multiple_ec 0.568/0.586, two_stream 1.008/1.014 reflected/transmitted)")))
 
 
 ENERGY_CASES = [_energy_case(m, s) for m in PARAMS for s in ("reflected", "transmitted")]
@@ -231,6 +236,24 @@ def test_energy_on_white_slab_matches_path_tracer(model, side, furnace_reference
     z = (e_model - energy) / se
     assert abs(z) <= K_SIGMA, (f"{model} {side}: energy {e_model / energy:.4f} of the path "
                                f"tracer's ({z:+.1f} standard errors)")
+
+
+#: two_stream at its physical coefficients (gain 1, c_d 2, c_b 1): measured 1.0084
+#: (+5.6 standard errors) reflected and 1.0143 (+8.8) transmitted, at 1024 spp
+TWO_STREAM_PHYSICAL = {"gain": 1.0, "c_d": 2.0, "c_b": 1.0, "c_a": 0.5}
+TWO_STREAM_MODEL_BOUND = 0.02
+
+
+@pytest.mark.parametrize("side", ["reflected", "transmitted"])
+def test_two_stream_at_physical_values_keeps_the_light(side, furnace_references):
+    """Unfitted, the two-stream solve neither loses nor makes more than 2% of
+    the path tracer's light on the white slab. The bound is the model's (a
+    two-stream closure is not the exact angular field: 0.8% and 1.4% measured,
+    beyond the path tracer's 0.15% noise), not the reference's noise."""
+    sc, med, energy, _ = furnace_references[side]
+    e = float(render(sc, "two_stream", "numpy", medium=med,
+                     params=TWO_STREAM_PHYSICAL).image.astype(np.float64).sum())
+    assert abs(e / energy - 1.0) <= TWO_STREAM_MODEL_BOUND, e / energy
 
 
 # --- the scene sets ------------------------------------------------------------------

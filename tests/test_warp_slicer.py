@@ -125,6 +125,15 @@ CASES = {
         _scene("multiple_ec", phase=PhaseSpec("mix", weight=0.7, a=PhaseSpec("hg", g=0.7),
                                               b=PhaseSpec("mie_hazy")),
                render_kw=dict(jitter="blue_noise", taps=4)), cloud("albedo")),
+    # two_stream: delta-scaled forward peak of an HG lobe, chromatic extinction,
+    # surfaces, back to front; an albedo grid under a Schlick lobe with ambient
+    "two_stream_hg_chromatic_surface": lambda: (
+        _scene("two_stream", light=(0.2, -0.3, 1.0), extinction=(1.0, 0.8, 0.6),
+               phase=PhaseSpec("hg", g=0.6), render_kw=dict(surface_shading=0.5)),
+        cloud("chromatic")),
+    "two_stream_schlick_albedo_ambient": lambda: (
+        _with_ambient(_scene("two_stream", phase=PhaseSpec("schlick", g=0.7)), (0.1, 0.1, 0.2)),
+        cloud("albedo")),
 }
 STAGES = ("light_buffer", "optical_depth", "indirect_buffer", "eye_buffer")
 
@@ -262,11 +271,13 @@ def test_slab_closed_form(device):
 
 #: coefficients other than the shipped defaults (same octave count: no new kernel)
 OTHER_PARAMS = {"octaves": (("a", 0.3), ("b", 0.7), ("c", 0.8), ("q", 0.5)),
-                "multiple_ec": (("gain", 0.6), ("c_s", 2.0), ("c_r", 2.5))}
+                "multiple_ec": (("gain", 0.6), ("c_s", 2.0), ("c_r", 2.5)),
+                "two_stream": (("gain", 1.0), ("c_d", 2.0), ("c_b", 0.5), ("c_a", 0.6))}
 
 
 @pytest.mark.parametrize("device", DEVICES)
-@pytest.mark.parametrize("name", ["octaves_hg_albedo_ambient", "multiple_ec_rotated_chromatic"])
+@pytest.mark.parametrize("name", ["octaves_hg_albedo_ambient", "multiple_ec_rotated_chromatic",
+                                  "two_stream_hg_chromatic_surface"])
 def test_model_params_match_reference(device, name):
     """Other coefficients: both kernel versions still match the reference
     (stages of version 1 too), through the renderer already built for the
