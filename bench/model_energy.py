@@ -1,12 +1,12 @@
 """How much of the path tracer's light each fast model keeps, per scene.
 
 ``python -m bench.model_energy [--scenes NAMES]`` renders ``octaves``,
-``multiple_ec`` and ``shadowed`` on ``warp-cpu`` at the shipped defaults and
+``multiple_ec``, ``two_stream`` and ``shadowed`` on ``warp-cpu`` at the shipped defaults and
 prints each image's sum over the cached 8192-spp ``pathtrace`` reference's
 (:func:`bench.calibration_fit.load_targets`), beside the scene's albedo and
 the cosine between the light's travel and the view. Below 1 the model is too
 dark: where the eye sees light scattered back towards the light, a buffer
-swept only along the light cannot carry it.
+swept only along the light cannot carry it (``two_stream`` sweeps back too).
 """
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from .calibrate import DEFAULT_MAX_DEPTH, DEFAULT_SPP
 from .calibration_fit import load_targets
 from .calibration_sets import resolve_groups
 
-METHODS = ("octaves", "multiple_ec", "shadowed")
+METHODS = ("octaves", "multiple_ec", "two_stream", "shadowed")
 DEFAULT_SCENES = ("test00_cloud_front,test04_slab_side,test01_cloud_side,test03_slab_front,"
                   "test06_sphere_front,test07_sphere_side")
 
