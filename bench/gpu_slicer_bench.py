@@ -85,12 +85,19 @@ def floors(rd, n_vox, version, rates):
     img = rd.P * 12
     n = rd.n
     light = 0
-    if spec.light:
+    if rd.two_stream:
+        # D, the peak and two fluxes per slot, written and read once; the fluxes'
+        # slots also carry U and Rt between the solve's two sweeps (one more write
+        # and read)
+        light = rd.Q * (rd.CH + 9 + 6) * lb * (n + 1) * 2
+    elif spec.light:
         per_slot = rd.Q * (rd.CH + (3 if spec.indirect else 0)) * lb
         light = per_slot * (n + 1) * 2 if version > 1 else per_slot * 2 * n
     eye = 0 if version > 1 else rd.P * (3 + rd.CHE) * lb * 2 * n
-    setup = 2 + (1 if rd._octave_phases() else 0)      # eye rays, light texels, phase table
-    if version == 1:
+    setup = 2 + (1 if rd._pixel_phases() else 0)       # eye rays, light texels, phase table
+    if version == 1 and rd.two_stream:
+        launches = setup + 1 + n + 3                           # the solve, the eye slices
+    elif version == 1:
         launches = setup + n * (2 if spec.light else 1) + 3    # + C, T clears, composite
         launches += (1 + int(spec.indirect)) if spec.light else 0     # initial light fills
     else:
