@@ -80,7 +80,7 @@ def layer_terms(xp, sigma_t, albedo, ds: float, one_minus_g: float, P: dict):
     an optically thick slice does not need small steps."""
     sigma_s = sigma_t * albedo
     back = 0.5 * P["c_d"] * sigma_s * one_minus_g
-    absorb = P["c_d"] * (sigma_t - sigma_s)                    # g1 - g2, no cancellation
+    absorb = P["c_d"] * sigma_t * (1.0 - albedo)               # g1 - g2, no cancellation
     g1 = absorb + back
     # k ds = sqrt(absorb ds) sqrt((g1 + g2) ds): no square of an extinction (1e30
     # squared overflows float32)
@@ -102,12 +102,17 @@ def _sqrt0(xp, x):
 
 def solve_two_stream(xp, R, T, S_up, S_down):
     """Diffuse fluxes at every slice boundary of a stack of layers lit from
-    above (the adding method): ``F+_{i+1} = T_i F+_i + R_i F-_{i+1} + S_down_i``,
-    ``F-_i = T_i F-_{i+1} + R_i F+_i + S_up_i``, with no diffuse light entering
-    at either end. A sweep with the light keeps the reflectance ``Rt`` of the
-    layers above each boundary and the flux ``U`` that would cross it with
-    nothing coming back; a sweep against it fills in ``F-`` and ``F+ = U + Rt
-    F-``. Lists of ``N`` arrays in; lists of ``N + 1`` ``F+`` and ``F-`` out."""
+    above (the adding method): ``F+_{i+1} = T_i (F+_i + S_down_i) + R_i F-_{i+1}``,
+    ``F-_i = T_i F-_{i+1} + R_i (F+_i + S_down_i) + S_up_i``, with no diffuse
+    light entering at either end. Layer ``i``'s sources sit on its top face,
+    where the direct light enters it: what it scatters on must still cross the
+    layer (a thick slice reflects most of it back, as the converged stack
+    does), and light scattered between two thick white layers cannot be
+    trapped between them (the direct light reaching there is already spent).
+    A sweep with the light keeps the reflectance ``Rt`` of the layers above
+    each boundary and the flux ``U`` that would cross it with nothing coming
+    back; a sweep against it fills in ``F-`` and ``F+ = U + Rt F-``. Lists of
+    ``N`` arrays in; lists of ``N + 1`` ``F+`` and ``F-`` out."""
     n = len(R)
     U, Rt = [xp.zeros_like(R[0])], [xp.zeros_like(R[0])]
     inv = []
@@ -115,12 +120,12 @@ def solve_two_stream(xp, R, T, S_up, S_down):
         # two layers that reflect all (albedo 1, optically huge) meet only where
         # no light gets through (T = 0): the cap keeps 0 * inf out
         inv.append(1.0 / xp.clip(1.0 - R[i] * Rt[i], MIN_ESCAPE, None))
-        U.append(T[i] * (U[i] + Rt[i] * S_up[i]) * inv[i] + S_down[i])
+        U.append(T[i] * (U[i] + S_down[i] + Rt[i] * S_up[i]) * inv[i])
         Rt.append(R[i] + T[i] * T[i] * Rt[i] * inv[i])
     F_up = xp.zeros_like(R[0])
     down, up = [U[n]], [F_up]
     for i in range(n - 1, -1, -1):
-        F_up = (T[i] * F_up + R[i] * U[i] + S_up[i]) * inv[i]
+        F_up = (T[i] * F_up + R[i] * (U[i] + S_down[i]) + S_up[i]) * inv[i]
         down.append(U[i] + Rt[i] * F_up)
         up.append(F_up)
     return down[::-1], up[::-1]

@@ -148,7 +148,10 @@ def kernel_spec(scene: Scene, medium: GridMedium, method: str, features: Feature
         transport=(scene.medium.indirect == "transport" and not scattered
                    and scene.medium.transport_colour is not None),
         taps=int(r.taps) if features.indirect or scattered else 1, texture=sampler == "texture",
-        light_half=half, eye_half=half, shadow_volume=shadow_volume, light_model=model,
+        # two_stream's flux slots carry the solve's U and Rt between its sweeps:
+        # rounded to float16, 1 - R Rt is another number on the way back
+        light_half=half and model != LightModel.TWO_STREAM, eye_half=half,
+        shadow_volume=shadow_volume, light_model=model,
         octaves=int(octaves) if model == LightModel.OCTAVES else 0)
 
 

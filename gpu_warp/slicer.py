@@ -307,10 +307,11 @@ class HalfAngleRenderer:
         K, n, slots = self.spec.taps, max(self.n, 1), self._light_slots()
         self.tap_prop = z((n, K, 2), float)                 # (N, K, 2) blur offsets, texels
         self.tap_lookup = z((n, K, 2), float)
-        self.D = z((slots, self.Q, self.CH), dtype) if self.spec.light else z((1, 1, 1), dtype)
+        ldt = self.spec.light_dtype           # float32 for two_stream whatever the precision
+        self.D = z((slots, self.Q, self.CH), ldt) if self.spec.light else z((1, 1, 1), ldt)
         # two_stream: the flux with the light, against it, and the forward peak
         i_slots = 3 * slots if self.two_stream else slots
-        self.I = z((i_slots, self.Q, 3), dtype) if self.spec.indirect else z((1, 1, 3), dtype)
+        self.I = z((i_slots, self.Q, 3), ldt) if self.spec.indirect else z((1, 1, 3), ldt)
         self.models = z(1, ModelParams)                    # the model's coefficients
         # (P, N) phase per pixel and octave; two_stream: (P, 2), per flux
         cols = 2 if self.two_stream else self.spec.octaves

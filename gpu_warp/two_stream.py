@@ -62,7 +62,7 @@ def layer_terms(sigma_t: float, albedo: float, ds: float, one_minus_g: float, c_
     equations (:func:`cpu_reference.two_stream.layer_terms`), one channel."""
     sigma_s = sigma_t * albedo
     back = 0.5 * c_d * sigma_s * one_minus_g
-    absorb = c_d * (sigma_t - sigma_s)
+    absorb = c_d * sigma_t * (1.0 - albedo)
     g1 = absorb + back
     kd = wp.sqrt(wp.max(absorb * ds, 0.0)) * wp.sqrt(wp.max((g1 + back) * ds, 0.0))
     th = ds * (1.0 - kd * kd / 3.0)
@@ -144,8 +144,8 @@ def make_solve_two_stream(k: KernelSpec):
                 alpha, alpha_p, R, T, sc = layer(fc, mp, sigma, medium, tex, q, i, Dp)
                 for c in range(3):
                     inv = 1.0 / wp.max(1.0 - R[c] * Rt[c], MIN_ESCAPE)
-                    U[c] = (T[c] * (U[c] + Rt[c] * (sc[c] * mp.back)) * inv
-                            + sc[c] * (1.0 - mp.back))
+                    U[c] = T[c] * (U[c] + sc[c] * (1.0 - mp.back)
+                                   + Rt[c] * (sc[c] * mp.back)) * inv
                     Rt[c] = R[c] + T[c] * T[c] * Rt[c] * inv
                 Dp = wp.cw_mul(Dp, wp.vec3(1.0) - alpha_p)
                 Dv = wp.cw_mul(Dv, wp.vec3(1.0) - alpha)
@@ -164,7 +164,8 @@ def make_solve_two_stream(k: KernelSpec):
                 Ui = float(I[i, q, c])
                 Rti = float(I[up0 + i, q, c])
                 inv = 1.0 / wp.max(1.0 - R[c] * Rti, MIN_ESCAPE)
-                F_up[c] = (T[c] * F_up[c] + R[c] * Ui + sc[c] * mp.back) * inv
+                F_up[c] = (T[c] * F_up[c] + R[c] * (Ui + sc[c] * (1.0 - mp.back))
+                           + sc[c] * mp.back) * inv
                 store(I, i, q, c, Ui + Rti * F_up[c])
                 store(I, up0 + i, q, c, F_up[c])
 

@@ -1,7 +1,7 @@
 """The ``two_stream`` model: its solver against the two-stream equations'
 closed forms, and its gradients.
 
-Closed forms (the two-stream equations of ``cpu_reference.light_models.layer_terms``):
+Closed forms (the two-stream equations of ``cpu_reference.two_stream.layer_terms``):
 
 - adding ``n`` layers of thickness ``d`` gives the layer of thickness ``n d``
   (the closed-form ``R`` and ``T`` obey the adding relations exactly, so the
@@ -9,7 +9,14 @@ Closed forms (the two-stream equations of ``cpu_reference.light_models.layer_ter
 - a semi-infinite stack reflects ``(g1 - k) / g2`` of the diffuse light
   falling on it;
 - with albedo 1 nothing is absorbed: the reflected and transmitted fluxes and
-  the direct light leaving the far side sum to the light that came in.
+  the direct light leaving the far side sum to the light that came in;
+- a ray cut into few thick slices reflects at most the light that came in,
+  and more slices converge on the finely sliced answer (the sources of a
+  slice enter it through its top face, so a thick slice reflects what it
+  scatters on rather than letting it out below).
+
+Extremes: an albedo-1 slab whose density grows by 1e29 levels off instead of
+growing with it, finite, and the same with float16 buffers on Warp.
 
 Gradients: the image's derivative with respect to every coefficient through
 the Torch CPU reference (autograd, float64, as ``volgi calibrate`` uses it)
@@ -86,6 +93,52 @@ def test_white_stack_absorbs_nothing(tau):
         D *= 1.0 - alpha
     down, up = solve_two_stream(xnp, R, T, S_up, S_down)
     np.testing.assert_allclose(up[0] + down[-1] + D, 1.0, rtol=1e-12)
+
+
+def _direct_reflectance(tau, n, albedo):
+    d = tau / n
+    R, T = _stack(1.0, albedo, 1.0, d, n)
+    D, S_up, S_down = 1.0, [], []
+    for _ in range(n):
+        alpha = -math.expm1(-d)
+        S_up.append(np.full((1, 3), 0.5 * albedo * D * alpha))
+        S_down.append(np.full((1, 3), 0.5 * albedo * D * alpha))
+        D *= 1.0 - alpha
+    _, up = solve_two_stream(xnp, R, T, S_up, S_down)
+    return float(up[0][0, 0])
+
+
+@pytest.mark.parametrize("albedo", [1.0, 0.9])
+def test_thick_slices_are_bounded_and_converge(albedo):
+    """Optical depth 30 in 1, 10, 100 slices against 1000: never above the
+    light that came in, and closer with every tenfold refinement."""
+    fine = _direct_reflectance(30.0, 1000, albedo)
+    coarse = [_direct_reflectance(30.0, n, albedo) for n in (1, 10, 100)]
+    assert all(r <= 1.0 for r in coarse)
+    gaps = [abs(r - fine) for r in coarse]
+    # first order in the slice thickness: 0.3 optical depths a slice is within 10%
+    assert gaps[0] > gaps[1] > gaps[2] and gaps[2] < 0.1 * fine, (coarse, fine)
+
+
+PHYSICAL = {"gain": 1.0, "c_d": 2.0, "c_b": 1.0, "c_a": 0.5}
+
+
+def test_dense_white_slab_levels_off():
+    """Albedo 1, density x1e3 / x1e4 / x1e29: the image stops changing (a
+    thick white medium reflects what it reflects) and stays finite; Warp's
+    float16 buffers give the same image (its light buffers stay float32)."""
+    from volgi.closed_forms import slab_scene
+    from volgi.render import render
+    maxima = []
+    for scale in (1e3, 1e4, 1e29):
+        sc, med, *_ = slab_scene(tau=scale, albedo=1.0, pixels=12, slices=32, light_buffer=12)
+        img = render(sc, "two_stream", "numpy", medium=med, params=PHYSICAL).image
+        h16 = render(sc.with_render(precision="float16"), "two_stream", "warp-cpu", medium=med,
+                     params=PHYSICAL).image
+        assert np.all(np.isfinite(img)) and np.all(np.isfinite(h16))
+        np.testing.assert_allclose(h16, img, rtol=2e-3, atol=1e-4)
+        maxima.append(float(img.max()))
+    np.testing.assert_allclose(maxima, maxima[0], rtol=1e-3)
 
 
 def test_delta_scaling():
