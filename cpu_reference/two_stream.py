@@ -9,9 +9,12 @@ slice by the adding method (:func:`solve_two_stream`): a sweep with the light
 and one against it. The phase function's forward peak is split off first
 (delta-Eddington, :func:`delta_scaling`). The light state
 (:class:`TwoStreamLight`) then only reads the solution slice by slice.
-Stages (``gpu_warp/two_stream.py`` has each under the same name):
-:func:`layer_terms`, :func:`solve_two_stream`, :func:`two_stream_fluxes`,
-:func:`flux_phase_table`, :func:`delta_scaling`, :func:`scaled_medium`.
+Stages, and their twins in ``gpu_warp/two_stream.py``: :func:`initial_two_stream`
+(``initial_two_stream``, which launches the solve), :func:`two_stream_fluxes`
+(``two_stream_fluxes_kernel``, one thread per texel), :func:`solve_two_stream`,
+:func:`layer_terms`, :func:`scaled_medium` (``wp.func`` of the same names),
+:func:`delta_scaling` (host, same name), :func:`flux_phase_table`
+(``flux_phase_table_kernel``).
 """
 from __future__ import annotations
 
@@ -158,7 +161,7 @@ class TwoStreamLight:
         """``p (D + peak) + 2 gain (p_d(mu) F+ + p_d(-mu) F-)``: a hemisphere of
         radiance ``L`` carries flux ``pi L``, so a flux's in-scattering is twice
         the flux times the phase (``1 / (4 pi)`` when isotropic); ``p_d``
-        keeps ``c_a`` of the phase function's anisotropy."""
+        keeps ``c_a`` of the phase function's anisotropy (``p_a`` in ``docs/ALGORITHM.md``)."""
         xp, R = B.xp, (F.light.res_v, F.light.res_u)
         peak, down, up = (bilinear(xp, a[self.i], R, tu, tv, channels=3)
                           for a in (self.peak, self.down, self.up))

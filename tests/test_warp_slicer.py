@@ -5,8 +5,10 @@ slices, 24^2 light buffer) and on every available Warp device, the traced
 stage buffers (``light_buffer``, ``optical_depth`` for ``octaves``,
 ``indirect_buffer``, ``eye_buffer`` after each slice; kernel version 1) and the
 final images of both kernel versions match the NumPy reference. The fast
-multiple-scattering models (``octaves``, ``multiple_ec``) are also rendered with
-coefficients other than their defaults, which must not rebuild a kernel.
+multiple-scattering models (``octaves``, ``multiple_ec``, ``two_stream``) are also
+rendered with coefficients other than their defaults, which must not rebuild a
+kernel. ``two_stream`` traces its direct light only: its fluxes are checked
+through the eye buffer and the image.
 
 Tolerances are derived, not picked (as FlashAttention's tests do): the same
 frame is rendered by the reference in float32 and in float64, and per stage
