@@ -210,8 +210,8 @@ ENERGY_MEASURED = {("octaves", "reflected"): (0.544, -302),
                    ("octaves", "transmitted"): (0.513, -299),
                    ("multiple_ec", "reflected"): (0.511, -324),
                    ("multiple_ec", "transmitted"): (0.515, -298),
-                   ("two_stream", "reflected"): (0.603, -264),
-                   ("two_stream", "transmitted"): (0.576, -260)}
+                   ("two_stream", "reflected"): (0.608, -260),
+                   ("two_stream", "transmitted"): (0.582, -257)}
 
 
 def _energy_case(model: str, side: str):
@@ -221,7 +221,7 @@ def _energy_case(model: str, side: str):
     return pytest.param(model, side, marks=pytest.mark.xfail(strict=True, reason=(
         f"{model} loses light on the albedo-1 slab ({side}): {ratio:.3f} of the path "
         f"tracer's energy, {z} standard errors (before the fit: octaves 0.937/0.916, "
-        f"multiple_ec 0.568/0.586, two_stream 1.008/1.014 reflected/transmitted)")))
+        f"multiple_ec 0.568/0.586, two_stream 1.006/1.012 reflected/transmitted)")))
 
 
 ENERGY_CASES = [_energy_case(m, s) for m in PARAMS for s in ("reflected", "transmitted")]
@@ -238,8 +238,8 @@ def test_energy_on_white_slab_matches_path_tracer(model, side, furnace_reference
                                f"tracer's ({z:+.1f} standard errors)")
 
 
-#: two_stream at its physical coefficients (gain 1, c_d 2, c_b 1): measured 1.0084
-#: (+5.6 standard errors) reflected and 1.0143 (+8.8) transmitted, at 1024 spp
+#: two_stream at its physical coefficients (gain 1, c_d 2, c_b 1): measured 1.0064
+#: (+4.2 standard errors) reflected and 1.0118 (+7.2) transmitted, at 1024 spp
 TWO_STREAM_PHYSICAL = {"gain": 1.0, "c_d": 2.0, "c_b": 1.0, "c_a": 0.5}
 TWO_STREAM_MODEL_BOUND = 0.02
 
@@ -248,7 +248,7 @@ TWO_STREAM_MODEL_BOUND = 0.02
 def test_two_stream_at_physical_values_keeps_the_light(side, furnace_references):
     """Unfitted, the two-stream solve neither loses nor makes more than 2% of
     the path tracer's light on the white slab. The bound is the model's (a
-    two-stream closure is not the exact angular field: 0.8% and 1.4% measured,
+    two-stream closure is not the exact angular field: 0.6% and 1.2% measured,
     beyond the path tracer's 0.15% noise), not the reference's noise."""
     sc, med, energy, _ = furnace_references[side]
     e = float(render(sc, "two_stream", "numpy", medium=med,
