@@ -108,7 +108,8 @@ def _synthetic_targets(model: str) -> list[Target]:
 
 @pytest.mark.parametrize("model,optimizer,iterations,loss", [
     ("octaves", "lbfgs", 8, "rel_l2"), ("multiple_ec", "lbfgs", 8, "rel_l2"),
-    ("multiple_ec", "adam", 6, "rel_l2"), ("octaves", "lbfgs", 4, "rel_l2_squared")])
+    ("multiple_ec", "adam", 6, "rel_l2"), ("octaves", "lbfgs", 4, "rel_l2_squared"),
+    ("two_stream", "lbfgs", 8, "rel_l2")])
 def test_fit_lowers_training_loss(model, optimizer, iterations, loss):
     """A few iterations from the prior at least halve the loss to a reachable target."""
     targets = _synthetic_targets(model)
