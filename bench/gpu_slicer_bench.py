@@ -36,6 +36,7 @@ from gpu_warp.slicer import HalfAngleRenderer
 from volgi.features import method_features, plan_features
 from volgi.imageio import write_text_atomic
 from volgi.medium import GridMedium
+from volgi.models import PARAMS as MODEL_PARAMS
 from volgi.registry import METHODS as METHODS_REGISTRY
 from volgi.render import render
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, RenderSpec, Scene, VolumeSpec
@@ -170,7 +171,7 @@ def reference_image(scene, medium, method, backend, frames):
 
 
 #: the methods timed, and which of them get the full sampler x precision sweep
-METHODS = ("shadowed", "multiple", "octaves", "multiple_ec", "two_stream")
+METHODS = ("shadowed", "multiple") + tuple(MODEL_PARAMS)
 FULL_SWEEP = ("shadowed", "multiple")
 INDIRECT = ("multiple", "multiple_ec")
 

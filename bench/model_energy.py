@@ -1,8 +1,8 @@
 """How much of the path tracer's light each fast model keeps, per scene.
 
-``python -m bench.model_energy [--scenes NAMES]`` renders ``octaves``,
-``multiple_ec``, ``two_stream`` and ``shadowed`` on ``warp-cpu`` at the shipped defaults and
-prints each image's sum over the cached 8192-spp ``pathtrace`` reference's
+``python -m bench.model_energy [--scenes NAMES]`` renders every fast
+model (``octaves``, ``multiple_ec``, ``two_stream``) and ``shadowed`` on
+``warp-cpu`` at the shipped defaults and prints each image's sum over the cached 8192-spp ``pathtrace`` reference's
 (:func:`bench.calibration_fit.load_targets`), beside the scene's albedo and
 the cosine between the light's travel and the view. Below 1 the model is too
 dark: where the eye sees light scattered back towards the light, a buffer
@@ -18,11 +18,11 @@ import numpy as np
 from volgi.render import render
 from volgi.scene_stats import view_light_cosine
 
-from .calibrate import DEFAULT_MAX_DEPTH, DEFAULT_SPP
+from .calibrate import DEFAULT_MAX_DEPTH, DEFAULT_SPP, MODELS
 from .calibration_fit import load_targets
 from .calibration_sets import resolve_groups
 
-METHODS = ("octaves", "multiple_ec", "two_stream", "shadowed")
+METHODS = MODELS + ("shadowed",)
 DEFAULT_SCENES = ("test00_cloud_front,test04_slab_side,test01_cloud_side,test03_slab_front,"
                   "test06_sphere_front,test07_sphere_side")
 

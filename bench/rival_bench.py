@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from volgi.imageio import write_text_atomic
+from volgi.models import PARAMS as MODEL_PARAMS
 from volgi.registry import METHODS
 from volgi.render import render, resolve_backend
 from volgi.scene_io import load_scene
@@ -38,7 +39,9 @@ from .metrics import noise_rel_l2, rel_l2
 from .timing import time_render
 
 RIVAL_SPP = (1, 2, 4, 8, 16, 64)
-FAST = ("shadowed", "multiple", "octaves", "multiple_ec", "two_stream")
+#: the fast multiple-scattering models (every model of volgi.models), the seed's beside
+MODELS = tuple(MODEL_PARAMS) + ("multiple",)
+FAST = ("shadowed", "multiple") + tuple(MODEL_PARAMS)
 
 
 def timed(fn, backend: str, repeat: int) -> tuple:
@@ -81,8 +84,7 @@ def summarise(scenes: dict, target: float) -> dict:
     out = {}
     for name, d in scenes.items():
         rival = fastest_within(d["rows"], ("pathtrace_oidn",), target)
-        fast = fastest_within(d["rows"], ("octaves", "multiple_ec", "two_stream", "multiple"),
-                              target)
+        fast = fastest_within(d["rows"], MODELS, target)
         best = {m: min((r["rel_l2"] for r in d["rows"] if r.get("method") == m
                         and "rel_l2" in r), default=None) for m in FAST + ("pathtrace_oidn",)}
         out[name] = dict(target=target, rival=rival, fast=fast, best_error=best,

@@ -73,15 +73,20 @@ def scaled_phase(spec: PhaseSpec, factor):
     return spec
 
 
+def _pixel_cosines(B: Backend, scene: Scene):
+    """``(mu, 1 - mu, 1 + mu)`` of every pixel's ray against the light, on the backend."""
+    _, d = camera_rays(scene.camera)
+    w_l = np.asarray(scene.light.direction, np.float64)
+    return tuple(B.asarray(x) for x in cosine_terms(w_l[None, :], d.reshape(-1, 3)))
+
+
 def octave_phase_table(B: Backend, scene: Scene, params: dict):
     """``(P, N)`` phase value of every pixel's ray in every octave, or None for
     an isotropic medium (every octave then has ``1 / (4 pi)``)."""
     ph = scene.medium.phase
     if ph.is_isotropic:
         return None
-    _, d = camera_rays(scene.camera)
-    w_l = np.asarray(scene.light.direction, np.float64)
-    mu, omm, opm = (B.asarray(x) for x in cosine_terms(w_l[None, :], d.reshape(-1, 3)))
+    mu, omm, opm = _pixel_cosines(B, scene)
     cols = [phase_eval(scaled_phase(ph, params["c"] ** k), mu, omm, opm)
             for k in range(params["octaves"])]
     return B.xp.stack(cols, axis=1)

@@ -20,17 +20,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-import numpy as np
-
-from volgi.camera import camera_rays
 from volgi.constants import P_INDIRECT
 from volgi.scene import Scene
 
 from .backend import Backend
 from .frame import Frame
 from .light_buffer import LightState
-from .light_models import _active, mean_cosine, scaled_phase
-from .phase import cosine_terms, phase_eval
+from .light_models import _active, _pixel_cosines, mean_cosine, scaled_phase
+from .phase import phase_eval
 from .sampling import bilinear, sample_albedo, trilinear
 from .transfer import opacity
 
@@ -183,9 +180,7 @@ def flux_phase_table(B: Backend, scene: Scene, params: dict):
     ph = scene.medium.phase
     if ph.is_isotropic:
         return None
-    _, d = camera_rays(scene.camera)
-    w_l = np.asarray(scene.light.direction, np.float64)
-    mu, omm, opm = (B.asarray(x) for x in cosine_terms(w_l[None, :], d.reshape(-1, 3)))
+    mu, omm, opm = _pixel_cosines(B, scene)
     lobe = scaled_phase(ph, params["c_a"])
     return B.xp.stack([phase_eval(lobe, mu, omm, opm), phase_eval(lobe, -mu, opm, omm)], axis=1)
 

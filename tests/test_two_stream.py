@@ -36,6 +36,7 @@ from cpu_reference.slicer import render_half_angle_array
 from volgi.features import plan_features
 from volgi.models import PARAMS, model_params
 
+from tests.test_calibration import TWO_STREAM_PHYSICAL
 from tests.test_warp_slicer import CASES
 
 P_PHYS = {"c_d": 2.0}
@@ -120,9 +121,6 @@ def test_thick_slices_are_bounded_and_converge(albedo):
     assert gaps[0] > gaps[1] > gaps[2] and gaps[2] < 0.1 * fine, (coarse, fine)
 
 
-PHYSICAL = {"gain": 1.0, "c_d": 2.0, "c_b": 1.0, "c_a": 0.5}
-
-
 def test_dense_white_slab_levels_off():
     """Albedo 1, density x1e3 / x1e4 / x1e29: the image stops changing (a
     thick white medium reflects what it reflects) and stays finite; Warp's
@@ -132,9 +130,9 @@ def test_dense_white_slab_levels_off():
     maxima = []
     for scale in (1e3, 1e4, 1e29):
         sc, med, *_ = slab_scene(tau=scale, albedo=1.0, pixels=12, slices=32, light_buffer=12)
-        img = render(sc, "two_stream", "numpy", medium=med, params=PHYSICAL).image
+        img = render(sc, "two_stream", "numpy", medium=med, params=TWO_STREAM_PHYSICAL).image
         h16 = render(sc.with_render(precision="float16"), "two_stream", "warp-cpu", medium=med,
-                     params=PHYSICAL).image
+                     params=TWO_STREAM_PHYSICAL).image
         assert np.all(np.isfinite(img)) and np.all(np.isfinite(h16))
         np.testing.assert_allclose(h16, img, rtol=2e-3, atol=1e-4)
         maxima.append(float(img.max()))
