@@ -226,7 +226,7 @@ def _log(args):
 def _calibrate_model(model: str, args, train, test, log) -> tuple[dict, dict]:
     """Fit one model; returns its TOML table and its results record."""
     start = dict(PRIOR[model])
-    if model == "octaves" and args.octaves:
+    if args.octaves and "octaves" in start:           # the octave count, held fixed
         start["octaves"] = args.octaves
     print(f"\n== {model}: fitting {', '.join(p.name for p in PARAMS[model] if not p.integer)} "
           f"on {len(train)} scenes", flush=True)

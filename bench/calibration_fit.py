@@ -40,7 +40,7 @@ from cpu_reference.backend import get_backend
 from cpu_reference.slicer import render_half_angle_array
 from volgi.features import plan_features
 from volgi.medium import GridMedium
-from volgi.models import PARAMS, model_params
+from volgi.models import PARAMS, PRIORS, model_params
 from volgi.render import render
 from volgi.scene import Scene
 from volgi.transfer_functions import prepare_medium
@@ -48,15 +48,10 @@ from volgi.transfer_functions import prepare_medium
 from .metrics import noise_rel_l2, rel_l2
 from .reference_cache import DEFAULT_CACHE_DIR, reference_image
 
-#: where every fit starts: the coefficients before calibration (Wrenninge et
-#: al. 2013's a = b = c = 1/2 with one albedo factor per scattering order, six
-#: octaves; unit coefficients of the energy-consistent buffer), so that the
-#: command gives the same fit whatever the shipped defaults are
-PRIOR = {"octaves": {"a": 0.5, "b": 0.5, "c": 0.5, "q": 1.0, "octaves": 6},
-         "multiple_ec": {"gain": 1.0, "c_s": 1.0, "c_r": 1.0},
-         # the physical values: in-scattering (F+ + F-) / (2 pi), a hemisphere's
-         # diffusivity 2, the back-scattered share (1 - g) / 2
-         "two_stream": {"gain": 1.0, "c_d": 2.0, "c_b": 0.999, "c_a": 0.5}}
+#: where every fit starts, per model: its registry entry's prior
+#: (:class:`volgi.registry.LightModelInfo`), so that the command gives the
+#: same fit whatever the shipped defaults are
+PRIOR = PRIORS
 
 OPTIMIZERS = ("lbfgs", "adam")
 #: per-scene term of the training loss, from the squared relative L2 ``e^2``

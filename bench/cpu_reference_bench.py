@@ -21,6 +21,7 @@ import subprocess
 import sys
 
 from volgi.imageio import write_text_atomic
+from volgi.registry import KNISS, light_buffer_methods
 from volgi.render import render
 from volgi.scene_io import load_scene
 from volgi.scenes import scene_path
@@ -50,7 +51,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--backends", nargs="+", default=["numpy", "torch"])
-    ap.add_argument("--methods", nargs="+", default=["shadowed", "multiple"])
+    ap.add_argument("--methods", nargs="+", default=list(light_buffer_methods(KNISS)))
     ap.add_argument("--volume", type=int, default=128)
     ap.add_argument("--image", type=int, default=256)
     ap.add_argument("--slices", type=int, default=256)

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from volgi.imageio import write_text_atomic
+from volgi.registry import KNISS, light_buffer_methods
 from volgi.render import render
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, \
     VolumeSpec
@@ -32,7 +33,7 @@ from .contact import pyplot, save_figure
 from .metrics import rel_l2
 
 SIZES = (32, 64, 128, 256)
-METHODS = ("shadowed", "multiple")
+METHODS = light_buffer_methods(KNISS)             # Kniss's light buffer, with and without indirect
 EPS = 1e-6
 
 

@@ -32,11 +32,12 @@ import os
 import numpy as np
 
 from gpu_warp.device import init_warp
+from gpu_warp.kernel_spec import light_model
 from gpu_warp.slicer import HalfAngleRenderer
 from volgi.features import method_features, plan_features
 from volgi.imageio import write_text_atomic
 from volgi.medium import GridMedium
-from volgi.models import PARAMS as MODEL_PARAMS
+from volgi.registry import KNISS, light_buffer_methods
 from volgi.registry import METHODS as METHODS_REGISTRY
 from volgi.render import render
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, RenderSpec, Scene, VolumeSpec
@@ -80,29 +81,17 @@ def floors(rd, n_vox, version, rates):
     launches, ms)``. Bytes: the volume and the image once, the light volume
     written once and read once (versions 2 and 3), the ping-pong buffers and
     the eye buffer per slice (version 1)."""
-    spec = rd.spec
     lb = 2 if rd.precision == "float16" else 4
     vol = n_vox ** 3 * 4
     img = rd.P * 12
     n = rd.n
-    light = 0
-    if rd.two_stream:
-        # D, the peak and two fluxes per slot, written and read once; the fluxes'
-        # slots also carry U and Rt between the solve's two sweeps (one more write
-        # and read)
-        light = rd.Q * (rd.CH + 9 + 6) * lb * (n + 1) * 2
-    elif spec.light:
-        per_slot = rd.Q * (rd.CH + (3 if spec.indirect else 0)) * lb
-        light = per_slot * (n + 1) * 2 if version > 1 else per_slot * 2 * n
+    light, light_launches = rd.model.light_cost(rd, version, lb)   # the light model's part
     eye = 0 if version > 1 else rd.P * (3 + rd.CHE) * lb * 2 * n
     setup = 2 + (1 if rd._pixel_phases() else 0)       # eye rays, light texels, phase table
-    if version == 1 and rd.two_stream:
-        launches = setup + 1 + n + 3                           # the solve, the eye slices
-    elif version == 1:
-        launches = setup + n * (2 if spec.light else 1) + 3    # + C, T clears, composite
-        launches += (1 + int(spec.indirect)) if spec.light else 0     # initial light fills
+    if version == 1:
+        launches = setup + n + 3 + light_launches          # eye slices, C, T clears, composite
     else:
-        launches = setup + rd.light_pass.launches() + 1       # + the eye sweep
+        launches = setup + light_launches + 1              # + the eye sweep
     byts = vol + img + light + eye
     return (byts, byts / rates["hbm_bytes_per_s"] * 1e3, launches,
             launches * rates["graph_node_s"] * 1e3)
@@ -171,9 +160,11 @@ def reference_image(scene, medium, method, backend, frames):
 
 
 #: the methods timed, and which of them get the full sampler x precision sweep
-METHODS = ("shadowed", "multiple") + tuple(MODEL_PARAMS)
-FULL_SWEEP = ("shadowed", "multiple")
-INDIRECT = ("multiple", "multiple_ec")
+METHODS = light_buffer_methods()
+FULL_SWEEP = light_buffer_methods(KNISS)          # the models without coefficients
+#: the methods whose indirect buffer is swept slice by slice (version 3 fuses it)
+INDIRECT = tuple(m for m in METHODS
+                 if METHODS_REGISTRY[m].indirect and not light_model(m).solved_whole)
 
 
 def configs(method, versions):

@@ -15,6 +15,8 @@ import sys
 
 import numpy as np
 
+from volgi.registry import KNISS, light_buffer_methods
+from volgi.registry import METHODS as REGISTRY
 from volgi.render import render
 from volgi.scene_stats import view_light_cosine
 
@@ -22,7 +24,8 @@ from .calibrate import DEFAULT_MAX_DEPTH, DEFAULT_SPP, MODELS
 from .calibration_fit import load_targets
 from .calibration_sets import resolve_groups
 
-METHODS = MODELS + ("shadowed",)
+#: the fitted models and the single-scattering baseline
+METHODS = MODELS + tuple(m for m in light_buffer_methods(KNISS) if not REGISTRY[m].indirect)
 DEFAULT_SCENES = ("test00_cloud_front,test04_slab_side,test01_cloud_side,test03_slab_front,"
                   "test06_sphere_front,test07_sphere_side")
 

@@ -28,7 +28,7 @@ import numpy as np
 
 from volgi.imageio import write_text_atomic
 from volgi.models import PARAMS as MODEL_PARAMS
-from volgi.registry import METHODS
+from volgi.registry import KNISS, METHODS, light_buffer_methods
 from volgi.render import render, resolve_backend
 from volgi.scene_io import load_scene
 from volgi.scenes import builtin_scenes
@@ -40,8 +40,9 @@ from .timing import time_render
 
 RIVAL_SPP = (1, 2, 4, 8, 16, 64)
 #: the fast multiple-scattering models (every model of volgi.models), the seed's beside
-MODELS = tuple(MODEL_PARAMS) + ("multiple",)
-FAST = ("shadowed", "multiple") + tuple(MODEL_PARAMS)
+MODELS = tuple(MODEL_PARAMS) + tuple(m for m in light_buffer_methods(KNISS)
+                                     if METHODS[m].indirect)
+FAST = light_buffer_methods()
 
 
 def timed(fn, backend: str, repeat: int) -> tuple:

@@ -44,6 +44,7 @@ from volgi.camera import camera_frame, camera_rays
 from volgi.features import method_features, plan_features
 from volgi.frame import calc_vectors, light_frame, slice_planes, tap_pattern
 from volgi.imageio import write_text_atomic
+from volgi.registry import KNISS, METHODS, light_buffer_methods
 from volgi.render import render
 
 from bench.environment import run_record
@@ -170,7 +171,7 @@ def render_frame(torch, F, method):
     P, R = F["H"] * F["W"], F["R"]
     dev = F["oh"].device
     vol = F["sigma"]
-    multiple = method == "multiple"
+    multiple = METHODS[method].indirect                 # Kniss's indirect buffer
     C = torch.zeros(P, 3, device=dev)
     Tr = torch.ones(P, 1, device=dev)
     D = torch.ones(1, 1, R, R, device=dev)                            # direct, units of E
@@ -286,7 +287,7 @@ def run(torch, device, n_vox, pixels, slices, light_buffer, frames_eager, frames
         use_graph, ref_backend, log):
     cuda = device.startswith("cuda")
     rows = []
-    for method in ("shadowed", "multiple"):
+    for method in light_buffer_methods(KNISS):        # the light buffer it re-implements
         t0 = time.perf_counter()
         scene, medium = make_scene(n_vox, pixels, slices, light_buffer, method)
         check_scene(scene, medium, method)
@@ -302,8 +303,8 @@ def run(torch, device, n_vox, pixels, slices, light_buffer, frames_eager, frames
                    reference_error=ref["reference_error"], setup_s=setup_s,
                    first_frame_s=timed["first_frame_s"], eager_frames_ms=timed["eager_frames_ms"],
                    graph_frames_ms=timed["graph_frames_ms"],
-                   indirect_channels=(F["ch_ind"] if method == "multiple" else None),
-                   taps=(F["K"] if method == "multiple" else None),
+                   indirect_channels=(F["ch_ind"] if METHODS[method].indirect else None),
+                   taps=(F["K"] if METHODS[method].indirect else None),
                    front_to_back=bool(F["front"]), image_mean=float(img.mean()))
         rows.append(row)
         l2, graph_ms, ref_s = row["rel_l2_vs_reference"], row["graph_ms"], row["reference_s"]

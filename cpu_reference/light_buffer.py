@@ -31,29 +31,63 @@ from .sampling import bilinear, sample_albedo, trilinear
 from .transfer import opacity, slice_opacity
 
 
+def _light_channels(F: Frame) -> int:
+    """Channels of the direct light: 3 with chromatic extinction, else 1."""
+    return 3 if F.medium.extinction_light is not None else 1
+
+
 @dataclass(frozen=True)
 class LightState:
-    """The light buffers after some slices: direct ``D`` ``(Q, 1|3)`` and
-    indirect ``I`` ``(Q, 3)`` (or None), in units of ``E``."""
+    """Kniss's light model (``shadowed``, ``multiple``): the light buffers
+    after some slices, direct ``D`` ``(Q, 1|3)`` and indirect ``I`` ``(Q, 3)``
+    (or None), in units of ``E``.
+
+    Every light model is a class with this interface
+    (:data:`volgi.registry.LIGHT_MODEL_STAGES`; its Warp twin is the kernel set
+    of the same name in the ``gpu_warp`` file of the same name):
+    ``initial_light`` (the state before the first slice), ``next_slice`` (the
+    light pass of slice ``i``), ``direct`` and ``in_scattered`` (what the eye
+    pass reads at its samples), ``slots`` (the buffers it carries, by trace
+    name) and ``modelled`` (what it adds to a render's ``modelled`` record).
+    """
 
     D: object
     I: object
+
+    @classmethod
+    def initial_light(cls, B: Backend, F: Frame, features, params, scene: Scene):
+        """Direct and (with multiple scattering) indirect light 1 everywhere."""
+        xp, Q = B.xp, F.light.res_u * F.light.res_v
+        return cls(xp.ones((Q, _light_channels(F)), dtype=B.dtype, device=B.device),
+                   xp.ones((Q, 3), dtype=B.dtype, device=B.device)
+                   if features.indirect else None)
 
     def direct(self, B: Backend, F: Frame, idx, t, tu, tv):
         """Direct light at eye samples: a bilinear lookup at their projection."""
         R = (F.light.res_v, F.light.res_u)
         return bilinear(B.xp, self.D, R, tu, tv, channels=self.D.shape[1])
 
-    def in_scattered(self, B: Backend, F: Frame, i: int, idx, tu, tv, L_direct, albedo, p,
+    def in_scattered(self, B: Backend, F: Frame, i: int, idx, g, tu, tv, L_direct, albedo, p,
                      scene: Scene):
-        """What the eye pass multiplies by ``albedo E``: the phase-weighted
-        direct light plus, with multiple scattering, the indirect light."""
+        """What the eye pass multiplies by ``albedo E`` at the samples ``idx``
+        (grid coordinates ``g``, light-buffer coordinates ``(tu, tv)``): the
+        phase-weighted direct light plus, with multiple scattering, the
+        indirect light."""
         if self.I is None:
             return p * L_direct
         return p * L_direct + P_INDIRECT * lookup_indirect(B, F, i, self, tu, tv, scene)
 
     def next_slice(self, B: Backend, F: Frame, i: int, scene: Scene) -> "LightState":
         return draw_slice_light_view(B, F, i, self, scene)
+
+    def slots(self) -> dict:
+        """The buffers it carries, by trace name (``(Q, C)`` each)."""
+        return {"light_buffer": self.D} if self.I is None else \
+            {"light_buffer": self.D, "indirect_buffer": self.I}
+
+    @staticmethod
+    def modelled(params) -> dict:
+        return {}
 
 
 def draw_slice_light_view_direct(D, alpha):

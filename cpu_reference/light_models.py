@@ -1,10 +1,11 @@
 """Fast multiple-scattering models on the light buffer (beside Kniss's).
 
 Two light states the slice loop of :mod:`cpu_reference.slicer` carries instead
-of Kniss's :class:`cpu_reference.light_buffer.LightState`; each has the same
-three stages (``gpu_warp/light_models.py`` has each under the same name):
-``direct`` (the sun's transmittance at eye samples), ``in_scattered`` (what
-the eye pass multiplies by ``albedo E``) and ``next_slice`` (the light pass).
+of Kniss's :class:`cpu_reference.light_buffer.LightState`, with its interface
+(``gpu_warp/light_models.py`` has a kernel set of the same name for each, with
+the same stages): ``initial_light``, ``direct`` (the sun's transmittance at eye
+samples), ``in_scattered`` (what the eye pass multiplies by ``albedo E``),
+``next_slice`` (the light pass), ``slots`` and ``modelled``.
 Their coefficients come from :func:`volgi.models.model_params`; every one of
 them enters through array operations, so on the Torch backend a calibration
 can differentiate the image with respect to them.
@@ -47,7 +48,8 @@ from volgi.scene import PhaseSpec, Scene
 
 from .backend import Backend
 from .frame import Frame
-from .light_buffer import LightState, blur_light_buffer, draw_slice_light_view_direct
+from .light_buffer import (LightState, _light_channels, blur_light_buffer,
+                           draw_slice_light_view_direct)
 from .phase import cosine_terms, phase_eval, phase_mean_cosine
 from .sampling import bilinear, sample_albedo, trilinear
 from .transfer import slice_opacity
@@ -92,16 +94,6 @@ def octave_phase_table(B: Backend, scene: Scene, params: dict):
     return B.xp.stack(cols, axis=1)
 
 
-def initial_light(B: Backend, F: Frame, method: str, channels: int, params: dict, scene: Scene):
-    """The light state before the first slice, for ``octaves`` or ``multiple_ec``."""
-    xp, Q = B.xp, F.light.res_u * F.light.res_v
-    if method == "octaves":
-        return OctaveLight(xp.zeros((Q, channels), dtype=B.dtype, device=B.device),
-                           octave_phase_table(B, scene, params), params)
-    return ScatteredLight(xp.ones((Q, channels), dtype=B.dtype, device=B.device),
-                          xp.zeros((Q, 3), dtype=B.dtype, device=B.device), params)
-
-
 def _active(B: Backend, F: Frame, i: int):
     """Texels whose light ray is in the box at slice ``i``, and their grid coordinates."""
     xp, X = B.xp, F.texels
@@ -121,11 +113,18 @@ class OctaveLight:
     params: dict
     I: object = None
 
+    @classmethod
+    def initial_light(cls, B: Backend, F: Frame, features, params: dict, scene: Scene):
+        """Optical depth 0 everywhere, and the octaves' phase table."""
+        xp, Q = B.xp, F.light.res_u * F.light.res_v
+        return cls(xp.zeros((Q, _light_channels(F)), dtype=B.dtype, device=B.device),
+                   octave_phase_table(B, scene, params), params)
+
     def direct(self, B: Backend, F: Frame, idx, t, tu, tv):
         R = (F.light.res_v, F.light.res_u)
         return B.xp.exp(-bilinear(B.xp, self.tau, R, tu, tv, channels=self.tau.shape[1]))
 
-    def in_scattered(self, B: Backend, F: Frame, i: int, idx, tu, tv, L_direct, albedo, p,
+    def in_scattered(self, B: Backend, F: Frame, i: int, idx, g, tu, tv, L_direct, albedo, p,
                      scene: Scene):
         xp, P = B.xp, self.params
         R = (F.light.res_v, F.light.res_u)
@@ -151,6 +150,13 @@ class OctaveLight:
         tau[idx] = xp.take(self.tau, idx, axis=0) + sigma * F.slicing.ds_light
         return replace(self, tau=tau)
 
+    def slots(self) -> dict:
+        return {"optical_depth": self.tau}
+
+    @staticmethod
+    def modelled(params) -> dict:
+        return {"octaves": params["octaves"]}
+
 
 @dataclass(frozen=True)
 class ScatteredLight:
@@ -161,9 +167,18 @@ class ScatteredLight:
     I: object
     params: dict
 
-    direct = LightState.direct
+    @classmethod
+    def initial_light(cls, B: Backend, F: Frame, features, params: dict, scene: Scene):
+        """Direct light 1, and no scattered light yet."""
+        xp, Q = B.xp, F.light.res_u * F.light.res_v
+        return cls(xp.ones((Q, _light_channels(F)), dtype=B.dtype, device=B.device),
+                   xp.zeros((Q, 3), dtype=B.dtype, device=B.device), params)
 
-    def in_scattered(self, B: Backend, F: Frame, i: int, idx, tu, tv, L_direct, albedo, p,
+    direct = LightState.direct
+    slots = LightState.slots
+    modelled = staticmethod(LightState.modelled)
+
+    def in_scattered(self, B: Backend, F: Frame, i: int, idx, g, tu, tv, L_direct, albedo, p,
                      scene: Scene):
         R = (F.light.res_v, F.light.res_u)
         return p * L_direct + P_INDIRECT * bilinear(B.xp, self.I, R, tu, tv, channels=3)

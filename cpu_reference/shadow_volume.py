@@ -21,8 +21,11 @@ import numpy as np
 from tqdm import tqdm
 
 from volgi.camera import camera_frame
+from volgi.errors import MethodError
 from volgi.features import Features
 from volgi.medium import GridMedium
+from volgi.registry import METHODS
+from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .backend import Backend
@@ -53,7 +56,7 @@ class ShadowVolume:
         gk = (depth - self.s0) / self.dh
         return trilinear(xp, self.volume, self.shape, tu, tv, gk, channels=self.volume.shape[1])
 
-    def in_scattered(self, B: Backend, F: Frame, i: int, idx, tu, tv, L_direct, albedo, p,
+    def in_scattered(self, B: Backend, F: Frame, i: int, idx, g, tu, tv, L_direct, albedo, p,
                      scene: Scene):
         """Single scattering of the swept light: ``p L_direct``."""
         return p * L_direct
@@ -75,10 +78,12 @@ def sweep_shadow_volume(B: Backend, scene: Scene, medium: GridMedium, features: 
     return sv, FL
 
 
-def render_shadow_volume(B: Backend, scene: Scene, medium: GridMedium, method: str,
-                         features: Features, trace=None, progress: bool = False):
-    """Render with the shadow-volume baseline; same returns as
+def render_shadow_volume(scene: Scene, medium: GridMedium, B: Backend, features: Features, *,
+                         method: str, trace=None, progress: bool = False, **options):
+    """Render with the shadow-volume baseline; the signature and returns of
     :func:`cpu_reference.slicer.render_half_angle`."""
+    if options:
+        raise MethodError(f"options: the CPU reference takes none of {sorted(options)}")
     xp = B.xp
     n = scene.render.slices
     sv = None
@@ -100,4 +105,7 @@ def render_shadow_volume(B: Backend, scene: Scene, medium: GridMedium, method: s
         rec.eye(C, T)
     img = composite_result(C, T, F.background)
     B.synchronize()
-    return B.to_numpy(xp.reshape(img, (H, W, 3))).astype(np.float32), rec.out
+    image = B.to_numpy(xp.reshape(img, (H, W, 3))).astype(np.float32)
+    return RenderResult(image, features, trace=rec.out,
+                        info={"modelled": {"light_model": METHODS[method].light.name
+                                                      if sv is not None else None}})

@@ -28,6 +28,7 @@ without multiple scattering.
 """
 from __future__ import annotations
 
+import importlib
 from typing import Optional
 
 import numpy as np
@@ -35,28 +36,28 @@ from tqdm import tqdm
 
 from volgi.features import Features
 from volgi.medium import GridMedium
-from volgi.models import PARAMS as MODEL_PARAMS
-from volgi.models import model_params
+from volgi.errors import MethodError
+from volgi.models import has_params, model_params
+from volgi.registry import METHODS
+from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .backend import Backend
 from .compositing import composite_over, composite_result, composite_under
 from .frame import Frame, setup_frame
 from .geometry import eye_rays_on_slice, ray_forward
-from .light_buffer import LightState
-from .light_models import initial_light
-from .two_stream import initial_two_stream
 from .sampling import sample_albedo, trilinear
 from .shading import P_INDIRECT, surface_shading
 from .transfer import slice_opacity
 
 
-def draw_slice(B: Backend, F: Frame, i: int, light: Optional[LightState], C, T,
-               method: str, features: Features, scene: Scene):
+def draw_slice(B: Backend, F: Frame, i: int, light, C, T, method: str, features: Features,
+               scene: Scene):
     """Eye pass of slice ``i``: sample, shade with the light that reached the
     slice, composite into the eye buffer ``(C, T)`` (colour and transmittance,
-    see :mod:`cpu_reference.compositing`). ``light`` is None when the light
-    reaches every sample unattenuated. Returns the new buffer."""
+    see :mod:`cpu_reference.compositing`). ``light``: the state of the
+    method's light model (:func:`light_model`), None when the light reaches
+    every sample unattenuated. Returns the new buffer."""
     xp, E, M = B.xp, F.eye, F.medium
     s_i = float(F.slicing.s[i])
     idx = xp.nonzero((E.s_lo <= s_i) & (E.s_hi >= s_i))[0]
@@ -68,9 +69,10 @@ def draw_slice(B: Backend, F: Frame, i: int, light: Optional[LightState], C, T,
     sigma = trilinear(xp, M.sigma, M.shape, g[0], g[1], g[2])               # (P',)
     alpha = slice_opacity(sigma, xp.take(E.ds, idx), M.extinction)          # (P', 1|3)
     s = xp.zeros((idx.shape[0], 3), dtype=B.dtype, device=B.device)
-    if features.scattering or method == "emission_absorption":
+    local = METHODS[method].kind == "local"
+    if features.scattering or local:
         albedo = sample_albedo(xp, M.albedo, M.albedo_const, M.shape, g)
-    if method == "emission_absorption":
+    if local:
         # local colour only: what the sample would scatter of unshadowed light,
         # sun and ambient, isotropically; no light transport, no phase function.
         s = s + albedo * (F.E * P_INDIRECT + F.ambient)
@@ -80,7 +82,7 @@ def draw_slice(B: Backend, F: Frame, i: int, light: Optional[LightState], C, T,
             tu = xp.take(E.uv0[0], idx) + t * xp.take(E.duv[0], idx)
             tv = xp.take(E.uv0[1], idx) + t * xp.take(E.duv[1], idx)
             L_direct = light.direct(B, F, idx, t, tu, tv)
-            s_vol = light.in_scattered(B, F, i, idx, tu, tv, L_direct, albedo, p, scene)
+            s_vol = light.in_scattered(B, F, i, idx, g, tu, tv, L_direct, albedo, p, scene)
         else:
             L_direct = xp.ones((idx.shape[0], 1), dtype=B.dtype, device=B.device)
             s_vol = p * L_direct
@@ -113,30 +115,56 @@ def draw_slice(B: Backend, F: Frame, i: int, light: Optional[LightState], C, T,
     return C, T
 
 
-def render_half_angle(B: Backend, scene: Scene, medium: GridMedium, method: str,
-                      features: Features, trace: Optional[set] = None, progress: bool = False,
-                      params: Optional[dict] = None):
-    """Render one frame by half-angle slicing.
+def light_model(method: str):
+    """The light-state class of ``method`` (its registry entry's ``light.cpu``,
+    :class:`volgi.registry.LightModelInfo`)."""
+    info = METHODS[method].light
+    if info is None:
+        raise MethodError(f"method: {method} has no light model")
+    module, _, name = info.cpu.partition(":")
+    return getattr(importlib.import_module(module), name)
 
-    ``params``: coefficients of a fast multiple-scattering model
-    (:func:`volgi.models.model_params`; ``octaves``, ``multiple_ec``).
+
+def render_half_angle(scene: Scene, medium: GridMedium, B: Backend, features: Features, *,
+                      method: str, trace: Optional[set] = None, progress: bool = False,
+                      params: Optional[dict] = None, **options) -> RenderResult:
+    """Render one frame by half-angle slicing (the ``cpu`` entry of the slicer
+    methods, with the signature of every entry: :func:`gpu_warp.slicer.render_half_angle`
+    takes the same, a Warp device for ``B``).
+
+    ``params``: coefficients of the method's light model over its defaults
+    (:func:`volgi.models.model_params`).
 
     Returns
     -------
-    image : (H, W, 3) NumPy float32 linear radiance
-    trace : dict of stage name -> list of NumPy arrays per slice, or None
+    RenderResult
+        ``image`` (H, W, 3) NumPy float32 linear radiance; ``trace``: stage
+        name -> list of NumPy arrays per slice, or None; ``info["modelled"]``:
+        the light model and its build-time constants.
     """
+    if options:
+        raise MethodError(f"options: the CPU reference takes none of {sorted(options)}")
     img, rec = render_half_angle_array(B, scene, medium, method, features, trace, progress,
                                        params)
     H, W = scene.camera.height, scene.camera.width
-    return B.to_numpy(B.xp.reshape(img, (H, W, 3))).astype(np.float32), rec
+    image = B.to_numpy(B.xp.reshape(img, (H, W, 3))).astype(np.float32)
+    return RenderResult(image, features, trace=rec,
+                        info={"modelled": _modelled(method, features, params)})
+
+
+def _modelled(method: str, features: Features, params) -> dict:
+    light = METHODS[method].light if features.light_pass else None
+    if light is None:
+        return {"light_model": None}
+    P = model_params(method, params) if has_params(method) else {}
+    return {"light_model": light.name, **light_model(method).modelled(P)}
 
 
 def render_half_angle_array(B: Backend, scene: Scene, medium: GridMedium, method: str,
                             features: Features, trace: Optional[set] = None,
                             progress: bool = False, params: Optional[dict] = None):
-    """:func:`render_half_angle` returning the backend's ``(P, 3)`` image array
-    (a Torch tensor keeps its autograd graph, for calibration)."""
+    """:func:`render_half_angle`'s ``(P, 3)`` image as a backend array (a Torch
+    tensor keeps its autograd graph, for calibration), and its trace."""
     xp = B.xp
     n = scene.render.slices
     use_light = features.light_pass
@@ -144,18 +172,12 @@ def render_half_angle_array(B: Backend, scene: Scene, medium: GridMedium, method
     H, W = F.shape_hw
     P = H * W
     ce = 3 if F.medium.extinction is not None else 1
-    cl = 3 if F.medium.extinction_light is not None else 1
     C = xp.zeros((P, 3), dtype=B.dtype, device=B.device)                   # eye colour
     T = xp.ones((P, ce), dtype=B.dtype, device=B.device)                   # eye transmittance
     light = None
-    if use_light and method in MODEL_PARAMS:
-        init = initial_two_stream if method == "two_stream" else initial_light
-        light = init(B, F, method, cl, model_params(method, params), scene)
-    elif use_light:
-        Q = F.light.res_u * F.light.res_v
-        light = LightState(xp.ones((Q, cl), dtype=B.dtype, device=B.device),
-                           xp.ones((Q, 3), dtype=B.dtype, device=B.device)
-                           if features.indirect else None)
+    if use_light:
+        coef = model_params(method, params) if has_params(method) else {}
+        light = light_model(method).initial_light(B, F, features, coef, scene)
     rec = _Recorder(B, trace, (H, W), F)
     it = range(n)
     if progress:
@@ -194,13 +216,6 @@ class _Recorder:
         if self.out is None:
             return
         R = (self.F.light.res_v, self.F.light.res_u)
-        tau = getattr(light, "tau", None)            # the octaves' light buffer
-        if tau is not None and self._on("optical_depth"):
-            self.out.setdefault("optical_depth", []).append(
-                self.B.to_numpy(tau).reshape(*R, -1).copy())
-        if tau is None and self._on("light_buffer"):
-            self.out.setdefault("light_buffer", []).append(
-                self.B.to_numpy(light.D).reshape(*R, -1).copy())
-        if light.I is not None and self._on("indirect_buffer"):
-            self.out.setdefault("indirect_buffer", []).append(
-                self.B.to_numpy(light.I).reshape(*R, 3).copy())
+        for key, buf in light.slots().items():
+            if self._on(key):
+                self.out.setdefault(key, []).append(self.B.to_numpy(buf).reshape(*R, -1).copy())

@@ -9,8 +9,9 @@ slice by the adding method (:func:`solve_two_stream`): a sweep with the light
 and one against it. The phase function's forward peak is split off first
 (delta-Eddington, :func:`delta_scaling`). The light state
 (:class:`TwoStreamLight`) then only reads the solution slice by slice.
-Stages, and their twins in ``gpu_warp/two_stream.py``: :func:`initial_two_stream`
-(``initial_two_stream``, which launches the solve), :func:`two_stream_fluxes`
+Stages, and their twins in ``gpu_warp/two_stream.py``: the light model
+:class:`TwoStreamLight` (the kernel set ``TwoStreamLight``, whose
+``initial_light`` launches the solve), :func:`two_stream_fluxes`
 (``two_stream_fluxes_kernel``, one thread per texel), :func:`solve_two_stream`,
 :func:`layer_terms`, :func:`scaled_medium` (``wp.func`` of the same names),
 :func:`delta_scaling` (host, same name), :func:`flux_phase_table`
@@ -25,7 +26,7 @@ from volgi.scene import Scene
 
 from .backend import Backend
 from .frame import Frame
-from .light_buffer import LightState
+from .light_buffer import LightState, _light_channels
 from .light_models import _active, _pixel_cosines, mean_cosine, scaled_phase
 from .phase import phase_eval
 from .sampling import bilinear, sample_albedo, trilinear
@@ -37,15 +38,6 @@ from .transfer import opacity
 PEAK_MAX = 0.95
 #: the smallest 1 - R Rt the adding method divides by
 MIN_ESCAPE = 1e-6
-
-
-def initial_two_stream(B: Backend, F: Frame, method: str, channels: int, params: dict,
-                       scene: Scene):
-    """The light state before the first slice, solved whole (``method``:
-    ``two_stream``, as :func:`cpu_reference.light_models.initial_light` takes it)."""
-    D_all, peak, down, up = two_stream_fluxes(B, F, channels, params, scene)
-    return TwoStreamLight(D_all[0], D_all, peak, down, up, flux_phase_table(B, scene, params),
-                          params)
 
 
 def _slice_medium(B: Backend, F: Frame, i: int):
@@ -151,9 +143,20 @@ class TwoStreamLight:
     i: int = 0
     I: object = None
 
-    direct = LightState.direct
+    @classmethod
+    def initial_light(cls, B: Backend, F: Frame, features, params: dict, scene: Scene):
+        """The light state before the first slice, solved whole (every slice
+        boundary of every light ray: :func:`two_stream_fluxes`)."""
+        D_all, peak, down, up = two_stream_fluxes(B, F, _light_channels(F), params, scene)
+        return cls(D_all[0], D_all, peak, down, up, flux_phase_table(B, scene, params), params)
 
-    def in_scattered(self, B: Backend, F: Frame, i: int, idx, tu, tv, L_direct, albedo, p,
+    direct = LightState.direct
+    modelled = staticmethod(LightState.modelled)
+
+    def slots(self) -> dict:
+        return {"light_buffer": self.D}
+
+    def in_scattered(self, B: Backend, F: Frame, i: int, idx, g, tu, tv, L_direct, albedo, p,
                      scene: Scene):
         """``p (D + peak) + 2 gain (p_d(mu) F+ + p_d(-mu) F-)``: a hemisphere of
         radiance ``L`` carries flux ``pi L``, so a flux's in-scattering is twice

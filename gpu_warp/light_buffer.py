@@ -29,10 +29,11 @@ from volgi.frame import pattern_rotation, tap_pattern
 from .device import init_warp
 from .frame import LightTexels
 from .geometry import FrameConsts, slice_offset
-from .kernel_spec import KernelSpec, build_once
+from .kernel_spec import KernelSpec, LightKernels, ModelParams, build_once
 from .medium_grid import MediumGrid
 from .sampling import (bilinear, bilinear3, make_sample_albedo, sample_sigma, store,
-                       trilinear_slots)
+                       tile_bilinear3, trilinear_slots)
+from .shading import P_INDIRECT
 from .transfer import make_slice_opacity, opacity3
 
 wp = init_warp()
@@ -235,10 +236,13 @@ def make_draw_slice_light_view_kernel(k: KernelSpec):
     def draw_slice_light_view_kernel(fcs: wp.array(dtype=FrameConsts), slice_i: int, src: int,
                                      dst: int, sigma: k.sigma_type, medium: MediumGrid,
                                      tex: LightTexels, D: wp.array3d(dtype=LDT),
-                                     I: wp.array3d(dtype=LDT), tap_prop: wp.array3d(dtype=float)):
+                                     I: wp.array3d(dtype=LDT), tap_prop: wp.array3d(dtype=float),
+                                     models: wp.array(dtype=ModelParams)):
         """Light pass of slice ``slice_i``: reads slot ``src``, writes slot
         ``dst`` (ping-pong: never reads what it writes). ``D (1 - alpha)``; with
-        multiple scattering ``blur(I) (1 - alpha_indirect)``."""
+        multiple scattering ``blur(I) (1 - alpha_indirect)``. ``models``: the
+        light models' coefficients (Kniss's has none; every ``next_slice``
+        kernel takes the same arguments)."""
         q = wp.tid()
         rng = tex.slice_range[q]
         if slice_i < rng[0] or slice_i > rng[1]:
@@ -306,3 +310,127 @@ def make_sweep_light_buffer_kernel(k: KernelSpec):
                 Dv = draw_slice_light_view_direct(Dv, alpha)
 
     return sweep_light_buffer_kernel
+
+
+@build_once
+def make_tile_blur(taps: int, per_texel_rotation: bool):
+    """Build ``tile_blur``: :func:`gpu_warp.light_buffer.make_blur_light_buffer`
+    reading a block's tile."""
+    K = max(int(taps), 1)
+    INV_K = 1.0 / float(K)
+    tap_coords = make_tap_coords(per_texel_rotation)
+
+    @wp.func
+    def tile_blur(t: Any, base: int, ox: int, oy: int, W: int, res_u: int, res_v: int,
+                  tu: float, tv: float, offsets: wp.array3d(dtype=float), slice_i: int,
+                  cos_r: wp.float64, sin_r: wp.float64, radius: float):
+        acc = wp.vec3(0.0)
+        for j in range(wp.static(K)):
+            u, v = tap_coords(tu, tv, offsets, slice_i, j, cos_r, sin_r, radius)
+            acc = acc + tile_bilinear3(t, base, ox, oy, W, res_u, res_v, u, v)
+        return acc * wp.static(INV_K)
+
+    return tile_blur
+
+
+@build_once
+def make_indirect_step(k: KernelSpec):
+    """Build ``indirect_step``: Kniss's indirect light of texel ``(a, b)`` after
+    slice ``i``, ``blur(I) (1 - alpha_indirect)``, from the block's tile holding
+    it before (:mod:`gpu_warp.light_fused`; ``draw_slice_light_view_kernel``
+    per texel)."""
+    LDT = k.light_dtype
+    sample_albedo = make_sample_albedo(k.het_albedo)
+    indirect_extinction = make_indirect_extinction(k.transport)
+    tile_blur = make_tile_blur(k.n_taps, k.blue_noise)
+    tap_rotation = make_tap_rotation(k.blue_noise)
+    blur_while_propagating = (not k.lookup_blur) and k.n_taps > 1
+
+    @wp.func
+    def indirect_step(fc: FrameConsts, mp: ModelParams, t: Any, src: int, ox: int, oy: int,
+                      W: int, a: int, b: int, i: int, sigma: k.sigma_type, medium: MediumGrid,
+                      tex: LightTexels, D: wp.array3d(dtype=LDT),
+                      tap_prop: wp.array3d(dtype=float)):
+        res_u = fc.light.res_u
+        res_v = fc.light.res_v
+        q = b * res_u + a
+        rng = tex.slice_range[q]
+        old = wp.tile_extract(t, src + (b - oy) * W + (a - ox))
+        if i < rng[0] or i > rng[1]:
+            return old                                  # outside the box: unchanged
+        g = tex.g0[q] + float(slice_offset(fc, i)) * tex.gs[q]
+        sig = sample_sigma(sigma, g[0], g[1], g[2])
+        albedo = sample_albedo(medium.albedo, fc.albedo_const, g)
+        alpha_ind = opacity3(indirect_extinction(sig, albedo, fc.transport) * fc.ds_light)
+        blurred = old
+        if wp.static(blur_while_propagating):
+            if fc.r_tex > wp.float64(0.0):
+                cos_r, sin_r = tap_rotation(a, b, i)
+                blurred = tile_blur(t, src, ox, oy, W, res_u, res_v, float(a), float(b),
+                                    tap_prop, i, cos_r, sin_r, 1.0)
+            else:
+                blurred = tile_bilinear3(t, src, ox, oy, W, res_u, res_v, float(a), float(b))
+        return wp.cw_mul(blurred, wp.vec3(1.0) - alpha_ind)
+
+    return indirect_step
+
+
+@build_once
+def make_product_step(k: KernelSpec):
+    """Build ``light_step``, ``light_identity`` and ``light_combine`` of a
+    direct light attenuated slice by slice: ``D (1 - alpha)``, 1, a product
+    (the monoid the scan of :mod:`gpu_warp.light_scan` folds)."""
+    slice_opacity = make_slice_opacity(k.chromatic)
+
+    @wp.func
+    def light_step(fc: FrameConsts, L: wp.vec3, sigma_t: float):
+        return draw_slice_light_view_direct(L, slice_opacity(sigma_t, fc.ds_light, fc.extinction))
+
+    @wp.func
+    def light_identity():
+        return wp.vec3(1.0)
+
+    @wp.func
+    def light_combine(a: wp.vec3, b: wp.vec3):
+        return wp.cw_mul(a, b)
+
+    return light_step, light_identity, light_combine
+
+
+@build_once
+def make_in_scattered(k: KernelSpec):
+    """Build Kniss's ``in_scattered`` (:meth:`cpu_reference.light_buffer.LightState.in_scattered`)."""
+    LDT = k.light_dtype
+    lookup_indirect = make_lookup_indirect(k)
+
+    @wp.func
+    def in_scattered(fc: FrameConsts, mp: ModelParams, D: wp.array3d(dtype=LDT),
+                     I: wp.array3d(dtype=LDT), slot: int, i: int, tu: float, tv: float,
+                     L_direct: wp.vec3, albedo: wp.vec3, p_phase: float,
+                     phase_table: wp.array2d(dtype=float), p: int,
+                     tap_lookup: wp.array3d(dtype=float), g: wp.vec3,
+                     volume: wp.array3d(dtype=wp.vec3)):
+        """What the eye pass multiplies by ``albedo E`` at a sample (grid
+        coordinates ``g``; ``p``: the pixel, its row of ``phase_table``;
+        ``volume``: the model's 3-D grid, none here): ``p L_direct``, plus
+        ``P_INDIRECT`` times the indirect light with multiple scattering."""
+        s_vol = p_phase * L_direct
+        if wp.static(k.indirect):
+            s_vol = s_vol + P_INDIRECT * lookup_indirect(fc, I, slot, i, tu, tv, tap_lookup)
+        return s_vol
+
+    return in_scattered
+
+
+class LightState(LightKernels):
+    """Kniss's light buffer as a kernel set (the twin of
+    :class:`cpu_reference.light_buffer.LightState`; the interface and its
+    defaults: :class:`gpu_warp.kernel_spec.LightKernels`)."""
+
+    name = "kniss"
+    direct = staticmethod(make_lookup_direct)
+    in_scattered = staticmethod(make_in_scattered)
+    next_slice = staticmethod(make_draw_slice_light_view_kernel)
+    sweep = staticmethod(make_sweep_light_buffer_kernel)
+    light_step = staticmethod(make_product_step)
+    indirect_step = staticmethod(make_indirect_step)

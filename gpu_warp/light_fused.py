@@ -29,19 +29,14 @@ Valid while every tap lands within ``h`` texels of its texel
 renderer is built for); a frame whose blur reaches further takes version 2's
 per-slice launches.
 """
-from typing import Any
-
 import numpy as np
 
 from .device import init_warp
 from .frame import LightTexels
-from .geometry import FrameConsts, slice_offset
-from .kernel_spec import KernelSpec, LightModel, build_once
-from .light_buffer import make_indirect_extinction, make_tap_coords, make_tap_rotation
-from .light_models import ModelParams, scatter_terms
+from .geometry import FrameConsts
+from .kernel_spec import KernelSpec, ModelParams, build_once
 from .medium_grid import MediumGrid
-from .sampling import bilinear_corners, make_sample_albedo, sample_sigma, store
-from .transfer import make_slice_opacity, opacity3
+from .sampling import store
 
 wp = init_warp()
 
@@ -56,98 +51,6 @@ def halo_for(reach: float) -> int:
     return max(1, int(np.floor(reach + REACH_MARGIN)) + 1)
 
 
-@wp.func
-def tile_bilinear3(t: Any, base: int, ox: int, oy: int, W: int, res_u: int, res_v: int,
-                   tu: float, tv: float):
-    """:func:`gpu_warp.sampling.bilinear3` (clamped at the buffer's border) of a
-    block's shared tile: texel ``(u, v)`` of the buffer is element ``base + (v -
-    oy) W + (u - ox)``."""
-    u0, u1, v0, v1, fu, fv = bilinear_corners(res_u, res_v, tu, tv)
-    a = wp.tile_extract(t, base + (v0 - oy) * W + (u0 - ox))
-    b = wp.tile_extract(t, base + (v0 - oy) * W + (u1 - ox))
-    cc = wp.tile_extract(t, base + (v1 - oy) * W + (u0 - ox))
-    d = wp.tile_extract(t, base + (v1 - oy) * W + (u1 - ox))
-    top = a + fu * (b - a)
-    bot = cc + fu * (d - cc)
-    return top + fv * (bot - top)
-
-
-@build_once
-def make_tile_blur(taps: int, per_texel_rotation: bool):
-    """Build ``tile_blur``: :func:`gpu_warp.light_buffer.make_blur_light_buffer`
-    reading a block's tile."""
-    K = max(int(taps), 1)
-    INV_K = 1.0 / float(K)
-    tap_coords = make_tap_coords(per_texel_rotation)
-
-    @wp.func
-    def tile_blur(t: Any, base: int, ox: int, oy: int, W: int, res_u: int, res_v: int,
-                  tu: float, tv: float, offsets: wp.array3d(dtype=float), slice_i: int,
-                  cos_r: wp.float64, sin_r: wp.float64, radius: float):
-        acc = wp.vec3(0.0)
-        for j in range(wp.static(K)):
-            u, v = tap_coords(tu, tv, offsets, slice_i, j, cos_r, sin_r, radius)
-            acc = acc + tile_bilinear3(t, base, ox, oy, W, res_u, res_v, u, v)
-        return acc * wp.static(INV_K)
-
-    return tile_blur
-
-
-@build_once
-def make_indirect_step(k: KernelSpec):
-    """Build ``indirect_step``: the indirect light of texel ``(a, b)`` after
-    slice ``i``, from the tile holding it before (Kniss or ``multiple_ec``)."""
-    LDT = k.light_dtype
-    scattered = k.light_model == LightModel.SCATTERED
-    slice_opacity = make_slice_opacity(k.chromatic)
-    sample_albedo = make_sample_albedo(k.het_albedo)
-    indirect_extinction = make_indirect_extinction(k.transport)
-    tile_blur = make_tile_blur(k.n_taps, k.blue_noise)
-    tap_rotation = make_tap_rotation(k.blue_noise)
-    blur_while_propagating = scattered or ((not k.lookup_blur) and k.n_taps > 1)
-
-    @wp.func
-    def indirect_step(fc: FrameConsts, mp: ModelParams, t: Any, src: int, ox: int, oy: int,
-                      W: int, a: int, b: int, i: int, sigma: k.sigma_type, medium: MediumGrid,
-                      tex: LightTexels, D: wp.array3d(dtype=LDT),
-                      tap_prop: wp.array3d(dtype=float)):
-        res_u = fc.light.res_u
-        res_v = fc.light.res_v
-        q = b * res_u + a
-        rng = tex.slice_range[q]
-        old = wp.tile_extract(t, src + (b - oy) * W + (a - ox))
-        if i < rng[0] or i > rng[1]:
-            return old                                  # outside the box: unchanged
-        g = tex.g0[q] + float(slice_offset(fc, i)) * tex.gs[q]
-        sig = sample_sigma(sigma, g[0], g[1], g[2])
-        albedo = sample_albedo(medium.albedo, fc.albedo_const, g)
-        if wp.static(scattered):
-            sig3 = wp.vec3(sig)
-            if wp.static(k.chromatic):
-                sig3 = sig * fc.extinction
-            Dv = wp.vec3(float(D[i, q, 0]))
-            if wp.static(k.light_channels == 3):
-                Dv = wp.vec3(float(D[i, q, 0]), float(D[i, q, 1]), float(D[i, q, 2]))
-            alpha = slice_opacity(sig, fc.ds_light, fc.extinction)
-            r_tex, att = scatter_terms(fc, sig3, albedo, mp.c_s, mp.c_r, mp.one_minus_g)
-            cos_r, sin_r = tap_rotation(a, b, i)
-            blurred = tile_blur(t, src, ox, oy, W, res_u, res_v, float(a), float(b), tap_prop, i,
-                                cos_r, sin_r, r_tex)
-            return wp.cw_mul(blurred, att) + wp.cw_mul(mp.gain * albedo, wp.cw_mul(Dv, alpha))
-        alpha_ind = opacity3(indirect_extinction(sig, albedo, fc.transport) * fc.ds_light)
-        blurred = old
-        if wp.static(blur_while_propagating):
-            if fc.r_tex > wp.float64(0.0):
-                cos_r, sin_r = tap_rotation(a, b, i)
-                blurred = tile_blur(t, src, ox, oy, W, res_u, res_v, float(a), float(b),
-                                    tap_prop, i, cos_r, sin_r, 1.0)
-            else:
-                blurred = tile_bilinear3(t, src, ox, oy, W, res_u, res_v, float(a), float(b))
-        return wp.cw_mul(blurred, wp.vec3(1.0) - alpha_ind)
-
-    return indirect_step
-
-
 @build_once
 def make_propagate_slices_kernel(k: KernelSpec, tile: int, slices: int, halo: int):
     """Build ``propagate_slices_kernel``: ``slices`` slices of the indirect
@@ -157,7 +60,7 @@ def make_propagate_slices_kernel(k: KernelSpec, tile: int, slices: int, halo: in
     W = T + 2 * H                           # the tile and its halo, a side
     WW = W * W
     TWO_WW = wp.constant(2 * WW)
-    indirect_step = make_indirect_step(k)
+    indirect_step = k.light_model.indirect_step(k)
 
     @wp.kernel(enable_backward=False, module="unique", launch_bounds=block_threads(tile, slices, halo),
                module_options={"block_dim": block_threads(tile, slices, halo)})
@@ -241,10 +144,7 @@ class FusedIndirect:
         ``(N, K, 2)`` table times the radius the kernel scales it by (1 for
         Kniss's table, none without a blur while propagating; ``multiple_ec``'s
         bound ``c_r ds / min(du, dv)``)."""
-        if k.light_model == LightModel.SCATTERED:
-            unit = float(params["c_r"]) * fc.ds_light / min(fc.light.du, fc.light.dv)
-        else:
-            unit = 0.0 if (k.lookup_blur or k.n_taps == 1) else 1.0
+        unit = k.light_model.blur_unit(k, fc, params)
         off = np.asarray(tap_prop_host, np.float64)
         return float(np.sqrt((off ** 2).sum(-1)).max(initial=0.0)) * unit
 

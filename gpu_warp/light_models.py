@@ -1,31 +1,19 @@
 """Fast multiple-scattering models on the light buffer, in Warp (mirrors
 :mod:`cpu_reference.light_models`, stage for stage).
 
-The reference carries each model as a light state with three stages,
-``direct``, ``in_scattered`` and ``next_slice``; here each is a Warp function
-or kernel of the same name, built for a :class:`gpu_warp.kernel_spec.KernelSpec`
-whose ``light_model`` (:class:`gpu_warp.kernel_spec.LightModel`) picks the
-model at build time (Kniss's light buffer of :mod:`gpu_warp.light_buffer`
-stays as it was):
-
-- :func:`make_direct`: ``direct``, the sun's transmittance at an eye sample
-  (``exp(-tau)`` for ``octaves``);
-- :func:`make_in_scattered`: ``in_scattered``, what the eye pass multiplies by
-  ``albedo E`` (for ``octaves`` the sum of :func:`octave_term` over the
-  octaves, with the per-pixel phase of each octave from
-  ``octave_phase_table_kernel``);
-- :func:`make_next_slice_kernel`: ``next_slice_kernel``, the light pass of one
-  slice (``tau + sigma_t ds``, or ``D (1 - alpha)`` with :func:`make_scatter_light`'s
-  ``scatter_light``); :func:`make_next_slices_kernel`: the optical depth of
-  every slice for one texel's light ray (kernel version 2; no neighbours needed);
-- :func:`initial_light`, :func:`mean_cosine`, :func:`scaled_phase`.
+Each of the reference's light states has a kernel set of the same name here
+(:class:`OctaveLight`, :class:`ScatteredLight`; the interface and its defaults:
+:class:`gpu_warp.kernel_spec.LightKernels`), whose stages (``direct``,
+``in_scattered``, ``next_slice``, ...) are built for a
+:class:`gpu_warp.kernel_spec.KernelSpec`. ``octaves``' eye pass reads the
+per-pixel phase of each octave from ``octave_phase_table_kernel``.
 
 The continuous coefficients (:data:`volgi.models.PARAMS`) are run-time values
-in a one-element :class:`ModelParams` array, written per frame by
-:func:`model_consts`: a new coefficient set does not recompile, and a captured
-CUDA graph reads the new values. The octave count is a build-time constant.
-Every stage function is differentiable (``wp.Tape`` through a kernel built
-with ``enable_backward=True``; the renderers' kernels are built without).
+in a one-element :class:`gpu_warp.kernel_spec.ModelParams` array, written per
+frame by :func:`model_consts`: a new coefficient set does not recompile, and a
+captured CUDA graph reads the new values. The octave count is a build-time
+constant. Every stage function is differentiable (``wp.Tape`` through a kernel
+built with ``enable_backward=True``; the renderers' kernels are built without).
 
 ``octaves`` (Wrenninge et al. 2013)::
 
@@ -39,18 +27,22 @@ with the per-texel blur radius ``r = c_r min(sqrt(2 ds / (3 sigma_s (1 - g))), d
 """
 import functools
 import math
+from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
-from volgi.models import model_params
+from volgi.models import PARAMS, model_params
 from volgi.scene import PhaseSpec
 
 from .device import init_warp
 from .frame import LightTexels
 from .geometry import FrameConsts, pixel_cosine_terms, slice_offset
-from .kernel_spec import KernelSpec, LightModel, build_once
+from .kernel_spec import (MAX_COEFFICIENTS, KernelSpec, LightKernels, LightSlots, ModelParams,
+                          build_once, coef_vec)
 from .light_buffer import (draw_slice_light_view_direct, make_blur_light_buffer,
-                           make_lookup_direct, make_lookup_indirect, make_tap_rotation)
+                           make_lookup_direct, make_product_step, make_tap_rotation,
+                           make_tile_blur)
 from .medium_grid import MediumGrid
 from .phase import PhaseParams, eval_phase_warp, lobe_shape64, phase_eval_terms
 from .sampling import bilinear3, make_sample_albedo, sample_sigma, store
@@ -61,25 +53,6 @@ wp = init_warp()
 
 #: Gauss-Legendre nodes for the mean cosine of a lobe with no closed form
 MEAN_COSINE_NODES = 1024
-
-
-@wp.struct
-class ModelParams:
-    """One frame's coefficients of a fast model (:data:`volgi.models.PARAMS`)."""
-
-    a: float                # octaves: extinction of octave k, a^k
-    b: float                # octaves: weight of octave k, b^k
-    c: wp.float64           # octaves: anisotropy of octave k, g c^k (formed in float64)
-    q: float                # octaves: albedo^(q k)
-    gain: float             # multiple_ec: share of the scattered light carried on
-    c_s: float              # multiple_ec: loss in units of sigma_s (1 - g)
-    c_r: float              # multiple_ec: blur radius in diffusion lengths
-    one_minus_g: float      # 1 - mean cosine, formed in float64
-    c_d: float              # two_stream: diffusivity
-    c_a: wp.float64         # two_stream: anisotropy the fluxes keep (g c_a)
-    peak: float             # two_stream: forward peak f of the delta scaling
-    one_minus_g_rest: float # two_stream: 1 - g' of the rest
-    back: float             # two_stream: back-scattered share c_b (1 - g') / 2
 
 
 @functools.lru_cache(maxsize=64)
@@ -102,8 +75,14 @@ def mean_cosine(spec: PhaseSpec) -> float:
 
 def model_consts(method: str, params, phase: PhaseSpec) -> ModelParams:
     """The :class:`ModelParams` of ``method`` with ``params`` over the shipped
-    defaults (:func:`volgi.models.model_params`)."""
+    defaults (:func:`volgi.models.model_params`): ``coef`` in table order, and
+    the named fields of the models here."""
     P, m = model_params(method, params), ModelParams()
+    names = [p.name for p in PARAMS[method]]
+    if len(names) > MAX_COEFFICIENTS:
+        raise ValueError(f"params: {method} has {len(names)} coefficients, ModelParams.coef "
+                         f"holds {MAX_COEFFICIENTS}")
+    m.coef = coef_vec(*([float(P[n]) for n in names] + [0.0] * (MAX_COEFFICIENTS - len(names))))
     for name in ("a", "b", "q", "gain", "c_s", "c_r", "c_d"):
         if name in P:
             setattr(m, name, float(P[name]))
@@ -112,18 +91,6 @@ def model_consts(method: str, params, phase: PhaseSpec) -> ModelParams:
             setattr(m, name, float(P[name]))
     m.one_minus_g = 1.0 - mean_cosine(phase)
     return m
-
-
-
-def initial_light(k: KernelSpec, D, I):
-    """The light before the first slice, in every slot: direct light 1 (Kniss,
-    ``multiple_ec``) or optical depth 0 (``octaves``); indirect light 1 (Kniss)
-    or 0 (``multiple_ec``: nothing has scattered yet)."""
-    if not k.light or k.light_model == LightModel.TWO_STREAM:   # solved whole, not swept
-        return
-    D.fill_(0.0 if k.light_model == LightModel.OCTAVES else 1.0)
-    if k.indirect:
-        I.fill_(0.0 if k.light_model == LightModel.SCATTERED else 1.0)
 
 
 # --- octaves: phase per octave, the sum at lookup ---------------------------------
@@ -182,68 +149,63 @@ def octave_term(k: int, tau: wp.vec3, albedo: wp.vec3, a: float, b: float, q: fl
 
 
 @build_once
-def make_direct(k: KernelSpec):
-    """Build ``direct``: the sun's transmittance at an eye sample, in units of
-    ``E`` (the light states' ``direct``)."""
+def make_octave_direct(k: KernelSpec):
+    """Build ``direct`` of ``octaves``: ``exp(-tau)`` of the optical depth at
+    an eye sample (:meth:`cpu_reference.light_models.OctaveLight.direct`)."""
     LDT = k.light_dtype
     lookup_direct = make_lookup_direct(k)
-    octaves = k.light_model == LightModel.OCTAVES
 
     @wp.func
     def direct(fc: FrameConsts, D: wp.array3d(dtype=LDT), slot: int, t: float, tu: float,
                tv: float, dot_wl: wp.vec2):
-        """The light buffer at ``(tu, tv)``; for ``octaves`` ``exp(-tau)``."""
         L = lookup_direct(fc, D, slot, t, tu, tv, dot_wl)
-        if wp.static(octaves):
-            return wp.vec3(wp.exp(-L[0]), wp.exp(-L[1]), wp.exp(-L[2]))
-        return L
+        return wp.vec3(wp.exp(-L[0]), wp.exp(-L[1]), wp.exp(-L[2]))
 
     return direct
 
 
 @build_once
-def make_in_scattered(k: KernelSpec):
-    """Build ``in_scattered``: what the eye pass multiplies by ``albedo E``
-    (the light states' ``in_scattered``)."""
-    LDT = k.light_dtype
+def make_octave_in_scattered(k: KernelSpec):
+    """Build ``in_scattered`` of ``octaves``: the octave sum at lookup
+    (:meth:`cpu_reference.light_models.OctaveLight.in_scattered`; the
+    arguments of :func:`gpu_warp.light_buffer.make_in_scattered`)."""
+    LDT, N = k.light_dtype, k.octaves
     lookup_direct = make_lookup_direct(k)
-    lookup_indirect = make_lookup_indirect(k)
-    model, N = k.light_model, k.octaves
 
     @wp.func
     def in_scattered(fc: FrameConsts, mp: ModelParams, D: wp.array3d(dtype=LDT),
                      I: wp.array3d(dtype=LDT), slot: int, i: int, tu: float, tv: float,
                      L_direct: wp.vec3, albedo: wp.vec3, p_phase: float,
                      phase_table: wp.array2d(dtype=float), p: int,
-                     tap_lookup: wp.array3d(dtype=float)):
-        """Kniss: ``p L_direct`` (+ ``P_INDIRECT`` times the indirect light);
-        ``octaves``: the octave sum; ``multiple_ec``: ``p L_direct +
-        P_INDIRECT I``. ``p``: the pixel, its row of ``phase_table``."""
-        if wp.static(model == LightModel.OCTAVES):
-            tau = lookup_direct(fc, D, slot, 0.0, tu, tv, wp.vec2(0.0))
-            acc = wp.vec3(0.0)
-            for j in range(wp.static(N)):
-                p_k = P_INDIRECT
-                if wp.static(k.anisotropic):
-                    p_k = phase_table[p, j]
-                acc = acc + octave_term(j, tau, albedo, mp.a, mp.b, mp.q, p_k)
-            return acc
-        if wp.static(model == LightModel.TWO_STREAM):
-            n1 = I.shape[0] // 3
-            ru, rv = fc.light.res_u, fc.light.res_v
-            peak = bilinear3(I, 2 * n1 + slot, ru, rv, tu, tv)
-            down = bilinear3(I, slot, ru, rv, tu, tv)
-            up = bilinear3(I, n1 + slot, ru, rv, tu, tv)
-            diffuse = P_INDIRECT * (down + up)
+                     tap_lookup: wp.array3d(dtype=float), g: wp.vec3,
+                     volume: wp.array3d(dtype=wp.vec3)):
+        tau = lookup_direct(fc, D, slot, 0.0, tu, tv, wp.vec2(0.0))
+        acc = wp.vec3(0.0)
+        for j in range(wp.static(N)):
+            p_k = P_INDIRECT
             if wp.static(k.anisotropic):
-                diffuse = phase_table[p, 0] * down + phase_table[p, 1] * up
-            return p_phase * (L_direct + peak) + (2.0 * mp.gain) * diffuse
+                p_k = phase_table[p, j]
+            acc = acc + octave_term(j, tau, albedo, mp.a, mp.b, mp.q, p_k)
+        return acc
+
+    return in_scattered
+
+
+@build_once
+def make_scattered_in_scattered(k: KernelSpec):
+    """Build ``in_scattered`` of ``multiple_ec``: ``p L_direct + P_INDIRECT I``
+    (:meth:`cpu_reference.light_models.ScatteredLight.in_scattered`)."""
+    LDT = k.light_dtype
+
+    @wp.func
+    def in_scattered(fc: FrameConsts, mp: ModelParams, D: wp.array3d(dtype=LDT),
+                     I: wp.array3d(dtype=LDT), slot: int, i: int, tu: float, tv: float,
+                     L_direct: wp.vec3, albedo: wp.vec3, p_phase: float,
+                     phase_table: wp.array2d(dtype=float), p: int,
+                     tap_lookup: wp.array3d(dtype=float), g: wp.vec3,
+                     volume: wp.array3d(dtype=wp.vec3)):
         s_vol = p_phase * L_direct
-        if wp.static(model == LightModel.SCATTERED):
-            return s_vol + P_INDIRECT * bilinear3(I, slot, fc.light.res_u, fc.light.res_v, tu, tv)
-        if wp.static(k.indirect):
-            s_vol = s_vol + P_INDIRECT * lookup_indirect(fc, I, slot, i, tu, tv, tap_lookup)
-        return s_vol
+        return s_vol + P_INDIRECT * bilinear3(I, slot, fc.light.res_u, fc.light.res_v, tu, tv)
 
     return in_scattered
 
@@ -307,14 +269,42 @@ def make_scatter_light(k: KernelSpec):
 
 
 @build_once
-def make_next_slice_kernel(k: KernelSpec):
-    """Build ``next_slice_kernel``, the light pass of one slice for ``octaves``
-    or ``multiple_ec`` (the light states' ``next_slice``)."""
+def make_octave_next_slice_kernel(k: KernelSpec):
+    """Build ``next_slice_kernel`` of ``octaves``, the light pass of one slice
+    (:meth:`cpu_reference.light_models.OctaveLight.next_slice`)."""
     LDT, CH = k.light_dtype, k.light_channels
-    octaves = k.light_model == LightModel.OCTAVES
+    next_optical_depth = make_next_optical_depth(k.chromatic)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def next_slice_kernel(fcs: wp.array(dtype=FrameConsts), slice_i: int, src: int, dst: int,
+                          sigma: k.sigma_type, medium: MediumGrid, tex: LightTexels,
+                          D: wp.array3d(dtype=LDT), I: wp.array3d(dtype=LDT),
+                          tap_prop: wp.array3d(dtype=float), models: wp.array(dtype=ModelParams)):
+        """``tau_{i+1} = tau_i + sigma_t ds``: reads slot ``src``, writes slot ``dst``."""
+        q = wp.tid()
+        rng = tex.slice_range[q]
+        Dv = wp.vec3(float(D[src, q, 0]))
+        if wp.static(CH == 3):
+            Dv = wp.vec3(float(D[src, q, 0]), float(D[src, q, 1]), float(D[src, q, 2]))
+        Dn = Dv
+        if slice_i >= rng[0] and slice_i <= rng[1]:
+            fc = fcs[0]
+            g = tex.g0[q] + float(slice_offset(fc, slice_i)) * tex.gs[q]
+            Dn = next_optical_depth(Dv, sample_sigma(sigma, g[0], g[1], g[2]), fc.extinction,
+                                    fc.ds_light)
+        for c in range(wp.static(CH)):
+            store(D, dst, q, c, Dn[c])
+
+    return next_slice_kernel
+
+
+@build_once
+def make_scattered_next_slice_kernel(k: KernelSpec):
+    """Build ``next_slice_kernel`` of ``multiple_ec``, the light pass of one
+    slice (:meth:`cpu_reference.light_models.ScatteredLight.next_slice`)."""
+    LDT, CH = k.light_dtype, k.light_channels
     slice_opacity = make_slice_opacity(k.chromatic)
     sample_albedo = make_sample_albedo(k.het_albedo)
-    next_optical_depth = make_next_optical_depth(k.chromatic)
     scatter_light = make_scatter_light(k)
 
     @wp.kernel(enable_backward=False, module="unique")
@@ -322,72 +312,99 @@ def make_next_slice_kernel(k: KernelSpec):
                           sigma: k.sigma_type, medium: MediumGrid, tex: LightTexels,
                           D: wp.array3d(dtype=LDT), I: wp.array3d(dtype=LDT),
                           tap_prop: wp.array3d(dtype=float), models: wp.array(dtype=ModelParams)):
-        """Light pass of slice ``slice_i``: reads slot ``src``, writes slot ``dst``."""
+        """``D (1 - alpha)`` and ``scatter_light``: reads slot ``src``, writes slot ``dst``."""
         q = wp.tid()
         rng = tex.slice_range[q]
         Dv = wp.vec3(float(D[src, q, 0]))
         if wp.static(CH == 3):
             Dv = wp.vec3(float(D[src, q, 0]), float(D[src, q, 1]), float(D[src, q, 2]))
         Dn = Dv
-        Iv = wp.vec3(0.0)
-        if wp.static(not octaves):
-            Iv = wp.vec3(float(I[src, q, 0]), float(I[src, q, 1]), float(I[src, q, 2]))
+        Iv = wp.vec3(float(I[src, q, 0]), float(I[src, q, 1]), float(I[src, q, 2]))
         if slice_i >= rng[0] and slice_i <= rng[1]:
             fc = fcs[0]
             g = tex.g0[q] + float(slice_offset(fc, slice_i)) * tex.gs[q]
             sig = sample_sigma(sigma, g[0], g[1], g[2])
-            if wp.static(octaves):
-                Dn = next_optical_depth(Dv, sig, fc.extinction, fc.ds_light)
-            else:
-                mp = models[0]
-                alpha = slice_opacity(sig, fc.ds_light, fc.extinction)
-                sig3 = wp.vec3(sig)
-                if wp.static(k.chromatic):
-                    sig3 = sig * fc.extinction
-                Dn = draw_slice_light_view_direct(Dv, alpha)
-                Iv = scatter_light(fc, I, src, q, slice_i, sig3,
-                                   sample_albedo(medium.albedo, fc.albedo_const, g),
-                                   wp.cw_mul(Dv, alpha), mp.gain, mp.c_s, mp.c_r, mp.one_minus_g,
-                                   tap_prop)
+            mp = models[0]
+            alpha = slice_opacity(sig, fc.ds_light, fc.extinction)
+            sig3 = wp.vec3(sig)
+            if wp.static(k.chromatic):
+                sig3 = sig * fc.extinction
+            Dn = draw_slice_light_view_direct(Dv, alpha)
+            Iv = scatter_light(fc, I, src, q, slice_i, sig3,
+                               sample_albedo(medium.albedo, fc.albedo_const, g),
+                               wp.cw_mul(Dv, alpha), mp.gain, mp.c_s, mp.c_r, mp.one_minus_g,
+                               tap_prop)
         for c in range(wp.static(CH)):
             store(D, dst, q, c, Dn[c])
-        if wp.static(not octaves):
-            for c in range(3):
-                store(I, dst, q, c, Iv[c])
+        for c in range(3):
+            store(I, dst, q, c, Iv[c])
 
     return next_slice_kernel
 
 
 @build_once
-def make_light_step(k: KernelSpec):
-    """Build ``light_step``, ``light_identity`` and ``light_combine``: one
-    slice of a texel's direct light pass (``D (1 - alpha)``, or ``tau + sigma_t
-    ds`` for ``octaves``), the light before any slice, and how the light
-    passes of two runs of slices combine (a product, or a sum): the monoid
-    the scan of :mod:`gpu_warp.light_scan` folds."""
-    octaves = k.light_model == LightModel.OCTAVES
-    slice_opacity = make_slice_opacity(k.chromatic)
+def make_octave_step(k: KernelSpec):
+    """Build ``light_step``, ``light_identity`` and ``light_combine`` of the
+    optical depth: ``tau + sigma_t ds``, 0, a sum (the monoid of
+    :mod:`gpu_warp.light_scan`; a product for the others:
+    :func:`gpu_warp.light_buffer.make_product_step`)."""
     next_optical_depth = make_next_optical_depth(k.chromatic)
 
     @wp.func
     def light_step(fc: FrameConsts, L: wp.vec3, sigma_t: float):
-        if wp.static(octaves):
-            return next_optical_depth(L, sigma_t, fc.extinction, fc.ds_light)
-        return draw_slice_light_view_direct(L, slice_opacity(sigma_t, fc.ds_light, fc.extinction))
+        return next_optical_depth(L, sigma_t, fc.extinction, fc.ds_light)
 
     @wp.func
     def light_identity():
-        if wp.static(octaves):
-            return wp.vec3(0.0)
-        return wp.vec3(1.0)
+        return wp.vec3(0.0)
 
     @wp.func
     def light_combine(a: wp.vec3, b: wp.vec3):
-        if wp.static(octaves):
-            return a + b
-        return wp.cw_mul(a, b)
+        return a + b
 
     return light_step, light_identity, light_combine
+
+
+@build_once
+def make_scattered_indirect_step(k: KernelSpec):
+    """Build ``indirect_step`` of ``multiple_ec`` for the fused indirect pass
+    of :mod:`gpu_warp.light_fused` (``scatter_light`` reading the block's tile;
+    Kniss's: :func:`gpu_warp.light_buffer.make_indirect_step`)."""
+    LDT = k.light_dtype
+    slice_opacity = make_slice_opacity(k.chromatic)
+    sample_albedo = make_sample_albedo(k.het_albedo)
+    tile_blur = make_tile_blur(k.n_taps, k.blue_noise)
+    tap_rotation = make_tap_rotation(k.blue_noise)
+
+    @wp.func
+    def indirect_step(fc: FrameConsts, mp: ModelParams, t: Any, src: int, ox: int, oy: int,
+                      W: int, a: int, b: int, i: int, sigma: k.sigma_type, medium: MediumGrid,
+                      tex: LightTexels, D: wp.array3d(dtype=LDT),
+                      tap_prop: wp.array3d(dtype=float)):
+        res_u = fc.light.res_u
+        res_v = fc.light.res_v
+        q = b * res_u + a
+        rng = tex.slice_range[q]
+        old = wp.tile_extract(t, src + (b - oy) * W + (a - ox))
+        if i < rng[0] or i > rng[1]:
+            return old                                  # outside the box: unchanged
+        g = tex.g0[q] + float(slice_offset(fc, i)) * tex.gs[q]
+        sig = sample_sigma(sigma, g[0], g[1], g[2])
+        albedo = sample_albedo(medium.albedo, fc.albedo_const, g)
+        sig3 = wp.vec3(sig)
+        if wp.static(k.chromatic):
+            sig3 = sig * fc.extinction
+        Dv = wp.vec3(float(D[i, q, 0]))
+        if wp.static(k.light_channels == 3):
+            Dv = wp.vec3(float(D[i, q, 0]), float(D[i, q, 1]), float(D[i, q, 2]))
+        alpha = slice_opacity(sig, fc.ds_light, fc.extinction)
+        r_tex, att = scatter_terms(fc, sig3, albedo, mp.c_s, mp.c_r, mp.one_minus_g)
+        cos_r, sin_r = tap_rotation(a, b, i)
+        blurred = tile_blur(t, src, ox, oy, W, res_u, res_v, float(a), float(b), tap_prop, i,
+                            cos_r, sin_r, r_tex)
+        return wp.cw_mul(blurred, att) + wp.cw_mul(mp.gain * albedo, wp.cw_mul(Dv, alpha))
+
+    return indirect_step
 
 
 @build_once
@@ -413,3 +430,67 @@ def make_next_slices_kernel(k: KernelSpec):
                                          fc.extinction, fc.ds_light)
 
     return next_slices_kernel
+
+
+# --- the kernel sets ------------------------------------------------------------------
+
+
+class OctaveLight(LightKernels):
+    """``octaves`` (:class:`cpu_reference.light_models.OctaveLight`): the light
+    buffer holds the optical depth; every octave's phase per pixel."""
+
+    name = "octaves"
+    direct_start = 0.0                # optical depth before the first slice
+    direct = staticmethod(make_octave_direct)
+    in_scattered = staticmethod(make_octave_in_scattered)
+    next_slice = staticmethod(make_octave_next_slice_kernel)
+    sweep = staticmethod(make_next_slices_kernel)
+    light_step = staticmethod(make_octave_step)
+    indirect_step = None              # no indirect buffer
+
+    @staticmethod
+    def octaves(params) -> int:
+        return int(params["octaves"])
+
+    @classmethod
+    def slots(cls, k: KernelSpec, n: int, version: int, shape: tuple) -> LightSlots:
+        base = LightKernels.slots(k, n, version, shape)
+        return replace(base, direct="optical_depth",
+                       phase_columns=k.octaves if k.anisotropic else 0)
+
+    @staticmethod
+    def consts(method: str, params, phase) -> ModelParams:
+        return model_consts(method, params, phase)
+
+    @staticmethod
+    def phase_table(rd) -> None:
+        wp.launch(octave_phase_table_kernel, dim=rd.phase_table.shape, device=rd.device,
+                  inputs=[rd.fcs, rd.phase, rd.models, rd.phase_table])
+
+
+class ScatteredLight(LightKernels):
+    """``multiple_ec`` (:class:`cpu_reference.light_models.ScatteredLight`):
+    direct light and the light scattered out of it, blurred over a diffusion
+    radius per texel while propagating."""
+
+    name = "scattered"
+    own_indirect = True
+    indirect_start = 0.0              # nothing has scattered yet
+    direct = staticmethod(make_lookup_direct)
+    in_scattered = staticmethod(make_scattered_in_scattered)
+    next_slice = staticmethod(make_scattered_next_slice_kernel)
+    sweep = None                      # the indirect buffer needs neighbours
+    light_step = staticmethod(make_product_step)
+    indirect_step = staticmethod(make_scattered_indirect_step)
+
+    @staticmethod
+    def consts(method: str, params, phase) -> ModelParams:
+        return model_consts(method, params, phase)
+
+    @staticmethod
+    def tap_radius(fc) -> float:
+        return 1.0                    # the unit pattern, scaled per texel by its radius
+
+    @staticmethod
+    def blur_unit(k: KernelSpec, fc, params) -> float:
+        return float(params["c_r"]) * fc.ds_light / min(fc.light.du, fc.light.dv)

@@ -4,10 +4,9 @@
 indirect ``I``) of a :class:`gpu_warp.slicer.HalfAngleRenderer` before its eye
 sweep reads them, with the launches of its version:
 
-- version 2: ``sweep_light_buffer_kernel`` (one thread per texel walks every
-  slice; ``octaves``: ``next_slices_kernel``) for direct light alone; with an
-  indirect buffer (the blur needs neighbours) one ``draw_slice_light_view``
-  launch per slice;
+- version 2: the light model's ``sweep`` kernel (one thread per texel walks
+  every slice) for direct light alone; with an indirect buffer (the blur needs
+  neighbours) one ``next_slice`` launch per slice;
 - version 3: the scan of :mod:`gpu_warp.light_scan` for ``D``, then, with an
   indirect buffer, :mod:`gpu_warp.light_fused`'s ``S`` slices per launch for
   ``I``; a frame whose blur reaches past the fused kernel's halo takes
@@ -18,24 +17,23 @@ from volgi.scene import Scene
 
 from .device import init_warp
 from .frame import setup_frame
-from .kernel_spec import LightModel
 from .light_fused import FusedIndirect
-from .light_models import initial_light
 from .light_scan import LightScan
-from .two_stream import initial_two_stream
 
 wp = init_warp()
 
 
 class LightPass:
-    """The light pass of renderer ``rd`` (versions 2 and 3). ``fuse``: texels
-    a side of a block's tile and slices per launch of the fused indirect pass;
+    """The light pass of renderer ``rd`` (versions 2 and 3) with the kernels
+    of its light model (``rd.spec.light_model``). ``fuse``: texels a side of a
+    block's tile and slices per launch of the fused indirect pass;
     ``scan_chunk``: slices per chunk of the scan (None: fill the card)."""
 
     def __init__(self, rd, scene: Scene, fuse=(16, 8), scan_chunk=None):
         k = rd.spec
+        model = k.light_model
         self.rd, self.scan, self.fused, self.fused_ok = rd, None, None, True
-        if rd.version == 3 and k.light and not rd.two_stream:
+        if rd.version == 3 and k.light and not model.solved_whole:
             self.scan = LightScan(k, rd.n + 1, rd.Q, rd.device, scan_chunk)
             if k.indirect:                       # the halo for the built scene's blur
                 fc, _ = setup_frame(scene, rd.medium, rd.n)
@@ -53,37 +51,41 @@ class LightPass:
         changed, self.fused_ok = ok != self.fused_ok, ok
         return changed
 
+    def _scanned(self) -> bool:
+        return self.scan is not None and (self.fused is None or self.fused_ok)
+
     def launches(self) -> int:
         """Launches of the light pass of one frame (for the bench's floors)."""
         k, n = self.rd.spec, self.rd.n
         if not k.light:
             return 0
-        if self.rd.two_stream:
+        if k.light_model.solved_whole:
             return 1
-        if self.scan is not None and (self.fused is None or self.fused_ok):
+        if self._scanned():
             return self.scan.launches + (1 + self.fused.launches if self.fused else 0)
         return 2 + n if k.indirect else 1
 
     def launch(self):
         rd = self.rd
-        k, kn, dev = rd.spec, rd.kernels, rd.device
+        k, dev = rd.spec, rd.device
+        model = k.light_model
         if not k.light:
             return
-        if rd.two_stream:
-            initial_two_stream(rd)
+        if model.solved_whole:
+            model.initial_light(rd)
             return
-        if self.scan is not None and (self.fused is None or self.fused_ok):
+        if self._scanned():
             self.scan.launch(rd.fcs, rd.sigma, rd.texels, rd.D)
             if self.fused is not None:
-                rd.I[0].fill_(0.0 if k.light_model == LightModel.SCATTERED else 1.0)
+                rd.I[0].fill_(model.indirect_start)
                 self.fused.launch(rd.fcs, rd.sigma, rd.grid, rd.texels, rd.D, rd.I,
                                   rd.tap_prop, rd.models)
         elif k.indirect:
             # the blur needs neighbours: one launch per slice, slot i -> i + 1
-            initial_light(k, rd.D, rd.I)
+            model.initial_light(rd)
             for i in range(rd.n):
-                wp.launch(kn["draw_slice_light_view"], dim=rd.Q, device=dev,
+                wp.launch(rd.kernels["next_slice"], dim=rd.Q, device=dev,
                           inputs=rd.light_args(i, i, i + 1))
         else:
-            wp.launch(kn["sweep_light_buffer"], dim=rd.Q, device=dev,
+            wp.launch(rd.kernels["sweep"], dim=rd.Q, device=dev,
                       inputs=[rd.fcs, rd.sigma, rd.texels, rd.D])

@@ -34,7 +34,6 @@ from .device import init_warp
 from .frame import LightTexels
 from .geometry import FrameConsts, slice_offset
 from .kernel_spec import KernelSpec, build_once
-from .light_models import make_light_step
 from .sampling import sample_sigma, store
 
 wp = init_warp()
@@ -58,7 +57,7 @@ def n_chunks(n_slots: int, chunk: int) -> int:
 @build_once
 def make_light_chunk_totals_kernel(k: KernelSpec):
     """Build ``light_chunk_totals_kernel``: the fold of each chunk of slices."""
-    light_step, light_identity, _ = make_light_step(k)
+    light_step, light_identity, _ = k.light_model.light_step(k)
 
     @wp.kernel(enable_backward=False, module="unique")
     def light_chunk_totals_kernel(fcs: wp.array(dtype=FrameConsts), sigma: k.sigma_type,
@@ -87,7 +86,7 @@ def make_light_chunk_totals_kernel(k: KernelSpec):
 def make_light_chunk_scan_kernel(k: KernelSpec):
     """Build ``light_chunk_scan_kernel``: every slot of the light volume."""
     LDT, CH = k.light_dtype, k.light_channels
-    light_step, light_identity, light_combine = make_light_step(k)
+    light_step, light_identity, light_combine = k.light_model.light_step(k)
 
     @wp.kernel(enable_backward=False, module="unique")
     def light_chunk_scan_kernel(fcs: wp.array(dtype=FrameConsts), sigma: k.sigma_type,

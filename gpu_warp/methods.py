@@ -16,8 +16,7 @@ import numpy as np
 from volgi.errors import MethodError
 from volgi.features import Features
 from volgi.medium import GridMedium
-from volgi.models import PARAMS as MODEL_PARAMS
-from volgi.models import model_params
+from volgi.models import build_key
 from volgi.results import RenderResult
 from volgi.scene import Scene
 
@@ -30,13 +29,14 @@ _MAX_CACHED = 8
 def renderer_key(scene: Scene, medium: GridMedium, method: str, device: str,
                  features: Features, version: int, params=None):
     """Cache key: medium identity + everything but camera pose, light and a
-    model's continuous coefficients (its octave count is built in)."""
+    model's continuous coefficients (its integer ones, the octave count, are
+    built in)."""
     r = scene.render
-    octaves = model_params(method, params).get("octaves") if method in MODEL_PARAMS else None
+    built_in = build_key(method, params)
     return (id(medium), method, device, features.key(), repr(scene.medium), version,
             r.slices, r.light_buffer, r.taps, r.cone_angle, r.jitter, r.blur,
             r.surface_shading, r.background, r.sampler, r.precision,
-            scene.camera.width, scene.camera.height, octaves)
+            scene.camera.width, scene.camera.height, built_in)
 
 
 def get_renderer(make, scene: Scene, medium: GridMedium, method: str, device: str,
@@ -90,7 +90,9 @@ def run_method(entry, scene: Scene, medium: GridMedium, method: str, backend: st
     """Render with the Warp backend (``backend``: warp, warp-cpu or warp-cuda):
     ``entry(scene, medium, device, features, method=..., trace=..., progress=...,
     **options)`` returns the :class:`RenderResult`; ``params`` (model
-    coefficients, :mod:`volgi.models`) go to the entry as a keyword."""
+    coefficients, :mod:`volgi.models`) go to the entry as a keyword. The
+    signature of :func:`cpu_reference.methods.run_method`, whose entries take
+    the same arguments (the array backend for ``device``)."""
     init_warp()
     device = warp_device(backend)
     extra = {} if params is None else {"params": params}
@@ -105,7 +107,7 @@ class StageRecorder:
     def __init__(self, trace, hw, res_v, res_u, light_key="light_buffer"):
         self.want = set(trace or ())
         self.hw, self.R = hw, (res_v, res_u)
-        self.light_key = light_key          # optical_depth: the octaves' light buffer
+        self.light_key = light_key          # the light model's name of D (LightSlots.direct)
         self.out = {}
 
     def _on(self, key):

@@ -201,3 +201,19 @@ def store2(buf: wp.array2d(dtype=wp.float32), p: int, c: int, v: float):
 @wp.func
 def store2(buf: wp.array2d(dtype=wp.float16), p: int, c: int, v: float):
     buf[p, c] = wp.float16(v)
+
+
+@wp.func
+def tile_bilinear3(t: Any, base: int, ox: int, oy: int, W: int, res_u: int, res_v: int,
+                   tu: float, tv: float):
+    """:func:`gpu_warp.sampling.bilinear3` (clamped at the buffer's border) of a
+    block's shared tile: texel ``(u, v)`` of the buffer is element ``base + (v -
+    oy) W + (u - ox)``."""
+    u0, u1, v0, v1, fu, fv = bilinear_corners(res_u, res_v, tu, tv)
+    a = wp.tile_extract(t, base + (v0 - oy) * W + (u0 - ox))
+    b = wp.tile_extract(t, base + (v0 - oy) * W + (u1 - ox))
+    cc = wp.tile_extract(t, base + (v1 - oy) * W + (u0 - ox))
+    d = wp.tile_extract(t, base + (v1 - oy) * W + (u1 - ox))
+    top = a + fu * (b - a)
+    bot = cc + fu * (d - cc)
+    return top + fv * (bot - top)

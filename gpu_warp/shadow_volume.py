@@ -60,7 +60,7 @@ class ShadowVolumeRenderer(HalfAngleRenderer):
 
     def _launch_frame(self, recorder=None):
         if self.spec.light:
-            sweep_shadow_volume(self.kernels["sweep_light_buffer"], self.fcs_light, self.sigma,
+            sweep_shadow_volume(self.kernels["sweep"], self.fcs_light, self.sigma,
                                 self.texels, self.D, self.device)
         self._setup_eye_rays()
         if self.version == 1:

@@ -49,8 +49,7 @@ import numpy as np
 
 from volgi.features import Features
 from volgi.medium import GridMedium
-from volgi.models import PARAMS as MODEL_PARAMS
-from volgi.models import model_params
+from volgi.models import PARAMS, build_key, has_params, model_params
 from volgi.scene import Scene
 
 from .compositing import (composite_over, composite_result, composite_under,
@@ -60,13 +59,9 @@ from .frame import (EyeRays, eye_rays, light_texels, setup_eye_rays_kernel, setu
                     setup_light_texels_kernel)
 from .geometry import (FrameConsts, eye_rays_on_slice, pixel_cosine_terms, ray_forward,
                        slice_offset)
-from .kernel_spec import (Emission, KernelSpec, LightModel, build_once, buffer_dtype, kernel_spec,
-                          modelled)
-from .light_buffer import (make_draw_slice_light_view_kernel, make_sweep_light_buffer_kernel,
-                           tap_offsets)
-from .light_models import (ModelParams, initial_light, make_direct, make_in_scattered,
-                           make_next_slice_kernel, make_next_slices_kernel, model_consts,
-                           octave_phase_table_kernel)
+from .kernel_spec import (Emission, KernelSpec, ModelParams, build_once, buffer_dtype,
+                          kernel_spec, modelled)
+from .light_buffer import tap_offsets
 from .light_pass import LightPass
 from .medium_grid import MediumGrid, sigma_sampler, upload_medium
 from .methods import StageRecorder, render_with_renderer
@@ -74,8 +69,6 @@ from .phase import PhaseParams, phase_eval_terms, phase_params
 from .sampling import make_sample_albedo, sample_sigma, trilinear
 from .shading import P_INDIRECT, surface_shading
 from .transfer import make_slice_opacity
-from .two_stream import (flux_phase_table_kernel, initial_two_stream,
-                         make_two_stream_fluxes_kernel, two_stream_consts)
 
 wp = init_warp()
 
@@ -85,8 +78,8 @@ def make_draw_slice(k: KernelSpec):
     LDT = k.light_dtype
     slice_opacity = make_slice_opacity(k.eye_chromatic)
     sample_albedo = make_sample_albedo(k.het_albedo)
-    direct = make_direct(k)
-    in_scattered = make_in_scattered(k)
+    direct = k.light_model.direct(k)
+    in_scattered = k.light_model.in_scattered(k)
     scatters = k.scattering and not k.emission_absorption
 
     @wp.func
@@ -94,14 +87,15 @@ def make_draw_slice(k: KernelSpec):
                    ds: float, uv: wp.vec4, dot_wl: wp.vec2, d: wp.vec3, p_phase: float,
                    phase_table: wp.array2d(dtype=float), p: int, forward: int,
                    sigma: k.sigma_type, medium: MediumGrid, D: wp.array3d(dtype=LDT),
-                   I: wp.array3d(dtype=LDT), tap_lookup: wp.array3d(dtype=float), C: wp.vec3,
-                   T: wp.vec3):
+                   I: wp.array3d(dtype=LDT), tap_lookup: wp.array3d(dtype=float),
+                   volume: wp.array3d(dtype=wp.vec3), C: wp.vec3, T: wp.vec3):
         """Sample slice ``i`` at ray parameter ``t`` (grid coordinates ``g``),
         shade with the light that reached the slice (slot ``slot``), composite
         into the eye buffer ``(C, T)``; returns the new ``(C, T)``. ``uv``:
         light-buffer coordinates of the ray at ``t = 0`` and their change per
         unit ``t``; ``dot_wl``: ``(w_l.o, w_l.d)``; ``p``: the pixel (its row of
-        the octaves' ``phase_table``)."""
+        the light model's ``phase_table``); ``volume``: the light model's 3-D
+        grid (:class:`gpu_warp.kernel_spec.LightSlots`)."""
         sig = sample_sigma(sigma, g[0], g[1], g[2])
         alpha = slice_opacity(sig, ds, fc.extinction)
         albedo = sample_albedo(medium.albedo, fc.albedo_const, g)
@@ -114,7 +108,7 @@ def make_draw_slice(k: KernelSpec):
             tv = uv[1] + t * uv[3]
             L_direct = direct(fc, D, slot, t, tu, tv, dot_wl)
             s_vol = in_scattered(fc, mp, D, I, slot, i, tu, tv, L_direct, albedo, p_phase,
-                                 phase_table, p, tap_lookup)
+                                 phase_table, p, tap_lookup, g, volume)
             s = wp.cw_mul(wp.cw_mul(albedo, fc.E), s_vol)
             if wp.static(k.ambient):
                 s = s + wp.cw_mul(albedo, fc.ambient)
@@ -169,6 +163,7 @@ def make_draw_slice_kernel(k: KernelSpec):
                           D: wp.array3d(dtype=LDT), I: wp.array3d(dtype=LDT),
                           tap_lookup: wp.array3d(dtype=float), models: wp.array(dtype=ModelParams),
                           phase_table: wp.array2d(dtype=float),
+                          volume: wp.array3d(dtype=wp.vec3),
                           C: wp.array2d(dtype=EDT), T: wp.array2d(dtype=EDT)):
         """Eye pass of slice ``slice_i``: one thread per pixel, eye buffer
         ``(C, T)`` read and written in memory."""
@@ -183,7 +178,7 @@ def make_draw_slice_kernel(k: KernelSpec):
         Cv, Tv = draw_slice(fc, models[0], slice_i, read_slot, t, eye.g0[p] + t * eye.gd[p],
                             eye.ds[p], eye.uv[p], eye.dot_wl[p], eye.dir[p],
                             pixel_phase(fc, phase, p), phase_table, p, ray_forward(dot_h),
-                            sigma, medium, D, I, tap_lookup, Cv, Tv)
+                            sigma, medium, D, I, tap_lookup, volume, Cv, Tv)
         store_eye_buffer(C, T, p, Cv, Tv)
 
     return draw_slice_kernel
@@ -201,7 +196,8 @@ def make_draw_slices_kernel(k: KernelSpec):
                            sigma: k.sigma_type, medium: MediumGrid, eye: EyeRays,
                            D: wp.array3d(dtype=LDT), I: wp.array3d(dtype=LDT),
                            tap_lookup: wp.array3d(dtype=float), models: wp.array(dtype=ModelParams),
-                           phase_table: wp.array2d(dtype=float), image: wp.array(dtype=wp.vec3)):
+                           phase_table: wp.array2d(dtype=float),
+                           volume: wp.array3d(dtype=wp.vec3), image: wp.array(dtype=wp.vec3)):
         """One thread per pixel walks all its slices in light order, reading
         slot ``i`` of the light volume; the eye buffer stays in registers;
         writes the composited image (``composite_result``)."""
@@ -223,7 +219,7 @@ def make_draw_slices_kernel(k: KernelSpec):
         for i in range(rng[0], rng[1] + 1):
             t = float(eye_rays_on_slice(dot_h[0], dot_h[1], slice_offset(fc, i)))
             C, T = draw_slice(fc, mp, i, i, t, g0 + t * gd, ds, uv, dot_wl, d, ph, phase_table, p,
-                              forward, sigma, medium, D, I, tap_lookup, C, T)
+                              forward, sigma, medium, D, I, tap_lookup, volume, C, T)
         image[p] = composite_result(C, T, fc.background)
 
     return draw_slices_kernel
@@ -262,23 +258,16 @@ class HalfAngleRenderer:
         r = scene.render
         self.n = int(r.slices)
         self.sampler, self.precision = r.sampler, r.precision
-        self.params = model_params(method, params) if method in MODEL_PARAMS else None
+        self.params = model_params(method, params) if has_params(method) else None
         self.spec = k = kernel_spec(scene, medium, method, features, r.sampler, r.precision,
-                                    shadow_volume=self.shadow_volume,
-                                    octaves=(self.params or {}).get("octaves", 0))
-        kniss, octaves = k.light_model == LightModel.KNISS, k.light_model == LightModel.OCTAVES
-        self.two_stream = k.light and k.light_model == LightModel.TWO_STREAM
+                                    shadow_volume=self.shadow_volume, params=self.params)
+        self.model = k.light_model                # the light model's kernel set
         self.kernels = dict(draw_slice=make_draw_slice_kernel(k),
                             draw_slices=make_draw_slices_kernel(k),
                             composite_result=make_composite_result_kernel(k))
-        if self.two_stream:      # every slot at once, whatever the version
-            self.kernels["two_stream_fluxes"] = make_two_stream_fluxes_kernel(k)
-        else:
-            self.kernels.update(
-                draw_slice_light_view=(make_draw_slice_light_view_kernel(k) if kniss
-                                       else make_next_slice_kernel(k)),
-                sweep_light_buffer=(make_next_slices_kernel(k) if octaves
-                                    else make_sweep_light_buffer_kernel(k)))
+        if k.light:
+            self.kernels.update(next_slice=self.model.next_slice and self.model.next_slice(k),
+                                sweep=self.model.sweep and self.model.sweep(k))
         self.grid = upload_medium(medium, device, features)
         self.sigma, self.sampler_note = sigma_sampler(self.grid, medium, device, r.sampler)
         self.medium, self.scene = medium, scene
@@ -297,33 +286,33 @@ class HalfAngleRenderer:
         self._fc_host = None
 
     def _light_slots(self) -> int:
-        """Slots of the light buffers: a ping-pong pair (version 1), or one per
-        slice plus the light that leaves the last (versions 2 and 3, and
-        ``two_stream``, whose fluxes need the whole ray before the first slice)."""
-        return 2 if self.version == 1 and not self.two_stream else self.n + 1
+        """Slots of the direct light buffer (the light model's ``slots``)."""
+        return self.slots.d_slots
 
     def _allocate_buffers(self, dtype):
         z = lambda shape, dt: wp.zeros(shape, dtype=dt, device=self.device)  # noqa: E731
-        K, n, slots = self.spec.taps, max(self.n, 1), self._light_slots()
+        K, n = self.spec.taps, max(self.n, 1)
+        self.slots = sl = self.model.slots(self.spec, self.n, self.version,
+                                           self.medium.sigma_t.shape)
+        d_slots = self._light_slots()          # a renderer may keep another count (shadow volume)
         self.tap_prop = z((n, K, 2), float)                 # (N, K, 2) blur offsets, texels
         self.tap_lookup = z((n, K, 2), float)
-        ldt = self.spec.light_dtype           # float32 for two_stream whatever the precision
-        self.D = z((slots, self.Q, self.CH), ldt) if self.spec.light else z((1, 1, 1), ldt)
-        # two_stream: the flux with the light, against it, and the forward peak
-        i_slots = 3 * slots if self.two_stream else slots
-        self.I = z((i_slots, self.Q, 3), ldt) if self.spec.indirect else z((1, 1, 3), ldt)
+        ldt = self.spec.light_dtype
+        self.D = z((d_slots, self.Q, self.CH), ldt) if self.spec.light else z((1, 1, 1), ldt)
+        self.I = z((sl.i_slots, self.Q, 3), ldt) if sl.i_slots and self.spec.light \
+            else z((1, 1, 3), ldt)
         self.models = z(1, ModelParams)                    # the model's coefficients
-        # (P, N) phase per pixel and octave; two_stream: (P, 2), per flux
-        cols = 2 if self.two_stream else self.spec.octaves
-        self.phase_table = z((self.P, cols) if self._pixel_phases() else (1, 1), float)
+        # (P, columns): the light model's phase per pixel (octaves, fluxes)
+        self.phase_table = z((self.P, sl.phase_columns) if self._pixel_phases() else (1, 1),
+                             float)
+        self.volume = z(sl.volume if sl.volume and self.spec.light else (1, 1, 1), wp.vec3)
         self.C = z((self.P, 3), dtype)                     # eye colour
         self.T = z((self.P, self.CHE), dtype)              # eye transmittance
         self.image = z(self.P, wp.vec3)
 
     def _pixel_phases(self) -> bool:
-        """A per-pixel phase table: the octaves' or the two fluxes'."""
-        return self.spec.anisotropic and (self.two_stream or
-                                          self.spec.light_model == LightModel.OCTAVES)
+        """A per-pixel phase table (the light model's ``phase_columns``)."""
+        return self.spec.anisotropic and self.spec.light and self.slots.phase_columns > 0
 
     # -- per frame -----------------------------------------------------------
 
@@ -333,9 +322,7 @@ class HalfAngleRenderer:
         fc, _ = setup_frame(scene, self.medium, self.n, light_pass=self.spec.light)
         wp.copy(self.fcs, wp.array([fc], dtype=FrameConsts, device="cpu"))
         if self.params is not None:
-            mc = model_consts(self.method, self.params, scene.medium.phase)
-            if self.two_stream:
-                mc = two_stream_consts(mc, self.params, scene.medium.phase)
+            mc = self.model.consts(self.method, self.params, scene.medium.phase)
             wp.copy(self.models, wp.array([mc], dtype=ModelParams, device="cpu"))
         if self.spec.indirect:
             prop = self.tap_table(scene, fc)
@@ -347,29 +334,25 @@ class HalfAngleRenderer:
         self._fc_host = fc
 
     def tap_table(self, scene: Scene, fc: FrameConsts):
-        """The ``(N, K, 2)`` tap table while propagating (``multiple_ec``: the
-        unit pattern, scaled per texel by its radius)."""
-        scattered = self.spec.light_model == LightModel.SCATTERED
+        """The ``(N, K, 2)`` tap table while propagating (scaled by the light
+        model's ``tap_radius``)."""
         return tap_offsets(scene.render.jitter, self.n, self.spec.taps,
-                           1.0 if scattered else fc.r_tex)
+                           self.model.tap_radius(fc))
 
     def _eye_args(self):
         return [self.sigma, self.grid, self.eye, self.D, self.I, self.tap_lookup, self.models,
-                self.phase_table]
+                self.phase_table, self.volume]
 
     def light_args(self, i, src, dst):
-        extra = [] if self.spec.light_model == LightModel.KNISS else [self.models]
+        """The arguments of the light model's ``next_slice`` kernel."""
         return [self.fcs, i, src, dst, self.sigma, self.grid, self.texels, self.D, self.I,
-                self.tap_prop] + extra
+                self.tap_prop, self.models]
 
     def _setup_eye_rays(self):
         wp.launch(setup_eye_rays_kernel, dim=self.P, device=self.device,
                   inputs=[self.fcs, self.eye])
         if self._pixel_phases():
-            table = flux_phase_table_kernel if self.two_stream else octave_phase_table_kernel
-            wp.launch(table, dim=self.P if self.two_stream else self.phase_table.shape,
-                      device=self.device,
-                      inputs=[self.fcs, self.phase, self.models, self.phase_table])
+            self.model.phase_table(self)
 
     def _launch_frame(self, recorder=None):
         """Every launch of one frame (captured as a graph on CUDA)."""
@@ -377,36 +360,35 @@ class HalfAngleRenderer:
         if self.spec.light:
             wp.launch(setup_light_texels_kernel, dim=self.Q, device=self.device,
                       inputs=[self.fcs, self.texels])
+            self.model.precompute(self)
         if self.version == 1:
             self._launch_per_slice(recorder)
         else:
             self._launch_sweeps()
 
     def _launch_per_slice(self, recorder=None, light_pass: bool = True):
-        """Version 1: eye pass then light pass, slice by slice, ping-pong slots
-        (``light_pass`` False: the light was swept before, slot 0 holds it)."""
-        kn, dev = self.kernels, self.device
+        """Version 1: eye pass then light pass, slice by slice, the slots of the
+        light model's ``slice_slots`` (``light_pass`` False: the light was
+        swept before, slot 0 holds it)."""
+        kn, dev, model = self.kernels, self.device, self.model
         light_pass = light_pass and self.spec.light
         self.C.zero_()
         self.T.fill_(1.0)
-        if self.two_stream:
-            initial_two_stream(self)
-        elif light_pass:
-            initial_light(self.spec, self.D, self.I)
+        if light_pass:
+            model.initial_light(self)
+        I_traced = self.I if self.slots.traced_indirect else None
         for i in range(self.n):
-            slot = i if self.two_stream else (i % 2 if light_pass else 0)
+            src, dst = model.slice_slots(i, 1) if light_pass else (0, 0)
             wp.launch(kn["draw_slice"], dim=self.P, device=dev,
-                      inputs=[self.fcs, self.phase, i, slot] + self._eye_args() + [self.C, self.T])
+                      inputs=[self.fcs, self.phase, i, src] + self._eye_args() + [self.C, self.T])
             if recorder is not None:
                 recorder.eye(self.C, self.T)
-            if self.two_stream:
+            if light_pass:
+                if kn["next_slice"] is not None:
+                    wp.launch(kn["next_slice"], dim=self.Q, device=dev,
+                              inputs=self.light_args(i, src, dst))
                 if recorder is not None:
-                    recorder.light(self.D, None, i + 1)
-            elif light_pass:
-                wp.launch(kn["draw_slice_light_view"], dim=self.Q, device=dev,
-                          inputs=self.light_args(i, slot, 1 - slot))
-                if recorder is not None:
-                    recorder.light(self.D, self.I, 1 - slot)
+                    recorder.light(self.D, I_traced, dst)
         wp.launch(kn["composite_result"], dim=self.P, device=dev,
                   inputs=[self.fcs, self.C, self.T, self.image])
 
@@ -430,11 +412,13 @@ class HalfAngleRenderer:
         scene = scene or self.scene
         if params is not None and self.params is not None:
             new = model_params(self.method, params)
-            # the octave count is built in (a renderer without a light pass sums none)
-            if self.spec.light_model == LightModel.OCTAVES and \
-                    new.get("octaves", 0) != self.spec.octaves:
-                raise ValueError(f"params.octaves: this renderer sums {self.spec.octaves} "
-                                 f"octaves (built in), got {new['octaves']}")
+            # the integer coefficients are built in (a renderer without a light
+            # pass builds none)
+            if self.spec.light and build_key(self.method, new) != build_key(self.method,
+                                                                            self.params):
+                bad = {p.name: new[p.name] for p in PARAMS[self.method] if p.integer}
+                raise ValueError(f"params: this renderer has {build_key(self.method, self.params)}"
+                                 f" built in ({', '.join(bad)}), got {bad}")
             self.params = new
         self._update_frame(scene)
         rec = None
@@ -442,8 +426,7 @@ class HalfAngleRenderer:
             if self.version != 1:
                 raise ValueError("trace: recorded by kernel version 1 (naive port) only")
             lf = self._fc_host.light
-            key = "optical_depth" if self.spec.light_model == LightModel.OCTAVES else None
-            rec = StageRecorder(trace, self.hw, lf.res_v, lf.res_u, key or "light_buffer")
+            rec = StageRecorder(trace, self.hw, lf.res_v, lf.res_u, self.slots.direct)
             self._launch_frame(rec)
         else:
             self._replay()

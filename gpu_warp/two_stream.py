@@ -6,17 +6,19 @@ texel's light ray through the slice positions, before the eye sweep
 sweeps with the light and back, each slice a layer of :func:`layer_terms`
 in the medium of :func:`scaled_medium` (the forward peak of
 :func:`delta_scaling` split off). The eye pass reads the result in
-``in_scattered`` (:mod:`gpu_warp.light_models`), with the per-pixel phase of
-each flux from ``flux_phase_table_kernel``.
+``in_scattered``, with the per-pixel phase of each flux from
+``flux_phase_table_kernel``; :class:`TwoStreamLight` is the kernel set.
 """
 from .device import init_warp
 from .frame import LightTexels
 from .geometry import FrameConsts, pixel_cosine_terms, slice_offset
-from .kernel_spec import KernelSpec, build_once
-from .light_models import ModelParams, mean_cosine, scaled_phase
+from .kernel_spec import KernelSpec, LightKernels, LightSlots, ModelParams, build_once
+from .light_buffer import make_lookup_direct
+from .light_models import mean_cosine, model_consts, scaled_phase
 from .medium_grid import MediumGrid
 from .phase import PhaseParams, phase_eval_terms
-from .sampling import make_sample_albedo, sample_sigma, store
+from .sampling import bilinear3, make_sample_albedo, sample_sigma, store
+from .shading import P_INDIRECT
 from .transfer import opacity3
 
 wp = init_warp()
@@ -190,18 +192,87 @@ def make_two_stream_fluxes_kernel(k: KernelSpec):
     return two_stream_fluxes_kernel
 
 
-def two_stream_consts(m: ModelParams, params: dict, phase) -> ModelParams:
-    """``m`` (:func:`gpu_warp.light_models.model_consts`) with the delta
-    scaling's forward peak, the rest's ``1 - g'`` and the back-scattered share."""
-    f, g_rest = delta_scaling(mean_cosine(phase))
-    m.peak, m.one_minus_g_rest = f, 1.0 - g_rest
-    m.back = min(max(0.5 * (1.0 - g_rest), 0.0), 1.0) * float(params["c_b"])
-    return m
+@build_once
+def make_in_scattered(k: KernelSpec):
+    """Build ``in_scattered`` of ``two_stream``: ``p (D + peak) + 2 gain (p_d(mu)
+    F+ + p_d(-mu) F-)`` (:meth:`cpu_reference.two_stream.TwoStreamLight.in_scattered`;
+    the arguments of :func:`gpu_warp.light_buffer.make_in_scattered`). ``I``
+    holds three runs of ``N + 1`` slots: ``F+``, ``F-`` and the forward peak."""
+    LDT = k.light_dtype
+
+    @wp.func
+    def in_scattered(fc: FrameConsts, mp: ModelParams, D: wp.array3d(dtype=LDT),
+                     I: wp.array3d(dtype=LDT), slot: int, i: int, tu: float, tv: float,
+                     L_direct: wp.vec3, albedo: wp.vec3, p_phase: float,
+                     phase_table: wp.array2d(dtype=float), p: int,
+                     tap_lookup: wp.array3d(dtype=float), g: wp.vec3,
+                     volume: wp.array3d(dtype=wp.vec3)):
+        n1 = I.shape[0] // 3
+        ru, rv = fc.light.res_u, fc.light.res_v
+        peak = bilinear3(I, 2 * n1 + slot, ru, rv, tu, tv)
+        down = bilinear3(I, slot, ru, rv, tu, tv)
+        up = bilinear3(I, n1 + slot, ru, rv, tu, tv)
+        diffuse = P_INDIRECT * (down + up)
+        if wp.static(k.anisotropic):
+            diffuse = phase_table[p, 0] * down + phase_table[p, 1] * up
+        return p_phase * (L_direct + peak) + (2.0 * mp.gain) * diffuse
+
+    return in_scattered
 
 
-def initial_two_stream(rd):
-    """The light before the first slice, every slot of renderer ``rd``'s light
-    volume at once: one thread per texel solves its whole light ray (every
-    kernel version; :func:`cpu_reference.two_stream.initial_two_stream`)."""
-    wp.launch(rd.kernels["two_stream_fluxes"], dim=rd.Q, device=rd.device,
-              inputs=[rd.fcs, rd.sigma, rd.grid, rd.texels, rd.D, rd.I, rd.models])
+class TwoStreamLight(LightKernels):
+    """``two_stream`` (:class:`cpu_reference.two_stream.TwoStreamLight`): every
+    slot solved before the first slice, one thread per texel; no light pass
+    per slice."""
+
+    name = "two_stream"
+    # the flux slots carry the solve's U and Rt between its sweeps: rounded to
+    # float16, 1 - R Rt is another number on the way back
+    half_ok = False
+    solved_whole = True
+    direct = staticmethod(make_lookup_direct)
+    in_scattered = staticmethod(make_in_scattered)
+    next_slice = None                 # solved whole by initial_light
+    sweep = light_step = indirect_step = None
+
+    @classmethod
+    def slots(cls, k: KernelSpec, n: int, version: int, shape: tuple) -> LightSlots:
+        """Every slice's slot whatever the version: the direct light, and three
+        runs of ``N + 1`` for the two fluxes and the forward peak."""
+        return LightSlots("light_buffer", n + 1, 3 * (n + 1), 2 if k.anisotropic else 0,
+                          traced_indirect=False)
+
+    @staticmethod
+    def slice_slots(i: int, version: int):
+        return i, i + 1
+
+    @classmethod
+    def initial_light(cls, rd) -> None:
+        """Every slot of the light volume at once: one thread per texel solves
+        its whole light ray (:meth:`cpu_reference.two_stream.TwoStreamLight.initial_light`)."""
+        wp.launch(make_two_stream_fluxes_kernel(rd.spec), dim=rd.Q, device=rd.device,
+                  inputs=[rd.fcs, rd.sigma, rd.grid, rd.texels, rd.D, rd.I, rd.models])
+
+    @staticmethod
+    def consts(method: str, params, phase) -> ModelParams:
+        """The coefficients, the delta scaling's forward peak, the rest's
+        ``1 - g'`` and the back-scattered share."""
+        m = model_consts(method, params, phase)
+        f, g_rest = delta_scaling(mean_cosine(phase))
+        m.peak, m.one_minus_g_rest = f, 1.0 - g_rest
+        m.back = min(max(0.5 * (1.0 - g_rest), 0.0), 1.0) * float(params["c_b"])
+        return m
+
+    @staticmethod
+    def phase_table(rd) -> None:
+        wp.launch(flux_phase_table_kernel, dim=rd.P, device=rd.device,
+                  inputs=[rd.fcs, rd.phase, rd.models, rd.phase_table])
+
+    @staticmethod
+    def light_cost(rd, version: int, lb: int):
+        """D, the peak and two fluxes per slot, written and read once; the
+        fluxes' slots also carry U and Rt between the solve's two sweeps (one
+        more write and read); one launch."""
+        if not rd.spec.light:
+            return 0, 0
+        return rd.Q * (rd.CH + 9 + 6) * lb * (rd.n + 1) * 2, 1

@@ -20,6 +20,7 @@ import cpu_reference.frame as _frame_setup
 import cpu_reference.light_buffer as _light_buffer
 import cpu_reference.slicer as _slicer
 from volgi.render import render
+from volgi.results import RenderResult
 
 from .checking import EPS32, CheckFailed, Passed, Tolerance, call, compare, exact, matches, summary
 from .plumbing import student_stages
@@ -195,7 +196,8 @@ class LightBuffers:
 def render_with_loop(slice_loop):
     """:func:`cpu_reference.slicer.render_half_angle` with the student's loop
     driving the reference's stages (same signature, so it can replace it)."""
-    def render_half_angle(B, scene, medium, method, features, trace=None, progress=False):
+    def render_half_angle(scene, medium, B, features, *, method, trace=None, progress=False,
+                          **options):
         xp = B.xp
         n = scene.render.slices
         use_light = features.light_pass
@@ -232,7 +234,7 @@ def render_with_loop(slice_loop):
         light = [buffers(1.0), buffers(float("nan"))]
         C, T = slice_loop(n, draw_slice, draw_slice_light_view, (C, T), light)
         img = _compositing.composite_result(C, T, F.background)
-        return B.to_numpy(xp.reshape(img, (H, W, 3))).astype(np.float32), None
+        return RenderResult(B.to_numpy(xp.reshape(img, (H, W, 3))).astype(np.float32), features)
     return render_half_angle
 
 

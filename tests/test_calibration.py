@@ -42,10 +42,24 @@ torch = pytest.importorskip("torch")
 
 RESULTS = Path(__file__).resolve().parents[1] / "bench" / "results" / "calibration"
 CONTINUOUS = [(m, p.name) for m, ps in PARAMS.items() for p in ps if not p.integer]
-#: a point inside every range, away from the prior (and from 0, where a^k has a kink at k = 0)
-POINT = {"octaves": {"a": 0.45, "b": 0.6, "c": 0.7, "q": 1.3, "octaves": 4},
-         "multiple_ec": {"gain": 0.8, "c_s": 1.4, "c_r": 1.7},
-         "two_stream": {"gain": 0.7, "c_d": 1.5, "c_b": 0.6, "c_a": 0.4}}
+
+
+def _away_from_prior(p, prior):
+    """A value inside ``p``'s range, away from the prior and from 0 (where
+    ``a^k`` has a kink at ``k = 0``): a quarter of the way from the prior to the
+    range's middle (a tenth of the range up where the prior is the middle);
+    an integer two below the prior (at least the lower bound)."""
+    if p.integer:
+        return max(int(p.lo), int(prior) - 2)
+    mid = 0.5 * (p.lo + p.hi)
+    if abs(prior - mid) < 1e-9 * (p.hi - p.lo):
+        return prior + 0.1 * (p.hi - p.lo)
+    return prior + 0.25 * (mid - prior)
+
+
+#: every model (from the registry) at a point inside its ranges, away from its prior
+POINT = {m: {p.name: _away_from_prior(p, PRIOR[m][p.name]) for p in ps}
+         for m, ps in PARAMS.items()}
 
 
 def _tiny_scene(source="wax_block", light="side", albedo=0.95, g=0.5, tau=4.0):
@@ -107,13 +121,14 @@ def _synthetic_targets(model: str) -> list[Target]:
 
 
 @pytest.mark.parametrize("model,optimizer,iterations,loss", [
-    ("octaves", "lbfgs", 8, "rel_l2"), ("multiple_ec", "lbfgs", 8, "rel_l2"),
-    ("multiple_ec", "adam", 6, "rel_l2"), ("octaves", "lbfgs", 4, "rel_l2_squared"),
-    ("two_stream", "lbfgs", 8, "rel_l2")])
+    *((m, "lbfgs", 8, "rel_l2") for m in PARAMS),
+    # the other optimiser and loss, each on one model
+    ("multiple_ec", "adam", 6, "rel_l2"), ("octaves", "lbfgs", 4, "rel_l2_squared")])
 def test_fit_lowers_training_loss(model, optimizer, iterations, loss):
     """A few iterations from the prior at least halve the loss to a reachable target."""
     targets = _synthetic_targets(model)
-    start = {**PRIOR[model], **({"octaves": 4} if model == "octaves" else {})}
+    # the integer coefficients (built in, not fitted) at the targets'
+    start = {**PRIOR[model], **{p.name: POINT[model][p.name] for p in PARAMS[model] if p.integer}}
     res = fit(model, targets, start, iterations, optimizer, lr=0.2, precision="float64",
               loss=loss, log=lambda s: None)
     assert res.loss_after < 0.5 * res.loss_before, (res.loss_before, res.loss_after)

@@ -32,8 +32,8 @@ from volgi.scene import PhaseSpec
 
 from gpu_warp.device import init_warp
 from gpu_warp.geometry import FrameConsts
-from gpu_warp.light_models import (ModelParams, make_in_scattered, make_scatter_light,
-                                   mean_cosine, octave_phase)
+from gpu_warp.kernel_spec import ModelParams
+from gpu_warp.light_models import make_scatter_light, mean_cosine, octave_phase
 from gpu_warp.methods import get_renderer
 from gpu_warp.phase import PhaseParams, phase_params
 from gpu_warp.slicer import HalfAngleRenderer
@@ -98,14 +98,15 @@ def octave_table_test_kernel(coef: wp.array(dtype=float), phase: PhaseParams,
 
 
 def make_octave_lookup_loss(k):
-    in_scattered = make_in_scattered(k)
+    in_scattered = k.light_model.in_scattered(k)
 
     @wp.kernel(enable_backward=True, module="unique")
     def octave_lookup_loss_kernel(fcs: wp.array(dtype=FrameConsts), coef: wp.array(dtype=float),
                                   D: wp.array3d(dtype=float), I: wp.array3d(dtype=float),
                                   uv: wp.array(dtype=wp.vec2), albedo: wp.array(dtype=wp.vec3),
                                   table: wp.array2d(dtype=float),
-                                  taps: wp.array3d(dtype=float), loss: wp.array(dtype=wp.float64)):
+                                  taps: wp.array3d(dtype=float), volume: wp.array3d(dtype=wp.vec3),
+                                  loss: wp.array(dtype=wp.float64)):
         """``sum_p in_scattered`` at light-buffer points ``uv`` with ``a, b, q``
         from ``coef[0], coef[1], coef[3]``."""
         p = wp.tid()
@@ -114,7 +115,7 @@ def make_octave_lookup_loss(k):
         mp.b = coef[1]
         mp.q = coef[3]
         s = in_scattered(fcs[0], mp, D, I, 0, 0, uv[p][0], uv[p][1], wp.vec3(0.0), albedo[p], 0.0,
-                         table, p, taps)
+                         table, p, taps, wp.vec3(0.0), volume)
         wp.atomic_add(loss, 0, wp.float64(s[0] + s[1] + s[2]))
 
     return octave_lookup_loss_kernel
@@ -156,7 +157,7 @@ def test_octave_lookup_gradient():
         wp.launch(octave_table_test_kernel, dim=(N_SAMPLES, N), device=dev,
                   inputs=[coef, phase, cos_terms, table])
         wp.launch(lookup, dim=N_SAMPLES, device=dev,
-                  inputs=[rd.fcs, coef, D, I, uv, alb, table, taps, out])
+                  inputs=[rd.fcs, coef, D, I, uv, alb, table, taps, rd.volume, out])
         return out
 
     x0 = np.array([0.45, 0.55, 0.6, 0.8], np.float32)                  # a, b, c, q

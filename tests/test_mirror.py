@@ -7,6 +7,11 @@ stages specialised per feature set). And every Warp kernel ``<name>_kernel``
 of a mirrored file is the twin of a reference function ``<name>``. The files
 are read with :mod:`ast`; nothing is imported.
 
+Every light model of the registry (:class:`volgi.registry.LightModelInfo`)
+is a class with the stages of :data:`volgi.registry.LIGHT_MODEL_STAGES` on both
+sides: the reference's light state and its Warp kernel set, of the same name
+in files of the same name (these two are imported).
+
 ``python -m tests.test_mirror`` prints the stages of each file pair.
 """
 from __future__ import annotations
@@ -32,12 +37,13 @@ NOT_MIRRORED = {
                                          "its stage functions under wp.Tape instead "
                                          "(tests/test_light_models.py)",
     "light_models.py:next_slice_kernel": "the light pass of OctaveLight.next_slice and "
-                                         "ScatteredLight.next_slice, methods of the "
-                                         "reference's light states (this walk sees top-level "
-                                         "functions only)",
+                                         "ScatteredLight.next_slice, stages of the light-model "
+                                         "interface (test_light_models_have_one_interface)",
     "light_models.py:next_slices_kernel": "kernel version 2: OctaveLight.next_slice for every "
                                           "slice of a texel's light ray in one thread (optical "
                                           "depth needs no neighbours)",
+    "slicer.py:light_model": "Warp's is gpu_warp/kernel_spec.py:light_model (the kernel spec "
+                             "is built from the light model's kernel set)",
 }
 
 
@@ -101,6 +107,51 @@ def test_the_exceptions_are_still_needed():
         elif name not in public_functions(CPU / f) or name in all_functions(WARP / f):
             stale.append(key)
     assert not stale, f"listed as not mirrored but mirrored (or gone): {stale}"
+
+
+def _resolve(spec: str):
+    import importlib
+    module, _, name = spec.partition(":")
+    return importlib.import_module(module), getattr(importlib.import_module(module), name)
+
+
+def light_models() -> dict:
+    """Every light model of the registry, by name (a model serves several methods)."""
+    from volgi.registry import METHODS
+    return {m.light.name: m.light for m in METHODS.values() if m.light is not None}
+
+
+def interface_problems(info) -> list[str]:
+    """What ``info``'s two classes lack of the light-model interface."""
+    from volgi.registry import LIGHT_MODEL_STAGES
+    (cmod, ccls), (wmod, wcls) = _resolve(info.cpu), _resolve(info.warp)
+    bad = []
+    if ccls.__name__ != wcls.__name__ or Path(cmod.__file__).name != Path(wmod.__file__).name:
+        bad.append(f"{info.name}: {info.cpu} and {info.warp} are not twins (same class name "
+                   f"in files of the same name)")
+    for stage in LIGHT_MODEL_STAGES:
+        if not callable(getattr(ccls, stage, None)):
+            bad.append(f"{info.name}: {info.cpu} has no stage {stage}")
+        w = getattr(wcls, stage, None)
+        # a model solved whole before the first slice has no per-slice light pass
+        if not (callable(w) or (stage == "next_slice" and w is None and wcls.solved_whole)):
+            bad.append(f"{info.name}: {info.warp} has no stage {stage}")
+    return bad
+
+
+def test_light_models_have_one_interface():
+    bad = [b for info in light_models().values() for b in interface_problems(info)]
+    assert not bad, "\n".join(bad)
+
+
+def test_the_interface_check_sees_a_missing_stage():
+    """A class that is not a light model is reported (the check can fail)."""
+    from volgi.registry import KNISS, LightModelInfo
+    broken = LightModelInfo("broken", "cpu_reference.shadow_volume:ShadowVolume", KNISS.warp)
+    problems = interface_problems(broken)
+    assert any("not twins" in p for p in problems)
+    assert any("no stage initial_light" in p for p in problems)
+    assert len(light_models()) >= 4
 
 
 def test_the_walk_sees_stages():

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Optional
 
 # --- backends ---------------------------------------------------------------
 
@@ -50,6 +51,99 @@ def backends_of(family: str) -> tuple[str, ...]:
 CPU_BACKENDS = backends_of("cpu")
 WARP_BACKENDS = backends_of("warp")
 
+# --- light models ------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ParamInfo:
+    """One coefficient of a light model: its range and what it means physically."""
+
+    name: str
+    lo: float
+    hi: float
+    meaning: str
+    integer: bool = False     # a build-time constant (a Warp kernel is specialised on it)
+
+
+#: The interface every light model supplies, under these names, on both
+#: backends: ``cpu_reference`` a light-state class, ``gpu_warp`` a kernel set
+#: (``docs/ADDING_A_METHOD.md``; ``tests/test_mirror.py`` checks both sides).
+LIGHT_MODEL_STAGES = ("initial_light", "next_slice", "direct", "in_scattered", "slots",
+                      "modelled")
+
+
+@dataclass(frozen=True)
+class LightModelInfo:
+    """What the light buffer of a slicer method carries, and how it is fitted.
+
+    Attributes
+    ----------
+    name : str
+        The model's name in ``RenderResult.info["modelled"]["light_model"]``.
+    cpu, warp : str
+        ``"module:Class"`` of the reference's light state
+        (:class:`cpu_reference.light_buffer.LightState` and its kin) and of its
+        Warp kernel set (:class:`gpu_warp.light_buffer.LightState` ...), with
+        the stages of :data:`LIGHT_MODEL_STAGES`.
+    params : tuple of ParamInfo
+        The coefficient table (defaults in ``volgi/data/model_params.toml``).
+    prior : dict
+        Where a calibration starts (``volgi calibrate``): the coefficients
+        before any fit, so that a fit does not depend on the shipped defaults.
+    """
+
+    name: str
+    cpu: str
+    warp: str
+    params: tuple[ParamInfo, ...] = ()
+    prior: dict = field(default_factory=dict)
+
+
+KNISS = LightModelInfo("kniss", "cpu_reference.light_buffer:LightState",
+                       "gpu_warp.light_buffer:LightState")
+
+OCTAVES = LightModelInfo(
+    "octaves", "cpu_reference.light_models:OctaveLight", "gpu_warp.light_models:OctaveLight",
+    params=(
+        ParamInfo("a", 0.0, 1.0, "extinction of octave k relative to the last (sigma_t a^k)"),
+        ParamInfo("b", 0.0, 1.0, "weight of octave k relative to the last (b^k)"),
+        ParamInfo("c", 0.0, 1.0, "anisotropy of octave k relative to the last (g c^k)"),
+        ParamInfo("q", 0.0, 4.0, "albedo power per order: octave k scatters albedo^(q k)"),
+        ParamInfo("octaves", 1, 16, "how many octaves are summed", integer=True),
+    ),
+    # Wrenninge et al. 2013's a = b = c = 1/2, one albedo factor per scattering
+    # order, six octaves
+    prior={"a": 0.5, "b": 0.5, "c": 0.5, "q": 1.0, "octaves": 6})
+
+SCATTERED = LightModelInfo(
+    "scattered", "cpu_reference.light_models:ScatteredLight",
+    "gpu_warp.light_models:ScatteredLight",
+    params=(
+        ParamInfo("gain", 0.0, 10.0, "share of the light scattered out of the direct beam "
+                  "that the indirect buffer carries on (and the eye sees of it)"),
+        ParamInfo("c_s", 0.0, 10.0, "indirect loss to scattering, in units of the reduced "
+                  "scattering coefficient sigma_s (1 - g)"),
+        ParamInfo("c_r", 0.0, 10.0, "blur radius in units of the diffusion length "
+                  "sqrt(2 ds / (3 sigma_s (1 - g))) per slice"),
+    ),
+    prior={"gain": 1.0, "c_s": 1.0, "c_r": 1.0})     # unit coefficients
+
+TWO_STREAM = LightModelInfo(
+    "two_stream", "cpu_reference.two_stream:TwoStreamLight", "gpu_warp.two_stream:TwoStreamLight",
+    params=(
+        ParamInfo("gain", 0.0, 10.0, "share of the diffuse fluxes' in-scattering the eye "
+                  "sees ((F+ + F-) / (2 pi) at 1)"),
+        ParamInfo("c_d", 0.1, 10.0, "diffusivity: the diffuse fluxes' path length per unit "
+                  "depth (2 for a hemisphere of isotropic radiance)"),
+        ParamInfo("c_b", 0.0, 1.0, "share of the direct light's scattering sent back, in units "
+                  "of (1 - g) / 2"),
+        ParamInfo("c_a", 0.0, 1.0, "anisotropy the diffuse fluxes keep: the eye sees each "
+                  "through the phase function with g c_a"),
+    ),
+    # the physical values: in-scattering (F+ + F-) / (2 pi), a hemisphere's
+    # diffusivity 2, the back-scattered share (1 - g) / 2
+    prior={"gain": 1.0, "c_d": 2.0, "c_b": 0.999, "c_a": 0.5})
+
 # --- methods ----------------------------------------------------------------
 
 
@@ -78,6 +172,8 @@ class MethodInfo:
     sweep : tuple of str
         The scene ``[render]`` keys that change its image (the bench sweeps
         these and drops the others from a run's settings).
+    light : LightModelInfo, optional
+        What its light pass carries (slicer methods with a light pass).
     """
 
     name: str
@@ -89,6 +185,7 @@ class MethodInfo:
     reference: str
     entry: dict = field(default_factory=dict)
     sweep: tuple[str, ...] = ()
+    light: Optional[LightModelInfo] = None
 
     @property
     def backends(self) -> tuple[str, ...]:
@@ -108,8 +205,10 @@ class MethodInfo:
         return self.kind in ("ground_truth", "denoised")
 
 
-_HALF_ANGLE = {"cpu": "cpu_reference.slicer:render_half_angle",
-               "warp": "gpu_warp.slicer:render_half_angle"}
+#: the entries of the half-angle slicer (a new light-buffer method renders with them)
+HALF_ANGLE = MappingProxyType({"cpu": "cpu_reference.slicer:render_half_angle",
+                               "warp": "gpu_warp.slicer:render_half_angle"})
+_HALF_ANGLE = HALF_ANGLE
 _SHADOW_VOLUME = {"cpu": "cpu_reference.shadow_volume:render_shadow_volume",
                   "warp": "gpu_warp.shadow_volume:render_shadow_volume"}
 _SLICER_KEYS = ("slices", "surface_shading")
@@ -125,29 +224,27 @@ METHODS: dict[str, MethodInfo] = {m.name: m for m in (
     MethodInfo("shadowed", "single scattering with volumetric shadows (half-angle slicing)",
                "slicer", lit=True, light_pass=True, indirect=False,
                reference="raymarch_single", entry=_HALF_ANGLE,
-               sweep=_SLICER_KEYS + ("light_buffer",)),
+               sweep=_SLICER_KEYS + ("light_buffer",), light=KNISS),
     MethodInfo("multiple", "shadows + approximate multiple scattering (Kniss 2003)",
                "slicer", lit=True, light_pass=True, indirect=True,
                reference="pathtrace", entry=_HALF_ANGLE,
-               sweep=_SLICER_KEYS + ("light_buffer",) + _BLUR_KEYS),
+               sweep=_SLICER_KEYS + ("light_buffer",) + _BLUR_KEYS, light=KNISS),
     MethodInfo("octaves", "shadows + multiple scattering as octaves of single scattering "
                "(Wrenninge et al. 2013)", "slicer", lit=True, light_pass=True, indirect=False,
-               reference="pathtrace",
-               entry={"cpu": _HALF_ANGLE["cpu"], "warp": "gpu_warp.slicer:render_half_angle"},
-               sweep=_SLICER_KEYS + ("light_buffer",)),
+               reference="pathtrace", entry=_HALF_ANGLE,
+               sweep=_SLICER_KEYS + ("light_buffer",), light=OCTAVES),
     MethodInfo("multiple_ec", "shadows + energy-consistent multiple scattering (an indirect "
                "buffer of scattered light, similarity-relation blur)", "slicer", lit=True,
-               light_pass=True, indirect=True, reference="pathtrace",
-               entry={"cpu": _HALF_ANGLE["cpu"], "warp": "gpu_warp.slicer:render_half_angle"},
-               sweep=_SLICER_KEYS + ("light_buffer", "taps", "jitter")),
+               light_pass=True, indirect=True, reference="pathtrace", entry=_HALF_ANGLE,
+               sweep=_SLICER_KEYS + ("light_buffer", "taps", "jitter"), light=SCATTERED),
     MethodInfo("two_stream", "shadows + multiple scattering as two diffuse fluxes along each "
                "light ray, one with the light and one against it (solved per ray)", "slicer",
                lit=True, light_pass=True, indirect=True, reference="pathtrace",
-               entry=_HALF_ANGLE, sweep=_SLICER_KEYS + ("light_buffer",)),
+               entry=_HALF_ANGLE, sweep=_SLICER_KEYS + ("light_buffer",), light=TWO_STREAM),
     MethodInfo("shadow_volume", "shadows from a light-attenuation volume swept first",
                "slicer", lit=True, light_pass=True, indirect=False,
                reference="raymarch_single", entry=_SHADOW_VOLUME,
-               sweep=_SLICER_KEYS + ("light_buffer",)),
+               sweep=_SLICER_KEYS + ("light_buffer",), light=KNISS),
     MethodInfo("raymarch_single", "ground truth: exact single scattering by ray marching",
                "ground_truth", lit=True, light_pass=True, indirect=False,
                reference="pathtrace",
@@ -171,6 +268,13 @@ def method_names(kind: str | None = None) -> tuple[str, ...]:
     if kind == "slicer":
         return tuple(n for n, m in METHODS.items() if m.is_slicer)
     return tuple(n for n, m in METHODS.items() if m.kind == kind)
+
+
+def light_buffer_methods(light: Optional[LightModelInfo] = None) -> tuple[str, ...]:
+    """The methods half-angle slicing renders with a light model on its light
+    buffer (of ``light`` only, if given), in registry order."""
+    return tuple(n for n, m in METHODS.items() if m.light is not None and m.entry == HALF_ANGLE
+                 and (light is None or m.light == light))
 
 
 SLICER_METHODS = method_names("slicer")
