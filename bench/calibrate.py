@@ -1,13 +1,13 @@
 """``volgi calibrate``: fit a fast model's coefficients to the path tracer and
 test them on scenes the fit never sees.
 
-``volgi/cli.py`` calls :func:`add_parser` on its subparsers; ``python -m
+``volgi_cli/main.py`` calls :func:`add_parser` on its subparsers; ``python -m
 bench.calibrate ...`` does the same on its own. The fit itself is
 :mod:`bench.calibration_fit`, the scene sets :mod:`bench.calibration_sets`.
 
 What it does, in order:
 
-1. renders (or reads from the cache, :func:`bench.reference_cache.reference_image`)
+1. renders (or reads from the cache, :func:`measure.reference_cache.reference_image`)
    the ``pathtrace`` reference of every training and test scene;
 2. fits each model's continuous coefficients on the training scenes from
    :data:`bench.calibration_fit.PRIOR`, gradient-based (Torch autograd through
@@ -45,7 +45,7 @@ from .calibration_fit import (LOSSES, OPTIMIZERS, PRIOR, FitResult, Target, eval
                               load_targets)
 from .calibration_report import report_markdown, summary
 from .calibration_sets import resolve_groups
-from .reference_cache import DEFAULT_CACHE_DIR
+from measure.reference_cache import DEFAULT_CACHE_DIR
 
 MODELS = tuple(PARAMS)
 #: the seed's model, scored beside the fitted ones (it has no coefficients)

@@ -14,7 +14,7 @@ outweigh all others: on the generated training set it dims every model to pay
 for them, and the held-out scenes get worse. The mean of ``e_s`` is the figure
 the tables report, and it gives every scene's gradient the same weight. The
 reference's noise adds ``f_s^2`` (its squared noise floor,
-:func:`bench.metrics.noise_rel_l2`) to ``e_s^2`` in expectation: a constant
+:func:`measure.metrics.noise_rel_l2`) to ``e_s^2`` in expectation: a constant
 for the squared form, a small pull towards the better-resolved scenes for the
 other.
 
@@ -45,8 +45,8 @@ from volgi.render import render
 from volgi.scene import Scene
 from volgi.transfer_functions import prepare_medium
 
-from .metrics import noise_rel_l2, rel_l2
-from .reference_cache import DEFAULT_CACHE_DIR, reference_image
+from measure.metrics import noise_rel_l2, rel_l2
+from measure.reference_cache import DEFAULT_CACHE_DIR, reference_image
 
 #: where every fit starts: the coefficients before calibration (Wrenninge et
 #: al. 2013's a = b = c = 1/2 with one albedo factor per scattering order, six
@@ -84,7 +84,7 @@ def load_targets(groups: list[tuple[str, list[Scene]]], spp: int, max_depth: int
                  backend: str = "warp", cache_dir=DEFAULT_CACHE_DIR,
                  log: Callable[[str], None] = print) -> list[Target]:
     """The ``pathtrace`` reference of every scene, from the cache or rendered
-    (:func:`bench.reference_cache.reference_image`; seed from the scene)."""
+    (:func:`measure.reference_cache.reference_image`; seed from the scene)."""
     out = []
     for group, scenes in groups:
         for sc in scenes:

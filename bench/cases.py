@@ -5,7 +5,7 @@ built-in name or a TOML path, with the config's overrides (image size, volume
 resolution, fixed render keys) applied, hashed, and later given its prepared
 medium (a file volume box-filtered to ``volume_max``). :func:`reference_render`
 renders a scene's ground truth (``raymarch_single`` or ``pathtrace``), cached
-on disk by :mod:`bench.reference_cache`. :func:`load_scenes` is stage 1 of
+on disk by :mod:`measure.reference_cache`. :func:`load_scenes` is stage 1 of
 the run.
 """
 from __future__ import annotations
@@ -17,6 +17,7 @@ from typing import Optional
 
 import numpy as np
 
+import volgi
 from volgi import volumes
 from volgi.imageio import save_npz
 from volgi.medium import Volume
@@ -28,7 +29,7 @@ from volgi.transfer_functions import prepare_medium as _prepare
 from .config import BenchConfig, SceneCase
 from .matrix import coerce_settings
 from .presets import QUICK_SCENES, REFERENCE_BACKEND
-from .reference_cache import code_version, reference_image
+from measure.reference_cache import code_version, reference_image
 
 
 def prepare_medium(scene, cache_dir: Optional[Path] = None):
@@ -52,7 +53,7 @@ def volume_cache_path(scene, cache_dir: Path) -> Optional[Path]:
         return None
     h = hashlib.sha1(repr(vs).encode())
     h.update(_file_stamp(vs.path))
-    h.update(code_version(("volgi.volumes",)).encode())
+    h.update(code_version(((volgi, "volumes"),)).encode())
     stem = Path(str(vs.path)).stem if vs.path is not None else vs.source
     return Path(cache_dir) / f"volume-{stem}-{h.hexdigest()[:16]}.npz"
 
@@ -155,7 +156,7 @@ def reference_render(scene, medium, method: str, spp: int, max_depth: Optional[i
                      cache_dir: Path, refresh: bool = False):
     """Render a ground truth; returns ``(image, std_error or None, info)``.
 
-    Goes through :func:`bench.reference_cache.reference_image`, so a ground
+    Goes through :func:`measure.reference_cache.reference_image`, so a ground
     truth is rendered once per scene, settings and code version.
     """
     changes = {"spp": int(spp)}

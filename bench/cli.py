@@ -1,6 +1,6 @@
 """``volgi bench``: the speed/accuracy benchmark from the command line.
 
-``volgi/cli.py`` calls :func:`add_parser` on its subparsers and :func:`run`
+``volgi_cli/main.py`` calls :func:`add_parser` on its subparsers and :func:`run`
 with the parsed arguments; ``python -m bench.cli ...`` does the same on its own.
 
 Examples

@@ -39,7 +39,7 @@ import numpy as np
 
 from volgi.imageio import to_srgb_float
 
-from .metrics import LUMINANCE
+from measure.metrics import LUMINANCE
 from .presets import MODES
 
 #: The error maps' colour scale, fixed for every sheet: relative to display

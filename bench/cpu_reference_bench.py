@@ -2,9 +2,9 @@
 
 Each (method, backend) runs in a fresh subprocess (this module with
 ``--child``) so that its peak resident memory (``ru_maxrss``) is its own: one
-warm-up frame, then the median of ``--repeat`` frames (:func:`bench.timing.benchmark`
+warm-up frame, then the median of ``--repeat`` frames (:func:`measure.timing.benchmark`
 on a wall clock synchronised on the backend). Prints a table and writes
-``bench/results/cpu_reference.json`` with the run's :func:`bench.environment.run_record`.
+``bench/results/cpu_reference.json`` with the run's :func:`measure.environment.run_record`.
 
     python -m bench.cpu_reference_bench [--repeat 3] [--backends numpy torch]
 
@@ -26,8 +26,8 @@ from volgi.scene_io import load_scene
 from volgi.scenes import scene_path
 from volgi.transfer_functions import prepare_medium
 
-from bench.environment import run_record
-from bench.timing import WallClock, backend_sync, benchmark
+from measure.environment import run_record
+from measure.timing import WallClock, backend_sync, benchmark
 
 
 def child(method: str, backend: str, repeat: int, res: int, px: int, slices: int) -> dict:

@@ -29,7 +29,7 @@ from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec
 from volgi.transfer_functions import prepare_medium
 
 from .contact import pyplot, save_figure
-from .metrics import rel_l2
+from measure.metrics import rel_l2
 
 SIZES = (32, 64, 128, 256)
 METHODS = ("shadowed", "multiple")

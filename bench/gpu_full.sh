@@ -54,7 +54,7 @@ fi
 mkdir -p /tmp/full/cache && cp .gpu/volcache/*.npz /tmp/full/cache/ 2>/dev/null
 left=$((BUDGET - (SECONDS - T0) - 30))
 set -o pipefail
-timeout "$left" python3 -m volgi.cli bench --full --backends $BACKENDS \
+timeout "$left" python3 -m volgi_cli bench --full --backends $BACKENDS \
     --sweep-mode axes --peers mitsuba vtk --no-progress --out /tmp/full "$@" 2>&1 \
     | tail -40 | tee "$OUT/full_log.txt"
 rc=$?
@@ -62,7 +62,7 @@ set +o pipefail
 echo "bench exit $rc after $((SECONDS - T0)) s"
 left=$((BUDGET - (SECONDS - T0) - 30))
 if [ "$rc" = 0 ] && [ -n "$REF_SCENES" ] && [ "$left" -gt 60 ]; then
-  timeout "$left" python3 -m volgi.cli bench $REF_SCENES --full --methods none --backends none \
+  timeout "$left" python3 -m volgi_cli bench $REF_SCENES --full --methods none --backends none \
       --peers vtk --no-progress --no-plots --out /tmp/refs 2>&1 | tail -5 | tee "$OUT/refs_log.txt"
 fi
 ( cd /tmp/full && tar -czf "$OUT/full_bench.tar.gz" results.json results.csv \

@@ -69,10 +69,10 @@ from volgi.scene_io import load_scene
 from volgi.scenes import scene_path
 from volgi.transfer_functions import prepare_medium
 
-from bench.environment import run_record, warp_device_name
-from bench.metrics import rel_l2
+from measure.environment import run_record, warp_device_name
+from measure.metrics import rel_l2
 from bench.peers.mitsuba_peer import render_mitsuba
-from bench.timing import WallClock
+from measure.timing import WallClock
 
 RR_MITSUBA = 8               # Mitsuba rr_depth (its vertex count) for full multiple scattering
 FULL_DEPTH = 1 << 20         # our "unbounded" depth (Mitsuba -1)

@@ -42,9 +42,9 @@ from volgi.render import render
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, RenderSpec, Scene, VolumeSpec
 from volgi.volumes import cloud
 
-from bench.environment import run_record, warp_device_name
-from bench.metrics import rel_l2
-from bench.timing import CudaEventClock, WallClock, benchmark
+from measure.environment import run_record, warp_device_name
+from measure.metrics import rel_l2
+from measure.timing import CudaEventClock, WallClock, benchmark
 
 wp = init_warp()
 

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from . import contact, plots
-from .metrics import exposure_for
+from measure.metrics import exposure_for
 from .report import write_report
 from .store import ResultStore
 

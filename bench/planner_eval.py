@@ -139,7 +139,7 @@ def report(summary: dict, pairs: list[dict], coverage: float, sweep: list[dict])
                          f"{t['infeasible']} ({t['infeasible_declined']}) |")
         lines.append("")
     lines += ["A budget below the reference's own noise floor (its relative standard error, "
-              "`bench.metrics.noise_rel_l2`) cannot be resolved: the measured error of a plan "
+              "`measure.metrics.noise_rel_l2`) cannot be resolved: the measured error of a plan "
               "there is mostly the reference's noise.", "",
               f"Measured error inside the predicted 80% interval: {coverage:.0%} of held-out "
               "(scene, method, setting) points.", ""] + sweep_lines(sweep) + ["## Every pair", "",

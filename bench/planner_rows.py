@@ -43,7 +43,7 @@ from volgi.transfer_functions import prepare_medium
 from .calibrate import DEFAULT_MAX_DEPTH, DEFAULT_SPP
 from .calibration_fit import load_targets
 from .calibration_sets import SOURCES, resolve_groups
-from .timing import benchmark
+from measure.timing import benchmark
 
 ERROR_GROUPS = "calib-train,calib-test,builtin"
 TIME_SIZES = (32, 64, 128)

@@ -3,7 +3,7 @@ error against slice count with the fitted convergence order, one figure per scen
 
 The rival rows (the path tracers at a few spp) are points of the error-time
 plot like the modes, joined in spp order and labelled with their spp; the band
-below twice the reference's noise floor is shaded (:data:`bench.metrics.NOISE_FLOOR_FACTOR`):
+below twice the reference's noise floor is shaded (:data:`measure.metrics.NOISE_FLOOR_FACTOR`):
 an error in it is not resolved by the reference."""
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from volgi.registry import BACKENDS
 
 from .contact import pyplot as _plt
 from .contact import save_figure
-from .metrics import NOISE_FLOOR_FACTOR, convergence_order, pareto_front
+from measure.metrics import NOISE_FLOOR_FACTOR, convergence_order, pareto_front
 from .peers import PEERS
 
 #: A marker per backend, in registry order (:data:`volgi.registry.BACKENDS`,
@@ -130,7 +130,7 @@ def convergence_groups(rows: list[dict], err_key: str = "ref_rel_l2") -> list[di
     list of dict
         ``label``, ``method``, ``backend``, ``others`` (the fixed settings),
         ``slices`` and ``errors`` (sorted by slices), ``order`` (see
-        :func:`bench.metrics.convergence_order`).
+        :func:`measure.metrics.convergence_order`).
     """
     groups: dict[tuple, list] = {}
     for r in rows:

@@ -1,7 +1,7 @@
 """What the bench records about each row, and where it goes.
 
 A :class:`Recorder` owns the :class:`~bench.store.ResultStore` of a run and the
-:class:`~bench.timing.Clock` that splits its wall time: it starts a row with
+:class:`~measure.timing.Clock` that splits its wall time: it starts a row with
 everything that says where it ran (:func:`Recorder.base_row`: key, settings,
 device, library versions, commit), saves its image (PNG for the eye, NPY for
 the scores) and stores it. The runner (:mod:`bench.runner`) decides what to
@@ -26,9 +26,9 @@ import numpy as np
 from volgi.imageio import save_npy, save_png
 
 from .config import BenchConfig, SceneCase
-from .environment import cpu_name, cuda_backend_of, device_name, git_commit, library_versions
+from measure.environment import cpu_name, cuda_backend_of, device_name, git_commit, library_versions
 from .store import ResultStore, row_key, settings_str
-from .timing import Clock
+from measure.timing import Clock
 
 
 class Recorder:

@@ -17,7 +17,7 @@ import numpy as np
 
 from volgi.imageio import write_text_atomic
 
-from .metrics import ERROR_TARGETS, NOISE_FLOOR_FACTOR, pathtrace_time_to_error, rel_l2
+from measure.metrics import ERROR_TARGETS, NOISE_FLOOR_FACTOR, pathtrace_time_to_error, rel_l2
 from .plots import convergence_groups
 from .presets import MODES, PRIMARY_REFERENCE, RIVALS
 

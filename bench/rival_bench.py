@@ -34,9 +34,9 @@ from volgi.scene_io import load_scene
 from volgi.scenes import builtin_scenes
 from volgi.transfer_functions import prepare_medium
 
-from .environment import run_record
-from .metrics import noise_rel_l2, rel_l2
-from .timing import time_render
+from measure.environment import run_record
+from measure.metrics import noise_rel_l2, rel_l2
+from measure.timing import time_render
 
 RIVAL_SPP = (1, 2, 4, 8, 16, 64)
 #: the fast multiple-scattering models (every model of volgi.models), the seed's beside

@@ -8,11 +8,11 @@ Stages, in the order :meth:`Bench.run` runs them:
 2. ``build_runs``: the matrix, with sweep keys that do not apply to a
    method/backend dropped and duplicate runs merged (:mod:`bench.matrix`).
 3. per scene, ``reference``: ``raymarch_single`` and ``pathtrace`` (through
-   :func:`bench.reference_cache.reference_image`), kept as rows.
+   :func:`measure.reference_cache.reference_image`), kept as rows.
 4. per run, ``execute``: a warm-up call (its time is the compile/first-call
    time; it renders at a second seed, for the temporal-stability column of
    :mod:`bench.stability`), then ``repeat`` timed calls, CUDA synchronised
-   (:mod:`bench.timing`); the image is checked finite, scored against its
+   (:mod:`measure.timing`); the image is checked finite, scored against its
    primary reference and ``pathtrace`` (:mod:`bench.scoring`, with the
    reference's noise floor) and saved (PNG + NPY). The rival rows (the path
    tracers at a few spp, :data:`bench.presets.RIVALS`) run like the modes, the
@@ -23,7 +23,7 @@ Stages, in the order :meth:`Bench.run` runs them:
 
 Every row is written to the :class:`~bench.store.ResultStore` as soon as it is
 finished (:mod:`bench.recorder`); a rerun into the same folder skips rows
-already done. Every row records where it ran (:mod:`bench.environment`).
+already done. Every row records where it ran (:mod:`measure.environment`).
 
 :class:`Bench` looks ``prepare_medium``, ``reference_render``,
 ``backend_unavailable`` and :data:`GPU_BACKENDS` up in this module, so a test
@@ -46,16 +46,16 @@ from volgi.registry import BACKENDS
 from . import contact, plots
 from .cases import downsample_medium, load_scenes, prepare_medium, reference_render
 from .config import BenchConfig, Run, SceneCase
-from .environment import backend_unavailable, cpu_name, cuda_present
+from measure.environment import backend_unavailable, cpu_name, cuda_present
 from .matrix import build_runs, reference_methods
-from .metrics import noise_rel_l2
+from measure.metrics import noise_rel_l2
 from .peers import PEERS, peer_unavailable
 from .presets import REFERENCE_BACKEND
 from .recorder import Recorder
 from .report import write_report
 from .scoring import Scorer, floor_flags
 from .stability import frame_seeds, method_note, reference_stability, stability_fields
-from .timing import WallClock, info_seconds, seconds_from_info, time_render, timing_fields
+from measure.timing import WallClock, info_seconds, seconds_from_info, time_render, timing_fields
 
 #: Exceptions that mean "this method/backend is not available here" (row skipped,
 #: the remaining settings of the same method/backend are skipped at once).

@@ -10,11 +10,16 @@ commit before a refactor and on the one after, then ``compare``.
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 import time
 
 import numpy as np
+
+import measure  # noqa: F401  (wires the backends)
+from volgi.registry import METHODS
+from volgi.render import render
+from volgi.scene_io import load_scene
+from volgi.scenes import builtin_scenes
 
 SIZE = 48          # pixels a side: small enough for every scene x method x backend
 SLICES = 64
@@ -22,21 +27,7 @@ SPP = 4
 BACKENDS = ("numpy", "torch", "warp-cpu")
 
 
-def _api():
-    """The render entry point and scene loading, wherever this commit keeps them
-    (``volgi.render`` after the restructuring, ``volgi.methods`` before it)."""
-    try:
-        api = importlib.import_module("volgi.render")
-        api.render
-    except (ImportError, AttributeError):
-        api = importlib.import_module("volgi.methods")
-    load_scene = importlib.import_module("volgi.scene_io").load_scene
-    builtin_scenes = importlib.import_module("volgi.scenes").builtin_scenes
-    return api.METHODS, api.render, load_scene, builtin_scenes
-
-
 def render_everything() -> dict[str, np.ndarray]:
-    METHODS, render, load_scene, builtin_scenes = _api()
     images = {}
     for name, path in builtin_scenes().items():
         scene = load_scene(path).with_camera(width=SIZE, height=SIZE)

@@ -3,12 +3,12 @@
 A :class:`Scorer` holds the ground-truth images of a run (filled by the
 runner's reference stage) and writes a row's ``ref_*`` metrics (against
 :data:`bench.presets.PRIMARY_REFERENCE` of its method) and ``pt_*`` metrics
-(against ``pathtrace``) with :class:`bench.metrics.Reference` (the values of
-:func:`bench.metrics.all_metrics`, each reference prepared once) or its Torch
-twin :class:`bench.metrics_torch.TorchReference`, and where the
+(against ``pathtrace``) with :class:`measure.metrics.Reference` (the values of
+:func:`measure.metrics.all_metrics`, each reference prepared once) or its Torch
+twin :class:`measure.metrics_torch.TorchReference`, and where the
 ``pathtrace`` reference's own noise limits them: ``noise_floor`` (its relative
 L2 ``sqrt(sum(std_error^2)) / sqrt(sum(ref^2))``), ``*_at_noise_floor`` (the
-error is within :data:`bench.metrics.NOISE_FLOOR_FACTOR` of the floor) and
+error is within :data:`measure.metrics.NOISE_FLOOR_FACTOR` of the floor) and
 ``pt_rel_l2_debiased`` (the floor taken out in quadrature).
 """
 from __future__ import annotations
@@ -18,15 +18,15 @@ from typing import Optional
 
 import torch
 
-from . import metrics as bm
-from .environment import cuda_present
-from .metrics_torch import TorchReference
+from measure import metrics as bm
+from measure.environment import cuda_present
+from measure.metrics_torch import TorchReference
 from .presets import PRIMARY_REFERENCE
-from .timing import Clock
+from measure.timing import Clock
 
-#: Where a row's metrics are computed: ``numpy`` (:class:`bench.metrics.Reference`,
+#: Where a row's metrics are computed: ``numpy`` (:class:`measure.metrics.Reference`,
 #: the spec's libraries), ``torch-cuda`` / ``torch-cpu``
-#: (:class:`bench.metrics_torch.TorchReference`, float64), ``auto``: ``torch-cuda``
+#: (:class:`measure.metrics_torch.TorchReference`, float64), ``auto``: ``torch-cuda``
 #: where a CUDA device is, else ``numpy`` (Torch on the CPU is the slower of the two).
 METRICS_ENGINES = ("auto", "numpy", "torch-cuda", "torch-cpu")
 

@@ -6,7 +6,7 @@ flicker a user sees even when nothing in the scene moves. The bench measures
 it for every row it times, at no extra render: the warm-up call (which it makes
 anyway, to leave compilation out of the timings) renders the same scene at a
 second seed, the timed calls at the first (:func:`frame_seeds`), and the
-column is the relative L2 (:func:`bench.metrics.rel_l2`, scikit-image's
+column is the relative L2 (:func:`measure.metrics.rel_l2`, scikit-image's
 ``normalized_root_mse``) of the timed image against the warm-up's.
 
 - Monte Carlo rows (``pathtrace``, ``pathtrace_oidn``): seeds ``s + 1`` and
@@ -32,7 +32,7 @@ import numpy as np
 
 from volgi.registry import METHODS
 
-from .metrics import rel_l2
+from measure.metrics import rel_l2
 
 #: Seeds are int32 in the kernels (``render.seed`` in [0, 2^31 - 1]).
 SEED_MODULUS = 2 ** 31

@@ -46,10 +46,10 @@ from volgi.frame import calc_vectors, light_frame, slice_planes, tap_pattern
 from volgi.imageio import write_text_atomic
 from volgi.render import render
 
-from bench.environment import run_record
+from measure.environment import run_record
 from bench.gpu_slicer_bench import make_scene  # the same scene
-from bench.metrics import rel_l2
-from bench.timing import CudaEventClock, WallClock, benchmark
+from measure.metrics import rel_l2
+from measure.timing import CudaEventClock, WallClock, benchmark
 
 INV_4PI = 1.0 / (4.0 * math.pi)
 GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
@@ -222,7 +222,7 @@ def render_frame(torch, F, method):
 
 
 # ---------------------------------------------------------------------------
-# timing (bench.timing: CUDA events on the GPU, wall clock on the CPU)
+# timing (measure.timing: CUDA events on the GPU, wall clock on the CPU)
 
 
 def frame_clock(cuda: bool):

@@ -19,3 +19,5 @@ or from Python::
 ``lessons/README.md`` lists the lessons; ``lessons/solutions/`` holds worked
 answers (no lesson module imports them).
 """
+
+import measure  # noqa: F401  (wires both backends for the lessons' renders)

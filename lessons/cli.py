@@ -1,6 +1,6 @@
 """``volgi lesson``: list the course, start a lesson, check a student's work.
 
-``volgi/cli.py`` calls :func:`add_parser` on its subparsers; ``python -m
+``volgi_cli/main.py`` calls :func:`add_parser` on its subparsers; ``python -m
 lessons.cli ...`` does the same on its own.
 
 Examples

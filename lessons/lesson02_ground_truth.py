@@ -16,7 +16,7 @@ import math
 import numpy as np
 from scipy import integrate, ndimage
 
-from bench.metrics import convergence_order
+from measure.metrics import convergence_order
 
 from .checking import EPS64, CheckFailed, Passed, Tolerance, call, compare, exact, matches, require
 

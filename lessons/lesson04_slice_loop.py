@@ -14,7 +14,7 @@ from typing import Optional
 
 import numpy as np
 
-from bench.metrics import convergence_order
+from measure.metrics import convergence_order
 import cpu_reference.compositing as _compositing
 import cpu_reference.frame as _frame_setup
 import cpu_reference.light_buffer as _light_buffer

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bench.metrics import convergence_order
+from measure.metrics import convergence_order
 import cpu_reference.light_buffer as _light_buffer
 from volgi.render import render
 

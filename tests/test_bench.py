@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from bench import metrics as bm
+from measure import metrics as bm
 from bench.store import ResultStore, row_key, to_csv
 
 
@@ -411,7 +411,7 @@ def test_time_render_stops_at_max_s():
     repeat is made."""
     import time as _time
 
-    from bench.timing import time_render
+    from measure.timing import time_render
 
     def slow():
         _time.sleep(0.02)
@@ -425,7 +425,7 @@ def test_time_render_stops_at_max_s():
 def test_primary_pathtrace_scored_once(fake_bench, tmp_path, monkeypatch):
     """A mode whose primary reference is pathtrace (``multiple``) gets the same
     ``ref_*`` and ``pt_*`` metrics, computed once."""
-    from bench import metrics as bm
+    from measure import metrics as bm
     from bench import presets
     from bench.runner import Bench, BenchConfig
 

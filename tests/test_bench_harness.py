@@ -1,7 +1,7 @@
 """Tests of what the bench shares with its stand-alone scripts: the registries
 its lists come from (``volgi.registry``, ``bench.peers``), the one timing
-harness (``bench.timing``), the environment record (``bench.environment``),
-the relative L2 of ``bench.metrics`` (scikit-image's NRMSE), the image grid of
+harness (``measure.timing``), the environment record (``measure.environment``),
+the relative L2 of ``measure.metrics`` (scikit-image's NRMSE), the image grid of
 ``bench.contact``, and tiny runs of two of the scripts.
 
 Expected values come from the registries themselves, from definitions (the
@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench import metrics as bm
+from measure import metrics as bm
 
 
 def _image(h=24, w=20, seed=0):
@@ -56,8 +56,8 @@ class TestRegistries:
         assert "no_such_module_volgi" in ghost.unavailable()
 
     def test_backend_checks_follow_the_registry(self):
-        from bench.environment import backend_unavailable, cuda_backend_of
-        from bench.timing import backend_sync
+        from measure.environment import backend_unavailable, cuda_backend_of
+        from measure.timing import backend_sync
 
         assert backend_unavailable("numpy") is None
         assert "unknown backend" in backend_unavailable("nope")
@@ -72,7 +72,7 @@ class TestBenchmark:
     def test_warm_up_then_timed_calls(self):
         """Warm-ups are not timed by the clock; the first is timed on a wall
         clock with the clock's synchronisation; one more sync before timing."""
-        from bench.timing import benchmark
+        from measure.timing import benchmark
 
         events = []
 
@@ -93,7 +93,7 @@ class TestBenchmark:
         assert events == ["sync", "sync", "sync"] + ["timed"] * 4
 
     def test_no_warm_up_and_max_s(self):
-        from bench.timing import WallClock, benchmark
+        from measure.timing import WallClock, benchmark
 
         t = benchmark(lambda: 1, 3, warmup=0, clock=WallClock())
         assert t.first_s is None and len(t.times) == 3
@@ -101,14 +101,14 @@ class TestBenchmark:
         assert len(t.times) == 3
 
     def test_event_clock_rejects_unknown_library(self):
-        from bench.timing import CudaEventClock
+        from measure.timing import CudaEventClock
 
         with pytest.raises(ValueError, match="library"):
             CudaEventClock("jax")
 
 
 def test_run_record():
-    from bench.environment import run_record
+    from measure.environment import run_record
 
     rec = run_record("bench.some_script", ["--small"], warp="cpu")
     assert rec["command"] == "python -m bench.some_script --small"

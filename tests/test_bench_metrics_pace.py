@@ -1,12 +1,12 @@
 """Bench scoring that keeps pace with millisecond frames (issue 13).
 
-Expected values come from the libraries the spec (:mod:`bench.metrics`) calls:
+Expected values come from the libraries the spec (:mod:`measure.metrics`) calls:
 colour-science's ``delta_E(method="CIE 2000")`` and colour's sRGB -> XYZ -> Lab,
-scikit-image's metrics through :func:`bench.metrics.all_metrics`; and three
+scikit-image's metrics through :func:`measure.metrics.all_metrics`; and three
 pairs of Sharma, Wu and Dalal's (2005) CIEDE2000 test data. The Torch twin
-(:mod:`bench.metrics_torch`, float64) must agree with colour to 1e-4 in
+(:mod:`measure.metrics_torch`, float64) must agree with colour to 1e-4 in
 Delta E (as the issue asks; it agrees to ~1e-12) and with every row metric to
-1e-6 relative; the NumPy :class:`bench.metrics.Reference` makes the same
+1e-6 relative; the NumPy :class:`measure.metrics.Reference` makes the same
 library calls and must agree to 1e-12.
 """
 from __future__ import annotations
@@ -20,13 +20,13 @@ import numpy as np
 import pytest
 import torch
 
-from bench import metrics as bm
-from bench import metrics_torch as mt
+from measure import metrics as bm
+from measure import metrics_torch as mt
 from bench.recorder import Writer
 
 #: Delta E tolerance the issue sets for the Torch CIEDE2000 against colour.
 DE_TOL = 1e-4
-#: Row metrics of an engine against :func:`bench.metrics.all_metrics` (relative).
+#: Row metrics of an engine against :func:`measure.metrics.all_metrics` (relative).
 ROW_TOL = {"torch": 1e-6, "torch-cuda": 1e-6, "numpy": 1e-12}
 #: Engines under test: the CUDA one where a CUDA device is (same test bodies).
 ENGINES = ["numpy", "torch", pytest.param("torch-cuda", marks=pytest.mark.skipif(
@@ -165,7 +165,7 @@ def test_scorer_prepares_each_reference_once(monkeypatch):
     prepared again (and, since the scene's exposure comes from it, so is the
     other reference)."""
     from bench.scoring import Scorer
-    from bench.timing import Clock
+    from measure.timing import Clock
 
     calls = []
     inner = bm.Reference.prepare.__func__

@@ -2,7 +2,7 @@
 
 The rival is the path tracer at a few samples per pixel, raw and denoised
 (``bench.presets.RIVALS``); the noise floor is the relative L2 of the
-reference's standard error (``bench.metrics.noise_rel_l2``); the stability
+reference's standard error (``measure.metrics.noise_rel_l2``); the stability
 column is the relative L2 between two renders that differ only in seed
 (``bench.stability``).
 
@@ -19,7 +19,7 @@ import math
 import numpy as np
 import pytest
 
-from bench import metrics as bm
+from measure import metrics as bm
 
 
 def _tiny_scene(size=12):
@@ -90,7 +90,7 @@ class TestNoiseFloor:
 
     def test_scorer_writes_the_floor_on_every_row(self):
         from bench.scoring import Scorer
-        from bench.timing import Clock
+        from measure.timing import Clock
 
         ref = np.ones((8, 8, 3))
         sc = Scorer(Clock())

@@ -30,7 +30,7 @@ from bench.calibration_sets import (ALBEDO_RANGE, G_RANGE, LIGHTS, SOURCES, TAU_
                                     builtin_set, case_dict, draw_cases, generated_set)
 from cpu_reference.backend import get_backend
 from cpu_reference.slicer import render_half_angle_array
-from volgi.cli import main as volgi_main
+from volgi_cli.main import main as volgi_main
 from volgi.closed_forms import slab_scene
 from volgi.features import plan_features
 from volgi.models import PARAMS, load_defaults

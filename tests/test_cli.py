@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from volgi.cli import main
+from volgi_cli.main import main
 
 SCENE = """
 [volume]
@@ -86,10 +86,10 @@ def test_scenes_lists_builtins(capsys):
 
 
 def test_console_script_help_and_no_traceback(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "volgi.cli", "render", "--help"],
+    r = subprocess.run([sys.executable, "-m", "volgi_cli", "render", "--help"],
                        capture_output=True, text=True)
     assert r.returncode == 0 and "--method" in r.stdout and "--backend" in r.stdout
-    r = subprocess.run([sys.executable, "-m", "volgi.cli", "render", "nope", "-o",
+    r = subprocess.run([sys.executable, "-m", "volgi_cli", "render", "nope", "-o",
                         str(tmp_path / "a.png")], capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr
 

@@ -14,7 +14,7 @@ import pytest
 
 from bench.planner import fit_error, fit_time
 from bench.planner_eval import evaluate
-from volgi.cli import main as volgi_main
+from volgi_cli.main import main as volgi_main
 from volgi.closed_forms import slab_scene
 from volgi.error_budget import (ERROR_FEATURES, TIME_COLUMNS, Plan, choose, error_features,
                                 load_model, plans, predict_plan, time_columns)

@@ -209,7 +209,7 @@ def test_extremes_are_finite(device, case):
 
 
 def test_reference_cache_roundtrip(tmp_path):
-    from bench.reference_cache import reference_image
+    from measure.reference_cache import reference_image
     scene, medium = blob_case(size_px=4)
     a = reference_image(scene, spp=8, max_depth=4, cache_dir=tmp_path, medium=medium,
                         backend="warp-cpu")

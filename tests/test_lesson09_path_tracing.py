@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.metrics import pareto_front
+from measure.metrics import pareto_front
 from lessons import lesson09_path_tracing as L
 from lessons.checking import CheckFailed
 from lessons.course import load_functions, solutions_dir

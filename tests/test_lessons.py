@@ -17,7 +17,7 @@ import pytest
 from lessons.checking import CheckFailed, NotDone, Passed
 from lessons.course import (LESSONS, lesson, load_functions, notebook_path, run_checks,
                             solutions_dir, start, starters_dir)
-from volgi.cli import main
+from volgi_cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 BUILT = tuple(range(1, 11))

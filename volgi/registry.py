@@ -4,14 +4,21 @@ In the style of colour-science's ``*_METHODS`` mappings, each kind of thing has
 one mapping here and every list elsewhere is derived from it: the CLI's
 choices, the scene validator, the feature planner, ``render-all``, the bench's
 presets and the parametrised tests. Adding a method is one :class:`MethodInfo`
-entry plus its stage code; its ``entry`` names the function each backend family
-renders it with (``module:function``), resolved by :mod:`volgi.render`, so the
-core never imports a backend.
+entry plus its stage code; its ``entry`` names, per backend family, the stage
+entry that family renders it with.
+
+The core never imports a backend: each backend package registers its family
+here when it is imported (:func:`register_family`, a callable that loads its
+stage code on the first render), and the layer above the backends
+(:mod:`measure`, :mod:`lessons`) imports both packages. The import test sees
+every one of these arrows: they all point down.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from types import MappingProxyType
+from typing import Callable, Optional
+
+from .errors import MethodError
 
 # --- backends ---------------------------------------------------------------
 
@@ -25,22 +32,58 @@ class BackendInfo:
     family: str
     device: str          # "cpu", "cuda" or "auto" (CUDA if present, else CPU)
     summary: str
+    speed: int = 9       # rank among the backends that run anywhere: 1 is the fastest
 
 
+# speed ranks from the bench (README, "this 2-core CPU, warp-cpu": the cloud's
+# two_stream takes 4.3 s on warp-cpu, 9.7 s on numpy; torch is slower than numpy there)
 BACKENDS: dict[str, BackendInfo] = {b.name: b for b in (
-    BackendInfo("numpy", "cpu", "cpu", "the CPU reference on NumPy"),
-    BackendInfo("torch", "cpu", "cpu", "the CPU reference on Torch tensors"),
+    BackendInfo("numpy", "cpu", "cpu", "the CPU reference on NumPy", speed=2),
+    BackendInfo("torch", "cpu", "cpu", "the CPU reference on Torch tensors", speed=3),
     BackendInfo("torch-cuda", "cpu", "cuda", "the CPU reference's code on Torch CUDA tensors"),
-    BackendInfo("warp", "warp", "auto", "Warp kernels, on CUDA if present, else CPU"),
+    BackendInfo("warp", "warp", "auto", "Warp kernels, on CUDA if present, else CPU", speed=1),
     BackendInfo("warp-cpu", "warp", "cpu", "Warp kernels on Warp's CPU device"),
     BackendInfo("warp-cuda", "warp", "cuda", "Warp kernels on a CUDA GPU"),
 )}
 
-#: The function that renders a method on a family, given the method's entry.
-FAMILY_RUNNERS = MappingProxyType({
-    "cpu": "cpu_reference.methods:run_method",
-    "warp": "gpu_warp.methods:run_method",
-})
+
+
+@dataclass(frozen=True)
+class FamilyRunner:
+    """What a backend family registers.
+
+    ``render(entry, scene, medium, method, backend, **request)`` renders a
+    method whose registry ``entry`` for the family is ``entry``;
+    ``cuda_available()`` says whether the family finds a CUDA device (for the
+    ``auto`` device of :data:`BACKENDS`).
+    """
+
+    family: str
+    render: Callable
+    cuda_available: Callable[[], bool]
+    entries: tuple[str, ...]
+
+
+_FAMILY_RUNNERS: dict[str, FamilyRunner] = {}
+
+
+def register_family(family: str, render: Callable, entries: tuple[str, ...],
+                    cuda_available: Optional[Callable[[], bool]] = None) -> None:
+    """Called by a backend package on import: ``render`` renders the ``entries``
+    (the names a method's :attr:`MethodInfo.entry` uses) on ``family``."""
+    if family not in {b.family for b in BACKENDS.values()}:
+        raise ValueError(f"family: expected one of the BACKENDS' families, got {family!r}")
+    _FAMILY_RUNNERS[family] = FamilyRunner(family, render, cuda_available or (lambda: False),
+                                           tuple(entries))
+
+
+def family_runner(family: str) -> FamilyRunner:
+    """The runner ``family`` registered; a one-line error when its package was never imported."""
+    try:
+        return _FAMILY_RUNNERS[family]
+    except KeyError:
+        raise MethodError(f"backend: the {family} family is not loaded (import cpu_reference "
+                          f"and gpu_warp, or measure, which imports both)") from None
 
 
 def backends_of(family: str) -> tuple[str, ...]:
@@ -74,7 +117,8 @@ class MethodInfo:
         The ground truth the bench measures it against first (every method is
         also measured against ``pathtrace``).
     entry : dict
-        Backend family -> ``"module:function"`` that renders it.
+        Backend family -> the name of the family's stage entry that renders it
+        (the family lists its entries when it registers, :func:`register_family`).
     sweep : tuple of str
         The scene ``[render]`` keys that change its image (the bench sweeps
         these and drops the others from a run's settings).
@@ -108,10 +152,8 @@ class MethodInfo:
         return self.kind in ("ground_truth", "denoised")
 
 
-_HALF_ANGLE = {"cpu": "cpu_reference.slicer:render_half_angle",
-               "warp": "gpu_warp.slicer:render_half_angle"}
-_SHADOW_VOLUME = {"cpu": "cpu_reference.shadow_volume:render_shadow_volume",
-                  "warp": "gpu_warp.shadow_volume:render_shadow_volume"}
+_HALF_ANGLE = {"cpu": "half_angle", "warp": "half_angle"}
+_SHADOW_VOLUME = {"cpu": "shadow_volume", "warp": "shadow_volume"}
 _SLICER_KEYS = ("slices", "surface_shading")
 _BLUR_KEYS = ("taps", "cone_angle", "jitter", "blur")
 
@@ -133,12 +175,12 @@ METHODS: dict[str, MethodInfo] = {m.name: m for m in (
     MethodInfo("octaves", "shadows + multiple scattering as octaves of single scattering "
                "(Wrenninge et al. 2013)", "slicer", lit=True, light_pass=True, indirect=False,
                reference="pathtrace",
-               entry={"cpu": _HALF_ANGLE["cpu"], "warp": "gpu_warp.slicer:render_half_angle"},
+               entry=_HALF_ANGLE,
                sweep=_SLICER_KEYS + ("light_buffer",)),
     MethodInfo("multiple_ec", "shadows + energy-consistent multiple scattering (an indirect "
                "buffer of scattered light, similarity-relation blur)", "slicer", lit=True,
                light_pass=True, indirect=True, reference="pathtrace",
-               entry={"cpu": _HALF_ANGLE["cpu"], "warp": "gpu_warp.slicer:render_half_angle"},
+               entry=_HALF_ANGLE,
                sweep=_SLICER_KEYS + ("light_buffer", "taps", "jitter")),
     MethodInfo("two_stream", "shadows + multiple scattering as two diffuse fluxes along each "
                "light ray, one with the light and one against it (solved per ray)", "slicer",
@@ -151,15 +193,15 @@ METHODS: dict[str, MethodInfo] = {m.name: m for m in (
     MethodInfo("raymarch_single", "ground truth: exact single scattering by ray marching",
                "ground_truth", lit=True, light_pass=True, indirect=False,
                reference="pathtrace",
-               entry={"warp": "gpu_warp.raymarch:render_raymarch_single"}, sweep=("step",)),
+               entry={"warp": "raymarch_single"}, sweep=("step",)),
     MethodInfo("pathtrace", "ground truth: Monte Carlo path tracing of the full RTE",
                "ground_truth", lit=True, light_pass=True, indirect=True,
                reference="pathtrace",
-               entry={"warp": "gpu_warp.pathtrace:render_pathtrace"}, sweep=("spp",)),
+               entry={"warp": "pathtrace"}, sweep=("spp",)),
     MethodInfo("pathtrace_oidn", "the rival: path tracing at a few spp + Intel Open Image Denoise",
                "denoised", lit=True, light_pass=True, indirect=True,
                reference="pathtrace",
-               entry={"warp": "gpu_warp.denoise:render_pathtrace_denoised"}, sweep=("spp",)),
+               entry={"warp": "pathtrace_oidn"}, sweep=("spp",)),
 )}
 
 
@@ -171,6 +213,13 @@ def method_names(kind: str | None = None) -> tuple[str, ...]:
     if kind == "slicer":
         return tuple(n for n, m in METHODS.items() if m.is_slicer)
     return tuple(n for n, m in METHODS.items() if m.kind == kind)
+
+
+def default_backend(method: str) -> str:
+    """The fastest backend that runs ``method`` on any machine (``warp`` where
+    the method has Warp kernels: CUDA if present, else Warp's CPU device)."""
+    runs = [BACKENDS[b] for b in METHODS[method].backends if BACKENDS[b].device != "cuda"]
+    return min(runs, key=lambda b: b.speed).name
 
 
 SLICER_METHODS = method_names("slicer")

@@ -1,14 +1,14 @@
 """The API: render a scene with a method on a backend.
 
-This is the one module that reaches both backends. It validates the request
-against the registries (:mod:`volgi.registry`), prepares the medium, plans the
-features (:func:`volgi.features.plan_features`) and calls the function the
-method's registry entry names for the backend's family, imported by name so
-that rendering on NumPy never loads Warp.
+It validates the request against the registries (:mod:`volgi.registry`),
+prepares the medium, plans the features (:func:`volgi.features.plan_features`)
+and hands the method's entry to the runner its backend family registered
+(:func:`volgi.registry.family_runner`). The backend packages register
+themselves when imported and load their stage code on the first render, so
+rendering on NumPy never loads Warp, and this module imports no backend.
 """
 from __future__ import annotations
 
-import importlib
 import weakref
 from typing import Optional
 
@@ -18,18 +18,12 @@ from .errors import MethodError
 from .features import Features, method_features, plan_features
 from .medium import check_extinction
 from .transfer_functions import prepare_medium
-from .registry import BACKENDS, CPU_BACKENDS, FAMILY_RUNNERS, METHODS, WARP_BACKENDS
+from .registry import BACKENDS, CPU_BACKENDS, METHODS, WARP_BACKENDS, family_runner
 from .results import RenderResult
 from .scene import Scene
 
-__all__ = ["render", "resolve_backend", "entry_point", "RenderResult", "MethodError",
+__all__ = ["render", "resolve_backend", "RenderResult", "MethodError",
            "METHODS", "BACKENDS", "CPU_BACKENDS", "WARP_BACKENDS"]
-
-
-def entry_point(spec: str):
-    """The function a registry entry names (``"module:function"``)."""
-    module, _, name = spec.partition(":")
-    return getattr(importlib.import_module(module), name)
 
 
 def resolve_backend(backend: str) -> str:
@@ -37,8 +31,8 @@ def resolve_backend(backend: str) -> str:
     if backend not in BACKENDS:
         raise MethodError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
     if BACKENDS[backend].device == "auto":
-        cuda_available = entry_point("gpu_warp.device:cuda_available")
-        return "warp-cuda" if cuda_available() else "warp-cpu"
+        cuda = family_runner(BACKENDS[backend].family).cuda_available()
+        return "warp-cuda" if cuda else "warp-cpu"
     return backend
 
 
@@ -97,9 +91,9 @@ def render(scene: Scene, method: Optional[str] = None, backend: str = "numpy", *
         features = plan_features(scene, method, medium)
     features = features & method_features(method)
     family = BACKENDS[backend].family
-    run = entry_point(FAMILY_RUNNERS[family])
-    result = run(entry_point(info.entry[family]), scene, medium, method, backend,
-                 features=features, trace=trace, progress=progress, **options)
+    result = family_runner(family).render(info.entry[family], scene, medium, method, backend,
+                                          features=features, trace=trace, progress=progress,
+                                          **options)
     img = result.image
     if not np.all(np.isfinite(img)):
         raise FloatingPointError(f"{method} on {backend} produced non-finite pixels")

@@ -3,9 +3,9 @@
 In the style of :data:`volgi.registry.METHODS`, every fact about a peer is one
 :class:`PeerInfo` entry in :data:`PEERS`; the bench's presets, run matrix and
 runner read it instead of naming peers. A peer is an optional extra
-(``pip install volgi[peers]``): its ``entry`` (``"module:function"``) is
-resolved with :mod:`importlib` only when it runs, and :meth:`PeerInfo.unavailable`
-says why it cannot run here without importing it.
+(``pip install volgi[peers]``): its ``entry`` is a loader that imports the
+peer's module only when it runs, and :meth:`PeerInfo.unavailable` says why it
+cannot run here without importing it.
 
 - ``mitsuba`` (:mod:`bench.peers.mitsuba_peer`): Mitsuba 3 ``volpath``
   (unbiased; the mapping is validated against closed forms in
@@ -29,7 +29,16 @@ import importlib.util
 from dataclasses import dataclass
 from typing import Callable, Optional
 
-from volgi.render import entry_point
+
+
+def _vtk_entry():
+    from .vtk_peer import bench_render
+    return bench_render
+
+
+def _mitsuba_entry():
+    from .mitsuba_peer import bench_render
+    return bench_render
 
 
 @dataclass(frozen=True)
@@ -39,8 +48,9 @@ class PeerInfo:
     Attributes
     ----------
     name, summary : str
-    entry : str
-        ``"module:function"`` the bench renders it with (see the module docstring).
+    entry : callable
+        Returns the function the bench renders it with, importing its module
+        then (see the module docstring).
     reference : str
         The ground truth it is measured against first (as
         :attr:`volgi.registry.MethodInfo.reference`; it is also measured
@@ -53,7 +63,7 @@ class PeerInfo:
 
     name: str
     summary: str
-    entry: str
+    entry: Callable[[], Callable]
     reference: str
     backend: str
     requires: tuple[str, ...] = ()
@@ -67,15 +77,15 @@ class PeerInfo:
 
     def load(self) -> Callable:
         """The entry function, imported now."""
-        return entry_point(self.entry)
+        return self.entry()
 
 
 PEERS: dict[str, PeerInfo] = {p.name: p for p in (
     PeerInfo("vtk", "VTK's GPU ray caster, volumetric scattering (pyvista, off screen)",
-             "bench.peers.vtk_peer:bench_render", reference="raymarch_single",
+             _vtk_entry, reference="raymarch_single",
              backend="pyvista", requires=("vtk", "pyvista")),
     PeerInfo("mitsuba", "Mitsuba 3 volpath, an unbiased path tracer of the full RTE",
-             "bench.peers.mitsuba_peer:bench_render", reference="pathtrace",
+             _mitsuba_entry, reference="pathtrace",
              backend="mitsuba", requires=("mitsuba", "drjit")),
 )}
 

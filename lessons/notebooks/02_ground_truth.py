@@ -35,7 +35,7 @@ import numpy as np
 
 import cpu_reference.sampling as sampling
 from cpu_reference.phase import hg_eval
-from bench.metrics import convergence_order
+from measure.metrics import convergence_order
 from lessons import scenes
 from lessons.lesson02_ground_truth import PROFILES, STEP_COUNTS
 from lessons.workbook import Workbook, pick

@@ -36,8 +36,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-import bench
-from bench.metrics import pareto_front as reference_front
+import lessons
+from measure.metrics import pareto_front as reference_front
 from lessons import scenes
 from lessons.lesson09_path_tracing import TRACKING_PROFILES
 from lessons.workbook import Workbook, pick
@@ -144,7 +144,8 @@ wb.panels("pathtrace_vs_multiple.png", [truth, approx],
 # tracer. Your Pareto front, and your choice for a budget of one second.
 
 # %%
-path = Path(bench.__file__).parent / "results" / "cpu_full" / "results.json"
+# the bench sits beside the course in the source tree; read its file, import none of it
+path = Path(lessons.__file__).parents[1] / "bench" / "results" / "cpu_full" / "results.json"
 pareto_front = wb.student("pareto_front", reference_front)
 choose = wb.student("choose_setting", lambda t, e, b: None)
 if path.is_file():

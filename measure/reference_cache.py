@@ -15,8 +15,6 @@ Changing any of these makes a new entry; old ones are simply not read again.
 from __future__ import annotations
 
 import hashlib
-import importlib
-import inspect
 import json
 from dataclasses import replace
 from pathlib import Path
@@ -24,6 +22,9 @@ from typing import Optional
 
 import numpy as np
 
+import cpu_reference
+import gpu_warp
+import volgi
 from volgi.features import plan_features
 from volgi.imageio import save_npz
 from volgi.registry import GROUND_TRUTH_METHODS
@@ -32,10 +33,11 @@ from volgi.scene import Scene
 
 DEFAULT_CACHE_DIR = Path(".cache/volgi-ref")
 
-#: modules whose source is part of the cache key
-REFERENCE_MODULES = ("gpu_warp.pathtrace", "gpu_warp.raymarch", "gpu_warp.phase",
-                     "gpu_warp.medium_grid", "gpu_warp.rays", "cpu_reference.phase",
-                     "volgi.transfer_functions", "volgi.volumes", "volgi.camera")
+#: modules whose source is part of the cache key, as (package, module); their
+#: files are read, not imported, so the key costs no Warp start-up
+REFERENCE_MODULES = ((gpu_warp, "pathtrace"), (gpu_warp, "raymarch"), (gpu_warp, "phase"),
+                     (gpu_warp, "medium_grid"), (gpu_warp, "rays"), (cpu_reference, "phase"),
+                     (volgi, "transfer_functions"), (volgi, "volumes"), (volgi, "camera"))
 
 
 def _file_sha256(path: Path) -> str:
@@ -47,14 +49,14 @@ def _file_sha256(path: Path) -> str:
 
 
 def code_version(modules=REFERENCE_MODULES) -> str:
-    """SHA-256 of the source of ``modules`` (those that cannot be imported count
-    by name only)."""
+    """SHA-256 of the source of ``modules`` (those whose file is missing count
+    by name only). The same digest as hashing each module's full source text."""
     h = hashlib.sha256()
-    for name in modules:
-        h.update(name.encode())
+    for package, module in modules:
+        h.update(f"{package.__name__}.{module}".encode())
         try:
-            h.update(inspect.getsource(importlib.import_module(name)).encode())
-        except (ImportError, OSError, TypeError):
+            h.update((Path(package.__file__).parent / f"{module}.py").read_bytes())
+        except OSError:
             h.update(b"<missing>")
     return h.hexdigest()
 

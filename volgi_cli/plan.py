@@ -11,15 +11,15 @@ from __future__ import annotations
 
 import time
 
-from bench.metrics import noise_rel_l2
-from bench.reference_cache import reference_image
+from measure.metrics import noise_rel_l2
+from measure.reference_cache import reference_image
 
-from .error_budget import DEVICE_CLASSES, Prediction, choose, load_model
-from .errors import MethodError
-from .registry import BACKENDS, METHODS
-from .render import render, resolve_backend
-from .pilot import planning_stats
-from .transfer_functions import prepare_medium
+from volgi.error_budget import DEVICE_CLASSES, Prediction, choose, load_model
+from volgi.errors import MethodError
+from volgi.registry import BACKENDS, METHODS
+from volgi.render import render, resolve_backend
+from volgi.pilot import planning_stats
+from volgi.transfer_functions import prepare_medium
 
 #: flags that fix what the planner chooses: refused beside --max-error
 PLANNED_FLAGS = {"method": "--method", "slices": "--slices", "spp": "--spp"}

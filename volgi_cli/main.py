@@ -1,4 +1,5 @@
-"""``volgi``: render scenes, list them, build references and run the bench.
+"""``volgi``, the application on top of every layer: render scenes, list them,
+build references and run the bench.
 
 Every error a user can cause (a bad scene key, a missing file, a method that
 does not run on a backend) is printed as one line and the command exits with
@@ -11,20 +12,21 @@ import sys
 import time
 from pathlib import Path
 
+import measure  # noqa: F401  (wires the backends: registering them imports no stage code)
 from bench.calibrate import add_parser as add_calibrate
 from bench.cli import add_parser as add_bench
-from bench.reference_cache import reference_image
 from bench.render_all import render_all
 from lessons.cli import add_parser as add_lesson
+from measure.reference_cache import reference_image
+from volgi.imageio import save_npy, save_png
+from volgi.registry import BACKENDS, GROUND_TRUTH_METHODS, METHODS, WARP_BACKENDS, default_backend
+from volgi.render import render
+from volgi.scene_io import check_limits, load_scene
+from volgi.scenes import builtin_scenes, scene_path
 
-from .cli_plan import add_budget_args, render_budget
-from .cli_plan import add_parser as add_plan
-from .cli_plan import cmd_plan
-from .imageio import save_npy, save_png
-from .registry import BACKENDS, GROUND_TRUTH_METHODS, METHODS, WARP_BACKENDS
-from .render import render
-from .scene_io import check_limits, load_scene
-from .scenes import builtin_scenes, scene_path
+from .plan import add_budget_args, render_budget
+from .plan import add_parser as add_plan
+from .plan import cmd_plan
 
 EPILOG = """examples:
   volgi scenes                                   list the built-in scenes
@@ -96,7 +98,8 @@ def cmd_render(args) -> int:
     else:
         scene, lines = _load(args.scene, args), []
         t0 = time.perf_counter()
-        result = render(scene, backend=args.backend or "numpy", progress=not args.quiet)
+        backend = args.backend or default_backend(scene.render.method)
+        result = render(scene, backend=backend, progress=not args.quiet)
         dt = time.perf_counter() - t0
     if out.suffix == ".npy":
         save_npy(out, result.image)
@@ -154,8 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--method", choices=list(METHODS), help="lighting method (default: the scene's)")
     r.add_argument("--backend", choices=list(BACKENDS),
                    help="numpy/torch: CPU reference; torch-cuda: reference on a GPU; warp: Warp "
-                        "kernels on CUDA if present else CPU (default: numpy; with --max-error, "
-                        "any backend of the device)")
+                        "kernels on CUDA if present else CPU (default: the fastest that runs the "
+                        "method, warp; with --max-error, any backend of the device)")
     r.add_argument("--slices", type=_positive_int, help="slice count (default: the scene's)")
     r.add_argument("--light-buffer", type=_positive_int, help="light-buffer side in texels")
     r.add_argument("--spp", type=_positive_int, help="samples per pixel (pathtrace)")

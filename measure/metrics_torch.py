@@ -1,6 +1,6 @@
 """The bench's metrics on Torch tensors (CPU or CUDA), reference parts computed once.
 
-:mod:`bench.metrics` is the spec: its metrics call scikit-image and
+:mod:`measure.metrics` is the spec: its metrics call scikit-image and
 colour-science on NumPy arrays. This module computes the same numbers in
 float64 Torch, so that a bench on a CUDA machine scores a row in milliseconds
 on the GPU, and splits every metric into what depends only on the reference
@@ -162,7 +162,7 @@ def delta_e_2000(lab_1: torch.Tensor, lab_2: torch.Tensor) -> torch.Tensor:
 
 # --- SSIM ----------------------------------------------------------------------------
 def ssim_window(shape) -> int:
-    """The SSIM window :func:`bench.metrics.ssim` uses for an image of ``shape``."""
+    """The SSIM window :func:`measure.metrics.ssim` uses for an image of ``shape``."""
     side = min(shape[0], shape[1])
     return min(bm.SSIM_WIN_SIZE, side if side % 2 else side - 1)
 
@@ -236,7 +236,7 @@ class TorchReference:
 
 def torch_metrics(ref: TorchReference, image_test, prefix: str = "",
                   shared: Optional[dict] = None) -> dict:
-    """:func:`bench.metrics.all_metrics` of ``image_test`` against a prepared reference.
+    """:func:`measure.metrics.all_metrics` of ``image_test`` against a prepared reference.
 
     Returns the same keys (with ``prefix``) and, to 1e-6 relative or better,
     the same values. ``shared`` keeps the test image's own parts (the tensor,
