@@ -41,11 +41,15 @@ from typing import Optional
 from volgi.imageio import save_npz, write_text_atomic
 from volgi.models import PARAMS
 
-from .calibration_fit import (LOSSES, OPTIMIZERS, PRIOR, FitResult, Target, evaluate, fit,
-                              load_targets)
+from typing import TYPE_CHECKING
+
+from measure.reference_cache import DEFAULT_CACHE_DIR
+
 from .calibration_report import report_markdown, summary
 from .calibration_sets import resolve_groups
-from measure.reference_cache import DEFAULT_CACHE_DIR
+
+if TYPE_CHECKING:
+    from .calibration_fit import FitResult, Target
 
 MODELS = tuple(PARAMS)
 #: the seed's model, scored beside the fitted ones (it has no coefficients)
@@ -53,6 +57,11 @@ BASELINE = "multiple"
 DEFAULT_SPP = 8192
 DEFAULT_MAX_DEPTH = 1024
 LOSS_WORDS = {"rel_l2": "relative L2", "rel_l2_squared": "squared relative L2"}
+#: the choices of --optimizer and --loss: those of :mod:`bench.calibration_fit`
+#: (which loads the Torch reference, so the command line names them itself;
+#: tests/test_calibration.py checks that the two agree)
+OPTIMIZERS = ("lbfgs", "adam")
+LOSSES = tuple(LOSS_WORDS)
 
 
 def _positive_int(text: str) -> int:
@@ -91,12 +100,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=_positive_int, default=20,
                    help="optimiser iterations (default 20)")
     p.add_argument("--optimizer", default="lbfgs", choices=OPTIMIZERS)
-    p.add_argument("--loss", default="rel_l2", choices=tuple(LOSSES),
+    p.add_argument("--loss", default="rel_l2", choices=LOSSES,
                    help="per-scene term: relative L2 (default) or its square, averaged")
     p.add_argument("--lr", type=float, default=0.1, help="Adam's step size (default 0.1)")
     p.add_argument("--octaves", type=_positive_int,
-                   help="octave count held fixed in the fit "
-                        f"(default {PRIOR['octaves']['octaves']})")
+                   help="octave count held fixed in the fit (default: the fit's prior, "
+                        "bench/calibration_fit.py PRIOR)")
     p.add_argument("--size", type=_positive_int, help="image side of every scene (default: the "
                                                       "set's own, 32 generated, 48 built-in)")
     p.add_argument("--ref-backend", default="warp", help="Warp backend of the references "
@@ -225,6 +234,7 @@ def _log(args):
 
 def _calibrate_model(model: str, args, train, test, log) -> tuple[dict, dict]:
     """Fit one model; returns its TOML table and its results record."""
+    from .calibration_fit import PRIOR, evaluate, fit
     start = dict(PRIOR[model])
     if model == "octaves" and args.octaves:
         start["octaves"] = args.octaves
@@ -263,7 +273,11 @@ def _save_references(folder: Path, test: list[Target]) -> None:
 
 
 def run(args) -> int:
+    # the fit (Torch, the CPU reference's stages) loads when a calibration runs,
+    # not when the command line is built
     import torch
+
+    from .calibration_fit import evaluate, load_targets
     torch.set_num_threads(args.threads)
     log = _log(args)
     models = MODELS if args.model == "all" else (args.model,)

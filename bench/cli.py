@@ -23,7 +23,6 @@ from .config import BenchConfig
 from .locking import EXIT_BUSY, BenchBusy, BenchInterrupted, stop_on_signals
 from .peers import PEERS
 from .presets import ALL_BACKENDS, DEFAULT, MODES, PRESETS, RIVAL_SPP, RIVALS
-from .runner import Bench
 
 
 def _csv_list(values) -> tuple:
@@ -154,6 +153,9 @@ def run(args) -> int:
     bench's own overhead. Returns the exit status: 1 when no run succeeded,
     75 when another bench holds the output folder, 128 + the signal number
     when SIGINT or SIGTERM stopped it (see :mod:`bench.locking`)."""
+    # the runner (Torch, the metrics, the backends' stage code) loads when a bench runs,
+    # not when the command line is built
+    from .runner import Bench
     cfg = config_from_args(args)
     try:
         bench = Bench(cfg)

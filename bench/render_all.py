@@ -8,7 +8,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from volgi.imageio import save_png
 from volgi.registry import SLICER_METHODS as SLICER_MODES
@@ -36,6 +35,7 @@ def render_all(out: Path, backend: str = "numpy", size=None, slices=None, progre
     names = scenes or list(items)
     it = names
     if progress:
+        from tqdm import tqdm   # the progress bar's library loads only when it is shown
         it = tqdm(names, desc="scenes")
     for name in it:
         scene = load_scene(items[name])

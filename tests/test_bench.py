@@ -150,6 +150,26 @@ class TestImageIO:
         q = save_npy(tmp_path / "x.npy", img)
         np.testing.assert_array_equal(np.load(q), img)
 
+    def test_srgb_encoding_is_colours(self):
+        """The hand-written sRGB curve against colour-science's, over [0, 1]
+        densely, both sides of the break point and the ends."""
+        import colour
+
+        from volgi.imageio import SRGB_BREAK, srgb_encode
+        lin = np.concatenate([np.linspace(0.0, 1.0, 20001), np.geomspace(1e-9, 1.0, 2001),
+                              SRGB_BREAK * np.array([0.999999, 1.0, 1.000001])])
+        np.testing.assert_allclose(srgb_encode(lin), colour.cctf_encoding(lin, function="sRGB"),
+                                   rtol=0, atol=1e-7)
+
+    def test_png_pixels_are_the_srgb8_values(self, tmp_path):
+        """The PNG holds exactly the 8-bit sRGB values (read back by matplotlib)."""
+        import matplotlib.image as mpimg
+
+        from volgi.imageio import save_png, to_srgb8
+        img = np.random.default_rng(3).uniform(0, 1.2, (5, 7, 3)).astype(np.float32)
+        got = np.round(mpimg.imread(save_png(tmp_path / "y.png", img))[..., :3] * 255)
+        np.testing.assert_array_equal(got.astype(np.uint8), to_srgb8(img))
+
 
 # --- end to end through the registry --------------------------------------------
 @pytest.fixture

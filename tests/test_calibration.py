@@ -286,3 +286,11 @@ def test_lights_come_from_where_they_are_named():
             continue   # the slab's light always comes down through its top face
         want = {"front": cos > 0.5, "behind": cos < -0.5, "side": abs(cos) < 0.6}[light]
         assert want, (sc.name, cos)
+
+
+def test_command_line_choices_are_the_fits():
+    """``volgi calibrate`` names the optimisers and losses itself (so that building
+    the command line loads no Torch): they must be those the fit accepts."""
+    from bench import calibrate, calibration_fit
+    assert calibrate.OPTIMIZERS == calibration_fit.OPTIMIZERS
+    assert set(calibrate.LOSSES) == set(calibration_fit.LOSSES)

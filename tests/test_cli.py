@@ -115,3 +115,35 @@ def test_flags_past_the_limits_refused_naming_the_flag(flags, name, tmp_path, ca
     assert main(["render", "cloud", *flags, "-o", str(tmp_path / "x.png")]) == 2
     err = capsys.readouterr().err.strip()
     assert name in err and "\n" not in err and not (tmp_path / "x.png").exists()
+
+
+HEAVY = ("torch", "warp", "colour")
+START_UP = """
+import contextlib, io, sys
+from volgi_cli.main import main
+for argv in (["--help"], ["scenes"], ["render", "--help"]):
+    with contextlib.redirect_stdout(io.StringIO()):
+        try:
+            main(argv)
+        except SystemExit:
+            pass
+print(" ".join(m for m in {heavy!r} if m in sys.modules) or "none")
+"""
+
+
+def test_starting_the_cli_loads_no_heavy_library():
+    """``volgi --help``, ``volgi scenes`` and ``volgi render --help`` import neither
+    Torch nor Warp nor colour-science (a fresh interpreter: this one has them)."""
+    r = subprocess.run([sys.executable, "-c", START_UP.format(heavy=HEAVY)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split()[-1] == "none", f"loaded at start-up: {r.stdout.strip()}"
+
+
+def test_render_defaults_to_the_fastest_backend_and_says_which(scene_file, tmp_path, capsys):
+    from volgi.registry import METHODS, default_backend
+    for name, info in METHODS.items():   # Warp wherever the method has kernels
+        assert default_backend(name) == ("warp" if "warp" in info.entry else "numpy")
+    assert main(["render", str(scene_file), "-o", str(tmp_path / "d.npy")]) == 0
+    out = capsys.readouterr().out
+    assert "shadowed on warp-cpu" in out or "shadowed on warp-cuda" in out

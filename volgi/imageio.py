@@ -2,7 +2,11 @@
 
 Renders are linear radiance, ``(H, W, 3)`` float32 (``docs/ALGORITHM.md``
 section 2). For display they are scaled by a stated ``exposure``, clipped to
-[0, 1] and sRGB-encoded with :func:`colour.cctf_encoding`. Every file is
+[0, 1] and sRGB-encoded (:func:`srgb_encode`, the IEC 61966-2-1 curve that
+:func:`colour.cctf_encoding` applies, written out here because importing
+colour-science for one curve cost 4 s of every ``volgi render``;
+``tests/test_bench.py`` checks it against colour to 1e-7). PNGs are written
+with Pillow. Every file is
 written to a temporary name in the target folder and moved into place with
 :func:`os.replace`, so a reader (or an interrupted bench run) never sees half a
 file.
@@ -14,6 +18,19 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+
+
+#: the sRGB curve's break point (linear) and its linear segment's slope
+SRGB_BREAK = 0.0031308
+SRGB_SLOPE = 12.92
+
+
+def srgb_encode(lin: np.ndarray) -> np.ndarray:
+    """The sRGB encoding (IEC 61966-2-1) of linear values in [0, 1]: a line near
+    black, then ``1.055 L^(1/2.4) - 0.055``."""
+    lin = np.asarray(lin, dtype=np.float64)
+    return np.where(lin <= SRGB_BREAK, SRGB_SLOPE * lin,
+                    1.055 * np.power(np.maximum(lin, SRGB_BREAK), 1.0 / 2.4) - 0.055)
 
 
 def to_srgb_float(img: np.ndarray, exposure: float = 1.0) -> np.ndarray:
@@ -31,12 +48,10 @@ def to_srgb_float(img: np.ndarray, exposure: float = 1.0) -> np.ndarray:
     ndarray, same shape, float64
         sRGB-encoded values in [0, 1]. Non-finite input pixels become 0.
     """
-    import colour
-
     lin = np.nan_to_num(np.asarray(img, dtype=np.float64) * float(exposure),
                         nan=0.0, posinf=1.0, neginf=0.0)
     lin = np.clip(lin, 0.0, 1.0)
-    return np.clip(colour.cctf_encoding(lin, function="sRGB"), 0.0, 1.0)
+    return np.clip(srgb_encode(lin), 0.0, 1.0)
 
 
 def to_srgb8(img: np.ndarray, exposure: float = 1.0) -> np.ndarray:
@@ -87,13 +102,13 @@ def save_png(path, img: np.ndarray, exposure: float = 1.0) -> Path:
     Path
         The written file.
     """
-    import matplotlib.image as mpimg
+    from PIL import Image   # Pillow loads only when a PNG is written
 
     path = Path(path)
     rgb8 = img if np.asarray(img).dtype == np.uint8 else to_srgb8(img, exposure)
     tmp = _atomic_target(path, ".png")
     try:
-        mpimg.imsave(tmp, np.ascontiguousarray(rgb8), format="png")
+        Image.fromarray(np.ascontiguousarray(rgb8)).save(tmp, format="PNG")
         os.replace(tmp, path)
     finally:
         if tmp.exists():
