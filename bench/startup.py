@@ -52,10 +52,12 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     py = sys.executable
     numpy_s = median_wall([py, "-c", "import numpy"], args.repeat)
+    colour_s = median_wall([py, "-c", "import numpy, colour"], args.repeat)
     help_s = median_wall([py, "-m", "volgi_cli", "--help"], args.repeat)
     scenes_s = median_wall([py, "-m", "volgi_cli", "scenes"], args.repeat)
     proc_s, own_s, line = render_overhead(args.scene, args.method, args.repeat)
     print(f"import numpy        {numpy_s:6.2f} s")
+    print(f"import numpy, colour {colour_s:5.2f} s  (what writing a PNG cost before)")
     print(f"volgi --help        {help_s:6.2f} s  ({help_s / numpy_s:.2f}x import numpy)")
     print(f"volgi scenes        {scenes_s:6.2f} s")
     print(f"volgi render {args.scene} --method {args.method}: process {proc_s:.2f} s, "
