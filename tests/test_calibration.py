@@ -30,7 +30,7 @@ from bench.calibration_sets import (ALBEDO_RANGE, G_RANGE, LIGHTS, SOURCES, TAU_
                                     builtin_set, case_dict, draw_cases, generated_set)
 from cpu_reference.backend import get_backend
 from cpu_reference.slicer import render_half_angle_array
-from volgi.cli import main as volgi_main
+from volgi_cli.main import main as volgi_main
 from volgi.closed_forms import slab_scene
 from volgi.features import plan_features
 from volgi.models import PARAMS, load_defaults
@@ -286,3 +286,11 @@ def test_lights_come_from_where_they_are_named():
             continue   # the slab's light always comes down through its top face
         want = {"front": cos > 0.5, "behind": cos < -0.5, "side": abs(cos) < 0.6}[light]
         assert want, (sc.name, cos)
+
+
+def test_command_line_choices_are_the_fits():
+    """``volgi calibrate`` names the optimisers and losses itself (so that building
+    the command line loads no Torch): they must be those the fit accepts."""
+    from bench import calibrate, calibration_fit
+    assert calibrate.OPTIMIZERS == calibration_fit.OPTIMIZERS
+    assert set(calibrate.LOSSES) == set(calibration_fit.LOSSES)
