@@ -28,7 +28,6 @@ without multiple scattering.
 """
 from __future__ import annotations
 
-import importlib
 from typing import Optional
 
 import numpy as np
@@ -42,6 +41,7 @@ from volgi.registry import METHODS
 from volgi.results import RenderResult
 from volgi.scene import Scene
 
+from . import LIGHT_MODELS
 from .backend import Backend
 from .compositing import composite_over, composite_result, composite_under
 from .frame import Frame, setup_frame
@@ -116,13 +116,15 @@ def draw_slice(B: Backend, F: Frame, i: int, light, C, T, method: str, features:
 
 
 def light_model(method: str):
-    """The light-state class of ``method`` (its registry entry's ``light.cpu``,
-    :class:`volgi.registry.LightModelInfo`)."""
+    """The light-state class of ``method``'s light model (its registry entry's
+    ``light``, loaded by :data:`cpu_reference.LIGHT_MODELS`)."""
     info = METHODS[method].light
     if info is None:
         raise MethodError(f"method: {method} has no light model")
-    module, _, name = info.cpu.partition(":")
-    return getattr(importlib.import_module(module), name)
+    if info.name not in LIGHT_MODELS:
+        raise MethodError(f"method: {method}'s light model {info.name} has no class in "
+                          f"cpu_reference.LIGHT_MODELS")
+    return LIGHT_MODELS[info.name]()
 
 
 def render_half_angle(scene: Scene, medium: GridMedium, B: Backend, features: Features, *,

@@ -21,15 +21,16 @@ from __future__ import annotations
 
 import enum
 import functools
-import importlib
 from dataclasses import dataclass
 from typing import Any
 
+from volgi.errors import MethodError
 from volgi.features import Features
 from volgi.medium import GridMedium
 from volgi.registry import KNISS, METHODS
 from volgi.scene import Scene
 
+from . import LIGHT_MODELS
 from .device import init_warp
 
 wp = init_warp()
@@ -75,11 +76,14 @@ class ModelParams:
 
 def light_model(method: str):
     """The Warp kernel set of ``method``'s light model (its registry entry's
-    ``light.warp``); Kniss's light buffer for a method without one (its
-    kernels then read no light: ``single``, ``emission_absorption``)."""
+    ``light``, loaded by :data:`gpu_warp.LIGHT_MODELS`); Kniss's light buffer
+    for a method without one (its kernels then read no light: ``single``,
+    ``emission_absorption``)."""
     info = METHODS[method].light or KNISS
-    module, _, name = info.warp.partition(":")
-    return getattr(importlib.import_module(module), name)
+    if info.name not in LIGHT_MODELS:
+        raise MethodError(f"method: {method}'s light model {info.name} has no kernel set in "
+                          f"gpu_warp.LIGHT_MODELS")
+    return LIGHT_MODELS[info.name]()
 
 
 class Emission(enum.Enum):

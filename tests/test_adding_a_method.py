@@ -2,8 +2,10 @@
 method, ``toy_glow``, written from the page alone (its reference light state
 ``tests/toy/cpu_reference/toy_glow.py`` and Warp kernel set
 ``tests/toy/gpu_warp/toy_glow.py``), registered at test time as the page's
-registry entry and coefficient table, runs through the generic tests the page
-lists on both backends (numpy and warp-cpu): the interface check of
+registry entry, coefficient table and the two backends' loaders (where a real
+method edits ``volgi/registry.py``, ``volgi/data/model_params.toml``,
+``cpu_reference/__init__.py`` and ``gpu_warp/__init__.py``), runs through the
+generic tests the page lists on both backends (numpy and warp-cpu): the interface check of
 ``tests/test_mirror.py`` and the conformance tests of ``tests/test_warp_slicer.py``.
 
 The toy is Kniss's direct light buffer plus a precomputed 3-D grid ``gain
@@ -11,8 +13,13 @@ P_INDIRECT / (1 + sigma_t)`` added at every eye sample (the shape of the grid
 methods), so what it must give is known: the ``shadowed`` image at ``gain =
 0``, and a difference to it linear in ``gain``.
 """
+from pathlib import Path
+
 import numpy as np
 import pytest
+
+import cpu_reference
+import gpu_warp
 
 from volgi import models
 from volgi.errors import MethodError
@@ -22,12 +29,13 @@ from volgi.render import render
 from volgi.scene import PhaseSpec
 
 from tests import test_warp_slicer as conformance
-from tests.test_mirror import interface_problems
+from tests.test_mirror import interface_problems, kernels_without_stage, stages_without_twin
+from tests.toy.cpu_reference import toy_glow as cpu_toy
+from tests.toy.gpu_warp import toy_glow as warp_toy
 
 NAME = "toy_glow"
-TOY = LightModelInfo(NAME, "tests.toy.cpu_reference.toy_glow:GlowLight",
-                     "tests.toy.gpu_warp.toy_glow:GlowLight",
-                     params=(ParamInfo("gain", 0.0, 4.0, "share of the grid's light the eye sees"),),
+TOY = LightModelInfo(NAME, params=(ParamInfo("gain", 0.0, 4.0,
+                                            "share of the grid's light the eye sees"),),
                      prior={"gain": 1.0})
 ENTRY = MethodInfo(NAME, "shadows + a toy grid of in-scattered light", "slicer", lit=True,
                    light_pass=True, indirect=False, reference="pathtrace", entry=HALF_ANGLE,
@@ -38,10 +46,13 @@ TABLE = f"\n[{NAME}]\n# gain: share of the grid's light the eye sees (range 0 to
 
 @pytest.fixture
 def toy(monkeypatch, tmp_path):
-    """The registry entry and the defaults' table, as the page says, for one test."""
+    """The registry entry, the defaults' table and the backends' loaders, as
+    the page says, for one test."""
     toml = tmp_path / "model_params.toml"
     toml.write_text(models.defaults_path().read_text() + TABLE)
     monkeypatch.setitem(METHODS, NAME, ENTRY)
+    monkeypatch.setitem(cpu_reference.LIGHT_MODELS, NAME, lambda: cpu_toy.GlowLight)
+    monkeypatch.setitem(gpu_warp.LIGHT_MODELS, NAME, lambda: warp_toy.GlowLight)
     monkeypatch.setattr(models, "defaults_path", lambda: toml)
     monkeypatch.setattr(models, "_DEFAULTS", {})
     scene = lambda: (conformance._scene(NAME, phase=PhaseSpec("hg", g=0.5)),  # noqa: E731
@@ -61,6 +72,8 @@ def test_the_registry_derives_it(toy):
     with pytest.raises(MethodError, match="expected 0.0 <= value <= 4.0"):
         models.model_params(NAME, {"gain": 5.0})
     assert interface_problems(TOY) == []
+    files = [Path(m.__file__) for m in (cpu_toy, warp_toy)]
+    assert stages_without_twin(*files) == [] and kernels_without_stage(*files) == []
 
 
 @pytest.mark.parametrize("device", conformance.DEVICES)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from volgi.cli import main
+from volgi_cli.main import main
 
 SCENE = """
 [volume]
@@ -86,10 +86,10 @@ def test_scenes_lists_builtins(capsys):
 
 
 def test_console_script_help_and_no_traceback(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "volgi.cli", "render", "--help"],
+    r = subprocess.run([sys.executable, "-m", "volgi_cli", "render", "--help"],
                        capture_output=True, text=True)
     assert r.returncode == 0 and "--method" in r.stdout and "--backend" in r.stdout
-    r = subprocess.run([sys.executable, "-m", "volgi.cli", "render", "nope", "-o",
+    r = subprocess.run([sys.executable, "-m", "volgi_cli", "render", "nope", "-o",
                         str(tmp_path / "a.png")], capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr
 
@@ -115,3 +115,35 @@ def test_flags_past_the_limits_refused_naming_the_flag(flags, name, tmp_path, ca
     assert main(["render", "cloud", *flags, "-o", str(tmp_path / "x.png")]) == 2
     err = capsys.readouterr().err.strip()
     assert name in err and "\n" not in err and not (tmp_path / "x.png").exists()
+
+
+HEAVY = ("torch", "warp", "colour")
+START_UP = """
+import contextlib, io, sys
+from volgi_cli.main import main
+for argv in (["--help"], ["scenes"], ["render", "--help"]):
+    with contextlib.redirect_stdout(io.StringIO()):
+        try:
+            main(argv)
+        except SystemExit:
+            pass
+print(" ".join(m for m in {heavy!r} if m in sys.modules) or "none")
+"""
+
+
+def test_starting_the_cli_loads_no_heavy_library():
+    """``volgi --help``, ``volgi scenes`` and ``volgi render --help`` import neither
+    Torch nor Warp nor colour-science (a fresh interpreter: this one has them)."""
+    r = subprocess.run([sys.executable, "-c", START_UP.format(heavy=HEAVY)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split()[-1] == "none", f"loaded at start-up: {r.stdout.strip()}"
+
+
+def test_render_defaults_to_the_fastest_backend_and_says_which(scene_file, tmp_path, capsys):
+    from volgi.registry import METHODS, default_backend
+    for name, info in METHODS.items():   # Warp wherever the method has kernels
+        assert default_backend(name) == ("warp" if "warp" in info.entry else "numpy")
+    assert main(["render", str(scene_file), "-o", str(tmp_path / "d.npy")]) == 0
+    out = capsys.readouterr().out
+    assert "shadowed on warp-cpu" in out or "shadowed on warp-cuda" in out

@@ -10,7 +10,8 @@ are read with :mod:`ast`; nothing is imported.
 Every light model of the registry (:class:`volgi.registry.LightModelInfo`)
 is a class with the stages of :data:`volgi.registry.LIGHT_MODEL_STAGES` on both
 sides: the reference's light state and its Warp kernel set, of the same name
-in files of the same name (these two are imported).
+in files of the same name, loaded by each backend's ``LIGHT_MODELS`` (these
+are imported).
 
 ``python -m tests.test_mirror`` prints the stages of each file pair.
 """
@@ -70,26 +71,35 @@ def test_every_reference_file_has_a_warp_file():
     assert not missing, f"cpu_reference files with no gpu_warp twin: {missing}"
 
 
+def _rel(p: Path) -> Path:
+    return p.relative_to(ROOT) if p.is_relative_to(ROOT) else p
+
+
+def stages_without_twin(cpu: Path, warp: Path) -> list[str]:
+    """Public functions of ``cpu`` with no function or kernel of the same name in ``warp``."""
+    f, have = cpu.name, all_functions(warp)
+    return [f"{_rel(cpu)}:{name}: no {name} or {name}_kernel in {_rel(warp)}"
+            for name in public_functions(cpu)
+            if f"{f}:{name}" not in NOT_MIRRORED and name not in have
+            and f"{name}_kernel" not in have]
+
+
+def kernels_without_stage(cpu: Path, warp: Path) -> list[str]:
+    """Kernels ``<name>_kernel`` of ``warp`` with no function ``<name>`` in ``cpu``."""
+    f, stages = cpu.name, set(public_functions(cpu))
+    return [f"{_rel(warp)}:{name}: no {name[:-7]} in {_rel(cpu)}"
+            for name in sorted(all_functions(warp))
+            if name.endswith("_kernel") and not name.startswith("make_")
+            and name[:-len("_kernel")] not in stages and f"{f}:{name}" not in NOT_MIRRORED]
+
+
 def test_every_reference_stage_has_a_warp_twin():
-    bad = []
-    for f in mirrored_files():
-        warp = all_functions(WARP / f)
-        for name in public_functions(CPU / f):
-            if f"{f}:{name}" in NOT_MIRRORED:
-                continue
-            if name not in warp and f"{name}_kernel" not in warp:
-                bad.append(f"cpu_reference/{f}:{name}: no {name} or {name}_kernel in gpu_warp/{f}")
+    bad = [b for f in mirrored_files() for b in stages_without_twin(CPU / f, WARP / f)]
     assert not bad, "\n".join(bad)
 
 
 def test_every_warp_kernel_has_a_reference_stage():
-    bad = []
-    for f in mirrored_files():
-        cpu = set(public_functions(CPU / f))
-        for name in sorted(all_functions(WARP / f)):
-            if (name.endswith("_kernel") and not name.startswith("make_")
-                    and name[:-len("_kernel")] not in cpu and f"{f}:{name}" not in NOT_MIRRORED):
-                bad.append(f"gpu_warp/{f}:{name}: no {name[:-7]} in cpu_reference/{f}")
+    bad = [b for f in mirrored_files() for b in kernels_without_stage(CPU / f, WARP / f)]
     assert not bad, "\n".join(bad)
 
 
@@ -109,12 +119,6 @@ def test_the_exceptions_are_still_needed():
     assert not stale, f"listed as not mirrored but mirrored (or gone): {stale}"
 
 
-def _resolve(spec: str):
-    import importlib
-    module, _, name = spec.partition(":")
-    return importlib.import_module(module), getattr(importlib.import_module(module), name)
-
-
 def light_models() -> dict:
     """Every light model of the registry, by name (a model serves several methods)."""
     from volgi.registry import METHODS
@@ -122,20 +126,29 @@ def light_models() -> dict:
 
 
 def interface_problems(info) -> list[str]:
-    """What ``info``'s two classes lack of the light-model interface."""
+    """What ``info``'s two classes (loaded by each backend's ``LIGHT_MODELS``)
+    lack of the light-model interface."""
+    import sys
+
+    import cpu_reference
+    import gpu_warp
     from volgi.registry import LIGHT_MODEL_STAGES
-    (cmod, ccls), (wmod, wcls) = _resolve(info.cpu), _resolve(info.warp)
+    if info.name not in cpu_reference.LIGHT_MODELS or info.name not in gpu_warp.LIGHT_MODELS:
+        return [f"{info.name}: not in cpu_reference.LIGHT_MODELS and gpu_warp.LIGHT_MODELS"]
+    ccls, wcls = cpu_reference.LIGHT_MODELS[info.name](), gpu_warp.LIGHT_MODELS[info.name]()
+    cname, wname = (f"{c.__module__}:{c.__name__}" for c in (ccls, wcls))
+    cfile, wfile = (Path(sys.modules[c.__module__].__file__).name for c in (ccls, wcls))
     bad = []
-    if ccls.__name__ != wcls.__name__ or Path(cmod.__file__).name != Path(wmod.__file__).name:
-        bad.append(f"{info.name}: {info.cpu} and {info.warp} are not twins (same class name "
-                   f"in files of the same name)")
+    if ccls.__name__ != wcls.__name__ or cfile != wfile:
+        bad.append(f"{info.name}: {cname} and {wname} are not twins (same class name in files "
+                   f"of the same name)")
     for stage in LIGHT_MODEL_STAGES:
         if not callable(getattr(ccls, stage, None)):
-            bad.append(f"{info.name}: {info.cpu} has no stage {stage}")
+            bad.append(f"{info.name}: {cname} has no stage {stage}")
         w = getattr(wcls, stage, None)
         # a model solved whole before the first slice has no per-slice light pass
         if not (callable(w) or (stage == "next_slice" and w is None and wcls.solved_whole)):
-            bad.append(f"{info.name}: {info.warp} has no stage {stage}")
+            bad.append(f"{info.name}: {wname} has no stage {stage}")
     return bad
 
 
@@ -144,14 +157,29 @@ def test_light_models_have_one_interface():
     assert not bad, "\n".join(bad)
 
 
-def test_the_interface_check_sees_a_missing_stage():
+def test_the_interface_check_sees_a_missing_stage(monkeypatch):
     """A class that is not a light model is reported (the check can fail)."""
-    from volgi.registry import KNISS, LightModelInfo
-    broken = LightModelInfo("broken", "cpu_reference.shadow_volume:ShadowVolume", KNISS.warp)
+    import cpu_reference
+    import gpu_warp
+    from cpu_reference.shadow_volume import ShadowVolume
+    from volgi.registry import LightModelInfo
+    broken = LightModelInfo("broken")
+    assert interface_problems(broken) == [
+        "broken: not in cpu_reference.LIGHT_MODELS and gpu_warp.LIGHT_MODELS"]
+    monkeypatch.setitem(cpu_reference.LIGHT_MODELS, "broken", lambda: ShadowVolume)
+    monkeypatch.setitem(gpu_warp.LIGHT_MODELS, "broken", gpu_warp.LIGHT_MODELS["kniss"])
     problems = interface_problems(broken)
     assert any("not twins" in p for p in problems)
     assert any("no stage initial_light" in p for p in problems)
     assert len(light_models()) >= 4
+
+
+def test_both_backends_serve_the_same_light_models():
+    """Every loader of one backend has its twin in the other (the registry's
+    models: :func:`test_light_models_have_one_interface`)."""
+    import cpu_reference
+    import gpu_warp
+    assert set(cpu_reference.LIGHT_MODELS) == set(gpu_warp.LIGHT_MODELS)
 
 
 def test_the_walk_sees_stages():

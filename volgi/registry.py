@@ -4,15 +4,22 @@ In the style of colour-science's ``*_METHODS`` mappings, each kind of thing has
 one mapping here and every list elsewhere is derived from it: the CLI's
 choices, the scene validator, the feature planner, ``render-all``, the bench's
 presets and the parametrised tests. Adding a method is one :class:`MethodInfo`
-entry plus its stage code; its ``entry`` names the function each backend family
-renders it with (``module:function``), resolved by :mod:`volgi.render`, so the
-core never imports a backend.
+entry plus its stage code; its ``entry`` names, per backend family, the stage
+entry that family renders it with.
+
+The core never imports a backend: each backend package registers its family
+here when it is imported (:func:`register_family`, a callable that loads its
+stage code on the first render), and the layer above the backends
+(:mod:`measure`, :mod:`lessons`) imports both packages. The import test sees
+every one of these arrows: they all point down.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Optional
+from typing import Callable, Optional
+
+from .errors import MethodError
 
 # --- backends ---------------------------------------------------------------
 
@@ -26,22 +33,58 @@ class BackendInfo:
     family: str
     device: str          # "cpu", "cuda" or "auto" (CUDA if present, else CPU)
     summary: str
+    speed: int = 9       # rank among the backends that run anywhere: 1 is the fastest
 
 
+# speed ranks from the bench (README, "this 2-core CPU, warp-cpu": the cloud's
+# two_stream takes 4.3 s on warp-cpu, 9.7 s on numpy; torch is slower than numpy there)
 BACKENDS: dict[str, BackendInfo] = {b.name: b for b in (
-    BackendInfo("numpy", "cpu", "cpu", "the CPU reference on NumPy"),
-    BackendInfo("torch", "cpu", "cpu", "the CPU reference on Torch tensors"),
+    BackendInfo("numpy", "cpu", "cpu", "the CPU reference on NumPy", speed=2),
+    BackendInfo("torch", "cpu", "cpu", "the CPU reference on Torch tensors", speed=3),
     BackendInfo("torch-cuda", "cpu", "cuda", "the CPU reference's code on Torch CUDA tensors"),
-    BackendInfo("warp", "warp", "auto", "Warp kernels, on CUDA if present, else CPU"),
+    BackendInfo("warp", "warp", "auto", "Warp kernels, on CUDA if present, else CPU", speed=1),
     BackendInfo("warp-cpu", "warp", "cpu", "Warp kernels on Warp's CPU device"),
     BackendInfo("warp-cuda", "warp", "cuda", "Warp kernels on a CUDA GPU"),
 )}
 
-#: The function that renders a method on a family, given the method's entry.
-FAMILY_RUNNERS = MappingProxyType({
-    "cpu": "cpu_reference.methods:run_method",
-    "warp": "gpu_warp.methods:run_method",
-})
+
+
+@dataclass(frozen=True)
+class FamilyRunner:
+    """What a backend family registers.
+
+    ``render(entry, scene, medium, method, backend, **request)`` renders a
+    method whose registry ``entry`` for the family is ``entry``;
+    ``cuda_available()`` says whether the family finds a CUDA device (for the
+    ``auto`` device of :data:`BACKENDS`).
+    """
+
+    family: str
+    render: Callable
+    cuda_available: Callable[[], bool]
+    entries: tuple[str, ...]
+
+
+_FAMILY_RUNNERS: dict[str, FamilyRunner] = {}
+
+
+def register_family(family: str, render: Callable, entries: tuple[str, ...],
+                    cuda_available: Optional[Callable[[], bool]] = None) -> None:
+    """Called by a backend package on import: ``render`` renders the ``entries``
+    (the names a method's :attr:`MethodInfo.entry` uses) on ``family``."""
+    if family not in {b.family for b in BACKENDS.values()}:
+        raise ValueError(f"family: expected one of the BACKENDS' families, got {family!r}")
+    _FAMILY_RUNNERS[family] = FamilyRunner(family, render, cuda_available or (lambda: False),
+                                           tuple(entries))
+
+
+def family_runner(family: str) -> FamilyRunner:
+    """The runner ``family`` registered; a one-line error when its package was never imported."""
+    try:
+        return _FAMILY_RUNNERS[family]
+    except KeyError:
+        raise MethodError(f"backend: the {family} family is not loaded (import cpu_reference "
+                          f"and gpu_warp, or measure, which imports both)") from None
 
 
 def backends_of(family: str) -> tuple[str, ...]:
@@ -79,12 +122,12 @@ class LightModelInfo:
     Attributes
     ----------
     name : str
-        The model's name in ``RenderResult.info["modelled"]["light_model"]``.
-    cpu, warp : str
-        ``"module:Class"`` of the reference's light state
-        (:class:`cpu_reference.light_buffer.LightState` and its kin) and of its
-        Warp kernel set (:class:`gpu_warp.light_buffer.LightState` ...), with
-        the stages of :data:`LIGHT_MODEL_STAGES`.
+        The model's name, in ``RenderResult.info["modelled"]["light_model"]``
+        and in each backend package's ``LIGHT_MODELS``, the loaders of its
+        classes (``cpu_reference``: the light state,
+        :class:`cpu_reference.light_buffer.LightState` and its kin; ``gpu_warp``:
+        the kernel set of the same name, :class:`gpu_warp.light_buffer.LightState`
+        ...), with the stages of :data:`LIGHT_MODEL_STAGES`.
     params : tuple of ParamInfo
         The coefficient table (defaults in ``volgi/data/model_params.toml``).
     prior : dict
@@ -93,17 +136,14 @@ class LightModelInfo:
     """
 
     name: str
-    cpu: str
-    warp: str
     params: tuple[ParamInfo, ...] = ()
     prior: dict = field(default_factory=dict)
 
 
-KNISS = LightModelInfo("kniss", "cpu_reference.light_buffer:LightState",
-                       "gpu_warp.light_buffer:LightState")
+KNISS = LightModelInfo("kniss")
 
 OCTAVES = LightModelInfo(
-    "octaves", "cpu_reference.light_models:OctaveLight", "gpu_warp.light_models:OctaveLight",
+    "octaves",
     params=(
         ParamInfo("a", 0.0, 1.0, "extinction of octave k relative to the last (sigma_t a^k)"),
         ParamInfo("b", 0.0, 1.0, "weight of octave k relative to the last (b^k)"),
@@ -116,8 +156,7 @@ OCTAVES = LightModelInfo(
     prior={"a": 0.5, "b": 0.5, "c": 0.5, "q": 1.0, "octaves": 6})
 
 SCATTERED = LightModelInfo(
-    "scattered", "cpu_reference.light_models:ScatteredLight",
-    "gpu_warp.light_models:ScatteredLight",
+    "scattered",
     params=(
         ParamInfo("gain", 0.0, 10.0, "share of the light scattered out of the direct beam "
                   "that the indirect buffer carries on (and the eye sees of it)"),
@@ -129,7 +168,7 @@ SCATTERED = LightModelInfo(
     prior={"gain": 1.0, "c_s": 1.0, "c_r": 1.0})     # unit coefficients
 
 TWO_STREAM = LightModelInfo(
-    "two_stream", "cpu_reference.two_stream:TwoStreamLight", "gpu_warp.two_stream:TwoStreamLight",
+    "two_stream",
     params=(
         ParamInfo("gain", 0.0, 10.0, "share of the diffuse fluxes' in-scattering the eye "
                   "sees ((F+ + F-) / (2 pi) at 1)"),
@@ -168,7 +207,8 @@ class MethodInfo:
         The ground truth the bench measures it against first (every method is
         also measured against ``pathtrace``).
     entry : dict
-        Backend family -> ``"module:function"`` that renders it.
+        Backend family -> the name of the family's stage entry that renders it
+        (the family lists its entries when it registers, :func:`register_family`).
     sweep : tuple of str
         The scene ``[render]`` keys that change its image (the bench sweeps
         these and drops the others from a run's settings).
@@ -206,11 +246,9 @@ class MethodInfo:
 
 
 #: the entries of the half-angle slicer (a new light-buffer method renders with them)
-HALF_ANGLE = MappingProxyType({"cpu": "cpu_reference.slicer:render_half_angle",
-                               "warp": "gpu_warp.slicer:render_half_angle"})
+HALF_ANGLE = MappingProxyType({"cpu": "half_angle", "warp": "half_angle"})
 _HALF_ANGLE = HALF_ANGLE
-_SHADOW_VOLUME = {"cpu": "cpu_reference.shadow_volume:render_shadow_volume",
-                  "warp": "gpu_warp.shadow_volume:render_shadow_volume"}
+_SHADOW_VOLUME = {"cpu": "shadow_volume", "warp": "shadow_volume"}
 _SLICER_KEYS = ("slices", "surface_shading")
 _BLUR_KEYS = ("taps", "cone_angle", "jitter", "blur")
 
@@ -248,15 +286,15 @@ METHODS: dict[str, MethodInfo] = {m.name: m for m in (
     MethodInfo("raymarch_single", "ground truth: exact single scattering by ray marching",
                "ground_truth", lit=True, light_pass=True, indirect=False,
                reference="pathtrace",
-               entry={"warp": "gpu_warp.raymarch:render_raymarch_single"}, sweep=("step",)),
+               entry={"warp": "raymarch_single"}, sweep=("step",)),
     MethodInfo("pathtrace", "ground truth: Monte Carlo path tracing of the full RTE",
                "ground_truth", lit=True, light_pass=True, indirect=True,
                reference="pathtrace",
-               entry={"warp": "gpu_warp.pathtrace:render_pathtrace"}, sweep=("spp",)),
+               entry={"warp": "pathtrace"}, sweep=("spp",)),
     MethodInfo("pathtrace_oidn", "the rival: path tracing at a few spp + Intel Open Image Denoise",
                "denoised", lit=True, light_pass=True, indirect=True,
                reference="pathtrace",
-               entry={"warp": "gpu_warp.denoise:render_pathtrace_denoised"}, sweep=("spp",)),
+               entry={"warp": "pathtrace_oidn"}, sweep=("spp",)),
 )}
 
 
@@ -268,6 +306,13 @@ def method_names(kind: str | None = None) -> tuple[str, ...]:
     if kind == "slicer":
         return tuple(n for n, m in METHODS.items() if m.is_slicer)
     return tuple(n for n, m in METHODS.items() if m.kind == kind)
+
+
+def default_backend(method: str) -> str:
+    """The fastest backend that runs ``method`` on any machine (``warp`` where
+    the method has Warp kernels: CUDA if present, else Warp's CPU device)."""
+    runs = [BACKENDS[b] for b in METHODS[method].backends if BACKENDS[b].device != "cuda"]
+    return min(runs, key=lambda b: b.speed).name
 
 
 def light_buffer_methods(light: Optional[LightModelInfo] = None) -> tuple[str, ...]:

@@ -18,6 +18,7 @@ wp = init_warp()
 
 @wp.kernel(enable_backward=False)
 def glow_grid_kernel(medium: MediumGrid, volume: wp.array3d(dtype=wp.vec3)):
+    """:func:`tests.toy.cpu_reference.toy_glow.glow_grid`, one thread per voxel."""
     z, y, x = wp.tid()
     volume[z, y, x] = wp.vec3(1.0 / (1.0 + medium.sigma_t[z, y, x]))
 
