@@ -24,32 +24,6 @@ def _shadow_volume():
 ENTRIES = {"half_angle": _half_angle, "shadow_volume": _shadow_volume}
 
 
-def _kniss():
-    from .light_buffer import LightState
-    return LightState
-
-
-def _octaves():
-    from .light_models import OctaveLight
-    return OctaveLight
-
-
-def _scattered():
-    from .light_models import ScatteredLight
-    return ScatteredLight
-
-
-def _two_stream():
-    from .two_stream import TwoStreamLight
-    return TwoStreamLight
-
-
-#: the light models a method's registry ``light`` may name (``LightModelInfo.name``),
-#: and the loaders of their light-state classes (``docs/ADDING_A_METHOD.md``)
-LIGHT_MODELS = {"kniss": _kniss, "octaves": _octaves, "scattered": _scattered,
-                "two_stream": _two_stream}
-
-
 def _render(entry, *request, **options):
     from .methods import run_method
     return run_method(ENTRIES[entry](), *request, **options)

@@ -29,6 +29,7 @@ from .backend import Backend
 from .frame import Frame
 from .sampling import bilinear, sample_albedo, trilinear
 from .transfer import opacity, slice_opacity
+from volgi.registry import register_light_model
 
 
 def _light_channels(F: Frame) -> int:
@@ -37,6 +38,7 @@ def _light_channels(F: Frame) -> int:
 
 
 @dataclass(frozen=True)
+@register_light_model("cpu", "kniss")
 class LightState:
     """Kniss's light model (``shadowed``, ``multiple``): the light buffers
     after some slices, direct ``D`` ``(Q, 1|3)`` and indirect ``I`` ``(Q, 3)``

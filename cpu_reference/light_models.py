@@ -53,6 +53,7 @@ from .light_buffer import (LightState, _light_channels, blur_light_buffer,
 from .phase import cosine_terms, phase_eval, phase_mean_cosine
 from .sampling import bilinear, sample_albedo, trilinear
 from .transfer import slice_opacity
+from volgi.registry import register_light_model
 
 _G_TYPES = ("hg", "schlick", "cornette_shanks")
 
@@ -104,6 +105,7 @@ def _active(B: Backend, F: Frame, i: int):
 
 
 @dataclass(frozen=True)
+@register_light_model("cpu", "octaves")
 class OctaveLight:
     """Optical depth ``tau`` ``(Q, 1|3)`` reached along each light ray and the
     per-pixel octave phase table (:func:`octave_phase_table`)."""
@@ -159,6 +161,7 @@ class OctaveLight:
 
 
 @dataclass(frozen=True)
+@register_light_model("cpu", "scattered")
 class ScatteredLight:
     """Direct ``D`` ``(Q, 1|3)`` and the scattered light ``I`` ``(Q, 3)`` it
     has fed, in units of ``E``."""

@@ -28,6 +28,7 @@ without multiple scattering.
 """
 from __future__ import annotations
 
+import importlib
 from typing import Optional
 
 import numpy as np
@@ -37,11 +38,10 @@ from volgi.features import Features
 from volgi.medium import GridMedium
 from volgi.errors import MethodError
 from volgi.models import has_params, model_params
-from volgi.registry import METHODS
+from volgi.registry import METHODS, light_class
 from volgi.results import RenderResult
 from volgi.scene import Scene
 
-from . import LIGHT_MODELS
 from .backend import Backend
 from .compositing import composite_over, composite_result, composite_under
 from .frame import Frame, setup_frame
@@ -116,15 +116,14 @@ def draw_slice(B: Backend, F: Frame, i: int, light, C, T, method: str, features:
 
 
 def light_model(method: str):
-    """The light-state class of ``method``'s light model (its registry entry's
-    ``light``, loaded by :data:`cpu_reference.LIGHT_MODELS`)."""
+    """The light-state class of ``method`` (its registry entry's ``light.cpu``,
+    :class:`volgi.registry.LightModelInfo`)."""
     info = METHODS[method].light
     if info is None:
         raise MethodError(f"method: {method} has no light model")
-    if info.name not in LIGHT_MODELS:
-        raise MethodError(f"method: {method}'s light model {info.name} has no class in "
-                          f"cpu_reference.LIGHT_MODELS")
-    return LIGHT_MODELS[info.name]()
+    if info.module:
+        importlib.import_module(f"{__package__}.{info.module}")   # its classes register
+    return light_class("cpu", info)
 
 
 def render_half_angle(scene: Scene, medium: GridMedium, B: Backend, features: Features, *,

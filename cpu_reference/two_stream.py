@@ -31,6 +31,7 @@ from .light_models import _active, _pixel_cosines, mean_cosine, scaled_phase
 from .phase import phase_eval
 from .sampling import bilinear, sample_albedo, trilinear
 from .transfer import opacity
+from volgi.registry import register_light_model
 
 
 #: the largest forward-peak share (g = 0.975): with albedo 1 the scaled
@@ -124,6 +125,7 @@ def solve_two_stream(xp, R, T, S_up, S_down):
 
 
 @dataclass(frozen=True)
+@register_light_model("cpu", "two_stream")
 class TwoStreamLight:
     """The direct light ``D`` ``(Q, 1|3)`` reaching slice ``i``, and at every
     slice boundary along each light ray ``(N + 1, Q, .)``, in units of ``E``:

@@ -43,32 +43,6 @@ ENTRIES = {"half_angle": _half_angle, "shadow_volume": _shadow_volume,
            "pathtrace_oidn": _pathtrace_oidn}
 
 
-def _kniss():
-    from .light_buffer import LightState
-    return LightState
-
-
-def _octaves():
-    from .light_models import OctaveLight
-    return OctaveLight
-
-
-def _scattered():
-    from .light_models import ScatteredLight
-    return ScatteredLight
-
-
-def _two_stream():
-    from .two_stream import TwoStreamLight
-    return TwoStreamLight
-
-
-#: the light models a method's registry ``light`` may name (``LightModelInfo.name``),
-#: and the loaders of their kernel sets (twins of ``cpu_reference.LIGHT_MODELS``)
-LIGHT_MODELS = {"kniss": _kniss, "octaves": _octaves, "scattered": _scattered,
-                "two_stream": _two_stream}
-
-
 def _render(entry, *request, **options):
     from .methods import run_method
     return run_method(ENTRIES[entry](), *request, **options)

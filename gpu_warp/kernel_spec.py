@@ -20,17 +20,16 @@ recompile).
 from __future__ import annotations
 
 import enum
+import importlib
 import functools
 from dataclasses import dataclass
 from typing import Any
 
-from volgi.errors import MethodError
 from volgi.features import Features
 from volgi.medium import GridMedium
-from volgi.registry import KNISS, METHODS
+from volgi.registry import KNISS, METHODS, light_class
 from volgi.scene import Scene
 
-from . import LIGHT_MODELS
 from .device import init_warp
 
 wp = init_warp()
@@ -76,14 +75,12 @@ class ModelParams:
 
 def light_model(method: str):
     """The Warp kernel set of ``method``'s light model (its registry entry's
-    ``light``, loaded by :data:`gpu_warp.LIGHT_MODELS`); Kniss's light buffer
-    for a method without one (its kernels then read no light: ``single``,
-    ``emission_absorption``)."""
+    ``light.warp``); Kniss's light buffer for a method without one (its
+    kernels then read no light: ``single``, ``emission_absorption``)."""
     info = METHODS[method].light or KNISS
-    if info.name not in LIGHT_MODELS:
-        raise MethodError(f"method: {method}'s light model {info.name} has no kernel set in "
-                          f"gpu_warp.LIGHT_MODELS")
-    return LIGHT_MODELS[info.name]()
+    if info.module:
+        importlib.import_module(f"{__package__}.{info.module}")   # its classes register
+    return light_class("warp", info)
 
 
 class Emission(enum.Enum):

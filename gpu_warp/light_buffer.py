@@ -35,6 +35,7 @@ from .sampling import (bilinear, bilinear3, make_sample_albedo, sample_sigma, st
                        tile_bilinear3, trilinear_slots)
 from .shading import P_INDIRECT
 from .transfer import make_slice_opacity, opacity3
+from volgi.registry import register_light_model
 
 wp = init_warp()
 
@@ -422,6 +423,7 @@ def make_in_scattered(k: KernelSpec):
     return in_scattered
 
 
+@register_light_model("warp", "kniss")
 class LightState(LightKernels):
     """Kniss's light buffer as a kernel set (the twin of
     :class:`cpu_reference.light_buffer.LightState`; the interface and its

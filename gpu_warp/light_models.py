@@ -48,6 +48,7 @@ from .phase import PhaseParams, eval_phase_warp, lobe_shape64, phase_eval_terms
 from .sampling import bilinear3, make_sample_albedo, sample_sigma, store
 from .shading import P_INDIRECT
 from .transfer import make_slice_opacity
+from volgi.registry import register_light_model
 
 wp = init_warp()
 
@@ -435,6 +436,7 @@ def make_next_slices_kernel(k: KernelSpec):
 # --- the kernel sets ------------------------------------------------------------------
 
 
+@register_light_model("warp", "octaves")
 class OctaveLight(LightKernels):
     """``octaves`` (:class:`cpu_reference.light_models.OctaveLight`): the light
     buffer holds the optical depth; every octave's phase per pixel."""
@@ -468,6 +470,7 @@ class OctaveLight(LightKernels):
                   inputs=[rd.fcs, rd.phase, rd.models, rd.phase_table])
 
 
+@register_light_model("warp", "scattered")
 class ScatteredLight(LightKernels):
     """``multiple_ec`` (:class:`cpu_reference.light_models.ScatteredLight`):
     direct light and the light scattered out of it, blurred over a diffusion

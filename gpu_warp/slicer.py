@@ -466,8 +466,9 @@ class HalfAngleRenderer:
 def render_half_angle(scene: Scene, medium: GridMedium, device: str, features: Features, *,
                       method: str, trace=None, progress=False, params=None, **options):
     """Render one frame by half-angle slicing (the ``warp`` entry of the slicer
-    methods; mirrors :func:`cpu_reference.slicer.render_half_angle`); ``params``:
-    coefficients of a fast multiple-scattering model (``octaves``, ``multiple_ec``)."""
+    methods; mirrors :func:`cpu_reference.slicer.render_half_angle`, whose
+    signature it has, the Warp ``device`` for the array backend); ``params``:
+    the coefficients of the method's light model over its defaults."""
     return render_with_renderer(HalfAngleRenderer, scene, medium, device, features,
                                 method=method, trace=trace, progress=progress, params=params,
                                 **options)

@@ -20,6 +20,7 @@ from .phase import PhaseParams, phase_eval_terms
 from .sampling import bilinear3, make_sample_albedo, sample_sigma, store
 from .shading import P_INDIRECT
 from .transfer import opacity3
+from volgi.registry import register_light_model
 
 wp = init_warp()
 
@@ -220,6 +221,7 @@ def make_in_scattered(k: KernelSpec):
     return in_scattered
 
 
+@register_light_model("warp", "two_stream")
 class TwoStreamLight(LightKernels):
     """``two_stream`` (:class:`cpu_reference.two_stream.TwoStreamLight`): every
     slot solved before the first slice, one thread per texel; no light pass

@@ -193,13 +193,27 @@ def _module_strings(path: Path) -> set:
             for m in [_names_module(n.value)] if m}
 
 
+def _in_own_package(arg) -> bool:
+    """Whether ``arg`` is an f-string that starts with ``{__package__}.``."""
+    if not (isinstance(arg, ast.JoinedStr) and len(arg.values) >= 2):
+        return False
+    head, dot = arg.values[0], arg.values[1]
+    return (isinstance(head, ast.FormattedValue) and isinstance(head.value, ast.Name)
+            and head.value.id == "__package__" and isinstance(dot, ast.Constant)
+            and str(dot.value).startswith("."))
+
+
 def test_dynamic_imports_name_their_own_room():
     """An ``import_module`` of a constant must name its own room; one of a
     computed name may only sit in a file whose module names are all of its own
-    room (the course's lesson table, ``lessons.lessonNN_*``, is such a file)."""
+    room (the course's lesson table, ``lessons.lessonNN_*``, is such a file), or
+    be ``f"{__package__}...."``, which is its own package by construction (a
+    backend loading the file its light model's registry entry names)."""
     bad = []
     for path, ln, src, call in dynamic_imports():
         arg = call.args[0] if call.args else None
+        if _in_own_package(arg):
+            continue
         if isinstance(arg, ast.Constant):
             ok = isinstance(arg.value, str) and room(arg.value) == room(src)
         else:

@@ -10,8 +10,7 @@ are read with :mod:`ast`; nothing is imported.
 Every light model of the registry (:class:`volgi.registry.LightModelInfo`)
 is a class with the stages of :data:`volgi.registry.LIGHT_MODEL_STAGES` on both
 sides: the reference's light state and its Warp kernel set, of the same name
-in files of the same name, loaded by each backend's ``LIGHT_MODELS`` (these
-are imported).
+in files of the same name (these two are imported).
 
 ``python -m tests.test_mirror`` prints the stages of each file pair.
 """
@@ -119,6 +118,18 @@ def test_the_exceptions_are_still_needed():
     assert not stale, f"listed as not mirrored but mirrored (or gone): {stale}"
 
 
+def _resolve(family: str, info):
+    """The module and class ``family`` registered for ``info`` (its backend's
+    light-model modules loaded first, so that their classes have registered)."""
+    import importlib
+    import sys
+    from volgi.registry import light_class
+    if info.module:     # where each backend loads it from
+        importlib.import_module(f"{'cpu_reference' if family == 'cpu' else 'gpu_warp'}.{info.module}")
+    cls = light_class(family, info)
+    return sys.modules[cls.__module__], cls
+
+
 def light_models() -> dict:
     """Every light model of the registry, by name (a model serves several methods)."""
     from volgi.registry import METHODS
@@ -126,29 +137,21 @@ def light_models() -> dict:
 
 
 def interface_problems(info) -> list[str]:
-    """What ``info``'s two classes (loaded by each backend's ``LIGHT_MODELS``)
-    lack of the light-model interface."""
-    import sys
-
-    import cpu_reference
-    import gpu_warp
+    """What ``info``'s two classes lack of the light-model interface."""
     from volgi.registry import LIGHT_MODEL_STAGES
-    if info.name not in cpu_reference.LIGHT_MODELS or info.name not in gpu_warp.LIGHT_MODELS:
-        return [f"{info.name}: not in cpu_reference.LIGHT_MODELS and gpu_warp.LIGHT_MODELS"]
-    ccls, wcls = cpu_reference.LIGHT_MODELS[info.name](), gpu_warp.LIGHT_MODELS[info.name]()
-    cname, wname = (f"{c.__module__}:{c.__name__}" for c in (ccls, wcls))
-    cfile, wfile = (Path(sys.modules[c.__module__].__file__).name for c in (ccls, wcls))
+    (cmod, ccls), (wmod, wcls) = _resolve("cpu", info), _resolve("warp", info)
+    cpu, warp = f"{cmod.__name__}:{ccls.__name__}", f"{wmod.__name__}:{wcls.__name__}"
     bad = []
-    if ccls.__name__ != wcls.__name__ or cfile != wfile:
-        bad.append(f"{info.name}: {cname} and {wname} are not twins (same class name in files "
-                   f"of the same name)")
+    if ccls.__name__ != wcls.__name__ or Path(cmod.__file__).name != Path(wmod.__file__).name:
+        bad.append(f"{info.name}: {cpu} and {warp} are not twins (same class name "
+                   f"in files of the same name)")
     for stage in LIGHT_MODEL_STAGES:
         if not callable(getattr(ccls, stage, None)):
-            bad.append(f"{info.name}: {cname} has no stage {stage}")
+            bad.append(f"{info.name}: {cpu} has no stage {stage}")
         w = getattr(wcls, stage, None)
         # a model solved whole before the first slice has no per-slice light pass
         if not (callable(w) or (stage == "next_slice" and w is None and wcls.solved_whole)):
-            bad.append(f"{info.name}: {wname} has no stage {stage}")
+            bad.append(f"{info.name}: {warp} has no stage {stage}")
     return bad
 
 
@@ -159,27 +162,16 @@ def test_light_models_have_one_interface():
 
 def test_the_interface_check_sees_a_missing_stage(monkeypatch):
     """A class that is not a light model is reported (the check can fail)."""
-    import cpu_reference
-    import gpu_warp
     from cpu_reference.shadow_volume import ShadowVolume
-    from volgi.registry import LightModelInfo
-    broken = LightModelInfo("broken")
-    assert interface_problems(broken) == [
-        "broken: not in cpu_reference.LIGHT_MODELS and gpu_warp.LIGHT_MODELS"]
-    monkeypatch.setitem(cpu_reference.LIGHT_MODELS, "broken", lambda: ShadowVolume)
-    monkeypatch.setitem(gpu_warp.LIGHT_MODELS, "broken", gpu_warp.LIGHT_MODELS["kniss"])
+    from gpu_warp.light_buffer import LightState
+    from volgi import registry
+    broken = registry.LightModelInfo("broken")
+    monkeypatch.setitem(registry._LIGHT_CLASSES, ("cpu", "broken"), ShadowVolume)
+    monkeypatch.setitem(registry._LIGHT_CLASSES, ("warp", "broken"), LightState)
     problems = interface_problems(broken)
     assert any("not twins" in p for p in problems)
     assert any("no stage initial_light" in p for p in problems)
     assert len(light_models()) >= 4
-
-
-def test_both_backends_serve_the_same_light_models():
-    """Every loader of one backend has its twin in the other (the registry's
-    models: :func:`test_light_models_have_one_interface`)."""
-    import cpu_reference
-    import gpu_warp
-    assert set(cpu_reference.LIGHT_MODELS) == set(gpu_warp.LIGHT_MODELS)
 
 
 def test_the_walk_sees_stages():

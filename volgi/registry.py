@@ -122,12 +122,12 @@ class LightModelInfo:
     Attributes
     ----------
     name : str
-        The model's name, in ``RenderResult.info["modelled"]["light_model"]``
-        and in each backend package's ``LIGHT_MODELS``, the loaders of its
-        classes (``cpu_reference``: the light state,
-        :class:`cpu_reference.light_buffer.LightState` and its kin; ``gpu_warp``:
-        the kernel set of the same name, :class:`gpu_warp.light_buffer.LightState`
-        ...), with the stages of :data:`LIGHT_MODEL_STAGES`.
+        The model's name in ``RenderResult.info["modelled"]["light_model"]``.
+    module : str, optional
+        The file both twins live in, without ``.py`` (``cpu_reference/<module>.py``
+        and ``gpu_warp/<module>.py``): each backend loads its own on first use,
+        and the classes there register themselves (:func:`register_light_model`).
+        None for classes registered by whoever imports them (a test's toy).
     params : tuple of ParamInfo
         The coefficient table (defaults in ``volgi/data/model_params.toml``).
     prior : dict
@@ -136,14 +136,41 @@ class LightModelInfo:
     """
 
     name: str
+    module: Optional[str] = None
     params: tuple[ParamInfo, ...] = ()
     prior: dict = field(default_factory=dict)
 
 
-KNISS = LightModelInfo("kniss")
+#: (family, light model) -> the family's light state: the reference's class
+#: (:class:`cpu_reference.light_buffer.LightState` and its kin) or the Warp kernel
+#: set (:class:`gpu_warp.light_buffer.LightState` ...), with the stages of
+#: :data:`LIGHT_MODEL_STAGES`; each class registers itself
+#: (:func:`register_light_model`) when its backend module loads
+_LIGHT_CLASSES: dict[tuple[str, str], type] = {}
+
+
+def register_light_model(family: str, name: str) -> Callable[[type], type]:
+    """Class decorator: the light state of light model ``name`` on ``family``
+    (``"cpu"`` or ``"warp"``)."""
+    def register(cls: type) -> type:
+        _LIGHT_CLASSES[(family, name)] = cls
+        return cls
+    return register
+
+
+def light_class(family: str, info: "LightModelInfo") -> type:
+    """The class ``family`` registered for the light model ``info``."""
+    try:
+        return _LIGHT_CLASSES[(family, info.name)]
+    except KeyError:
+        raise MethodError(f"light model: {info.name} has no {family} light state registered "
+                          f"(expected a class decorated with register_light_model)") from None
+
+
+KNISS = LightModelInfo("kniss", "light_buffer")
 
 OCTAVES = LightModelInfo(
-    "octaves",
+    "octaves", "light_models",
     params=(
         ParamInfo("a", 0.0, 1.0, "extinction of octave k relative to the last (sigma_t a^k)"),
         ParamInfo("b", 0.0, 1.0, "weight of octave k relative to the last (b^k)"),
@@ -156,7 +183,7 @@ OCTAVES = LightModelInfo(
     prior={"a": 0.5, "b": 0.5, "c": 0.5, "q": 1.0, "octaves": 6})
 
 SCATTERED = LightModelInfo(
-    "scattered",
+    "scattered", "light_models",
     params=(
         ParamInfo("gain", 0.0, 10.0, "share of the light scattered out of the direct beam "
                   "that the indirect buffer carries on (and the eye sees of it)"),
@@ -168,7 +195,7 @@ SCATTERED = LightModelInfo(
     prior={"gain": 1.0, "c_s": 1.0, "c_r": 1.0})     # unit coefficients
 
 TWO_STREAM = LightModelInfo(
-    "two_stream",
+    "two_stream", "two_stream",
     params=(
         ParamInfo("gain", 0.0, 10.0, "share of the diffuse fluxes' in-scattering the eye "
                   "sees ((F+ + F-) / (2 pi) at 1)"),

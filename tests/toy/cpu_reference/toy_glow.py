@@ -16,6 +16,7 @@ from volgi.constants import P_INDIRECT
 
 from cpu_reference.light_buffer import LightState
 from cpu_reference.sampling import trilinear
+from volgi.registry import register_light_model
 
 
 def glow_grid(xp, sigma):
@@ -26,6 +27,7 @@ def glow_grid(xp, sigma):
 
 
 @dataclass(frozen=True)
+@register_light_model("cpu", "toy_glow")
 class GlowLight:
     """The direct light ``D`` ``(Q, 1|3)`` and the grid ``V`` ``(Z Y X, 3)``."""
 

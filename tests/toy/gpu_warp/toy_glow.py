@@ -12,6 +12,7 @@ from gpu_warp.medium_grid import MediumGrid
 from gpu_warp.light_models import model_consts
 from gpu_warp.sampling import trilinear
 from gpu_warp.shading import P_INDIRECT
+from volgi.registry import register_light_model
 
 wp = init_warp()
 
@@ -40,6 +41,7 @@ def make_in_scattered(k: KernelSpec):
     return in_scattered
 
 
+@register_light_model("warp", "toy_glow")
 class GlowLight(LightState):
     name = "toy_glow"
     in_scattered = staticmethod(make_in_scattered)
