@@ -1,33 +1,35 @@
 """The CPU reference's speed figure: 128^3 volume, 256x256 image, 256 slices.
 
-Each (method, backend) runs in a fresh subprocess (this module with
-``--child``) so that its peak resident memory (``ru_maxrss``) is its own: one
-warm-up frame, then the median of ``--repeat`` frames (:func:`measure.timing.benchmark`
-on a wall clock synchronised on the backend). Prints a table and writes
-``bench/results/cpu_reference.json`` with the run's :func:`measure.environment.run_record`.
+Each (method, backend) case runs in a fresh subprocess (:func:`child`) so that
+its peak resident memory (``ru_maxrss``) is its own: one warm-up frame, then
+the median of ``--repeat`` frames (:func:`measure.timing.benchmark` on a wall
+clock synchronised on the backend). A study of :mod:`bench.study`: prints a
+table and writes ``DIR/cpu_reference.json`` (and ``.csv``) with the run's
+environment record.
 
-    python -m bench.cpu_reference_bench [--repeat 3] [--backends numpy torch]
+    python -m bench.cpu_reference_bench [--repeat 3] [--backends numpy torch] [--out DIR]
 
 On this project's 2-core CI machine, run it with OPENBLAS_CORETYPE and
 OPENBLAS_L2_SIZE unset in the command alone (they slow a current NumPy).
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import resource
 import subprocess
 import sys
 
-from volgi.imageio import write_text_atomic
+from measure.timing import WallClock, backend_sync, benchmark
 from volgi.render import render
 from volgi.scene_io import load_scene
 from volgi.scenes import scene_path
 from volgi.transfer_functions import prepare_medium
 
-from measure.environment import run_record
-from measure.timing import WallClock, backend_sync, benchmark
+from .study import Case, Study, main
+
+#: what the child process runs: this module's :func:`child_main` (own room)
+CHILD = "from bench.cpu_reference_bench import child_main; child_main()"
 
 
 def child(method: str, backend: str, repeat: int, res: int, px: int, slices: int) -> dict:
@@ -46,39 +48,44 @@ def child(method: str, backend: str, repeat: int, res: int, px: int, slices: int
                 mean_radiance=float(t.result.image.mean()))
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--backends", nargs="+", default=["numpy", "torch"])
-    ap.add_argument("--methods", nargs="+", default=["shadowed", "multiple"])
-    ap.add_argument("--volume", type=int, default=128)
-    ap.add_argument("--image", type=int, default=256)
-    ap.add_argument("--slices", type=int, default=256)
-    ap.add_argument("--out", default="bench/results/cpu_reference.json")
-    ap.add_argument("--child", nargs=2, metavar=("METHOD", "BACKEND"), help=argparse.SUPPRESS)
-    args = ap.parse_args(argv)
-    if args.repeat < 1:
-        ap.error(f"--repeat: expected at least 1 timed frame, got {args.repeat}")
-    if args.child:
-        print(json.dumps(child(*args.child, args.repeat, args.volume, args.image, args.slices)))
-        return 0
-    rows = []
-    for backend in args.backends:
-        for method in args.methods:
-            out = subprocess.run([sys.executable, "-m", "bench.cpu_reference_bench",
-                                  "--child", method, backend, "--repeat", str(args.repeat),
-                                  "--volume", str(args.volume), "--image", str(args.image),
-                                  "--slices", str(args.slices)],
-                                 capture_output=True, text=True, check=True)
-            row = json.loads(out.stdout.strip().splitlines()[-1])
-            rows.append(row)
-            print(f"{backend:8s} {method:10s} median {row['median_s']:.3f} s "
-                  f"(min {row['min_s']:.3f}, max {row['max_s']:.3f}; warm-up {row['warmup_s']:.3f}) "
-                  f"peak RSS {row['peak_rss_mb']:.0f} MB", flush=True)
-    meta = run_record("bench.cpu_reference_bench", argv)
-    write_text_atomic(args.out, json.dumps(dict(meta=meta, rows=rows), indent=2))
-    return 0
+def child_main() -> None:
+    """The subprocess: ``sys.argv[1:]`` is one case's JSON; prints its row as JSON."""
+    import measure  # noqa: F401  (wires the backends in the fresh interpreter)
+    print(json.dumps(child(**json.loads(sys.argv[1]))))
 
+
+class CpuReference(Study):
+    name = "cpu_reference"
+    summary = __doc__.splitlines()[0]
+    default_out = "bench/results"
+
+    def add_arguments(self, p):
+        p.add_argument("--repeat", type=int, default=3)
+        p.add_argument("--backends", nargs="+", default=["numpy", "torch"])
+        p.add_argument("--methods", nargs="+", default=["shadowed", "multiple"])
+        p.add_argument("--volume", type=int, default=128)
+        p.add_argument("--image", type=int, default=256)
+        p.add_argument("--slices", type=int, default=256)
+
+    def cases(self, args):
+        if args.repeat < 1:
+            raise ValueError(f"--repeat: expected at least 1 timed frame, got {args.repeat}")
+        return [Case(f"{m}/{b}", {"method": m, "backend": b})
+                for b in args.backends for m in args.methods]
+
+    def run(self, case, args):
+        request = dict(case.params, repeat=args.repeat, res=args.volume, px=args.image,
+                       slices=args.slices)
+        out = subprocess.run([sys.executable, "-c", CHILD, json.dumps(request)],
+                             capture_output=True, text=True, check=True)
+        row = json.loads(out.stdout.strip().splitlines()[-1])
+        print(f"{row['backend']:8s} {row['method']:10s} median {row['median_s']:.3f} s "
+              f"(min {row['min_s']:.3f}, max {row['max_s']:.3f}; warm-up {row['warmup_s']:.3f}) "
+              f"peak RSS {row['peak_rss_mb']:.0f} MB", flush=True)
+        return [row]
+
+
+STUDY = CpuReference()
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(STUDY))

@@ -11,23 +11,24 @@ and plots all four along the middle row of the image, then sweeps the albedo
 (0.5 to 0.999) to show the indirect term growing where the path tracer's
 does not. It also prints the blur radius per slice in light-buffer texels
 (``volgi.frame.setup_slicing``). Writes ``kniss_diagnosis.png`` and
-``kniss_diagnosis.json`` (every number in the figure) to ``--out``.
+``kniss_diagnosis.json`` (every number in the figure) to ``--out``. A study of
+:mod:`bench.study`: one case per scene for the four images (their middle-row
+profiles and means are its row) and one per scene and albedo for the sweep.
 """
 from __future__ import annotations
 
-import argparse
 import json
 from dataclasses import replace
 from pathlib import Path
 
 from volgi.frame import setup_slicing
-from volgi.imageio import write_text_atomic
 from volgi.render import render
 from volgi.scene_io import load_scene
 from volgi.scenes import builtin_scenes
 from volgi.transfer_functions import prepare_medium
 
 from .contact import pyplot, save_figure
+from .study import Case, Study, main
 
 ALBEDOS = (0.5, 0.8, 0.95, 0.99, 0.999)
 
@@ -59,14 +60,8 @@ def blur_radius(sc) -> float:
     return s.blur_radius_texels
 
 
-def albedo_sweep(name: str, size: int, spp: int) -> dict:
-    rows = {"albedo": list(ALBEDOS), "slicer_indirect": [], "pt_multiple": [],
-            "slicer_total": [], "pt_total": []}
-    for a in ALBEDOS:
-        d = decompose(_scene(name, size, a), spp)
-        for k in ("slicer_indirect", "pt_multiple", "slicer_total", "pt_total"):
-            rows[k].append(float(d[k].mean()))
-    return rows
+SWEEP_KEYS = ("slicer_indirect", "pt_multiple", "slicer_total", "pt_total")
+PROFILE_KEYS = ("slicer_direct", "slicer_indirect", "pt_single", "pt_multiple")
 
 
 def plot(path: Path, profiles: dict, sweeps: dict) -> None:
@@ -76,10 +71,8 @@ def plot(path: Path, profiles: dict, sweeps: dict) -> None:
     for c, name in enumerate(names):
         ax = axes[0][c]
         d = profiles[name]
-        row = d["pt_total"].shape[0] // 2
-        for key, style in (("slicer_direct", "C0-"), ("slicer_indirect", "C0--"),
-                           ("pt_single", "C3-"), ("pt_multiple", "C3--")):
-            ax.plot(d[key][row, :, :].mean(axis=-1), style, label=key.replace("_", " "))
+        for key, style in zip(PROFILE_KEYS, ("C0-", "C0--", "C3-", "C3--")):
+            ax.plot(d[key], style, label=key.replace("_", " "))
         ax.set_title(f"{name}: middle row, radiance (mean of RGB)")
         ax.set_xlabel("pixel column")
         ax.legend(fontsize=8)
@@ -98,34 +91,57 @@ def plot(path: Path, profiles: dict, sweeps: dict) -> None:
     save_figure(fig, path, dpi=90)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="docs/images")
-    ap.add_argument("--size", type=int, default=64)
-    ap.add_argument("--spp", type=int, default=256)
-    ap.add_argument("--scenes", default="slab,cloud")
-    args = ap.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    profiles, sweeps, summary = {}, {}, {}
-    for name in args.scenes.split(","):
-        sc = _scene(name, args.size)
-        profiles[name] = decompose(sc, args.spp)
-        sweeps[name] = albedo_sweep(name, args.size, args.spp)
-        d = profiles[name]
-        summary[name] = dict(
-            brightness_ratio=float(d["slicer_total"].mean() / d["pt_total"].mean()),
-            indirect_ratio=float(d["slicer_indirect"].mean() / max(d["pt_multiple"].mean(),
-                                                                    1e-12)),
-            direct_ratio=float(d["slicer_direct"].mean() / d["pt_single"].mean()),
-            blur_radius_texels_per_slice=blur_radius(sc),
-            albedo_sweep=sweeps[name])
-        print(name, json.dumps({k: v for k, v in summary[name].items() if k != "albedo_sweep"}))
-    plot(out / "kniss_diagnosis.png", profiles, sweeps)
-    write_text_atomic(out / "kniss_diagnosis.json", json.dumps(dict(
-        size=args.size, spp=args.spp, scenes=summary), indent=2))
-    return 0
+class DiagnoseKniss(Study):
+    name = "kniss_diagnosis"
+    summary = __doc__.splitlines()[0]
+    default_out = "docs/images"
+
+    def add_arguments(self, p):
+        p.add_argument("--size", type=int, default=64)
+        p.add_argument("--spp", type=int, default=256)
+        p.add_argument("--scenes", default="slab,cloud")
+
+    def cases(self, args):
+        out = []
+        for name in args.scenes.split(","):
+            out.append(Case(f"images/{name}", {"kind": "images", "scene": name}))
+            out += [Case(f"albedo/{name}/{a}", {"kind": "albedo", "scene": name, "albedo": a})
+                    for a in ALBEDOS]
+        return out
+
+    def run(self, case, args):
+        p = case.params
+        if p["kind"] == "albedo":
+            d = decompose(_scene(p["scene"], args.size, p["albedo"]), args.spp)
+            return [dict(p, **{k: float(d[k].mean()) for k in SWEEP_KEYS})]
+        sc = _scene(p["scene"], args.size)
+        d = decompose(sc, args.spp)
+        row = d["pt_total"].shape[0] // 2       # the middle row, mean of RGB
+        return [dict(p, **{f"mean_{k}": float(v.mean()) for k, v in d.items()},
+                     profiles={k: d[k][row, :, :].mean(axis=-1).tolist() for k in PROFILE_KEYS},
+                     blur_radius_texels_per_slice=blur_radius(sc))]
+
+    def report(self, rows, args):
+        images = {r["scene"]: r for r in rows if r["kind"] == "images"}
+        sweeps = {}
+        for name in images:
+            pts = sorted((r for r in rows if r["kind"] == "albedo" and r["scene"] == name),
+                         key=lambda r: r["albedo"])
+            sweeps[name] = {"albedo": [r["albedo"] for r in pts],
+                            **{k: [r[k] for r in pts] for k in SWEEP_KEYS}}
+        for name, r in images.items():
+            print(name, json.dumps(dict(
+                brightness_ratio=r["mean_slicer_total"] / r["mean_pt_total"],
+                indirect_ratio=r["mean_slicer_indirect"] / max(r["mean_pt_multiple"], 1e-12),
+                direct_ratio=r["mean_slicer_direct"] / r["mean_pt_single"],
+                blur_radius_texels_per_slice=r["blur_radius_texels_per_slice"])))
+        if images and all(len(s["albedo"]) == len(ALBEDOS) for s in sweeps.values()):
+            plot(Path(args.out) / "kniss_diagnosis.png",
+                 {n: r["profiles"] for n, r in images.items()}, sweeps)
+
+
+STUDY = DiagnoseKniss()
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(main(STUDY))

@@ -10,26 +10,27 @@ sweeps the light through the flip, renders ``shadowed`` and ``multiple`` at
 several light-buffer sizes (numpy), and writes ``flip_seam.png`` (image mean
 against the light's angle from the perpendicular) and ``flip_seam.json``: the
 seam, ``||I(+eps) - I(-eps)|| / ||I||`` at ``eps = 1e-6`` rad, per method and
-size, beside the change the same angle step makes away from the flip.
+size, beside the change the same angle step makes away from the flip. A study
+of :mod:`bench.study`: its cases are the seams by size, by slice count and the
+light sweeps; the figure is drawn from the stored rows.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import math
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from volgi.imageio import write_text_atomic
 from volgi.render import render
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, \
     VolumeSpec
 from volgi.transfer_functions import prepare_medium
 
-from .contact import pyplot, save_figure
 from measure.metrics import rel_l2
+
+from .contact import pyplot, save_figure
+from .study import Case, Study, main
 
 SIZES = (32, 64, 128, 256)
 METHODS = ("shadowed", "multiple")
@@ -74,24 +75,54 @@ def sweep(method: str, size: int, angles) -> list:
             for t in angles]
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="docs/images")
-    args = ap.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    angles = np.concatenate([np.linspace(-0.2, -0.004, 8), [-EPS, EPS], np.linspace(0.004, 0.2, 8)])
-    result = {m: {s: seam(m, s) for s in SIZES} for m in METHODS}
-    by_slices = {m: {n: seam(m, 128, n)["seam"] for n in SLICES} for m in METHODS}
-    curves = {m: {s: sweep(m, s, angles) for s in (32, 128)} for m in METHODS}
-    for m in METHODS:
-        print(m, {s: f"{v['seam']:.2e} (away {v['away']:.1e})" for s, v in result[m].items()},
-              "by slices at 128^2:", {n: f"{v:.2e}" for n, v in by_slices[m].items()})
+ANGLES = np.concatenate([np.linspace(-0.2, -0.004, 8), [-EPS, EPS], np.linspace(0.004, 0.2, 8)])
+SWEEP_SIZES = (32, 128)
+BY_SLICES_SIZE = 128
+
+
+class FlipSeam(Study):
+    name = "flip_seam"
+    summary = __doc__.splitlines()[0]
+    default_out = "docs/images"
+
+    def cases(self, args):
+        out = [Case(f"seam/{m}/{s}", {"kind": "seam", "method": m, "size": s, "slices": 64})
+               for m in METHODS for s in SIZES]
+        out += [Case(f"slices/{m}/{n}", {"kind": "slices", "method": m,
+                                         "size": BY_SLICES_SIZE, "slices": n})
+                for m in METHODS for n in SLICES]
+        out += [Case(f"sweep/{m}/{s}", {"kind": "sweep", "method": m, "size": s})
+                for m in METHODS for s in SWEEP_SIZES]
+        return out
+
+    def run(self, case, args):
+        p = case.params
+        if p["kind"] == "sweep":
+            return [dict(p, angles=ANGLES.tolist(), means=sweep(p["method"], p["size"], ANGLES))]
+        return [dict(p, eps=EPS, **seam(p["method"], p["size"], p["slices"]))]
+
+    def report(self, rows, args):
+        kind = {k: [r for r in rows if r["kind"] == k] for k in ("seam", "slices", "sweep")}
+        result = {m: {r["size"]: r for r in kind["seam"] if r["method"] == m} for m in METHODS}
+        by_slices = {m: {r["slices"]: r["seam"] for r in kind["slices"] if r["method"] == m}
+                     for m in METHODS}
+        curves = {m: {r["size"]: r["means"] for r in kind["sweep"] if r["method"] == m}
+                  for m in METHODS}
+        for m in METHODS:
+            print(m, {s: f"{v['seam']:.2e} (away {v['away']:.1e})" for s, v in result[m].items()},
+                  "by slices at 128^2:", {n: f"{v:.2e}" for n, v in by_slices[m].items()})
+        complete = all(len(result[m]) == len(SIZES) and len(by_slices[m]) == len(SLICES)
+                       and len(curves[m]) == len(SWEEP_SIZES) for m in METHODS)
+        if complete:
+            plot(Path(args.out) / "flip_seam.png", result, by_slices, curves)
+
+
+def plot(path: Path, result: dict, by_slices: dict, curves: dict) -> None:
     plt = pyplot()
     fig, axes = plt.subplots(1, 4, figsize=(20, 4.2))
     for ax, m in zip(axes[:2], METHODS):
         for s, ys in curves[m].items():
-            ax.plot(np.degrees(angles), ys, "o-", ms=3, label=f"light buffer {s}^2")
+            ax.plot(np.degrees(ANGLES), ys, "o-", ms=3, label=f"light buffer {s}^2")
         ax.axvline(0.0, color="0.6", lw=0.8)
         ax.set_xlabel("light angle past the perpendicular to the view (degrees)")
         ax.set_ylabel("image mean")
@@ -116,11 +147,11 @@ def main(argv=None) -> int:
     ax.set_title("the seam against slices (128^2 light buffer)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    save_figure(fig, out / "flip_seam.png", dpi=90)
-    write_text_atomic(out / "flip_seam.json", json.dumps(dict(
-        eps=EPS, sizes=SIZES, seam=result, slices=SLICES, seam_by_slices=by_slices, angles=angles.tolist(), curves=curves), indent=1))
-    return 0
+    save_figure(fig, path, dpi=90)
+
+
+STUDY = FlipSeam()
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(main(STUDY))

@@ -14,19 +14,17 @@ timing each as the bench does (one warm-up, then the median of ``--repeat``
 synchronised wall-clock calls; the rival's time includes the denoiser), and
 writes ``rival.json``: per scene, every row's error and time, and for a target
 error (10% relative L2 by default) the fastest setting of each family that
-reaches it and the ratio of the rival's time to the best fast model's.
+reaches it and the ratio of the rival's time to the best fast model's. A study
+of :mod:`bench.study`: one case per scene; the summary is the record's
+``meta.report``.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import time
-from pathlib import Path
 
 import numpy as np
 
-from volgi.imageio import write_text_atomic
 from volgi.models import PARAMS as MODEL_PARAMS
 from volgi.registry import METHODS
 from volgi.render import render, resolve_backend
@@ -34,9 +32,10 @@ from volgi.scene_io import load_scene
 from volgi.scenes import builtin_scenes
 from volgi.transfer_functions import prepare_medium
 
-from measure.environment import run_record
 from measure.metrics import noise_rel_l2, rel_l2
-from measure.timing import time_render
+from measure.timing import WallClock, time_render
+
+from .study import Case, Study, main
 
 RIVAL_SPP = (1, 2, 4, 8, 16, 64)
 #: the fast multiple-scattering models (every model of volgi.models), the seed's beside
@@ -54,9 +53,9 @@ def scene_rows(name: str, backend: str, size, ref_spp: int, repeat: int) -> dict
     if size:
         sc = sc.with_camera(width=size, height=size)
     med = prepare_medium(sc)
-    t0 = time.perf_counter()
-    ref = render(sc, "pathtrace", backend, medium=med, spp=ref_spp, seed=12345)
-    out = {"reference": {"spp": ref_spp, "seconds": time.perf_counter() - t0,
+    ref, ref_s = WallClock()(lambda: render(sc, "pathtrace", backend, medium=med, spp=ref_spp,
+                                            seed=12345))
+    out = {"reference": {"spp": ref_spp, "seconds": ref_s,
                          "noise_rel_l2": noise_rel_l2(ref.image, ref.std_error)},
            "rows": []}
     for spp in RIVAL_SPP:
@@ -93,30 +92,53 @@ def summarise(scenes: dict, target: float) -> dict:
     return out
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--backend", default="warp")
-    ap.add_argument("--out", default="out/rival")
-    ap.add_argument("--scenes", default=",".join(builtin_scenes()))
-    ap.add_argument("--size", type=int, default=None, help="image side (default: the scene's)")
-    ap.add_argument("--ref-spp", type=int, default=4096)
-    ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--target", type=float, default=0.10)
-    args = ap.parse_args(argv)
-    backend = resolve_backend(args.backend)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    scenes = {}
-    for name in args.scenes.split(","):
-        scenes[name] = scene_rows(name, backend, args.size, args.ref_spp, args.repeat)
-        print(name, json.dumps(summarise({name: scenes[name]}, args.target)[name], default=str),
+class RivalBench(Study):
+    name = "rival"
+    summary = __doc__.splitlines()[0]
+    default_out = "out/rival"
+
+    def add_arguments(self, p):
+        p.add_argument("--backend", default="warp")
+        p.add_argument("--scenes", default=",".join(builtin_scenes()))
+        p.add_argument("--size", type=int, default=None, help="image side (default: the scene's)")
+        p.add_argument("--ref-spp", type=int, default=4096)
+        p.add_argument("--repeat", type=int, default=5)
+        p.add_argument("--target", type=float, default=0.10)
+
+    def devices(self, args):
+        return {"backend": resolve_backend(args.backend)}
+
+    def cases(self, args):
+        return [Case(name) for name in args.scenes.split(",") if name]
+
+    def run(self, case, args):
+        d = scene_rows(case.key, resolve_backend(args.backend), args.size, args.ref_spp,
+                       args.repeat)
+        print(case.key, json.dumps(summarise({case.key: d}, args.target)[case.key], default=str),
               flush=True)
-        doc = dict(environment=run_record("bench.rival_bench", argv, backend=backend),
-                   size=args.size, ref_spp=args.ref_spp, scenes=scenes,
-                   summary=summarise(scenes, args.target))
-        write_text_atomic(out / "rival.json", json.dumps(doc, indent=1, default=str))
-    return 0
+        return ([dict(scene=case.key, kind="reference", **d["reference"])]
+                + [dict(scene=case.key, kind="render", **r) for r in d["rows"]])
+
+    def report(self, rows, args):
+        return summarise(scenes_of(rows), args.target)
+
+
+def scenes_of(rows: list[dict]) -> dict:
+    """The stored rows as :func:`summarise` takes them: per scene, reference and rows."""
+    out = {}
+    for r in rows:
+        d = out.setdefault(r["scene"], {"reference": None, "rows": []})
+        body = {k: v for k, v in r.items() if k not in ("scene", "kind", "case", "args", "key",
+                                                        "status", "case_s")}
+        if r["kind"] == "reference":
+            d["reference"] = body
+        else:
+            d["rows"].append(body)
+    return out
+
+
+STUDY = RivalBench()
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(main(STUDY))

@@ -46,7 +46,7 @@ from volgi.registry import BACKENDS
 from . import contact, plots
 from .cases import downsample_medium, load_scenes, prepare_medium, reference_render
 from .config import BenchConfig, Run, SceneCase
-from measure.environment import backend_unavailable, cpu_name, cuda_present
+from measure.environment import backend_unavailable, cpu_name, cuda_present, run_record
 from .matrix import build_runs, reference_methods
 from measure.metrics import noise_rel_l2
 from .peers import PEERS, peer_unavailable
@@ -389,7 +389,10 @@ class Bench:
         self.cases = {c.name: c for c in cases}
         runs = build_runs(cases, cfg)
         ref_methods = reference_methods(list(cfg.methods) + list(cfg.peers))
-        self.store.update_meta(config=cfg.as_meta(), versions=self.rec.versions,
+        # the same environment block as every study's record (bench.study)
+        environment = {**run_record("bench.cli", sys.argv[1:]), "command": cfg.command}
+        self.store.update_meta(environment=environment, config=cfg.as_meta(),
+                               versions=self.rec.versions,
                                git_commit=self.rec.commit, cpu=cpu_name(),
                                scenes={**self.store.meta.get("scenes", {}),  # earlier runs' too
                                        **{c.name: {"hash": c.scene_hash,

@@ -95,6 +95,9 @@ class ResultStore:
         replaced at the first write.
     owner : str
         What holds the folder (the bench command), for another bench's refusal.
+    stem : str
+        The files' name: ``<stem>.json``, ``<stem>.csv``, ``<stem>.journal.jsonl``
+        (a study of :mod:`bench.study` uses its name, so several share a folder).
 
     Raises
     ------
@@ -102,14 +105,14 @@ class ResultStore:
         Another process holds the folder.
     """
 
-    def __init__(self, out_dir, resume: bool = True, owner: str = ""):
+    def __init__(self, out_dir, resume: bool = True, owner: str = "", stem: str = "results"):
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         acquire(self.out_dir, owner)             # before anything is read
         self._open, self._dirty, self._journal_checked = True, False, False
-        self.json_path = self.out_dir / "results.json"
-        self.csv_path = self.out_dir / "results.csv"
-        self.journal_path = self.out_dir / "results.journal.jsonl"
+        self.json_path = self.out_dir / f"{stem}.json"
+        self.csv_path = self.out_dir / f"{stem}.csv"
+        self.journal_path = self.out_dir / f"{stem}.journal.jsonl"
         self.rows: dict[str, dict] = {}
         self.meta: dict = {}
         self._last_write = 0.0
