@@ -49,8 +49,8 @@ def child(method: str, backend: str, repeat: int, res: int, px: int, slices: int
 
 
 def child_main() -> None:
-    """The subprocess: ``sys.argv[1:]`` is one case's JSON; prints its row as JSON."""
-    import measure  # noqa: F401  (wires the backends in the fresh interpreter)
+    """The subprocess: ``sys.argv[1:]`` is one case's JSON; prints its row as JSON
+    (importing this module imported :mod:`measure`, which wires the backends)."""
     print(json.dumps(child(**json.loads(sys.argv[1]))))
 
 
