@@ -43,16 +43,15 @@ whole image at ``--count-spp`` samples; its lookups per sample times the timed
 samples/s is the figure (the count is exact for those samples; the rate assumes
 the timed run makes as many lookups per sample).
 
-Writes ``DIR/gpu_pathtrace.json`` atomically (temporary file + ``os.replace``)
-and prints a table. Mitsuba failures (import, variant, render) are recorded as
-error strings and the run goes on.
+A study of :mod:`bench.study`: one case per depth, each a row of
+``DIR/gpu_pathtrace.json`` (and ``.csv``, through the harness's store; the
+scene and the first call in ``meta.report``), and a printed table. Mitsuba
+failures (import, variant, render) are recorded as error strings and the run
+goes on.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import os
 import sys
 import time
 import traceback
@@ -64,15 +63,16 @@ import numpy as np
 from gpu_warp.device import init_warp
 from gpu_warp.pathtrace import render_pathtrace
 from volgi.features import plan_features
-from volgi.imageio import write_text_atomic
 from volgi.scene_io import load_scene
 from volgi.scenes import scene_path
 from volgi.transfer_functions import prepare_medium
 
-from measure.environment import run_record, warp_device_name
+from measure.environment import warp_device_name
 from measure.metrics import rel_l2
-from bench.peers.mitsuba_peer import render_mitsuba
 from measure.timing import WallClock
+
+from .peers.mitsuba_peer import render_mitsuba
+from .study import Case, Study, main
 
 RR_MITSUBA = 8               # Mitsuba rr_depth (its vertex count) for full multiple scattering
 FULL_DEPTH = 1 << 20         # our "unbounded" depth (Mitsuba -1)
@@ -258,11 +258,8 @@ def mitsuba_at_depth(run: dict, scene, medium, spp, variant, args):
         return img, None
 
 
-# ----------------------------------------------------------------------------- main
-def parse_args(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", required=True, help="folder for gpu_pathtrace.json")
+# ----------------------------------------------------------------------------- the study
+def add_arguments(ap) -> None:
     ap.add_argument("--small", action="store_true",
                     help="smoke test: Warp cpu, Mitsuba scalar_rgb, 32^3, 32x32, 16 spp")
     ap.add_argument("--device", default=None, help="Warp device (default cuda:0, cpu with --small)")
@@ -279,7 +276,10 @@ def parse_args(argv=None):
                     help="skip the two half-spp Mitsuba renders")
     ap.add_argument("--count-spp", type=int, default=None, help="lookup-count spp (16)")
     ap.add_argument("--seed", type=int, default=0)
-    args = ap.parse_args(argv)
+
+
+def resolved(args):
+    """``args`` with the defaults ``--small`` changes filled in (idempotent)."""
     small = args.small
     args.device = args.device or ("cpu" if small else "cuda:0")
     args.variant = args.variant or ("scalar_rgb" if small else "cuda_ad_rgb")
@@ -315,46 +315,68 @@ def mitsuba_ready(result: dict, variant: str) -> bool:
         return False
 
 
-def main(argv=None) -> int:
-    args = parse_args(argv)
-    device, variant, spp, pixels = args.device, args.variant, args.spp, args.pixels
-    t_all = time.perf_counter()
-    card = warp_device_name(device)
-    log(f"device {device}: {card}; Mitsuba variant {variant}")
-    t0 = time.perf_counter()
-    scene, medium = make_scene(args.volume, pixels)
-    features = plan_features(scene, "pathtrace", medium)
-    log(f"scene cloud {args.volume}^3, {pixels}x{pixels}, {spp} spp, built in "
-        f"{time.perf_counter() - t0:.1f} s (sigma_t max {medium.sigma_t_max:.3g}, "
-        f"albedo {medium.albedo_const}, phase {scene.medium.phase.type} g={scene.medium.phase.g})")
-    result = dict(environment=run_record("bench.gpu_pathtrace_bench", argv, warp=card),
-                  device=device, card=card, mitsuba_variant=variant,
-                  scene=scene_record(scene, medium, args.volume, pixels, spp),
-                  features=features.as_dict(), runs=[])
-    warm_up_ours(result, scene, medium, device, features, args.seed)
-    mitsuba_ok = not args.no_mitsuba and mitsuba_ready(result, variant)
-    for dname in args.depths:
-        run = depth_run(dname, pixels * pixels * spp)
-        result["runs"].append(run)
+class GpuPathtrace(Study):
+    name = "gpu_pathtrace"
+    summary = __doc__.splitlines()[0]
+
+    def __init__(self):
+        self.setup = None      # (scene, medium, features, result), made by the first case
+
+    def add_arguments(self, p):
+        add_arguments(p)
+
+    def cases(self, args):
+        return [Case(f"depth_{d}", {"depth": d}) for d in args.depths]
+
+    def devices(self, args):
+        return {"warp": warp_device_name(resolved(args).device)}
+
+    def _setup(self, args):
+        """The scene, our warm-up and Mitsuba's variant, once per process."""
+        if self.setup is None:
+            args = resolved(args)
+            card = warp_device_name(args.device)
+            log(f"device {args.device}: {card}; Mitsuba variant {args.variant}")
+            (scene, medium), build_s = WallClock()(lambda: make_scene(args.volume, args.pixels))
+            features = plan_features(scene, "pathtrace", medium)
+            log(f"scene cloud {args.volume}^3, {args.pixels}x{args.pixels}, {args.spp} spp, "
+                f"built in {build_s:.1f} s (sigma_t max {medium.sigma_t_max:.3g}, albedo "
+                f"{medium.albedo_const}, phase {scene.medium.phase.type} "
+                f"g={scene.medium.phase.g})")
+            result = dict(device=args.device, card=card, mitsuba_variant=args.variant,
+                          scene=scene_record(scene, medium, args.volume, args.pixels, args.spp),
+                          features=features.as_dict())
+            warm_up_ours(result, scene, medium, args.device, features, args.seed)
+            result["mitsuba_ok"] = not args.no_mitsuba and mitsuba_ready(result, args.variant)
+            self.setup = (scene, medium, features, result)
+        return self.setup
+
+    def run(self, case, args):
+        args = resolved(args)
+        scene, medium, features, result = self._setup(args)
+        dname, spp = case.params["depth"], args.spp
+        run = depth_run(dname, args.pixels * args.pixels * spp)
         log(f"--- depth {dname}")
         ours_img = ours_se = mi_img = mi_var = None
         if "ours_error" not in result:
-            ours_img, ours_se = ours_at_depth(run, scene, medium, device, features, spp, args,
-                                              args.count_spp)
-        if mitsuba_ok:
-            mi_img, mi_var = mitsuba_at_depth(run, scene, medium, spp, variant, args)
+            ours_img, ours_se = ours_at_depth(run, scene, medium, args.device, features, spp,
+                                              args, args.count_spp)
+        if result["mitsuba_ok"]:
+            mi_img, mi_var = mitsuba_at_depth(run, scene, medium, spp, args.variant, args)
         if ours_img is not None and mi_img is not None:
             run["compare"] = c = compare(ours_img, ours_se, mi_img, mi_var)
             run["speedup_vs_mitsuba"] = run["mitsuba"]["seconds"] / run["ours"]["seconds"]
-            log(f"compare: rel L2 {c['rel_l2']:.4f} (noise alone "
-                f"{c.get('noise_rel_l2_measured', c.get('noise_rel_l2_equal_noise', float('nan'))):.4f}), "
-                f"mean ratio {c['mean_ratio']:.4f}, speed-up {run['speedup_vs_mitsuba']:.2f}x")
-    result["total_s"] = time.perf_counter() - t_all
-    path = write_text_atomic(os.path.join(args.out, "gpu_pathtrace.json"),
-                             json.dumps(result, indent=2, default=str))
-    print_table(result)
-    print(f"wrote {path}", flush=True)
-    return 0
+            noise = c.get("noise_rel_l2_measured", c.get("noise_rel_l2_equal_noise", math.nan))
+            log(f"compare: rel L2 {c['rel_l2']:.4f} (noise alone {noise:.4f}), mean ratio "
+                f"{c['mean_ratio']:.4f}, speed-up {run['speedup_vs_mitsuba']:.2f}x")
+        return [run]
+
+    def report(self, rows, args):
+        if self.setup is None:    # nothing ran now: the record keeps the earlier report
+            return None
+        result = {k: v for k, v in self.setup[3].items() if k != "mitsuba_ok"}
+        print_table({**result, "runs": rows})
+        return result
 
 
 def _f(v, fmt):
@@ -399,5 +421,7 @@ def print_table(res: dict) -> None:
           "error + Mitsuba's two-half-render variance where measured", flush=True)
 
 
+STUDY = GpuPathtrace()
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(STUDY))

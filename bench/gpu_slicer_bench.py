@@ -21,20 +21,17 @@ warp/torch), or NumPy on the cpu device. Beside each time it prints the floors
 one graph node) and the ratio of the time to the larger floor. On CUDA both
 rates are measured first (a device-to-device copy of 1 GiB, bytes read plus
 written; a graph of empty launches); elsewhere 3.0 TB/s and 1 us are assumed.
-Writes ``DIR/gpu_slicer.json`` atomically and prints a table.
+A study of :mod:`bench.study`: one case per (run, method); writes
+``DIR/gpu_slicer.json`` (and ``.csv``) through the harness's store, the
+measured rates in the record's ``meta.report``, and prints a table.
 """
 from __future__ import annotations
-
-import argparse
-import json
-import os
 
 import numpy as np
 
 from gpu_warp.device import init_warp
 from gpu_warp.slicer import HalfAngleRenderer
 from volgi.features import method_features, plan_features
-from volgi.imageio import write_text_atomic
 from volgi.medium import GridMedium
 from volgi.models import PARAMS as MODEL_PARAMS
 from volgi.registry import METHODS as METHODS_REGISTRY
@@ -42,9 +39,11 @@ from volgi.render import render
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, RenderSpec, Scene, VolumeSpec
 from volgi.volumes import cloud
 
-from measure.environment import run_record, warp_device_name
+from measure.environment import warp_device_name
 from measure.metrics import rel_l2
 from measure.timing import CudaEventClock, WallClock, benchmark
+
+from .study import Case, Study, main
 
 wp = init_warp()
 
@@ -250,52 +249,67 @@ def _fmt(r, rates):
             f"warp/ref {'-' if ratio is None else f'{ratio:.2e}'}")
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--small", action="store_true", help="smoke test on Warp's cpu device")
-    ap.add_argument("--cpu", action="store_true", help="also Warp cpu vs NumPy at 128^3")
-    ap.add_argument("--frames", type=int, default=50)
-    ap.add_argument("--versions", default="1,2,3", help="kernel versions to time, e.g. 2,3")
-    ap.add_argument("--methods", default=",".join(METHODS), help="methods, comma-separated")
-    args = ap.parse_args(argv)
-    wp = init_warp()
-    cuda = wp.is_cuda_available()
-    if not (args.small or args.cpu or cuda):
-        raise SystemExit("no CUDA device for Warp (use --small on the cpu device)")
-    ref_backend = "torch-cuda" if cuda and _torch_cuda() else "numpy"
-    versions = tuple(int(v) for v in args.versions.split(","))
-    methods = tuple(args.methods.split(","))
-    runs, rates = {}, {}
-    if args.small:
-        rates["cpu"] = measure_rates(wp, "cpu")
-        runs["small_cpu"] = dict(size=dict(volume=32, pixels=32, slices=32, light_buffer=32),
-                                 rows=run_suite(wp, "cpu", 32, 32, 32, 32,
-                                                max(3, min(args.frames, 5)), "numpy", 1,
-                                                versions, methods=methods, rates=rates["cpu"]))
-    elif cuda:
-        rates["cuda:0"] = measure_rates(wp, "cuda:0")
-        runs["cuda"] = dict(size=dict(volume=256, pixels=512, slices=512, light_buffer=256),
-                            rows=run_suite(wp, "cuda:0", 256, 512, 512, 256, max(args.frames, 50),
-                                           ref_backend, 3, versions, methods=methods,
-                                           rates=rates["cuda:0"]))
-    if args.cpu:
-        rates.setdefault("cpu", measure_rates(wp, "cpu"))
-        runs["warp_cpu_vs_numpy"] = dict(
-            size=dict(volume=128, pixels=256, slices=256, light_buffer=128),
-            rows=run_suite(wp, "cpu", 128, 256, 256, 128, 3, "numpy", 1, versions=(2, 3),
-                           methods=methods, rates=rates["cpu"]))
-    devices = {"warp": warp_device_name("cuda:0" if cuda and not args.small else "cpu")}
-    if ref_backend == "torch-cuda":
-        import torch
-        devices["torch"] = torch.cuda.get_device_name(0)
-    out = dict(environment=run_record("bench.gpu_slicer_bench", argv, **devices),
-               floors=dict(rates=rates, assumed_hbm_bytes_per_s=HBM_BYTES_PER_S,
-                           assumed_graph_node_s=GRAPH_NODE_S, python_launch_s=PY_LAUNCH_S),
-               runs=runs)
-    path = write_text_atomic(os.path.join(args.out, "gpu_slicer.json"),
-                             json.dumps(out, indent=2, default=str))
-    print(f"wrote {path}")
+#: the runs a flag selects: device, (volume, pixels, slices, light buffer), frames,
+#: reference frames, kernel versions (None: --versions)
+RUNS = {"small_cpu": ("cpu", (32, 32, 32, 32), 5, 1, None),
+        "cuda": ("cuda:0", (256, 512, 512, 256), 50, 3, None),
+        "warp_cpu_vs_numpy": ("cpu", (128, 256, 256, 128), 3, 1, (2, 3))}
+
+
+class GpuSlicer(Study):
+    name = "gpu_slicer"
+    summary = __doc__.splitlines()[0]
+
+    def __init__(self):
+        self.rates = {}
+
+    def add_arguments(self, p):
+        p.add_argument("--small", action="store_true", help="smoke test on Warp's cpu device")
+        p.add_argument("--cpu", action="store_true", help="also Warp cpu vs NumPy at 128^3")
+        p.add_argument("--frames", type=int, default=50)
+        p.add_argument("--versions", default="1,2,3", help="kernel versions to time, e.g. 2,3")
+        p.add_argument("--methods", default=",".join(METHODS), help="methods, comma-separated")
+
+    def _runs(self, args):
+        cuda = init_warp().is_cuda_available()
+        if not (args.small or args.cpu or cuda):
+            raise ValueError("no CUDA device for Warp (use --small on the cpu device)")
+        runs = ["small_cpu"] if args.small else (["cuda"] if cuda else [])
+        return runs + (["warp_cpu_vs_numpy"] if args.cpu else [])
+
+    def cases(self, args):
+        return [Case(f"{run}/{m}", {"run": run, "method": m})
+                for run in self._runs(args) for m in args.methods.split(",") if m]
+
+    def devices(self, args):
+        cuda = init_warp().is_cuda_available() and not args.small
+        devices = {"warp": warp_device_name("cuda:0" if cuda else "cpu")}
+        if cuda and _torch_cuda():
+            import torch
+            devices["torch"] = torch.cuda.get_device_name(0)
+        return devices
+
+    def run(self, case, args):
+        run = case.params["run"]
+        device, (vol, px, sl, lb), frames, ref_frames, versions = RUNS[run]
+        if run == "small_cpu":
+            frames = max(3, min(args.frames, 5))
+        elif run == "cuda":
+            frames = max(args.frames, 50)
+        ref_backend = "torch-cuda" if device != "cpu" and _torch_cuda() else "numpy"
+        if device not in self.rates:
+            self.rates[device] = measure_rates(wp, device)
+        versions = versions or tuple(int(v) for v in args.versions.split(","))
+        rows = run_suite(wp, device, vol, px, sl, lb, frames, ref_backend, ref_frames, versions,
+                         methods=(case.params["method"],), rates=self.rates[device])
+        size = dict(volume=vol, pixels=px, slices=sl, light_buffer=lb)
+        return [dict(run=run, size=size, **r) for r in rows]
+
+    def report(self, rows, args):
+        if not self.rates:        # nothing ran now: the record keeps the earlier rates
+            return None
+        return {"floors": dict(rates=self.rates, assumed_hbm_bytes_per_s=HBM_BYTES_PER_S,
+                               assumed_graph_node_s=GRAPH_NODE_S, python_launch_s=PY_LAUNCH_S)}
 
 
 def _torch_cuda() -> bool:
@@ -307,5 +321,7 @@ def _torch_cuda() -> bool:
     return torch.cuda.is_available()
 
 
+STUDY = GpuSlicer()
+
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main(STUDY))

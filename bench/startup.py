@@ -29,12 +29,12 @@ def median_wall(argv: list[str], repeat: int) -> float:
     return statistics.median(wall(argv)[0] for _ in range(repeat))
 
 
-def render_overhead(scene: str, method: str, repeat: int) -> tuple[float, float, str]:
+def render_overhead(cli: list[str], scene: str, method: str, backend, repeat: int):
     """Median process wall time, median seconds of the summary line, the line."""
     walls, own, line = [], [], ""
     with tempfile.TemporaryDirectory() as tmp:
-        argv = [sys.executable, "-m", "volgi_cli", "render", scene, "--method", method,
-                "-o", str(Path(tmp) / "x.png")]
+        argv = cli + ["render", scene, "--method", method, "-o", str(Path(tmp) / "x.png")]
+        argv += ["--backend", backend] if backend else []
         wall(argv)                      # Warp's kernel cache filled once, outside the count
         for _ in range(repeat):
             dt, out = wall(argv)
@@ -49,13 +49,18 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--scene", default="cloud")
     ap.add_argument("--method", default="shadowed")
+    ap.add_argument("--backend", help="volgi render's --backend (default: the command's own)")
+    ap.add_argument("--cli", default="volgi_cli",
+                    help="the module of the command (volgi.cli before it had a package)")
     args = ap.parse_args(argv)
     py = sys.executable
+    cli = [py, "-m", args.cli]
     numpy_s = median_wall([py, "-c", "import numpy"], args.repeat)
     colour_s = median_wall([py, "-c", "import numpy, colour"], args.repeat)
-    help_s = median_wall([py, "-m", "volgi_cli", "--help"], args.repeat)
-    scenes_s = median_wall([py, "-m", "volgi_cli", "scenes"], args.repeat)
-    proc_s, own_s, line = render_overhead(args.scene, args.method, args.repeat)
+    help_s = median_wall(cli + ["--help"], args.repeat)
+    scenes_s = median_wall(cli + ["scenes"], args.repeat)
+    proc_s, own_s, line = render_overhead(cli, args.scene, args.method, args.backend,
+                                          args.repeat)
     print(f"import numpy        {numpy_s:6.2f} s")
     print(f"import numpy, colour {colour_s:5.2f} s  (what writing a PNG cost before)")
     print(f"volgi --help        {help_s:6.2f} s  ({help_s / numpy_s:.2f}x import numpy)")

@@ -26,14 +26,12 @@ Timing: warm-up, then the median of frames between ``torch.cuda.Event`` s,
 (a) eager and (b) the whole slice loop captured in one ``torch.cuda.CUDAGraph``.
 The image is compared (relative L2) with ``volgi.render.render(scene, method,
 "torch-cuda")``, the project's reference, to show it is the same algorithm.
-Prints a table and writes ``DIR/torch_baseline.json`` atomically.
+A study of :mod:`bench.study`: one case per method; prints a table and
+writes ``DIR/torch_baseline.json`` (and ``.csv``) through the harness's store.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import os
 import time
 
 import numpy as np
@@ -43,13 +41,13 @@ from cpu_reference.phase import phase_eval
 from volgi.camera import camera_frame, camera_rays
 from volgi.features import method_features, plan_features
 from volgi.frame import calc_vectors, light_frame, slice_planes, tap_pattern
-from volgi.imageio import write_text_atomic
 from volgi.render import render
 
-from measure.environment import run_record
-from bench.gpu_slicer_bench import make_scene  # the same scene
 from measure.metrics import rel_l2
 from measure.timing import CudaEventClock, WallClock, benchmark
+
+from .gpu_slicer_bench import make_scene  # the same scene
+from .study import Case, Study, main
 
 INV_4PI = 1.0 / (4.0 * math.pi)
 GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
@@ -282,11 +280,14 @@ def reference_error(scene, medium, method, ref_backend, img, log) -> dict:
         return dict(rel_l2_vs_reference=None, reference_s=None, reference_error=err)
 
 
+METHODS = ("shadowed", "multiple")
+
+
 def run(torch, device, n_vox, pixels, slices, light_buffer, frames_eager, frames_graph,
-        use_graph, ref_backend, log):
+        use_graph, ref_backend, log, methods=METHODS):
     cuda = device.startswith("cuda")
     rows = []
-    for method in ("shadowed", "multiple"):
+    for method in methods:
         t0 = time.perf_counter()
         scene, medium = make_scene(n_vox, pixels, slices, light_buffer, method)
         check_scene(scene, medium, method)
@@ -326,46 +327,63 @@ def table(rows):
     return "\n".join(lines)
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--small", action="store_true", help="cpu, 32^3, 64x64, 32 slices, no graph")
-    ap.add_argument("--frames", type=int, default=20, help="timed graph frames (eager: a quarter)")
-    args = ap.parse_args(argv)
-    import torch
+def log(msg):
+    print(msg, flush=True)
 
-    def log(msg):
-        print(msg, flush=True)
 
-    out = {}
-    if args.small:
-        device, size = "cpu", dict(volume=32, pixels=64, slices=32, light_buffer=32)
-        use_graph, ref_backend = False, "torch"
-        fe, fg = 3, 0
-        out["device"] = "cpu"
-    else:
+class TorchBaseline(Study):
+    name = "torch_baseline"
+    summary = __doc__.splitlines()[0]
+
+    def add_arguments(self, p):
+        p.add_argument("--small", action="store_true",
+                       help="cpu, 32^3, 64x64, 32 slices, no graph")
+        p.add_argument("--frames", type=int, default=20,
+                       help="timed graph frames (eager: a quarter)")
+
+    def setting(self, args) -> dict:
+        """Device, size, graph use, reference backend and frame counts of the run."""
+        import torch
+        if args.small:
+            return dict(device="cpu", size=dict(volume=32, pixels=64, slices=32, light_buffer=32),
+                        use_graph=False, ref_backend="torch", frames=dict(eager=3, graph=0,
+                                                                          warmup=2))
         if not torch.cuda.is_available():
-            raise SystemExit("no CUDA device for torch (use --small on the cpu)")
-        device, size = "cuda:0", dict(volume=256, pixels=512, slices=512, light_buffer=256)
-        use_graph, ref_backend = True, "torch-cuda"
-        fe, fg = max(3, args.frames // 4), max(5, args.frames)
-        out["device"] = torch.cuda.get_device_name(0)
-        out["cuda"] = torch.version.cuda
-    torch.manual_seed(0)
-    out = dict(environment=run_record("bench.torch_baseline", argv, torch=out["device"]), **out)
-    out["size"] = size
-    out["frames"] = dict(eager=fe, graph=fg if use_graph else 0, warmup=2)
-    log(f"torch baseline on {out['device']} (torch {torch.__version__}): "
-        f"{size['volume']}^3, {size['pixels']}x{size['pixels']}, {size['slices']} slices, "
-        f"light buffer {size['light_buffer']}")
-    rows = run(torch, device, size["volume"], size["pixels"], size["slices"],
-               size["light_buffer"], fe, fg, use_graph, ref_backend, log)
-    out["rows"] = rows
-    log(table(rows))
-    path = write_text_atomic(os.path.join(args.out, "torch_baseline.json"),
-                             json.dumps(out, indent=2, default=str))
-    log(f"wrote {path}")
+            raise ValueError("no CUDA device for torch (use --small on the cpu)")
+        return dict(device="cuda:0", size=dict(volume=256, pixels=512, slices=512,
+                                               light_buffer=256),
+                    use_graph=True, ref_backend="torch-cuda",
+                    frames=dict(eager=max(3, args.frames // 4), graph=max(5, args.frames),
+                                warmup=2))
+
+    def devices(self, args):
+        import torch
+        if args.small or not torch.cuda.is_available():
+            return {"torch": "cpu"}
+        return {"torch": torch.cuda.get_device_name(0), "cuda": torch.version.cuda}
+
+    def cases(self, args):
+        return [Case(m, {"method": m}) for m in METHODS]
+
+    def run(self, case, args):
+        import torch
+        torch.manual_seed(0)
+        st = self.setting(args)
+        size, fr = st["size"], st["frames"]
+        log(f"torch baseline on {st['device']} (torch {torch.__version__}): "
+            f"{size['volume']}^3, {size['pixels']}x{size['pixels']}, {size['slices']} slices, "
+            f"light buffer {size['light_buffer']}")
+        rows = run(torch, st["device"], size["volume"], size["pixels"], size["slices"],
+                   size["light_buffer"], fr["eager"], fr["graph"], st["use_graph"],
+                   st["ref_backend"], log, methods=(case.params["method"],))
+        return [dict(size=size, frames=fr, **r) for r in rows]
+
+    def report(self, rows, args):
+        log(table(rows))
+
+
+STUDY = TorchBaseline()
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main(STUDY))

@@ -12,7 +12,8 @@ from bench import study as bs
 ROOT = Path(__file__).resolve().parents[1]
 #: the standalone scripts that are studies now (python -m bench.<module>)
 STUDIES = ("cpu_reference_bench", "majorant_lookups", "model_energy", "flip_seam",
-           "diagnose_kniss", "rival_bench")
+           "diagnose_kniss", "rival_bench", "gpu_slicer_bench", "gpu_pathtrace_bench",
+           "torch_baseline")
 ENVIRONMENT_KEYS = {"command", "date", "host", "cpu", "git_commit", "versions", "devices"}
 
 
