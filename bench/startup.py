@@ -55,12 +55,14 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     py = sys.executable
     cli = [py, "-m", args.cli]
+    bare_s = median_wall([py, "-c", "pass"], args.repeat)
     numpy_s = median_wall([py, "-c", "import numpy"], args.repeat)
     colour_s = median_wall([py, "-c", "import numpy, colour"], args.repeat)
     help_s = median_wall(cli + ["--help"], args.repeat)
     scenes_s = median_wall(cli + ["scenes"], args.repeat)
     proc_s, own_s, line = render_overhead(cli, args.scene, args.method, args.backend,
                                           args.repeat)
+    print(f"python -c pass      {bare_s:6.2f} s  (the interpreter alone)")
     print(f"import numpy        {numpy_s:6.2f} s")
     print(f"import numpy, colour {colour_s:5.2f} s  (what writing a PNG cost before)")
     print(f"volgi --help        {help_s:6.2f} s  ({help_s / numpy_s:.2f}x import numpy)")
