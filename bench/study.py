@@ -182,10 +182,10 @@ def main(study: Study, argv=None) -> int:
     parser = build_parser(study)
     parser.add_argument("--debug", action="store_true", help="print tracebacks of failed cases")
     args = parser.parse_args(argv)
-    if args.list:
-        print("\n".join(c.key for c in study.cases(args)))
-        return 0
     try:
+        if args.list:
+            print("\n".join(c.key for c in study.cases(args)))
+            return 0
         return run_cases(study, args, argv)
     except BenchBusy as exc:
         print(f"{study.name}: {exc}", file=sys.stderr)

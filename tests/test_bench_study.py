@@ -14,6 +14,9 @@ ROOT = Path(__file__).resolve().parents[1]
 STUDIES = ("cpu_reference_bench", "majorant_lookups", "model_energy", "flip_seam",
            "diagnose_kniss", "rival_bench", "gpu_slicer_bench", "gpu_pathtrace_bench",
            "torch_baseline")
+#: flags a study's case list needs on a machine without CUDA
+LIST_FLAGS = {"gpu_slicer_bench": ["--small"], "gpu_pathtrace_bench": ["--small"],
+              "torch_baseline": ["--small"]}
 ENVIRONMENT_KEYS = {"command", "date", "host", "cpu", "git_commit", "versions", "devices"}
 
 
@@ -96,7 +99,7 @@ def test_the_scripts_are_studies_of_the_harness(module, capsys):
     parser = bs.build_parser(study)
     flags = {a.dest for a in parser._actions}
     assert {"out", "no_resume", "only", "list"} <= flags
-    assert bs.main(study, ["--list"]) == 0
+    assert bs.main(study, ["--list"] + LIST_FLAGS.get(module, [])) == 0
     keys = capsys.readouterr().out.split()
     assert keys and len(keys) == len(set(keys))
 
