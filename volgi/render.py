@@ -5,7 +5,9 @@ prepares the medium, plans the features (:func:`volgi.features.plan_features`)
 and hands the method's entry to the runner its backend family registered
 (:func:`volgi.registry.family_runner`). The backend packages register
 themselves when imported and load their stage code on the first render, so
-rendering on NumPy never loads Warp, and this module imports no backend.
+rendering on NumPy never loads Warp, and this module imports no backend: a
+script of its own imports :mod:`measure` (which imports both) or the backend
+package it renders on first, else :func:`render` says so in one line.
 """
 from __future__ import annotations
 
