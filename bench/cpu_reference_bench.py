@@ -21,6 +21,7 @@ import subprocess
 import sys
 
 from measure.timing import WallClock, backend_sync, benchmark
+from volgi.registry import KNISS, light_buffer_methods
 from volgi.render import render
 from volgi.scene_io import load_scene
 from volgi.scenes import scene_path
@@ -62,7 +63,7 @@ class CpuReference(Study):
     def add_arguments(self, p):
         p.add_argument("--repeat", type=int, default=3)
         p.add_argument("--backends", nargs="+", default=["numpy", "torch"])
-        p.add_argument("--methods", nargs="+", default=["shadowed", "multiple"])
+        p.add_argument("--methods", nargs="+", default=list(light_buffer_methods(KNISS)))
         p.add_argument("--volume", type=int, default=128)
         p.add_argument("--image", type=int, default=256)
         p.add_argument("--slices", type=int, default=256)

@@ -41,6 +41,7 @@ from cpu_reference.phase import phase_eval
 from volgi.camera import camera_frame, camera_rays
 from volgi.features import method_features, plan_features
 from volgi.frame import calc_vectors, light_frame, slice_planes, tap_pattern
+from volgi.registry import KNISS, METHODS, light_buffer_methods
 from volgi.render import render
 
 from measure.metrics import rel_l2
@@ -168,7 +169,7 @@ def render_frame(torch, F, method):
     P, R = F["H"] * F["W"], F["R"]
     dev = F["oh"].device
     vol = F["sigma"]
-    multiple = method == "multiple"
+    multiple = METHODS[method].indirect                 # Kniss's indirect buffer
     C = torch.zeros(P, 3, device=dev)
     Tr = torch.ones(P, 1, device=dev)
     D = torch.ones(1, 1, R, R, device=dev)                            # direct, units of E
@@ -280,11 +281,12 @@ def reference_error(scene, medium, method, ref_backend, img, log) -> dict:
         return dict(rel_l2_vs_reference=None, reference_s=None, reference_error=err)
 
 
-METHODS = ("shadowed", "multiple")
+#: the light buffer it re-implements: Kniss's, with and without its indirect part
+TIMED = light_buffer_methods(KNISS)
 
 
 def run(torch, device, n_vox, pixels, slices, light_buffer, frames_eager, frames_graph,
-        use_graph, ref_backend, log, methods=METHODS):
+        use_graph, ref_backend, log, methods=TIMED):
     cuda = device.startswith("cuda")
     rows = []
     for method in methods:
@@ -303,8 +305,8 @@ def run(torch, device, n_vox, pixels, slices, light_buffer, frames_eager, frames
                    reference_error=ref["reference_error"], setup_s=setup_s,
                    first_frame_s=timed["first_frame_s"], eager_frames_ms=timed["eager_frames_ms"],
                    graph_frames_ms=timed["graph_frames_ms"],
-                   indirect_channels=(F["ch_ind"] if method == "multiple" else None),
-                   taps=(F["K"] if method == "multiple" else None),
+                   indirect_channels=(F["ch_ind"] if METHODS[method].indirect else None),
+                   taps=(F["K"] if METHODS[method].indirect else None),
                    front_to_back=bool(F["front"]), image_mean=float(img.mean()))
         rows.append(row)
         l2, graph_ms, ref_s = row["rel_l2_vs_reference"], row["graph_ms"], row["reference_s"]
@@ -363,7 +365,7 @@ class TorchBaseline(Study):
         return {"torch": torch.cuda.get_device_name(0), "cuda": torch.version.cuda}
 
     def cases(self, args):
-        return [Case(m, {"method": m}) for m in METHODS]
+        return [Case(m, {"method": m}) for m in TIMED]
 
     def run(self, case, args):
         import torch
