@@ -1,4 +1,4 @@
-"""The CPU reference's family runner (``volgi.registry.FAMILY_RUNNERS["cpu"]``).
+"""The CPU reference's family runner (registered by ``cpu_reference/__init__.py``).
 
 :func:`volgi.render.render` resolves a method's ``cpu`` entry (a stage
 function such as :func:`cpu_reference.slicer.render_half_angle`) and hands it

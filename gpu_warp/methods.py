@@ -1,4 +1,4 @@
-"""The Warp backend's family runner (``volgi.registry.FAMILY_RUNNERS["warp"]``)
+"""The Warp backend's family runner (registered by ``gpu_warp/__init__.py``)
 and the cache of slicer renderers.
 
 :func:`volgi.render.render` resolves a method's ``warp`` entry (for example
