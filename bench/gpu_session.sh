@@ -12,13 +12,15 @@
 #   3. carry [.gpu/mitsuba.tar.xz]         : cp .gpu/mitsuba.tar.xz /tmp/gpu/ && echo ok
 #   4. carry [.gpu/part01, .gpu/unpack.sh, .commit] : STEPS="tests slicer torch" bash bench/gpu_session.sh
 #   5. carry [.commit]                     : STEPS="pathtrace rival" bash bench/gpu_session.sh
+#   6. carry [.commit]                     : STEPS="orbit" bash bench/gpu_session.sh
 # Steps: tests (the whole CUDA-parametrised suite), slicer (kernel versions 1-3, every
 # light-buffer method), torch (eager and CUDA-graph baseline), pathtrace (against
 # Mitsuba cuda_ad_rgb, lookups counted in the kernel), rival (fast models against
-# pathtrace+OIDN on CUDA). `bench/gpu_full.sh` is the `volgi bench --full` call.
+# pathtrace+OIDN on CUDA), orbit (60-frame camera orbit, still and moving light:
+# per-frame time, error and flicker). `bench/gpu_full.sh` is the `volgi bench --full` call.
 set -u
 OUT=${OUT:-/tmp/out}
-STEPS=${STEPS:-"tests slicer torch pathtrace rival"}
+STEPS=${STEPS:-"tests slicer torch pathtrace rival orbit"}
 mkdir -p "$OUT"
 if [ ! -d /tmp/gpu/site/warp ]; then source .gpu/unpack.sh || exit 1; fi
 if [ ! -d /tmp/site/colour ]; then
@@ -60,5 +62,11 @@ if step rival; then
   timeout ${T_RIVAL:-240} python3 -m bench.rival_bench --backend warp-cuda --out "$OUT/rival" --repeat 5 \
       2>&1 | tee "$OUT/rival.txt" | tail -30
   ls "$OUT/rival"
+fi
+if step orbit; then
+  echo "== 60-frame orbit, still and moving light"
+  timeout ${T_ORBIT:-300} python3 -m bench.orbit --backend warp-cuda --out "$OUT/orbit" \
+      ${ORBIT_ARGS:---scenes cloud,wax_back --size 128 --frames 60 --ref-spp 1024} \
+      2>&1 | tee "$OUT/orbit.txt" | tail -40
 fi
 echo "== done"

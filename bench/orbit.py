@@ -47,7 +47,7 @@ from volgi.scene_io import load_scene
 from volgi.scenes import builtin_scenes
 from volgi.transfer_functions import prepare_medium
 
-from measure.metrics import noise_rel_l2, rel_l2
+from measure.metrics import noise_debiased, noise_rel_l2, rel_l2
 from measure.reference_cache import DEFAULT_CACHE_DIR, reference_image
 from measure.timing import WallClock, backend_sync
 
@@ -260,11 +260,22 @@ class OrbitBench(Study):
         return [row]
 
     def report(self, rows, args):
+        """Per scene and orbit, the methods fastest first; the errors also with
+        the reference's noise taken out (:func:`noise_debiased`, on the means:
+        0 says "at the floor, not resolved")."""
         out = {}
         for r in sorted(rows, key=lambda r: (r["scene"], r["orbit"], r["per_frame_s"])):
-            out.setdefault(r["scene"], {}).setdefault(r["orbit"], []).append(
-                {k: r[k] for k in ("method", "total_s", "per_frame_s", "rel_l2_mean",
-                                   "flicker_mean", "reused_frames")})
+            line = {k: r[k] for k in ("method", "total_s", "per_frame_s", "steady_s",
+                                      "rel_l2_mean", "flicker_mean", "flicker_floor_mean",
+                                      "reused_frames")}
+            line.update(rel_l2_debiased=noise_debiased(r["rel_l2_mean"], r["ref_noise_mean"]),
+                        flicker_debiased=noise_debiased(r["flicker_mean"],
+                                                        r["flicker_floor_mean"]))
+            out.setdefault(r["scene"], {}).setdefault(r["orbit"], []).append(line)
+            print(f"{r['scene']:9s} {r['orbit']:6s} {r['method']:15s} "
+                  f"{1e3 * r['per_frame_s']:8.1f} ms/frame  rel_l2 {r['rel_l2_mean']:.3f}  "
+                  f"flicker {r['flicker_mean']:.3f} (floor {r['flicker_floor_mean']:.3f})  "
+                  f"reused {r['reused_frames']}/{r['frames']}")
         return out
 
 
