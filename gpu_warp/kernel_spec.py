@@ -239,6 +239,10 @@ class LightKernels:
     own_indirect = False
     #: ``initial_light`` fills every slot (no light pass per slice)
     solved_whole = False
+    #: kernel version 3 of a model solved whole: ``(rd, chunk) ->`` an object
+    #: with ``launch()`` and ``launches`` that fills the slots in its stead
+    #: (None: ``initial_light`` in every version)
+    whole_scan = None
     #: the light before the first slice: direct and indirect buffers
     direct_start = 1.0
     indirect_start = 1.0

@@ -7,7 +7,8 @@ sweep reads them, with the launches of its version:
 - version 2: the light model's ``sweep`` kernel (one thread per texel walks
   every slice) for direct light alone; with an indirect buffer (the blur needs
   neighbours) one ``next_slice`` launch per slice;
-- version 3: the scan of :mod:`gpu_warp.light_scan` for ``D``, then, with an
+- version 3: the scan of :mod:`gpu_warp.light_scan` for ``D`` (a model solved
+  whole: its ``whole_scan``, e.g. :mod:`gpu_warp.two_stream_scan`), then, with an
   indirect buffer, :mod:`gpu_warp.light_fused`'s ``S`` slices per launch for
   ``I``; a frame whose blur reaches past the fused kernel's halo takes
   version 2's per-slice launches (:meth:`LightPass.update` says when the
@@ -33,7 +34,10 @@ class LightPass:
         k = rd.spec
         model = k.light_model
         self.rd, self.scan, self.fused, self.fused_ok = rd, None, None, True
-        if rd.version == 3 and k.light and not model.solved_whole:
+        if rd.version == 3 and k.light and model.solved_whole:
+            # a model solved whole may scan its solve (None: its initial_light)
+            self.scan = model.whole_scan and model.whole_scan(rd, scan_chunk)
+        elif rd.version == 3 and k.light:
             self.scan = LightScan(k, rd.n + 1, rd.Q, rd.device, scan_chunk)
             if k.indirect:                       # the halo for the built scene's blur
                 fc, _ = setup_frame(scene, rd.medium, rd.n)
@@ -60,7 +64,7 @@ class LightPass:
         if not k.light:
             return 0
         if k.light_model.solved_whole:
-            return 1
+            return self.scan.launches if self.scan is not None else 1
         if self._scanned():
             return self.scan.launches + (1 + self.fused.launches if self.fused else 0)
         return 2 + n if k.indirect else 1
@@ -72,7 +76,10 @@ class LightPass:
         if not k.light:
             return
         if model.solved_whole:
-            model.initial_light(rd)
+            if self.scan is not None:
+                self.scan.launch()
+            else:
+                model.initial_light(rd)
             return
         if self._scanned():
             self.scan.launch(rd.fcs, rd.sigma, rd.texels, rd.D)

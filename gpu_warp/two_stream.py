@@ -112,6 +112,37 @@ def make_two_stream_layer(k: KernelSpec):
     return two_stream_layer
 
 
+@wp.func
+def adding_down(U: wp.vec3, Rt: wp.vec3, R: wp.vec3, T: wp.vec3, sc: wp.vec3, back: float):
+    """One slice of the sweep with the light: the flux ``U`` crossing the next
+    boundary with nothing coming back, and the reflectance ``Rt`` of the
+    layers above it (the slice scatters ``sc``, ``back`` of it towards the light)."""
+    U2 = wp.vec3(0.0)
+    Rt2 = wp.vec3(0.0)
+    for c in range(3):
+        inv = 1.0 / wp.max(1.0 - R[c] * Rt[c], MIN_ESCAPE)
+        U2[c] = T[c] * (U[c] + sc[c] * (1.0 - back) + Rt[c] * (sc[c] * back)) * inv
+        Rt2[c] = R[c] + T[c] * T[c] * Rt[c] * inv
+    return U2, Rt2
+
+
+@wp.func
+def adding_up(I: wp.array3d(dtype=float), q: int, i: int, up0: int, F_up: wp.vec3,
+              R: wp.vec3, T: wp.vec3, sc: wp.vec3, back: float):
+    """One slice of the sweep against the light: ``F-`` at slice ``i``'s top
+    from ``F_up`` at its bottom; slot ``i`` of the two flux runs (``U``,
+    ``Rt`` of the first sweep) becomes ``F+ = U + Rt F-`` and ``F-``."""
+    F = wp.vec3(0.0)
+    for c in range(3):
+        Ui = I[i, q, c]
+        Rti = I[up0 + i, q, c]
+        inv = 1.0 / wp.max(1.0 - R[c] * Rti, MIN_ESCAPE)
+        F[c] = (T[c] * F_up[c] + R[c] * (Ui + sc[c] * (1.0 - back)) + sc[c] * back) * inv
+        I[i, q, c] = Ui + Rti * F[c]
+        I[up0 + i, q, c] = F[c]
+    return F
+
+
 @build_once
 def make_solve_two_stream(k: KernelSpec):
     """Build ``solve_two_stream`` (:func:`cpu_reference.two_stream.solve_two_stream`
@@ -145,11 +176,7 @@ def make_solve_two_stream(k: KernelSpec):
                 store(D, i, q, c, Dv[c])
             if i < n:
                 alpha, alpha_p, R, T, sc = layer(fc, mp, sigma, medium, tex, q, i, Dp)
-                for c in range(3):
-                    inv = 1.0 / wp.max(1.0 - R[c] * Rt[c], MIN_ESCAPE)
-                    U[c] = T[c] * (U[c] + sc[c] * (1.0 - mp.back)
-                                   + Rt[c] * (sc[c] * mp.back)) * inv
-                    Rt[c] = R[c] + T[c] * T[c] * Rt[c] * inv
+                U, Rt = adding_down(U, Rt, R, T, sc, mp.back)
                 Dp = wp.cw_mul(Dp, wp.vec3(1.0) - alpha_p)
                 Dv = wp.cw_mul(Dv, wp.vec3(1.0) - alpha)
         for c in range(3):
@@ -163,14 +190,7 @@ def make_solve_two_stream(k: KernelSpec):
             if wp.static(CH == 3):
                 Dvi = wp.vec3(float(D[i, q, 0]), float(D[i, q, 1]), float(D[i, q, 2]))
             alpha, alpha_p, R, T, sc = layer(fc, mp, sigma, medium, tex, q, i, Dpi + Dvi)
-            for c in range(3):
-                Ui = float(I[i, q, c])
-                Rti = float(I[up0 + i, q, c])
-                inv = 1.0 / wp.max(1.0 - R[c] * Rti, MIN_ESCAPE)
-                F_up[c] = (T[c] * F_up[c] + R[c] * (Ui + sc[c] * (1.0 - mp.back))
-                           + sc[c] * mp.back) * inv
-                store(I, i, q, c, Ui + Rti * F_up[c])
-                store(I, up0 + i, q, c, F_up[c])
+            F_up = adding_up(I, q, i, up0, F_up, R, T, sc, mp.back)
 
     return solve_two_stream
 
@@ -237,6 +257,13 @@ class TwoStreamLight(LightKernels):
     next_slice = None                 # solved whole by initial_light
     sweep = light_step = indirect_step = None
 
+    @staticmethod
+    def whole_scan(rd, chunk=None):
+        """Kernel version 3: the solve as chunked scans (:mod:`gpu_warp.two_stream_scan`,
+        which builds on this file's stages)."""
+        from .two_stream_scan import TwoStreamScan
+        return TwoStreamScan(rd, chunk)
+
     @classmethod
     def slots(cls, k: KernelSpec, n: int, version: int, shape: tuple) -> LightSlots:
         """Every slice's slot whatever the version: the direct light, and three
@@ -274,7 +301,16 @@ class TwoStreamLight(LightKernels):
     def light_cost(rd, version: int, lb: int):
         """D, the peak and two fluxes per slot, written and read once; the
         fluxes' slots also carry U and Rt between the solve's two sweeps (one
-        more write and read); one launch."""
+        more write and read); one launch. Version 3's scan
+        (:class:`gpu_warp.two_stream_scan.TwoStreamScan`): with more than one
+        chunk the second sweep reads the first's slots twice (its totals, then
+        the chunk again) and the chunk totals are written and read once; its
+        launches."""
         if not rd.spec.light:
             return 0, 0
-        return rd.Q * (rd.CH + 9 + 6) * lb * (rd.n + 1) * 2, 1
+        base = rd.Q * (rd.CH + 9 + 6) * lb * (rd.n + 1) * 2
+        scan = rd.light_pass.scan if version == 3 and rd.light_pass is not None else None
+        if scan is None:
+            return base, 1
+        again = rd.Q * (rd.CH + 9) * lb * (rd.n + 1) if scan.C > 1 else 0
+        return base + again + scan.totals_bytes(), scan.launches
