@@ -184,7 +184,9 @@ def configs(method, versions):
 
 
 def run_suite(wp, device, n_vox, pixels, slices, light_buffer, frames, ref_backend, ref_frames,
-              versions=(1, 2, 3), log=print, methods=METHODS, rates=None):
+              versions=(1, 2, 3), log=print, methods=METHODS, rates=None, scan_chunk=None):
+    """``scan_chunk``: slices per chunk of version 3's scans (None: fill the
+    card on CUDA, one chunk on the cpu device)."""
     rates = rates or measure_rates(wp, device, log)
     rows = []
     for method in methods:
@@ -201,7 +203,8 @@ def run_suite(wp, device, n_vox, pixels, slices, light_buffer, frames, ref_backe
             log(f"reference {method} on {ref_backend} failed: {ref_err}")
         for version, sampler, precision, fuse in configs(method, versions):
             sc = scene.with_render(sampler=sampler, precision=precision)
-            rd = HalfAngleRenderer(sc, medium, method, device, feats, version=version, fuse=fuse)
+            rd = HalfAngleRenderer(sc, medium, method, device, feats, version=version, fuse=fuse,
+                                   scan_chunk=scan_chunk)
             img, comp_s, ms = time_renderer(wp, rd, sc, frames, device)
             light_ms = time_light_pass(wp, rd, frames, device)
             byts, floor_bw, launches, floor_launch = floors(rd, n_vox, version, rates)
@@ -249,6 +252,9 @@ def main(argv=None):
     ap.add_argument("--frames", type=int, default=50)
     ap.add_argument("--versions", default="1,2,3", help="kernel versions to time, e.g. 2,3")
     ap.add_argument("--methods", default=",".join(METHODS), help="methods, comma-separated")
+    ap.add_argument("--scan-chunk", type=int, default=None,
+                    help="slices per chunk of version 3's scans (default: fill the card on "
+                         "CUDA, one chunk on the cpu device)")
     args = ap.parse_args(argv)
     wp = init_warp()
     cuda = wp.is_cuda_available()
@@ -263,13 +269,14 @@ def main(argv=None):
         runs["small_cpu"] = dict(size=dict(volume=32, pixels=32, slices=32, light_buffer=32),
                                  rows=run_suite(wp, "cpu", 32, 32, 32, 32,
                                                 max(3, min(args.frames, 5)), "numpy", 1,
-                                                versions, methods=methods, rates=rates["cpu"]))
+                                                versions, methods=methods, rates=rates["cpu"],
+                                                scan_chunk=args.scan_chunk))
     elif cuda:
         rates["cuda:0"] = measure_rates(wp, "cuda:0")
         runs["cuda"] = dict(size=dict(volume=256, pixels=512, slices=512, light_buffer=256),
                             rows=run_suite(wp, "cuda:0", 256, 512, 512, 256, max(args.frames, 50),
                                            ref_backend, 3, versions, methods=methods,
-                                           rates=rates["cuda:0"]))
+                                           rates=rates["cuda:0"], scan_chunk=args.scan_chunk))
     if args.cpu:
         rates.setdefault("cpu", measure_rates(wp, "cpu"))
         runs["warp_cpu_vs_numpy"] = dict(

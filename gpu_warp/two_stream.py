@@ -80,8 +80,9 @@ def layer_terms(sigma_t: float, albedo: float, ds: float, one_minus_g: float, c_
 @build_once
 def make_two_stream_layer(k: KernelSpec):
     """Build ``two_stream_layer``: slice ``i`` of texel ``q``'s light ray (zero
-    medium outside the box): its true and delta-scaled opacity, and per
-    channel ``R``, ``T`` and the scattering of the light ``Dp`` reaching it."""
+    medium outside the box): its true and delta-scaled opacity, per channel
+    ``R``, ``T`` and the scattering of the light ``Dp`` reaching it
+    (``albedo' Dp alpha'``), and the delta-scaled albedo."""
     sample_albedo = make_sample_albedo(k.het_albedo)
 
     @wp.func
@@ -107,7 +108,7 @@ def make_two_stream_layer(k: KernelSpec):
             T[c] = t
         alpha_p = opacity3(sig_p * ds)
         scattered = wp.cw_mul(wp.cw_mul(alb_p, Dp), alpha_p)
-        return opacity3(sig * ds), alpha_p, R, T, scattered
+        return opacity3(sig * ds), alpha_p, R, T, scattered, alb_p
 
     return two_stream_layer
 
@@ -175,7 +176,7 @@ def make_solve_two_stream(k: KernelSpec):
             for c in range(wp.static(CH)):
                 store(D, i, q, c, Dv[c])
             if i < n:
-                alpha, alpha_p, R, T, sc = layer(fc, mp, sigma, medium, tex, q, i, Dp)
+                alpha, alpha_p, R, T, sc, alb_p = layer(fc, mp, sigma, medium, tex, q, i, Dp)
                 U, Rt = adding_down(U, Rt, R, T, sc, mp.back)
                 Dp = wp.cw_mul(Dp, wp.vec3(1.0) - alpha_p)
                 Dv = wp.cw_mul(Dv, wp.vec3(1.0) - alpha)
@@ -189,7 +190,8 @@ def make_solve_two_stream(k: KernelSpec):
             Dvi = wp.vec3(float(D[i, q, 0]))
             if wp.static(CH == 3):
                 Dvi = wp.vec3(float(D[i, q, 0]), float(D[i, q, 1]), float(D[i, q, 2]))
-            alpha, alpha_p, R, T, sc = layer(fc, mp, sigma, medium, tex, q, i, Dpi + Dvi)
+            alpha, alpha_p, R, T, sc, alb_p = layer(fc, mp, sigma, medium, tex, q, i,
+                                                    Dpi + Dvi)
             F_up = adding_up(I, q, i, up0, F_up, R, T, sc, mp.back)
 
     return solve_two_stream
@@ -302,15 +304,13 @@ class TwoStreamLight(LightKernels):
         """D, the peak and two fluxes per slot, written and read once; the
         fluxes' slots also carry U and Rt between the solve's two sweeps (one
         more write and read); one launch. Version 3's scan
-        (:class:`gpu_warp.two_stream_scan.TwoStreamScan`): with more than one
-        chunk the second sweep reads the first's slots twice (its totals, then
-        the chunk again) and the chunk totals are written and read once; its
-        launches."""
+        (:class:`gpu_warp.two_stream_scan.TwoStreamScan`) moves the same slots
+        and, with more than one chunk, its chunk totals (written and read once);
+        its launches."""
         if not rd.spec.light:
             return 0, 0
         base = rd.Q * (rd.CH + 9 + 6) * lb * (rd.n + 1) * 2
         scan = rd.light_pass.scan if version == 3 and rd.light_pass is not None else None
         if scan is None:
             return base, 1
-        again = rd.Q * (rd.CH + 9) * lb * (rd.n + 1) if scan.C > 1 else 0
-        return base + again + scan.totals_bytes(), scan.launches
+        return base + scan.totals_bytes(), scan.launches

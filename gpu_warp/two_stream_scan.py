@@ -5,7 +5,7 @@ a sweep with the light, ``(U, Rt) <- adding_down(U, Rt; layer i)``, and one
 against it, ``F- <- adding_up(F-; layer i, U_i, Rt_i)``, ``N`` dependent steps
 each, ``R*R`` threads (latency-bound). Both sweeps are folds of associative
 operators, so each ray's slots are cut into chunks of ``L`` slices as
-:mod:`gpu_warp.light_scan` cuts the direct light's, in four ``C x Q`` launches:
+:mod:`gpu_warp.light_scan` cuts the direct light's, in three ``C x Q`` launches:
 
 1. ``down_totals_kernel``: each chunk as one layer of the adding method, the
    star product of its slices (reflectance from above and below, transmittance,
@@ -15,14 +15,15 @@ operators, so each ray's slots are cut into chunks of ``L`` slices as
 2. ``down_scan_kernel``: the state ``(U, Rt, D', D)`` entering chunk ``c`` (the
    totals of chunks ``0 .. c - 1`` applied in order, their sources scaled by the
    direct light reaching them), then the chunk again with ``adding_down``,
-   writing the slots version 2's first sweep writes;
-3. ``up_totals_kernel``: each chunk of the second sweep, an affine map
-   ``F -> (A F + B) K`` (closed under composition: ``A = T_i K A``, ``B = T_i K B
-   + X_i``, ``K = 1 / (1 - R_i Rt_i)``);
-4. ``up_scan_kernel``: ``F-`` leaving the bottom of chunk ``c`` (the maps of the
+   writing the slots version 2's first sweep writes; on the way, the chunk's map
+   of the second sweep, ``F-(top) = a F-(bottom) + b``, affine maps composed top
+   down (``a <- a T_i / (1 - R_i Rt_i)``, ``b <- b + a X_i / (1 - R_i Rt_i)``), from
+   the ``U_i``, ``Rt_i`` it has just formed: the second sweep's totals need no pass
+   of their own over the light volume;
+3. ``up_scan_kernel``: ``F-`` leaving the bottom of chunk ``c`` (the maps of the
    chunks below it applied to ``F-_N = 0``), then the chunk with ``adding_up``.
 
-With one chunk (``C = 1``, launches 2 and 4 alone, nothing folded) this is
+With one chunk (``C = 1``, launches 2 and 3 alone, nothing folded) this is
 version 2's solve, bit for bit. With more, every slice's ``R``, ``T`` and
 sources are formed as version 2 forms them; only their composition is
 regrouped (the star product is associative in exact arithmetic, also while
@@ -45,8 +46,8 @@ wp = init_warp()
 #: below, transmittance, sources out of the top and out of the bottom,
 #: products of 1 - alpha' and 1 - alpha
 DOWN_FIELDS = 7
-#: vec3 slots of a chunk of the second sweep: A, B, K
-UP_FIELDS = 3
+#: vec3 slots of a chunk of the second sweep: a, b of ``F -> a F + b``
+UP_FIELDS = 2
 
 
 @wp.func
@@ -110,7 +111,7 @@ def make_down_totals_kernel(k: KernelSpec):
         Dp = wp.vec3(1.0)
         Dv = wp.vec3(1.0)
         for i in range(c * chunk, wp.min((c + 1) * chunk, n)):
-            alpha, alpha_p, R, T, sc = layer(fc, mp, sigma, medium, tex, q, i, Dp)
+            alpha, alpha_p, R, T, sc, alb_p = layer(fc, mp, sigma, medium, tex, q, i, Dp)
             Ra, Rb, Tc, Eu, Ed = add_layer(Ra, Rb, Tc, Eu, Ed, R, T, sc, mp.back)
             Dp = wp.cw_mul(Dp, wp.vec3(1.0) - alpha_p)
             Dv = wp.cw_mul(Dv, wp.vec3(1.0) - alpha)
@@ -125,9 +126,25 @@ def make_down_totals_kernel(k: KernelSpec):
     return down_totals_kernel
 
 
+@wp.func
+def up_map(a: wp.vec3, b: wp.vec3, U: wp.vec3, Rt: wp.vec3, R: wp.vec3, T: wp.vec3,
+           sc: wp.vec3, back: float):
+    """The second sweep's map of a chunk, ``F(top) = a F(bottom) + b``, extended
+    by the slice below it (``F -> (T F + X) / (1 - R Rt)``, ``adding_up``'s step)."""
+    a2 = wp.vec3(0.0)
+    b2 = wp.vec3(0.0)
+    for c in range(3):
+        inv = 1.0 / wp.max(1.0 - R[c] * Rt[c], MIN_ESCAPE)
+        X = R[c] * (U[c] + sc[c] * (1.0 - back)) + sc[c] * back
+        b2[c] = b[c] + a[c] * (X * inv)
+        a2[c] = a[c] * T[c] * inv
+    return a2, b2
+
+
 @build_once
 def make_down_scan_kernel(k: KernelSpec):
-    """Build ``down_scan_kernel`` (launch 2): version 2's first sweep, chunk by chunk."""
+    """Build ``down_scan_kernel`` (launch 2): version 2's first sweep, chunk by
+    chunk, and the chunk's map of the second sweep."""
     LDT, CH = k.light_dtype, k.light_channels
     layer = make_two_stream_layer(k)
 
@@ -136,9 +153,12 @@ def make_down_scan_kernel(k: KernelSpec):
                          medium: MediumGrid, tex: LightTexels,
                          models: wp.array(dtype=ModelParams), chunk: int,
                          tot: wp.array3d(dtype=wp.vec3), D: wp.array3d(dtype=LDT),
-                         I: wp.array3d(dtype=float)):
+                         I: wp.array3d(dtype=float), up: wp.array3d(dtype=wp.vec3)):
         """Thread ``(c, q)``: the state entering chunk ``c``, then slots ``c L ..
-        (c + 1) L - 1``: ``D``, the peak ``D' - D``, ``U`` and ``Rt``."""
+        (c + 1) L - 1``: ``D``, the peak ``D' - D``, ``U`` and ``Rt``; and
+        ``F-`` at the chunk's top as ``a F- + b`` of ``F-`` at its bottom, each
+        slice's sources formed from the light read back as the second sweep
+        reads it (``(D' - D) + D``, rounded as stored)."""
         c, q = wp.tid()
         fc = fcs[0]
         mp = models[0]
@@ -153,22 +173,32 @@ def make_down_scan_kernel(k: KernelSpec):
             U, Rt = apply_down(U, Rt, Dp, tot, j, q)
             Dp = wp.cw_mul(Dp, tot[j, q, 5])
             Dv = wp.cw_mul(Dv, tot[j, q, 6])
+        a = wp.vec3(1.0)
+        b = wp.vec3(0.0)
         end = wp.min((c + 1) * chunk, n + 1)
         for i in range(c * chunk, end):
+            pk = Dp - Dv
             for ch in range(3):
                 I[i, q, ch] = U[ch]
                 I[up0 + i, q, ch] = Rt[ch]
-                I[pk0 + i, q, ch] = Dp[ch] - Dv[ch]
+                I[pk0 + i, q, ch] = pk[ch]
             for ch in range(wp.static(CH)):
                 store(D, i, q, ch, Dv[ch])
             if i < n:
-                alpha, alpha_p, R, T, sc = layer(fc, mp, sigma, medium, tex, q, i, Dp)
+                alpha, alpha_p, R, T, sc, alb_p = layer(fc, mp, sigma, medium, tex, q, i, Dp)
+                Dvi = wp.vec3(Dv[0])
+                if wp.static(CH == 3):
+                    Dvi = Dv
+                sc_up = wp.cw_mul(wp.cw_mul(alb_p, pk + Dvi), alpha_p)
+                a, b = up_map(a, b, U, Rt, R, T, sc_up, mp.back)
                 U, Rt = adding_down(U, Rt, R, T, sc, mp.back)
                 Dp = wp.cw_mul(Dp, wp.vec3(1.0) - alpha_p)
                 Dv = wp.cw_mul(Dv, wp.vec3(1.0) - alpha)
         if end == n + 1:
             for ch in range(3):
                 I[up0 + n, q, ch] = 0.0     # nothing comes back from beyond the last slice
+        up[c, q, 0] = a
+        up[c, q, 1] = b
 
     return down_scan_kernel
 
@@ -189,56 +219,15 @@ def make_up_layer(k: KernelSpec):
         Dvi = wp.vec3(float(D[i, q, 0]))
         if wp.static(CH == 3):
             Dvi = wp.vec3(float(D[i, q, 0]), float(D[i, q, 1]), float(D[i, q, 2]))
-        alpha, alpha_p, R, T, sc = layer(fc, mp, sigma, medium, tex, q, i, Dpi + Dvi)
+        alpha, alpha_p, R, T, sc, alb_p = layer(fc, mp, sigma, medium, tex, q, i, Dpi + Dvi)
         return R, T, sc
 
     return up_layer
 
 
 @build_once
-def make_up_totals_kernel(k: KernelSpec):
-    """Build ``up_totals_kernel`` (launch 3)."""
-    LDT = k.light_dtype
-    up_layer = make_up_layer(k)
-
-    @wp.kernel(enable_backward=False, module="unique")
-    def up_totals_kernel(fcs: wp.array(dtype=FrameConsts), sigma: k.sigma_type,
-                         medium: MediumGrid, tex: LightTexels,
-                         models: wp.array(dtype=ModelParams), chunk: int,
-                         D: wp.array3d(dtype=LDT), I: wp.array3d(dtype=float),
-                         tot: wp.array3d(dtype=wp.vec3)):
-        """Thread ``(c, q)``: ``F-`` at the top of chunk ``c`` as ``(A F + B) K``
-        of ``F-`` at its bottom."""
-        c, q = wp.tid()
-        fc = fcs[0]
-        mp = models[0]
-        n = D.shape[0] - 1
-        up0 = n + 1
-        A = wp.vec3(1.0)
-        B = wp.vec3(0.0)
-        K = wp.vec3(1.0)
-        lo = c * chunk
-        hi = wp.min((c + 1) * chunk, n)
-        for j in range(hi - lo):
-            i = hi - 1 - j
-            R, T, sc = up_layer(fc, mp, sigma, medium, tex, q, i, D, I)
-            for ch in range(3):
-                Rti = I[up0 + i, q, ch]
-                X = R[ch] * (I[i, q, ch] + sc[ch] * (1.0 - mp.back)) + sc[ch] * mp.back
-                tk = T[ch] * K[ch]
-                A[ch] = tk * A[ch]
-                B[ch] = tk * B[ch] + X
-                K[ch] = 1.0 / wp.max(1.0 - R[ch] * Rti, MIN_ESCAPE)
-        tot[c, q, 0] = A
-        tot[c, q, 1] = B
-        tot[c, q, 2] = K
-
-    return up_totals_kernel
-
-
-@build_once
 def make_up_scan_kernel(k: KernelSpec):
-    """Build ``up_scan_kernel`` (launch 4): version 2's second sweep, chunk by chunk."""
+    """Build ``up_scan_kernel`` (launch 3): version 2's second sweep, chunk by chunk."""
     LDT = k.light_dtype
     up_layer = make_up_layer(k)
 
@@ -257,7 +246,7 @@ def make_up_scan_kernel(k: KernelSpec):
         F = wp.vec3(0.0)
         for jj in range(n_chunk - 1 - c):
             j = n_chunk - 1 - jj
-            F = wp.cw_mul(wp.cw_mul(tot[j, q, 0], F) + tot[j, q, 1], tot[j, q, 2])
+            F = wp.cw_mul(tot[j, q, 0], F) + tot[j, q, 1]
         lo = c * chunk
         hi = wp.min((c + 1) * chunk, n)
         for j in range(hi - lo):
@@ -283,13 +272,13 @@ class TwoStreamScan:
         z = lambda *s: wp.zeros(s, dtype=wp.vec3, device=rd.device)  # noqa: E731
         folded = self.C > 1
         self.down = z(self.C, rd.Q, DOWN_FIELDS) if folded else z(1, 1, DOWN_FIELDS)
-        self.up = z(self.C, rd.Q, UP_FIELDS) if folded else z(1, 1, UP_FIELDS)
+        self.up = z(self.C, rd.Q, UP_FIELDS) if folded else z(1, rd.Q, UP_FIELDS)
         self.kernels = (make_down_totals_kernel(k), make_down_scan_kernel(k),
-                        make_up_totals_kernel(k), make_up_scan_kernel(k))
+                        make_up_scan_kernel(k))
 
     @property
     def launches(self) -> int:
-        return 4 if self.C > 1 else 2      # one chunk: no totals, version 2's two sweeps
+        return 3 if self.C > 1 else 2      # one chunk: no totals, version 2's two sweeps
 
     def totals_bytes(self) -> int:
         """Bytes of the chunk totals, written once and read once (lower bound)."""
@@ -297,13 +286,12 @@ class TwoStreamScan:
 
     def launch(self):
         rd = self.rd
-        d_tot, d_scan, u_tot, u_scan = self.kernels
+        d_tot, d_scan, u_scan = self.kernels
         base = [rd.fcs, rd.sigma, rd.grid, rd.texels, rd.models]
         dim, dev = (self.C, rd.Q), rd.device
         if self.C > 1:
             wp.launch(d_tot, dim=dim, device=dev, inputs=base + [rd.n, self.chunk, self.down])
-        wp.launch(d_scan, dim=dim, device=dev, inputs=base + [self.chunk, self.down, rd.D, rd.I])
-        if self.C > 1:
-            wp.launch(u_tot, dim=dim, device=dev, inputs=base + [self.chunk, rd.D, rd.I, self.up])
+        wp.launch(d_scan, dim=dim, device=dev,
+                  inputs=base + [self.chunk, self.down, rd.D, rd.I, self.up])
         wp.launch(u_scan, dim=dim, device=dev,
                   inputs=base + [self.chunk, self.C, self.up, rd.D, rd.I])

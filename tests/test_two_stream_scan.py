@@ -5,7 +5,7 @@ solve, on every Warp device (small sizes: 24^3, 24^2 light buffer, 16 slices).
 What is compared: the direct light ``D`` of every slot and the three runs of
 ``I`` (``F+``, ``F-``, the forward peak), and the image.
 
-- **One chunk** (``C = 1``): the scan's launches 2 and 4 alone, each the
+- **One chunk** (``C = 1``): the scan's launches 2 and 3 alone, each the
   version-2 sweep with nothing folded in: bit for bit on the cpu device.
 - **One slice per chunk** cannot be bit for bit: a chunk total applied to the
   first sweep's state is the star product ``U' = D' Ed + T (U + Rt D' Eu) /
@@ -135,7 +135,7 @@ def test_chunked_scan_within_derived_bound(device, name, chunk):
     _, _, r32, _ = reference(name)
     rd2, rd3, img2, img3 = renderers(scene, medium, device, chunk=chunk)
     assert rd3.light_pass.scan.C == -(-(SLICES + 1) // chunk)
-    assert rd3.light_pass.launches() == 4
+    assert rd3.light_pass.launches() == 3
     check_within_bounds(rd2, rd3, SLICES)
     if chunk == 1 and device == "cpu":
         for i in (0, 3):
