@@ -28,9 +28,11 @@ to its carried state is non-expansive for physical layers (``R + T <= 1``,
 ``T^2 / (1 - R Rt)^2 <= 1``, since ``T <= 1 - R <= 1 - R Rt``; the second sweep's
 gain ``T / (1 - R Rt)`` too; a chunk total is a physical layer, so the same
 holds for it. An error made at one step is therefore not amplified later, and
-each step makes at most ``K_STEP = 10`` roundings (the products and sums of the
-step, ``R Rt``, ``1 - R Rt`` and its reciprocal) of relative size ``u`` on terms
-within the flux scale. A slot's value passes through at most ``2 N`` steps per
+each step makes at most ``K_STEP = 12`` roundings on the way to any output (the
+step's products and sums, 8 in ``adding_down``'s ``U`` and 9 in the star product's
+``Eu``, and ``R Rt``, ``1 - R Rt`` and its reciprocal) of relative size ``u`` on
+terms within the flux scale. The scan forms the second sweep's sources from the
+light read back as version 2 reads it, so the per-slice terms are the same floats. A slot's value passes through at most ``2 N`` steps per
 sweep (its chunk's total, the totals applied, the chunk again) and two sweeps,
 so each version is within ``gamma_{4 K_STEP N}`` of the flux scale of the exact
 value and the two within ``2 gamma_{4 K_STEP N} max|F|`` (:func:`flux_bound`).
@@ -53,7 +55,7 @@ from tests.test_calibration import TWO_STREAM_PHYSICAL
 from tests.test_warp_slicer import DEVICES, SLICES, _scene, cloud, reference, tolerance
 
 U32 = 2.0 ** -24
-K_STEP = 10
+K_STEP = 12
 CASES = ["two_stream_hg_chromatic_surface", "two_stream_schlick_albedo_ambient"]
 
 
