@@ -98,6 +98,14 @@ class NotDone(CheckFailed):
                          hint=f"fill in {function} in its starter file, then check again")
 
 
+def error_text(e: BaseException) -> str:
+    """An exception's whole message (Warp's compile errors carry the reason on
+    their last lines), its lines kept, indented under the check's line."""
+    text = str(e).strip() or type(e).__name__
+    lines = [ln.rstrip() for ln in text.splitlines() if ln.strip()]
+    return "\n    ".join(lines)
+
+
 # --- exact numbers --------------------------------------------------------------
 
 
@@ -159,7 +167,7 @@ def call(check: str, case: str, fn: Callable, *args, inputs: Optional[dict] = No
         raise
     except Exception as e:  # the student's bug, reported as the case it broke
         raise CheckFailed(check, case, inputs=inputs, hint=hint,
-                          detail=f"raised {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
+                          detail=f"raised {type(e).__name__}: {error_text(e)}"
                           ) from e
 
 

@@ -12,8 +12,9 @@ Files:
   exercise (signature, docstring, TODO);
 - ``lessons/notebooks/NN_*.py``: the lesson itself, a percent-cell script
   (jupytext opens it as a notebook), also copied by ``start``;
-- ``lessons/solutions/lessonNN/*.py``: worked answers, the same file names;
-  no lesson module imports them.
+- worked answers are kept with the test suite, out of the package and out of
+  a student's reach; a check refuses a function that is not the student's own
+  (:mod:`lessons.provenance`).
 """
 from __future__ import annotations
 
@@ -26,7 +27,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
 
-from .checking import CheckFailed, NotDone, Passed
+from .checking import CheckFailed, NotDone, Passed, error_text
+from .provenance import refusal
 
 ROOT = Path(__file__).resolve().parent
 
@@ -121,11 +123,6 @@ def starters_dir(number) -> Path:
     return ROOT / "starters" / lesson(number).folder
 
 
-def solutions_dir(number) -> Path:
-    """The worked answers of a lesson (for the tests and for teachers)."""
-    return ROOT / "solutions" / lesson(number).folder
-
-
 def notebook_path(number) -> Path:
     return ROOT / "notebooks" / lesson(number).notebook
 
@@ -189,8 +186,8 @@ def load_file(path: Path) -> LoadedFile:
         del sys.modules[name]
         line = getattr(e, "lineno", None)
         where = f" (line {line})" if line else ""
-        msg = str(e).splitlines()[0] if str(e) else ""
-        return LoadedFile(path, error=f"{path.name} does not load: {type(e).__name__}{where}: {msg}")
+        return LoadedFile(path, error=f"{path.name} does not load: {type(e).__name__}{where}: "
+                          f"{error_text(e)}")
     return LoadedFile(path, vars(module))
 
 
@@ -224,6 +221,20 @@ def load_functions(number, directory) -> tuple[dict, dict]:
     return functions, problems
 
 
+def refusals(number, folder, functions: dict) -> dict:
+    """Name -> why that function is not the student's own (see
+    :mod:`lessons.provenance`); the helpers the starter files import are allowed."""
+    starters = [load_file(starters_dir(number) / f) for f in lesson(number).files]
+    allowed = [v for s in starters if s.namespace for k, v in s.namespace.items()
+               if callable(v) and s.namespace.get("__name__") != getattr(v, "__module__", None)]
+    out = {}
+    for name, fn in functions.items():
+        why = refusal(name, fn, folder, allowed)
+        if why:
+            out[name] = why
+    return out
+
+
 def checks_of(number):
     """The lesson's ``CHECKS`` table (imports its checker module)."""
     return importlib.import_module(lesson(number).module).CHECKS
@@ -241,13 +252,14 @@ def run_checks(number, directory=None, functions: Optional[dict] = None) -> list
     (name -> callable). Returns one :class:`Passed` or :class:`CheckFailed`
     per check, in the lesson's order; nothing is raised for a student's bug.
     """
-    problems = {}
+    problems, refused = {}, {}
     if functions is None:
         folder = Path(directory)
         if not folder.is_dir():
             raise FileNotFoundError(f"{folder}: no such folder (make it with "
                                     f"`volgi lesson start {lesson(number).number} {folder}`)")
         functions, problems = load_functions(number, folder)
+        refused = refusals(number, folder, functions)
     outcomes = []
     for check, names in checks_of(number):
         label = check_name(check)
@@ -257,6 +269,10 @@ def run_checks(number, directory=None, functions: Optional[dict] = None) -> list
                 f"no function named {', '.join(missing)} in the lesson's files"
             outcomes.append(CheckFailed(label, f"needs {', '.join(missing)}", detail=why))
             continue
+        own = [refused[n] for n in names if n in refused]
+        if own:
+            outcomes.append(CheckFailed(label, "not your own code", detail=own[0]))
+            continue
         try:
             outcomes.append(check(*(functions[n] for n in names)))
         except CheckFailed as e:
@@ -264,9 +280,8 @@ def run_checks(number, directory=None, functions: Optional[dict] = None) -> list
         except NotImplementedError as e:   # raised deep inside the renderer
             outcomes.append(NotDone(label, str(e) if str(e) in names else " / ".join(names)))
         except Exception as e:  # a student's function failing deep inside the renderer
-            msg = str(e).splitlines()[0] if str(e) else ""
             outcomes.append(CheckFailed(label, "while running your functions",
-                                        detail=f"raised {type(e).__name__}: {msg}"))
+                                        detail=f"raised {type(e).__name__}: {error_text(e)}"))
     return outcomes
 
 

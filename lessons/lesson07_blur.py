@@ -21,7 +21,7 @@ import cpu_reference.light_buffer as _light_buffer
 import cpu_reference.sampling as _sampling
 from volgi.render import render
 
-from .checking import EPS32, EPS64, CheckFailed, Passed, Tolerance, call, compare, exact, \
+from .checking import EPS32, CheckFailed, Passed, Tolerance, call, compare, exact, \
     matches, require
 from .plumbing import student_stages
 from .scenes import blob
@@ -30,6 +30,8 @@ __all__ = ["CHECKS", "check_tap_pattern", "check_blur_radius", "check_blur", "ch
            "bilinear_lookup", "blur_from"]
 
 F32 = np.float32
+#: what a float32 pattern's rounding may add to a bound on r or r^2 (a few roundings)
+PATTERN_SLACK = 8 * EPS32
 
 
 def bilinear_lookup(I, tu, tv):
@@ -50,7 +52,10 @@ def check_tap_pattern(tap_pattern) -> Passed:
 
     Bounds: a pattern even in area has, for every radius ``r``, the share of
     its taps within ``r`` equal to ``r^2`` to within one tap (``1 / K``), and a
-    centroid within ``1 / K`` of the centre (a Vogel spiral: half of each)."""
+    centroid within ``1 / K`` of the centre (a Vogel spiral: half of each).
+    A pattern in float32 may sit on those bounds (two antipodal taps at
+    ``r^2 = 1/2``): each bound allows the offsets' float32 rounding,
+    :data:`PATTERN_SLACK`."""
     worst = 0.0
     for K in (1, 2, 3, 8, 16, 64):
         case = f"K = {K}"
@@ -58,7 +63,7 @@ def check_tap_pattern(tap_pattern) -> Passed:
         require("tap_pattern", case, p.shape == (K, 2), f"shape {p.shape}, expected ({K}, 2)")
         require("tap_pattern", case, bool(np.all(np.isfinite(p))), "non-finite offsets")
         r = np.hypot(p[:, 0], p[:, 1])
-        require("tap_pattern", case, bool(np.all(r <= 1 + 1e-12)),
+        require("tap_pattern", case, bool(np.all(r <= 1 + PATTERN_SLACK)),
                 f"a tap at radius {exact(r.max())}, outside the unit disk",
                 hint="the pattern lives in the unit disk; the blur scales it by its radius")
         if K == 1:
@@ -68,7 +73,7 @@ def check_tap_pattern(tap_pattern) -> Passed:
         rs = np.sort(r)
         share = np.arange(1, K + 1) / K
         D = float(max(np.max(np.abs(share - rs ** 2)), np.max(np.abs(share - 1 / K - rs ** 2))))
-        if D > 1 / K + 1e-12:
+        if D > 1 / K + PATTERN_SLACK:
             lin = np.allclose(rs, np.linspace(rs[0], rs[-1], K), atol=1e-9) and rs[-1] > 0.9
             raise CheckFailed("tap_pattern", case, output="largest gap between the share of taps "
                               "within r and r^2", got=exact(D), expected=f"<= {exact(1 / K)}",
@@ -77,8 +82,8 @@ def check_tap_pattern(tap_pattern) -> Passed:
                               "radii spaced evenly crowd the centre: the area within r grows as "
                               "r^2" if lin else "cover the disk evenly in area")
         c = float(np.hypot(*p.mean(axis=0)))
-        require("tap_pattern", case, c <= 1 / K + 1e-12, f"the taps' centroid is {exact(c)} from "
-                f"the centre (allowed {exact(1 / K)})",
+        require("tap_pattern", case, c <= 1 / K + PATTERN_SLACK, f"the taps' centroid is "
+                f"{exact(c)} from the centre (allowed {exact(1 / K)})",
                 hint="a lopsided pattern shifts the light sideways: balance the angles")
         worst = max(worst, D * K)
     return Passed("tap_pattern", f"even in area to within {worst:.2g} taps (allowed 1), centred, "
@@ -87,10 +92,14 @@ def check_tap_pattern(tap_pattern) -> Passed:
 
 def check_blur_radius(blur_radius_texels, seed: int = 0) -> Passed:
     """``blur_radius_texels(ds_light, cone_angle_deg, texel_size)``: the disk of a
-    cone of half angle ``cone`` after a slice, in texels. Tolerance: ``tan`` and
-    two products/divisions in float64, ``8 EPS64``."""
+    cone of half angle ``cone`` after a slice, in texels.
+
+    Precision asked for: float32, like every buffer of the renderer (a radius
+    is a fraction of a texel, and float64 adds nothing a GPU could use). A tan,
+    a product and a quotient, each rounded in float32, plus the inputs'
+    rounding to float32: ``8 EPS32``. A float64 answer passes too."""
     rng = np.random.default_rng(seed)
-    tol = Tolerance(rtol=8 * EPS64, why="float64 roundings")
+    tol = Tolerance(rtol=8 * EPS32, why="float32 roundings of the tan, the product and quotient")
     worst = 0.0
     for k in range(50):
         ds, cone, du = float(rng.uniform(1e-3, 0.2)), float(rng.uniform(1, 60)), float(
@@ -99,19 +108,29 @@ def check_blur_radius(blur_radius_texels, seed: int = 0) -> Passed:
         case = f"random slice {k}"
         got = call("blur_radius_texels", case, blur_radius_texels, ds, cone, du, inputs=inputs)
         want = ds * math.tan(math.radians(cone)) / du
-
-        def hint(idx, g, w, ds=ds, cone=cone, du=du):
-            if matches(g, ds * math.tan(cone) / du, 1e-9):
-                return "math.tan takes radians"
-            if matches(g, ds * math.tan(math.radians(cone / 2)) / du, 1e-9):
-                return "the cone angle is already the half angle"
-            if matches(g, ds * math.tan(math.radians(cone)) * du, 1e-9):
-                return "a radius in texels is a world length divided by the texel's size"
-            return None
         comp = compare("blur_radius_texels", case, "radius", np.float64(got), np.float64(want), tol,
-                       inputs_at=lambda idx, inputs=inputs: inputs, hint=hint)
+                       inputs_at=lambda idx, inputs=inputs: inputs,
+                       hint=lambda idx, g, w, a=(ds, cone, du): _radius_hint(g, *a))
         worst = max(worst, comp.largest)
-    return Passed("blur_radius_texels", f"largest relative error {worst:.2g} over 50 slices", worst)
+    return Passed("blur_radius_texels", f"largest relative error {worst:.2g} (allowed "
+                  f"{tol.describe()}, float32) over 50 slices", worst)
+
+
+def _radius_hint(g, ds, cone, du):
+    """The mistake a wrong radius matches (at float32's precision)."""
+    rad, m = math.radians(cone), lambda v: matches(g, v, 1e-5)
+    if m(ds * math.tan(cone) / du):
+        return "math.tan takes radians"
+    if m(ds * math.tan(math.radians(cone / 2)) / du):
+        return "the cone angle is already the half angle"
+    if m(ds * math.tan(rad) * du):
+        return "a radius in texels is a world length divided by the texel's size"
+    if m(ds * math.tan(rad)):
+        return ("that is the radius in world units; the blur reads the buffer in texels: "
+                "divide by the texel's size")
+    if m(ds * math.sin(rad) / du) or m(ds * math.cos(rad) / du):
+        return "the sideways drift over a path ds at angle cone is ds tan(cone), not sin or cos"
+    return "the radius is the sideways drift of light at the cone's half angle after one slice"
 
 
 # --- the blur ----------------------------------------------------------------------------------
@@ -147,13 +166,17 @@ def _blur_hint(I, tu, tv, radius, pattern, rotation):
         if np.ndim(rot) != 0 or rot != 0:
             if matches(got, float(_reference_blur(*args, 0.0)[0, idx[1]]), 1e-5):
                 return "the pattern must be rotated by the rotation given (per slice or per texel)"
+            if matches(got, float(_reference_blur(*args, -rot)[0, idx[1]]), 1e-5):
+                return ("the pattern turned clockwise: a positive rotation turns it "
+                        "counter-clockwise, x towards y")
         if matches(got, float(_reference_blur(I, tu[k:k + 1], tv[k:k + 1], 1.0, pattern,
                                               rot)[0, idx[1]]), 1e-5):
             return "scale the unit-disk pattern by the radius (in texels)"
         if matches(got, float(_reference_blur(I, tv[k:k + 1], tu[k:k + 1], radius, pattern,
                                               rot)[0, idx[1]]), 1e-5):
             return "tu is along the buffer's columns (u), tv along its rows (v)"
-        return None
+        return ("compare one tap by hand: the offset rotated, then scaled by the radius, added to "
+                "(tu, tv), looked up with bilinear_lookup, and the taps averaged")
     return hint
 
 

@@ -52,6 +52,32 @@ def test_reference_and_other_correct_forms_pass():
     L.check_render(_sunflower_137, _reference_blur)
 
 
+def _radius_float32(ds, cone, du):
+    """Correct in float32, the precision the lesson asks for (the issue's case:
+    5.84e-08 from the float64 value, refused by the old 1.8e-15)."""
+    f = np.float32
+    return float(f(ds) * np.tan(np.radians(f(cone))) / f(du))
+
+
+def _antipodal_float32(K):
+    """Correct: two antipodal taps at r^2 = 1/2 for K = 2 (exactly on the bound,
+    0.5000000171 after float32 rounding), a float32 Vogel spiral otherwise."""
+    if K == 1:
+        return np.zeros((1, 2), np.float32)
+    if K == 2:
+        r = np.float32(math.sqrt(0.5))
+        return np.array([[r, 0], [-r, 0]], np.float32)
+    return tap_pattern(K).astype(np.float32)
+
+
+def test_float32_answers_accurate_to_float32_pass():
+    assert abs(_radius_float32(0.05, 30.0, 0.01) / (5 * math.tan(math.radians(30))) - 1) > 1e-9
+    L.check_blur_radius(_radius_float32)
+    r2 = np.sort(np.hypot(*_antipodal_float32(2).astype(np.float64).T)) ** 2
+    assert max(np.abs([0.5, 1.0] - r2).max(), np.abs([0.0, 0.5] - r2).max()) > 0.5 + 1e-12
+    L.check_tap_pattern(_antipodal_float32)
+
+
 def _linear_radius(K):
     if K == 1:
         return np.zeros((1, 2))
@@ -89,6 +115,8 @@ WRONG_RADII = [
      "half angle"),
     ("multiplied by the texel", lambda ds, cone, du: ds * math.tan(math.radians(cone)) * du,
      "divided by the texel"),
+    ("in world units", lambda ds, cone, du: ds * math.tan(math.radians(cone)), "world units"),
+    ("sin for tan", lambda ds, cone, du: ds * math.sin(math.radians(cone)) / du, "not sin"),
 ]
 
 
@@ -104,6 +132,8 @@ WRONG_BLURS = [
      "radius"),
     ("u and v swapped", lambda I, tu, tv, r, p, rot=0.0: _reference_blur(I, tv, tu, r, p, rot),
      "columns"),
+    ("rotated clockwise", lambda I, tu, tv, r, p, rot=0.0: _reference_blur(I, tu, tv, r, p, -rot),
+     "clockwise"),
 ]
 
 

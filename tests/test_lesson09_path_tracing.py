@@ -9,7 +9,8 @@ import pytest
 from bench.metrics import pareto_front
 from lessons import lesson09_path_tracing as L
 from lessons.checking import CheckFailed
-from lessons.course import load_functions, solutions_dir
+from lessons.course import load_functions
+from tests.lesson_solutions import solutions_dir
 
 S, _ = load_functions(9, solutions_dir(9))
 

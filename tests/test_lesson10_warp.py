@@ -10,7 +10,8 @@ from gpu_warp.sampling import trilinear
 from gpu_warp.transfer import opacity
 from lessons import lesson10_warp as L
 from lessons.checking import CheckFailed
-from lessons.course import load_functions, solutions_dir
+from lessons.course import load_functions
+from tests.lesson_solutions import solutions_dir
 
 wp = L.wp
 S, _ = load_functions(10, solutions_dir(10))

@@ -13,7 +13,8 @@ import runpy
 import numpy as np
 import pytest
 
-from lessons.course import LESSONS, notebook_path, solutions_dir
+from lessons.course import LESSONS, notebook_path
+from tests.lesson_solutions import solutions_dir
 
 
 def _not_blank(path) -> bool:

@@ -1,7 +1,7 @@
 """The course as a student meets it: ``volgi lesson list|start|check``, the
 starter files, the worked solutions, and what a check prints.
 
-The solutions in ``lessons/solutions/`` must pass every check of their lesson
+The solutions in ``tests/lesson_solutions/`` must pass every check of their lesson
 and the untouched starters must pass none; each lesson's wrong answers are
 kept in ``tests/test_lesson<NN>_*.py``.
 """
@@ -15,8 +15,9 @@ from pathlib import Path
 import pytest
 
 from lessons.checking import CheckFailed, NotDone, Passed
-from lessons.course import (LESSONS, lesson, load_functions, notebook_path, run_checks,
-                            solutions_dir, start, starters_dir)
+from lessons.course import (LESSONS, lesson, load_functions, notebook_path, run_checks, start,
+                            starters_dir)
+from tests.lesson_solutions import solutions_dir
 from volgi.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,9 +70,66 @@ def _imports(path: Path) -> set[str]:
 
 def test_no_lesson_module_imports_the_solutions():
     for path in (ROOT / "lessons").rglob("*.py"):
-        if "solutions" in path.parts:
-            continue
         assert not any("solutions" in m for m in _imports(path)), path
+
+
+def test_the_solutions_are_out_of_a_students_reach(tmp_path, monkeypatch):
+    """Not in the package (nor its package data), not importable from a
+    student's folder, and the course module does not point at them."""
+    import importlib.util
+    import lessons.course
+    monkeypatch.chdir(tmp_path)
+    assert importlib.util.find_spec("lessons.solutions") is None
+    assert not (ROOT / "lessons" / "solutions").exists()
+    assert not hasattr(lessons.course, "solutions_dir")
+    assert "solutions" not in (ROOT / "pyproject.toml").read_text().split("package-data]")[1]
+
+
+def _student_folder(tmp_path, n, files: dict):
+    folder = tmp_path / f"l{n}"
+    start(n, folder)
+    for name, text in files.items():
+        (folder / name).write_text(text)
+    return folder
+
+
+def test_a_starter_that_imports_the_solution_is_refused(tmp_path):
+    folder = _student_folder(tmp_path, 4, {
+        "slice_loop.py": "from tests.lesson_solutions.lesson04.slice_loop import slice_loop\n",
+        "attenuate.py": "from tests.lesson_solutions.lesson04.attenuate import attenuate\n"})
+    outcomes = run_checks(4, folder)
+    assert all(isinstance(o, CheckFailed) and o.case == "not your own code" for o in outcomes)
+    text = str(outcomes[0])
+    assert "attenuate.py" in text and "not from your folder" in text
+    assert str(ROOT) not in text                      # names the file, not where it lives
+    assert len(text.splitlines()) == 2
+
+
+@pytest.mark.parametrize("source", [
+    "from cpu_reference.transfer import opacity\n",
+    "import functools\nfrom cpu_reference.transfer import opacity as _o\n"
+    "opacity = functools.partial(_o)\n",
+    "import functools\nfrom cpu_reference.transfer import opacity as _o\n"
+    "opacity = functools.wraps(_o)(lambda s, ds: _o(s, ds))\n",
+    "import cpu_reference.transfer as T\n\ndef opacity(sigma, ds):\n    return T.opacity(sigma, ds)\n",
+    "from cpu_reference import transfer\n\ndef opacity(sigma, ds):\n"
+    "    f = lambda: transfer.opacity(sigma, ds)\n    return f()\n",
+], ids=["re-export", "partial", "wraps", "module attribute", "nested lambda"])
+def test_the_reference_under_any_wrapper_is_refused(tmp_path, source):
+    folder = _student_folder(tmp_path, 1, {"opacity.py": source})
+    first = run_checks(1, folder)[0]
+    assert isinstance(first, CheckFailed) and first.case == "not your own code", str(first)
+    assert "cpu_reference/transfer.py" in str(first)
+
+
+def test_the_helpers_a_starter_imports_are_allowed(tmp_path):
+    """Lesson 10's kernel calls gpu_warp's trilinear and opacity, as its starter
+    invites; lesson 7's blur calls the lesson's bilinear_lookup."""
+    from lessons.course import refusals
+    for n, names in ((10, ("light_pass_kernel", "light_sweep")), (7, ("blur_light_buffer",))):
+        functions, _ = load_functions(n, solutions_dir(n))
+        refused = refusals(n, solutions_dir(n), functions)
+        assert not [refused[k] for k in names if k in refused]
 
 
 #: where the answers live: a checker reaches them only under private names
