@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import importlib.util
+import os
 import shutil
 import sys
 from dataclasses import dataclass
@@ -29,6 +30,7 @@ from typing import Optional
 
 from .checking import CheckFailed, NotDone, Passed, error_text
 from .provenance import refusal
+from .views import pictures_to
 
 ROOT = Path(__file__).resolve().parent
 
@@ -245,13 +247,30 @@ def check_name(check) -> str:
     return name[len("check_"):] if name.startswith("check_") else name
 
 
-def run_checks(number, directory=None, functions: Optional[dict] = None) -> list:
+def pictures_folder(directory) -> Path:
+    """Where a check's pictures go: ``$VOLGI_LESSON_OUT``, else ``pictures/``
+    in the student's folder (the notebook's choice too)."""
+    env = os.environ.get("VOLGI_LESSON_OUT")
+    return Path(env) if env else Path(directory) / "pictures"
+
+
+def run_checks(number, directory=None, functions: Optional[dict] = None,
+               pictures=None) -> list:
     """Run every check of a lesson on a student's functions.
 
     Give either ``directory`` (a folder made by :func:`start`) or ``functions``
     (name -> callable). Returns one :class:`Passed` or :class:`CheckFailed`
     per check, in the lesson's order; nothing is raised for a student's bug.
+    Render-level checks write ``yours / reference / difference`` into
+    ``pictures`` (default :func:`pictures_folder` of ``directory``).
     """
+    if pictures is None and directory is not None:
+        pictures = pictures_folder(directory)
+    with pictures_to(pictures):
+        return _run_checks(number, directory, functions)
+
+
+def _run_checks(number, directory, functions) -> list:
     problems, refused = {}, {}
     if functions is None:
         folder = Path(directory)

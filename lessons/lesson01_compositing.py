@@ -16,7 +16,8 @@ from volgi.render import render
 
 from .checking import EPS32, CheckFailed, Passed, Tolerance, call, compare, exact, matches, summary
 from .plumbing import student_stages
-from .scenes import blob
+from .scenes import lopsided
+from .views import compare_images
 
 __all__ = ["CHECKS", "check_opacity", "check_composite_under", "check_composite_over",
            "check_under_equals_over", "check_correct_opacity", "check_correct_premultiplied",
@@ -225,32 +226,50 @@ def check_composite_over(composite_over, seed: int = 1) -> Passed:
 def check_under_equals_over(composite_under, composite_over, seed: int = 2, P: int = 16,
                             N: int = 40) -> Passed:
     """The same stack composited front to back with under and back to front
-    with over gives the same ``C`` and ``T``.
+    with over gives the same ``C`` and ``T``: each is compared with the stack's
+    composite evaluated in float64 (the definition, front to back), so the
+    message names the order that is off and never calls a student's output
+    the expected one.
 
-    Tolerance: each of the two float32 composites rounds twice per slice, and
-    a sum of ``N`` positive terms loses at most ``N`` roundings: ``2 (N + 2) EPS32``.
+    Tolerance: a float32 composite rounds twice per slice, and a sum of ``N``
+    positive terms loses at most ``N`` roundings: ``2 (N + 2) EPS32``.
     """
     rng = np.random.default_rng(seed)
     tol = Tolerance(rtol=2 * (N + 2) * EPS32, why="float32 roundings over the whole stack")
     total = None
     for name, kind, ct in _STACKS:
         alpha, c = _slice_stack(rng, kind, P, N, ct)
-        Cu, Tu = np.zeros((P, 3), F32), np.ones((P, ct), F32)
-        Co, To = np.zeros((P, 3), F32), np.ones((P, ct), F32)
+        truth = (np.zeros((P, 3)), np.ones((P, ct)))
         for i in range(N):
-            Cu, Tu = (np.asarray(x, F32) for x in call("under_equals_over", name, composite_under,
-                                                       Cu, Tu, c[i].copy(), alpha[i].copy()))
-        for i in reversed(range(N)):
-            Co, To = (np.asarray(x, F32) for x in call("under_equals_over", name, composite_over,
-                                                       Co, To, c[i].copy(), alpha[i].copy()))
-        for out, a, b in (("C", Co, Cu), ("T", To, Tu)):
-            comp = compare("under_equals_over", f"{name}: over back to front against under "
-                           "front to back", out, a, b.astype(np.float64), tol,
-                           axes=("pixel", "channel"),
-                           hint=lambda *_: "both orders must give the same image of the same "
-                           "stack; check the operator that fails its own check first")
-            total = comp if total is None else total.add(comp)
+            truth = _step_under(*truth, c[i], alpha[i])
+        ours = {}
+        for label, op, order in (("under", composite_under, range(N)),
+                                 ("over", composite_over, reversed(range(N)))):
+            C, T = np.zeros((P, 3), F32), np.ones((P, ct), F32)
+            for i in order:
+                C, T = (np.asarray(x, F32) for x in call("under_equals_over", name, op, C, T,
+                                                         c[i].copy(), alpha[i].copy()))
+            ours[label] = (C, T)
+        for label, other, order in (("under", "over", "front to back"),
+                                    ("over", "under", "back to front")):
+            for k, out in enumerate(("C", "T")):
+                fine = _agrees(ours[other][k], truth[k], tol)
+                comp = compare("under_equals_over", f"{name}: your {label}, {order}, against the "
+                               "stack's composite (float64)", f"{out} of your {label}",
+                               ours[label][k], truth[k], tol, axes=("pixel", "channel"),
+                               hint=lambda *_, label=label, other=other, fine=fine:
+                               f"your {other} gives the right composite here and your {label} "
+                               f"does not: look at composite_{label} (does it pass its own check?)"
+                               if fine else f"neither order gives the stack's composite: check "
+                               "composite_under and composite_over on their own first")
+                total = comp if total is None else total.add(comp)
     return Passed("under_equals_over", summary(total, tol, "pixel values"), total.largest)
+
+
+def _agrees(got, want, tol: Tolerance) -> bool:
+    with np.errstate(all="ignore"):
+        err = np.abs(np.asarray(got, np.float64) - want)
+        return bool(np.all(err <= tol.allowed(want)))
 
 
 # --- opacity correction -------------------------------------------------------------
@@ -350,9 +369,11 @@ def check_correct_premultiplied(correct_premultiplied, seed: int = 0, P: int = 6
 
 
 def check_render(opacity, composite_under, composite_over, slices: int = 24) -> Passed:
-    """Render ``emission_absorption`` of a blob with your three functions in the
-    slicer, light behind the viewer (under) and facing it (over), against the
-    reference's render.
+    """Render ``emission_absorption`` of the lopsided scene (haze to the box's
+    corners, a red-to-blue albedo along a diagonal: an operator that swaps
+    front and back, or a slice left out, changes the picture) with your three
+    functions in the slicer, light behind the viewer (under) and facing it
+    (over), against the reference's render.
 
     Tolerance: the same float32 operations in a possibly different order
     differ by a rounding per slice and operator: ``4 (slices + 2) EPS32`` of
@@ -363,18 +384,29 @@ def check_render(opacity, composite_under, composite_over, slices: int = 24) -> 
     for side, direction, operator in (
             ("light behind the viewer (under)", (0.6, -0.7, -0.2), {"composite_under": composite_under}),
             ("light facing the viewer (over)", (-0.3, 0.2, 1.0), {"composite_over": composite_over})):
-        scene, medium = blob("emission_absorption", direction=direction, slices=slices)
+        scene, medium = lopsided("emission_absorption", direction=direction, slices=slices)
         want = render(scene, "emission_absorption", "numpy", medium=medium).image
         with student_stages(opacity=opacity, **operator):
             got = render(scene, "emission_absorption", "numpy", medium=medium).image
-        comp = compare("render", f"emission_absorption of the blob, {side}", "image", got, want,
-                       tol, scale=np.full(want.shape, float(want.max())),
-                       axes=("row", "column", "channel"),
-                       hint=lambda *_: "your functions pass their own checks? run them first; "
-                       "in the renderer they get (pixels, 1) transmittance and (pixels, 3) colour")
+        comp = compare_images("render", f"emission_absorption of the lopsided scene, {side}",
+                              got, want, tol, hint=lambda *_, op=next(iter(operator)):
+                              _render_hint(op, opacity, operator[op]))
         worst = max(worst, comp.largest)
-    return Passed("render", f"your operators render the blob to within {worst:.2g} of the "
+    return Passed("render", f"your operators render the lopsided scene to within {worst:.2g} of the "
                   f"reference's image (allowed {tol.describe()})", worst)
+
+
+def _render_hint(name: str, opacity, operator) -> str:
+    """Which of the three functions the failing render points at."""
+    op_check = check_composite_under if name == "composite_under" else check_composite_over
+    for check, fn, label in ((check_opacity, opacity, "opacity"), (op_check, operator, name)):
+        try:
+            check(fn)
+        except CheckFailed:
+            return f"{label} fails its own check: fix that first"
+    return (f"{name} passes its own check but renders differently: in the renderer it gets "
+            "(pixels, 1) transmittance and (pixels, 3) colour, and may be given the same "
+            "arrays again")
 
 
 CHECKS = (

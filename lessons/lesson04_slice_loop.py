@@ -23,7 +23,8 @@ from volgi.render import render
 
 from .checking import EPS32, CheckFailed, Passed, Tolerance, call, compare, exact, matches, summary
 from .plumbing import student_stages
-from .scenes import blob, reflecting_slab
+from .scenes import lopsided, reflecting_slab
+from .views import compare_images
 
 __all__ = ["CHECKS", "check_attenuate", "check_slice_loop", "check_render", "check_convergence",
            "render_with_loop", "slab_errors", "SLICE_COUNTS"]
@@ -100,7 +101,8 @@ def _describe(events, limit: int = 8) -> str:
             out.append(f"draw_slice({ev[1]}, {ev[2]})")
         else:
             out.append(f"draw_slice_light_view({ev[1]}, {ev[2]} -> {ev[3]})")
-    return ", ".join(out) + (", ..." if len(events) > limit else "")
+    return ", ".join(out) + (", ..." if len(events) > limit else "") if out else \
+        "none (the loop called neither pass)"
 
 
 def _run_probe(slice_loop, n: int):
@@ -136,10 +138,11 @@ def _loop_verdict(n: int, events, eye, problems) -> Optional[CheckFailed]:
                            "read texels others already overwrote (and the blur of lesson 7 reads "
                            "neighbours); write into the other buffer, then swap the two")
     eyes = [e for e in events if e[0] == "eye"]
-    if [e[1] for e in eyes] != list(range(n)):
+    drawn = [e[1] for e in eyes]
+    if drawn != list(range(n)):
         return CheckFailed("slice_loop", case, inputs=inputs,
-                           detail=f"eye passes for slices {[e[1] for e in eyes]}, expected "
-                           f"0 to {n - 1} once each, in light order")
+                           detail=f"eye passes for slices {drawn}, expected 0 to {n - 1} once "
+                           "each, in light order", hint=_coverage_hint(drawn, n, "eye"))
     for _, i, buf, seen, eye_in in eyes:
         if eye_in != list(range(i)):
             return CheckFailed("slice_loop", case, inputs=inputs,
@@ -163,17 +166,36 @@ def _loop_verdict(n: int, events, eye, problems) -> Optional[CheckFailed]:
     done = [e[1] for e in lights]
     if done not in (list(range(n)), list(range(n - 1))):
         return CheckFailed("slice_loop", case, inputs=inputs,
-                           detail=f"light passes for slices {done}, expected one per slice in order")
+                           detail=f"light passes for slices {done}, expected one per slice in order",
+                           hint=_coverage_hint(done, n, "light"))
     if eye != list(range(n)):
         return CheckFailed("slice_loop", case, inputs=inputs,
                            detail="the loop did not return the eye buffer of the last eye pass")
     return None
 
 
+def _coverage_hint(drawn: list, n: int, which: str) -> str:
+    """What a loop that misses or repeats slices got wrong."""
+    if drawn == list(range(1, n)):
+        return (f"slice 0 gets no {which} pass: the loop starts at 1; every slice from the first "
+                "(0) to the last (n - 1) is drawn")
+    if drawn == list(range(n - 1)) and n > 1:
+        return (f"the last slice (n - 1) gets no {which} pass: the loop stops one short; "
+                "slices 0 to n - 1 are n slices")
+    if drawn == list(range(n - 1, -1, -1)):
+        return "the slices run backwards: the loop goes in light order, slice 0 first"
+    if len(drawn) > n:
+        return f"some slices get two {which} passes: one per slice"
+    if not drawn:
+        return f"no {which} pass was made: call it once per slice"
+    return f"one {which} pass per slice, 0 to n - 1, in order"
+
+
 def check_slice_loop(slice_loop) -> Passed:
     """``slice_loop(n, draw_slice, draw_slice_light_view, eye, light) -> eye`` on
-    instrumented buffers, for 1, 2, 3 and 8 slices."""
-    for n in (1, 2, 3, 8):
+    instrumented buffers, for 3, 1, 2 and 8 slices (3 first: a loop that skips
+    the first or the last slice shows which; with 1 both look alike)."""
+    for n in (3, 1, 2, 8):
         verdict = _loop_verdict(n, *_run_probe(slice_loop, n))
         if verdict is not None:
             raise verdict
@@ -237,8 +259,10 @@ def render_with_loop(slice_loop):
 
 
 def check_render(slice_loop, attenuate, slices: int = 24) -> Passed:
-    """Your loop and ``attenuate`` render the blob (``shadowed``, light behind
-    and facing the viewer, and ``single``) as the reference does.
+    """Your loop and ``attenuate`` render the lopsided scene (medium up to the
+    box's corners, so the first and last slices count; an albedo that differs
+    front and back) in ``shadowed``, light behind and facing the viewer, and
+    ``single``, as the reference does.
 
     Tolerance: ``4 (slices + 2) EPS32`` of the brightest pixel (a rounding per
     slice and operation, in whatever order your code does them).
@@ -247,7 +271,7 @@ def check_render(slice_loop, attenuate, slices: int = 24) -> Passed:
     worst = 0.0
     for method, direction in (("shadowed", (0.6, -0.7, -0.2)), ("shadowed", (-0.3, 0.2, 1.0)),
                               ("single", (0.6, -0.7, -0.2))):
-        scene, medium = blob(method, direction=direction, slices=slices)
+        scene, medium = lopsided(method, direction=direction, slices=slices)
         want = render(scene, method, "numpy", medium=medium).image
         stages = {"render_half_angle": render_with_loop(slice_loop)}
         if method == "shadowed":
@@ -257,18 +281,27 @@ def check_render(slice_loop, attenuate, slices: int = 24) -> Passed:
             with student_stages(**stages):
                 got = render(scene, method, "numpy", medium=medium).image
         except FloatingPointError:
-            raise CheckFailed("render", f"{method} blob, {side}", detail="the image has NaN pixels",
+            raise CheckFailed("render", f"{method} lopsided scene, {side}",
+                              detail="the image has NaN pixels",
                               hint="an eye pass read the second light buffer before any light "
                               "pass wrote it (it starts as NaN here)") from None
         side = "light behind the viewer" if direction[2] < 0 else "light facing the viewer"
-        comp = compare("render", f"{method} blob, {side}, {slices} slices", "image", got, want, tol,
-                       scale=np.full(want.shape, float(want.max())),
-                       axes=("row", "column", "channel"),
-                       hint=lambda *_: "the loop and attenuate checks above say which part "
-                       "differs from the reference")
+        comp = compare_images("render", f"{method} lopsided scene, {side}, {slices} slices",
+                              got, want, tol, hint=lambda *_: _render_hint(slice_loop, attenuate))
         worst = max(worst, comp.largest)
-    return Passed("render", f"your loop renders shadowed (both orders) and single to within "
+    return Passed("render", f"your loop renders shadowed (both orders) and single of the "
+                  f"lopsided scene to within "
                   f"{worst:.2g} of the reference (allowed {tol.describe()})", worst)
+
+
+def _render_hint(slice_loop, attenuate) -> str:
+    for check, fn, name in ((check_slice_loop, slice_loop, "slice_loop"),
+                            (check_attenuate, attenuate, "attenuate")):
+        try:
+            check(fn)
+        except CheckFailed as e:
+            return f"{name} fails its own check ({e.case}): fix that first"
+    return "both pass their own checks: does the loop call the passes with the buffers it is given?"
 
 
 def slab_errors(slice_loop=None, attenuate=None, slice_counts=SLICE_COUNTS):
@@ -289,6 +322,24 @@ def slab_errors(slice_loop=None, attenuate=None, slice_counts=SLICE_COUNTS):
     return errs
 
 
+def _culprit(slice_loop, attenuate, what: str) -> str:
+    """Which of the two the slab's error comes from: each is tried with the
+    reference's other (at 256 slices only, where the error is smallest)."""
+    scene, medium, expected = reflecting_slab(SLICE_COUNTS[-1])
+
+    def off(**stages) -> bool:
+        with student_stages(**stages):
+            value = float(render(scene, "shadowed", "numpy", medium=medium).image.mean())
+        return not 0 < (value - expected) / expected < 0.03
+    if off(render_half_angle=render_with_loop(slice_loop)):
+        return (f"{what}; with the reference's attenuation your loop is still off: does each "
+                "slice read the light the previous light pass wrote (swap the buffers)? The "
+                "slice_loop check above says where")
+    if off(attenuate=attenuate):
+        return f"{what}; with the reference's loop your attenuate is still off: check it first"
+    return f"{what}; each is right with the reference's other: look at how your two work together"
+
+
 def check_convergence(slice_loop, attenuate) -> Passed:
     """The slab with your loop and ``attenuate``: the error against the closed
     form is positive (light misses its own slice's attenuation), falls at order
@@ -302,15 +353,14 @@ def check_convergence(slice_loop, attenuate) -> Passed:
     if not all(e > 0 for e in errs):
         raise CheckFailed("convergence", case, inputs=inputs,
                           detail="rendered below the closed form",
-                          hint="too little light reaches the slices: either a slice is lit "
-                          "through its own attenuation (its eye pass must read the light before "
-                          "its light pass) or attenuate removes too much (check it first)")
+                          hint=_culprit(slice_loop, attenuate, "too little light reaches the "
+                                        "slices"))
     order = convergence_order(SLICE_COUNTS, np.abs(errs))
     if not abs(errs[-1]) < 0.03:
         raise CheckFailed("convergence", case, inputs=inputs,
                           detail=f"error {errs[-1]:+.4f} at 256 slices (allowed 0.03)",
-                          hint="check attenuate first: with the right light pass the error is "
-                          "about 1.6% at 256 slices")
+                          hint=_culprit(slice_loop, attenuate, "with the right loop and light "
+                                        "pass the error is about 1.6% at 256 slices"))
     if not 0.7 < order < 1.4:
         raise CheckFailed("convergence", case, inputs=inputs,
                           detail=f"measured order {order:.2f}, expected about 1 (0.7 to 1.4)")

@@ -105,15 +105,35 @@ def _reference_buffers(scene, medium, precision: str):
 
 
 def _kernel_hint(got_slices, want_slices, i):
+    """The hint for slice ``i``'s light: whole-buffer mistakes first (the
+    starter's copy, the source buffer recorded), then the failing texel's."""
+    before = [np.ones_like(want_slices[0])] + list(want_slices[:-1])
+
+    def same(a, b):
+        return bool(np.allclose(a, b, rtol=1e-5, atol=1e-7))
+    if all(np.all(np.asarray(got_slices[k]) == 1.0) for k in got_slices) and \
+            not same(want_slices[-1], before[0]):
+        whole = ("your kernel lets all the light through unchanged (the starter's copy of src "
+                 "into dst): attenuate it by the opacity of the slice where the texel's ray "
+                 "crosses it")
+    elif same(got_slices[i], before[i]) and not same(want_slices[i], before[i]):
+        whole = ("what you recorded for slice i is the light before slice i: record the buffer "
+                 "the launch wrote (its dst), before you swap")
+    else:
+        whole = None
+
     def hint(idx, got, want):
+        if whole:
+            return whole
         q = idx[0]
         if not np.isfinite(got):
             return ("dst holds garbage where the kernel did not write it: every texel of dst "
                     "must be written (outside the medium, with src's light)")
-        before = 1.0 if i == 0 else want_slices[i - 1][q]
-        if np.isclose(got, before, rtol=1e-6) and not np.isclose(want, before, rtol=1e-6):
-            return ("the light did not change where it should: is the texel's position on slice "
-                    "i (g0 + s_i gs) sampled in (x, y, z) order?")
+        if np.isclose(got, before[i][q], rtol=1e-6) and not np.isclose(want, before[i][q],
+                                                                        rtol=1e-6):
+            return ("this texel's light did not change, though slice i holds medium there: is "
+                    "the test of s_i against the texel's s_range right, and is the kernel "
+                    "sampling sigma where the texel's ray crosses slice i (g0 + s_i gs)?")
         return ("check the slice's opacity (lesson 1's, gpu_warp.transfer.opacity, of sigma_t and "
                 "ds) and where the texel's ray crosses slice i (g0 + s_i gs, in x, y, z order)")
     return hint

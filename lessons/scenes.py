@@ -45,6 +45,35 @@ def blob(method: str = "shadowed", *, direction=(0.6, -0.7, -0.2), position=(0.3
     return scene, medium
 
 
+def lopsided(method: str = "shadowed", *, direction=(0.6, -0.7, -0.2), n: int = 16,
+             pixels: int = 20, slices: int = 24, scale: float = 3.0, seed: int = 3, **render_kw):
+    """A scene with no symmetry for an ordering mistake to hide behind: haze
+    that fills the box to its faces and corners (so the first and last slices
+    hold medium), a dense lump off the centre, and an albedo that runs from
+    red to blue along a diagonal (so what lies in front differs from what lies
+    behind, seen from any side). Camera and light as :func:`blob`'s.
+
+    Returns ``(scene, medium)``.
+    """
+    rng = np.random.default_rng(seed)
+    z, y, x = np.meshgrid(*(np.linspace(-1, 1, n),) * 3, indexing="ij")
+    lump = np.clip(1.0 - ((x - 0.35) ** 2 + (y + 0.2) ** 2 + (z - 0.3) ** 2) / 0.3, 0.0, 1.0)
+    density = 0.25 + 0.15 * rng.random(x.shape) + 1.5 * lump
+    ramp = np.clip((x + 2.0 * y + 3.0 * z) / 12.0 + 0.5, 0.0, 1.0)[..., None]   # (z, y, x, 1)
+    albedo = (ramp * np.array([0.95, 0.25, 0.1]) + (1 - ramp) * np.array([0.1, 0.35, 0.95]))
+    d = np.asarray(direction, np.float64)
+    d /= np.linalg.norm(d)
+    medium = GridMedium((scale * density).astype(np.float32), (-1.0, -1.0, -1.0), (1.0, 1.0, 1.0),
+                        albedo=albedo.astype(np.float32))
+    scene = Scene("lopsided", VolumeSpec("lopsided"),
+                  MediumSpec(density_scale=scale, albedo=(0.5, 0.3, 0.5),
+                             phase=PhaseSpec("hg", g=0.4)),
+                  LightSpec(direction=tuple(d), irradiance=(1.0, 1.0, 1.0)),
+                  CameraSpec(position=(0.3, 0.2, 3.5), width=pixels, height=pixels, fov=45.0),
+                  RenderSpec(method=method, slices=slices, light_buffer=pixels, **render_kw))
+    return scene, medium
+
+
 def reflecting_slab(n_slices: int, tau: float = 1.0, albedo: float = 0.8, g: float = 0.5,
                     theta0_deg: float = 30.0, theta_deg: float = 20.0, pixels: int = 16,
                     method: str = "shadowed", transmitted: bool = False):

@@ -164,8 +164,36 @@ def test_the_thin_slice_hint_only_where_it_fits():
 
 
 def test_under_equals_over_catches_a_wrong_pair():
-    with pytest.raises(CheckFailed, match="same image"):
+    with pytest.raises(CheckFailed, match="look at composite_over") as e:
         L.check_under_equals_over(composite_under, lambda C, T, c, a: (c + C, T * (1 - a)))
+    assert "output C of your over" in str(e.value)
+
+
+def test_under_equals_over_never_calls_the_students_output_expected():
+    """The issue's case: under written as over, against a right over, printed
+    the student's broken under as "expected"."""
+    under_as_over = {w[0]: w[1] for w in WRONG_UNDER}["over instead of under"]
+    with pytest.raises(CheckFailed) as e:
+        L.check_under_equals_over(under_as_over, _over_in_place)
+    text = str(e.value)
+    assert "your under, front to back, against the stack's composite (float64)" in text
+    assert "output C of your under" in text and "look at composite_under" in text
+
+
+@pytest.mark.parametrize("stage, wrong", [
+    ("composite_under", {w[0]: w[1] for w in WRONG_UNDER}["over instead of under"]),
+    ("composite_over", {w[0]: w[1] for w in WRONG_OVER}["under instead of over"])], ids=["under as over",
+                                                                         "over as under"])
+def test_an_operator_in_the_wrong_order_fails_the_render(stage, wrong, tmp_path):
+    """On the old symmetric blob with one albedo the order of the slices did
+    not change the image, so these passed the render check; the lopsided
+    scene's albedo differs front and back."""
+    from lessons.views import pictures_to
+    ops = {"composite_under": composite_under, "composite_over": composite_over, stage: wrong}
+    with pictures_to(tmp_path), pytest.raises(CheckFailed, match="render") as e:
+        L.check_render(opacity, ops["composite_under"], ops["composite_over"])
+    assert f"{stage} fails its own check" in str(e.value)
+    assert len(list(tmp_path.glob("check_render_*.png"))) >= 1
 
 
 def test_wrong_operator_in_the_renderer_fails():

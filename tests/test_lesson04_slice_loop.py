@@ -151,3 +151,57 @@ def test_messages_never_print_the_formula():
         with pytest.raises(CheckFailed) as e:
             L.check_attenuate(wrong)
         assert "(1 - alpha)" not in str(e.value) and "D (1" not in str(e.value)
+
+
+def _from_one(n, draw_slice, draw_slice_light_view, eye, light):
+    src, dst = light
+    for i in range(1, n):
+        eye = draw_slice(i, src, eye)
+        draw_slice_light_view(i, src, dst)
+        src, dst = dst, src
+    return eye
+
+
+def _one_short(n, draw_slice, draw_slice_light_view, eye, light):
+    src, dst = light
+    for i in range(n - 1):
+        eye = draw_slice(i, src, eye)
+        draw_slice_light_view(i, src, dst)
+        src, dst = dst, src
+    return eye
+
+
+def _forgot_swap(n, draw_slice, draw_slice_light_view, eye, light):
+    src, dst = light
+    for i in range(n):
+        eye = draw_slice(i, src, eye)
+        draw_slice_light_view(i, src, dst)
+    return eye
+
+
+@pytest.mark.parametrize("wrong, hint", [(_from_one, "slice 0 gets no eye pass"),
+                                         (_one_short, "last slice")], ids=["range(1, n)",
+                                                                           "range(n - 1)"])
+def test_a_skipped_first_or_last_slice_is_named(wrong, hint):
+    """The issue's case: "eye passes for slices [], expected 0 to 0" and no hint."""
+    with pytest.raises(CheckFailed, match=hint) as e:
+        L.check_slice_loop(wrong)
+    assert "calls = ," not in str(e.value) and "calls = \n" not in str(e.value)
+
+
+@pytest.mark.parametrize("wrong", [_from_one, _one_short], ids=["range(1, n)", "range(n - 1)"])
+def test_a_skipped_slice_fails_the_render_too(wrong, tmp_path):
+    """On the old symmetric blob the first and last slices were empty and
+    these loops rendered the reference's image; the lopsided scene has medium
+    in them. The failure writes yours / reference / difference."""
+    from lessons.views import pictures_to
+    with pictures_to(tmp_path), pytest.raises(CheckFailed, match="render") as e:
+        L.check_render(wrong, draw_slice_light_view_direct)
+    assert "slice_loop fails its own check" in str(e.value)
+    assert "picture: " in str(e.value) and list(tmp_path.glob("check_render_*.png"))
+
+
+def test_a_forgotten_swap_is_blamed_on_the_loop_not_attenuate():
+    with pytest.raises(CheckFailed, match="convergence") as e:
+        L.check_convergence(_forgot_swap, draw_slice_light_view_direct)
+    assert "swap" in str(e.value) and "check attenuate first" not in str(e.value)

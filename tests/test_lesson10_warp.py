@@ -87,3 +87,38 @@ def test_wrong_kernels_fail(kernel, hint):
 def test_wrong_host_loops_fail(sweep, hint):
     with pytest.raises(CheckFailed, match=hint):
         L.check_light_kernel(S["light_pass_kernel"], sweep, devices=CPU)
+
+
+def _records_the_source(launch, n, buffers, record):
+    src, dst = buffers
+    for i in range(n):
+        launch(i, src, dst)
+        record(i, src)
+        src, dst = dst, src
+
+
+def test_recording_the_source_buffer_says_so():
+    """The issue's case: the old hint blamed the (x, y, z) order."""
+    with pytest.raises(CheckFailed, match="light before slice i") as e:
+        L.check_light_kernel(S["light_pass_kernel"], _records_the_source, devices=CPU)
+    assert "x, y, z" not in str(e.value)
+
+
+def test_the_unchanged_starter_kernel_says_so():
+    from lessons.course import starters_dir
+    starter, _ = load_functions(10, starters_dir(10))
+    with pytest.raises(CheckFailed, match="unchanged") as e:
+        L.check_light_kernel(starter["light_pass_kernel"], S["light_sweep"], devices=CPU)
+    assert "x, y, z" not in str(e.value)
+
+
+def test_a_compile_error_is_reported_in_full(tmp_path):
+    """Warp's reason sits on the message's last line; the old report cut it."""
+    from lessons.course import run_checks, start
+    start(10, tmp_path)
+    text = (solutions_dir(10) / "light_kernel.py").read_text()
+    text = text.replace("g = g0[q] + float(s_i) * gs[q]", "g = g0[q] + s_i * gs[q]")
+    (tmp_path / "light_kernel.py").write_text(text)
+    (outcome,) = run_checks(10, tmp_path, pictures=tmp_path / "pictures")
+    assert isinstance(outcome, CheckFailed)
+    assert "light_kernel.py" in str(outcome) and "same scalar type" in str(outcome), str(outcome)
