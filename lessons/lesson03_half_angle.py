@@ -18,6 +18,7 @@ import volgi.frame as _frame
 from volgi.render import render
 
 from .checking import EPS32, CheckFailed, Passed, Tolerance, call, compare, exact, matches, require
+from .views import compare_images
 from .plumbing import student_stages
 from .scenes import mirrored_slab
 
@@ -257,10 +258,9 @@ def check_sliced_transmittance(calc_vectors, slice_planes) -> Passed:
                                 slice_planes=planes_from(slice_planes)):
                 img = render(scene, "shadowed", "numpy", medium=medium).image
             side = "light facing the viewer (over)" if facing else "light behind the viewer (under)"
-            comp = compare("sliced_transmittance", f"mirrored slab, {side}, {n} slices",
-                           "image", img, np.full(img.shape, expected), tol,
-                           axes=("row", "column", "channel"),
-                           hint=lambda *_: "each of the N slices must lie inside the slab and "
+            comp = compare_images("sliced_transmittance", f"mirrored slab, {side}, {n} slices",
+                                  img, np.full(img.shape, expected), tol,
+                                  hint=lambda *_: "each of the N slices must lie inside the slab and "
                            "carry the same share of its optical depth: check where the slices "
                            "sit and their spacing (and run the other checks first)")
             worst = max(worst, comp.largest)

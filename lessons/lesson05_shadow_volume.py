@@ -16,8 +16,9 @@ import cpu_reference.light_buffer as _light_buffer
 from volgi.render import render
 
 from .checking import EPS32, CheckFailed, Passed, Tolerance, call, compare, exact, require
+from .views import compare_images
 from .plumbing import student_stages
-from .scenes import blob, reflecting_slab
+from .scenes import lopsided, reflecting_slab
 
 __all__ = ["CHECKS", "check_sweep", "check_render", "check_slab", "sweep_from", "slab_errors",
            "SLICE_COUNTS"]
@@ -100,18 +101,17 @@ def sweep_from(sweep_shadow_volume):
 
 
 def check_render(sweep_shadow_volume, slices: int = 24) -> Passed:
-    """Your sweep in the ``shadow_volume`` renderer (the blob), against the
+    """Your sweep in the ``shadow_volume`` renderer (the lopsided scene), against the
     reference's render: the same arithmetic, so ``(slices + 2) EPS32`` of the
     brightest pixel."""
-    scene, medium = blob("shadow_volume", slices=slices)
+    scene, medium = lopsided("shadow_volume", slices=slices)
     want = render(scene, "shadow_volume", "numpy", medium=medium).image
     with student_stages(sweep_light_buffer=sweep_from(sweep_shadow_volume)):
         got = render(scene, "shadow_volume", "numpy", medium=medium).image
     tol = Tolerance(rtol=(slices + 2) * EPS32, why="float32 roundings over the slices")
-    comp = compare("render", f"shadow_volume blob, {slices} slices", "image", got, want, tol,
-                   scale=np.full(want.shape, float(want.max())), axes=("row", "column", "channel"),
-                   hint=lambda *_: "run the sweep check first")
-    return Passed("render", f"your sweep renders the blob to within {comp.largest:.2g} of the "
+    comp = compare_images("render", f"shadow_volume lopsided scene, {slices} slices", got, want,
+                          tol, hint=lambda *_: "run the sweep check first")
+    return Passed("render", f"your sweep renders the lopsided scene to within {comp.largest:.2g} of the "
                   "reference", comp.largest)
 
 

@@ -24,6 +24,7 @@ from volgi.render import render
 
 from .checking import EPS32, EPS64, CheckFailed, Passed, Tolerance, call, compare, exact, matches, \
     require
+from .views import compare_images
 from .plumbing import student_stages
 from .scenes import builtin
 
@@ -439,9 +440,8 @@ def check_render(hg) -> Passed:
     with student_stages(phase_eval_directions=phase_with(hg)):
         got = render(scene, "multiple", "numpy", medium=medium).image
     tol = Tolerance(rtol=2 * _hg_tolerance(0.4, F32).rtol, why="the phase values' float32 error")
-    comp = compare("render", "wax lit from behind, multiple", "image", got, want, tol,
-                   scale=np.full(want.shape, float(want.max())), axes=("row", "column", "channel"),
-                   hint=lambda *_: "run the hg check first")
+    comp = compare_images("render", "wax lit from behind, multiple", got, want, tol,
+                          hint=lambda *_: "run the hg check first")
     return Passed("render", f"your HG renders the wax to within {comp.largest:.2g} of the "
                   "reference", comp.largest)
 

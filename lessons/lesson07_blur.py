@@ -23,8 +23,9 @@ from volgi.render import render
 
 from .checking import EPS32, CheckFailed, Passed, Tolerance, call, compare, exact, \
     matches, require
+from .views import compare_images
 from .plumbing import student_stages
-from .scenes import blob
+from .scenes import lopsided
 
 __all__ = ["CHECKS", "check_tap_pattern", "check_blur_radius", "check_blur", "check_render",
            "bilinear_lookup", "blur_from"]
@@ -223,7 +224,7 @@ def blur_from(blur_light_buffer):
 
 
 def check_render(tap_pattern, blur_light_buffer, slices: int = 16) -> Passed:
-    """``multiple`` on the blob with your pattern and blur, blurring while the
+    """``multiple`` on the lopsided scene with your pattern and blur, blurring while the
     light propagates and at lookup, 8 taps and 1: against the reference's
     render *with your pattern* (so a different, correct pattern is no error).
 
@@ -232,19 +233,17 @@ def check_render(tap_pattern, blur_light_buffer, slices: int = 16) -> Passed:
     tol = Tolerance(rtol=4 * (slices + 8) * EPS32, why="float32 roundings over slices and taps")
     for placement in ("propagate", "lookup"):
         for taps in (8, 1):
-            scene, medium = blob("multiple", slices=slices, blur=placement, taps=taps,
+            scene, medium = lopsided("multiple", slices=slices, blur=placement, taps=taps,
                                  cone_angle=30.0)
             with student_stages(tap_pattern=tap_pattern):
                 want = render(scene, "multiple", "numpy", medium=medium).image
             with student_stages(tap_pattern=tap_pattern,
                                 blur_light_buffer=blur_from(blur_light_buffer)):
                 got = render(scene, "multiple", "numpy", medium=medium).image
-            comp = compare("render", f"multiple blob, blur at {placement}, {taps} taps", "image",
-                           got, want, tol, scale=np.full(want.shape, float(want.max())),
-                           axes=("row", "column", "channel"),
-                           hint=lambda *_: "run the blur check first")
+            comp = compare_images("render", f"multiple lopsided scene, blur at {placement}, "
+                                  f"{taps} taps", got, want, tol, hint=lambda *_: "run the blur check first")
             worst = max(worst, comp.largest)
-    return Passed("render", f"your blur renders the blob (both placements, 8 taps and 1) to "
+    return Passed("render", f"your blur renders the lopsided scene (both placements, 8 taps and 1) to "
                   f"within {worst:.2g} of the reference", worst)
 
 

@@ -18,6 +18,7 @@ import cpu_reference.shading as _shading
 from volgi.render import render
 
 from .checking import EPS32, Passed, Tolerance, call, compare, exact, matches
+from .views import compare_images
 from .plumbing import student_stages
 from .scenes import builtin, leaves
 
@@ -181,10 +182,8 @@ def check_render(indirect_extinction, surface_blend, size: int = 20) -> Passed:
         want = render(scene, method, "numpy", medium=medium).image
         with student_stages(**stages):
             got = render(scene, method, "numpy", medium=medium).image
-        comp = compare("render", name, "image", got, want, tol,
-                       scale=np.full(want.shape, float(want.max())),
-                       axes=("row", "column", "channel"),
-                       hint=lambda *_: "run the two checks above first")
+        comp = compare_images("render", name, got, want, tol,
+                              hint=lambda *_: "run the two checks above first")
         worst = max(worst, comp.largest)
     return Passed("render", f"the wax (both parametrisations) and the leaves render to within "
                   f"{worst:.2g} of the reference", worst)

@@ -25,7 +25,7 @@ import gpu_warp.device as _device
 from volgi.features import plan_features
 from volgi.render import render
 
-from .checking import EPS32, CheckFailed, Passed, Tolerance, call, compare, require
+from .checking import EPS32, Passed, Tolerance, call, compare, require
 from .scenes import blob
 
 wp = _device.init_warp()

@@ -24,6 +24,12 @@ ROOT = Path(__file__).resolve().parents[1]
 BUILT = tuple(range(1, 11))
 
 
+@pytest.fixture(autouse=True)
+def _pictures_elsewhere(tmp_path, monkeypatch):
+    """The checks' pictures go to a temporary folder, not into the answers' folders."""
+    monkeypatch.setenv("VOLGI_LESSON_OUT", str(tmp_path / "pictures"))
+
+
 def test_the_course_has_ten_lessons_with_their_files():
     assert sorted(LESSONS) == list(range(1, 11))
     for n in BUILT:
@@ -35,11 +41,14 @@ def test_the_course_has_ten_lessons_with_their_files():
 
 
 @pytest.mark.parametrize("n", BUILT)
-def test_solutions_pass_every_check(n):
+def test_solutions_pass_every_check(n, tmp_path):
     outcomes = run_checks(n, solutions_dir(n))
     failed = [str(o) for o in outcomes if not isinstance(o, Passed)]
     assert not failed, "\n".join(failed)
     assert len(outcomes) == len(importlib.import_module(LESSONS[n].module).CHECKS)
+    renders = any(c.__name__ in ("check_render", "check_sliced_transmittance")
+                  for c, _ in importlib.import_module(LESSONS[n].module).CHECKS)
+    assert bool(list((tmp_path / "pictures").glob("check_*.png"))) == renders
 
 
 @pytest.mark.parametrize("n", BUILT)
@@ -79,7 +88,10 @@ def test_the_solutions_are_out_of_a_students_reach(tmp_path, monkeypatch):
     import importlib.util
     import lessons.course
     monkeypatch.chdir(tmp_path)
-    assert importlib.util.find_spec("lessons.solutions") is None
+    spec = importlib.util.find_spec("lessons.solutions")
+    # None, or (an editable install of another checkout maps the name there) not this one's
+    assert spec is None or not any(Path(p).resolve().is_relative_to(ROOT)
+                                   for p in spec.submodule_search_locations)
     assert not (ROOT / "lessons" / "solutions").exists()
     assert not hasattr(lessons.course, "solutions_dir")
     assert "solutions" not in (ROOT / "pyproject.toml").read_text().split("package-data]")[1]
