@@ -45,6 +45,41 @@ def auto_exposure(image: np.ndarray, target: float = 0.85, percentile: float = 9
     return target / v if v > 0 else 1.0
 
 
+class Picture(os.PathLike):
+    """A PNG the notebook saved: a path (``os.fspath``, ``str``) that Jupyter
+    shows as the image. :meth:`Workbook.show` displays it when it is saved, so
+    a cell shows its figure wherever the call sits; a picture shown already
+    is not shown twice when it is also a cell's last value."""
+
+    def __init__(self, path, shown: bool = False):
+        self.path, self.shown = Path(path), shown
+
+    def __fspath__(self) -> str:
+        return str(self.path)
+
+    def __str__(self) -> str:
+        return str(self.path)
+
+    def __repr__(self) -> str:
+        return f"Picture({str(self.path)!r})"
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+    def _repr_png_(self):
+        return None if self.shown else self.path.read_bytes()
+
+
+def _in_jupyter() -> bool:
+    try:
+        from IPython import get_ipython
+    except ImportError:
+        return False
+    shell = get_ipython()
+    return shell is not None and hasattr(shell, "kernel")
+
+
 class Workbook:
     """One lesson's notebook state.
 
@@ -139,16 +174,25 @@ class Workbook:
         self.out.mkdir(parents=True, exist_ok=True)
         return self.out / name
 
-    def save(self, name: str, image: np.ndarray, exposure: Optional[float] = None) -> Path:
+    def save(self, name: str, image: np.ndarray, exposure: Optional[float] = None) -> Picture:
         """Save one linear-radiance image as sRGB PNG (auto exposure unless given)."""
         exposure = auto_exposure(image) if exposure is None else exposure
         path = save_png(self._path(name), np.asarray(image, np.float32), exposure=exposure)
+        return self.show(path, f"(exposure {exposure:.3g})")
+
+    def show(self, path, note: str = "") -> Picture:
+        """Record a saved PNG, say where it is, and display it inline in Jupyter."""
+        path = Path(path)
         self.saved.append(path)
-        print(f"  saved {path} (exposure {exposure:.3g})")
-        return path
+        print(f"  saved {path}" + (f" {note}" if note else ""))
+        shown = _in_jupyter()
+        if shown:
+            from IPython.display import Image, display
+            display(Image(filename=str(path)))
+        return Picture(path, shown)
 
     def panels(self, name: str, images: Sequence[np.ndarray], titles: Sequence[str],
-               exposure: Optional[float] = None, title: Optional[str] = None) -> Path:
+               exposure: Optional[float] = None, title: Optional[str] = None) -> Picture:
         """Images side by side with titles, one shared exposure (so brightness
         compares), saved as one PNG."""
         import matplotlib
@@ -165,15 +209,14 @@ class Workbook:
         fig.suptitle(f"{title or ''}  (exposure {exposure:.3g})".strip(), fontsize=9)
         return self.figure(name, fig)
 
-    def figure(self, name: str, fig) -> Path:
-        """Save a matplotlib figure and close it."""
+    def figure(self, name: str, fig) -> Picture:
+        """Save a matplotlib figure, close it, and show the PNG (:meth:`show`)."""
         import matplotlib.pyplot as plt
 
         path = self._path(name)
-        fig.tight_layout()
+        if not fig.get_layout_engine():
+            fig.tight_layout()
         fig.savefig(path, dpi=100)
         plt.close(fig)
-        self.saved.append(path)
-        print(f"  saved {path}")
-        return path
+        return self.show(path)
 

@@ -94,3 +94,11 @@ def test_a_notebook_executes_through_jupytext_and_nbclient(lesson_env, monkeypat
                    for o in c.get("outputs", []))
     assert "PASS lesson 1: 7 of 7 checks pass" in text
     assert (lesson_env / "pictures" / "emission_absorption.png").is_file()
+    # every figure shows inline (the issue: only a PosixPath was shown), once
+    with_figures = [c for c in nb.cells if c.cell_type == "code" and
+                    c.source.count("wb.figure(") + c.source.count("wb.panels(")]
+    assert len(with_figures) >= 3
+    for cell in with_figures:
+        pngs = [o for o in cell.get("outputs", []) if "image/png" in o.get("data", {})]
+        figures = cell.source.count("wb.figure(") + cell.source.count("wb.panels(")
+        assert len(pngs) == figures, cell.source[:200]

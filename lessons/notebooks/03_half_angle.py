@@ -61,8 +61,7 @@ path = half_angle_geometry(
     [("light behind the viewer", (0.0, 0.4, 3.2), (0.7, -0.2, -1.0)),
      ("light facing the viewer", (0.0, 0.4, 3.2), (0.7, -0.2, 1.0))],
     calc_vectors, slice_planes, size=pick((700, 340), (1300, 620)))
-wb.saved.append(path)
-print("  saved", path)
+wb.show(path)
 
 # %% [markdown]
 # ## 2. The extremes

@@ -93,21 +93,59 @@ wb.panels("direct_vs_indirect.png", [direct, both, indirect],
 # Blurring at lookup uses one disk of radius `r sqrt(i)` at slice `i`, whose
 # spread matches `i` successive blurs of radius `r`; it is cheaper (no blur per
 # light texel and slice) and blurs differently near edges.
+#
+# At the cloud's own settings the radius is under a texel and the four pictures
+# look alike, so here the cone is opened to 50 degrees over fewer, thicker
+# slices: a radius of about ten texels. The indirect light alone is shown (the
+# blur acts on nothing else), then what the blur changed, `K = 8` minus `K = 1`,
+# for each placement, with a colour bar, and one row of pixels through the cloud.
 
 # %%
-images, titles = [], []
+wide = scene.with_render(cone_angle=50.0, slices=pick(16, 32))
+direct_wide = render(wide, "shadowed", "numpy", medium=medium).image
+setup = frame.setup_slicing(wide, medium, wide.render.slices)
+print(f"blur radius: {setup.blur_radius_texels:.2f} texels per slice")
+indirect_by = {}
 for placement in ("propagate", "lookup"):
     for taps in (1, 8):
-        s = scene.with_render(blur=placement, taps=taps)
+        s = wide.with_render(blur=placement, taps=taps)
         with student_stages(**stages):
-            images.append(render(s, "multiple", "numpy", medium=medium).image)
-        titles.append(f"{placement}, K = {taps}")
-wb.panels("blur_placement.png", images, titles, title="cloud, multiple")
+            img = render(s, "multiple", "numpy", medium=medium).image
+        indirect_by[placement, taps] = np.clip(img - direct_wide, 0.0, None)
+# linear radiance in false colour, one scale for all four (an sRGB picture of
+# light this smooth saturates and hides the differences)
+top = max(float(v.mean(axis=-1).max()) for v in indirect_by.values()) or 1.0
+fig, axes = plt.subplots(1, 4, figsize=(13, 3.3), layout="constrained")
+for ax, ((placement, taps), img) in zip(axes, indirect_by.items()):
+    im = ax.imshow(img.mean(axis=-1), cmap="inferno", vmin=0.0, vmax=top)
+    ax.set_title(f"indirect, {placement}, K = {taps}", fontsize=9)
+    ax.axis("off")
+fig.colorbar(im, ax=list(axes), fraction=0.012, pad=0.01, label="indirect radiance")
+fig.suptitle(f"cloud, multiple, cone 50 deg, radius {setup.blur_radius_texels:.1f} texels",
+             fontsize=9)
+wb.figure("blur_placement.png", fig)
+
+fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
+row = direct_wide.shape[0] // 2
+for ax, placement in zip(axes[:2], ("propagate", "lookup")):
+    change = (indirect_by[placement, 8] - indirect_by[placement, 1]).mean(axis=-1)
+    top = float(np.abs(change).max()) or 1.0
+    im = ax.imshow(change, cmap="RdBu_r", vmin=-top, vmax=top)
+    ax.axhline(row, color="k", lw=0.6, ls=":")
+    ax.set_title(f"{placement}: K = 8 minus K = 1", fontsize=9)
+    ax.axis("off")
+    fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
+for (placement, taps), img in indirect_by.items():
+    axes[2].plot(img[row].mean(axis=-1), label=f"{placement}, K = {taps}",
+                 ls="-" if taps == 8 else "--")
+axes[2].set_xlabel("column (the dotted row)")
+axes[2].set_ylabel("indirect radiance")
+axes[2].legend(fontsize=7)
+wb.figure("blur_change.png", fig)
 if wb.written("blur_radius_texels"):
-    setup = frame.setup_slicing(scene, medium, scene.render.slices)
-    mine = wb.functions["blur_radius_texels"](setup.ds_light, scene.render.cone_angle,
+    mine = wb.functions["blur_radius_texels"](setup.ds_light, wide.render.cone_angle,
                                               min(setup.light.du, setup.light.dv))
-    print(f"blur radius of the cloud's slices: yours {mine:.3f} texels, the renderer's "
+    print(f"blur radius of these slices: yours {mine:.3f} texels, the renderer's "
           f"{setup.blur_radius_texels:.3f}")
 
 # %% [markdown]

@@ -43,7 +43,8 @@ if not wb.written("light_pass_kernel", "light_sweep"):
 # ## 1. Your light buffer against the reference's
 #
 # The cloud's light buffer after the last slice: the reference's (NumPy) and yours
-# (Warp, CPU device), and their difference, magnified.
+# (Warp, CPU device), and their difference, each with its colour bar (the
+# difference's is in units of the light entering the volume, 1).
 
 # %%
 scene, medium = scenes.builtin("cloud", pixels=pick(16, 64), slices=pick(16, 128),
@@ -55,15 +56,19 @@ titles = ["reference (NumPy)"]
 if kernel is not None:
     yours, problems = run_sweep(kernel, sweep, inputs)
     mine = yours[len(inputs.s) - 1].reshape(inputs.res, inputs.res)
-    panels += [mine, np.abs(mine - ref[-1][..., 0]) * 1e6]
-    titles += ["yours (Warp, cpu)", "|difference| x 1e6"]
+    panels += [mine, np.abs(mine - ref[-1][..., 0])]
+    titles += ["yours (Warp, cpu)", "|difference|"]
     print("problems:", problems or "none", "; largest difference:",
           f"{np.abs(mine - ref[-1][..., 0]).max():.2g}")
 fig, axes = plt.subplots(1, len(panels), figsize=(3.4 * len(panels), 3.4), squeeze=False)
 for ax, img, title in zip(axes[0], panels, titles):
-    im = ax.imshow(img, cmap="inferno", vmin=0, vmax=1 if "x 1e6" not in title else None)
+    diff = title == "|difference|"
+    im = ax.imshow(img, cmap="magma" if diff else "inferno", vmin=0,
+                   vmax=max(float(img.max()), 1e-12) if diff else 1)
     ax.set_title(title, fontsize=9)
     ax.axis("off")
+    fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04,
+                 format="%.1e" if diff else None)    # light reaching the texel, or its error
 wb.figure("light_buffer_warp.png", fig)
 
 # %% [markdown]
