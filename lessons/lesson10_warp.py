@@ -14,10 +14,9 @@ destination are the same array fails.
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
+from bench.timing import WallClock, backend_sync, benchmark
 import cpu_reference.backend as _backend
 import cpu_reference.frame as _frame_setup
 import cpu_reference.light_buffer as _light_buffer
@@ -175,22 +174,19 @@ def check_light_kernel(light_pass_kernel, light_sweep, devices=None) -> Passed:
 
 def time_light_pass(light_pass_kernel, light_sweep, scene, medium, device: str,
                     repeat: int = 3) -> float:
-    """Median seconds of one frame's light passes on ``device`` (after a warm-up
-    that compiles the kernel)."""
+    """Median seconds of one frame's light passes on ``device``, by the bench's
+    harness (a warm-up that compiles the kernel, the device synchronised
+    around each timed call)."""
     inputs = light_pass_inputs(scene, medium, device)
-    times = []
-    for k in range(repeat + 1):
-        wp.synchronize_device(device)
-        t0 = time.perf_counter()
+
+    def sweep():
         light_sweep(lambda i, src, dst: wp.launch(
             light_pass_kernel, dim=inputs.Q, inputs=[inputs.sigma, inputs.g0, inputs.gs,
                                                      inputs.s_range, wp.float64(inputs.s[i]),
                                                      float(inputs.ds), src, dst],
             device=device), len(inputs.s), inputs.buffers(), lambda i, b: None)
-        wp.synchronize_device(device)
-        if k:
-            times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+    sync = backend_sync("warp-cuda" if device.startswith("cuda") else "warp-cpu")
+    return benchmark(sweep, repeat, clock=WallClock(sync)).median_s
 
 
 def time_numpy_light_pass(scene, medium, repeat: int = 3) -> float:
@@ -198,16 +194,13 @@ def time_numpy_light_pass(scene, medium, repeat: int = 3) -> float:
     B = _backend.get_backend("numpy")
     features = plan_features(scene, "shadowed", medium)
     F = _frame_setup.setup_frame(B, scene, medium, features, scene.render.slices)
-    times = []
-    for k in range(repeat + 1):
+
+    def sweep():
         light = _light_buffer.LightState(np.ones((F.light.res_u * F.light.res_v, 1), np.float32),
                                          None)
-        t0 = time.perf_counter()
         for i in range(scene.render.slices):
             light = _light_buffer.draw_slice_light_view(B, F, i, light, scene)
-        if k:
-            times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+    return benchmark(sweep, repeat).median_s
 
 
 CHECKS = ((check_light_kernel, ("light_pass_kernel", "light_sweep")),)

@@ -11,7 +11,7 @@ student to call (lesson 10's ``gpu_warp.sampling.trilinear``).
 The code object is what is judged (``__code__.co_filename``), reached through
 ``__wrapped__`` (``functools.wraps``, ``lru_cache``), ``.func``
 (``functools.partial``, a Warp kernel or function), ``__func__`` (a bound
-method) and ``__call__`` (an instance).
+method), ``pyfunc`` (``np.vectorize``) and ``__call__`` (an instance).
 """
 from __future__ import annotations
 
@@ -26,6 +26,9 @@ ANSWER_PLACES = (_PROJECT / "cpu_reference", _PROJECT / "gpu_warp",
                  _PROJECT / "volgi" / "frame.py", _PROJECT / "volgi" / "closed_forms.py")
 #: a folder of worked answers (wherever a test suite keeps it) has this name
 SOLUTIONS_FOLDER = "lesson_solutions"
+#: where wrappers keep what they wrap: functools.wraps and lru_cache, partial and Warp
+#: kernels, bound methods, np.vectorize
+_WRAPPED = ("__wrapped__", "func", "__func__", "pyfunc")
 
 
 def _inside(path: Path, place: Path) -> bool:
@@ -47,7 +50,7 @@ def code_objects(obj, depth: int = 0) -> Iterator[types.CodeType]:
         yield code
     if isinstance(obj, functools.partial):
         yield from code_objects(obj.func, depth + 1)
-    for attr in ("__wrapped__", "func", "__func__"):
+    for attr in _WRAPPED:
         inner = getattr(obj, attr, None)
         if inner is not None and inner is not obj and callable(inner):
             yield from code_objects(inner, depth + 1)
@@ -111,7 +114,7 @@ def _owners(obj, depth: int = 0) -> Iterator[types.FunctionType]:
         return
     if isinstance(obj, types.FunctionType):
         yield obj
-    for attr in ("__wrapped__", "func", "__func__"):
+    for attr in _WRAPPED:
         inner = getattr(obj, attr, None)
         if inner is not None and inner is not obj:
             yield from _owners(inner, depth + 1)

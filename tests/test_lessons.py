@@ -12,6 +12,7 @@ import importlib
 import inspect
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from lessons.checking import CheckFailed, NotDone, Passed
@@ -248,3 +249,39 @@ def test_a_failure_names_case_inputs_output_and_hint():
     assert text.splitlines() == ["FAIL composite_under: slice 3", "  inputs: alpha = 0",
                                  "  output C[pixel 1] = nan, expected 0.5 (not finite)",
                                  "  hint: no 0/0"]
+
+
+def test_the_benchmark_step_times_yours_the_reference_and_warp():
+    """The lessons' benchmark cell: the bench's harness around your render, the
+    reference's and Warp's (a tiny frame; the figures printed, not judged)."""
+    from lessons import benchmark
+    from lessons.scenes import lopsided
+    scene, medium = lopsided("emission_absorption", pixels=8, slices=8)
+    timings = benchmark.time_renders(scene, medium, "emission_absorption",
+                                     {"composite_under": lambda C, T, c, a: (C + T * c,
+                                                                             T - T * a)},
+                                     repeat=1)
+    assert list(timings)[:2] == ["yours (NumPy)", "reference (NumPy)"]
+    assert any(k.startswith("Warp (") for k in timings)
+    assert all(t.median_s > 0 and t.first_s > 0 and len(t.times) == 1 for t in timings.values())
+    text = benchmark.report(timings, "tiny")
+    assert "1.00x yours" in text and len(text.splitlines()) == 1 + len(timings)
+
+
+def test_a_students_own_code_is_not_refused_under_a_wrapper(tmp_path):
+    """Wrapping is refused only around someone else's code: a partial, a
+    vectorised function, a callable object or a helper of the student's own pass."""
+    from lessons.course import load_file
+    from lessons.provenance import refusal
+    (tmp_path / "mine.py").write_text(
+        "import functools\nimport numpy as np\n\n"
+        "def _opacity(sigma, ds, scale=1.0):\n    return -np.expm1(-sigma * ds * scale)\n\n"
+        "class Opacity:\n    def __call__(self, sigma, ds):\n        return _opacity(sigma, ds)\n\n"
+        "partial = functools.partial(_opacity, scale=1.0)\n"
+        "vectorised = np.vectorize(_opacity)\n"
+        "instance = Opacity()\n"
+        "def helper(sigma, ds):\n    return _opacity(sigma, ds)\n")
+    ns = load_file(tmp_path / "mine.py").namespace
+    for name in ("partial", "vectorised", "instance", "helper"):
+        assert refusal(name, ns[name], tmp_path) is None, name
+    assert "not from your folder" in refusal("expm1", ns["np"].vectorize(np.sin), tmp_path)

@@ -137,7 +137,29 @@ ax.legend(fontsize=8)
 wb.figure("opacity_correction.png", fig)
 
 # %% [markdown]
-# ## 5. Check
+# ## 5. Benchmark: yours, the reference, Warp
+#
+# The same frame rendered with your functions in place, with the reference's, and
+# on Warp (its CPU device here, CUDA where there is one), timed by the bench's
+# harness: one warm-up call (Warp compiles its kernels then; its time is shown
+# apart), then the median of the timed calls. your opacity and under are called once per slice on every pixel the slice covers: NumPy vectorises them over pixels, Warp runs the whole slice loop as compiled kernels.
+# (With `VOLGI_LESSON_SMALL=1` Warp is left out: compiling takes longer than the
+# tiny render.)
+
+# %%
+from lessons import benchmark
+from lessons.workbook import small
+
+bench_scene = scenes.with_light(scene, (0.2, -0.3, -1.0))
+timings = benchmark.time_renders(bench_scene, medium, "emission_absorption", {"opacity": opacity, "composite_under": composite_under},
+                                 repeat=pick(1, 5), warp=not small())
+what = (f"the cloud in `emission_absorption`, light behind the viewer, {bench_scene.camera.width}^2 pixels, "
+        f"{bench_scene.render.slices} slices")
+print(benchmark.report(timings, what))
+wb.figure("benchmark.png", benchmark.figure(timings, what))
+
+# %% [markdown]
+# ## 6. Check
 #
 # `volgi lesson check 1 DIR` runs the same checks from a shell: opacity of thin,
 # thick, empty and opaque slices in float32; under and over slice by slice with

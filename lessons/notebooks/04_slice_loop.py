@@ -85,7 +85,29 @@ wb.figure("slab_convergence.png", fig)
 print("signed errors:", ", ".join(f"{n}: {e:+.4f}" for n, e in zip(SLICE_COUNTS, errs)))
 
 # %% [markdown]
-# ## 3. Check
+# ## 3. Benchmark: yours, the reference, Warp
+#
+# The same frame rendered with your functions in place, with the reference's, and
+# on Warp (its CPU device here, CUDA where there is one), timed by the bench's
+# harness: one warm-up call (Warp compiles its kernels then; its time is shown
+# apart), then the median of the timed calls. your loop drives the reference's passes, so it should cost what the reference's does; Warp keeps both light buffers on the device and launches one kernel per pass.
+# (With `VOLGI_LESSON_SMALL=1` Warp is left out: compiling takes longer than the
+# tiny render.)
+
+# %%
+from lessons import benchmark
+from lessons.workbook import small
+
+bench_scene = scene
+timings = benchmark.time_renders(bench_scene, medium, "shadowed", dict({"attenuate": attenuate}, **({"render_half_angle": render_with_loop(loop)} if loop else {})),
+                                 repeat=pick(1, 5), warp=not small())
+what = (f"the cloud in `shadowed`, with your loop and attenuation, {bench_scene.camera.width}^2 pixels, "
+        f"{bench_scene.render.slices} slices")
+print(benchmark.report(timings, what))
+wb.figure("benchmark.png", benchmark.figure(timings, what))
+
+# %% [markdown]
+# ## 4. Check
 #
 # `attenuate` on random, dense, thin, empty and opaque slices; your loop on
 # buffers that record what every pass read (eye before light, slice `i` lit by

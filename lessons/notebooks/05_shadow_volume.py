@@ -104,7 +104,29 @@ ax.legend(fontsize=8)
 wb.figure("slab_agreement.png", fig)
 
 # %% [markdown]
-# ## 4. Check
+# ## 4. Benchmark: yours, the reference, Warp
+#
+# The same frame rendered with your functions in place, with the reference's, and
+# on Warp (its CPU device here, CUDA where there is one), timed by the bench's
+# harness: one warm-up call (Warp compiles its kernels then; its time is shown
+# apart), then the median of the timed calls. the sweep is a loop over slices of whole-buffer operations: NumPy vectorises each slice, Warp one thread per texel.
+# (With `VOLGI_LESSON_SMALL=1` Warp is left out: compiling takes longer than the
+# tiny render.)
+
+# %%
+from lessons import benchmark
+from lessons.workbook import small
+
+bench_scene = scene
+timings = benchmark.time_renders(bench_scene, medium, "shadow_volume", stages,
+                                 repeat=pick(1, 5), warp=not small())
+what = (f"the cloud in `shadow_volume`, with your sweep, {bench_scene.camera.width}^2 pixels, "
+        f"{bench_scene.render.slices} slices")
+print(benchmark.report(timings, what))
+wb.figure("benchmark.png", benchmark.figure(timings, what))
+
+# %% [markdown]
+# ## 5. Check
 #
 # Your sweep on light passes of known attenuation (plane `k` holds the light
 # reaching it), inside the renderer, and on the slab beside half-angle slicing.

@@ -132,7 +132,29 @@ titles.append("HG + Mie murky, from behind")
 wb.panels("wax_phase_functions.png", images, titles, title="wax block, multiple scattering")
 
 # %% [markdown]
-# ## 5. Check
+# ## 5. Benchmark: yours, the reference, Warp
+#
+# The same frame rendered with your functions in place, with the reference's, and
+# on Warp (its CPU device here, CUDA where there is one), timed by the bench's
+# harness: one warm-up call (Warp compiles its kernels then; its time is shown
+# apart), then the median of the timed calls. the phase function is evaluated once per eye sample and slice: cheap beside the light pass, so yours and the reference's should be close.
+# (With `VOLGI_LESSON_SMALL=1` Warp is left out: compiling takes longer than the
+# tiny render.)
+
+# %%
+from lessons import benchmark
+from lessons.workbook import small
+
+bench_scene = scenes.with_light(scene, setups[0][1])
+timings = benchmark.time_renders(bench_scene, medium, "multiple", stages,
+                                 repeat=pick(1, 5), warp=not small())
+what = (f"the wax in `multiple`, lit from behind, with your HG, {bench_scene.camera.width}^2 pixels, "
+        f"{bench_scene.render.slices} slices")
+print(benchmark.report(timings, what))
+wb.figure("benchmark.png", benchmark.figure(timings, what))
+
+# %% [markdown]
+# ## 6. Check
 #
 # HG in float64 and float32 (on an array that refuses float64), its integral and
 # mean cosine, the extremes at g = +-0.9999; Mie hazy and murky against their

@@ -149,7 +149,29 @@ if wb.written("blur_radius_texels"):
           f"{setup.blur_radius_texels:.3f}")
 
 # %% [markdown]
-# ## 4. Check
+# ## 4. Benchmark: yours, the reference, Warp
+#
+# The same frame rendered with your functions in place, with the reference's, and
+# on Warp (its CPU device here, CUDA where there is one), timed by the bench's
+# harness: one warm-up call (Warp compiles its kernels then; its time is shown
+# apart), then the median of the timed calls. the blur is K lookups per light texel and slice, the costliest stage of `multiple` in NumPy; on Warp each texel's K taps run in one thread.
+# (With `VOLGI_LESSON_SMALL=1` Warp is left out: compiling takes longer than the
+# tiny render.)
+
+# %%
+from lessons import benchmark
+from lessons.workbook import small
+
+bench_scene = scene
+timings = benchmark.time_renders(bench_scene, medium, "multiple", stages,
+                                 repeat=pick(1, 5), warp=not small())
+what = (f"the cloud in `multiple`, with your pattern and blur, {bench_scene.camera.width}^2 pixels, "
+        f"{bench_scene.render.slices} slices")
+print(benchmark.report(timings, what))
+wb.figure("benchmark.png", benchmark.figure(timings, what))
+
+# %% [markdown]
+# ## 5. Check
 #
 # Your pattern even in area and centred, `K = 1` the centre alone; the radius; the
 # blur keeping a constant buffer constant, plain for `K = 1` and radius 0, as the
