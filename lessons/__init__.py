@@ -16,6 +16,7 @@ or from Python::
     >>> from lessons.course import run_checks, report
     >>> print(report(1, run_checks(1, "my_course/lesson01")))   # doctest: +SKIP
 
-``lessons/README.md`` lists the lessons; ``lessons/solutions/`` holds worked
-answers (no lesson module imports them).
+``lessons/README.md`` lists the lessons. The worked answers are kept with the
+test suite, not in this package; a check refuses code that is not the
+student's own (:mod:`lessons.provenance`).
 """

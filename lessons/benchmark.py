@@ -74,11 +74,12 @@ def figure(timings: dict, what: str):
     """A horizontal bar chart of the medians (a matplotlib figure)."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 0.5 + 0.45 * len(timings)))
+    fig, ax = plt.subplots(figsize=(6.4, 1.1 + 0.45 * len(timings)))
     labels = list(timings)
     ax.barh(labels, [t.median_ms for t in timings.values()], color="tab:blue")
     for y, t in enumerate(timings.values()):
         ax.text(t.median_ms, y, f" {t.median_ms:.1f} ms", va="center", fontsize=8)
     ax.invert_yaxis()
-    ax.set_xlabel(f"ms, median ({what})")
+    ax.set_xlabel("ms per frame, median of the timed calls")
+    ax.set_title(what, fontsize=8, wrap=True)
     return fig

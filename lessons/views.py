@@ -66,7 +66,7 @@ def write_view(path, yours: np.ndarray, reference: np.ndarray, title: str,
         ax.axis("off")
     top = max(float(diff.max()), tol.rtol if tol is not None and tol.rtol else 0.0, 1e-12)
     im = axes[2].imshow(diff, cmap="magma", vmin=0.0, vmax=top, interpolation="nearest")
-    axes[2].set_title("|difference| / brightest reference pixel", fontsize=9)
+    axes[2].set_title("|yours - reference| / brightest", fontsize=9)
     axes[2].axis("off")
     fig.colorbar(im, ax=axes[2], fraction=0.046, pad=0.04)
     fig.suptitle(f"{title}  (exposure {exposure:.3g})", fontsize=9)
