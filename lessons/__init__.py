@@ -20,3 +20,5 @@ or from Python::
 test suite, not in this package; a check refuses code that is not the
 student's own (:mod:`lessons.provenance`).
 """
+
+import measure  # noqa: F401  (wires both backends for the lessons' renders)

@@ -4,8 +4,8 @@ Every lesson whose exercise is a kernel or a loop ends with one: the same
 render (or the same light sweep) with the student's functions in the
 reference's place, with the reference's own, and on Warp (its CPU device
 here, CUDA where there is one), each timed by the bench's one harness
-(:func:`bench.timing.benchmark`: a warm-up call that pays for compiling, then
-timed calls, the device synchronised around each). A student's NumPy stage
+(:func:`measure.timing.benchmark`: a warm-up call that pays for compiling,
+then timed calls, the device synchronised around each). A student's NumPy stage
 is expected to be about as fast as the reference's; Warp shows what a kernel
 buys.
 """
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Callable, Optional
 
-from bench.timing import WallClock, backend_sync, benchmark
+from measure.timing import WallClock, backend_sync, benchmark
 from gpu_warp.device import available_warp_devices
 from volgi.render import render
 
@@ -25,7 +25,7 @@ def _warp_backend(device: str) -> str:
 
 
 def time_calls(calls: dict, repeat: int = 3, max_s: Optional[float] = 20.0) -> dict:
-    """Label -> ``(call, backend)``; returns label -> :class:`bench.timing.Timing`.
+    """Label -> ``(call, backend)``; returns label -> :class:`measure.timing.Timing`.
 
     ``backend`` names what to synchronise around each call (``numpy``: nothing).
     """

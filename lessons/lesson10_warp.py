@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bench.timing import WallClock, backend_sync, benchmark
+from measure.timing import WallClock, backend_sync, benchmark
 import cpu_reference.backend as _backend
 import cpu_reference.frame as _frame_setup
 import cpu_reference.light_buffer as _light_buffer

@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from bench import metrics as bm
+from measure import metrics as bm
 from bench.store import ResultStore, row_key, to_csv
 
 
@@ -149,6 +149,26 @@ class TestImageIO:
         assert mpimg.imread(p).shape[:2] == (3, 4)
         q = save_npy(tmp_path / "x.npy", img)
         np.testing.assert_array_equal(np.load(q), img)
+
+    def test_srgb_encoding_is_colours(self):
+        """The hand-written sRGB curve against colour-science's, over [0, 1]
+        densely, both sides of the break point and the ends."""
+        import colour
+
+        from volgi.imageio import SRGB_BREAK, srgb_encode
+        lin = np.concatenate([np.linspace(0.0, 1.0, 20001), np.geomspace(1e-9, 1.0, 2001),
+                              SRGB_BREAK * np.array([0.999999, 1.0, 1.000001])])
+        np.testing.assert_allclose(srgb_encode(lin), colour.cctf_encoding(lin, function="sRGB"),
+                                   rtol=0, atol=1e-7)
+
+    def test_png_pixels_are_the_srgb8_values(self, tmp_path):
+        """The PNG holds exactly the 8-bit sRGB values (read back by matplotlib)."""
+        import matplotlib.image as mpimg
+
+        from volgi.imageio import save_png, to_srgb8
+        img = np.random.default_rng(3).uniform(0, 1.2, (5, 7, 3)).astype(np.float32)
+        got = np.round(mpimg.imread(save_png(tmp_path / "y.png", img))[..., :3] * 255)
+        np.testing.assert_array_equal(got.astype(np.uint8), to_srgb8(img))
 
 
 # --- end to end through the registry --------------------------------------------
@@ -411,7 +431,7 @@ def test_time_render_stops_at_max_s():
     repeat is made."""
     import time as _time
 
-    from bench.timing import time_render
+    from measure.timing import time_render
 
     def slow():
         _time.sleep(0.02)
@@ -425,7 +445,7 @@ def test_time_render_stops_at_max_s():
 def test_primary_pathtrace_scored_once(fake_bench, tmp_path, monkeypatch):
     """A mode whose primary reference is pathtrace (``multiple``) gets the same
     ``ref_*`` and ``pt_*`` metrics, computed once."""
-    from bench import metrics as bm
+    from measure import metrics as bm
     from bench import presets
     from bench.runner import Bench, BenchConfig
 
