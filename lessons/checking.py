@@ -195,6 +195,11 @@ def as_array(check: str, case: str, name: str, value, shape=None, dtype=None) ->
     return arr
 
 
+#: the hint when no known mistake matches the wrong value (the inputs are printed exactly)
+UNMATCHED_HINT = ("no common mistake gives this value: call your function on the inputs above "
+                  "(printed exactly, so they reproduce it) and follow it step by step")
+
+
 # --- comparison ------------------------------------------------------------------
 
 
@@ -286,9 +291,10 @@ def compare(check: str, case: str, name: str, got, want, tol: Tolerance, *,
             error = f"{kind} {short(rel[idx] if idx else rel[()])}, allowed {tol.describe()}"
             if tol.why:
                 error += f" ({tol.why})"
+        said = hint(idx, float(gv), float(wv)) if hint else None
         raise CheckFailed(check, case, inputs=inputs_at(idx) if inputs_at else None,
                           output=index_text(name, idx, axes), got=exact(gv), expected=exact(wv),
-                          error=error, hint=hint(idx, float(gv), float(wv)) if hint else None)
+                          error=error, hint=said if said or not inputs_at else UNMATCHED_HINT)
     finite = rel[np.isfinite(rel)]
     return Comparison(float(finite.max()) if finite.size else 0.0, int(want.size))
 

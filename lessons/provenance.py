@@ -121,10 +121,13 @@ def _owners(obj, depth: int = 0) -> Iterator[types.FunctionType]:
 
 
 def _short(path: Path) -> str:
+    """The file in words: a worked answer is not located (it would say where they are)."""
+    if SOLUTIONS_FOLDER in path.parts:
+        return "a worked answer"
     try:
         return str(path.relative_to(_PROJECT))
     except ValueError:
-        return path.name if SOLUTIONS_FOLDER in path.parts else str(path)
+        return str(path)
 
 
 def refusal(name: str, fn, folder: Path, allowed: Iterable = ()) -> Optional[str]:

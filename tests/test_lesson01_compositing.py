@@ -147,6 +147,14 @@ def test_wrong_premultiplied_fails(label, wrong, hint):
         L.check_correct_premultiplied(wrong)
 
 
+def test_a_wrong_value_no_known_mistake_explains_still_gets_a_hint():
+    from lessons.checking import UNMATCHED_HINT
+    inverted = {w[0]: w[1] for w in WRONG_PREMULTIPLIED}["scale inverted"]
+    with pytest.raises(CheckFailed) as e:
+        L.check_correct_premultiplied(inverted)
+    assert f"hint: {UNMATCHED_HINT}" in str(e.value) and "inputs: " in str(e.value)
+
+
 def test_alpha_0_and_1_are_tried():
     """The old checker drew alpha from (0, 0.3) only; the stacks now hold both ends."""
     rng = np.random.default_rng(0)

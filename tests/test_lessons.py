@@ -113,8 +113,8 @@ def test_a_starter_that_imports_the_solution_is_refused(tmp_path):
     outcomes = run_checks(4, folder)
     assert all(isinstance(o, CheckFailed) and o.case == "not your own code" for o in outcomes)
     text = str(outcomes[0])
-    assert "attenuate.py" in text and "not from your folder" in text
-    assert str(ROOT) not in text                      # names the file, not where it lives
+    assert "attenuate comes from a worked answer, not from your folder" in text
+    assert "lesson_solutions" not in text             # does not say where the answers live
     assert len(text.splitlines()) == 2
 
 
