@@ -13,11 +13,45 @@ from __future__ import annotations
 
 from typing import Callable, Optional
 
+import numpy as np
+
 from measure.timing import WallClock, backend_sync, benchmark
-from gpu_warp.device import available_warp_devices
+from gpu_warp.device import available_warp_devices, init_warp
+from gpu_warp.sampling import trilinear as _warp_trilinear
 from volgi.render import render
 
 from .plumbing import student_stages
+
+
+wp = init_warp()
+
+
+@wp.kernel
+def _sample_points(vol: wp.array3d(dtype=float), g: wp.array(dtype=wp.vec3),
+                   out: wp.array(dtype=float)):
+    """One thread per point: the renderer's own trilinear sampler (lesson 2's Warp twin)."""
+    i = wp.tid()
+    p = g[i]
+    out[i] = _warp_trilinear(vol, p[0], p[1], p[2])
+
+
+def trilinear_calls(trilinear: Callable, reference: Callable, grid, box_min, box_max, points,
+                    warp: bool = True) -> dict[str, tuple[Callable, str]]:
+    """Lesson 2's sampler on ``points`` (N, 3): yours and the reference's in NumPy,
+    and the renderer's Warp function in a one-thread-per-point kernel (float32;
+    its grid coordinates are made once, outside the timed call)."""
+    calls = {"yours (NumPy)": (lambda: trilinear(grid, box_min, box_max, points), "numpy"),
+             "reference (NumPy)": (lambda: reference(grid, box_min, box_max, points), "numpy")}
+    lo = np.asarray(box_min, np.float64)
+    vox = (np.asarray(box_max, np.float64) - lo) / np.array(grid.shape[::-1])
+    g = ((np.asarray(points, np.float64) - lo) / vox - 0.5).astype(np.float32)
+    for device in available_warp_devices() if warp else ():
+        vol = wp.array(np.ascontiguousarray(grid, np.float32), dtype=float, device=device)
+        gw = wp.array(g, dtype=wp.vec3, device=device)
+        out = wp.empty(len(g), dtype=float, device=device)
+        calls[f"Warp ({device})"] = ((lambda vol=vol, gw=gw, out=out, d=device: wp.launch(
+            _sample_points, dim=len(g), inputs=[vol, gw, out], device=d)), _warp_backend(device))
+    return calls
 
 
 def _warp_backend(device: str) -> str:
@@ -80,6 +114,6 @@ def figure(timings: dict, what: str):
     for y, t in enumerate(timings.values()):
         ax.text(t.median_ms, y, f" {t.median_ms:.1f} ms", va="center", fontsize=8)
     ax.invert_yaxis()
-    ax.set_xlabel("ms per frame, median of the timed calls")
+    ax.set_xlabel("ms per call, median of the timed calls")
     ax.set_title(what, fontsize=8, wrap=True)
     return fig

@@ -285,3 +285,19 @@ def test_a_students_own_code_is_not_refused_under_a_wrapper(tmp_path):
     for name in ("partial", "vectorised", "instance", "helper"):
         assert refusal(name, ns[name], tmp_path) is None, name
     assert "not from your folder" in refusal("expm1", ns["np"].vectorize(np.sin), tmp_path)
+
+
+def test_the_sampler_benchmark_times_yours_and_the_reference():
+    """Lesson 2's cell (Warp left out here: its kernel's first compile is the
+    notebook's to pay, not the suite's)."""
+    from lessons import benchmark
+    grid = np.random.default_rng(0).random((4, 5, 6))
+    points = np.random.default_rng(1).uniform(-1, 1, (50, 3))
+
+    def sampler(g, lo, hi, p):
+        return np.zeros(len(p))
+    calls = benchmark.trilinear_calls(sampler, sampler, grid, (-1, -1, -1), (1, 1, 1), points,
+                                      warp=False)
+    timings = benchmark.time_calls(calls, repeat=2)
+    assert list(timings) == ["yours (NumPy)", "reference (NumPy)"]
+    assert all(len(t.times) == 2 for t in timings.values())

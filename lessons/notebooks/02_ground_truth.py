@@ -143,7 +143,28 @@ ax.legend(fontsize=8)
 wb.figure("slab_closed_forms.png", fig)
 
 # %% [markdown]
-# ## 4. Check
+# ## 4. Benchmark: yours, the reference, Warp
+#
+# Your sampler and the reference's on the same points, and the renderer's Warp
+# sampler in a kernel of one thread per point (its CPU device here, CUDA where
+# there is one), timed by the bench's harness: a warm-up call (Warp compiles
+# then), the median of the timed calls. A sampler is the innermost call of a ray
+# marcher: `raymarch_single` makes one per step and ray.
+
+# %%
+from lessons import benchmark
+from lessons.workbook import small
+
+many = np.random.default_rng(0).uniform(lo, hi, (pick(20_000, 1_000_000), 3))
+timings = benchmark.time_calls(benchmark.trilinear_calls(trilinear, reference_trilinear, grid, lo,
+                                                         hi, many, warp=not small()),
+                               repeat=pick(1, 5))
+what = f"trilinear sampling of a {grid.shape[0]}^3 grid at {len(many):,} points"
+print(benchmark.report(timings, what))
+wb.figure("benchmark.png", benchmark.figure(timings, what))
+
+# %% [markdown]
+# ## 5. Check
 #
 # Trilinear against SciPy (centres, faces, the rim, outside, one voxel);
 # transmittance exact for constant and linear extinction, order 2 on the
