@@ -164,8 +164,15 @@ class Workbook:
             print("no lesson folder: run `volgi lesson start "
                   f"{self.lesson.number} DIR` and this notebook from DIR to check your work")
             return []
-        outcomes = run_checks(self.lesson.number, self.folder)
+        outcomes = run_checks(self.lesson.number, self.folder, pictures=self.out)
         print(report(self.lesson.number, outcomes))
+        if _in_jupyter():              # a failed render check's view, shown where it is read
+            from IPython.display import Image, display
+            for o in outcomes:
+                for line in (getattr(o, "detail", None) or "").splitlines():
+                    if line.strip().startswith("picture: "):
+                        display(Image(filename=line.strip()[len("picture: "):]
+                                      .rsplit(" (yours", 1)[0]))
         return outcomes
 
     # --- pictures ------------------------------------------------------------------

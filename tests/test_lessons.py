@@ -301,3 +301,22 @@ def test_the_sampler_benchmark_times_yours_and_the_reference():
     timings = benchmark.time_calls(calls, repeat=2)
     assert list(timings) == ["yours (NumPy)", "reference (NumPy)"]
     assert all(len(t.times) == 2 for t in timings.values())
+
+
+def test_a_failed_render_check_shows_its_view_in_jupyter(tmp_path, monkeypatch):
+    """In a notebook, ``wb.check()`` displays the yours / reference /
+    difference view of a render check that failed (and saves it)."""
+    import IPython.display
+    import lessons.workbook as W
+    folder = _student_folder(tmp_path, 1, {f: (solutions_dir(1) / f).read_text()
+                                           for f in LESSONS[1].files})
+    (folder / "under.py").write_text("def composite_under(C, T, c, alpha):\n"
+                                     "    return c + (1 - alpha) * C, T * (1 - alpha)\n")
+    shown = []
+    monkeypatch.setattr(W, "_in_jupyter", lambda: True)
+    monkeypatch.setattr(IPython.display, "display", lambda obj: shown.append(obj))
+    monkeypatch.setenv("VOLGI_LESSON_DIR", str(folder))
+    outcomes = W.Workbook(1).check()
+    failed_render = [o for o in outcomes if o.check == "render" and isinstance(o, CheckFailed)]
+    assert failed_render and len(shown) == 1
+    assert "check_render_" in shown[0].filename and Path(shown[0].filename).is_file()
