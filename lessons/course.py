@@ -262,10 +262,14 @@ def run_checks(number, directory=None, functions: Optional[dict] = None,
     (name -> callable). Returns one :class:`Passed` or :class:`CheckFailed`
     per check, in the lesson's order; nothing is raised for a student's bug.
     Render-level checks write ``yours / reference / difference`` into
-    ``pictures`` (default :func:`pictures_folder` of ``directory``).
+    ``pictures`` (default :func:`pictures_folder` of ``directory``), in place
+    of the last run's ``check_*.png``.
     """
     if pictures is None and directory is not None:
         pictures = pictures_folder(directory)
+    if pictures is not None:             # last run's views would mislead: this run writes its own
+        for old in Path(pictures).glob("check_*.png"):
+            old.unlink()
     with pictures_to(pictures):
         return _run_checks(number, directory, functions)
 

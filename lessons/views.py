@@ -4,7 +4,8 @@ Every check that renders with a student's function compares the two images
 through :func:`compare_images`, which also writes them side by side, as
 ``yours / reference / difference``, one shared exposure for the first two and
 a colour bar on the third (the difference as a fraction of the reference's
-brightest pixel, the scale the tolerance is on). The PNG goes to the folder
+brightest pixel, the scale the tolerance is on): every failing case, and the
+first case of a check that passes. The PNG goes to the folder
 :func:`pictures_to` names (``volgi lesson check`` names the lesson folder's
 ``pictures/``); a failure's message says where to look.
 """
@@ -22,13 +23,13 @@ from volgi.imageio import to_srgb_float
 
 from .checking import CheckFailed, Comparison, Tolerance, compare
 
-_SINK: ContextVar[Optional[Path]] = ContextVar("lessons_views_sink", default=None)
+_SINK: ContextVar[Optional[tuple]] = ContextVar("lessons_views_sink", default=None)
 
 
 @contextmanager
 def pictures_to(folder):
     """Write the checks' views into ``folder`` inside the ``with`` block (None: none)."""
-    token = _SINK.set(None if folder is None else Path(folder))
+    token = _SINK.set(None if folder is None else (Path(folder), set()))
     try:
         yield
     finally:
@@ -83,19 +84,26 @@ def write_view(path, yours: np.ndarray, reference: np.ndarray, title: str,
 def compare_images(check: str, case: str, got, want, tol: Tolerance, *, hint=None,
                    axes=("row", "column", "channel")) -> Comparison:
     """:func:`lessons.checking.compare` of two images on the scale of the
-    reference's brightest pixel, writing the view first (where a folder is set)."""
+    reference's brightest pixel. Where a folder is set, the view is written for
+    every failing case and for the first passing case of each check (a view
+    takes longer to draw than a small render, and passing cases look alike)."""
     want = np.asarray(want)
     sink = _SINK.get()
-    path = None
-    if sink is not None:
-        path = write_view(sink / f"check_{_slug(check)}_{_slug(case)}.png", got, want,
+
+    def view():
+        folder, written = sink
+        written.add(check)
+        return write_view(folder / f"check_{_slug(check)}_{_slug(case)}.png", got, want,
                           f"{check}: {case}", tol)
     try:
-        return compare(check, case, "image", got, want, tol,
+        comp = compare(check, case, "image", got, want, tol,
                        scale=np.full(want.shape, float(want.max())), axes=axes, hint=hint)
     except CheckFailed as e:
-        if path is not None:
+        if sink is not None:
             e.detail = ((e.detail + "\n  ") if e.detail else "") + \
-                f"picture: {path} (yours / reference / difference)"
+                f"picture: {view()} (yours / reference / difference)"
             e.args = (e.message(),)
         raise
+    if sink is not None and check not in sink[1]:
+        view()
+    return comp
