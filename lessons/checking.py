@@ -200,6 +200,19 @@ UNMATCHED_HINT = ("no common mistake gives this value: call your function on the
                   "(printed exactly, so they reproduce it) and follow it step by step")
 
 
+#: the hint when an answer is right to float32 where the check asks for float64
+PRECISION_HINT = ("your value is right to float32's precision, but this check asks for float64 "
+                  "(the exercise says so): a float32 step somewhere (an array or a constant) "
+                  "rounds it; compute in float64")
+
+
+def _float32_only(allowed: float, err: float, scale: float) -> bool:
+    """True when what is allowed is float64's rounding and the error about
+    float32's, both on the scale of the expected values."""
+    return bool(scale > 0 and np.isfinite(err) and allowed < 1e-9 * scale and
+                err <= 64 * EPS32 * scale)
+
+
 # --- comparison ------------------------------------------------------------------
 
 
@@ -292,6 +305,9 @@ def compare(check: str, case: str, name: str, got, want, tol: Tolerance, *,
             if tol.why:
                 error += f" ({tol.why})"
         said = hint(idx, float(gv), float(wv)) if hint else None
+        at = idx if idx else ()
+        if _float32_only(float(allowed[at]), float(err[at]), float(np.abs(w64).max())):
+            said = PRECISION_HINT
         raise CheckFailed(check, case, inputs=inputs_at(idx) if inputs_at else None,
                           output=index_text(name, idx, axes), got=exact(gv), expected=exact(wv),
                           error=error, hint=said if said or not inputs_at else UNMATCHED_HINT)

@@ -184,3 +184,17 @@ def test_messages_never_print_the_formula():
             with np.errstate(all="ignore"):
                 L.check_hg(wrong)
         assert not any(f in str(e.value) for f in FORMULAS), str(e.value)
+
+
+def test_a_float32_answer_where_float64_is_asked_says_so():
+    """Lesson 6's mixture asks for float64 (its starter says so): a float32
+    answer, right to float32, is refused with the reason, not a bare number."""
+    from lessons.checking import PRECISION_HINT
+
+    def mix32(mu, w, pa, pb):
+        return (np.float32(w) * pa(mu).astype(np.float32)
+                + np.float32(1 - w) * pb(mu).astype(np.float32))
+    with pytest.raises(CheckFailed) as e:
+        L.check_mix(mix32)
+    assert PRECISION_HINT in str(e.value)
+    L.check_mix(lambda mu, w, pa, pb: w * pa(mu) + (1 - w) * pb(mu))

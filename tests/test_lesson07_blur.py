@@ -158,3 +158,4 @@ def test_wrong_blur_fails(label, wrong, hint):
 def test_a_summing_blur_brightens_the_render():
     with pytest.raises(CheckFailed, match="render"):
         L.check_render(tap_pattern, _summed)
+

@@ -10,6 +10,10 @@ which sees it through ``exp(-t / mu)`` above, or ``exp(-(tau - t) / mu)``
 below. Integrate over ``t`` from 0 to ``tau``. These are the closed forms
 every slicer in this project is measured against.
 
+Precision: float64 (the inputs are float64; ground truth and closed forms
+are what float32 renders are measured against), so the check allows float64
+roundings only.
+
 Check it: ``volgi lesson check 2 .`` in this folder (against quadrature).
 """
 import math

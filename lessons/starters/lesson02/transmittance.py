@@ -6,6 +6,10 @@ Along a ray, light is attenuated by ``T = exp(-tau)``, with the optical depth
 step decides how fast the error falls as the steps shrink: the check
 measures it (the *convergence order*), and expects 2.
 
+Precision: float64 (the inputs are float64; ground truth and closed forms
+are what float32 renders are measured against), so the check allows float64
+roundings only.
+
 Check it: ``volgi lesson check 2 .`` in this folder.
 """
 import numpy as np

@@ -7,6 +7,10 @@ Between centres, values are interpolated trilinearly; between the border
 voxels' centres and the box's faces they are clamped (the border voxel's
 value); outside the box the density is zero (``docs/ALGORITHM.md`` section 2).
 
+Precision: float64 (the inputs are float64; ground truth and closed forms
+are what float32 renders are measured against), so the check allows float64
+roundings only.
+
 Check it: ``volgi lesson check 2 .`` in this folder (against SciPy).
 """
 import numpy as np

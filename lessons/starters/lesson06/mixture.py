@@ -5,6 +5,10 @@ forward one and a backward or isotropic one. A mixture of two normalised
 phase functions with weights ``weight`` and ``1 - weight`` is normalised, and
 its mean cosine is the weighted mean of the lobes'.
 
+Precision: float64 (the inputs are float64; ground truth and closed forms
+are what float32 renders are measured against), so the check allows float64
+roundings only.
+
 Check it: ``volgi lesson check 6 .`` in this folder.
 """
 import numpy as np
