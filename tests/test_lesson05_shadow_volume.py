@@ -83,3 +83,10 @@ def test_off_by_one_sweep_renders_too_dark_and_breaks_the_slab():
     errs = L.slab_errors("shadow_volume", _after_own_slice)
     reference = L.slab_errors("shadow_volume")
     assert all(e < r for e, r in zip(errs, reference))
+
+
+@pytest.mark.parametrize("label", ["passes not chained", "slices in reverse order"])
+def test_other_wrong_sweeps_fail_the_render_too(label):
+    """On the lopsided scene, whose light differs from one end of the sweep to the other."""
+    with pytest.raises(CheckFailed, match="render"):
+        L.check_render({w[0]: w[1] for w in WRONG}[label])

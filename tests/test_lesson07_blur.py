@@ -155,7 +155,11 @@ def test_wrong_blur_fails(label, wrong, hint):
         L.check_blur(wrong)
 
 
-def test_a_summing_blur_brightens_the_render():
+@pytest.mark.parametrize("label", ["sums the taps", "ignores the radius", "u and v swapped"])
+def test_a_wrong_blur_fails_the_render(label):
+    """Three wrong blurs in the renderer, on the lopsided scene (whose light is
+    not symmetric in u and v)."""
+    wrong = {w[0]: w[1] for w in WRONG_BLURS}[label]
     with pytest.raises(CheckFailed, match="render"):
-        L.check_render(tap_pattern, _summed)
+        L.check_render(tap_pattern, wrong)
 
