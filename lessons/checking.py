@@ -306,7 +306,8 @@ def compare(check: str, case: str, name: str, got, want, tol: Tolerance, *,
                 error += f" ({tol.why})"
         said = hint(idx, float(gv), float(wv)) if hint else None
         at = idx if idx else ()
-        if _float32_only(float(allowed[at]), float(err[at]), float(np.abs(w64).max())):
+        local = float(np.abs(sc[at] if sc is not None else w64[at])) if tol.rtol else 0.0
+        if _float32_only(float(allowed[at]), float(err[at]), local or float(np.abs(w64).max())):
             said = PRECISION_HINT
         raise CheckFailed(check, case, inputs=inputs_at(idx) if inputs_at else None,
                           output=index_text(name, idx, axes), got=exact(gv), expected=exact(wv),

@@ -146,3 +146,18 @@ def test_the_quadrature_agrees_with_the_closed_forms():
         q = L.slab_by_quadrature("transmitted", 0.8, 1.0, 0.1, 0.6, mu, 2.0)
         assert math.isclose(q, closed_forms.slab_transmitted(0.8, 1.0, 0.1, 0.6, mu, 2.0),
                             rel_tol=1e-12)
+
+
+def test_float32_ground_truth_is_refused_with_the_reason():
+    """Lesson 2 asks for float64 (its starters say so); an answer right only to
+    float32 fails with that reason, not a bare "allowed 7.1e-15"."""
+    from lessons.checking import PRECISION_HINT
+
+    def trilinear32(grid, lo, hi, points):
+        return _reference_trilinear(grid.astype(np.float32), lo, hi,
+                                    points.astype(np.float32)).astype(np.float32)
+    for check, wrong in ((L.check_trilinear, trilinear32),
+                         (L.check_transmittance, lambda *a: float(np.float32(_trapezoid(*a))))):
+        with pytest.raises(CheckFailed) as e:
+            check(wrong)
+        assert PRECISION_HINT in str(e.value), str(e.value)
