@@ -58,10 +58,12 @@ def _warp_backend(device: str) -> str:
     return "warp-cuda" if device.startswith("cuda") else "warp-cpu"
 
 
-def time_calls(calls: dict, repeat: int = 3, max_s: Optional[float] = 20.0) -> dict:
+def time_calls(calls: dict, repeat: int = 3, max_s: Optional[float] = 10.0) -> dict:
     """Label -> ``(call, backend)``; returns label -> :class:`measure.timing.Timing`.
 
     ``backend`` names what to synchronise around each call (``numpy``: nothing).
+    Timed calls stop once they took ``max_s`` together (at least one is made):
+    a frame of seconds needs fewer repeats for a steady median.
     """
     out = {}
     for label, (fn, backend) in calls.items():
