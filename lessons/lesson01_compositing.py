@@ -255,7 +255,7 @@ def check_under_equals_over(composite_under, composite_over, seed: int = 2, P: i
             for k, out in enumerate(("C", "T")):
                 fine = _agrees(ours[other][k], truth[k], tol)
                 comp = compare("under_equals_over", f"{name}: your {label}, {order}, against the "
-                               "stack's composite (float64)", f"{out} of your {label}",
+                               "stack's composite (float64)", f"your {label}'s {out}",
                                ours[label][k], truth[k], tol, axes=("pixel", "channel"),
                                hint=lambda *_, label=label, other=other, fine=fine:
                                f"your {other} gives the right composite here and your {label} "

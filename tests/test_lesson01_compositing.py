@@ -174,7 +174,7 @@ def test_the_thin_slice_hint_only_where_it_fits():
 def test_under_equals_over_catches_a_wrong_pair():
     with pytest.raises(CheckFailed, match="look at composite_over") as e:
         L.check_under_equals_over(composite_under, lambda C, T, c, a: (c + C, T * (1 - a)))
-    assert "output C of your over" in str(e.value)
+    assert "output your over's C[" in str(e.value)
 
 
 def test_under_equals_over_never_calls_the_students_output_expected():
@@ -185,7 +185,7 @@ def test_under_equals_over_never_calls_the_students_output_expected():
         L.check_under_equals_over(under_as_over, _over_in_place)
     text = str(e.value)
     assert "your under, front to back, against the stack's composite (float64)" in text
-    assert "output C of your under" in text and "look at composite_under" in text
+    assert "output your under's C[" in text and "look at composite_under" in text
 
 
 @pytest.mark.parametrize("stage, wrong", [
