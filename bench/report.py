@@ -20,6 +20,7 @@ from volgi.imageio import write_text_atomic
 from .metrics import ERROR_TARGETS, NOISE_FLOOR_FACTOR, pathtrace_time_to_error, rel_l2
 from .plots import convergence_groups
 from .presets import MODES, PRIMARY_REFERENCE, RIVALS
+from .report_html import write_report_html
 
 
 def _f(v, spec: str = ".3g", none: str = "–") -> str:
@@ -382,7 +383,8 @@ def _scene_section(out: Path, scene: str, srows: list[dict], smeta: dict) -> lis
 
 
 def write_report(out, rows: list[dict], meta: dict) -> Path:
-    """Write ``report.md`` into ``out`` from the store's rows and meta."""
+    """Write ``report.md`` into ``out`` from the store's rows and meta, and
+    ``report.html`` beside it (:mod:`bench.report_html`)."""
     out = Path(out)
     lines = ["# volgi bench report", ""] + _run_section(rows, meta) + _how_to_read()
     lines += noise_floor_lines(rows)
@@ -404,4 +406,6 @@ def write_report(out, rows: list[dict], meta: dict) -> Path:
     lines += ["## Skipped and failed runs", ""]
     lines.append(_table(["scene", "method", "backend", "settings", "status", "reason"],
                         skipped_table(skipped)))
-    return write_text_atomic(out / "report.md", "\n".join(lines) + "\n")
+    path = write_text_atomic(out / "report.md", "\n".join(lines) + "\n")
+    write_report_html(out, rows, meta)
+    return path

@@ -15,7 +15,7 @@ from collections import Counter
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("volgi", "cpu_reference", "gpu_warp", "bench", "lessons")
+PACKAGES = ("volgi", "cpu_reference", "gpu_warp", "bench", "lessons", "volgi_explore")
 
 # layer of a module; a module may import only from its own layer or below
 API_MODULES = {"volgi.render", "volgi.pilot"}
@@ -23,7 +23,7 @@ TOP_MODULES = {"volgi.cli", "volgi.cli_plan"}
 
 
 def layer(module: str) -> int:
-    if module in TOP_MODULES:
+    if module in TOP_MODULES or module.split(".")[0] == "volgi_explore":
         return 4
     top = module.split(".")[0]
     if top in ("bench", "lessons"):

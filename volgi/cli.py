@@ -16,6 +16,7 @@ from bench.cli import add_parser as add_bench
 from bench.reference_cache import reference_image
 from bench.render_all import render_all
 from lessons.cli import add_parser as add_lesson
+from volgi_explore.cli import add_parser as add_explore
 
 from .cli_plan import add_budget_args, render_budget
 from .cli_plan import add_parser as add_plan
@@ -35,6 +36,7 @@ EPILOG = """examples:
   volgi plan cloud --max-error 0.1              rank methods by predicted error and time
   volgi render cloud --max-error 0.1 --verify -o out/cloud.png   the cheapest plan that meets it
   volgi bench --quick                            the quick speed/accuracy benchmark (CPU)
+  volgi explore cloud --backend warp-cpu         a live page on 127.0.0.1: move the light, see the error
 """
 
 
@@ -196,6 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_bench(sub)
     add_calibrate(sub)
     add_lesson(sub)
+    add_explore(sub)
     return p
 
 

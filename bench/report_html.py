@@ -1,0 +1,261 @@
+"""``report.html``: the bench's results as one self-contained page.
+
+Written beside ``report.md`` by :func:`bench.report.write_report` (so by every
+``volgi bench`` run and by ``bench.merge``). It opens from disk with no server
+and no network: the styles, the scripts (``bench/html/``) and every image are
+inside the file, images as base64 PNG data. It holds
+
+- the results table, sortable by any column (click its header);
+- per scene, the error-against-time plot (against the path-traced truth,
+  log-log, the Pareto front joined), where hovering a point shows that row's
+  image and its error map, drawn as the contact sheets draw them
+  (:mod:`bench.contact`: the scene's display exposure, the fixed log scale);
+- the contact sheets;
+- the environment record (commit, CPU, libraries, the bench's configuration).
+
+``python -m bench.report_html DIR`` writes it for a bench folder already there.
+The plot script is shared with ``volgi explore``, which serves it from this
+package.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+import sys
+from importlib import resources
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from volgi.imageio import to_srgb8, write_text_atomic
+
+from .contact import HEAT_CMAP, HEAT_RANGE
+from .metrics import LUMINANCE, exposure_for, pareto_front
+from .plots import TIMED_ROLES
+from .store import _decode_row
+
+#: Largest side of a row's thumbnail in the page (pixels).
+THUMB_SIDE = 160
+#: The results table's columns: (header, row key, kind).
+COLUMNS = (("scene", "scene", "s"), ("method", "method", "s"), ("backend", "backend", "s"),
+           ("role", "role", "s"), ("settings", "settings_str", "s"),
+           ("time median (ms)", "time_median", "ms"), ("reference", "ref_name", "s"),
+           ("rel L2 vs reference", "ref_rel_l2", "g"), ("rel L2 vs pathtrace", "pt_rel_l2", "g"),
+           ("PSNR dB", "ref_psnr", "f1"), ("SSIM", "ref_ssim", "f3"),
+           ("ΔE00 mean", "ref_de_mean", "f2"), ("flicker", "stability_rel_l2", "g"),
+           ("status", "status", "s"))
+
+
+def load_rows(folder) -> list[dict]:
+    """The rows of a bench folder's ``results.json`` with its journal replayed
+    (read only: the folder's lock is not taken)."""
+    folder = Path(folder)
+    data = json.loads((folder / "results.json").read_text(encoding="utf-8"))
+    rows = {r["key"]: _decode_row(r) for r in data.get("rows", [])}
+    journal = folder / "results.journal.jsonl"
+    if journal.is_file():
+        for line in journal.read_text(encoding="utf-8").splitlines():
+            try:
+                r = _decode_row(json.loads(line))
+            except json.JSONDecodeError:
+                continue
+            rows[r["key"]] = r
+    return list(rows.values())
+
+
+def _num(v) -> Optional[float]:
+    return float(v) if isinstance(v, (int, float)) and math.isfinite(v) and v > 0 else None
+
+
+def pareto_points(rows: list[dict], scene: str) -> list[dict]:
+    """The error-time points of ``scene``: timed rows with a time and an error
+    against ``pathtrace``; ``front`` marks the Pareto front."""
+    pts = [r for r in rows if r.get("scene") == scene and r.get("status") == "ok"
+           and r.get("role") in TIMED_ROLES and _num(r.get("time_median"))
+           and _num(r.get("pt_rel_l2"))]
+    front = set(pareto_front([r["time_median"] for r in pts], [r["pt_rel_l2"] for r in pts]))
+    return [dict(key=r["key"], method=r["method"], backend=r["backend"], role=r["role"],
+                 settings=r.get("settings_str", ""), time_ms=r["time_median"] * 1e3,
+                 rel_l2=r["pt_rel_l2"], front=i in front) for i, r in enumerate(pts)]
+
+
+def _png_url(rgb8: np.ndarray) -> str:
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(rgb8)).save(buf, format="PNG")
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _file_url(path: Path) -> Optional[str]:
+    if not path.is_file():
+        return None
+    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+def _thumb(a: np.ndarray) -> np.ndarray:
+    step = max(1, math.ceil(max(a.shape[:2]) / THUMB_SIDE))
+    return a[::step, ::step]
+
+
+def heat_rgb8(heat: np.ndarray) -> np.ndarray:
+    """An error map in the contact sheets' false colour and log scale."""
+    import matplotlib
+
+    lo, hi = HEAT_RANGE
+    t = (np.log10(np.clip(np.nan_to_num(heat, nan=lo), lo, hi)) - math.log10(lo)) / math.log10(hi / lo)
+    return matplotlib.colormaps[HEAT_CMAP](t, bytes=True)[..., :3]
+
+
+def error_map(image: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """The contact sheets' per-pixel error: ``|L(image) - L(truth)| / L_99.5(truth)``."""
+    return np.abs((np.asarray(image, np.float64) - truth) @ LUMINANCE) * exposure_for(truth)
+
+
+def row_images(out: Path, row: dict, truth: Optional[np.ndarray], exposure: float) -> dict:
+    """A row's thumbnail and error map (against ``truth``) as data URLs."""
+    npy = row.get("npy")
+    if not npy or not (out / npy).is_file():
+        return {}
+    img = np.load(out / npy)
+    urls = dict(image=_png_url(_thumb(to_srgb8(img, exposure))))
+    if truth is not None and truth.shape == img.shape:
+        urls["heat"] = _png_url(_thumb(heat_rgb8(error_map(img, truth))))
+    return urls
+
+
+def _scene_data(out: Path, scene: str, rows: list[dict], meta: dict) -> dict:
+    ref = out / "images" / scene / "ref_pathtrace.npy"
+    truth = np.load(ref).astype(np.float64) if ref.is_file() else None
+    exposure = (meta.get("scenes", {}).get(scene, {}) or {}).get("exposure")
+    if not isinstance(exposure, (int, float)):
+        exposure = exposure_for(truth) if truth is not None else 1.0
+    points = pareto_points(rows, scene)
+    by_key = {r["key"]: r for r in rows}
+    for p in points:
+        p.update(row_images(out, by_key[p["key"]], truth, exposure))
+    return dict(scene=scene, points=points, exposure=exposure,
+                contact=_file_url(out / f"contact_{scene}.png"))
+
+
+def _cell(v, kind: str) -> tuple[str, str]:
+    """``(shown text, sort value)`` of a table cell."""
+    if kind == "s" or not isinstance(v, (int, float)) or isinstance(v, bool):
+        text = "" if v is None else str(v)
+        return text.replace(";", ", "), text
+    if not math.isfinite(v):
+        return str(v), "1e308" if v > 0 else "-1e308"
+    if kind == "ms":
+        return f"{v * 1e3:.3g}", repr(float(v))
+    return (f"{v:.3g}" if kind == "g" else f"{v:.{kind[1]}f}"), repr(float(v))
+
+
+def results_table(rows: list[dict]) -> str:
+    head = "".join(f'<th data-kind="{"s" if k == "s" else "n"}">{html.escape(h)}</th>'
+                   for h, _, k in COLUMNS)
+    body = []
+    for r in sorted(rows, key=lambda r: (r.get("scene", ""), r.get("role", ""), r["method"])):
+        cells = [_cell(r.get(key), kind) for _, key, kind in COLUMNS]
+        body.append("<tr>" + "".join(f'<td data-v="{html.escape(v)}">{html.escape(t)}</td>'
+                                     for t, v in cells) + "</tr>")
+    return (f'<table id="results" class="sortable"><thead><tr>{head}</tr></thead>'
+            f'<tbody>{"".join(body)}</tbody></table>')
+
+
+def environment(meta: dict) -> str:
+    items = [("git commit", meta.get("git_commit")), ("CPU", meta.get("cpu"))]
+    items += [(f"version: {k}", v) for k, v in sorted((meta.get("versions") or {}).items())]
+    items += [(f"config: {k}", v) for k, v in sorted((meta.get("config") or {}).items())]
+    items += [(f"timing: {k}", v) for k, v in sorted((meta.get("timing") or {}).items())]
+    rows = "".join(f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(json.dumps(v, default=str) if isinstance(v, (dict, list)) else str(v))}</td></tr>"
+                   for k, v in items if v not in (None, ""))
+    return f'<table id="environment">{rows}</table>'
+
+
+def _asset(name: str) -> str:
+    return resources.files("bench").joinpath("html", name).read_text(encoding="utf-8")
+
+
+def _script_json(obj) -> str:
+    """JSON for a ``<script type="application/json">`` (``</`` cannot end it early)."""
+    text = json.dumps(obj, allow_nan=False, default=str)
+    return text.replace("</", "<\\/").replace("<!--", "<\\!--")
+
+
+def _finite(obj):
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def render_html(out, rows: list[dict], meta: dict) -> str:
+    out = Path(out)
+    scenes = sorted({r["scene"] for r in rows if r.get("scene")})
+    data = _finite(dict(scenes=[_scene_data(out, s, rows, meta) for s in scenes],
+                        heat_range=list(HEAT_RANGE)))
+    summary = _file_url(out / "contact_sheet.png")
+    sections = "".join(
+        f'<section class="scene" data-scene="{html.escape(s)}"><h2>{html.escape(s)}</h2>'
+        f'<div class="pareto-row"><div class="pareto" id="pareto-{i}"></div>'
+        f'<div class="hover" id="hover-{i}"><p class="hint">hover a point: its image and '
+        f'error map</p></div></div><div class="contact" id="contact-{i}"></div></section>'
+        for i, s in enumerate(scenes))
+    summary_html = (f'<h2>Contact sheet, every scene</h2><img class="sheet" alt="contact sheet" '
+                    f'src="{summary}">' if summary else "")
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<title>volgi bench report</title>
+<style>{_asset("report.css")}</style></head>
+<body>
+<h1>volgi bench report</h1>
+<p>{len(rows)} rows, {len(scenes)} scenes; commit {html.escape(str(meta.get("git_commit", "?")))}.
+Errors are relative L2 (scikit-image <code>normalized_root_mse</code>); error maps are
+<code>|L - L_ref| / L_99.5(pathtrace)</code> on luminance, log scale {HEAT_RANGE[0]:g} to
+{HEAT_RANGE[1]:g} of display white, as on the contact sheets. <code>report.md</code> beside
+this file has every table.</p>
+<h2>Results</h2><p class="hint">Click a column header to sort.</p>
+{results_table(rows)}
+{sections}
+{summary_html}
+<h2>Environment</h2>
+{environment(meta)}
+<script type="application/json" id="volgi-data">{_script_json(data)}</script>
+<script>{_asset("pareto.js")}</script>
+<script>{_asset("report.js")}</script>
+</body></html>
+"""
+
+
+def write_report_html(out, rows: list[dict], meta: dict) -> Path:
+    """Write ``report.html`` into ``out`` (atomically)."""
+    return write_text_atomic(Path(out) / "report.html", render_html(out, rows, meta))
+
+
+def main(argv=None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if len(args) != 1:
+        print("usage: python -m bench.report_html BENCH_DIR", file=sys.stderr)
+        return 2
+    out = Path(args[0])
+    try:
+        data = json.loads((out / "results.json").read_text(encoding="utf-8"))
+        path = write_report_html(out, load_rows(out), data.get("meta", {}))
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"bench.report_html: {out}: {exc}", file=sys.stderr)
+        return 2
+    print(f"bench.report_html: -> {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
