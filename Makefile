@@ -12,6 +12,9 @@ $(BIN)/volgi: pyproject.toml
 	@# VTK's offscreen peer needs Mesa's OSMesa (Debian: libosmesa6); best effort, tests skip without it
 	-@dpkg -s libosmesa6 >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
 	   (apt-get install -y -qq libosmesa6 >/dev/null 2>&1 || (apt-get update -qq && apt-get install -y -qq libosmesa6 >/dev/null 2>&1)); } || true
+	@# the browser tests of `volgi explore` and report.html drive Debian's chromium; best effort, they skip without it
+	-@command -v chromium >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+	   (apt-get install -y -qq chromium >/dev/null 2>&1 || (apt-get update -qq && apt-get install -y -qq chromium >/dev/null 2>&1)); } || true
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q "$(TORCH)"

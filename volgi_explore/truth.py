@@ -74,7 +74,10 @@ def _serve(conn, backend: str) -> None:
         pass
     media: dict = {}
     while True:
-        msg = conn.recv()
+        try:
+            msg = conn.recv()
+        except EOFError:         # the server has gone
+            return
         if msg is None:
             return
         scene, spp, seed = msg
