@@ -13,7 +13,7 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-FOLDERS = ("volgi", "cpu_reference", "gpu_warp", "bench", "lessons", "tests")
+FOLDERS = ("volgi", "cpu_reference", "gpu_warp", "bench", "lessons", "tests", "volgi_explore")
 MAX_FILE_LINES = 500
 MAX_FUNCTION_LINES = 80
 

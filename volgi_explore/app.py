@@ -15,6 +15,9 @@ a tab's new setting; ``GET /api/view`` the tab's view once newer than
 ``after`` (long poll); ``GET /api/stats`` its render log; ``GET
 /api/truth.npy`` its truth image; ``GET /api/pareto`` the bench folder's points
 for a scene.
+
+Starlette is imported when the app is made (:func:`make_app`), not when the
+CLI starts: :class:`Explorer` answers in plain values, ``(status, object)``.
 """
 from __future__ import annotations
 
@@ -28,13 +31,6 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
-from starlette.applications import Starlette
-from starlette.middleware import Middleware
-from starlette.middleware.trustedhost import TrustedHostMiddleware
-from starlette.requests import Request
-from starlette.responses import HTMLResponse, JSONResponse, Response
-from starlette.routing import Mount, Route
-from starlette.staticfiles import StaticFiles
 
 from bench.contact import HEAT_LABEL, HEAT_RANGE
 from bench.report_html import load_rows, pareto_points
@@ -60,12 +56,9 @@ def _finite(obj):
     return obj
 
 
-def _json(obj, status: int = 200) -> JSONResponse:
-    return JSONResponse(_finite(obj), status_code=status)
-
-
 class Explorer:
-    """The app's state: the engine, the page token and the long polls' wake-up."""
+    """The app's state and answers: the engine, the page token and the long
+    polls' wake-up. Each handler returns ``(status, JSON object)``."""
 
     def __init__(self, engine: Engine, default_scene: str, default_backend: str,
                  bench_dir: Optional[Path] = None, size: int = 128):
@@ -91,21 +84,22 @@ class Explorer:
         self._loop = asyncio.get_running_loop()
         self._event = asyncio.Event()
 
-    def _check(self, request: Request) -> Optional[Response]:
-        if request.headers.get("x-volgi-token") != self.token:
-            return _json({"error": "volgi: error: missing or wrong X-Volgi-Token"}, 403)
-        if not request.headers.get("content-type", "").startswith("application/json"):
-            return _json({"error": "volgi: error: expected application/json"}, 415)
+    def refuse(self, headers) -> Optional[tuple[int, dict]]:
+        """Why a changing request is refused (None: it is not)."""
+        if headers.get("x-volgi-token") != self.token:
+            return 403, {"error": "volgi: error: missing or wrong X-Volgi-Token"}
+        if not headers.get("content-type", "").startswith("application/json"):
+            return 415, {"error": "volgi: error: expected application/json"}
         return None
 
-    async def page(self, request: Request) -> Response:
+    def page(self) -> str:
         html = resources.files("volgi_explore").joinpath("static/index.html").read_text("utf-8")
-        return HTMLResponse(html.replace("__VOLGI_TOKEN__", self.token))
+        return html.replace("__VOLGI_TOKEN__", self.token)
 
-    async def new_session(self, request: Request) -> Response:
-        return self._check(request) or _json({"id": self.engine.new_session(self.token[:6]).id})
+    def new_session(self) -> tuple[int, dict]:
+        return 200, {"id": self.engine.new_session(self.token[:6]).id}
 
-    async def options(self, request: Request) -> Response:
+    def options(self) -> tuple[int, dict]:
         book: SceneBook = self.engine.book
         scenes = {}
         for name in book.names():
@@ -115,97 +109,139 @@ class Explorer:
                 scenes[name] = dict(defaults=None, error=f"volgi: error: {exc}")
         methods = [dict(name=m.name, summary=m.summary, kind=m.kind, backends=list(m.backends),
                         knobs=[k for k in KNOBS if k in m.sweep]) for m in METHODS.values()]
-        return _json(dict(scenes=scenes, methods=methods, backends=list(BACKENDS), sizes=SIZES,
-                          knobs=KNOBS, default_scene=self.default_scene,
-                          default_backend=self.default_backend, default_size=self.size,
-                          bench=self.bench_rows is not None, heat_range=HEAT_RANGE,
-                          heat_label=HEAT_LABEL, colour_bar=colour_bar_url(),
-                          truth=dict(target_spp=self.engine.truth.target_spp,
-                                     target_error=self.engine.truth.target_error,
-                                     backend=self.engine.truth.backend)))
+        truth = self.engine.truth
+        return 200, dict(scenes=scenes, methods=methods, backends=list(BACKENDS), sizes=SIZES,
+                         knobs=KNOBS, default_scene=self.default_scene,
+                         default_backend=self.default_backend, default_size=self.size,
+                         bench=self.bench_rows is not None, heat_range=HEAT_RANGE,
+                         heat_label=HEAT_LABEL, colour_bar=colour_bar_url(),
+                         truth=dict(target_spp=truth.target_spp, target_error=truth.target_error,
+                                    backend=truth.backend))
 
-    async def submit(self, request: Request) -> Response:
-        bad = self._check(request)
-        if bad:
-            return bad
+    def submit(self, body) -> tuple[int, dict]:
         try:
-            body = await request.json()
             sid, seq, settings = body["session"], int(body["seq"]), body["settings"]
-            accepted = self.engine.submit(sid, seq, settings)
+            return 200, {"accepted": self.engine.submit(sid, seq, settings)}
         except (ValueError, KeyError, TypeError) as exc:
-            return _json({"error": f"volgi: error: request: {exc}"}, 400)
-        return _json({"accepted": accepted})
+            return 400, {"error": f"volgi: error: request: {exc}"}
 
-    def _session(self, request: Request):
+    def _session(self, sid):
         try:
-            return self.engine.session(request.query_params["session"])
+            return self.engine.session(sid)
         except KeyError:
             return None
 
-    async def view(self, request: Request) -> Response:
-        s = self._session(request)
+    async def view(self, sid, after: int) -> tuple[int, Optional[dict]]:
+        """The session's view once its version passes ``after`` (204 after
+        :data:`POLL_SECONDS` without one)."""
+        s = self._session(sid)
         if s is None:
-            return _json({"error": "volgi: error: session: unknown (reload the page)"}, 404)
-        after = int(request.query_params.get("after", "0"))
+            return 404, {"error": "volgi: error: session: unknown (reload the page)"}
         loop = asyncio.get_running_loop()
         deadline = loop.time() + POLL_SECONDS
         while True:
             ev = self._event            # taken before the check: a pulse after it sets ev
             if s.version > after:
-                return _json(s.view)
+                return 200, s.view
             remaining = deadline - loop.time()
             if remaining <= 0:
-                return Response(status_code=204)
+                return 204, None
             try:
                 await asyncio.wait_for(ev.wait(), remaining)
             except asyncio.TimeoutError:
                 pass
 
-    async def stats(self, request: Request) -> Response:
-        s = self._session(request)
-        return _json(s.stats()) if s is not None else _json({"error": "unknown session"}, 404)
+    def stats(self, sid) -> tuple[int, dict]:
+        s = self._session(sid)
+        return (200, s.stats()) if s is not None else (404, {"error": "unknown session"})
 
-    async def truth_npy(self, request: Request) -> Response:
-        s = self._session(request)
+    def truth_npy(self, sid) -> tuple[int, object]:
+        """The session's truth as ``.npy`` bytes (with its spp), or an error."""
+        s = self._session(sid)
         if s is None or s.frame is None:
-            return _json({"error": "volgi: error: no view yet"}, 404)
+            return 404, {"error": "volgi: error: no view yet"}
         image, progress = self.engine.truth.snapshot(s.frame.truth)
         if image is None:
-            return _json({"error": "volgi: error: no truth samples yet"}, 404)
+            return 404, {"error": "volgi: error: no truth samples yet"}
         buf = io.BytesIO()
         np.save(buf, image)
-        return Response(buf.getvalue(), media_type="application/octet-stream",
-                        headers={"X-Truth-Spp": str(progress["spp"])})
+        return 200, (buf.getvalue(), progress["spp"])
 
-    async def pareto(self, request: Request) -> Response:
+    def pareto(self, name: str) -> tuple[int, dict]:
         if self.bench_rows is None:
-            return _json({"points": [], "note": "no --bench folder"})
-        name = request.query_params.get("scene", "")
+            return 200, {"points": [], "note": "no --bench folder"}
         stem = Path(name).stem if name.endswith(".toml") else name
-        return _json(dict(points=pareto_points(self.bench_rows, stem), scene=stem,
-                          folder=str(self.bench_dir)))
+        return 200, dict(points=pareto_points(self.bench_rows, stem), scene=stem,
+                         folder=str(self.bench_dir))
 
 
-def make_app(explorer: Explorer, allowed_hosts=None) -> Starlette:
-    e = explorer
-    routes = [
-        Route("/", e.page),
-        Route("/api/session", e.new_session, methods=["POST"]),
-        Route("/api/options", e.options),
-        Route("/api/render", e.submit, methods=["POST"]),
-        Route("/api/view", e.view),
-        Route("/api/stats", e.stats),
-        Route("/api/truth.npy", e.truth_npy),
-        Route("/api/pareto", e.pareto),
-        Mount("/static", StaticFiles(packages=[("volgi_explore", "static")]), name="static"),
-        Mount("/bench-assets", StaticFiles(packages=[("bench", "html")]), name="bench"),
-    ]
-    middleware = [Middleware(TrustedHostMiddleware,
-                             allowed_hosts=allowed_hosts or LOOPBACK_HOSTS)]
+def make_app(e: Explorer, allowed_hosts=None):
+    """The Starlette app serving ``e``."""
+    from starlette.applications import Starlette
+    from starlette.middleware import Middleware
+    from starlette.middleware.trustedhost import TrustedHostMiddleware
+    from starlette.responses import HTMLResponse, JSONResponse, Response
+    from starlette.routing import Mount, Route
+    from starlette.staticfiles import StaticFiles
+
+    def answer(status, obj):
+        if status == 204:
+            return Response(status_code=204)
+        return JSONResponse(_finite(obj), status_code=status)
+
+    async def page(request):
+        return HTMLResponse(e.page())
+
+    async def session(request):
+        return answer(*(e.refuse(request.headers) or e.new_session()))
+
+    async def options(request):
+        return answer(*e.options())
+
+    async def render(request):
+        refused = e.refuse(request.headers)
+        if refused:
+            return answer(*refused)
+        try:
+            body = await request.json()
+        except ValueError as exc:
+            return answer(400, {"error": f"volgi: error: request: {exc}"})
+        return answer(*e.submit(body))
+
+    async def view(request):
+        q = request.query_params
+        try:
+            after = int(q.get("after", "0"))
+        except ValueError:
+            return answer(400, {"error": "volgi: error: after: expected an integer"})
+        return answer(*(await e.view(q.get("session"), after)))
+
+    async def stats(request):
+        return answer(*e.stats(request.query_params.get("session")))
+
+    async def truth(request):
+        status, out = e.truth_npy(request.query_params.get("session"))
+        if status != 200:
+            return answer(status, out)
+        return Response(out[0], media_type="application/octet-stream",
+                        headers={"X-Truth-Spp": str(out[1])})
+
+    async def pareto(request):
+        return answer(*e.pareto(request.query_params.get("scene", "")))
 
     @contextlib.asynccontextmanager
     async def lifespan(app):
         await e.startup()
         yield
 
+    routes = [
+        Route("/", page), Route("/api/session", session, methods=["POST"]),
+        Route("/api/options", options), Route("/api/render", render, methods=["POST"]),
+        Route("/api/view", view), Route("/api/stats", stats),
+        Route("/api/truth.npy", truth), Route("/api/pareto", pareto),
+        Mount("/static", StaticFiles(packages=[("volgi_explore", "static")]), name="static"),
+        Mount("/bench-assets", StaticFiles(packages=[("bench", "html")]), name="bench"),
+    ]
+    middleware = [Middleware(TrustedHostMiddleware,
+                             allowed_hosts=allowed_hosts or LOOPBACK_HOSTS)]
     return Starlette(routes=routes, middleware=middleware, lifespan=lifespan)

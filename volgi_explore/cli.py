@@ -14,7 +14,10 @@ from typing import Optional
 
 from volgi.registry import BACKENDS
 
+from .app import Explorer, make_app
+from .engine import Engine
 from .settings import SIZES, SceneBook
+from .truth import TruthService
 
 DEFAULT_HOST = "127.0.0.1"
 
@@ -56,10 +59,6 @@ class Server:
                  port: int = 0, bench: Optional[Path] = None, size: int = 128,
                  truth_spp: int = 1024, truth_error: float = 0.02, truth_backend: str = "warp"):
         import uvicorn
-
-        from .app import Explorer, make_app
-        from .engine import Engine
-        from .truth import TruthService
 
         if bench is not None and not (Path(bench) / "results.json").is_file():
             raise ValueError(f"--bench: {bench}: expected a bench folder with results.json")

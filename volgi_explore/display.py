@@ -23,11 +23,12 @@ from volgi.imageio import to_srgb8
 
 
 def png_bytes(rgb8: np.ndarray) -> bytes:
-    """``(H, W, 3|4)`` uint8 as PNG bytes (fast compression: the page is local)."""
+    """``(H, W, 3|4)`` uint8 as PNG bytes, uncompressed: the page is local, and
+    compressing costs more time than sending the bytes over loopback."""
     from PIL import Image
 
     buf = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(rgb8)).save(buf, format="PNG", compress_level=1)
+    Image.fromarray(np.ascontiguousarray(rgb8)).save(buf, format="PNG", compress_level=0)
     return buf.getvalue()
 
 

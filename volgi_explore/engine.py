@@ -90,6 +90,7 @@ class Engine:
         self.notify = notify or (lambda: None)
         self.sessions: OrderedDict[str, Session] = OrderedDict()
         self._media: OrderedDict[str, object] = OrderedDict()
+        self._truth_urls: OrderedDict[tuple, str] = OrderedDict()
         self._cv = threading.Condition()
         self._ids = itertools.count(1)
         self._stop = False
@@ -257,9 +258,19 @@ class Engine:
             light=dict(azimuth=light[0], elevation=light[1]),
             orbit=dict(azimuth=orbit[0], elevation=orbit[1]),
             live=display.image_url(f.image, exposure),
-            truth=None if truth is None else display.image_url(truth, exposure),
+            truth=None if truth is None else self._truth_url(f.truth, progress, truth, exposure),
             heat=heat, rel_l2=rel, frame_ms=f.frame_ms,
             spp=None if f.acc is None else f.acc.n, truth_progress=progress)
+
+    def _truth_url(self, job: TruthJob, progress: dict, image, exposure: float) -> str:
+        """The truth's PNG, encoded once per truth state and exposure (not per live frame)."""
+        key = (job.key, progress["spp"], exposure)
+        url = self._truth_urls.get(key)
+        if url is None:
+            url = self._truth_urls[key] = display.image_url(image, exposure)
+            while len(self._truth_urls) > MAX_SESSIONS:
+                self._truth_urls.popitem(last=False)
+        return url
 
     def _publish(self, s: Session, view: dict) -> None:
         with self._cv:
