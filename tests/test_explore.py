@@ -101,8 +101,34 @@ def test_page_loads_renders_and_light_slider_changes_image(tab):
     wait_shown(page)
     v1 = last_view(page)
     assert v1["seq"] > v0["seq"] and v1["live"] != v0["live"]
+    assert v1["light"]["elevation"] == pytest.approx(v0["light"]["elevation"] + 10)
+    box = page.locator("#live").bounding_box()      # drag the image: the camera orbits
+    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.mouse.move(x + 40, y + 10, steps=4)
+    page.mouse.up()
+    wait_shown(page)
+    v2 = last_view(page)
+    assert v2["orbit"]["azimuth"] != pytest.approx(v1["orbit"]["azimuth"], abs=1)
+    assert v2["live"] != v1["live"]
     page.screenshot(path=str(screenshot_dir() / "explore_page.png"))
     assert tab.errors == []
+
+
+def test_path_tracer_is_progressive(tab, server):
+    """While the view is still, the live path tracer's batches (the scene's 4 spp)
+    accumulate, up to the truth's sample count (8 here)."""
+    page = tab.page
+    page.select_option("#backend", "warp-cpu")
+    page.select_option("#method", "pathtrace")
+    wait_shown(page)
+    assert last_view(page)["error"] is None and page.input_value("#spp") == "4"
+    page.wait_for_function("() => volgiState.lastView.spp >= 8", timeout=WAIT_MS)
+    sid = page.evaluate("() => volgiState.session")
+    renders = [e for e in get_json(server, f"/api/stats?session={sid}")["log"]
+               if e.get("kind") == "render"]
+    assert last_view(page)["seq"] == renders[-1]["seq"]   # more samples, no new request
 
 
 def test_rel_l2_shown_equals_cli_render(tab, server, scene_file, tmp_path):

@@ -137,7 +137,8 @@ class Engine:
                 s.log.append(dict(seq=s.pending.seq, arrived=s.pending.arrived, dropped=now))
             s.pending, s.last_seq = Request(seq, raw, now), seq
             self._cv.notify_all()
-            return True
+        self.truth.hold()
+        return True
 
     def truth_updated(self, job: TruthJob) -> None:
         with self._cv:

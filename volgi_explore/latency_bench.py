@@ -78,6 +78,10 @@ def main(argv=None) -> int:
     ap.add_argument("--warm", type=int, default=3, help="moves not counted (compiles, caches)")
     ap.add_argument("--pause", type=float, default=0.2, help="seconds between moves")
     ap.add_argument("--out", type=Path, help="write the figures as JSON here")
+    ap.add_argument("--bench", type=Path, help="a bench folder for the page's error-time plot")
+    ap.add_argument("--screenshot", type=Path, help="after the moves, a PNG of the page here")
+    ap.add_argument("--settle", type=float, default=60.0,
+                    help="seconds the truth converges before the screenshot (default 60)")
     args = ap.parse_args(argv)
     from playwright.sync_api import sync_playwright
 
@@ -85,7 +89,7 @@ def main(argv=None) -> int:
     if exe is None:
         print("latency_bench: no chromium on PATH (apt-get install chromium)", file=sys.stderr)
         return 2
-    srv = Server(args.scene, args.backend, port=0, size=args.size).start()
+    srv = Server(args.scene, args.backend, port=0, size=args.size, bench=args.bench).start()
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=exe, args=["--no-sandbox"])
@@ -94,6 +98,9 @@ def main(argv=None) -> int:
             _wait(page)
             results = [measure(page, m, args.slices, args.moves, args.warm, args.pause)
                        for m in args.methods]
+            if args.screenshot:
+                time.sleep(args.settle)
+                page.screenshot(path=str(args.screenshot), full_page=True)
             browser.close()
     finally:
         srv.stop()

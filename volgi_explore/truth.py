@@ -34,6 +34,9 @@ KEEP = 16
 #: Seconds a batch should take, so a newer view's truth starts soon.
 BATCH_SECONDS = 0.4
 MIN_BATCH_SPP, MAX_BATCH_SPP = 2, 64
+#: Seconds after a live request before the next truth batch starts: while the
+#: user moves a control, the live render has the CPU to itself.
+HOLD_SECONDS = 0.5
 
 
 def truth_scene(scene: Scene, base: Scene) -> Scene:
@@ -103,6 +106,7 @@ class TruthService:
         self.jobs: OrderedDict[str, TruthJob] = OrderedDict()
         self._cv = threading.Condition()
         self._stop = False
+        self._hold_until = 0.0
         self._proc = self._conn = None
         self._thread = threading.Thread(target=self._loop, name="volgi-truth", daemon=True)
 
@@ -142,6 +146,11 @@ class TruthService:
             self._cv.notify_all()
         return job
 
+    def hold(self) -> None:
+        """A live render was asked for: start no batch for :data:`HOLD_SECONDS`."""
+        with self._cv:
+            self._hold_until = time.monotonic() + HOLD_SECONDS
+
     def snapshot(self, job: TruthJob):
         """``(image or None, progress)`` of ``job``, consistent with each other."""
         with self._cv:
@@ -157,9 +166,13 @@ class TruthService:
             with self._cv:
                 while not self._stop and self._next() is None:
                     self._cv.wait()
+                while not self._stop and time.monotonic() < self._hold_until:
+                    self._cv.wait(max(0.001, self._hold_until - time.monotonic()))
                 if self._stop:
                     return
                 job = self._next()
+                if job is None:
+                    continue
             seed = int(job.scene.render.seed) + 7919 * (job.batches + 1)
             n = max(MIN_BATCH_SPP, min(spp, job.target_spp - job.acc.n))
             t0 = time.perf_counter()

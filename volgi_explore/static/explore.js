@@ -103,7 +103,7 @@
       }
       S.shownSeq = v.seq;
       S.lastView = {seq: v.seq, rel_l2: v.rel_l2, frame_ms: v.frame_ms, error: v.error, scene: v.scene,
-                    method: v.method, truth_spp: v.truth_progress ? v.truth_progress.spp : null,
+                    method: v.method, spp: v.spp, orbit: v.orbit, light: v.light, truth_spp: v.truth_progress ? v.truth_progress.spp : null,
                     truth_done: v.truth_progress ? v.truth_progress.done : false, live: v.live};
       var lat = S.latencies.slice(-20);
       $("latency").textContent = lat.length ? "last " + fmtMs(lat[lat.length - 1]) + ", median of " +
