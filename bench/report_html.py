@@ -30,10 +30,10 @@ from typing import Optional
 
 import numpy as np
 
+from measure.metrics import LUMINANCE, exposure_for, pareto_front
 from volgi.imageio import to_srgb8, write_text_atomic
 
 from .contact import HEAT_CMAP, HEAT_RANGE
-from .metrics import LUMINANCE, exposure_for, pareto_front
 from .plots import TIMED_ROLES
 from .store import _decode_row
 

@@ -3,7 +3,7 @@
 One server for the module, on a tiny scene (32^2 pixels, 16 slices, a 32^2
 light buffer; NumPy live, the truth 8 spp on Warp's CPU device). Each test
 opens its own tab: a new session. Expected values: the relative L2 shown must
-equal :func:`bench.metrics.rel_l2` between the server's truth and the image
+equal :func:`measure.metrics.rel_l2` between the server's truth and the image
 ``volgi render`` writes for the same setting.
 """
 from __future__ import annotations
@@ -15,7 +15,7 @@ import urllib.request
 import numpy as np
 import pytest
 
-from bench.metrics import rel_l2
+from measure.metrics import rel_l2
 from tests.browser import PageLog, browser, screenshot_dir  # noqa: F401 - the fixture
 
 TINY = """description = "explorer test: a small sphere"

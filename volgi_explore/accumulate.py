@@ -15,7 +15,7 @@ from typing import Optional
 
 import numpy as np
 
-from bench.metrics import noise_rel_l2
+from measure.metrics import noise_rel_l2
 
 
 class Accumulator:
@@ -53,6 +53,6 @@ class Accumulator:
     @property
     def noise(self) -> float:
         """The relative L2 its own standard error carries (the bench's noise
-        floor, :func:`bench.metrics.noise_rel_l2`); inf before two samples."""
+        floor, :func:`measure.metrics.noise_rel_l2`); inf before two samples."""
         se = self.std_error
         return float("inf") if se is None else float(noise_rel_l2(self._sum / self.n, se))

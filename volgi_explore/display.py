@@ -5,7 +5,7 @@ The error map is the contact sheets' (:mod:`bench.contact`), made by
 per pixel ``|L(test) - L(truth)| / L_99.5(truth)`` on Rec. 709 luminance, in
 false colour on the fixed logarithmic :data:`bench.contact.HEAT_RANGE` (1 is
 an error as large as display white). The number beside it is
-:func:`bench.metrics.rel_l2` (scikit-image's ``normalized_root_mse``), the
+:func:`measure.metrics.rel_l2` (scikit-image's ``normalized_root_mse``), the
 bench's relative L2.
 """
 from __future__ import annotations
@@ -17,7 +17,7 @@ from typing import Optional
 import numpy as np
 
 from bench.contact import HEAT_RANGE
-from bench.metrics import rel_l2
+from measure.metrics import rel_l2
 from bench.report_html import error_map, heat_rgb8
 from volgi.imageio import to_srgb8
 

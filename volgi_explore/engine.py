@@ -24,7 +24,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from bench.metrics import exposure_for
+from measure.metrics import exposure_for
 from volgi.render import render
 from volgi.transfer_functions import prepare_medium
 

@@ -1,7 +1,7 @@
 """The CLI's one-line error, for the page."""
 from __future__ import annotations
 
-#: Errors a user can cause; the CLI prints them in one line (``volgi.cli.main``).
+#: Errors a user can cause; the CLI prints them in one line (``volgi_cli.main.main``).
 USER_ERRORS = (ValueError, RuntimeError, OSError, FloatingPointError, ImportError)
 
 

@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from bench.environment import run_record
+from measure.environment import run_record
 from volgi.imageio import write_text_atomic
 
 from .cli import Server

@@ -1,7 +1,7 @@
 """The truth for the page's view: the path tracer, converging in the background.
 
 Each view (the scene with its camera and light; not the method or its knobs)
-has one :class:`TruthJob`, cached by :func:`bench.reference_cache.scene_key`
+has one :class:`TruthJob`, cached by :func:`measure.reference_cache.scene_key`
 of the truth's scene and the backend, the most recent :data:`KEEP` kept. A
 thread feeds batches of the most recently asked-for unfinished job to a
 separate process (``spawn``, at lower priority), which renders them with
@@ -21,7 +21,7 @@ from collections import OrderedDict
 from dataclasses import replace
 from typing import Callable, Optional
 
-from bench.reference_cache import scene_key
+from measure.reference_cache import scene_key
 from volgi.render import render
 from volgi.scene import Scene
 from volgi.transfer_functions import prepare_medium
