@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from measure.metrics import rel_l2
+from volgi_cli.main import main
 from tests.browser import PageLog, browser, screenshot_dir  # noqa: F401 - the fixture
 
 TINY = """description = "explorer test: a small sphere"
@@ -132,8 +133,6 @@ def test_path_tracer_is_progressive(tab, server):
 
 
 def test_rel_l2_shown_equals_cli_render(tab, server, scene_file, tmp_path):
-    from volgi.cli import main
-
     page = tab.page
     page.wait_for_function("() => volgiState.lastView.truth_done && volgiState.lastView.rel_l2",
                            timeout=WAIT_MS)
