@@ -3,7 +3,7 @@ method with the truth, live.
 
 An application-layer package beside the CLI: it imports the core
 (:mod:`volgi`), the backends through :func:`volgi.render.render`, and the
-bench's measurement code (:mod:`measure.metrics`, :mod:`bench.contact`,
+measurement code (:mod:`measure.metrics`, :mod:`bench.contact`,
 :mod:`bench.report_html`); nothing below imports it.
 
 - :mod:`.settings`: one page's controls, checked, turned into a scene;
