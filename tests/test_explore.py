@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import time
+import urllib.error
 import urllib.request
 
 import numpy as np
@@ -217,3 +218,23 @@ def test_stale_renders_are_dropped_not_queued(tab, server):
     print(f"\nexplore: 20 moves, {len(rendered)} rendered, {len(dropped)} dropped; the last "
           f"setting on screen {latency:.0f} ms after its move (frames {min(frame_s) * 1e3:.0f}-"
           f"{max(frame_s) * 1e3:.0f} ms, 64^2 numpy)")
+
+
+def test_changes_need_the_page_token_and_a_loopback_host(server):
+    """Another site's page cannot drive the server: no token, no change; a
+    rebinding host name is refused outright."""
+    def status(path, data=None, headers=None):
+        req = urllib.request.Request(server.url.rstrip("/") + path, data=data,
+                                     headers=headers or {}, method="POST" if data else "GET")
+        try:
+            with urllib.request.urlopen(req, timeout=30) as r:
+                return r.status
+        except urllib.error.HTTPError as e:
+            return e.code
+
+    body = json.dumps({"session": "x", "seq": 1, "settings": {}}).encode()
+    assert status("/api/render", body, {"Content-Type": "application/json"}) == 403
+    assert status("/api/session", b"{}", {"Content-Type": "text/plain",
+                                          "X-Volgi-Token": server.explorer.token}) == 415
+    assert status("/api/options", headers={"Host": "evil.example:80"}) == 400
+    assert status("/api/options") == 200

@@ -91,3 +91,20 @@ def test_only_builtins_and_named_toml_files_are_read(tmp_path):
     missing = tmp_path / "missing.toml"
     with pytest.raises(ValueError, match="does not exist"):
         book.load(str(missing))
+
+
+def test_pareto_points_of_a_bench_folder():
+    """The committed quick bench: along the front the error falls as the time
+    grows, and every point off it is dominated by a point on it."""
+    from pathlib import Path
+
+    from bench.report_html import load_rows, pareto_points
+
+    rows = load_rows(Path(__file__).resolve().parents[1] / "bench" / "results" / "cpu_quick")
+    pts = pareto_points(rows, "cloud")
+    front = sorted((p for p in pts if p["front"]), key=lambda p: p["time_ms"])
+    assert len(pts) > 10 and len(front) >= 2
+    assert all(a["rel_l2"] > b["rel_l2"] for a, b in zip(front, front[1:]))
+    for p in pts:
+        if not p["front"]:
+            assert any(f["time_ms"] <= p["time_ms"] and f["rel_l2"] <= p["rel_l2"] for f in front)
