@@ -52,7 +52,8 @@
   function settings() {
     var s = {scene: $("scene").value, method: $("method").value, backend: $("backend").value,
              size: +$("size").value, light: null, orbit: null, exposure: null};
-    methodInfo().knobs.forEach(function (k) { s[k] = +$(k).value; });
+    // a scene whose defaults the page has not seen yet renders with its own knobs
+    if (!S.needDefaults) methodInfo().knobs.forEach(function (k) { s[k] = +$(k).value; });
     if (S.lightMoved) s.light = {azimuth: +$("light-az").value, elevation: +$("light-el").value};
     if (S.orbitMoved) s.orbit = {azimuth: +$("orbit-az").value, elevation: +$("orbit-el").value};
     if (!$("auto-exposure").checked) s.exposure = Math.pow(2, +$("exposure").value);
@@ -92,6 +93,7 @@
     S.views++;
     showError(v.error);
     if (v.error) S.errors++;
+    if (v.defaults && !v.error) S.lastDefaults = v.defaults;
     if (S.needDefaults && v.defaults && !v.error) { S.needDefaults = false; applyDefaults(v.defaults); }
     if ($("auto-exposure").checked && v.exposure) setRange("exposure", Math.log2(v.exposure).toFixed(1));
     var done = Promise.all([setImage($("live"), v.live), setImage($("truth"), v.truth), setImage($("heat"), v.heat)]);
@@ -192,7 +194,7 @@
     $("auto-exposure").addEventListener("change", send);
     $("reset-view").addEventListener("click", function () {
       var sc = S.options.scenes[$("scene").value];
-      applyDefaults(sc && sc.defaults || (S.lastDefaults || null)); send();
+      applyDefaults(sc && sc.defaults || S.lastDefaults || null); send();
     });
     dragger($("light-pad"), function (e) {
       var c = $("light-pad"), r = c.getBoundingClientRect();
