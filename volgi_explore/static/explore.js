@@ -170,14 +170,16 @@
     });
     $("scene").addEventListener("change", function () {
       var sc = S.options.scenes[$("scene").value];
-      if (sc && sc.defaults) applyDefaults(sc.defaults); else S.needDefaults = true;
+      if (sc && sc.defaults) applyDefaults(sc.defaults);
+      else { S.needDefaults = true; S.lightMoved = S.orbitMoved = false; }
       loadPareto(); send();
     });
     $("open-scene").addEventListener("click", function () {
       var p = $("scene-path").value.trim();
       if (!p) return;
       if (!S.options.scenes[p]) { S.options.scenes[p] = {defaults: null}; option($("scene"), p); }
-      $("scene").value = p; S.needDefaults = true; loadPareto(); send();
+      $("scene").value = p; S.needDefaults = true; S.lightMoved = S.orbitMoved = false;
+      loadPareto(); send();
     });
     S.options.knobs.forEach(function (k) {
       $(k).addEventListener("input", function () { setRange(k, $(k).value); send(); });
