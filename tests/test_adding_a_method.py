@@ -11,6 +11,8 @@ P_INDIRECT / (1 + sigma_t)`` added at every eye sample (the shape of the grid
 methods), so what it must give is known: the ``shadowed`` image at ``gain =
 0``, and a difference to it linear in ``gain``.
 """
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -22,9 +24,9 @@ from volgi.render import render
 from volgi.scene import PhaseSpec
 
 from tests import test_warp_slicer as conformance
-from tests.toy.cpu_reference import toy_glow as _cpu_toy  # noqa: F401  (registers its class)
-from tests.toy.gpu_warp import toy_glow as _warp_toy  # noqa: F401
-from tests.test_mirror import interface_problems
+from tests.toy.cpu_reference import toy_glow as cpu_toy   # registers its class
+from tests.toy.gpu_warp import toy_glow as warp_toy        # and its kernel set
+from tests.test_mirror import interface_problems, kernels_without_stage, stages_without_twin
 
 NAME = "toy_glow"
 TOY = LightModelInfo(NAME, params=(ParamInfo("gain", 0.0, 4.0, "share of the grid's light the eye sees"),),
@@ -61,6 +63,8 @@ def test_the_registry_derives_it(toy):
     with pytest.raises(MethodError, match="expected 0.0 <= value <= 4.0"):
         models.model_params(NAME, {"gain": 5.0})
     assert interface_problems(TOY) == []
+    files = [Path(m.__file__) for m in (cpu_toy, warp_toy)]     # the file-pair rules too
+    assert stages_without_twin(*files) == [] and kernels_without_stage(*files) == []
 
 
 @pytest.mark.parametrize("device", conformance.DEVICES)

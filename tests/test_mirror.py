@@ -70,26 +70,35 @@ def test_every_reference_file_has_a_warp_file():
     assert not missing, f"cpu_reference files with no gpu_warp twin: {missing}"
 
 
+def _rel(p: Path) -> Path:
+    return p.relative_to(ROOT) if p.is_relative_to(ROOT) else p
+
+
+def stages_without_twin(cpu: Path, warp: Path) -> list[str]:
+    """Public functions of ``cpu`` with no function or kernel of the same name in ``warp``."""
+    f, have = cpu.name, all_functions(warp)
+    return [f"{_rel(cpu)}:{name}: no {name} or {name}_kernel in {_rel(warp)}"
+            for name in public_functions(cpu)
+            if f"{f}:{name}" not in NOT_MIRRORED and name not in have
+            and f"{name}_kernel" not in have]
+
+
+def kernels_without_stage(cpu: Path, warp: Path) -> list[str]:
+    """Kernels ``<name>_kernel`` of ``warp`` with no function ``<name>`` in ``cpu``."""
+    f, stages = cpu.name, set(public_functions(cpu))
+    return [f"{_rel(warp)}:{name}: no {name[:-7]} in {_rel(cpu)}"
+            for name in sorted(all_functions(warp))
+            if name.endswith("_kernel") and not name.startswith("make_")
+            and name[:-len("_kernel")] not in stages and f"{f}:{name}" not in NOT_MIRRORED]
+
+
 def test_every_reference_stage_has_a_warp_twin():
-    bad = []
-    for f in mirrored_files():
-        warp = all_functions(WARP / f)
-        for name in public_functions(CPU / f):
-            if f"{f}:{name}" in NOT_MIRRORED:
-                continue
-            if name not in warp and f"{name}_kernel" not in warp:
-                bad.append(f"cpu_reference/{f}:{name}: no {name} or {name}_kernel in gpu_warp/{f}")
+    bad = [b for f in mirrored_files() for b in stages_without_twin(CPU / f, WARP / f)]
     assert not bad, "\n".join(bad)
 
 
 def test_every_warp_kernel_has_a_reference_stage():
-    bad = []
-    for f in mirrored_files():
-        cpu = set(public_functions(CPU / f))
-        for name in sorted(all_functions(WARP / f)):
-            if (name.endswith("_kernel") and not name.startswith("make_")
-                    and name[:-len("_kernel")] not in cpu and f"{f}:{name}" not in NOT_MIRRORED):
-                bad.append(f"gpu_warp/{f}:{name}: no {name[:-7]} in cpu_reference/{f}")
+    bad = [b for f in mirrored_files() for b in kernels_without_stage(CPU / f, WARP / f)]
     assert not bad, "\n".join(bad)
 
 

@@ -19,6 +19,13 @@ from cpu_reference.sampling import trilinear
 from volgi.registry import register_light_model
 
 
+def glow_grid(xp, sigma):
+    """The grid ``V = 1 / (1 + sigma_t)``, ``(Z Y X, 3)``, from the flattened
+    extinction (the Warp twin: ``glow_grid_kernel``)."""
+    v = 1.0 / (1.0 + sigma)
+    return xp.stack([v, v, v], axis=1)
+
+
 @dataclass(frozen=True)
 @register_light_model("cpu", "toy_glow")
 class GlowLight:
@@ -31,10 +38,8 @@ class GlowLight:
 
     @classmethod
     def initial_light(cls, B, F, features, params: dict, scene):
-        xp = B.xp
-        v = 1.0 / (1.0 + F.medium.sigma)                       # (Z Y X,) backend array
         direct = LightState.initial_light(B, F, features, params, scene)
-        return cls(direct.D, xp.stack([v, v, v], axis=1), params)
+        return cls(direct.D, glow_grid(B.xp, F.medium.sigma), params)
 
     def direct(self, B, F, idx, t, tu, tv):
         return LightState.direct(self, B, F, idx, t, tu, tv)
