@@ -45,11 +45,13 @@ def browser():
 
 
 class PageLog:
-    """A page with its console errors and page errors collected."""
+    """A page with its console errors, page errors and requested URLs collected."""
 
     def __init__(self, browser, **kw):
         self.page = browser.new_page(viewport={"width": 1300, "height": 950}, **kw)
         self.errors: list[str] = []
+        self.requests: list[str] = []
+        self.page.on("request", lambda r: self.requests.append(r.url))
         self.page.on("console", lambda m: m.type == "error" and self.errors.append(m.text))
         self.page.on("pageerror", lambda e: self.errors.append(str(e)))
 

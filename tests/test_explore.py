@@ -94,7 +94,7 @@ def get_json(server, path: str) -> dict:
         return json.loads(r.read())
 
 
-def test_page_loads_renders_and_light_slider_changes_image(tab):
+def test_page_loads_renders_and_light_slider_changes_image(tab, server):
     page = tab.page
     v0 = last_view(page)
     assert v0["error"] is None and v0["live"].startswith("data:image/png;base64,")
@@ -116,6 +116,9 @@ def test_page_loads_renders_and_light_slider_changes_image(tab):
     assert v2["live"] != v1["live"]
     page.screenshot(path=str(screenshot_dir() / "explore_page.png"))
     assert tab.errors == []
+    # every asset came from this server (the installed packages), none from the network
+    assert tab.requests and all(u.startswith(server.url) or u.startswith("data:")
+                                for u in tab.requests)
 
 
 def test_path_tracer_is_progressive(tab, server):
