@@ -72,8 +72,12 @@ class Explorer:
         engine.notify = self._notify
 
     def _notify(self) -> None:
-        if self._loop is not None:
-            self._loop.call_soon_threadsafe(self._pulse)
+        loop = self._loop
+        if loop is not None and not loop.is_closed():
+            try:
+                loop.call_soon_threadsafe(self._pulse)
+            except RuntimeError:        # closed meanwhile: the server is stopping
+                pass
 
     def _pulse(self) -> None:
         ev, self._event = self._event, asyncio.Event()
@@ -233,6 +237,7 @@ def make_app(e: Explorer, allowed_hosts=None):
     async def lifespan(app):
         await e.startup()
         yield
+        e._loop = None
 
     routes = [
         Route("/", page), Route("/api/session", session, methods=["POST"]),

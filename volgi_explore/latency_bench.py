@@ -58,10 +58,15 @@ def measure(page, method: str, slices: int, moves: int, warm: int, pause_s: floa
         time.sleep(pause_s)
     lat = page.evaluate("() => volgiState.latencies")[n0:]
     q = statistics.quantiles(lat, n=10)
+    log = page.evaluate("() => fetch('/api/stats?session=' + volgiState.session)"
+                        ".then(r => r.json()).then(s => s.log)")
+    done = [e for e in log if e.get("kind") == "render"][-moves:]
+    server = [(e["finished"] - e["arrived"]) * 1e3 for e in done]
     return dict(method=method, slices=slices, moves=len(lat),
                 latency_ms=dict(median=statistics.median(lat), p10=q[0], p90=q[-1],
                                 min=min(lat), max=max(lat)),
                 render_ms_median=statistics.median(frames),
+                server_ms_median=statistics.median(server),
                 last_view=page.evaluate("() => ({method: volgiState.lastView.method, "
                                         "scene: volgiState.lastView.scene})"))
 
@@ -110,7 +115,8 @@ def main(argv=None) -> int:
         la = r["latency_ms"]
         print(f"{args.scene} {r['method']} {args.backend} {args.size}^2 {r['slices']} slices: "
               f"slider to screen median {la['median']:.0f} ms (p10 {la['p10']:.0f}, p90 "
-              f"{la['p90']:.0f}; {r['moves']} moves), render median {r['render_ms_median']:.0f} ms")
+              f"{la['p90']:.0f}; {r['moves']} moves), render median {r['render_ms_median']:.0f} ms, "
+              f"request to view on the server {r['server_ms_median']:.0f} ms")
     if args.out:
         write_text_atomic(args.out, json.dumps(record, indent=1) + "\n")
     return 0
