@@ -180,6 +180,8 @@ class Engine:
             fn, s, arg = task
             try:
                 fn(s, arg)
+            except USER_ERRORS as exc:    # e.g. a path tracer's batch refused
+                self._publish(s, dict(s.view, error=error_line(exc)))
             except Exception as exc:  # noqa: BLE001 - a bug must not stop the server
                 traceback.print_exc()
                 self._publish(s, dict(s.view, error=f"volgi: internal error: {exc}"))
@@ -232,7 +234,12 @@ class Engine:
         sc = f.scene
         f.batches += 1
         seed = int(sc.render.seed) + 104729 * f.batches
-        r = render(sc, f.settings.method, f.settings.backend, medium=self._medium(sc), seed=seed)
+        try:
+            r = render(sc, f.settings.method, f.settings.backend, medium=self._medium(sc),
+                       seed=seed)
+        except Exception:
+            f.acc = None               # no more batches for this frame; the error is shown
+            raise
         with self._cv:
             if s.frame is not f:       # a newer setting came meanwhile
                 return
