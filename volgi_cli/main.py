@@ -23,6 +23,7 @@ from volgi.registry import BACKENDS, GROUND_TRUTH_METHODS, METHODS, WARP_BACKEND
 from volgi.render import render
 from volgi.scene_io import check_limits, load_scene
 from volgi.scenes import builtin_scenes, scene_path
+from volgi_explore.cli import add_parser as add_explore
 
 from .plan import add_budget_args, render_budget
 from .plan import add_parser as add_plan
@@ -37,6 +38,7 @@ EPILOG = """examples:
   volgi plan cloud --max-error 0.1              rank methods by predicted error and time
   volgi render cloud --max-error 0.1 --verify -o out/cloud.png   the cheapest plan that meets it
   volgi bench --quick                            the quick speed/accuracy benchmark (CPU)
+  volgi explore cloud --backend warp-cpu         a live page on 127.0.0.1: move the light, see the error
 """
 
 
@@ -199,6 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_bench(sub)
     add_calibrate(sub)
     add_lesson(sub)
+    add_explore(sub)
     return p
 
 
