@@ -98,6 +98,14 @@ class NotDone(CheckFailed):
                          hint=f"fill in {function} in its starter file, then check again")
 
 
+def error_text(e: BaseException) -> str:
+    """An exception's whole message (Warp's compile errors carry the reason on
+    their last lines), its lines kept, indented under the check's line."""
+    text = str(e).strip() or type(e).__name__
+    lines = [ln.rstrip() for ln in text.splitlines() if ln.strip()]
+    return "\n    ".join(lines)
+
+
 # --- exact numbers --------------------------------------------------------------
 
 
@@ -159,7 +167,7 @@ def call(check: str, case: str, fn: Callable, *args, inputs: Optional[dict] = No
         raise
     except Exception as e:  # the student's bug, reported as the case it broke
         raise CheckFailed(check, case, inputs=inputs, hint=hint,
-                          detail=f"raised {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
+                          detail=f"raised {type(e).__name__}: {error_text(e)}"
                           ) from e
 
 
@@ -185,6 +193,24 @@ def as_array(check: str, case: str, name: str, value, shape=None, dtype=None) ->
                           hint="keep the working precision: a GPU has no float64 to fall back on"
                           if np.dtype(dtype) == np.float32 else None)
     return arr
+
+
+#: the hint when no known mistake matches the wrong value (the inputs are printed exactly)
+UNMATCHED_HINT = ("no common mistake gives this value: call your function on the inputs above "
+                  "(printed exactly, so they reproduce it) and follow it step by step")
+
+
+#: the hint when an answer is right to float32 where the check asks for float64
+PRECISION_HINT = ("your value is right to float32's precision, but this check asks for float64 "
+                  "(the exercise says so): a float32 step somewhere (an array or a constant) "
+                  "rounds it; compute in float64")
+
+
+def _float32_only(allowed: float, err: float, scale: float) -> bool:
+    """True when what is allowed is float64's rounding and the error about
+    float32's, both on the scale of the expected values."""
+    return bool(scale > 0 and np.isfinite(err) and allowed < 1e-9 * scale and
+                err <= 64 * EPS32 * scale)
 
 
 # --- comparison ------------------------------------------------------------------
@@ -278,9 +304,14 @@ def compare(check: str, case: str, name: str, got, want, tol: Tolerance, *,
             error = f"{kind} {short(rel[idx] if idx else rel[()])}, allowed {tol.describe()}"
             if tol.why:
                 error += f" ({tol.why})"
+        said = hint(idx, float(gv), float(wv)) if hint else None
+        at = idx if idx else ()
+        local = float(np.abs(sc[at] if sc is not None else w64[at])) if tol.rtol else 0.0
+        if _float32_only(float(allowed[at]), float(err[at]), local or float(np.abs(w64).max())):
+            said = PRECISION_HINT
         raise CheckFailed(check, case, inputs=inputs_at(idx) if inputs_at else None,
                           output=index_text(name, idx, axes), got=exact(gv), expected=exact(wv),
-                          error=error, hint=hint(idx, float(gv), float(wv)) if hint else None)
+                          error=error, hint=said if said or not inputs_at else UNMATCHED_HINT)
     finite = rel[np.isfinite(rel)]
     return Comparison(float(finite.max()) if finite.size else 0.0, int(want.size))
 
