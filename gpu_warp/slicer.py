@@ -30,8 +30,9 @@ validated against the reference before it is timed):
    eye accumulation in registers. The numbers are those of version 1 (same
    per-sample functions), only the loop order changes.
 3. *scan and fused slices*: the light volume's direct light as a chunked scan
-   along each light ray (:mod:`gpu_warp.light_scan`), the indirect light ``S``
-   slices per launch (:mod:`gpu_warp.light_fused`); eye pass of version 2.
+   along each light ray (:mod:`gpu_warp.light_scan`; ``two_stream``'s solve:
+   :mod:`gpu_warp.two_stream_scan`), the indirect light ``S`` slices per launch
+   (:mod:`gpu_warp.light_fused`); eye pass of version 2.
 
 Specialisation: every kernel is built by the ``make_*`` factory of its stage
 from a :class:`gpu_warp.kernel_spec.KernelSpec` and cached by it (see

@@ -2,8 +2,9 @@
 
 One thread per light texel solves the two-stream equations along the
 texel's light ray through the slice positions, before the eye sweep
-(``two_stream_fluxes_kernel``, every kernel version): ``solve_two_stream``
-sweeps with the light and back, each slice a layer of :func:`layer_terms`
+(``two_stream_fluxes_kernel``, kernel versions 1 and 2; version 3 scans the
+same steps, ``adding_down`` and ``adding_up``, in :mod:`gpu_warp.two_stream_scan`):
+``solve_two_stream`` sweeps with the light and back, each slice a layer of :func:`layer_terms`
 in the medium of :func:`scaled_medium` (the forward peak of
 :func:`delta_scaling` split off). The eye pass reads the result in
 ``in_scattered``, with the per-pixel phase of each flux from

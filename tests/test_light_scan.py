@@ -47,7 +47,7 @@ from tests.test_warp_slicer import (CASES, DEVICES, F16_ULP, SLICES, _scene, ref
 U32 = 2.0 ** -24
 TINY_ABS = 2.0 ** -40          # products that underflow towards zero in both orders
 #: the cases whose frame has a light volume (the shadow-volume baseline sweeps its own)
-# two_stream solves each light ray whole (no scan, no fused indirect pass)
+# two_stream solves each light ray whole: its own scan, tests/test_two_stream_scan.py
 VOLUME_CASES = [n for n in CASES if n not in ("emission_absorption", "single", "shadow_volume")
                 and not n.startswith("two_stream")]
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
