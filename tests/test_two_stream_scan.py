@@ -38,9 +38,11 @@ so each version is within ``gamma_{4 K_STEP N}`` of the flux scale of the exact
 value and the two within ``2 gamma_{4 K_STEP N} max|F|`` (:func:`flux_bound`).
 First order: it assumes ``1 - R Rt`` is not near the ``MIN_ESCAPE`` cap, where
 the fold's associativity and this sensitivity argument end (two optically
-huge, lossless stacks meeting, where ``T`` underflows): the extremes below
-(a thick white slab, density x1e6, albedo 0 and 1) are held to finite,
-non-negative volumes and to the reference's image tolerance instead.
+huge, lossless stacks meeting, where ``T`` underflows). The extremes below
+(a thick white slab, density x1e6 and x1e29, albedo 0 and 1) are held to it
+all the same (on the cpu device the fluxes differ by at most about ``u`` of
+their scale there), and to finite, non-negative volumes and the reference's
+image tolerance.
 """
 from dataclasses import replace
 
@@ -146,10 +148,13 @@ def test_chunked_scan_within_derived_bound(device, name, chunk):
 
 
 def _check_extreme(sc, med, device, chunks, params=None):
-    """Version 3 in ``chunks`` chunks of 5: every slot finite and non-negative,
-    both versions' images within the reference's derived tolerance."""
+    """Version 3 in ``chunks`` chunks of 5: every slot finite and non-negative
+    and within the bounds of version 2's (which held here too, the cap
+    notwithstanding), both versions' images within the reference's derived
+    tolerance."""
     rd2, rd3, img2, img3 = renderers(sc, med, device, chunk=5, params=params)
     assert rd3.light_pass.scan.C == chunks
+    check_within_bounds(rd2, rd3, sc.render.slices)
     for v in runs(rd3):
         assert np.all(np.isfinite(v)) and v.min() >= 0.0
     assert np.all(np.isfinite(img3))
