@@ -109,7 +109,7 @@
                     truth_done: v.truth_progress ? v.truth_progress.done : false, live: v.live};
       var lat = S.latencies.slice(-20);
       $("latency").textContent = lat.length ? "last " + fmtMs(lat[lat.length - 1]) + ", median of " +
-        lat.length + " " + fmtMs(median(lat)) : "–";
+        lat.length + " moves: " + fmtMs(median(lat)) : "–";
       $("frame-time").textContent = v.frame_ms ? "render " + fmtMs(v.frame_ms) + " on " + v.backend : "–";
       $("live-spp").textContent = v.spp ? "· " + v.spp + " spp so far" : "";
       var rel = $("rel-l2");
