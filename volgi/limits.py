@@ -44,6 +44,9 @@ MAX_SAMPLES_PER_RAY = 2 ** 16
 MAX_TAPS = 256
 #: largest light-buffer side: side^2 texels must index as int32
 MAX_LIGHT_BUFFER = math.isqrt(INT32_MAX)
+#: largest ``diffusion`` grid side: 512^3 cells of float64 fluence, flux and
+#: a 7-entry sparse row are ~10 GB, past any machine this runs on
+MAX_DIFFUSION_GRID = 512
 
 #: bytes per voxel every render holds at once: the float32 scalar, the float64
 #: ``density_scale * density`` product and the float32 extinction

@@ -144,6 +144,13 @@ METHODS: dict[str, MethodInfo] = {m.name: m for m in (
                "light ray, one with the light and one against it (solved per ray)", "slicer",
                lit=True, light_pass=True, indirect=True, reference="pathtrace",
                entry=_HALF_ANGLE, sweep=_SLICER_KEYS + ("light_buffer",)),
+    MethodInfo("diffusion", "shadows + multiple scattering by flux-limited diffusion on a "
+               "grid over the volume (Koerner et al. 2014), added to the exact single "
+               "scattering", "slicer", lit=True, light_pass=True, indirect=True,
+               reference="pathtrace",
+               entry={"cpu": "cpu_reference.diffusion:render_diffusion",
+                      "warp": "gpu_warp.diffusion:render_diffusion"},
+               sweep=_SLICER_KEYS + ("light_buffer", "diffusion_grid", "flux_limiter")),
     MethodInfo("shadow_volume", "shadows from a light-attenuation volume swept first",
                "slicer", lit=True, light_pass=True, indirect=False,
                reference="raymarch_single", entry=_SHADOW_VOLUME,

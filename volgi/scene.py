@@ -214,6 +214,8 @@ class RenderSpec:
     max_depth: int = 64
     seed: int = 0
     step: float = 0.0  # ray-march step in world units (0: from the voxel size)
+    diffusion_grid: int = 32   # cells along the box's longest side (`diffusion`)
+    flux_limiter: str = "levermore_pomraning"   # `diffusion`'s flux limiter
 
 
 @dataclass(frozen=True)

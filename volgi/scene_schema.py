@@ -30,7 +30,8 @@ from typing import Any, Optional
 from . import scene as _scene
 from . import limits as _limits
 from .limits import (FLOAT32_MAX, INT32_MAX, MAX_LIGHT_BUFFER, MAX_RADIANCE,
-                     MAX_SAMPLES_PER_RAY, MAX_TAPS)
+                     MAX_SAMPLES_PER_RAY, MAX_TAPS, MAX_DIFFUSION_GRID)
+from .diffusion_grid import FLUX_LIMITERS
 from .registry import LOBE_TYPES, METHODS, PHASES
 from .volumes import BUILTIN_VOLUMES, VOLUME_SUFFIXES
 
@@ -248,6 +249,11 @@ _KEYS = (
         "smallest voxel side); refined by halving until converged.", "world units",
         lo=0.0, limit=FLOAT32_MAX, why=_F32,
         note=f"box diagonal / step <= {MAX_SAMPLES_PER_RAY} samples"),
+    Key("render.diffusion_grid", "integer", "Cells of `diffusion`'s grid along the box's "
+        "longest side (the others in proportion).", "cells", lo=1, limit=MAX_DIFFUSION_GRID,
+        why="n^3 cells, a sparse row of 7 entries each, must fit in memory"),
+    Key("render.flux_limiter", "choice", "Flux limiter of `diffusion`: Levermore-Pomraning, "
+        "Wilson, or none (classic diffusion).", choices=FLUX_LIMITERS),
 )
 
 #: every key by its dotted name
