@@ -203,15 +203,22 @@ def diffusion_operator(grid: DiffusionGrid, D: np.ndarray, sig_a: np.ndarray, q0
     return A, b.ravel()
 
 
-def _cg(A, b, x0):
-    """Jacobi-preconditioned CG to relative residual :data:`CG_RTOL`; returns
+def cg_tolerance(change: float) -> float:
+    """Relative residual each outer step's CG stops at: :data:`CG_RTOL`, or a
+    tenth of the last outer change if that is larger (the lagged ``D`` is no
+    better than that change, so solving past it is wasted; Eisenstat-Walker)."""
+    return max(CG_RTOL, min(1e-2, 0.1 * change))
+
+
+def _cg(A, b, x0, rtol: float = CG_RTOL):
+    """Jacobi-preconditioned CG to relative residual ``rtol``; returns
     ``(x, iterations, relative residual)``."""
     bn = float(np.linalg.norm(b))
     if bn == 0.0:
         return np.zeros_like(b), 0, 0.0
     M = sp.diags(1.0 / A.diagonal())
     count = [0]
-    x, _ = spla.cg(A, b, x0=x0, rtol=CG_RTOL, atol=0.0, M=M, maxiter=20 * b.size,
+    x, _ = spla.cg(A, b, x0=x0, rtol=rtol, atol=0.0, M=M, maxiter=20 * b.size,
                    callback=lambda _: count.__setitem__(0, count[0] + 1))
     return x, count[0], float(np.linalg.norm(b - A @ x) / bn)
 
@@ -255,7 +262,7 @@ def _solve_channel(grid, sig_tr, sig_a, q0, q1n, name):
     for outer in range(1, MAX_OUTER + 1):
         D = diffusion_coefficient(grid, phi, sig_tr, name)
         A, b = diffusion_operator(grid, D, sig_a, q0, q1n)
-        x, k, res = _cg(A, b, x)
+        x, k, res = _cg(A, b, x, CG_RTOL if name == "none" else cg_tolerance(change))
         its += k
         new = np.maximum(x.reshape(q0.shape), 0.0)    # the first moment can undershoot
         norm = float(np.linalg.norm(new))

@@ -7,11 +7,10 @@ Stages, each the twin of the CPU function of the same name:
 2. ``sun_source`` (``sun_source_kernel``: the ray march's
    ``shadow_optical_depth`` from every sub-point towards the light);
 3. ``solve_diffusion``: per outer step ``diffusion_coefficient_kernel`` (the
-   flux limiter of the last fluence) and ``diffusion_operator_kernel`` (7
-   triplets and the right-hand side per cell) into a ``warp.sparse`` matrix,
-   solved by ``warp.optim.linear.cg`` with its diagonal (Jacobi)
-   preconditioner, in float64, the CPU reference's algorithm; ``flux_kernel``
-   at the end;
+   flux limiter of the last fluence) and ``diffusion_operator_kernel`` (the
+   diagonal, face conductances and right-hand side per cell), solved by the
+   matrix-free Jacobi-preconditioned CG of :mod:`gpu_warp.diffusion_cg` in
+   float64, the CPU reference's algorithm; ``flux_kernel`` at the end;
 4. ``eye_march`` (``eye_march_kernel``, one thread per pixel).
 
 The solve depends on the light and the medium only, so it is cached
@@ -24,8 +23,6 @@ import math
 import time
 
 import numpy as np
-import warp.optim.linear as wpl
-import warp.sparse as wps
 
 from volgi.diffusion_grid import (FLUX_LIMITERS, DiffusionGrid, chord_along, diffusion_grid,
                                   sub_samples)
@@ -35,6 +32,7 @@ from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .device import init_warp
+from .diffusion_cg import diffusion_operator_kernel, pcg
 from .light_models import mean_cosine
 from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t, upload_medium
 from .raymarch import exp3, one_minus_exp3, shadow_optical_depth
@@ -173,54 +171,6 @@ def diffusion_coefficient_kernel(phi: wp.array3d(dtype=wp.vec3), sig_tr: wp.arra
 
 
 @wp.kernel(enable_backward=False)
-def diffusion_operator_kernel(D: wp.array3d(dtype=wp.vec3), sig_a: wp.array3d(dtype=wp.vec3),
-                              q0: wp.array3d(dtype=wp.vec3), gw: wp.vec3, h: wp.vec3, ch: int,
-                              rows: wp.array(dtype=int), cols: wp.array(dtype=int),
-                              vals: wp.array(dtype=wp.float64), b: wp.array(dtype=wp.float64)):
-    """Row of cell ``(k, j, i)`` of channel ``ch`` (``cpu_reference.diffusion.diffusion_operator``);
-    ``gw = g w_l``, so the source's first moment along axis ``a`` is ``q0 gw[a]``."""
-    k, j, i = wp.tid()
-    nz, ny, nx = D.shape[0], D.shape[1], D.shape[2]
-    row = (k * ny + j) * nx + i
-    Di = D[k, j, i][ch]
-    qi = q0[k, j, i][ch]
-    diag = float(sig_a[k, j, i][ch])
-    rhs = float(qi)
-    for f in range(6):
-        axis = f // 2
-        sign = 2 * (f % 2) - 1                      # -1: the lower face, +1: the upper
-        di, dj, dk = 0, 0, 0
-        if axis == 0:
-            di = sign
-        if axis == 1:
-            dj = sign
-        if axis == 2:
-            dk = sign
-        ii, jj, kk = i + di, j + dj, k + dk
-        ha = h[axis]
-        slot = row * 7 + 1 + f
-        rows[slot] = row
-        cols[slot] = row
-        vals[slot] = wp.float64(0.0)
-        if ii < 0 or ii >= nx or jj < 0 or jj >= ny or kk < 0 or kk >= nz:
-            ab = 2.0 * Di / ha
-            den = (2.0 * ab + 1.0) * ha
-            diag += ab / den
-            rhs -= 3.0 * Di * float(sign) * qi * gw[axis] / den
-        else:
-            Df = 0.5 * (Di + D[kk, jj, ii][ch])
-            c = Df / (ha * ha)
-            diag += c
-            rhs -= float(sign) * 3.0 * Df * 0.5 * (qi + q0[kk, jj, ii][ch]) * gw[axis] / ha
-            cols[slot] = (kk * ny + jj) * nx + ii
-            vals[slot] = wp.float64(-c)
-    rows[row * 7] = row
-    cols[row * 7] = row
-    vals[row * 7] = wp.float64(diag)
-    b[row] = wp.float64(rhs)
-
-
-@wp.kernel(enable_backward=False)
 def store_channel_kernel(x: wp.array(dtype=wp.float64), ch: int, phi: wp.array3d(dtype=wp.vec3)):
     """``phi[..., ch] = max(x, 0)`` (the first moment can undershoot)."""
     k, j, i = wp.tid()
@@ -320,26 +270,20 @@ def sun_source(grid: DiffusionGrid, medium: GridMedium, m: MediumGrid, scene: Sc
     return q0
 
 
-def _solve_linear(D, sig_a, q0, gw, grid: DiffusionGrid, ch: int, x, device: str):
-    """Assemble and CG-solve channel ``ch``; ``x`` (float64) is the warm start
-    and the result. Returns ``(iterations, relative residual)``."""
+def cg_tolerance(change: float) -> float:
+    """``cpu_reference.diffusion.cg_tolerance``."""
+    return max(CG_RTOL, min(1e-2, 0.1 * change))
+
+
+def _solve_linear(D, sig_a, q0, gw, grid: DiffusionGrid, ch: int, x, device: str, rtol: float):
+    """Assemble channel ``ch`` and solve it by :func:`gpu_warp.diffusion_cg.pcg`;
+    ``x`` (float64) is the warm start and the result. Returns ``(iterations,
+    relative residual)``."""
     N = grid.cells
-    rows = wp.empty(7 * N, dtype=int, device=device)
-    cols = wp.empty(7 * N, dtype=int, device=device)
-    vals = wp.empty(7 * N, dtype=wp.float64, device=device)
-    b = wp.empty(N, dtype=wp.float64, device=device)
+    diag, cx, cy, cz, b = (wp.empty(N, dtype=wp.float64, device=device) for _ in range(5))
     wp.launch(diffusion_operator_kernel, dim=grid.shape, device=device,
-              inputs=[D, sig_a, q0, gw, _v3(grid.h), ch, rows, cols, vals, b])
-    bn = float(np.linalg.norm(b.numpy()))
-    if bn == 0.0:
-        x.zero_()
-        return 0, 0.0
-    A = wps.bsr_zeros(N, N, wp.float64, device=device)
-    wps.bsr_set_from_triplets(A, rows, cols, vals)
-    M = wpl.preconditioner(A, "diag")
-    its, res, _ = wpl.cg(A, b, x, tol=CG_RTOL, atol=0.0, maxiter=20 * N, M=M, check_every=10,
-                         use_cuda_graph=False)
-    return int(its), float(res) / bn
+              inputs=[D, sig_a, q0, gw, _v3(grid.h), ch, diag, cx, cy, cz, b])
+    return pcg((diag, cx, cy, cz), b, x, grid.shape, rtol, 20 * N, device)
 
 
 def solve_diffusion(grid: DiffusionGrid, sigma, albedo, q0, g: float, w_l,
@@ -392,7 +336,8 @@ def _solve_channel(grid, phi, D, sig_tr, sig_a, q0, gw, kind, ch, device):
     for outer in range(1, MAX_OUTER + 1):
         wp.launch(diffusion_coefficient_kernel, dim=grid.shape, device=device,
                   inputs=[phi, sig_tr, _v3(grid.h), 1.0 / grid.L, kind, int(prev is None), D])
-        k, res = _solve_linear(D, sig_a, q0, gw, grid, ch, x, device)
+        k, res = _solve_linear(D, sig_a, q0, gw, grid, ch, x, device,
+                              CG_RTOL if kind == 2 else cg_tolerance(change))
         its += k
         wp.launch(store_channel_kernel, dim=grid.shape, device=device, inputs=[x, ch, phi])
         new = phi.numpy()[..., ch].astype(np.float64)
@@ -474,3 +419,8 @@ def render_diffusion(scene: Scene, medium: GridMedium, device: str, features: Fe
     res.info.update(diffusion=info, diffusion_seconds=dt, seconds=res.info["seconds"] + dt)
     return RenderResult((res.image + ms).astype(np.float32), features, trace=res.trace,
                         info=res.info)
+
+
+def clear_cache() -> None:
+    """Forget every cached solve (a bench timing the solve itself)."""
+    _SOLVES.clear()

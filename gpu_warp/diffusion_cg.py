@@ -1,0 +1,234 @@
+"""The Warp twin of the diffusion solve's linear step: Jacobi-preconditioned
+conjugate gradients on the 7-point operator, matrix-free.
+
+``cpu_reference.diffusion`` assembles a ``scipy.sparse`` matrix and calls
+``scipy.sparse.linalg.cg``; here the operator is kept as its diagonal and the
+conductances of each cell's upper faces (``diffusion_operator_kernel``), and
+one CG iteration is six launches (``roll_kernel``, ``matvec_kernel``,
+``update_kernel``, ``direction_kernel`` and two ``sum_kernel``) with every
+scalar on the device, so the host reads only the residual, every
+:data:`CHECK_EVERY` iterations. ``warp.optim.linear.cg`` on a ``warp.sparse``
+matrix of the same system took 30 ms an iteration on ``warp-cpu`` (32^3
+cells, this loaded 2-core CPU), a matrix-free kernel with atomic dot products
+19 ms; the row sums below about 1 ms.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .device import init_warp
+
+wp = init_warp()
+
+CHECK_EVERY = 10
+
+
+@wp.func
+def cell_index(k: int, j: int, i: int, ny: int, nx: int):
+    return (k * ny + j) * nx + i
+
+
+@wp.kernel(enable_backward=False)
+def diffusion_operator_kernel(D: wp.array3d(dtype=wp.vec3), sig_a: wp.array3d(dtype=wp.vec3),
+                              q0: wp.array3d(dtype=wp.vec3), gw: wp.vec3, h: wp.vec3, ch: int,
+                              diag: wp.array(dtype=wp.float64), cx: wp.array(dtype=wp.float64),
+                              cy: wp.array(dtype=wp.float64), cz: wp.array(dtype=wp.float64),
+                              b: wp.array(dtype=wp.float64)):
+    """Row of cell ``(k, j, i)``, channel ``ch`` (``cpu_reference.diffusion.diffusion_operator``):
+    the diagonal, the right-hand side and the conductance ``D_f / h^2`` of the
+    face to the next cell along x, y and z (0 at the border); ``gw = g w_l``."""
+    k, j, i = wp.tid()
+    nz, ny, nx = D.shape[0], D.shape[1], D.shape[2]
+    row = cell_index(k, j, i, ny, nx)
+    Di = D[k, j, i][ch]
+    qi = q0[k, j, i][ch]
+    dg = float(sig_a[k, j, i][ch])
+    rhs = float(qi)
+    up = wp.vec3(0.0, 0.0, 0.0)
+    for f in range(6):
+        axis = f // 2
+        sign = 2 * (f % 2) - 1                      # -1: the lower face, +1: the upper
+        ii, jj, kk = i, j, k
+        if axis == 0:
+            ii = i + sign
+        if axis == 1:
+            jj = j + sign
+        if axis == 2:
+            kk = k + sign
+        ha = h[axis]
+        if ii < 0 or ii >= nx or jj < 0 or jj >= ny or kk < 0 or kk >= nz:
+            ab = 2.0 * Di / ha
+            den = (2.0 * ab + 1.0) * ha
+            dg += ab / den
+            rhs -= 3.0 * Di * float(sign) * qi * gw[axis] / den
+        else:
+            Df = 0.5 * (Di + D[kk, jj, ii][ch])
+            c = Df / (ha * ha)
+            dg += c
+            rhs -= float(sign) * 3.0 * Df * 0.5 * (qi + q0[kk, jj, ii][ch]) * gw[axis] / ha
+            if sign > 0:
+                up[axis] = c
+    diag[row] = wp.float64(dg)
+    cx[row] = wp.float64(up[0])
+    cy[row] = wp.float64(up[1])
+    cz[row] = wp.float64(up[2])
+    b[row] = wp.float64(rhs)
+
+
+@wp.func
+def apply(x: wp.array(dtype=wp.float64), diag: wp.array(dtype=wp.float64),
+          cx: wp.array(dtype=wp.float64), cy: wp.array(dtype=wp.float64),
+          cz: wp.array(dtype=wp.float64), k: int, j: int, i: int, nz: int, ny: int, nx: int):
+    """``(A x)`` at cell ``(k, j, i)``: the diagonal less the six conductances."""
+    r = cell_index(k, j, i, ny, nx)
+    y = diag[r] * x[r]
+    if i + 1 < nx:
+        y -= cx[r] * x[r + 1]
+    if i > 0:
+        y -= cx[r - 1] * x[r - 1]
+    if j + 1 < ny:
+        y -= cy[r] * x[r + nx]
+    if j > 0:
+        y -= cy[r - nx] * x[r - nx]
+    if k + 1 < nz:
+        y -= cz[r] * x[r + ny * nx]
+    if k > 0:
+        y -= cz[r - ny * nx] * x[r - ny * nx]
+    return y
+
+
+# Each kernel below runs one thread per grid row (k, j) over its nx cells and
+# leaves the row's share of a dot product in ``part``; ``sum_kernel`` adds the
+# rows in a fixed order (no atomics: the sums are deterministic, and Warp's CPU
+# atomics cost 15 ms a launch on a 32^3 grid).
+
+
+@wp.kernel(enable_backward=False)
+def residual_kernel(x: wp.array(dtype=wp.float64), b: wp.array(dtype=wp.float64),
+                    diag: wp.array(dtype=wp.float64), cx: wp.array(dtype=wp.float64),
+                    cy: wp.array(dtype=wp.float64), cz: wp.array(dtype=wp.float64),
+                    nz: int, ny: int, nx: int, r: wp.array(dtype=wp.float64),
+                    z: wp.array(dtype=wp.float64), p: wp.array(dtype=wp.float64),
+                    part: wp.array2d(dtype=wp.float64)):
+    """``r = b - A x``, ``z = p = r / diag``; the row's ``r . z`` (``part[2]``) and ``r . r`` (``part[3]``)."""
+    k, j = wp.tid()
+    rz = wp.float64(0.0)
+    rr = wp.float64(0.0)
+    for i in range(nx):
+        n = cell_index(k, j, i, ny, nx)
+        rv = b[n] - apply(x, diag, cx, cy, cz, k, j, i, nz, ny, nx)
+        zv = rv / diag[n]
+        r[n] = rv
+        z[n] = zv
+        p[n] = zv
+        rz += rv * zv
+        rr += rv * rv
+    part[2, k * ny + j] = rz
+    part[3, k * ny + j] = rr
+
+
+@wp.kernel(enable_backward=False)
+def matvec_kernel(p: wp.array(dtype=wp.float64), diag: wp.array(dtype=wp.float64),
+                  cx: wp.array(dtype=wp.float64), cy: wp.array(dtype=wp.float64),
+                  cz: wp.array(dtype=wp.float64), nz: int, ny: int, nx: int,
+                  Ap: wp.array(dtype=wp.float64), part: wp.array2d(dtype=wp.float64)):
+    """``Ap = A p``; the row's ``p . Ap`` (``part[1]``)."""
+    k, j = wp.tid()
+    acc = wp.float64(0.0)
+    for i in range(nx):
+        n = cell_index(k, j, i, ny, nx)
+        v = apply(p, diag, cx, cy, cz, k, j, i, nz, ny, nx)
+        Ap[n] = v
+        acc += p[n] * v
+    part[1, k * ny + j] = acc
+
+
+@wp.kernel(enable_backward=False)
+def update_kernel(p: wp.array(dtype=wp.float64), Ap: wp.array(dtype=wp.float64),
+                  diag: wp.array(dtype=wp.float64), ny: int, nx: int,
+                  x: wp.array(dtype=wp.float64), r: wp.array(dtype=wp.float64),
+                  z: wp.array(dtype=wp.float64), s: wp.array(dtype=wp.float64),
+                  part: wp.array2d(dtype=wp.float64)):
+    """``x += alpha p``, ``r -= alpha Ap``, ``z = r / diag`` with ``alpha = s[0] / s[1]``;
+    the row's new ``r . z`` and ``r . r``."""
+    k, j = wp.tid()
+    alpha = wp.float64(0.0)
+    if s[1] > wp.float64(0.0):
+        alpha = s[0] / s[1]
+    rz = wp.float64(0.0)
+    rr = wp.float64(0.0)
+    for i in range(nx):
+        n = cell_index(k, j, i, ny, nx)
+        x[n] = x[n] + alpha * p[n]
+        rv = r[n] - alpha * Ap[n]
+        zv = rv / diag[n]
+        r[n] = rv
+        z[n] = zv
+        rz += rv * zv
+        rr += rv * rv
+    part[2, k * ny + j] = rz
+    part[3, k * ny + j] = rr
+
+
+@wp.kernel(enable_backward=False)
+def direction_kernel(z: wp.array(dtype=wp.float64), p: wp.array(dtype=wp.float64),
+                     s: wp.array(dtype=wp.float64)):
+    """``p = z + beta p`` with ``beta = s[2] / s[0]``."""
+    n = wp.tid()
+    beta = wp.float64(0.0)
+    if s[0] > wp.float64(0.0):
+        beta = s[2] / s[0]
+    p[n] = z[n] + beta * p[n]
+
+
+@wp.kernel(enable_backward=False)
+def sum_kernel(part: wp.array2d(dtype=wp.float64), first: int, last: int,
+               s: wp.array(dtype=wp.float64)):
+    """``s[q] = sum of part[q]`` for ``first <= q <= last``, rows in order."""
+    for q in range(first, last + 1):
+        acc = wp.float64(0.0)
+        for n in range(part.shape[1]):
+            acc += part[q, n]
+        s[q] = acc
+
+
+@wp.kernel(enable_backward=False)
+def roll_kernel(s: wp.array(dtype=wp.float64)):
+    """Each iteration's start: the last ``r . z`` moves to ``s[0]``."""
+    s[0] = s[2]
+
+
+def pcg(op, b, x, shape, rtol: float, maxiter: int, device: str):
+    """Solve ``A x = b`` (``op = (diag, cx, cy, cz)``) from ``x`` in place until
+    ``||b - A x|| <= rtol ||b||`` (checked every :data:`CHECK_EVERY`
+    iterations); returns ``(iterations, relative residual)``."""
+    nz, ny, nx = shape
+    N = nz * ny * nx
+    bn = float(np.linalg.norm(b.numpy()))
+    if bn == 0.0:
+        x.zero_()
+        return 0, 0.0
+    r, z, p, Ap = (wp.empty(N, dtype=wp.float64, device=device) for _ in range(4))
+    s = wp.zeros(4, dtype=wp.float64, device=device)
+    part = wp.zeros((4, nz * ny), dtype=wp.float64, device=device)
+    rows = (nz, ny)
+    wp.launch(residual_kernel, dim=rows, device=device,
+              inputs=[x, b, *op, nz, ny, nx, r, z, p, part])
+    wp.launch(sum_kernel, dim=1, device=device, inputs=[part, 2, 3, s])
+    res = math.sqrt(max(float(s.numpy()[3]), 0.0)) / bn
+    it = 0
+    while res > rtol and it < maxiter:
+        for _ in range(CHECK_EVERY):
+            wp.launch(roll_kernel, dim=1, device=device, inputs=[s])
+            wp.launch(matvec_kernel, dim=rows, device=device,
+                      inputs=[p, *op, nz, ny, nx, Ap, part])
+            wp.launch(sum_kernel, dim=1, device=device, inputs=[part, 1, 1, s])
+            wp.launch(update_kernel, dim=rows, device=device,
+                      inputs=[p, Ap, op[0], ny, nx, x, r, z, s, part])
+            wp.launch(sum_kernel, dim=1, device=device, inputs=[part, 2, 3, s])
+            wp.launch(direction_kernel, dim=N, device=device, inputs=[z, p, s])
+            it += 1
+        res = math.sqrt(max(float(s.numpy()[3]), 0.0)) / bn
+    return it, res
