@@ -239,7 +239,8 @@ def solve_diffusion(grid: DiffusionGrid, sig_t: np.ndarray, albedo: np.ndarray, 
     w = np.asarray(w_l, np.float64) * (g if first_moment else 0.0)
     phi = np.zeros_like(q0)
     flux = np.zeros((3,) + q0.shape)
-    info = {"outer": [], "cg_iterations": [], "change": [], "residual": []}
+    info = {"outer": [], "cg_iterations": [], "change": [], "residual": [],
+            "D": [None] * 3}
     done = {}
     for c in range(3):
         key = (sig_t[c].tobytes(), albedo[c].tobytes(), q0[c].tobytes())
@@ -249,9 +250,34 @@ def solve_diffusion(grid: DiffusionGrid, sig_t: np.ndarray, albedo: np.ndarray, 
         done[key] = c
         phi[c], flux[:, c], ch = _solve_channel(grid, sig_tr[c], sig_a[c], q0[c],
                                                 tuple(q0[c] * wk for wk in w), name)
-        for k in info:
+        for k in ("outer", "cg_iterations", "change", "residual"):
             info[k].append(ch[k])
+        info["D"][c] = ch["D"]
+    for c, first in enumerate(_first_alike(done, sig_t, albedo, q0)):
+        info["D"][c] = info["D"][first]
     return phi, flux, info
+
+
+def _first_alike(done: dict, sig_t, albedo, q0) -> list:
+    """For each channel the channel it was solved as (grey media solve once)."""
+    return [done[(sig_t[c].tobytes(), albedo[c].tobytes(), q0[c].tobytes())] for c in range(3)]
+
+
+def boundary_outflow(grid: DiffusionGrid, D: np.ndarray, phi: np.ndarray, q1n: tuple) -> dict:
+    """Power leaving through each of the box's six faces (``"-x"`` ... ``"+z"``),
+    for one channel: the Marshak flux ``(a phi_i + F) / (2 a + 1)`` of
+    :func:`diffusion_operator` times the face areas."""
+    out = {}
+    for a, ax in enumerate((2, 1, 0)):
+        area = float(np.prod([grid.h[b] for b in range(3) if b != a]))
+        for side, sign, tag in ((0, -1.0, "-"), (phi.shape[ax] - 1, 1.0, "+")):
+            sl = [slice(None)] * 3
+            sl[ax] = slice(side, side + 1)
+            sl = tuple(sl)
+            ab = 2.0 * D[sl] / grid.h[a]
+            flux = (ab * phi[sl] + 3.0 * D[sl] * sign * q1n[a][sl]) / (2.0 * ab + 1.0)
+            out[tag + "xyz"[a]] = float(flux.sum() * area)
+    return out
 
 
 def _solve_channel(grid, sig_tr, sig_a, q0, q1n, name):
@@ -271,10 +297,11 @@ def _solve_channel(grid, sig_tr, sig_a, q0, q1n, name):
         phi = new
         if name == "none" or change < OUTER_TOL or norm == 0.0:
             break
-    D = diffusion_coefficient(grid, phi, sig_tr, name)
+    # the flux with the D of the last solve: the one whose balance that solve holds
     grads = _gradient(phi, grid.h)
     flux = np.stack([-D * gk + 3.0 * D * qk for gk, qk in zip(grads, q1n)])
-    return phi, flux, {"outer": outer, "cg_iterations": its, "change": change, "residual": res}
+    return phi, flux, {"outer": outer, "cg_iterations": its, "change": change, "residual": res,
+                       "D": D}
 
 
 def eye_march(scene: Scene, medium: GridMedium, grid: DiffusionGrid, phi: np.ndarray,

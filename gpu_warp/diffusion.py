@@ -153,20 +153,21 @@ def grad_axis(phi: wp.array3d(dtype=wp.vec3), k: int, j: int, i: int, axis: int,
 
 @wp.kernel(enable_backward=False)
 def diffusion_coefficient_kernel(phi: wp.array3d(dtype=wp.vec3), sig_tr: wp.array3d(dtype=wp.vec3),
-                                 h: wp.vec3, inv_L: float, kind: int, classic: int,
+                                 h: wp.vec3, inv_L: float, kind: int, classic: int, ch: int,
                                  D: wp.array3d(dtype=wp.vec3)):
+    """``D`` of channel ``ch`` (``cpu_reference.diffusion.diffusion_coefficient``);
+    the others keep theirs (the D of their own last solve)."""
     k, j, i = wp.tid()
     gx = grad_axis(phi, k, j, i, 0, h[0])
     gy = grad_axis(phi, k, j, i, 1, h[1])
     gz = grad_axis(phi, k, j, i, 2, h[2])
-    out = wp.vec3(0.0, 0.0, 0.0)
-    for c in range(3):
-        sig = wp.max(sig_tr[k, j, i][c], inv_L)
-        R = float(0.0)
-        if classic == 0:
-            grad = wp.sqrt(gx[c] * gx[c] + gy[c] * gy[c] + gz[c] * gz[c])
-            R = grad / (sig * wp.max(phi[k, j, i][c], 1.0e-30))
-        out[c] = flux_limiter(kind, R) / sig
+    out = D[k, j, i]
+    sig = wp.max(sig_tr[k, j, i][ch], inv_L)
+    R = float(0.0)
+    if classic == 0:
+        grad = wp.sqrt(gx[ch] * gx[ch] + gy[ch] * gy[ch] + gz[ch] * gz[ch])
+        R = grad / (sig * wp.max(phi[k, j, i][ch], 1.0e-30))
+    out[ch] = flux_limiter(kind, R) / sig
     D[k, j, i] = out
 
 
@@ -185,7 +186,8 @@ def flux_kernel(phi: wp.array3d(dtype=wp.vec3), D: wp.array3d(dtype=wp.vec3),
                 q0: wp.array3d(dtype=wp.vec3), gw: wp.vec3, h: wp.vec3,
                 fx: wp.array3d(dtype=wp.vec3), fy: wp.array3d(dtype=wp.vec3),
                 fz: wp.array3d(dtype=wp.vec3)):
-    """``E = -D grad phi + 3 D q0 g w_l`` per channel, one array per component."""
+    """``E = -D grad phi + 3 D q0 g w_l`` per channel, one array per component,
+    with the ``D`` of each channel's last solve."""
     k, j, i = wp.tid()
     Dk = D[k, j, i]
     q = q0[k, j, i]
@@ -307,11 +309,8 @@ def solve_diffusion(grid: DiffusionGrid, sigma, albedo, q0, g: float, w_l,
         ch = _solve_channel(grid, phi, D, sig_tr, sig_a, q0, gw, kind, c, device)
         for k in info:
             info[k].append(ch[k])
-    phi_h = phi.numpy()
-    phi_h[..., :] = phi_h[..., channels]
-    phi = wp.array(phi_h, dtype=wp.vec3, device=device)
-    wp.launch(diffusion_coefficient_kernel, dim=grid.shape, device=device,
-              inputs=[phi, sig_tr, _v3(grid.h), 1.0 / grid.L, kind, 0, D])
+    phi = wp.array(phi.numpy()[..., channels], dtype=wp.vec3, device=device)
+    D = wp.array(D.numpy()[..., channels], dtype=wp.vec3, device=device)
     flux = tuple(_grid_array(grid, device) for _ in range(3))
     wp.launch(flux_kernel, dim=grid.shape, device=device,
               inputs=[phi, D, q0, gw, _v3(grid.h), *flux])
@@ -335,7 +334,7 @@ def _solve_channel(grid, phi, D, sig_tr, sig_a, q0, gw, kind, ch, device):
     its, change, res, outer, prev = 0, math.inf, 0.0, 0, None
     for outer in range(1, MAX_OUTER + 1):
         wp.launch(diffusion_coefficient_kernel, dim=grid.shape, device=device,
-                  inputs=[phi, sig_tr, _v3(grid.h), 1.0 / grid.L, kind, int(prev is None), D])
+                  inputs=[phi, sig_tr, _v3(grid.h), 1.0 / grid.L, kind, int(prev is None), ch, D])
         k, res = _solve_linear(D, sig_a, q0, gw, grid, ch, x, device,
                               CG_RTOL if kind == 2 else cg_tolerance(change))
         its += k
