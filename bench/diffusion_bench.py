@@ -6,8 +6,8 @@ renders every scene's cached 8192-spp ``pathtrace`` reference
 
 - ``diffusion``'s variants on the CPU reference (:func:`cpu_reference.diffusion.multiple_scattering`
   added to ``shadowed``): each flux limiter (Levermore-Pomraning, Wilson,
-  none), the eye's isotropic term against its first-order (P1) correction,
-  and the source's first moment off;
+  none) x the source's first moment on or off x the eye's isotropic term or
+  its first-order (P1) correction;
 - ``diffusion`` at its defaults on ``warp-cpu``, timed: the first frame (the
   solve) and a frame that reuses the solve (a camera moving under a still light);
 - ``shadowed``, ``multiple``, ``two_stream`` and ``pathtrace_oidn`` (4 and 16
@@ -27,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cpu_reference.diffusion import multiple_scattering
+from cpu_reference.diffusion import eye_march, multiple_scattering
+from cpu_reference.light_models import mean_cosine
 from gpu_warp.diffusion import clear_cache
 from volgi.imageio import save_png, write_text_atomic
 from volgi.render import render
@@ -39,29 +40,41 @@ from .environment import run_record
 from .metrics import rel_l2
 from .timing import time_render
 
-#: (label, limiter, eye, first moment); the first is the shipped default
-VARIANTS = (("LP p1", "levermore_pomraning", "p1", True),
-            ("Wilson p1", "wilson", "p1", True),
-            ("classic p1", "none", "p1", True),
-            ("LP isotropic", "levermore_pomraning", "isotropic", True),
-            ("LP p1 no-q1", "levermore_pomraning", "p1", False))
+#: the shipped default (limiter, first moment, eye) first; every combination is measured
+DEFAULT = ("wilson", True, "p1")
+LIMITER_LABELS = {"levermore_pomraning": "LP", "wilson": "Wilson", "none": "classic"}
 RIVALS = (("shadowed", {}), ("multiple", {}), ("two_stream", {}),
           ("pathtrace_oidn", {"spp": 4}), ("pathtrace_oidn", {"spp": 16}))
 
 
-def variant_rows(t, shadowed: np.ndarray) -> dict:
-    """Each variant's error; solves shared between variants that differ only
-    in what the eye sees."""
-    out, solved = {}, {}
-    for label, lim, eye, q1 in VARIANTS:
-        t0 = time.perf_counter()
-        ms, st = multiple_scattering(t.scene, t.medium, eye=eye, first_moment=q1,
-                                     limiter_name=lim)
-        img = shadowed + ms
-        out[label] = {"rel_l2": rel_l2(t.reference, img), "seconds_numpy": time.perf_counter() - t0,
-                      "sum_ratio": float(img.sum() / t.reference.sum()), "solver": st["info"]}
-        solved[label] = img
-    return out, solved
+def label(lim: str, q1: bool, eye: str) -> str:
+    return f"{LIMITER_LABELS[lim]} {eye}" + ("" if q1 else " no-q1")
+
+
+VARIANTS = tuple(label(lim, q1, eye) for lim in LIMITER_LABELS for q1 in (True, False)
+                 for eye in ("p1", "isotropic"))
+
+
+def variant_rows(t, shadowed: np.ndarray):
+    """Every limiter x first moment x eye on the CPU reference: one solve per
+    limiter and first moment, both eyes marched through it."""
+    out, imgs = {}, {}
+    g = mean_cosine(t.scene.medium.phase)
+    for lim in LIMITER_LABELS:
+        for q1 in (True, False):
+            t0 = time.perf_counter()
+            _, st = multiple_scattering(t.scene, t.medium, eye="isotropic", first_moment=q1,
+                                        limiter_name=lim)
+            solve_s = time.perf_counter() - t0
+            info = {k: v for k, v in st["info"].items() if k != "D"}
+            for eye in ("p1", "isotropic"):
+                img = shadowed + eye_march(t.scene, t.medium, st["grid"], st["fluence"],
+                                           st["flux"], g, eye)
+                key = label(lim, q1, eye)
+                out[key] = {"rel_l2": rel_l2(t.reference, img), "seconds_numpy_solve": solve_s,
+                            "sum_ratio": float(img.sum() / t.reference.sum()), "solver": info}
+                imgs[key] = img
+    return out, imgs
 
 
 def timed(scene, medium, method, backend, repeat, **kw):
@@ -92,7 +105,7 @@ def scene_record(t, repeat: int, out: Path) -> dict:
                         "solver": cold.info.get("diffusion"),
                         "diffusion_seconds": cold.info.get("diffusion_seconds")})
     rec["variants"], imgs = variant_rows(t, base)
-    rec["warp_vs_numpy_rel"] = rel_l2(imgs[VARIANTS[0][0]], cold.image)
+    rec["warp_vs_numpy_rel"] = rel_l2(imgs[label(*DEFAULT)], cold.image)
     del first
     err = np.abs(cold.image - t.reference) * 4.0
     sheet = np.concatenate([t.reference, two, cold.image, err], axis=1)
@@ -107,7 +120,7 @@ def report(records: dict, args) -> str:
              f"{DEFAULT_MAX_DEPTH}). Relative L2; times on `warp-cpu` (median of "
              f"{args.repeat} after a warm-up); `diffusion` cold: the frame that solves, "
              "cached: a frame that reuses the solve.", ""]
-    heads = [v[0] for v in VARIANTS]
+    heads = list(VARIANTS)
     lines.append("| scene | noise floor | shadowed | multiple | two_stream | oidn 4 spp | "
                  "oidn 16 spp | diffusion (warp-cpu) | " + " | ".join(heads) +
                  " | t two_stream | t oidn 4 | t oidn 16 | t diffusion cold | t cached |")

@@ -215,7 +215,7 @@ class RenderSpec:
     seed: int = 0
     step: float = 0.0  # ray-march step in world units (0: from the voxel size)
     diffusion_grid: int = 32   # cells along the box's longest side (`diffusion`)
-    flux_limiter: str = "levermore_pomraning"   # `diffusion`'s flux limiter
+    flux_limiter: str = "wilson"   # `diffusion`'s flux limiter (measured best: bench/results/diffusion)
 
 
 @dataclass(frozen=True)
