@@ -32,7 +32,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from volgi.camera import camera_rays, ray_box
-from volgi.diffusion_grid import DiffusionGrid, chord_along, diffusion_grid, limiter, sub_samples
+from volgi.diffusion_grid import DiffusionGrid, chord_along, limiter, medium_grid, sub_samples
 from volgi.features import Features
 from volgi.medium import GridMedium
 from volgi.scene import Scene
@@ -348,7 +348,7 @@ def multiple_scattering(scene: Scene, medium: GridMedium, eye: str = "p1",
                         n: Optional[int] = None):
     """Every stage after the slicer: ``(image, stages)`` with the multiply
     scattered radiance ``(H, W, 3)`` and each stage's output."""
-    grid = diffusion_grid(medium.box_min, medium.box_max, n or scene.render.diffusion_grid)
+    grid = medium_grid(medium, n or scene.render.diffusion_grid)
     name = limiter_name or scene.render.flux_limiter
     g = mean_cosine(scene.medium.phase)
     sig_t, albedo = coarse_medium(grid, medium)

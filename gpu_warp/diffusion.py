@@ -24,8 +24,7 @@ import time
 
 import numpy as np
 
-from volgi.diffusion_grid import (FLUX_LIMITERS, DiffusionGrid, chord_along, diffusion_grid,
-                                  sub_samples)
+from volgi.diffusion_grid import FLUX_LIMITERS, DiffusionGrid, chord_along, medium_grid, sub_samples
 from volgi.features import Features
 from volgi.medium import GridMedium
 from volgi.results import RenderResult
@@ -379,7 +378,7 @@ def cached_solve(scene: Scene, medium: GridMedium, m: MediumGrid, device: str,
     hit = _SOLVES.get(key)
     if hit is not None and hit[0] is medium:
         return (*hit[1:], True)
-    grid = diffusion_grid(medium.box_min, medium.box_max, n)
+    grid = medium_grid(medium, n)
     g = mean_cosine(scene.medium.phase)
     sigma, albedo = coarse_medium(grid, medium, m, device)
     q0 = sun_source(grid, medium, m, scene, float(min(medium.voxel_size)), device)

@@ -141,23 +141,30 @@ def test_white_slab_conserves_energy(name):
 
 # --- convergence with the grid ----------------------------------------------------
 
+def _held_power(sc, medium, n, name):
+    grid = diffusion_grid(medium.box_min, medium.box_max, n)
+    sig_t, alb = cd.coarse_medium(grid, medium)
+    q0 = cd.sun_source(grid, medium, sc, float(min(medium.voxel_size)))
+    phi, _, _ = cd.solve_diffusion(grid, sig_t, alb, q0, 0.3, sc.light.direction, name)
+    return float(phi[0].sum() * np.prod(grid.h))
+
+
 def test_fluence_converges_with_the_grid():
-    """The power the medium holds as fluence, sum(phi) V, of a lit sphere at
-    8, 16 and 32 cells: the differences shrink at an observed order of at
-    least 1 (measured ~1.4: the sphere's voxelised edge is first order, the
-    stencil second)."""
-    sc = _scene(density=4.0, albedo=0.95, res=32)
+    """The power a lit homogeneous cube (tau 4 across, albedo 0.95) holds as
+    fluence, sum(phi) V, as the grid is refined. Classic diffusion at 8, 16
+    and 32 cells converges at an observed order of 1.8 (measured; the
+    cell-centred stencil is second order); with the Wilson limiter the
+    differences at 4, 8, 16 shrink more slowly (measured order 0.35 then 0.8:
+    the limiter reads |grad phi| / phi, first order at the Marshak boundary)."""
+    sc = _scene(density=2.0, albedo=0.95, source="slab")
+    sc = Scene(**{**sc.__dict__, "volume": VolumeSpec(source="slab", resolution=(16, 16, 16),
+                                                     size=(2.0, 2.0, 2.0))})
     medium = prepare_medium(sc)
-    totals = []
-    for n in (8, 16, 32):
-        grid = diffusion_grid(medium.box_min, medium.box_max, n)
-        sig_t, alb = cd.coarse_medium(grid, medium)
-        q0 = cd.sun_source(grid, medium, sc, float(min(medium.voxel_size)))
-        phi, _, _ = cd.solve_diffusion(grid, sig_t, alb, q0, 0.3, sc.light.direction)
-        totals.append(float(phi[0].sum() * np.prod(grid.h)))
-    d1, d2 = abs(totals[1] - totals[0]), abs(totals[2] - totals[1])
-    order = math.log2(d1 / d2)
-    assert order >= 1.0, (totals, order)
+    t = [_held_power(sc, medium, n, "none") for n in (8, 16, 32)]
+    order = math.log2(abs(t[1] - t[0]) / abs(t[2] - t[1]))
+    assert order >= 1.5, (t, order)
+    w = [_held_power(sc, medium, n, "wilson") for n in (4, 8, 16)]
+    assert abs(w[2] - w[1]) < 0.9 * abs(w[1] - w[0]), w
 
 
 # --- the furnace and no double counting ---------------------------------------------

@@ -62,6 +62,13 @@ def diffusion_grid(box_min, box_max, n: int) -> DiffusionGrid:
                          tuple(map(float, box_min)), tuple(map(float, box_max)))
 
 
+def medium_grid(medium, n: int) -> DiffusionGrid:
+    """The grid of ``render.diffusion_grid = n`` over a medium: at most as fine
+    as the medium's own voxels along its longest side (finer cells would hold
+    no more of the medium, and cost n^4: the cells times CG's iterations)."""
+    return diffusion_grid(medium.box_min, medium.box_max, min(int(n), max(medium.shape_xyz)))
+
+
 def sub_samples(fine_xyz, grid: DiffusionGrid, cap: int) -> tuple[int, int, int]:
     """Sub-points per cell and axis ``(x, y, z)`` that resolve the medium's own
     voxels inside a cell, at most ``cap``."""
