@@ -250,7 +250,8 @@ _KEYS = (
         lo=0.0, limit=FLOAT32_MAX, why=_F32,
         note=f"box diagonal / step <= {MAX_SAMPLES_PER_RAY} samples"),
     Key("render.diffusion_grid", "integer", "Cells of `diffusion`'s grid along the box's "
-        "longest side (the others in proportion), at most the medium's own voxels there.", "cells", lo=1, limit=MAX_DIFFUSION_GRID,
+        "longest side (the others in proportion), at most the medium's own voxels there.",
+        "cells", lo=1, limit=MAX_DIFFUSION_GRID,
         why="n^3 cells, a sparse row of 7 entries each, must fit in memory"),
     Key("render.flux_limiter", "choice", "Flux limiter of `diffusion`: Levermore-Pomraning, "
         "Wilson, or none (classic diffusion).", choices=FLUX_LIMITERS),
