@@ -218,9 +218,11 @@ TWIN_TOLERANCE = {
 @pytest.mark.parametrize("case", EXTREMES)
 def test_extremes_are_finite_and_bounded(case):
     """Finite, non-negative and at most ``4 E / pi`` added to ``shadowed``:
-    a white surface under irradiance E sends radiance E / pi, the P1 term at
-    most quadruples the isotropic share (|E| <= phi, 1 + 3 g <= 4); CPU and
-    Warp agree (:data:`TWIN_TOLERANCE` says where less and why)."""
+    a white surface under irradiance E sends radiance E / pi, and the P1 term
+    at most quadruples the isotropic share where |E| <= phi (the limiter's
+    bound; the source's first moment may exceed it, so the bound is checked
+    here, not implied); CPU and Warp agree (:data:`TWIN_TOLERANCE` says where
+    less and why)."""
     sc = _scene(**EXTREMES[case])
     medium = prepare_medium(sc)
     ms_cpu, _ = cd.multiple_scattering(sc, medium)
