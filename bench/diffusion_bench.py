@@ -32,13 +32,13 @@ from cpu_reference.light_models import mean_cosine
 from gpu_warp.diffusion import clear_cache
 from volgi.imageio import save_png, write_text_atomic
 from volgi.render import render
+from measure.environment import run_record
+from measure.metrics import rel_l2
+from measure.timing import time_render
 
 from .calibrate import DEFAULT_MAX_DEPTH, DEFAULT_SPP
 from .calibration_fit import load_targets
 from .calibration_sets import resolve_groups
-from .environment import run_record
-from .metrics import rel_l2
-from .timing import time_render
 
 #: the shipped default (limiter, first moment, eye) first; every combination is measured
 DEFAULT = ("wilson", True, "p1")

@@ -35,6 +35,7 @@ from volgi.camera import camera_rays, ray_box
 from volgi.diffusion_grid import DiffusionGrid, chord_along, limiter, medium_grid, sub_samples
 from volgi.features import Features
 from volgi.medium import GridMedium
+from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .backend import Backend
@@ -360,18 +361,22 @@ def multiple_scattering(scene: Scene, medium: GridMedium, eye: str = "p1",
                  "fluence": phi, "flux": flux, "info": info}
 
 
-def render_diffusion(B: Backend, scene: Scene, medium: GridMedium, method: str,
-                     features: Features, trace=None, progress: bool = False):
-    """The ``cpu`` entry of ``diffusion``: ``shadowed`` by half-angle slicing
-    plus :func:`multiple_scattering`; same returns as
-    :func:`cpu_reference.slicer.render_half_angle` (a trace adds the stages
-    ``diffusion_source`` and ``diffusion_fluence``, one grid each)."""
+def render_diffusion(scene: Scene, medium: GridMedium, B: Backend, features: Features, *,
+                     method: str, trace=None, progress: bool = False, **options) -> RenderResult:
+    """The ``cpu`` entry of ``diffusion`` (the signature of
+    :func:`cpu_reference.slicer.render_half_angle`): ``shadowed`` by half-angle
+    slicing plus :func:`multiple_scattering`; a trace adds the stages
+    ``diffusion_source`` and ``diffusion_fluence``, one grid each."""
     single = Features(**{**features.as_dict(), "indirect": False})
-    img, rec = render_half_angle(B, scene, medium, "shadowed", single, trace, progress)
+    res = render_half_angle(scene, medium, B, single, method="shadowed", trace=trace,
+                            progress=progress, **options)
     if not features.indirect:
-        return img, rec
+        return res
     ms, stages = multiple_scattering(scene, medium)
-    if rec is not None:
-        rec["diffusion_source"] = [stages["source"].astype(np.float32)]
-        rec["diffusion_fluence"] = [stages["fluence"].astype(np.float32)]
-    return (img + ms).astype(np.float32), rec
+    tr = res.trace
+    if tr is not None:
+        tr["diffusion_source"] = [stages["source"].astype(np.float32)]
+        tr["diffusion_fluence"] = [stages["fluence"].astype(np.float32)]
+    info = {k: v for k, v in stages["info"].items() if k != "D"}
+    return RenderResult((res.image + ms).astype(np.float32), features, trace=tr,
+                        info={**res.info, "diffusion": {**info, "grid": stages["grid"].shape}})

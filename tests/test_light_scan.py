@@ -203,6 +203,7 @@ def test_chunking_and_halo():
 LANES_SCRIPT = """
 import numpy as np, warp as wp
 wp.config.enable_cpu_blocks = True
+import measure  # noqa: F401  (wires both backend families, as tests/conftest.py does)
 from volgi.models import model_params
 from volgi.render import render
 from gpu_warp.slicer import HalfAngleRenderer
