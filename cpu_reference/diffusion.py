@@ -298,11 +298,14 @@ def _solve_channel(grid, sig_tr, sig_a, q0, q1n, name):
         phi = new
         if name == "none" or change < OUTER_TOL or norm == 0.0:
             break
-    # the flux with the D of the last solve: the one whose balance that solve holds
-    grads = _gradient(phi, grid.h)
-    flux = np.stack([-D * gk + 3.0 * D * qk for gk, qk in zip(grads, q1n)])
-    return phi, flux, {"outer": outer, "cg_iterations": its, "change": change, "residual": res,
+    return phi, flux(grid, phi, D, q1n), {"outer": outer, "cg_iterations": its, "change": change, "residual": res,
                        "D": D}
+
+
+def flux(grid: DiffusionGrid, phi: np.ndarray, D: np.ndarray, q1n: tuple) -> np.ndarray:
+    """``E = -D grad phi + 3 D q1`` ``(3, ...)`` (x, y, z) of one channel, with
+    the ``D`` of the last solve: the one whose balance that solve holds."""
+    return np.stack([-D * gk + 3.0 * D * qk for gk, qk in zip(_gradient(phi, grid.h), q1n)])
 
 
 def eye_march(scene: Scene, medium: GridMedium, grid: DiffusionGrid, phi: np.ndarray,

@@ -44,6 +44,14 @@ NOT_MIRRORED = {
                                           "depth needs no neighbours)",
     "slicer.py:light_model": "Warp's is gpu_warp/kernel_spec.py:light_model (the kernel spec "
                              "is built from the light model's kernel set)",
+    "diffusion.py:shadow_optical_depth": "Warp's twin is the ray march's own wp.func "
+                                         "(gpu_warp/raymarch.py), which sun_source_kernel calls",
+    "diffusion.py:diffusion_operator": "Warp's is gpu_warp/diffusion_cg.py:"
+                                       "diffusion_operator_kernel (matrix-free: the diagonal "
+                                       "and face conductances its CG applies)",
+    "diffusion.py:boundary_outflow": "an energy diagnostic the tests read off the reference",
+    "diffusion.py:store_channel_kernel": "one channel's float64 CG solution into the vec3 "
+                                         "fluence, clamped at 0 (the reference's np.maximum)",
 }
 
 
