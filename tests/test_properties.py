@@ -258,6 +258,13 @@ def test_raymarch_linear_in_irradiance(d, k):
 
 # --- 4, 5: NumPy and Warp agree; single >= shadowed ----------------------------
 
+#: method -> (relative tolerance, why): an iterative solve the float32 gap does not cover
+SOLVER_TOLERANCE = {"diffusion": (1e-4, "its lagged-D CG solves stop at a relative residual "
+                                  "of up to 1e-4 (cpu_reference.diffusion.cg_tolerance), in "
+                                  "float64 on numpy at either precision and after float32 "
+                                  "stages on Warp; tests/test_diffusion.py checks each stage")}
+
+
 @pytest.mark.parametrize("method", WARP_SLICERS)
 @prop_settings(10)
 @given(d=warp_scene_dicts())
@@ -271,6 +278,7 @@ def test_numpy_and_warp_agree(method, d):
     assume(w is not None)
     r64 = render_or_refuse(scene, method, "numpy", medium, precision="float64")
     tol = K_FP32 * _gap(r32, r64) + TINY * float(np.abs(r64).max())
+    tol += SOLVER_TOLERANCE.get(method, (0.0,))[0] * float(np.abs(r64).max())
     err = _gap(w, r32)
     assert err <= tol, (err, tol)
 
