@@ -1,4 +1,5 @@
-"""The layers point one way: core <- backends <- measurement <- bench, lessons <- CLI.
+"""The layers point one way: core <- backends <- measurement <- bench, lessons <-
+the explorer <- CLI.
 
 Every top-level package is a room on a floor (:data:`FLOORS`). The test walks
 every module's imports with :mod:`ast` (no import is executed) and fails on
@@ -27,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 #: room (top-level package) -> floor; a room may import only from its own floor's
 #: room or from lower floors
 FLOORS = {"volgi": 0, "cpu_reference": 1, "gpu_warp": 1, "measure": 2,
-          "bench": 3, "lessons": 3, "volgi_cli": 4}
+          "bench": 3, "lessons": 3, "volgi_explore": 4, "volgi_cli": 5}
 ROOMS = tuple(FLOORS)
 DYNAMIC_IMPORTS = {"import_module", "__import__"}
 
