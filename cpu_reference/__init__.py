@@ -20,8 +20,13 @@ def _shadow_volume():
     return render_shadow_volume
 
 
+def _diffusion():
+    from .diffusion import render_diffusion
+    return render_diffusion
+
+
 #: the stage entries a method's registry ``entry["cpu"]`` may name, and their loaders
-ENTRIES = {"half_angle": _half_angle, "shadow_volume": _shadow_volume}
+ENTRIES = {"half_angle": _half_angle, "shadow_volume": _shadow_volume, "diffusion": _diffusion}
 
 
 def _render(entry, *request, **options):

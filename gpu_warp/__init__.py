@@ -22,6 +22,11 @@ def _shadow_volume():
     return render_shadow_volume
 
 
+def _diffusion():
+    from .diffusion import render_diffusion
+    return render_diffusion
+
+
 def _raymarch_single():
     from .raymarch import render_raymarch_single
     return render_raymarch_single
@@ -38,7 +43,7 @@ def _pathtrace_oidn():
 
 
 #: the stage entries a method's registry ``entry["warp"]`` may name, and their loaders
-ENTRIES = {"half_angle": _half_angle, "shadow_volume": _shadow_volume,
+ENTRIES = {"half_angle": _half_angle, "shadow_volume": _shadow_volume, "diffusion": _diffusion,
            "raymarch_single": _raymarch_single, "pathtrace": _pathtrace,
            "pathtrace_oidn": _pathtrace_oidn}
 
