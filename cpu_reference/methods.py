@@ -24,12 +24,12 @@ def run_method(entry, scene: Scene, medium: GridMedium, method: str, backend: st
     """Render with the NumPy/Torch reference: ``entry(B, scene, medium, method,
     features, trace, progress)`` returns ``(image, trace)``; ``params`` (model
     coefficients, :mod:`volgi.models`) go to the entry as a keyword."""
-    if options:
+    if options and not getattr(entry, "takes_options", False):
         raise MethodError(f"options: the CPU reference takes none of {sorted(options)}")
     B = get_backend(backend, precision)
     t0 = time.perf_counter()
     extra = {} if params is None else {"params": params}
-    img, tr = entry(B, scene, medium, method, features, trace, progress, **extra)
+    img, tr = entry(B, scene, medium, method, features, trace, progress, **extra, **options)
     dt = time.perf_counter() - t0
     return RenderResult(img, features, trace=tr,
                         info={"seconds": dt, "device": str(B.device), "precision": precision})

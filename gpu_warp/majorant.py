@@ -11,6 +11,14 @@ restarting the draw at every block boundary with the new rate is exact: the
 estimator is the same unbiased one, and only its cost changes. Empty blocks
 cost nothing.
 
+Where a block's majorant is dense on the scale of one voxel (``sigma_max x
+voxel > regular_depth``, :data:`REGULAR_DEPTH`), the walk inside that block
+switches to regular tracking (:mod:`gpu_warp.regular_tracking`): the exact
+optical depth of each cell of trilinear extinction, one lookup per cell,
+instead of ``sigma_max x length`` null collisions. Both are exact, so the
+estimator stays unbiased; only the cost (and, for transmittance, the
+variance) changes.
+
 A point's trilinear footprint reaches the voxel centres on either side of it,
 so a block's majorant is the maximum over the block dilated by one voxel
 (:func:`majorant_grid`). With ``block`` at least the volume's largest side
@@ -24,6 +32,7 @@ from volgi.medium import GridMedium
 
 from .device import init_warp
 from .medium_grid import MediumGrid, sample_sigma_t
+from .regular_tracking import regular_walk
 
 wp = init_warp()
 
@@ -31,6 +40,11 @@ wp = init_warp()
 DEFAULT_BLOCK = 8
 #: below this transmittance, ratio tracking plays Russian roulette
 RR_THRESHOLD_T = 0.1
+#: majorant optical depth per voxel above which a block is tracked regularly:
+#: delta tracking pays about that many lookups per voxel, regular tracking one
+#: per cell, so above a few the regular walk is cheaper. The built-in scenes
+#: stay below it everywhere (densest: about 0.3 per voxel).
+REGULAR_DEPTH = 4.0
 
 
 @wp.struct
@@ -42,6 +56,8 @@ class MajorantGrid:
     cell: wp.vec3                        # world size of a block, (x, y, z)
     inv_cell: wp.vec3
     dims: wp.vec3i                       # blocks along (x, y, z)
+    regular_depth: float                 # sigma_max x voxel above which to track regularly
+    voxel_min: float                     # smallest voxel side, world units
 
 
 def majorant_grid(sigma_t: np.ndarray, block: int) -> np.ndarray:
@@ -72,9 +88,11 @@ def block_side(shape, block: int) -> int:
     return largest if block <= 0 else min(int(block), largest)
 
 
-def upload_majorant(medium: GridMedium, device: str, block: int = DEFAULT_BLOCK) -> MajorantGrid:
+def upload_majorant(medium: GridMedium, device: str, block: int = DEFAULT_BLOCK,
+                    regular_depth: float = REGULAR_DEPTH) -> MajorantGrid:
     """The :func:`majorant_grid` of ``medium`` on ``device``; ``block <= 0``
-    means one block (the global majorant)."""
+    means one block (the global majorant); ``regular_depth`` 0 tracks every
+    non-empty block regularly, ``inf`` none."""
     shape = medium.sigma_t.shape
     block = block_side(shape, block)
     grid = majorant_grid(medium.sigma_t, max(block, 1))     # (bz, by, bx)
@@ -86,6 +104,8 @@ def upload_majorant(medium: GridMedium, device: str, block: int = DEFAULT_BLOCK)
     g.cell = wp.vec3(*cell.tolist())
     g.inv_cell = wp.vec3(*(1.0 / cell).tolist())
     g.dims = wp.vec3i(int(grid.shape[2]), int(grid.shape[1]), int(grid.shape[0]))
+    g.regular_depth = float(min(regular_depth, 3.0e38))
+    g.voxel_min = float(vox.min())
     return g
 
 
@@ -131,7 +151,15 @@ def track(m: MediumGrid, g: MajorantGrid, o: wp.vec3, d: wp.vec3, t0: float, t1:
     while True:
         t_exit = wp.min(wp.min(wp.min(tnx, tny), tnz), t1)
         mu = scale * g.sigma_max[iz, iy, ix]
-        if mu > 0.0:
+        if mu * g.voxel_min > g.regular_depth:
+            status, t_hit, T, state, n_reg = regular_walk(m, o, d, t, t_exit, scale, ratio, T,
+                                                          RR_THRESHOLD_T, state)
+            n_look += n_reg
+            if status == 1:
+                return int(1), t_hit, T, state, n_look
+            if status == 2:
+                return int(0), t1, 0.0, state, n_look
+        elif mu > 0.0:
             while True:
                 t = free_flight_step(t, -wp.log(1.0 - wp.randf(state)) / mu)
                 if t >= t_exit:

@@ -44,7 +44,7 @@ from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .device import init_warp
-from .majorant import DEFAULT_BLOCK, block_side, upload_majorant
+from .majorant import DEFAULT_BLOCK, REGULAR_DEPTH, block_side, upload_majorant
 from .medium_grid import upload_medium
 from .pathtrace_kernel import make_pathtrace_kernel
 from .phase import phase_params
@@ -118,12 +118,12 @@ def _run_batches(kernel, inputs, buf: PathBuffers, shape, dev: str, spp: int, ba
 
 
 def _kernel_inputs(scene: Scene, medium: GridMedium, dev: str, block: int, max_depth: int,
-                   rr_depth: int):
+                   rr_depth: int, regular_depth: float = REGULAR_DEPTH):
     """The kernel's leading arguments (medium, majorants, camera, light, limits)."""
     light = scene.light
     w_l = np.asarray(light.direction, dtype=np.float64)
     w_l = w_l / np.linalg.norm(w_l)
-    return [upload_medium(medium, dev), upload_majorant(medium, dev, block),
+    return [upload_medium(medium, dev), upload_majorant(medium, dev, block, regular_depth),
             camera_params(scene.camera), phase_params(scene.medium.phase),
             wp.vec3(*w_l.tolist()), wp.vec3(*light.irradiance), wp.vec3(*light.ambient),
             wp.vec3(*scene.render.background), max_depth, int(rr_depth)]
@@ -161,10 +161,13 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     count_lookups : bool
         Count volume lookups (free flight and next-event estimation) into
         ``info["volume_lookups"]`` (a separately compiled kernel).
-    majorant : {"grid", "global"}
+    majorant : {"grid", "global", "delta", "regular"}
         Delta and ratio tracking against a per-block majorant grid
-        (:mod:`gpu_warp.majorant`, blocks of ``DEFAULT_BLOCK`` voxels) or against
-        the one global majorant; the same estimator, at different cost.
+        (:mod:`gpu_warp.majorant`, blocks of ``DEFAULT_BLOCK`` voxels), with
+        regular tracking in blocks denser than ``REGULAR_DEPTH`` per voxel;
+        ``global``: the same against one global majorant; ``delta``: the grid
+        with no regular tracking; ``regular``: regular tracking in every
+        non-empty block. The same expectation, at different cost.
     aov : bool
         Also return the first collision's mean albedo and normal per pixel in
         ``info["aov_albedo"]``, ``info["aov_normal"]`` (the denoiser's guides).
@@ -183,16 +186,16 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     max_depth = int(scene.render.max_depth if max_depth is None else max_depth)
     seed = int(scene.render.seed if seed is None else seed)
     batch_spp = int(batch_spp or min(spp, 16))
-    if spp < 1 or majorant not in ("grid", "global"):
-        raise MethodError("pathtrace: expected spp >= 1 and majorant grid or global, got "
-                          f"spp={spp}, majorant={majorant!r}")
-    block = DEFAULT_BLOCK if majorant == "grid" else 0
-    check_majorant_depth(scene, medium, block)
+    if spp < 1 or majorant not in MAJORANT_MODES:
+        raise MethodError(f"pathtrace: expected spp >= 1 and majorant one of "
+                          f"{', '.join(MAJORANT_MODES)}, got spp={spp}, majorant={majorant!r}")
+    block, regular_depth = MAJORANT_MODES[majorant]
+    check_majorant_depth(scene, medium, block, regular_depth)
     flags = ground_truth_flags(scene, medium, features)
     kernel = make_pathtrace_kernel(flags["sun"], flags["ambient"], flags["anisotropic"],
                                    flags["albedo_grid"], flags["emission"], flags["chromatic"],
                                    bool(count_lookups), flags["scatter"], bool(aov))
-    inputs = _kernel_inputs(scene, medium, dev, block, max_depth, rr_depth)
+    inputs = _kernel_inputs(scene, medium, dev, block, max_depth, rr_depth, regular_depth)
     shape = (scene.camera.height, scene.camera.width)
     buf = PathBuffers.zeros(shape, dev, count_lookups, aov)
     n, batch, image, std_error, rel = _run_batches(kernel, inputs, buf, shape, dev, spp,
@@ -211,22 +214,38 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     return RenderResult(image=image, features=features, std_error=std_error, info=info)
 
 
-#: Most optical depth of one majorant block across its diagonal the path tracer
-#: takes on: delta tracking makes about that many lookups to cross the block,
-#: whatever the medium's real density where the path goes. 17,000 times the
-#: densest built-in scene's global figure (frog, 57); a million lookups a
-#: block is minutes a frame on a CPU at any image size.
+#: ``majorant=`` -> (voxels per block side, ``regular_depth``): see
+#: :func:`render_pathtrace`; ``block`` 0 is one block.
+MAJORANT_MODES = {"grid": (DEFAULT_BLOCK, REGULAR_DEPTH), "global": (0, REGULAR_DEPTH),
+                  "delta": (DEFAULT_BLOCK, math.inf), "regular": (DEFAULT_BLOCK, 0.0)}
+
+#: Most optical depth of one delta-tracked majorant block across its diagonal
+#: the path tracer takes on: delta tracking makes about that many lookups to
+#: cross the block, whatever the medium's real density where the path goes.
+#: 17,000 times the densest built-in scene's global figure (frog, 57); a million
+#: lookups a block is minutes a frame on a CPU at any image size. Blocks denser
+#: than ``regular_depth`` per voxel are tracked regularly (one lookup a cell)
+#: and cost nothing here.
 MAX_MAJORANT_DEPTH = 1.0e6
+#: Most optical depth per voxel regular tracking takes on: the cubic's
+#: coefficients and the depth of a crossing stay inside float32's range.
+MAX_VOXEL_DEPTH = 1.0e30
 
 
-def check_majorant_depth(scene: Scene, medium: GridMedium, block: int = DEFAULT_BLOCK) -> None:
-    """Refuse a medium whose majorant makes crossing one block cost more than
-    :data:`MAX_MAJORANT_DEPTH` lookups, naming the key that sets it."""
+def check_majorant_depth(scene: Scene, medium: GridMedium, block: int = DEFAULT_BLOCK,
+                         regular_depth: float = REGULAR_DEPTH) -> None:
+    """Refuse a medium whose majorant makes crossing one delta-tracked block
+    cost more than :data:`MAX_MAJORANT_DEPTH` lookups, or one voxel deeper than
+    :data:`MAX_VOXEL_DEPTH`, naming the key that sets it."""
     block = block_side(medium.sigma_t.shape, block)
-    cell = np.asarray(medium.voxel_size, np.float64) * block
+    vox = np.asarray(medium.voxel_size, np.float64)
+    cell = vox * block
     box = np.subtract(medium.box_max, medium.box_min)
     diag = float(np.linalg.norm(np.minimum(cell, box)))
-    depth = float(medium.sigma_t_max) * max(medium.extinction) * diag
+    sigma = float(medium.sigma_t_max) * max(medium.extinction)
+    depth = sigma * diag
+    if sigma * float(vox.min()) > regular_depth:    # tracked regularly: one lookup a cell
+        depth = sigma * float(np.linalg.norm(vox)) * (MAX_MAJORANT_DEPTH / MAX_VOXEL_DEPTH)
     if depth > MAX_MAJORANT_DEPTH:
         where = f"{scene.path}: " if scene.path else ""
         raise MethodError(

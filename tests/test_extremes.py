@@ -96,9 +96,20 @@ def test_slicers_agree_on_forward_peaked_lobes(g, toward, method):
 
 # --- 2. the path tracer on dense media ----------------------------------------
 
-def test_pathtrace_refuses_a_majorant_it_cannot_traverse():
-    """density 1e8 never finished; now refused up front, naming the key."""
+def test_pathtrace_tracks_density_1e8_regularly():
+    """density 1e8 never finished, then was refused; regular tracking (one
+    lookup a cell, gpu_warp/regular_tracking.py) renders it: finite, bounded by
+    the lit sphere's single-scattering albedo, in few lookups a path."""
     sc = _scene(density=1e8, size=4)
+    res = render(sc, "pathtrace", "warp-cpu", spp=2, count_lookups=True)
+    assert np.all(np.isfinite(res.image)) and res.image.max() <= 1.0
+    assert res.info["volume_lookups"] / (4 * 4 * 2) < 100
+
+
+def test_pathtrace_refuses_a_voxel_beyond_float32():
+    """Beyond an optical depth of 1e30 a voxel, the cell's cubic leaves float32:
+    refused up front, naming the key."""
+    sc = _scene(density=1e32, size=4)
     with pytest.raises(MethodError, match="density_scale.*pathtrace"):
         render(sc, "pathtrace", "warp-cpu", spp=2)
 

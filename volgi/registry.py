@@ -144,6 +144,12 @@ METHODS: dict[str, MethodInfo] = {m.name: m for m in (
                "light ray, one with the light and one against it (solved per ray)", "slicer",
                lit=True, light_pass=True, indirect=True, reference="pathtrace",
                entry=_HALF_ANGLE, sweep=_SLICER_KEYS + ("light_buffer",)),
+    MethodInfo("photon_grid", "shadows + multiple scattering from photons traced in 3-D and "
+               "gathered on a coarse grid (Elek et al. 2012)", "slicer", lit=True,
+               light_pass=True, indirect=True, reference="pathtrace",
+               entry={"cpu": "cpu_reference.photon_grid:render_photon_grid",
+                      "warp": "gpu_warp.photon_grid:render_photon_grid"},
+               sweep=_SLICER_KEYS + ("light_buffer",)),
     MethodInfo("shadow_volume", "shadows from a light-attenuation volume swept first",
                "slicer", lit=True, light_pass=True, indirect=False,
                reference="raymarch_single", entry=_SHADOW_VOLUME,

@@ -1,0 +1,218 @@
+"""``photon_grid`` in NumPy: the CPU reference of :mod:`gpu_warp.photon_grid`.
+
+The same stages, written for clarity rather than speed (vectorised over
+photons and pixels, small scenes only):
+
+1. ``trace_photons``: photons from :func:`volgi.photon_grid.light_source`,
+   delta-tracked against the one global majorant (the Warp twin's majorant
+   grid and regular tracking change the cost, not the expectation), scattered
+   by :func:`cpu_reference.phase.phase_sample`, with the path tracer's Russian
+   roulette; collisions from the second on add power, power x direction and
+   squared power to the cell holding them (``np.add.at``).
+2. ``eye_pass``: strata of half a voxel along each eye ray;
+   ``T (1 - exp(-sigma_t,c ds)) albedo_c (C_c / (ext_c M)) p_lobe``.
+3. ``shadowed`` from :func:`cpu_reference.slicer.render_half_angle`, plus 2.
+
+Random numbers come from ``numpy.random.default_rng(seed)``, so this agrees
+with Warp in distribution, not sample for sample.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from volgi.errors import MethodError
+from volgi.features import method_features
+from volgi.medium import GridMedium
+from volgi.photon_grid import GridCache, PhotonGrids, PhotonSettings, cache_key, check_light, \
+    grid_shape, light_key, light_source, lobe_mean_cosine, mass_grid
+from volgi.scene import Scene
+
+from .phase import phase_sample
+from .sampling import trilinear, world_to_grid
+
+#: the CPU reference's grids (NumPy), apart from the Warp twin's
+CACHE = GridCache()
+STEPS_PER_VOXEL = 2.0
+RR_DEPTH = 3
+
+
+def _sample(medium: GridMedium, grid, x: np.ndarray, channels: int = 0):
+    """Trilinear ``grid`` (the medium's ``(z, y, x[, C])`` layout) at world ``x`` (N, 3)."""
+    g = world_to_grid(x[:, 0], x[:, 1], x[:, 2], medium.box_min, medium.voxel_size)
+    flat = grid.reshape(-1, channels) if channels else grid.reshape(-1)
+    return trilinear(np, flat, grid.shape[:3], *g, channels=channels)
+
+
+def _ray_box(o, d, lo, hi):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / np.where(d == 0.0, 1e-30, d)
+    a, b = (lo - o) * inv, (hi - o) * inv
+    return np.maximum(np.minimum(a, b).max(axis=1), 0.0), np.maximum(a, b).min(axis=1)
+
+
+def _rotate(w: np.ndarray, mu: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """Unit vectors at cosine ``mu``, azimuth ``phi`` about each row of ``w``
+    (Duff et al.'s branch-free frame, as the Warp twin)."""
+    s = np.where(w[:, 2] >= 0.0, 1.0, -1.0)
+    a = -1.0 / (s + w[:, 2])
+    b = w[:, 0] * w[:, 1] * a
+    t1 = np.stack([1.0 + s * w[:, 0] ** 2 * a, s * b, -s * w[:, 0]], axis=1)
+    t2 = np.stack([b, s + w[:, 1] ** 2 * a, -w[:, 1]], axis=1)
+    st = np.sqrt(np.maximum(0.0, 1.0 - mu * mu))
+    return mu[:, None] * w + (st * np.cos(phi))[:, None] * t1 + (st * np.sin(phi))[:, None] * t2
+
+
+def _deposit(grids, shape, inv_cell, lo, x, w, d):
+    q = np.floor((x - lo) * inv_cell).astype(np.int64)
+    i = [np.clip(q[:, a], 0, shape[2 - a] - 1) for a in range(3)]
+    a = w.sum(axis=1)
+    np.add.at(grids.C, (i[2], i[1], i[0]), w)
+    np.add.at(grids.D, (i[2], i[1], i[0]), a[:, None] * d)
+    np.add.at(grids.W2, (i[2], i[1], i[0]), a * a)
+
+
+def trace_photons(scene: Scene, medium: GridMedium, settings: PhotonSettings, n: int,
+                  seed: int) -> PhotonGrids:
+    """Stage 1: ``n`` photons into fresh grids (NumPy float64)."""
+    shape = grid_shape(medium, settings.grid)
+    grids = PhotonGrids(np.zeros(shape + (3,)), np.zeros(shape + (3,)), np.zeros(shape),
+                        mass_grid(medium, shape))
+    w_l = check_light(scene)
+    if w_l is None or medium.sigma_t_max <= 0.0:
+        return grids
+    rng = np.random.default_rng(seed)
+    ls = light_source(medium, w_l)
+    lo, hi = np.asarray(medium.box_min, np.float64), np.asarray(medium.box_max, np.float64)
+    inv_cell = np.array(shape[::-1]) / (hi - lo)
+    ext = np.asarray(medium.extinction, np.float64)
+    power = np.asarray(scene.light.irradiance, np.float64) * ls.area / n
+    s, r = 2.0 * rng.random(n) - 1.0, 2.0 * rng.random(n) - 1.0
+    pos = ls.centre + (s * ls.half[0])[:, None] * ls.u + (r * ls.half[1])[:, None] * ls.v \
+        - ls.reach * w_l
+    d = np.tile(w_l, (n, 1))
+    w = np.ones((n, 3))
+    chan = np.zeros(n, np.int64)
+    if scene.medium.chromatic_extinction:
+        chan = np.minimum((rng.random(n) * 3).astype(np.int64), 2)
+        w = np.zeros((n, 3))
+        w[np.arange(n), chan] = 3.0
+    mu_bar = float(medium.sigma_t.max()) * ext[chan]
+    n_coll = np.zeros(n, np.int64)
+    t, t1 = _ray_box(pos, d, lo, hi)
+    alive = t1 > t
+    while alive.any():
+        k = np.flatnonzero(alive)
+        t[k] += -np.log1p(-rng.random(k.size)) / mu_bar[k]
+        out = t[k] >= t1[k]
+        alive[k[out]] = False
+        k = k[~out]
+        x = pos[k] + t[k, None] * d[k]
+        sig = _sample(medium, medium.sigma_t, x) * ext[chan[k]]
+        real = rng.random(k.size) * mu_bar[k] < sig
+        k, x = k[real], x[real]
+        n_coll[k] += 1
+        deep = n_coll[k] > scene.render.max_depth
+        alive[k[deep]] = False
+        k, x = k[~deep], x[~deep]
+        second = n_coll[k] >= 2
+        _deposit(grids, shape, inv_cell, lo, x[second], w[k[second]] * power, d[k[second]])
+        alb = _sample(medium, medium.albedo, x, 3) if medium.albedo is not None \
+            else np.asarray(medium.albedo_const, np.float64)
+        w[k] *= alb
+        q = np.minimum(w[k].max(axis=1), 1.0)
+        rr = n_coll[k] >= RR_DEPTH
+        die = (rr & (rng.random(k.size) >= q)) | (w[k].max(axis=1) <= 0.0)
+        w[k[rr & ~die]] /= q[rr & ~die, None]
+        alive[k[die]] = False
+        k, x = k[~die], x[~die]
+        d[k] = _rotate(d[k], phase_sample(scene.medium.phase, rng, k.size),
+                       2.0 * math.pi * rng.random(k.size))
+        pos[k] = x
+        t[k], t1[k] = _ray_box(x, d[k], lo, hi)
+    return grids
+
+
+def _hg(cos_t, g):
+    den = 1.0 + g * g - 2.0 * g * cos_t
+    return (1.0 - g * g) / (4.0 * math.pi * den * np.sqrt(den))
+
+
+def lobe_phase(D, W, W2, g, to_eye):
+    """The eye lobe of :func:`gpu_warp.photon_grid.lobe_phase`, per row."""
+    n2 = (D * D).sum(axis=1)
+    den = W * W - W2
+    ok = (den > 0.0) & (n2 > 0.0)
+    gl = np.sqrt(np.clip((n2 - W2) / np.where(ok, den, 1.0), 0.0, 1.0))
+    geff = np.clip(g * gl, -0.999, 0.999)
+    cos_t = (D * to_eye).sum(axis=1) / np.sqrt(np.where(ok, n2, 1.0))
+    return np.where(ok, _hg(cos_t, geff), 1.0 / (4.0 * math.pi))
+
+
+def eye_pass(scene: Scene, medium: GridMedium, grids: PhotonGrids, settings: PhotonSettings):
+    """Stage 2: the multiply-scattered radiance per pixel, (H, W, 3)."""
+    from volgi.camera import camera_rays
+    o, d = camera_rays(scene.camera)
+    H, W = scene.camera.height, scene.camera.width
+    o, d = np.broadcast_to(o, d.shape).reshape(-1, 3), d.reshape(-1, 3)
+    lo, hi = np.asarray(medium.box_min, np.float64), np.asarray(medium.box_max, np.float64)
+    t0, t1 = _ray_box(o, d, lo, hi)
+    hit = t1 > t0
+    ds_max = float(min(medium.voxel_size)) / STEPS_PER_VOXEL
+    n = np.where(hit, np.maximum(np.ceil((t1 - t0) / ds_max), 1), 0).astype(np.int64)
+    ds = np.where(hit, (t1 - t0) / np.maximum(n, 1), 0.0)
+    ext = np.asarray(medium.extinction, np.float64)
+    shape = grids.M.shape
+    cell = (hi - lo) / np.array(shape[::-1])
+    g_phase = lobe_mean_cosine(scene.medium.phase)
+    L = np.zeros((o.shape[0], 3))
+    T = np.ones((o.shape[0], 3))
+    for k in range(int(n.max()) if n.size else 0):
+        on = np.flatnonzero(k < n)
+        x = o[on] + (t0[on] + (k + 0.5) * ds[on])[:, None] * d[on]
+        sig = _sample(medium, medium.sigma_t, x)
+        gc = world_to_grid(x[:, 0], x[:, 1], x[:, 2], lo, cell)
+        mass = trilinear(np, grids.M.reshape(-1), shape, *gc)
+        C = trilinear(np, grids.C.reshape(-1, 3), shape, *gc, channels=3)
+        p = np.full(on.size, 1.0 / (4.0 * math.pi))
+        if settings.lobe:
+            Dx = trilinear(np, grids.D.reshape(-1, 3), shape, *gc, channels=3)
+            p = lobe_phase(Dx, C.sum(axis=1), trilinear(np, grids.W2.reshape(-1), shape, *gc),
+                           g_phase, -d[on])
+        alb = _sample(medium, medium.albedo, x, 3) if medium.albedo is not None \
+            else np.asarray(medium.albedo_const, np.float64)
+        tau = sig[:, None] * ds[on, None] * ext
+        with np.errstate(divide="ignore", invalid="ignore"):
+            src = np.where((mass > 0)[:, None], C / np.where(mass > 0, mass, 1.0)[:, None], 0.0)
+            per = np.where(ext > 0, -np.expm1(-tau) / np.where(ext > 0, ext, 1.0),
+                           sig[:, None] * ds[on, None])
+        L[on] += T[on] * per * alb * p[:, None] * src
+        T[on] *= np.exp(-tau)
+    return L.reshape(H, W, 3).astype(np.float32)
+
+
+def _lerp(a, b, f):
+    return (1.0 - f) * a + f * b
+
+
+def render_photon_grid(B, scene: Scene, medium: GridMedium, method: str, features, trace=None,
+                       progress: bool = False, **options):
+    """``shadowed`` plus the photon grid (the ``cpu`` entry of ``photon_grid``);
+    options as :func:`gpu_warp.photon_grid.render_photon_grid`."""
+    from .slicer import render_half_angle
+    settings = PhotonSettings.from_options(scene, options)
+    options.pop("count_lookups", None)
+    if options:
+        raise MethodError(f"photon_grid: unknown options {sorted(options)} (expected photons, "
+                          "grid, refresh, lobe, seed)")
+    grids, _how = CACHE.get(cache_key(scene, medium, settings, "numpy"), light_key(scene),
+                            settings, lambda n, seed: trace_photons(scene, medium, settings, n,
+                                                                    seed), _lerp)
+    ms = eye_pass(scene, medium, grids, settings) if features.indirect else 0.0
+    single, rec = render_half_angle(B, scene, medium, "shadowed",
+                                    features & method_features("shadowed"), trace, progress)
+    return np.nan_to_num(single + ms, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32), rec
+
+
+render_photon_grid.takes_options = True

@@ -1,0 +1,312 @@
+"""``photon_grid`` on Warp: photons into a coarse grid, added to ``shadowed``.
+
+Stages (the same names in :mod:`cpu_reference.photon_grid`):
+
+1. ``trace_photons``: one thread per photon. It starts on the rectangle of
+   :func:`volgi.photon_grid.light_source` with power ``E x area / n`` and is
+   tracked by the path tracer's own tracker (:func:`gpu_warp.majorant.track`:
+   delta tracking on the majorant grid, regular tracking in dense blocks),
+   scattered by the phase function and weighted by the albedo, with the path
+   tracer's Russian roulette and ``max_depth``. From its second collision on
+   (the first is single scattering, which the slicer computes exactly) each
+   collision adds to the cell it falls in: the arriving power ``C`` (RGB), the
+   power times the travel direction ``D`` and the squared power ``W2``.
+   Chromatic extinction: each photon tracks one channel, as the path tracer does.
+2. ``eye_pass``: one thread per pixel marches the eye ray. The collision
+   estimator gives ``C_c = int_cell sigma_t,c phi_c dV``; dividing by the cell's
+   ``M = int_cell sigma_t dV`` (both trilinear between cell centres, so the
+   ratio is a sigma-weighted mean fluence, defined wherever there is medium)
+   gives the multiply-scattered source
+   ``J_c / sigma_t,c = albedo_c (C_c / (ext_c M)) p_lobe(mu)``, integrated like
+   ``raymarch_single``'s strata: ``T (1 - exp(-sigma_t,c ds)) J_c / sigma_t,c``.
+   ``p_lobe`` (Elek's reconstruction): the arriving radiance is taken as an HG
+   lobe about the mean direction ``D / |D|`` with mean cosine ``g_L = |D| / W``
+   (unbiased for few photons: ``g_L^2 = (|D|^2 - W2) / (W^2 - W2)``); an HG phase
+   of mean cosine ``g`` convolved with it is exactly HG with ``g g_L``.
+3. the slicer's ``shadowed`` image (exact single scattering with shadows), to
+   which the march is added.
+
+The grid is view-independent and cached (:class:`volgi.photon_grid.GridCache`).
+"""
+from __future__ import annotations
+
+import functools
+import math
+import time
+
+import numpy as np
+
+from volgi.errors import MethodError
+from volgi.features import Features, method_features
+from volgi.medium import GridMedium
+from volgi.photon_grid import GridCache, PhotonGrids, PhotonSettings, cache_key, check_light, \
+    grid_shape, light_key, light_source, lobe_mean_cosine, mass_grid
+from volgi.results import RenderResult
+from volgi.scene import Scene
+
+from .device import init_warp
+from .majorant import DEFAULT_BLOCK, MajorantGrid, track, upload_majorant
+from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t, upload_medium
+from .pathtrace import check_majorant_depth
+from .pathtrace_kernel import roulette, scatter_direction
+from .phase import INV_4PI, PhaseParams, phase_params
+from .rays import CameraParams, camera_params, camera_ray, ray_box
+from .raymarch import one_minus_exp
+from .sampling import trilinear
+
+wp = init_warp()
+
+#: the grids, cached per medium and settings and keyed on the light
+CACHE = GridCache()
+#: eye march steps per fine voxel
+STEPS_PER_VOXEL = 2.0
+
+
+@wp.struct
+class CoarseGrid:
+    """The photon grid's geometry: cell-centred like the medium's voxels."""
+
+    box_min: wp.vec3
+    inv_cell: wp.vec3
+    dims: wp.vec3i      # cells along (x, y, z)
+
+
+@wp.struct
+class Source:
+    centre: wp.vec3
+    u: wp.vec3
+    v: wp.vec3
+    half_u: float
+    half_v: float
+    reach: float
+    w_l: wp.vec3
+    power: wp.vec3      # per photon, RGB
+
+
+@wp.func
+def deposit(cg: CoarseGrid, x: wp.vec3, w: wp.vec3, d: wp.vec3, C: wp.array3d(dtype=wp.vec3),
+            D: wp.array3d(dtype=wp.vec3), W2: wp.array3d(dtype=float)):
+    q = wp.cw_mul(x - cg.box_min, cg.inv_cell)
+    i = wp.clamp(int(wp.floor(q[0])), 0, cg.dims[0] - 1)
+    j = wp.clamp(int(wp.floor(q[1])), 0, cg.dims[1] - 1)
+    k = wp.clamp(int(wp.floor(q[2])), 0, cg.dims[2] - 1)
+    a = w[0] + w[1] + w[2]
+    wp.atomic_add(C, k, j, i, w)
+    wp.atomic_add(D, k, j, i, a * d)
+    wp.atomic_add(W2, k, j, i, a * a)
+
+
+@functools.lru_cache(maxsize=None)
+def make_photon_kernel(anisotropic: bool, albedo_grid: bool, chromatic: bool):
+    """The photon-tracing kernel for one feature set (cached)."""
+    aniso = 1 if anisotropic else 0
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def trace_photons(m: MediumGrid, mg: MajorantGrid, phase: PhaseParams, src: Source,
+                      cg: CoarseGrid, max_depth: int, rr_depth: int, seed: int,
+                      C: wp.array3d(dtype=wp.vec3), D: wp.array3d(dtype=wp.vec3),
+                      W2: wp.array3d(dtype=float), lookups: wp.array(dtype=wp.int64)):
+        tid = wp.tid()
+        state = wp.rand_init(seed, tid)
+        s = 2.0 * wp.randf(state) - 1.0
+        r = 2.0 * wp.randf(state) - 1.0
+        pos = src.centre + (s * src.half_u) * src.u + (r * src.half_v) * src.v - src.reach * src.w_l
+        d = src.w_l
+        w = wp.vec3(1.0, 1.0, 1.0)
+        scale = m.extinction[0]
+        if wp.static(chromatic):
+            c = wp.min(int(wp.randf(state) * 3.0), 2)
+            scale = m.extinction[c]
+            w = wp.vec3(0.0, 0.0, 0.0)
+            w[c] = 3.0
+        n_look = int(0)
+        n_coll = int(0)
+        while True:
+            t0, t1 = ray_box(pos, d, m.box_min, m.box_max)
+            if t1 <= t0:
+                break
+            hit, t, _T, state, nl = track(m, mg, pos, d, t0, t1, scale, state, 0)
+            n_look += nl
+            if hit == 0:
+                break
+            x = pos + t * d
+            n_coll += 1             # this collision scatters the n_coll-th time
+            if n_coll > max_depth:
+                break
+            if n_coll >= 2:
+                deposit(cg, x, wp.cw_mul(w, src.power), d, C, D, W2)
+            albedo = m.albedo_const
+            if wp.static(albedo_grid):
+                albedo = sample_rgb(m, m.albedo, x)
+            w = wp.cw_mul(w, albedo)
+            if n_coll >= rr_depth:
+                alive, w, state = roulette(w, state)
+                if alive == 0:
+                    break
+            if wp.max(wp.max(w[0], w[1]), w[2]) <= 0.0:
+                break
+            d, state = scatter_direction(phase, d, aniso, state)
+            pos = x
+        wp.atomic_add(lookups, 0, wp.int64(n_look))
+
+    return trace_photons
+
+
+@wp.func
+def hg(cos_t: float, g: float):
+    den = 1.0 + g * g - 2.0 * g * cos_t
+    return INV_4PI * (1.0 - g * g) / (den * wp.sqrt(den))
+
+
+@wp.func
+def lobe_phase(Dx: wp.vec3, W: float, W2x: float, g: float, to_eye: wp.vec3):
+    """In-scattering towards ``to_eye`` of an HG lobe about the mean photon
+    direction convolved with the HG phase of mean cosine ``g``."""
+    n2 = wp.dot(Dx, Dx)
+    den = W * W - W2x
+    if den <= 0.0 or n2 <= 0.0:
+        return INV_4PI
+    gl = wp.sqrt(wp.clamp((n2 - W2x) / den, 0.0, 1.0))
+    geff = wp.clamp(g * gl, -0.999, 0.999)
+    return hg(wp.dot(Dx, to_eye) / wp.sqrt(n2), geff)
+
+
+@wp.kernel(enable_backward=False)
+def eye_pass(m: MediumGrid, cam: CameraParams, cg: CoarseGrid, C: wp.array3d(dtype=wp.vec3),
+             D: wp.array3d(dtype=wp.vec3), W2: wp.array3d(dtype=float),
+             M: wp.array3d(dtype=float), g: float, lobe: int, albedo_grid: int, step: float,
+             out: wp.array2d(dtype=wp.vec3)):
+    row, col = wp.tid()
+    o, d = camera_ray(cam, row, col)
+    t0, t1 = ray_box(o, d, m.box_min, m.box_max)
+    L = wp.vec3(0.0, 0.0, 0.0)
+    if t1 > t0:
+        n = wp.max(int(wp.ceil((t1 - t0) / step)), 1)
+        ds = (t1 - t0) / float(n)
+        T = wp.vec3(1.0, 1.0, 1.0)
+        for k in range(n):
+            x = o + (t0 + (float(k) + 0.5) * ds) * d
+            sig = sample_sigma_t(m, x)
+            tau = sig * ds * m.extinction
+            if sig > 0.0:
+                q = wp.cw_mul(x - cg.box_min, cg.inv_cell) - wp.vec3(0.5, 0.5, 0.5)
+                mass = trilinear(M, q[0], q[1], q[2])
+                if mass > 0.0:
+                    Cx = trilinear(C, q[0], q[1], q[2]) / mass
+                    p = INV_4PI
+                    if lobe != 0:
+                        Dx = trilinear(D, q[0], q[1], q[2])
+                        W2x = trilinear(W2, q[0], q[1], q[2])
+                        W = Cx[0] + Cx[1] + Cx[2]
+                        p = lobe_phase(Dx, W * mass, W2x, g, -d)
+                    albedo = m.albedo_const
+                    if albedo_grid != 0:
+                        albedo = sample_rgb(m, m.albedo, x)
+                    for c in range(3):
+                        if m.extinction[c] > 0.0:
+                            L[c] += T[c] * one_minus_exp(tau[c]) * albedo[c] * p * Cx[c] \
+                                / m.extinction[c]
+                        else:       # no extinction in this channel: sources add unattenuated
+                            L[c] += T[c] * sig * ds * albedo[c] * p * Cx[c]
+            T = wp.vec3(T[0] * wp.exp(-tau[0]), T[1] * wp.exp(-tau[1]), T[2] * wp.exp(-tau[2]))
+            if wp.max(wp.max(T[0], T[1]), T[2]) < 1.0e-7:
+                break
+    out[row, col] = L
+
+
+def _coarse(medium: GridMedium, shape) -> CoarseGrid:
+    cg = CoarseGrid()
+    ext = np.subtract(medium.box_max, medium.box_min).astype(np.float64)
+    cg.box_min = wp.vec3(*[float(v) for v in medium.box_min])
+    cg.inv_cell = wp.vec3(*(np.array(shape[::-1]) / ext).tolist())
+    cg.dims = wp.vec3i(int(shape[2]), int(shape[1]), int(shape[0]))
+    return cg
+
+
+def _source(scene: Scene, medium: GridMedium, w_l, n: int) -> Source:
+    ls = light_source(medium, w_l)
+    s = Source()
+    s.centre, s.u, s.v, s.w_l = (wp.vec3(*np.asarray(a, np.float64).tolist())
+                                 for a in (ls.centre, ls.u, ls.v, ls.w_l))
+    s.half_u, s.half_v, s.reach = float(ls.half[0]), float(ls.half[1]), float(ls.reach)
+    s.power = wp.vec3(*(np.asarray(scene.light.irradiance, np.float64) * ls.area / n).tolist())
+    return s
+
+
+def trace_photons(scene: Scene, medium: GridMedium, dev: str, settings: PhotonSettings,
+                  n: int, seed: int, lookups) -> PhotonGrids:
+    """Stage 1: shoot ``n`` photons with ``seed``; the grids stay on ``dev``."""
+    shape = grid_shape(medium, settings.grid)
+    w_l = check_light(scene)
+    C = wp.zeros(shape, dtype=wp.vec3, device=dev)
+    D = wp.zeros(shape, dtype=wp.vec3, device=dev)
+    W2 = wp.zeros(shape, dtype=float, device=dev)
+    M = wp.array(mass_grid(medium, shape).astype(np.float32), dtype=float, device=dev)
+    if w_l is not None and medium.sigma_t.size and float(medium.sigma_t_max) > 0.0:
+        m = upload_medium(medium, dev)
+        kernel = make_photon_kernel(not scene.medium.phase.is_isotropic,
+                                    medium.albedo is not None, bool(scene.medium.chromatic_extinction))
+        wp.launch(kernel, dim=n, device=dev,
+                  inputs=[m, upload_majorant(medium, dev, DEFAULT_BLOCK),
+                          phase_params(scene.medium.phase), _source(scene, medium, w_l, n),
+                          _coarse(medium, shape), int(scene.render.max_depth), 3, int(seed),
+                          C, D, W2, lookups])
+    return PhotonGrids(C, D, W2, M)
+
+
+def _lerp(a, b, f: float):
+    """``(1 - f) a + f b`` of two device arrays, on the device's host copy."""
+    out = (1.0 - f) * a.numpy() + f * b.numpy()
+    return wp.array(out.astype(np.float32), dtype=a.dtype, device=a.device)
+
+
+def eye_image(scene: Scene, medium: GridMedium, dev: str, grids: PhotonGrids,
+              settings: PhotonSettings) -> np.ndarray:
+    """Stage 2: the multiply-scattered radiance along every eye ray, (H, W, 3)."""
+    H, W = scene.camera.height, scene.camera.width
+    out = wp.zeros((H, W), dtype=wp.vec3, device=dev)
+    shape = grid_shape(medium, settings.grid)
+    step = float(min(medium.voxel_size)) / STEPS_PER_VOXEL
+    wp.launch(eye_pass, dim=(H, W), device=dev,
+              inputs=[upload_medium(medium, dev), camera_params(scene.camera),
+                      _coarse(medium, shape), grids.C, grids.D, grids.W2, grids.M,
+                      float(lobe_mean_cosine(scene.medium.phase)), int(settings.lobe),
+                      int(medium.albedo is not None), step, out])
+    return out.numpy().astype(np.float32)
+
+
+def render_photon_grid(scene: Scene, medium: GridMedium, device: str, features: Features, *,
+                       method: str = "photon_grid", trace=None, progress=False,
+                       count_lookups: bool = False, **options) -> RenderResult:
+    """``shadowed`` plus the photon grid's multiply-scattered light.
+
+    Options: ``photons``, ``grid``, ``refresh``, ``lobe``, ``seed``
+    (:class:`volgi.photon_grid.PhotonSettings`); ``count_lookups`` reports the
+    photon pass's volume lookups in ``info["photon_lookups"]`` (0 when cached).
+    """
+    from .slicer import render_half_angle
+    settings = PhotonSettings.from_options(scene, options)
+    if options:
+        raise MethodError(f"photon_grid: unknown options {sorted(options)} (expected photons, "
+                          "grid, refresh, lobe, seed, count_lookups)")
+    check_majorant_depth(scene, medium)
+    t0 = time.perf_counter()
+    lookups = wp.zeros(1, dtype=wp.int64, device=device)
+    grids, how = CACHE.get(cache_key(scene, medium, settings, device), light_key(scene),
+                           settings, lambda n, seed: trace_photons(scene, medium, device, settings,
+                                                                   n, seed, lookups), _lerp)
+    t1 = time.perf_counter()
+    ms = eye_image(scene, medium, device, grids, settings) if features.indirect else 0.0
+    t2 = time.perf_counter()
+    single = render_half_angle(scene, medium, device, features & method_features("shadowed"),
+                               method="shadowed", trace=trace, progress=progress)
+    img = np.nan_to_num(single.image + ms, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
+    info = dict(single.info, method=method, photons=settings.photons, grid=settings.grid,
+                grid_shape=grid_shape(medium, settings.grid), refresh=settings.refresh,
+                photon_pass=how, photon_seconds=t1 - t0, eye_seconds=t2 - t1,
+                seconds=time.perf_counter() - t0, lobe=settings.lobe)
+    if count_lookups:
+        info["photon_lookups"] = int(lookups.numpy()[0])
+    if not math.isfinite(float(img.sum())):
+        raise FloatingPointError("photon_grid: non-finite image")
+    return RenderResult(img, features, trace=single.trace, info=info)

@@ -1,0 +1,256 @@
+"""The photon grid's backend-free parts (``photon_grid``, docs/ALGORITHM.md section 4c).
+
+Volumetric photon mapping on a grid after Elek, Ritschel, Wilkie and Seidel,
+"Interactive Cloud Rendering Using Temporally Coherent Photon Mapping"
+(Computers & Graphics 36(8), 2012). Photons leave the sun, are tracked by the
+path tracer's own tracker, and every collision from the second on adds the
+photon's power, direction and squared power to a coarse grid. Both backends
+(:mod:`cpu_reference.photon_grid`, :mod:`gpu_warp.photon_grid`) trace and
+deposit; this module holds what they share:
+
+- :class:`PhotonSettings`: photon count, grid resolution, temporal refresh
+  fraction, the lobe switch, validated with one-line errors;
+- :func:`light_source`: the rectangle, perpendicular to the light, that the
+  photons start on (it covers the box's shadow, so every photon that can hit
+  the medium is shot);
+- :func:`mass_grid`: ``int sigma_t dV`` per grid cell, the denominator that
+  turns deposited power into a fluence (see :func:`gpu_warp.photon_grid`);
+- :class:`GridCache`: the view-independent grid cached on the light and the
+  medium, refreshed by Elek's temporal scheme when the light moves.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from .errors import MethodError
+from .medium import GridMedium
+from .scene import PhaseSpec, Scene
+
+#: photons per frame by default: 2^16
+DEFAULT_PHOTONS = 1 << 16
+#: grid cells along the box's longest side by default
+DEFAULT_GRID = 24
+#: most grid cells along a side; most photons per frame (int32 photon ids)
+MAX_GRID = 512
+MAX_PHOTONS = 2 ** 31 - 1
+#: most bytes the grids may take (8 float32 channels a cell)
+MAX_GRID_BYTES = 2 << 30
+
+
+@dataclass(frozen=True)
+class PhotonSettings:
+    """``photons`` shot per full build, ``grid`` cells along the longest box
+    side, ``refresh`` the fraction of photons re-shot per frame when the light
+    moves (1: all), ``lobe`` the HG lobe of the mean photon direction (else
+    isotropic in-scattering), ``seed``."""
+
+    photons: int = DEFAULT_PHOTONS
+    grid: int = DEFAULT_GRID
+    refresh: float = 1.0
+    lobe: bool = True
+    seed: int = 0
+
+    @classmethod
+    def from_options(cls, scene: Scene, options: dict) -> "PhotonSettings":
+        """Pop the photon grid's options out of ``options`` and check them."""
+        s = cls(photons=int(options.pop("photons", DEFAULT_PHOTONS)),
+                grid=int(options.pop("grid", DEFAULT_GRID)),
+                refresh=float(options.pop("refresh", 1.0)),
+                lobe=bool(options.pop("lobe", True)),
+                seed=int(options.pop("seed", scene.render.seed)))
+        if not 1 <= s.photons <= MAX_PHOTONS:
+            raise MethodError(f"photon_grid: photons: expected 1 to {MAX_PHOTONS}, got {s.photons}")
+        if not 1 <= s.grid <= MAX_GRID:
+            raise MethodError(f"photon_grid: grid: expected 1 to {MAX_GRID} cells a side, "
+                              f"got {s.grid}")
+        if not 0.0 < s.refresh <= 1.0:
+            raise MethodError(f"photon_grid: refresh: expected a fraction in (0, 1], "
+                              f"got {s.refresh}")
+        return s
+
+
+def grid_shape(medium: GridMedium, cells: int) -> tuple[int, int, int]:
+    """``(gz, gy, gx)``: ``cells`` along the longest box side, the others in
+    proportion (at least one)."""
+    ext = np.subtract(medium.box_max, medium.box_min).astype(np.float64)   # (x, y, z)
+    n = [max(1, int(math.ceil(cells * e / ext.max() - 1e-9))) for e in ext]
+    shape = (n[2], n[1], n[0])
+    if int(np.prod(shape)) * 8 * 4 > MAX_GRID_BYTES:
+        raise MethodError(f"photon_grid: grid: {shape} cells need "
+                          f"{np.prod(shape) * 32 / 2**30:.1f} GiB, over {MAX_GRID_BYTES >> 30} GiB")
+    return shape
+
+
+def unit_light(scene: Scene) -> np.ndarray:
+    w = np.asarray(scene.light.direction, np.float64)
+    return w / np.linalg.norm(w)
+
+
+@dataclass(frozen=True)
+class LightSource:
+    """Photons start at ``centre - reach w_l + a u s + b v r`` for ``s, r`` in
+    [-1, 1], travelling along ``w_l``; each carries ``irradiance x area / n``."""
+
+    centre: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    half: tuple[float, float]
+    reach: float
+    w_l: np.ndarray
+
+    @property
+    def area(self) -> float:
+        return 4.0 * self.half[0] * self.half[1]
+
+
+def light_source(medium: GridMedium, w_l: np.ndarray) -> LightSource:
+    """The smallest rectangle perpendicular to ``w_l`` that holds the box's
+    shadow, placed before the box."""
+    lo, hi = np.asarray(medium.box_min, np.float64), np.asarray(medium.box_max, np.float64)
+    centre = 0.5 * (lo + hi)
+    helper = np.eye(3)[int(np.argmin(np.abs(w_l)))]
+    u = np.cross(w_l, helper)
+    u /= np.linalg.norm(u)
+    v = np.cross(w_l, u)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                        for z in (lo[2], hi[2])]) - centre
+    a = float(np.abs(corners @ u).max()) * (1 + 1e-6) + 1e-12
+    b = float(np.abs(corners @ v).max()) * (1 + 1e-6) + 1e-12
+    reach = float(np.linalg.norm(hi - lo)) + 1e-6
+    return LightSource(centre, u, v, (a, b), reach, w_l)
+
+
+def mass_grid(medium: GridMedium, shape) -> np.ndarray:
+    """``(gz, gy, gx)`` float64: ``int sigma_t dV`` over each grid cell, by
+    the midpoint rule on the voxels (a voxel belongs to the cell holding its
+    centre), the same assignment the deposit makes for a collision."""
+    sig = np.asarray(medium.sigma_t, np.float64)
+    idx = []
+    for axis, (n_vox, n_cell) in enumerate(zip(sig.shape, shape)):
+        centres = (np.arange(n_vox) + 0.5) / n_vox
+        idx.append(np.minimum((centres * n_cell).astype(np.int64), n_cell - 1))
+    kz, ky, kx = np.meshgrid(*idx, indexing="ij")
+    flat = (kz * shape[1] + ky) * shape[2] + kx
+    out = np.bincount(flat.ravel(), weights=sig.ravel(), minlength=int(np.prod(shape)))
+    return (out * float(np.prod(medium.voxel_size))).reshape(shape)
+
+
+def lobe_mean_cosine(spec: PhaseSpec) -> float:
+    """The phase function's mean cosine where a closed form exists (each lobe
+    of a mixture on its own), else 0: the eye lobe then stays isotropic."""
+    closed = spec.mean_cosine_closed_form
+    if closed is not None:
+        return float(closed)
+    if spec.type == "mix" and spec.a is not None and spec.b is not None:
+        w = float(spec.weight)
+        return w * lobe_mean_cosine(spec.a) + (1.0 - w) * lobe_mean_cosine(spec.b)
+    return 0.0
+
+
+@dataclass
+class PhotonGrids:
+    """The deposited sums per cell: power ``C`` (gz, gy, gx, 3), power-weighted
+    direction ``D`` (gz, gy, gx, 3), squared achromatic power ``W2`` (gz, gy, gx),
+    and the cell masses ``M`` (gz, gy, gx); backend arrays or NumPy."""
+
+    C: object
+    D: object
+    W2: object
+    M: object
+
+    def blend(self, new: "PhotonGrids", f: float, lerp: Callable) -> "PhotonGrids":
+        """Elek's temporal scheme: ``(1 - f) old + f new`` per sum."""
+        return PhotonGrids(lerp(self.C, new.C, f), lerp(self.D, new.D, f),
+                           lerp(self.W2, new.W2, f), self.M)
+
+
+@dataclass
+class _Entry:
+    light_key: tuple
+    grids: PhotonGrids
+    frame: int = 0
+
+
+@dataclass
+class GridCache:
+    """Photon grids by medium and settings, each remembering the light it was
+    built for. ``builds`` and ``refreshes`` count photon passes (a test counts
+    that a moving camera under a still light builds once)."""
+
+    capacity: int = 8
+    entries: dict = field(default_factory=dict)
+    builds: int = 0
+    refreshes: int = 0
+
+    def get(self, key: tuple, light_key: tuple, settings: PhotonSettings,
+            trace: Callable[[int, int], PhotonGrids], lerp: Callable):
+        """The grid for ``light_key``: cached if the light is the same; else
+        re-shot, in full (``trace(photons, seed)``) or, for a cached grid under
+        a moved light, a ``settings.refresh`` fraction blended in. Returns
+        ``(grids, how)`` with ``how`` one of ``cached``, ``built``, ``refreshed``."""
+        e = self.entries.get(key)
+        if e is not None and e.light_key == light_key:
+            return e.grids, "cached"
+        if e is None or settings.refresh >= 1.0:
+            grids = trace(settings.photons, frame_seed(settings.seed, 0))
+            self._store(key, _Entry(light_key, grids))
+            self.builds += 1
+            return grids, "built"
+        n_new = max(1, int(round(settings.refresh * settings.photons)))
+        e.frame += 1
+        new = trace(n_new, frame_seed(settings.seed, e.frame))
+        e.grids = e.grids.blend(new, n_new / settings.photons, lerp)
+        e.light_key = light_key
+        self.refreshes += 1
+        return e.grids, "refreshed"
+
+    def _store(self, key, entry):
+        if key not in self.entries and len(self.entries) >= self.capacity:
+            self.entries.pop(next(iter(self.entries)))
+        self.entries[key] = entry
+
+
+def frame_seed(seed: int, frame: int) -> int:
+    """A 31-bit seed per (seed, frame): splitmix-style mixing."""
+    z = (int(seed) * 0x9E3779B97F4A7C15 + int(frame) * 0xBF58476D1CE4E5B9 + 7) & (2 ** 64 - 1)
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & (2 ** 64 - 1)
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & (2 ** 64 - 1)
+    return int((z ^ (z >> 31)) & 0x7FFFFFFF)
+
+
+def medium_digest(medium: GridMedium) -> str:
+    """A hash of the medium's content (extinction, albedo, box): a medium
+    prepared again from the same scene keys the same grid."""
+    h = hashlib.blake2b(digest_size=16)
+    for a in (medium.sigma_t, medium.albedo):
+        if a is not None:
+            h.update(np.ascontiguousarray(a).tobytes())
+            h.update(repr(a.shape).encode())
+    h.update(repr((medium.box_min, medium.box_max, medium.extinction,
+                   medium.albedo_const)).encode())
+    return h.hexdigest()
+
+
+def cache_key(scene: Scene, medium: GridMedium, settings: PhotonSettings, backend: str) -> tuple:
+    """What the grid depends on besides the light: the medium, its optics, the
+    photon settings and the backend (the camera and the eye-side lobe are not)."""
+    r = scene.render
+    return (medium_digest(medium), repr(scene.medium), settings.photons, settings.grid,
+            settings.refresh, settings.seed, r.max_depth, backend)
+
+
+def light_key(scene: Scene) -> tuple:
+    return (tuple(float(v) for v in scene.light.direction),
+            tuple(float(v) for v in scene.light.irradiance))
+
+
+def check_light(scene: Scene) -> Optional[np.ndarray]:
+    """The unit light direction, or None where the sun is dark (no photons)."""
+    if not any(e > 0 for e in scene.light.irradiance):
+        return None
+    return unit_light(scene)
