@@ -125,19 +125,34 @@ def light_source(medium: GridMedium, w_l: np.ndarray) -> LightSource:
     return LightSource(centre, u, v, (a, b), reach, w_l)
 
 
+def _cell_weights(n_vox: int, n_cell: int, length: float, per_cell: int = 64) -> np.ndarray:
+    """``(n_cell, n_vox)``: the integral over each cell of each voxel's 1-D
+    interpolation weight (hat functions between voxel centres, clamped at the
+    border), by a midpoint rule ``per_cell`` (at least 8 per voxel) fine."""
+    n_s = n_cell * max(per_cell, -(-8 * n_vox // n_cell))
+    x = (np.arange(n_s) + 0.5) / n_s                        # box fraction
+    g = np.clip(x * n_vox - 0.5, 0.0, n_vox - 1.0)
+    i0 = np.floor(g).astype(np.int64)
+    f = g - i0
+    i1 = np.minimum(i0 + 1, n_vox - 1)
+    cell = np.minimum((x * n_cell).astype(np.int64), n_cell - 1)
+    K = np.zeros((n_cell, n_vox))
+    dx = length / n_s
+    np.add.at(K, (cell, i0), (1.0 - f) * dx)
+    np.add.at(K, (cell, i1), f * dx)
+    return K
+
+
 def mass_grid(medium: GridMedium, shape) -> np.ndarray:
-    """``(gz, gy, gx)`` float64: ``int sigma_t dV`` over each grid cell, by
-    the midpoint rule on the voxels (a voxel belongs to the cell holding its
-    centre), the same assignment the deposit makes for a collision."""
+    """``(gz, gy, gx)`` float64: ``int sigma_t dV`` over each grid cell of the
+    trilinear extinction. Trilinear interpolation is separable, so the cell
+    integral is the product of three 1-D integrals (:func:`_cell_weights`),
+    exact for cells coarser or finer than the voxels (a one-voxel medium fills
+    every cell)."""
     sig = np.asarray(medium.sigma_t, np.float64)
-    idx = []
-    for axis, (n_vox, n_cell) in enumerate(zip(sig.shape, shape)):
-        centres = (np.arange(n_vox) + 0.5) / n_vox
-        idx.append(np.minimum((centres * n_cell).astype(np.int64), n_cell - 1))
-    kz, ky, kx = np.meshgrid(*idx, indexing="ij")
-    flat = (kz * shape[1] + ky) * shape[2] + kx
-    out = np.bincount(flat.ravel(), weights=sig.ravel(), minlength=int(np.prod(shape)))
-    return (out * float(np.prod(medium.voxel_size))).reshape(shape)
+    ext = np.subtract(medium.box_max, medium.box_min).astype(np.float64)   # (x, y, z)
+    K = [_cell_weights(sig.shape[a], shape[a], ext[2 - a]) for a in range(3)]
+    return np.einsum("ck,bj,ai,kji->cba", K[0], K[1], K[2], sig, optimize=True)
 
 
 def lobe_mean_cosine(spec: PhaseSpec) -> float:

@@ -1,0 +1,235 @@
+"""``photon_grid`` (Elek et al. 2012) and the regular tracking it inherits.
+
+Expected values: the slab's single-scattering closed form
+(:func:`volgi.closed_forms.slab_single_scattering`) for regular tracking; the
+path tracer's own estimate (unbiased, with its standard error) where delta
+and regular tracking must agree; the white furnace; a converged photon grid
+for the convergence orders; the Warp twin against the NumPy reference in
+distribution, bounded by the seed-to-seed spread each shows.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from skimage.metrics import normalized_root_mse
+
+import cpu_reference.photon_grid as cpu_pg
+import gpu_warp.photon_grid as warp_pg
+from gpu_warp.pathtrace import render_pathtrace
+from volgi.closed_forms import slab_single_scattering
+from volgi.errors import MethodError
+from volgi.features import plan_features
+from volgi.render import render
+from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, \
+    VolumeSpec
+
+from .test_ground_truth import _mean_and_error, slab_case
+
+SIDE_LIGHT = LightSpec(direction=(1.0, 0.0, 0.0), irradiance=(1.0, 1.0, 1.0))
+
+
+def sphere(density=3.0, albedo=0.9, phase=PhaseSpec("hg", g=0.3), light=SIDE_LIGHT, size=12,
+           resolution=(16, 16, 16), camera=None, source="sphere", ambient=None):
+    if ambient is not None:
+        light = dataclasses.replace(light, ambient=ambient)
+    return Scene(name="pg", volume=VolumeSpec(source=source, resolution=resolution),
+                 medium=MediumSpec(density_scale=density, albedo=(albedo,) * 3, phase=phase),
+                 light=light, render=RenderSpec(slices=48, light_buffer=32),
+                 camera=camera or CameraSpec(width=size, height=size))
+
+
+def ms_part(scene, backend="warp-cpu", **kw):
+    """The photon grid's own share: photon_grid minus the slicer's shadowed."""
+    pg = render(scene, "photon_grid", backend, **kw).image
+    return pg - render(scene, "shadowed", backend).image
+
+
+# --- regular tracking ------------------------------------------------------
+
+@pytest.mark.parametrize("sigma_t", [2.0, 40.0])
+def test_regular_tracking_matches_slab_single_scattering(sigma_t):
+    """Depth-1 path tracing with regular tracking in every block against the
+    slab's closed form (tau 1, and tau 20 where the default tracker switches
+    to regular tracking by itself), within 3 standard errors."""
+    scene, medium, c = slab_case(sigma_t=sigma_t)
+    res = render_pathtrace(scene, medium, "cpu", plan_features(scene, "pathtrace", medium),
+                           spp=1024, max_depth=1, seed=5, majorant="regular")
+    mean, err = _mean_and_error(res)
+    assert abs(mean - slab_single_scattering("reflected", **c)) < 3 * err
+
+
+def test_regular_and_delta_tracking_agree_on_a_dense_sphere():
+    """The same estimator at two costs: density 300 (optical diameter ~500)
+    with delta tracking on the majorant grid and with regular tracking agree
+    within 4 combined standard errors; regular tracking takes far fewer lookups."""
+    sc = sphere(density=300.0, size=8)
+    out = {}
+    for mode in ("delta", "regular"):
+        r = render(sc, "pathtrace", "warp-cpu", spp=64, seed=2, majorant=mode, count_lookups=True)
+        out[mode] = (*_mean_and_error(r), r.info["volume_lookups"])
+    (m1, e1, n1), (m2, e2, n2) = out["delta"], out["regular"]
+    assert abs(m1 - m2) < 4 * np.hypot(e1, e2)
+    assert n2 < n1 / 5
+
+
+def test_dense_sphere_costs_at_most_10x_a_thin_one():
+    """Issue 20's goal as a count: lookups per path of pathtrace and of the
+    photon pass at density 3e5 within 10x of density 3 (the 16^3 sphere)."""
+    per = {}
+    for d in (3.0, 3.0e5):
+        sc = sphere(density=d, size=8)
+        r = render(sc, "pathtrace", "warp-cpu", spp=2, seed=3, count_lookups=True)
+        warp_pg.CACHE.entries.clear()
+        p = render(sc, "photon_grid", "warp-cpu", photons=4096, count_lookups=True)
+        per[d] = (r.info["volume_lookups"] / 128, p.info["photon_lookups"] / 4096)
+    assert per[3.0e5][0] <= 10 * per[3.0][0], per
+    assert per[3.0e5][1] <= 10 * per[3.0][1], per
+
+
+# --- the photon grid -------------------------------------------------------
+
+@pytest.mark.parametrize("backend", ["numpy", "warp-cpu"])
+def test_same_seed_same_image(backend):
+    """Deterministic for a seed (Warp's CPU device runs the atomics in order);
+    another seed gives another image."""
+    sc = sphere()
+    imgs = []
+    for seed in (4, 4, 5):
+        warp_pg.CACHE.entries.clear()
+        cpu_pg.CACHE.entries.clear()
+        imgs.append(render(sc, "photon_grid", backend, photons=4000, grid=8, seed=seed).image)
+    assert np.array_equal(imgs[0], imgs[1])
+    assert not np.array_equal(imgs[0], imgs[2])
+
+
+def test_grid_is_built_once_under_a_moving_camera():
+    """Three camera poses under a still light: one photon pass; a moved light
+    with refresh 1/4 re-shoots a quarter and blends (no new build)."""
+    warp_pg.CACHE.entries.clear()
+    b0, r0 = warp_pg.CACHE.builds, warp_pg.CACHE.refreshes
+    hows = []
+    for x in (0.0, 1.0, -1.5):
+        cam = CameraSpec(position=(x, 0.5, 4.0), target=(0.0, 0.0, 0.0), width=8, height=8)
+        hows.append(render(sphere(camera=cam), "photon_grid", "warp-cpu", photons=4000,
+                           grid=8, refresh=0.25).info["photon_pass"])
+    assert hows == ["built", "cached", "cached"] and warp_pg.CACHE.builds == b0 + 1
+    moved = LightSpec(direction=(1.0, -0.02, 0.0), irradiance=(1.0, 1.0, 1.0))
+    r = render(sphere(light=moved, size=8), "photon_grid", "warp-cpu", photons=4000, grid=8,
+               refresh=0.25)
+    assert r.info["photon_pass"] == "refreshed"
+    assert (warp_pg.CACHE.builds, warp_pg.CACHE.refreshes) == (b0 + 1, r0 + 1)
+
+
+def _order(xs, errs):
+    """The slope of log error against log x (the measured order)."""
+    return -np.polyfit(np.log(xs), np.log(errs), 1)[0]
+
+
+def test_converges_in_photons_at_half_order():
+    """At a fixed grid, the error against 2^18 photons falls as N^-1/2 (Monte
+    Carlo): the measured order is within 0.35..0.7."""
+    sc = sphere(size=12)
+    ref = ms_part(sc, photons=1 << 18, grid=8, seed=9)
+    ns = [1 << 11, 1 << 13, 1 << 15]
+    errs = [normalized_root_mse(ref, ms_part(sc, photons=n, grid=8, seed=1)) for n in ns]
+    order = _order(ns, errs)
+    assert 0.35 < order < 0.7, (errs, order)
+
+
+def test_converges_as_the_grid_refines():
+    """With photons enough that noise is small, the error against a 32-cell
+    grid falls as the grid refines (measured order above 0.5) on a
+    heterogeneous medium (the fBm cloud)."""
+    sc = sphere(source="cloud", density=8.0, resolution=(32, 32, 32), size=16)
+    ref = ms_part(sc, photons=1 << 19, grid=32, seed=9)
+    cells = [4, 8, 16]
+    errs = [normalized_root_mse(ref, ms_part(sc, photons=1 << 19, grid=c, seed=9))
+            for c in cells]
+    assert errs[0] > errs[1] > errs[2] and _order(cells, errs) > 0.5, errs
+
+
+def test_furnace_adds_nothing_to_ambient_light():
+    """White furnace (albedo 1, sun off, ambient = background = 1): 1 at every
+    pixel. The photons carry the sun only, so the grid adds nothing to the
+    slicer's ambient term (no double count)."""
+    sc = sphere(albedo=1.0, phase=PhaseSpec("isotropic"),
+                light=LightSpec(direction=(1.0, 0.0, 0.0), irradiance=(0.0, 0.0, 0.0)),
+                ambient=(1.0, 1.0, 1.0), size=8)
+    sc = dataclasses.replace(sc, render=dataclasses.replace(sc.render, background=(1.0, 1.0, 1.0)))
+    img = render(sc, "photon_grid", "warp-cpu", photons=2000, grid=8).image
+    np.testing.assert_allclose(img, 1.0, atol=2e-3)
+
+
+EXTREMES = {
+    "density_x1e6": dict(density=3.0e6),
+    "albedo_0": dict(albedo=0.0),
+    "albedo_1": dict(albedo=1.0),
+    "g_plus": dict(phase=PhaseSpec("hg", g=0.999)),
+    "g_minus": dict(phase=PhaseSpec("hg", g=-0.999)),
+    "one_voxel": dict(resolution=(1, 1, 1), source="slab"),
+    "grazing": dict(light=LightSpec(direction=(1.0, 1e-3, 0.0), irradiance=(1.0, 1.0, 1.0)),
+                    source="slab", resolution=(8, 2, 8)),
+}
+
+
+def _pathtrace_ms(sc):
+    """The path tracer's multiply-scattered share (full minus depth 1) of the
+    image mean, and 4 combined standard errors."""
+    full, e_full = _mean_and_error(render(sc, "pathtrace", "warp-cpu", spp=64, seed=1))
+    once, e_once = _mean_and_error(render(sc, "pathtrace", "warp-cpu", spp=64, seed=2,
+                                          max_depth=1))
+    return full - once, 4 * np.hypot(e_full, e_once) + 1e-6
+
+
+@pytest.mark.parametrize("case", list(EXTREMES))
+def test_extremes_finite_and_bounded_by_the_path_tracer(case):
+    """Finite and non-negative; the grid's own share (photon_grid - shadowed)
+    within 2x of the path tracer's multiply-scattered share (full minus depth
+    1, both unbiased) plus 4 standard errors; albedo 0 adds exactly nothing.
+
+    At density x1e6 the grid's share is far *below* the path tracer's: the
+    light that scatters twice stays in a skin ~1e-6 thick, and a cell's
+    sigma-weighted fluence averages it over the cell's whole mass (grid
+    resolution, not noise), so only the upper bound is asserted there. The
+    slicer's own single scattering is what overshoots at that density
+    (0.0076 against the path tracer's 0.0003 here), which this test leaves out.
+
+    For HG g -> +-1 one lobe about the mean photon direction cannot hold the
+    radiance (a needle along the light for g -> 1, light going back and forth
+    along it for g -> -1, whose mean direction is near zero, so the lobe turns
+    isotropic): there the bound is what the grid would see of an isotropic
+    medium, 2x the path tracer's share with the isotropic phase."""
+    sc = sphere(size=8, **EXTREMES[case])
+    img = render(sc, "photon_grid", "warp-cpu", photons=8000, grid=8).image
+    assert np.all(np.isfinite(img)) and img.min() >= 0.0
+    ms = float((img - render(sc, "shadowed", "warp-cpu").image)[..., 0].mean())
+    peaked = case.startswith("g_")
+    pt_ms, err = _pathtrace_ms(dataclasses.replace(
+        sc, medium=dataclasses.replace(sc.medium, phase=PhaseSpec("isotropic"))) if peaked else sc)
+    assert ms <= 2.0 * pt_ms + err, (ms, pt_ms, err)
+    if case != "density_x1e6" and not peaked:
+        assert ms >= 0.5 * pt_ms - err, (ms, pt_ms, err)
+    if case == "albedo_0":
+        assert ms == 0.0
+
+
+def test_cpu_reference_and_warp_agree_in_distribution():
+    """The two backends' multiply-scattered parts differ by no more than 1.5x
+    the seed-to-seed spread of either (both are independent estimates of one
+    expectation), and their means agree within 3%."""
+    sc = sphere(size=12)
+    kw = dict(photons=20000, grid=8)
+    w1, w2 = ms_part(sc, seed=1, **kw), ms_part(sc, seed=2, **kw)
+    c1, c2 = ms_part(sc, "numpy", seed=1, **kw), ms_part(sc, "numpy", seed=2, **kw)
+    spread = max(normalized_root_mse(w1, w2), normalized_root_mse(c1, c2))
+    assert normalized_root_mse(w1, c1) < 1.5 * spread
+    assert abs(float(w1.mean() + w2.mean()) / float(c1.mean() + c2.mean()) - 1.0) < 0.03
+
+
+def test_bad_settings_are_one_line_errors():
+    with pytest.raises(MethodError, match="photon_grid: photons"):
+        render(sphere(size=4), "photon_grid", "warp-cpu", photons=0)
+    with pytest.raises(MethodError, match="photon_grid: refresh"):
+        render(sphere(size=4), "photon_grid", "numpy", refresh=1.5)
