@@ -30,7 +30,7 @@ from volgi.photon_grid import GridCache, PhotonGrids, PhotonSettings, cache_key,
 from volgi.scene import Scene
 
 from .phase import phase_sample
-from .sampling import trilinear, world_to_grid
+from .sampling import _axis, trilinear, world_to_grid
 
 #: the CPU reference's grids (NumPy), apart from the Warp twin's
 CACHE = GridCache()
@@ -134,6 +134,20 @@ def trace_photons(scene: Scene, medium: GridMedium, settings: PhotonSettings, n:
     return grids
 
 
+def trilinear_sq(flat, shape, gx, gy, gz):
+    """``sum_c w_c^2 v_c`` over the trilinear weights (see the Warp twin)."""
+    nz, ny, nx = shape
+    x0, x1, fx = _axis(np, gx, nx)
+    y0, y1, fy = _axis(np, gy, ny)
+    z0, z1, fz = _axis(np, gz, nz)
+    out = 0.0
+    for zi, wz in ((z0, (1 - fz) ** 2), (z1, fz ** 2)):
+        for yi, wy in ((y0, (1 - fy) ** 2), (y1, fy ** 2)):
+            for xi, wx in ((x0, (1 - fx) ** 2), (x1, fx ** 2)):
+                out = out + wz * wy * wx * flat[(zi * ny + yi) * nx + xi]
+    return out
+
+
 def _hg(cos_t, g):
     den = 1.0 + g * g - 2.0 * g * cos_t
     return (1.0 - g * g) / (4.0 * math.pi * den * np.sqrt(den))
@@ -178,7 +192,7 @@ def eye_pass(scene: Scene, medium: GridMedium, grids: PhotonGrids, settings: Pho
         p = np.full(on.size, 1.0 / (4.0 * math.pi))
         if settings.lobe:
             Dx = trilinear(np, grids.D.reshape(-1, 3), shape, *gc, channels=3)
-            p = lobe_phase(Dx, C.sum(axis=1), trilinear(np, grids.W2.reshape(-1), shape, *gc),
+            p = lobe_phase(Dx, C.sum(axis=1), trilinear_sq(grids.W2.reshape(-1), shape, *gc),
                            g_phase, -d[on])
         alb = _sample(medium, medium.albedo, x, 3) if medium.albedo is not None \
             else np.asarray(medium.albedo_const, np.float64)

@@ -21,7 +21,10 @@ Stages (the same names in :mod:`cpu_reference.photon_grid`):
    ``raymarch_single``'s strata: ``T (1 - exp(-sigma_t,c ds)) J_c / sigma_t,c``.
    ``p_lobe`` (Elek's reconstruction): the arriving radiance is taken as an HG
    lobe about the mean direction ``D / |D|`` with mean cosine ``g_L = |D| / W``
-   (unbiased for few photons: ``g_L^2 = (|D|^2 - W2) / (W^2 - W2)``); an HG phase
+   (unbiased for few photons: ``g_L^2 = (|D|^2 - S2) / (W^2 - S2)``, ``S2`` the
+   ``W2`` of the cells mixed with the squared trilinear weights, the variance of
+   the mix: with ``W2`` mixed linearly ``g_L`` came out too small, the lobe too
+   isotropic and the lit side 5-8% too bright at 2^16 photons); an HG phase
    of mean cosine ``g`` convolved with it is exactly HG with ``g g_L``.
 3. the slicer's ``shadowed`` image (exact single scattering with shadows), to
    which the march is added.
@@ -52,7 +55,7 @@ from .pathtrace_kernel import roulette, scatter_direction
 from .phase import INV_4PI, PhaseParams, phase_params
 from .rays import CameraParams, camera_params, camera_ray, ray_box
 from .raymarch import one_minus_exp
-from .sampling import trilinear
+from .sampling import axis_frac, axis_lo, trilinear
 
 wp = init_warp()
 
@@ -159,6 +162,31 @@ def hg(cos_t: float, g: float):
 
 
 @wp.func
+def trilinear_sq(vol: wp.array3d(dtype=float), gx: float, gy: float, gz: float):
+    """``sum_c w_c^2 vol_c`` over the trilinear weights ``w_c``: the variance
+    part of a trilinear mix of cell sums (``W2`` of a mixed lobe)."""
+    nz = vol.shape[0]
+    ny = vol.shape[1]
+    nx = vol.shape[2]
+    x0 = axis_lo(gx, nx)
+    y0 = axis_lo(gy, ny)
+    z0 = axis_lo(gz, nz)
+    fx = axis_frac(gx, nx)
+    fy = axis_frac(gy, ny)
+    fz = axis_frac(gz, nz)
+    x1 = wp.min(x0 + 1, nx - 1)
+    y1 = wp.min(y0 + 1, ny - 1)
+    z1 = wp.min(z0 + 1, nz - 1)
+    ax = wp.vec2((1.0 - fx) * (1.0 - fx), fx * fx)
+    ay = wp.vec2((1.0 - fy) * (1.0 - fy), fy * fy)
+    az = wp.vec2((1.0 - fz) * (1.0 - fz), fz * fz)
+    return (az[0] * (ay[0] * (ax[0] * vol[z0, y0, x0] + ax[1] * vol[z0, y0, x1])
+                     + ay[1] * (ax[0] * vol[z0, y1, x0] + ax[1] * vol[z0, y1, x1]))
+            + az[1] * (ay[0] * (ax[0] * vol[z1, y0, x0] + ax[1] * vol[z1, y0, x1])
+                       + ay[1] * (ax[0] * vol[z1, y1, x0] + ax[1] * vol[z1, y1, x1])))
+
+
+@wp.func
 def lobe_phase(Dx: wp.vec3, W: float, W2x: float, g: float, to_eye: wp.vec3):
     """In-scattering towards ``to_eye`` of an HG lobe about the mean photon
     direction convolved with the HG phase of mean cosine ``g``."""
@@ -196,7 +224,7 @@ def eye_pass(m: MediumGrid, cam: CameraParams, cg: CoarseGrid, C: wp.array3d(dty
                     p = INV_4PI
                     if lobe != 0:
                         Dx = trilinear(D, q[0], q[1], q[2])
-                        W2x = trilinear(W2, q[0], q[1], q[2])
+                        W2x = trilinear_sq(W2, q[0], q[1], q[2])
                         W = Cx[0] + Cx[1] + Cx[2]
                         p = lobe_phase(Dx, W * mass, W2x, g, -d)
                     albedo = m.albedo_const
