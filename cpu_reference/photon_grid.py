@@ -73,6 +73,24 @@ def _deposit(grids, shape, inv_cell, lo, x, w, d):
     np.add.at(grids.W2, (i[2], i[1], i[0]), a * a)
 
 
+#: Most optical depth of the box's diagonal at the global majorant the NumPy
+#: tracker takes on (each crossing costs about that many vectorised steps)
+MAX_GLOBAL_DEPTH = 2.0e4
+
+
+def check_depth(scene: Scene, medium: GridMedium) -> None:
+    """Refuse, in one line naming the key, a medium the global-majorant
+    delta tracking of this reference would take minutes to cross."""
+    diag = float(np.linalg.norm(np.subtract(medium.box_max, medium.box_min)))
+    depth = float(medium.sigma_t_max) * diag
+    if depth > MAX_GLOBAL_DEPTH:
+        where = f"{scene.path}: " if scene.path else ""
+        raise MethodError(f"{where}medium.density_scale: photon_grid on the CPU reference: the "
+                          f"box's optical depth at the densest voxel is {depth:.3g}, over "
+                          f"{MAX_GLOBAL_DEPTH:.0e} (use a Warp backend: it tracks dense "
+                          "media regularly)")
+
+
 def trace_photons(scene: Scene, medium: GridMedium, settings: PhotonSettings, n: int,
                   seed: int) -> PhotonGrids:
     """Stage 1: ``n`` photons into fresh grids (NumPy float64)."""
@@ -217,6 +235,7 @@ def render_photon_grid(B, scene: Scene, medium: GridMedium, method: str, feature
     from .slicer import render_half_angle
     settings = PhotonSettings.from_options(scene, options)
     options.pop("count_lookups", None)
+    check_depth(scene, medium)
     if options:
         raise MethodError(f"photon_grid: unknown options {sorted(options)} (expected photons, "
                           "grid, refresh, lobe, seed)")

@@ -233,3 +233,24 @@ def test_bad_settings_are_one_line_errors():
         render(sphere(size=4), "photon_grid", "warp-cpu", photons=0)
     with pytest.raises(MethodError, match="photon_grid: refresh"):
         render(sphere(size=4), "photon_grid", "numpy", refresh=1.5)
+
+
+@pytest.mark.parametrize("lobe", [True, False])
+def test_eye_pass_stage_agrees_on_the_same_grid(lobe):
+    """Stage 2 alone, fed one grid (the NumPy reference's photons): the Warp
+    eye pass matches the NumPy one to float32 rounding (relative L2 < 1e-4),
+    with the lobe and without, on a chromatic-albedo medium."""
+    import warp as wp
+
+    from volgi.photon_grid import PhotonGrids, PhotonSettings
+    from volgi.transfer_functions import prepare_medium
+    sc = sphere(size=12, phase=PhaseSpec("hg", g=0.6))
+    sc = dataclasses.replace(sc, medium=dataclasses.replace(sc.medium, albedo=(0.9, 0.6, 0.3)))
+    medium = prepare_medium(sc)
+    settings = PhotonSettings(photons=5000, grid=6, lobe=lobe)
+    g = cpu_pg.trace_photons(sc, medium, settings, 5000, 3)
+    cpu = cpu_pg.eye_pass(sc, medium, g, settings)
+    up = PhotonGrids(*(wp.array(a.astype(np.float32), dtype=wp.vec3 if a.ndim == 4 else float,
+                                device="cpu") for a in (g.C, g.D, g.W2, g.M)))
+    warp = warp_pg.eye_image(sc, medium, "cpu", up, settings)
+    assert cpu.max() > 0 and normalized_root_mse(cpu, warp) < 1e-4

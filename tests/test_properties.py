@@ -61,8 +61,12 @@ TINY = 2.0 ** -20           # a few float32 ulps at the image's scale
 #: a RuntimeWarning (overflow, invalid value) is silent numeric trouble: an error here
 pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
 
-CPU_SLICERS = tuple(n for n, m in METHODS.items() if m.is_slicer and "cpu" in m.entry)
-WARP_SLICERS = tuple(n for n, m in METHODS.items() if m.is_slicer and "warp" in m.entry)
+# a stochastic slicer (photon_grid) has its own tests: its backends agree in
+# distribution, not to the float32 rounding these properties bound
+CPU_SLICERS = tuple(n for n, m in METHODS.items()
+                    if m.is_slicer and not m.stochastic and "cpu" in m.entry)
+WARP_SLICERS = tuple(n for n, m in METHODS.items()
+                     if m.is_slicer and not m.stochastic and "warp" in m.entry)
 
 
 DENOISER_NOT_CONSTANT = ("OIDN's RT filter does not keep a constant image: 1.0 everywhere comes "

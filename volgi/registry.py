@@ -78,6 +78,11 @@ class MethodInfo:
     sweep : tuple of str
         The scene ``[render]`` keys that change its image (the bench sweeps
         these and drops the others from a run's settings).
+    stochastic : bool
+        A slicer whose image holds a Monte Carlo estimate (``photon_grid``):
+        deterministic for a seed, but its backends agree in distribution, not
+        to float rounding, so the slicers' exact cross-backend properties
+        leave it to its own tests.
     """
 
     name: str
@@ -89,6 +94,7 @@ class MethodInfo:
     reference: str
     entry: dict = field(default_factory=dict)
     sweep: tuple[str, ...] = ()
+    stochastic: bool = False
 
     @property
     def backends(self) -> tuple[str, ...]:
@@ -149,7 +155,7 @@ METHODS: dict[str, MethodInfo] = {m.name: m for m in (
                light_pass=True, indirect=True, reference="pathtrace",
                entry={"cpu": "cpu_reference.photon_grid:render_photon_grid",
                       "warp": "gpu_warp.photon_grid:render_photon_grid"},
-               sweep=_SLICER_KEYS + ("light_buffer",)),
+               sweep=_SLICER_KEYS + ("light_buffer",), stochastic=True),
     MethodInfo("shadow_volume", "shadows from a light-attenuation volume swept first",
                "slicer", lit=True, light_pass=True, indirect=False,
                reference="raymarch_single", entry=_SHADOW_VOLUME,
