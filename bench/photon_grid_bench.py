@@ -56,10 +56,13 @@ def scene_row(name, path, args):
     row = dict(scene=name, noise_floor=floor, photon_grid=normalized_root_mse(ref.image, pgr.image),
                photon_build_s=t_build, frame_s=t_frame, eye_s=t_eye,
                grid_shape=list(pgr.info["grid_shape"]))
+    hq = render(sc, "photon_grid", args.backend, photons=args.hq_photons, grid=args.hq_grid)
+    row["photon_grid_hq"] = normalized_root_mse(ref.image, hq.image)
     row["photon_grid_isotropic"] = normalized_root_mse(
         ref.image, render(sc, "photon_grid", args.backend, lobe=False, **kw).image)
     imgs = [ref.image, pgr.image]
     for m in RIVALS:
+        render(sc, m, args.backend)                          # compile, build the renderer
         t0 = time.perf_counter()
         img = render(sc, m, args.backend).image
         row[m] = normalized_root_mse(ref.image, img)
@@ -67,6 +70,10 @@ def scene_row(name, path, args):
         if m == "two_stream":
             imgs.append(img)
     row["energy_ratio"] = float(pgr.image.sum() / ref.image.sum())
+    if sc.render.surface_shading > 0:     # a slicer-only term the path tracer does not have
+        flat = sc.with_render(surface_shading=0.0)
+        row["photon_grid_no_surface"] = normalized_root_mse(
+            ref.image, render(flat, "photon_grid", args.backend, **kw).image)
     sheet = np.concatenate(imgs, axis=1)
     save_png(Path(args.out) / f"contact_{name}.png", sheet / max(float(np.percentile(sheet, 99.5)), 1e-6))
     return row
@@ -88,14 +95,23 @@ def sweep(name, args):
 def report(rows, sw, args) -> str:
     lines = [f"# photon_grid against pathtrace ({args.ref_spp} spp), {args.size}x{args.size}, "
              f"{args.photons} photons, grid {args.grid}, {args.backend}", "",
-             "| scene | noise floor | `photon_grid` | lobe off | `two_stream` | `multiple` | "
-             "`shadowed` | photon pass ms | frame ms (cached grid) | energy vs ref |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             f"| scene | noise floor | `photon_grid` | lobe off | {args.hq_photons} photons, "
+             f"grid {args.hq_grid} | `two_stream` | `multiple` | "
+             "`shadowed` | photon pass ms | eye pass ms | frame ms (cached grid) | "
+             "`shadowed` ms | energy vs ref |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['scene']} | {r['noise_floor']:.3f} | {r['photon_grid']:.3f} | "
-                     f"{r['photon_grid_isotropic']:.3f} | {r['two_stream']:.3f} | "
+                     f"{r['photon_grid_isotropic']:.3f} | {r['photon_grid_hq']:.3f} | "
+                     f"{r['two_stream']:.3f} | "
                      f"{r['multiple']:.3f} | {r['shadowed']:.3f} | {1e3 * r['photon_build_s']:.0f} | "
-                     f"{1e3 * r['frame_s']:.0f} | {r['energy_ratio']:.3f} |")
+                     f"{1e3 * r['eye_s']:.0f} | {1e3 * r['frame_s']:.0f} | {1e3 * r['shadowed_s']:.0f} | "
+                     f"{r['energy_ratio']:.3f} |")
+    flat = [r for r in rows if "photon_grid_no_surface" in r]
+    if flat:
+        lines += [""] + [f"{r['scene']} with `render.surface_shading = 0` (the slicer's surface "
+                         f"term, which the path tracer does not have): `photon_grid` "
+                         f"{r['photon_grid_no_surface']:.3f}" for r in flat]
     if sw:
         lines += ["", f"Sweep on {args.sweep_scene} (relative L2):", "",
                   "| grid | " + " | ".join(f"{p} photons" for p in sorted({s['photons'] for s in sw})) + " |",
@@ -112,6 +128,8 @@ def main(argv=None) -> int:
     ap.add_argument("--photons", type=int, default=1 << 16)
     ap.add_argument("--grid", type=int, default=24)
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--hq-photons", type=int, default=1 << 18)
+    ap.add_argument("--hq-grid", type=int, default=32)
     ap.add_argument("--backend", default="warp-cpu")
     ap.add_argument("--ref-backend", default="warp-cpu")
     ap.add_argument("--scenes", default="")

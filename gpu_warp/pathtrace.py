@@ -162,12 +162,9 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
         Count volume lookups (free flight and next-event estimation) into
         ``info["volume_lookups"]`` (a separately compiled kernel).
     majorant : {"grid", "global", "delta", "regular"}
-        Delta and ratio tracking against a per-block majorant grid
-        (:mod:`gpu_warp.majorant`, blocks of ``DEFAULT_BLOCK`` voxels), with
-        regular tracking in blocks denser than ``REGULAR_DEPTH`` per voxel;
-        ``global``: the same against one global majorant; ``delta``: the grid
-        with no regular tracking; ``regular``: regular tracking in every
-        non-empty block. The same expectation, at different cost.
+        :data:`MAJORANT_MODES`: delta tracking on blocks (``global``: one),
+        regular tracking in blocks over ``REGULAR_DEPTH`` per voxel (``delta``:
+        none, ``regular``: all); one expectation at different costs.
     aov : bool
         Also return the first collision's mean albedo and normal per pixel in
         ``info["aov_albedo"]``, ``info["aov_normal"]`` (the denoiser's guides).
@@ -214,8 +211,8 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     return RenderResult(image=image, features=features, std_error=std_error, info=info)
 
 
-#: ``majorant=`` -> (voxels per block side, ``regular_depth``): see
-#: :func:`render_pathtrace`; ``block`` 0 is one block.
+#: ``majorant=`` -> (voxels per block side, ``regular_depth``); ``block`` 0 is
+#: one block; ``regular_depth`` 0 tracks every non-empty block regularly, inf none.
 MAJORANT_MODES = {"grid": (DEFAULT_BLOCK, REGULAR_DEPTH), "global": (0, REGULAR_DEPTH),
                   "delta": (DEFAULT_BLOCK, math.inf), "regular": (DEFAULT_BLOCK, 0.0)}
 
