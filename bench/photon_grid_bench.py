@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 from skimage.metrics import normalized_root_mse
 
+import gpu_warp.photon_grid as pg
 from bench.reference_cache import reference_image
 from volgi.imageio import save_png
 from volgi.render import render
@@ -33,7 +34,6 @@ RIVALS = ("two_stream", "multiple", "shadowed")
 
 
 def _time_photon_grid(sc, backend, kw, repeat):
-    import gpu_warp.photon_grid as pg
     build, frame = [], []
     for _ in range(repeat):
         pg.CACHE.entries.clear()

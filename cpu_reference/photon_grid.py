@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from volgi.camera import camera_rays
 from volgi.errors import MethodError
 from volgi.features import method_features
 from volgi.medium import GridMedium
@@ -31,6 +32,7 @@ from volgi.scene import Scene
 
 from .phase import phase_sample
 from .sampling import _axis, trilinear, world_to_grid
+from .slicer import render_half_angle
 
 #: the CPU reference's grids (NumPy), apart from the Warp twin's
 CACHE = GridCache()
@@ -184,7 +186,6 @@ def lobe_phase(D, W, W2, g, to_eye):
 
 def eye_pass(scene: Scene, medium: GridMedium, grids: PhotonGrids, settings: PhotonSettings):
     """Stage 2: the multiply-scattered radiance per pixel, (H, W, 3)."""
-    from volgi.camera import camera_rays
     o, d = camera_rays(scene.camera)
     H, W = scene.camera.height, scene.camera.width
     o, d = np.broadcast_to(o, d.shape).reshape(-1, 3), d.reshape(-1, 3)
@@ -232,7 +233,6 @@ def render_photon_grid(B, scene: Scene, medium: GridMedium, method: str, feature
                        progress: bool = False, **options):
     """``shadowed`` plus the photon grid (the ``cpu`` entry of ``photon_grid``);
     options as :func:`gpu_warp.photon_grid.render_photon_grid`."""
-    from .slicer import render_half_angle
     settings = PhotonSettings.from_options(scene, options)
     options.pop("count_lookups", None)
     check_depth(scene, medium)

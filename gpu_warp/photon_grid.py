@@ -56,6 +56,7 @@ from .phase import INV_4PI, PhaseParams, phase_params
 from .rays import CameraParams, camera_params, camera_ray, ray_box
 from .raymarch import one_minus_exp
 from .sampling import axis_frac, axis_lo, trilinear
+from .slicer import render_half_angle
 
 wp = init_warp()
 
@@ -312,7 +313,6 @@ def render_photon_grid(scene: Scene, medium: GridMedium, device: str, features: 
     (:class:`volgi.photon_grid.PhotonSettings`); ``count_lookups`` reports the
     photon pass's volume lookups in ``info["photon_lookups"]`` (0 when cached).
     """
-    from .slicer import render_half_angle
     settings = PhotonSettings.from_options(scene, options)
     if options:
         raise MethodError(f"photon_grid: unknown options {sorted(options)} (expected photons, "
