@@ -225,8 +225,8 @@ def eye_pass(scene: Scene, medium: GridMedium, grids: PhotonGrids, settings: Pho
     return L.reshape(H, W, 3).astype(np.float32)
 
 
-def _lerp(a, b, f):
-    return (1.0 - f) * a + f * b
+def _lincomb(terms):
+    return sum(w * a for w, a in terms)
 
 
 def render_photon_grid(B, scene: Scene, medium: GridMedium, method: str, features, trace=None,
@@ -241,7 +241,7 @@ def render_photon_grid(B, scene: Scene, medium: GridMedium, method: str, feature
                           "grid, refresh, lobe, seed)")
     grids, _how = CACHE.get(cache_key(scene, medium, settings, "numpy"), light_key(scene),
                             settings, lambda n, seed: trace_photons(scene, medium, settings, n,
-                                                                    seed), _lerp)
+                                                                    seed), _lincomb)
     ms = eye_pass(scene, medium, grids, settings) if features.indirect else 0.0
     single, rec = render_half_angle(B, scene, medium, "shadowed",
                                     features & method_features("shadowed"), trace, progress)

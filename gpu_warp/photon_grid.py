@@ -283,10 +283,11 @@ def trace_photons(scene: Scene, medium: GridMedium, dev: str, settings: PhotonSe
     return PhotonGrids(C, D, W2, M)
 
 
-def _lerp(a, b, f: float):
-    """``(1 - f) a + f b`` of two device arrays, on the device's host copy."""
-    out = (1.0 - f) * a.numpy() + f * b.numpy()
-    return wp.array(out.astype(np.float32), dtype=a.dtype, device=a.device)
+def _lincomb(terms):
+    """``sum w a`` of device arrays (through the host: a few grids a frame)."""
+    out = sum(w * a.numpy().astype(np.float64) for w, a in terms)
+    a0 = terms[0][1]
+    return wp.array(out.astype(np.float32), dtype=a0.dtype, device=a0.device)
 
 
 def eye_image(scene: Scene, medium: GridMedium, dev: str, grids: PhotonGrids,
@@ -322,7 +323,7 @@ def render_photon_grid(scene: Scene, medium: GridMedium, device: str, features: 
     lookups = wp.zeros(1, dtype=wp.int64, device=device)
     grids, how = CACHE.get(cache_key(scene, medium, settings, device), light_key(scene),
                            settings, lambda n, seed: trace_photons(scene, medium, device, settings,
-                                                                   n, seed, lookups), _lerp)
+                                                                   n, seed, lookups), _lincomb)
     t1 = time.perf_counter()
     ms = eye_image(scene, medium, device, grids, settings) if features.indirect else 0.0
     t2 = time.perf_counter()

@@ -16,7 +16,8 @@ deposit; this module holds what they share:
 - :func:`mass_grid`: ``int sigma_t dV`` per grid cell, the denominator that
   turns deposited power into a fluence (see :func:`gpu_warp.photon_grid`);
 - :class:`GridCache`: the view-independent grid cached on the light and the
-  medium, refreshed by Elek's temporal scheme when the light moves.
+  medium, refreshed by Elek's temporal scheme when the light moves (a
+  fraction of the photons re-traced each frame).
 """
 from __future__ import annotations
 
@@ -178,16 +179,24 @@ class PhotonGrids:
     W2: object
     M: object
 
-    def blend(self, new: "PhotonGrids", f: float, lerp: Callable) -> "PhotonGrids":
-        """Elek's temporal scheme: ``(1 - f) old + f new`` per sum."""
-        return PhotonGrids(lerp(self.C, new.C, f), lerp(self.D, new.D, f),
-                           lerp(self.W2, new.W2, f), self.M)
+    def combine(self, terms, lincomb: Callable) -> "PhotonGrids":
+        """``sum_k w_k G_k`` per sum over ``terms = [(w, G), ...]``, by the
+        backend's ``lincomb([(w, array), ...])`` (the masses stay)."""
+        return PhotonGrids(*(lincomb([(w, getattr(g, n)) for w, g in terms])
+                             for n in ("C", "D", "W2")), self.M)
+
+
+def n_subsets(settings: PhotonSettings) -> int:
+    """Photon subsets of the temporal scheme: ``1 / refresh``, at most one
+    photon each."""
+    return max(1, min(int(round(1.0 / settings.refresh)), settings.photons))
 
 
 @dataclass
 class _Entry:
     light_key: tuple
-    grids: PhotonGrids
+    subsets: list          # PhotonGrids of each subset, each a full estimate
+    grids: PhotonGrids     # their mean
     frame: int = 0
 
 
@@ -195,7 +204,13 @@ class _Entry:
 class GridCache:
     """Photon grids by medium and settings, each remembering the light it was
     built for. ``builds`` and ``refreshes`` count photon passes (a test counts
-    that a moving camera under a still light builds once)."""
+    that a moving camera under a still light builds once).
+
+    Elek's temporal scheme: the photons are ``K = 1 / refresh`` subsets, each
+    with its own fixed seed; a build traces them all, and each frame under a
+    moved light re-traces the next subset in turn with its own random numbers
+    (so the noise pattern follows the light instead of flickering) and swaps
+    its grid into the mean. Every subset is at most ``K - 1`` frames old."""
 
     capacity: int = 8
     entries: dict = field(default_factory=dict)
@@ -203,23 +218,28 @@ class GridCache:
     refreshes: int = 0
 
     def get(self, key: tuple, light_key: tuple, settings: PhotonSettings,
-            trace: Callable[[int, int], PhotonGrids], lerp: Callable):
+            trace: Callable[[int, int], PhotonGrids], lincomb: Callable):
         """The grid for ``light_key``: cached if the light is the same; else
-        re-shot, in full (``trace(photons, seed)``) or, for a cached grid under
-        a moved light, a ``settings.refresh`` fraction blended in. Returns
-        ``(grids, how)`` with ``how`` one of ``cached``, ``built``, ``refreshed``."""
+        built (``trace(photons, seed)`` per subset) or, for a cached grid under
+        a moved light, one subset re-traced. Returns ``(grids, how)`` with
+        ``how`` one of ``cached``, ``built``, ``refreshed``."""
         e = self.entries.get(key)
         if e is not None and e.light_key == light_key:
             return e.grids, "cached"
-        if e is None or settings.refresh >= 1.0:
-            grids = trace(settings.photons, frame_seed(settings.seed, 0))
-            self._store(key, _Entry(light_key, grids))
+        K = n_subsets(settings)
+        sizes = [settings.photons // K + (1 if s < settings.photons % K else 0) for s in range(K)]
+        if e is None or K == 1:
+            subs = [trace(n, frame_seed(settings.seed, s)) for s, n in enumerate(sizes)]
+            grids = subs[0].combine([(1.0 / K, g) for g in subs], lincomb)
+            self._store(key, _Entry(light_key, subs, grids))
             self.builds += 1
             return grids, "built"
-        n_new = max(1, int(round(settings.refresh * settings.photons)))
+        s = e.frame % K
         e.frame += 1
-        new = trace(n_new, frame_seed(settings.seed, e.frame))
-        e.grids = e.grids.blend(new, n_new / settings.photons, lerp)
+        new = trace(sizes[s], frame_seed(settings.seed, s))
+        e.grids = e.grids.combine([(1.0, e.grids), (1.0 / K, new), (-1.0 / K, e.subsets[s])],
+                                  lincomb)
+        e.subsets[s] = new
         e.light_key = light_key
         self.refreshes += 1
         return e.grids, "refreshed"
