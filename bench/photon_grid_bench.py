@@ -6,7 +6,7 @@
 ``two_stream``, ``multiple`` and ``shadowed`` on ``--backend`` (default
 ``warp-cpu``), scores each by relative L2 (``skimage.metrics.normalized_root_mse``)
 against a ``pathtrace`` reference of ``--ref-spp`` samples
-(:func:`bench.reference_cache.reference_image`), reports the reference's own
+(:func:`measure.reference_cache.reference_image`), reports the reference's own
 noise floor, and times ``photon_grid``: its photon pass (a fresh grid, kernels
 already compiled), its eye pass and the whole cached frame (best of
 ``--repeat``). A sweep over photons and grid cells on ``--sweep-scene`` shows
@@ -24,7 +24,7 @@ import numpy as np
 from skimage.metrics import normalized_root_mse
 
 import gpu_warp.photon_grid as pg
-from bench.reference_cache import reference_image
+from measure.reference_cache import reference_image
 from volgi.imageio import save_png
 from volgi.render import render
 from volgi.scene_io import load_scene

@@ -20,8 +20,14 @@ def _shadow_volume():
     return render_shadow_volume
 
 
+def _photon_grid():
+    from .photon_grid import render_photon_grid
+    return render_photon_grid
+
+
 #: the stage entries a method's registry ``entry["cpu"]`` may name, and their loaders
-ENTRIES = {"half_angle": _half_angle, "shadow_volume": _shadow_volume}
+ENTRIES = {"half_angle": _half_angle, "shadow_volume": _shadow_volume,
+           "photon_grid": _photon_grid}
 
 
 def _render(entry, *request, **options):

@@ -37,10 +37,15 @@ def _pathtrace_oidn():
     return render_pathtrace_denoised
 
 
+def _photon_grid():
+    from .photon_grid import render_photon_grid
+    return render_photon_grid
+
+
 #: the stage entries a method's registry ``entry["warp"]`` may name, and their loaders
 ENTRIES = {"half_angle": _half_angle, "shadow_volume": _shadow_volume,
            "raymarch_single": _raymarch_single, "pathtrace": _pathtrace,
-           "pathtrace_oidn": _pathtrace_oidn}
+           "pathtrace_oidn": _pathtrace_oidn, "photon_grid": _photon_grid}
 
 
 def _render(entry, *request, **options):

@@ -195,8 +195,7 @@ METHODS: dict[str, MethodInfo] = {m.name: m for m in (
     MethodInfo("photon_grid", "shadows + multiple scattering from photons traced in 3-D and "
                "gathered on a coarse grid (Elek et al. 2012)", "slicer", lit=True,
                light_pass=True, indirect=True, reference="pathtrace",
-               entry={"cpu": "cpu_reference.photon_grid:render_photon_grid",
-                      "warp": "gpu_warp.photon_grid:render_photon_grid"},
+               entry={"cpu": "photon_grid", "warp": "photon_grid"},
                sweep=_SLICER_KEYS + ("light_buffer",), stochastic=True),
     MethodInfo("shadow_volume", "shadows from a light-attenuation volume swept first",
                "slicer", lit=True, light_pass=True, indirect=False,
