@@ -43,7 +43,7 @@ from volgi.errors import MethodError
 from volgi.features import Features, method_features
 from volgi.medium import GridMedium
 from volgi.photon_grid import GridCache, PhotonGrids, PhotonSettings, cache_key, check_light, \
-    grid_shape, light_key, light_source, lobe_mean_cosine, mass_grid
+    grid_shape, light_key, light_source, lobe_mean_cosine, mass_grid, medium_digest
 from volgi.results import RenderResult
 from volgi.scene import Scene
 
@@ -262,6 +262,24 @@ def _source(scene: Scene, medium: GridMedium, w_l, n: int) -> Source:
     return s
 
 
+_UPLOADS: dict = {}
+
+
+def uploads(medium: GridMedium, dev: str, shape):
+    """The medium, its majorant grid and the cell masses on ``dev``, kept for
+    the last few media by content (a moving light re-traces photons every
+    frame, and a caller may prepare the same medium again each frame)."""
+    key = (medium_digest(medium), dev, tuple(shape))
+    hit = _UPLOADS.get(key)
+    if hit is None:
+        if len(_UPLOADS) >= 4:
+            _UPLOADS.pop(next(iter(_UPLOADS)))
+        M = wp.array(mass_grid(medium, shape).astype(np.float32), dtype=float, device=dev)
+        hit = (upload_medium(medium, dev), upload_majorant(medium, dev, DEFAULT_BLOCK), M)
+        _UPLOADS[key] = hit
+    return hit
+
+
 def trace_photons(scene: Scene, medium: GridMedium, dev: str, settings: PhotonSettings,
                   n: int, seed: int, lookups) -> PhotonGrids:
     """Stage 1: shoot ``n`` photons with ``seed``; the grids stay on ``dev``."""
@@ -270,13 +288,12 @@ def trace_photons(scene: Scene, medium: GridMedium, dev: str, settings: PhotonSe
     C = wp.zeros(shape, dtype=wp.vec3, device=dev)
     D = wp.zeros(shape, dtype=wp.vec3, device=dev)
     W2 = wp.zeros(shape, dtype=float, device=dev)
-    M = wp.array(mass_grid(medium, shape).astype(np.float32), dtype=float, device=dev)
+    m, mg, M = uploads(medium, dev, shape)
     if w_l is not None and medium.sigma_t.size and float(medium.sigma_t_max) > 0.0:
-        m = upload_medium(medium, dev)
         kernel = make_photon_kernel(not scene.medium.phase.is_isotropic,
                                     medium.albedo is not None, bool(scene.medium.chromatic_extinction))
         wp.launch(kernel, dim=n, device=dev,
-                  inputs=[m, upload_majorant(medium, dev, DEFAULT_BLOCK),
+                  inputs=[m, mg,
                           phase_params(scene.medium.phase), _source(scene, medium, w_l, n),
                           _coarse(medium, shape), int(scene.render.max_depth), 3, int(seed),
                           C, D, W2, lookups])
@@ -298,7 +315,7 @@ def eye_image(scene: Scene, medium: GridMedium, dev: str, grids: PhotonGrids,
     shape = grid_shape(medium, settings.grid)
     step = float(min(medium.voxel_size)) / STEPS_PER_VOXEL
     wp.launch(eye_pass, dim=(H, W), device=dev,
-              inputs=[upload_medium(medium, dev), camera_params(scene.camera),
+              inputs=[uploads(medium, dev, shape)[0], camera_params(scene.camera),
                       _coarse(medium, shape), grids.C, grids.D, grids.W2, grids.M,
                       float(lobe_mean_cosine(scene.medium.phase)), int(settings.lobe),
                       int(medium.albedo is not None), step, out])
