@@ -245,7 +245,10 @@ def render_photon_grid(B, scene: Scene, medium: GridMedium, method: str, feature
     ms = eye_pass(scene, medium, grids, settings) if features.indirect else 0.0
     single, rec = render_half_angle(B, scene, medium, "shadowed",
                                     features & method_features("shadowed"), trace, progress)
-    return np.nan_to_num(single + ms, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32), rec
+    img = (single + ms).astype(np.float32)
+    if not np.isfinite(img).all():
+        raise FloatingPointError("photon_grid: non-finite image")
+    return img, rec
 
 
 render_photon_grid.takes_options = True

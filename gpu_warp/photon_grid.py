@@ -346,7 +346,7 @@ def render_photon_grid(scene: Scene, medium: GridMedium, device: str, features: 
     t2 = time.perf_counter()
     single = render_half_angle(scene, medium, device, features & method_features("shadowed"),
                                method="shadowed", trace=trace, progress=progress)
-    img = np.nan_to_num(single.image + ms, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
+    img = (single.image + ms).astype(np.float32)
     info = dict(single.info, method=method, photons=settings.photons, grid=settings.grid,
                 grid_shape=grid_shape(medium, settings.grid), refresh=settings.refresh,
                 photon_pass=how, photon_seconds=t1 - t0, eye_seconds=t2 - t1,
