@@ -28,6 +28,7 @@ from volgi.features import method_features
 from volgi.medium import GridMedium
 from volgi.photon_grid import GridCache, PhotonGrids, PhotonSettings, cache_key, check_light, \
     grid_shape, light_key, light_source, lobe_mean_cosine, mass_grid
+from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .phase import phase_sample
@@ -80,7 +81,7 @@ def _deposit(grids, shape, inv_cell, lo, x, w, d):
 MAX_GLOBAL_DEPTH = 2.0e4
 
 
-def check_depth(scene: Scene, medium: GridMedium) -> None:
+def _check_depth(scene: Scene, medium: GridMedium) -> None:
     """Refuse, in one line naming the key, a medium the global-majorant
     delta tracking of this reference would take minutes to cross."""
     diag = float(np.linalg.norm(np.subtract(medium.box_max, medium.box_min)))
@@ -229,26 +230,26 @@ def _lincomb(terms):
     return sum(w * a for w, a in terms)
 
 
-def render_photon_grid(B, scene: Scene, medium: GridMedium, method: str, features, trace=None,
-                       progress: bool = False, **options):
-    """``shadowed`` plus the photon grid (the ``cpu`` entry of ``photon_grid``);
-    options as :func:`gpu_warp.photon_grid.render_photon_grid`."""
+def render_photon_grid(scene: Scene, medium: GridMedium, B, features, *, method: str,
+                       trace=None, progress: bool = False, **options) -> RenderResult:
+    """``shadowed`` plus the photon grid (the ``cpu`` entry of ``photon_grid``,
+    with every entry's signature); options as
+    :func:`gpu_warp.photon_grid.render_photon_grid`."""
     settings = PhotonSettings.from_options(scene, options)
     options.pop("count_lookups", None)
-    check_depth(scene, medium)
     if options:
         raise MethodError(f"photon_grid: unknown options {sorted(options)} (expected photons, "
                           "grid, refresh, lobe, seed)")
-    grids, _how = CACHE.get(cache_key(scene, medium, settings, "numpy"), light_key(scene),
-                            settings, lambda n, seed: trace_photons(scene, medium, settings, n,
-                                                                    seed), _lincomb)
+    _check_depth(scene, medium)
+    grids, how = CACHE.get(cache_key(scene, medium, settings, "numpy"), light_key(scene),
+                           settings, lambda n, seed: trace_photons(scene, medium, settings, n,
+                                                                   seed), _lincomb)
     ms = eye_pass(scene, medium, grids, settings) if features.indirect else 0.0
-    single, rec = render_half_angle(B, scene, medium, "shadowed",
-                                    features & method_features("shadowed"), trace, progress)
-    img = (single + ms).astype(np.float32)
+    single = render_half_angle(scene, medium, B, features & method_features("shadowed"),
+                               method="shadowed", trace=trace, progress=progress)
+    img = (single.image + ms).astype(np.float32)
     if not np.isfinite(img).all():
         raise FloatingPointError("photon_grid: non-finite image")
-    return img, rec
-
-
-render_photon_grid.takes_options = True
+    return RenderResult(img, features, trace=single.trace,
+                        info=dict(single.info, photon_pass=how, photons=settings.photons,
+                                  grid=settings.grid))
