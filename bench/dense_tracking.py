@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import time
 
+import measure  # noqa: F401  (wires the backends)
 from volgi.render import render
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, \
     VolumeSpec

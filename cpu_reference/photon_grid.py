@@ -185,6 +185,27 @@ def lobe_phase(D, W, W2, g, to_eye):
     return np.where(ok, _hg(cos_t, geff), 1.0 / (4.0 * math.pi))
 
 
+def _source(medium, grids, settings, x, to_eye, sig, tau, ds, shape, cell, g_phase):
+    """One stratum's ``(1 - exp(-sigma_t,c ds)) J_c / sigma_t,c`` at samples ``x``."""
+    lo = np.asarray(medium.box_min, np.float64)
+    ext = np.asarray(medium.extinction, np.float64)
+    gc = world_to_grid(x[:, 0], x[:, 1], x[:, 2], lo, cell)
+    mass = trilinear(np, grids.M.reshape(-1), shape, *gc)
+    C = trilinear(np, grids.C.reshape(-1, 3), shape, *gc, channels=3)
+    p = np.full(x.shape[0], 1.0 / (4.0 * math.pi))
+    if settings.lobe:
+        Dx = trilinear(np, grids.D.reshape(-1, 3), shape, *gc, channels=3)
+        p = lobe_phase(Dx, C.sum(axis=1), trilinear_sq(grids.W2.reshape(-1), shape, *gc),
+                       g_phase, to_eye)
+    alb = _sample(medium, medium.albedo, x, 3) if medium.albedo is not None \
+        else np.asarray(medium.albedo_const, np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        src = np.where((mass > 0)[:, None], C / np.where(mass > 0, mass, 1.0)[:, None], 0.0)
+        per = np.where(ext > 0, -np.expm1(-tau) / np.where(ext > 0, ext, 1.0),
+                       sig[:, None] * ds[:, None])
+    return per * alb * p[:, None] * src
+
+
 def eye_pass(scene: Scene, medium: GridMedium, grids: PhotonGrids, settings: PhotonSettings):
     """Stage 2: the multiply-scattered radiance per pixel, (H, W, 3)."""
     o, d = camera_rays(scene.camera)
@@ -203,26 +224,18 @@ def eye_pass(scene: Scene, medium: GridMedium, grids: PhotonGrids, settings: Pho
     L = np.zeros((o.shape[0], 3))
     T = np.ones((o.shape[0], 3))
     for k in range(int(n.max()) if n.size else 0):
-        on = np.flatnonzero(k < n)
-        x = o[on] + (t0[on] + (k + 0.5) * ds[on])[:, None] * d[on]
+        # as the Warp twin: rays past their strata or opaque (T < 1e-7) stop,
+        # and only samples with medium read the grid
+        live = np.flatnonzero((k < n) & (T.max(axis=1) >= 1e-7))
+        x = o[live] + (t0[live] + (k + 0.5) * ds[live])[:, None] * d[live]
         sig = _sample(medium, medium.sigma_t, x)
-        gc = world_to_grid(x[:, 0], x[:, 1], x[:, 2], lo, cell)
-        mass = trilinear(np, grids.M.reshape(-1), shape, *gc)
-        C = trilinear(np, grids.C.reshape(-1, 3), shape, *gc, channels=3)
-        p = np.full(on.size, 1.0 / (4.0 * math.pi))
-        if settings.lobe:
-            Dx = trilinear(np, grids.D.reshape(-1, 3), shape, *gc, channels=3)
-            p = lobe_phase(Dx, C.sum(axis=1), trilinear_sq(grids.W2.reshape(-1), shape, *gc),
-                           g_phase, -d[on])
-        alb = _sample(medium, medium.albedo, x, 3) if medium.albedo is not None \
-            else np.asarray(medium.albedo_const, np.float64)
-        tau = sig[:, None] * ds[on, None] * ext
-        with np.errstate(divide="ignore", invalid="ignore"):
-            src = np.where((mass > 0)[:, None], C / np.where(mass > 0, mass, 1.0)[:, None], 0.0)
-            per = np.where(ext > 0, -np.expm1(-tau) / np.where(ext > 0, ext, 1.0),
-                           sig[:, None] * ds[on, None])
-        L[on] += T[on] * per * alb * p[:, None] * src
-        T[on] *= np.exp(-tau)
+        tau = sig[:, None] * ds[live, None] * ext
+        T_in = T[live]
+        T[live] = T_in * np.exp(-tau)
+        m = sig > 0.0
+        on = live[m]
+        L[on] += T_in[m] * _source(medium, grids, settings, x[m], -d[on], sig[m], tau[m],
+                                   ds[on], shape, cell, g_phase)
     return L.reshape(H, W, 3).astype(np.float32)
 
 
