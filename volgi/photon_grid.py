@@ -32,10 +32,10 @@ from .errors import MethodError
 from .medium import GridMedium
 from .scene import PhaseSpec, Scene
 
-#: photons per frame by default: 2^16
-DEFAULT_PHOTONS = 1 << 16
+#: photons per frame by default: 2^17
+DEFAULT_PHOTONS = 1 << 17
 #: grid cells along the box's longest side by default
-DEFAULT_GRID = 24
+DEFAULT_GRID = 16
 #: most grid cells along a side; most photons per frame (int32 photon ids)
 MAX_GRID = 512
 MAX_PHOTONS = 2 ** 31 - 1
