@@ -26,6 +26,7 @@ from skimage.metrics import normalized_root_mse
 import gpu_warp.photon_grid as pg
 from measure.reference_cache import reference_image
 from volgi.imageio import save_png
+from measure.environment import run_record
 from volgi.render import render
 from volgi.scene_io import load_scene
 from volgi.scenes import builtin_scenes
@@ -154,7 +155,8 @@ def main(argv=None) -> int:
     text = report(rows, sw, args) + "".join(f"\nSkipped {k}: {v}\n" for k, v in skipped.items())
     (Path(args.out) / "report.md").write_text(text)
     (Path(args.out) / "results.json").write_text(json.dumps(
-        dict(args=vars(args), rows=rows, sweep=sw, skipped=skipped), indent=1))
+        dict(environment=run_record("bench.photon_grid_bench", argv), args=vars(args),
+             rows=rows, sweep=sw, skipped=skipped), indent=1))
     print(text)
     return 0
 

@@ -22,6 +22,7 @@ import numpy as np
 from skimage.metrics import normalized_root_mse
 
 import gpu_warp.photon_grid as pg
+from measure.environment import run_record
 from volgi.render import render
 from volgi.scene_io import load_scene
 from volgi.scenes import builtin_scenes
@@ -74,8 +75,9 @@ def main(argv=None) -> int:
               f"{rows[-1]['flicker_mean']:.2f}x the reference's change, photon pass "
               f"{rows[-1]['photon_ms_per_frame']:.0f} ms a frame", flush=True)
     Path(args.out).mkdir(parents=True, exist_ok=True)
-    (Path(args.out) / "temporal.json").write_text(json.dumps(dict(args=vars(args), rows=rows),
-                                                             indent=1))
+    (Path(args.out) / "temporal.json").write_text(json.dumps(dict(
+        environment=run_record("bench.photon_grid_temporal", argv), args=vars(args), rows=rows),
+        indent=1))
     return 0
 
 
