@@ -9,7 +9,9 @@ against a ``pathtrace`` reference of ``--ref-spp`` samples
 (:func:`measure.reference_cache.reference_image`), reports the reference's own
 noise floor, and times ``photon_grid``: its photon pass (a fresh grid, kernels
 already compiled), its eye pass and the whole cached frame (best of
-``--repeat``). A sweep over photons and grid cells on ``--sweep-scene`` shows
+``--repeat``); ``--shares`` adds where the light comes from (the shares of the
+reference's light in ``shadowed``, ``raymarch_single`` and the grid). A sweep
+over photons and grid cells on ``--sweep-scene`` shows
 where the error comes from. Writes ``results.json``, ``report.md`` and a
 contact sheet per scene (reference | photon_grid | two_stream) as PNG.
 """
@@ -71,6 +73,15 @@ def scene_row(name, path, args):
         if m == "two_stream":
             imgs.append(img)
     row["energy_ratio"] = float(pgr.image.sum() / ref.image.sum())
+    if args.shares:     # where the light comes from: shares of the reference's light
+        single = render(sc, "shadowed", args.backend).image
+        exact = render(sc, "raymarch_single", args.backend).image
+        total = float(ref.image.sum())
+        row.update(shadowed_share=float(single.sum()) / total,
+                   raymarch_single_share=float(exact.sum()) / total,
+                   grid_share=float((pgr.image - single).sum()) / total,
+                   reference_ms_share=float((ref.image - exact).sum()) / total,
+                   with_exact_single=normalized_root_mse(ref.image, exact + pgr.image - single))
     if sc.render.surface_shading > 0:     # a slicer-only term the path tracer does not have
         flat = sc.with_render(surface_shading=0.0)
         row["photon_grid_no_surface"] = normalized_root_mse(
@@ -108,6 +119,13 @@ def report(rows, sw, args) -> str:
                      f"{r['multiple']:.3f} | {r['shadowed']:.3f} | {1e3 * r['photon_build_s']:.0f} | "
                      f"{1e3 * r['eye_s']:.0f} | {1e3 * r['frame_s']:.0f} | {1e3 * r['shadowed_s']:.0f} | "
                      f"{r['energy_ratio']:.3f} |")
+    if any("grid_share" in r for r in rows):
+        lines += ["", "| scene | `shadowed` share | `raymarch_single` share | grid share | "
+                  "reference - `raymarch_single` | rel. L2 with `raymarch_single` for single |",
+                  "|---|---|---|---|---|---|"]
+        lines += [f"| {r['scene']} | {r['shadowed_share']:.3f} | {r['raymarch_single_share']:.3f} | "
+                  f"{r['grid_share']:.3f} | {r['reference_ms_share']:.3f} | "
+                  f"{r['with_exact_single']:.3f} |" for r in rows if "grid_share" in r]
     flat = [r for r in rows if "photon_grid_no_surface" in r]
     if flat:
         lines += [""] + [f"{r['scene']} with `render.surface_shading = 0` (the slicer's surface "
@@ -136,6 +154,9 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", default="")
     ap.add_argument("--sweep-scene", default="")
     ap.add_argument("--out", default="bench/results/photon_grid")
+    ap.add_argument("--shares", action="store_true",
+                    help="also the shares of the reference's light: shadowed, raymarch_single, "
+                         "the grid's, the reference minus raymarch_single")
     args = ap.parse_args(argv)
     Path(args.out).mkdir(parents=True, exist_ok=True)
     rows, skipped = [], {}
