@@ -14,10 +14,9 @@ destination are the same array fails.
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
+from measure.timing import WallClock, backend_sync, benchmark
 import cpu_reference.backend as _backend
 import cpu_reference.frame as _frame_setup
 import cpu_reference.light_buffer as _light_buffer
@@ -25,7 +24,7 @@ import gpu_warp.device as _device
 from volgi.features import plan_features
 from volgi.render import render
 
-from .checking import EPS32, CheckFailed, Passed, Tolerance, call, compare, require
+from .checking import EPS32, Passed, Tolerance, call, compare, require
 from .scenes import blob
 
 wp = _device.init_warp()
@@ -105,15 +104,35 @@ def _reference_buffers(scene, medium, precision: str):
 
 
 def _kernel_hint(got_slices, want_slices, i):
+    """The hint for slice ``i``'s light: whole-buffer mistakes first (the
+    starter's copy, the source buffer recorded), then the failing texel's."""
+    before = [np.ones_like(want_slices[0])] + list(want_slices[:-1])
+
+    def same(a, b):
+        return bool(np.allclose(a, b, rtol=1e-5, atol=1e-7))
+    if all(np.all(np.asarray(got_slices[k]) == 1.0) for k in got_slices) and \
+            not same(want_slices[-1], before[0]):
+        whole = ("your kernel lets all the light through unchanged (the starter's copy of src "
+                 "into dst): attenuate it by the opacity of the slice where the texel's ray "
+                 "crosses it")
+    elif same(got_slices[i], before[i]) and not same(want_slices[i], before[i]):
+        whole = ("what you recorded for slice i is the light before slice i: record the buffer "
+                 "the launch wrote (its dst), before you swap")
+    else:
+        whole = None
+
     def hint(idx, got, want):
+        if whole:
+            return whole
         q = idx[0]
         if not np.isfinite(got):
             return ("dst holds garbage where the kernel did not write it: every texel of dst "
                     "must be written (outside the medium, with src's light)")
-        before = 1.0 if i == 0 else want_slices[i - 1][q]
-        if np.isclose(got, before, rtol=1e-6) and not np.isclose(want, before, rtol=1e-6):
-            return ("the light did not change where it should: is the texel's position on slice "
-                    "i (g0 + s_i gs) sampled in (x, y, z) order?")
+        if np.isclose(got, before[i][q], rtol=1e-6) and not np.isclose(want, before[i][q],
+                                                                        rtol=1e-6):
+            return ("this texel's light did not change, though slice i holds medium there: is "
+                    "the test of s_i against the texel's s_range right, and is the kernel "
+                    "sampling sigma where the texel's ray crosses slice i (g0 + s_i gs)?")
         return ("check the slice's opacity (lesson 1's, gpu_warp.transfer.opacity, of sigma_t and "
                 "ds) and where the texel's ray crosses slice i (g0 + s_i gs, in x, y, z order)")
     return hint
@@ -155,22 +174,19 @@ def check_light_kernel(light_pass_kernel, light_sweep, devices=None) -> Passed:
 
 def time_light_pass(light_pass_kernel, light_sweep, scene, medium, device: str,
                     repeat: int = 3) -> float:
-    """Median seconds of one frame's light passes on ``device`` (after a warm-up
-    that compiles the kernel)."""
+    """Median seconds of one frame's light passes on ``device``, by the bench's
+    harness (a warm-up that compiles the kernel, the device synchronised
+    around each timed call)."""
     inputs = light_pass_inputs(scene, medium, device)
-    times = []
-    for k in range(repeat + 1):
-        wp.synchronize_device(device)
-        t0 = time.perf_counter()
+
+    def sweep():
         light_sweep(lambda i, src, dst: wp.launch(
             light_pass_kernel, dim=inputs.Q, inputs=[inputs.sigma, inputs.g0, inputs.gs,
                                                      inputs.s_range, wp.float64(inputs.s[i]),
                                                      float(inputs.ds), src, dst],
             device=device), len(inputs.s), inputs.buffers(), lambda i, b: None)
-        wp.synchronize_device(device)
-        if k:
-            times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+    sync = backend_sync("warp-cuda" if device.startswith("cuda") else "warp-cpu")
+    return benchmark(sweep, repeat, clock=WallClock(sync)).median_s
 
 
 def time_numpy_light_pass(scene, medium, repeat: int = 3) -> float:
@@ -178,16 +194,13 @@ def time_numpy_light_pass(scene, medium, repeat: int = 3) -> float:
     B = _backend.get_backend("numpy")
     features = plan_features(scene, "shadowed", medium)
     F = _frame_setup.setup_frame(B, scene, medium, features, scene.render.slices)
-    times = []
-    for k in range(repeat + 1):
+
+    def sweep():
         light = _light_buffer.LightState(np.ones((F.light.res_u * F.light.res_v, 1), np.float32),
                                          None)
-        t0 = time.perf_counter()
         for i in range(scene.render.slices):
             light = _light_buffer.draw_slice_light_view(B, F, i, light, scene)
-        if k:
-            times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+    return benchmark(sweep, repeat).median_s
 
 
 CHECKS = ((check_light_kernel, ("light_pass_kernel", "light_sweep")),)
