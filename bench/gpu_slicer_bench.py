@@ -183,7 +183,9 @@ def configs(method, versions):
 
 
 def run_suite(wp, device, n_vox, pixels, slices, light_buffer, frames, ref_backend, ref_frames,
-              versions=(1, 2, 3), log=print, methods=METHODS, rates=None):
+              versions=(1, 2, 3), log=print, methods=METHODS, rates=None, scan_chunk=None):
+    """``scan_chunk``: slices per chunk of version 3's scans (None: fill the
+    card on CUDA, one chunk on the cpu device)."""
     rates = rates or measure_rates(wp, device, log)
     rows = []
     for method in methods:
@@ -200,7 +202,8 @@ def run_suite(wp, device, n_vox, pixels, slices, light_buffer, frames, ref_backe
             log(f"reference {method} on {ref_backend} failed: {ref_err}")
         for version, sampler, precision, fuse in configs(method, versions):
             sc = scene.with_render(sampler=sampler, precision=precision)
-            rd = HalfAngleRenderer(sc, medium, method, device, feats, version=version, fuse=fuse)
+            rd = HalfAngleRenderer(sc, medium, method, device, feats, version=version, fuse=fuse,
+                                   scan_chunk=scan_chunk)
             img, comp_s, ms = time_renderer(wp, rd, sc, frames, device)
             light_ms = time_light_pass(wp, rd, frames, device)
             byts, floor_bw, launches, floor_launch = floors(rd, n_vox, version, rates)
@@ -260,6 +263,9 @@ class GpuSlicer(Study):
         p.add_argument("--frames", type=int, default=50)
         p.add_argument("--versions", default="1,2,3", help="kernel versions to time, e.g. 2,3")
         p.add_argument("--methods", default=",".join(METHODS), help="methods, comma-separated")
+        p.add_argument("--scan-chunk", type=int, default=None,
+                       help="slices per chunk of version 3's scans (default: fill the card on "
+                            "CUDA, one chunk on the cpu device)")
 
     def _runs(self, args):
         cuda = init_warp().is_cuda_available()
@@ -292,7 +298,8 @@ class GpuSlicer(Study):
             self.rates[device] = measure_rates(wp, device)
         versions = versions or tuple(int(v) for v in args.versions.split(","))
         rows = run_suite(wp, device, vol, px, sl, lb, frames, ref_backend, ref_frames, versions,
-                         methods=(case.params["method"],), rates=self.rates[device])
+                         methods=(case.params["method"],), rates=self.rates[device],
+                         scan_chunk=args.scan_chunk)
         size = dict(volume=vol, pixels=px, slices=sl, light_buffer=lb)
         return [dict(run=run, size=size, **r) for r in rows]
 
