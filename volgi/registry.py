@@ -241,6 +241,11 @@ class MethodInfo:
         these and drops the others from a run's settings).
     light : LightModelInfo, optional
         What its light pass carries (slicer methods with a light pass).
+    stochastic : bool
+        A slicer whose image holds a Monte Carlo estimate (``photon_grid``):
+        deterministic for a seed, but its backends agree in distribution, not
+        to float rounding, so the slicers' exact cross-backend properties
+        leave it to its own tests.
     """
 
     name: str
@@ -253,6 +258,7 @@ class MethodInfo:
     entry: dict = field(default_factory=dict)
     sweep: tuple[str, ...] = ()
     light: Optional[LightModelInfo] = None
+    stochastic: bool = False
 
     @property
     def backends(self) -> tuple[str, ...]:
@@ -306,6 +312,19 @@ METHODS: dict[str, MethodInfo] = {m.name: m for m in (
                "light ray, one with the light and one against it (solved per ray)", "slicer",
                lit=True, light_pass=True, indirect=True, reference="pathtrace",
                entry=_HALF_ANGLE, sweep=_SLICER_KEYS + ("light_buffer",), light=TWO_STREAM),
+    MethodInfo("diffusion", "shadows + multiple scattering by flux-limited diffusion on a "
+               "grid over the volume (Koerner et al. 2014), added to the exact single "
+               "scattering", "slicer", lit=True, light_pass=True, indirect=True,
+               reference="pathtrace", entry={"cpu": "diffusion", "warp": "diffusion"},
+               sweep=_SLICER_KEYS + ("light_buffer", "diffusion_grid", "flux_limiter"),
+               light=KNISS),
+    # shadowed's slicer (Kniss's light buffer) plus its own photon pass and eye
+    # march, as shadow_volume is a slicer of its own with Kniss's light
+    MethodInfo("photon_grid", "shadows + multiple scattering from photons traced in 3-D and "
+               "gathered on a coarse grid (Elek et al. 2012)", "slicer", lit=True,
+               light_pass=True, indirect=True, reference="pathtrace",
+               entry={"cpu": "photon_grid", "warp": "photon_grid"},
+               sweep=_SLICER_KEYS + ("light_buffer",), light=KNISS, stochastic=True),
     MethodInfo("shadow_volume", "shadows from a light-attenuation volume swept first",
                "slicer", lit=True, light_pass=True, indirect=False,
                reference="raymarch_single", entry=_SHADOW_VOLUME,
