@@ -259,10 +259,11 @@ def test_raymarch_linear_in_irradiance(d, k):
 # --- 4, 5: NumPy and Warp agree; single >= shadowed ----------------------------
 
 #: method -> (relative tolerance, why): an iterative solve the float32 gap does not cover
-SOLVER_TOLERANCE = {"diffusion": (1e-4, "its lagged-D CG solves stop at a relative residual "
-                                  "of up to 1e-4 (cpu_reference.diffusion.cg_tolerance), in "
-                                  "float64 on numpy at either precision and after float32 "
-                                  "stages on Warp; tests/test_diffusion.py checks each stage")}
+SOLVER_TOLERANCE = {"diffusion": (1e-3, "its lagged-D loop stops at a relative change of "
+                                  "phi of 1e-3 (cpu_reference.diffusion.OUTER_TOL), so the "
+                                  "twins (float64 on numpy at either precision, float32 "
+                                  "stages on Warp) may stop an outer step apart: measured "
+                                  "8e-4 of the peak; tests/test_diffusion.py checks each stage")}
 
 
 @pytest.mark.parametrize("method", WARP_SLICERS)
