@@ -80,7 +80,8 @@ def layer_terms(xp, sigma_t, albedo, ds: float, one_minus_g: float, P: dict):
     kd = _sqrt0(xp, absorb * ds) * _sqrt0(xp, (g1 + back) * ds)
     small = kd < 1e-4
     kd_safe = xp.where(small, xp.ones_like(kd), kd)
-    th = ds * xp.where(small, 1.0 - kd * kd / 3.0, xp.tanh(kd) / kd_safe)
+    kd_small = xp.where(small, kd, xp.zeros_like(kd))   # where() evaluates both: no (1e30)^2
+    th = ds * xp.where(small, 1.0 - kd_small * kd_small / 3.0, xp.tanh(kd) / kd_safe)
     e = xp.exp(-kd)
     sech = 2.0 * e / (1.0 + e * e)
     den = 1.0 + g1 * th
