@@ -121,8 +121,16 @@ def sun_source(grid: DiffusionGrid, medium: GridMedium, scene: Scene, step: floa
     tau_front = shadow_optical_depth(medium, flat - 0.5 * c * w_l, -w_l, step)
     sig, alb = _sample(medium, flat)
     ext = np.asarray(medium.extinction, np.float64)
-    q = alb * np.exp(-tau_front[:, None] * ext) * -np.expm1(-sig[:, None] * ext * c) / c
+    q = stratum_source(sig[:, None] * ext, alb, tau_front[:, None] * ext, c)
     return q.reshape(n, S, 3).mean(axis=1).T.reshape((3,) + grid.shape)
+
+
+def stratum_source(sigma_t: np.ndarray, albedo: np.ndarray, tau_front: np.ndarray,
+                   chord: float) -> np.ndarray:
+    """Sun light scattered once per unit volume in a stratum of chord ``chord``
+    along the light, ``(M, 3)``: ``albedo T_front (1 - exp(-sigma_t chord)) /
+    chord`` (``expm1``: no cancellation in a thin or clear stratum)."""
+    return albedo * np.exp(-tau_front) * -np.expm1(-sigma_t * chord) / chord
 
 
 def _gradient(phi: np.ndarray, h) -> list:

@@ -1,4 +1,4 @@
-"""The course: ten lessons, their starter files, and running their checks.
+"""The course: eleven lessons, their starter files, and running their checks.
 
 :data:`LESSONS` is the one table the CLI (``volgi lesson list|start|check``),
 the notebooks and the tests read. A lesson's checks live in its module (named
@@ -107,6 +107,10 @@ LESSONS: dict[int, LessonInfo] = {les.number: les for les in (
                "lessons.lesson10_warp", ("light_kernel.py",),
                "your Warp light pass (one thread per texel, ping-pong) equals the reference's "
                "light buffer after every slice on Warp's CPU device"),
+    LessonInfo(11, "multiple_scattering", "Multiple scattering in 3-D: the diffusion source",
+               "lessons.lesson11_multiple_scattering", ("source.py",),
+               "the once-scattered sun light per stratum against the slab's closed form for any "
+               "thickness; it integrates to albedo (1 - T); your source renders 'diffusion'"),
 )}
 
 

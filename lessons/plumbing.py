@@ -18,6 +18,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
+import cpu_reference.diffusion as _diffusion
 import cpu_reference.frame as _frame_setup
 import cpu_reference.light_buffer as _light_buffer
 import cpu_reference.shadow_volume as _shadow_volume
@@ -41,6 +42,7 @@ STAGES = {
     "surface_shading": ((_slicer, "surface_shading"),),
     "sweep_light_buffer": ((_shadow_volume, "sweep_light_buffer"),),
     "render_half_angle": ((_slicer, "render_half_angle"),),
+    "stratum_source": ((_diffusion, "stratum_source"),),
 }
 
 
