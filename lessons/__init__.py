@@ -1,4 +1,4 @@
-"""The course: ten lessons on real-time global volume illumination.
+"""The course: eleven lessons on real-time global volume illumination.
 
 Each lesson is a notebook (``lessons/notebooks/NN_*.py``, percent cells that
 run as a script and open in Jupyter through jupytext), starter files for its

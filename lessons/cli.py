@@ -53,7 +53,7 @@ def cmd_check(args) -> int:
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``lesson`` subcommand (``list``, ``start``, ``check``)."""
     p = subparsers.add_parser(
-        "lesson", help="the course: ten lessons to open, work and check",
+        "lesson", help="the course: eleven lessons to open, work and check",
         description="Ten lessons on real-time global volume illumination, each a notebook "
                     "with starter files and a checker that runs your functions against the "
                     "reference (and, where they fit, inside the real renderer).")
@@ -62,11 +62,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     ls = sub.add_parser("list", help="the lessons and what each checks")
     ls.set_defaults(func=cmd_list)
     st = sub.add_parser("start", help="copy a lesson's starter files and notebook into DIR")
-    st.add_argument("number", help="lesson number, 1 to 10")
+    st.add_argument("number", help="lesson number, 1 to 11")
     st.add_argument("directory", help="folder for your work (made if missing)")
     st.set_defaults(func=cmd_start)
     ck = sub.add_parser("check", help="run a lesson's checks on the functions in DIR")
-    ck.add_argument("number", help="lesson number, 1 to 10")
+    ck.add_argument("number", help="lesson number, 1 to 11")
     ck.add_argument("directory", help="the folder `start` made")
     ck.set_defaults(func=cmd_check)
     return p

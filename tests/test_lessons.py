@@ -22,7 +22,7 @@ from tests.lesson_solutions import solutions_dir
 from volgi_cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
-BUILT = tuple(range(1, 11))
+BUILT = tuple(range(1, 12))
 
 
 @pytest.fixture(autouse=True)
@@ -31,8 +31,8 @@ def _pictures_elsewhere(tmp_path, monkeypatch):
     monkeypatch.setenv("VOLGI_LESSON_OUT", str(tmp_path / "pictures"))
 
 
-def test_the_course_has_ten_lessons_with_their_files():
-    assert sorted(LESSONS) == list(range(1, 11))
+def test_the_course_has_eleven_lessons_with_their_files():
+    assert sorted(LESSONS) == list(range(1, 12))
     for n in BUILT:
         les = LESSONS[n]
         assert notebook_path(n).is_file(), les.notebook
@@ -165,9 +165,9 @@ def test_the_lesson_namespace_holds_checks_not_answers(n):
 
 
 def test_lesson_numbers_are_checked():
-    with pytest.raises(ValueError, match="1 to 10"):
-        lesson(11)
-    with pytest.raises(ValueError, match="1 to 10"):
+    with pytest.raises(ValueError, match="1 to 11"):
+        lesson(12)
+    with pytest.raises(ValueError, match="1 to 11"):
         lesson("one")
 
 
@@ -232,8 +232,8 @@ def test_check_reports_a_file_that_does_not_load(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["lesson", "check", "12", "."], "expected a number from 1 to 10"),
-    (["lesson", "start", "x", "."], "expected a number from 1 to 10"),
+    (["lesson", "check", "12", "."], "expected a number from 1 to 11"),
+    (["lesson", "start", "x", "."], "expected a number from 1 to 11"),
     (["lesson", "check", "1", "/no/such/folder"], "no such folder"),
 ])
 def test_user_errors_are_one_line(argv, message, capsys):
