@@ -110,7 +110,8 @@ LESSONS: dict[int, LessonInfo] = {les.number: les for les in (
     LessonInfo(11, "multiple_scattering", "Multiple scattering in 3-D: the diffusion source",
                "lessons.lesson11_multiple_scattering", ("source.py",),
                "the once-scattered sun light per stratum against the slab's closed form for any "
-               "thickness; it integrates to albedo (1 - T); your source renders 'diffusion'"),
+               "thickness; it integrates to albedo (1 - T); delta tracking's first collisions; "
+               "your source renders 'diffusion'"),
 )}
 
 

@@ -7,7 +7,9 @@ stratum ``[z0, z1]`` scatters, which decays as ``exp(-sigma z)`` (and equals
 ``albedo sigma exp(-sigma z)`` as the stratum thins); energy: along any row of
 strata the scattered light ``sum q c`` is ``albedo (1 - T)`` of the whole row,
 the light the beam loses times the albedo, for strata of any thickness;
-inside the renderer, the reference's ``diffusion`` render of the lopsided scene.
+Monte Carlo: where delta tracking (the path tracer's free-flight sampler,
+with a majorant) puts photons' first collisions along such a row, a z-test
+per stratum; inside the renderer, the reference's ``diffusion`` render of the lopsided scene.
 """
 from __future__ import annotations
 
@@ -20,7 +22,8 @@ from .plumbing import student_stages
 from .scenes import lopsided
 from .views import compare_images
 
-__all__ = ["CHECKS", "check_slab", "check_energy", "check_render", "slab_strata"]
+__all__ = ["CHECKS", "check_slab", "check_energy", "check_monte_carlo", "check_render",
+           "slab_strata", "first_collisions"]
 
 #: float64 rounding of a few exponentials; 1 - exp(-x) loses ~eps/x, x >= 1e-6 here
 RTOL = 1e-8
@@ -119,6 +122,55 @@ def check_energy(stratum_source) -> Passed:
                   f"strata, largest relative error {worst:.2g}", worst)
 
 
+def first_collisions(sigma: np.ndarray, chord: float, photons: int, seed: int = 11):
+    """Counts of first collisions per stratum of a row (extinction ``sigma``
+    ``(n,)``), by delta tracking against the majorant ``max(sigma)``."""
+    rng = np.random.default_rng(seed)
+    majorant = float(sigma.max())
+    t = np.zeros(photons)
+    where = np.full(photons, -1)
+    alive = np.ones(photons, bool)
+    while alive.any():
+        t[alive] -= np.log1p(-rng.random(int(alive.sum()))) / majorant
+        k = np.minimum((t / chord).astype(np.int64), sigma.size)
+        out = alive & (k >= sigma.size)
+        alive &= ~out
+        real = alive & (rng.random(photons) * majorant < sigma[np.minimum(k, sigma.size - 1)])
+        where[real] = k[real]
+        alive &= ~real
+    return np.bincount(where[where >= 0], minlength=sigma.size)
+
+
+def check_monte_carlo(stratum_source, photons: int = 200_000) -> Passed:
+    """Your ``q c / albedo`` is the probability that a photon's first collision
+    falls in the stratum: against delta tracking's counts, ``|z| < 5`` per stratum."""
+    rng = np.random.default_rng(5)
+    sigma = rng.uniform(0.2, 3.0, 10)
+    chord = 0.3
+    sig = np.repeat(sigma[:, None], 3, axis=1)
+    alb = np.full_like(sig, 0.6)
+    tau = np.concatenate([np.zeros((1, 3)), np.cumsum(sig * chord, axis=0)[:-1]])
+    case = f"a row of 10 strata of chord {chord:g}, sigma_t random in [0.2, 3], {photons} photons"
+    got = np.asarray(_run("monte_carlo", stratum_source, sig, alb, tau, chord, case), np.float64)
+    if got.shape != sig.shape:
+        raise CheckFailed("monte_carlo", case, detail=f"source has shape {got.shape}, expected "
+                          f"{sig.shape}")
+    p = got[:, 0] * chord / 0.6
+    counts = first_collisions(sigma, chord, photons)
+    with np.errstate(all="ignore"):
+        z = (counts - photons * p) / np.sqrt(np.maximum(photons * p * (1 - p), 1.0))
+    bad = ~np.isfinite(z) | (np.abs(z) >= 5)
+    if bad.any():
+        i = int(np.argmax(np.where(np.isfinite(z), np.abs(z), np.inf)))
+        raise CheckFailed("monte_carlo", case, output=f"stratum {i}",
+                          got=f"{photons * p[i]:.1f} first collisions expected from yours",
+                          expected=f"{counts[i]} counted by delta tracking", error=f"z = {z[i]:.1f}",
+                          hint="q c / albedo is the chance that the first collision falls in the "
+                          "stratum: T_front (1 - exp(-sigma_t c))")
+    return Passed("monte_carlo", f"delta tracking's first collisions agree with your source in "
+                  f"every stratum, largest |z| {np.abs(z).max():.2f} of 5", float(np.abs(z).max()))
+
+
 def check_render(stratum_source, n: int = 12) -> Passed:
     """Your source in the ``diffusion`` renderer (the lopsided scene) against the
     reference's render: same arithmetic, then a CG solve to ``1e-6``; allowed
@@ -137,5 +189,6 @@ def check_render(stratum_source, n: int = 12) -> Passed:
 CHECKS = (
     (check_slab, ("stratum_source",)),
     (check_energy, ("stratum_source",)),
+    (check_monte_carlo, ("stratum_source",)),
     (check_render, ("stratum_source",)),
 )

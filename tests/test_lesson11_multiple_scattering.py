@@ -31,6 +31,7 @@ def test_correct_forms_pass():
     for fn in (_difference_of_transmittances, _one_minus_exp_looped):
         L.check_slab(fn)
         L.check_energy(fn)
+        L.check_monte_carlo(fn)
     L.check_render(_difference_of_transmittances)
 
 
@@ -82,6 +83,38 @@ def test_wrong_sources_break_the_energy_balance(label):
         L.check_energy({w[0]: w[1] for w in WRONG}[label])
 
 
+@pytest.mark.parametrize("label", ["midpoint source", "no shadow", "not per unit volume"])
+def test_wrong_sources_fail_against_delta_tracking(label):
+    """Delta tracking's first collisions, independent of the closed form."""
+    with pytest.raises(CheckFailed, match="first collision falls in the stratum"):
+        L.check_monte_carlo({w[0]: w[1] for w in WRONG}[label])
+
+
+def test_delta_tracking_counts_follow_the_closed_form():
+    """The Monte Carlo reference itself: a homogeneous row's first collisions
+    against exp(-sigma z0) - exp(-sigma z1) (binomial, |z| < 5)."""
+    sigma, chord, photons = np.full(6, 1.5), 0.4, 100_000
+    counts = L.first_collisions(sigma, chord, photons)
+    z0 = chord * np.arange(6)
+    p = np.exp(-1.5 * z0) - np.exp(-1.5 * (z0 + chord))
+    assert np.all(np.abs(counts - photons * p) < 5 * np.sqrt(photons * p * (1 - p)))
+
+
 def test_midpoint_source_fails_the_render_too():
     with pytest.raises(CheckFailed, match="render"):
         L.check_render(_midpoint)
+
+
+@pytest.mark.parametrize("source", [
+    "from cpu_reference.diffusion import stratum_source\n",
+    "import cpu_reference.diffusion as D\n\ndef stratum_source(s, a, t, c):\n"
+    "    return D.stratum_source(s, a, t, c)\n",
+    "from tests.lesson_solutions.lesson11.source import stratum_source\n",
+], ids=["reference re-exported", "reference wrapped", "worked answer"])
+def test_a_source_that_is_not_the_students_is_refused(tmp_path, source):
+    from lessons.course import run_checks, start
+    start(11, tmp_path / "l11")
+    (tmp_path / "l11" / "source.py").write_text(source)
+    outcomes = run_checks(11, tmp_path / "l11")
+    assert all(isinstance(o, CheckFailed) and o.case == "not your own code" for o in outcomes), \
+        [str(o) for o in outcomes]

@@ -139,7 +139,8 @@ wb.figure("benchmark.png", benchmark.figure(timings, what))
 # ## 5. Check
 #
 # Your source on the slab (closed form, any thickness, no medium), its energy
-# along rows of random extinction, and inside `diffusion`.
+# along rows of random extinction, against delta tracking's first collisions
+# (the path tracer's free-flight sampler), and inside `diffusion`.
 
 # %%
 outcomes = wb.check()
