@@ -49,6 +49,9 @@ NOT_MIRRORED = {
     "diffusion.py:diffusion_operator": "Warp's is gpu_warp/diffusion_cg.py:"
                                        "diffusion_operator_kernel (matrix-free: the diagonal "
                                        "and face conductances its CG applies)",
+    "diffusion.py:stratum_source": "the student's stage of lesson 11, a function of its own "
+                                   "so a student's can replace it; Warp computes the same "
+                                   "product inline in sun_source_kernel",
     "diffusion.py:boundary_outflow": "an energy diagnostic the tests read off the reference",
     "diffusion.py:store_channel_kernel": "one channel's float64 CG solution into the vec3 "
                                          "fluence, clamped at 0 (the reference's np.maximum)",
