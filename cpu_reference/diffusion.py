@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from volgi.camera import camera_rays, ray_box
+from volgi.camera import camera_rays, march_steps, ray_box
 from volgi.diffusion_grid import DiffusionGrid, chord_along, limiter, medium_grid, sub_samples
 from volgi.features import Features
 from volgi.medium import GridMedium
@@ -87,13 +87,13 @@ def coarse_medium(grid: DiffusionGrid, medium: GridMedium):
 def shadow_optical_depth(medium: GridMedium, x: np.ndarray, to_light: np.ndarray,
                          step: float) -> np.ndarray:
     """Achromatic optical depth from points ``x`` ``(M, 3)`` to the box along
-    ``to_light``: a midpoint march of ``ceil(length / step)`` equal steps (the
+    ``to_light``: a midpoint march of :func:`volgi.camera.march_steps` equal steps (the
     ray march's shadow march)."""
     d = np.broadcast_to(to_light, x.shape)
     t0, t1 = ray_box(x, d, medium.box_min, medium.box_max)
     hit = t1 > t0
     length = np.where(hit, t1 - t0, 0.0)
-    n = np.maximum(np.ceil(length / step), 1).astype(np.int64)
+    n = march_steps(length, step)
     ds = length / n
     tau = np.zeros(x.shape[0])
     for i in range(int(n.max()) if x.shape[0] else 0):
@@ -331,7 +331,7 @@ def eye_march(scene: Scene, medium: GridMedium, grid: DiffusionGrid, phi: np.nda
     hit = t1 > t0
     step = float(min(medium.voxel_size)) if step is None else step
     length = np.where(hit, t1 - t0, 0.0)
-    n = np.maximum(np.ceil(length / step), 1).astype(np.int64)
+    n = march_steps(length, step)
     ds = length / n
     ext = np.asarray(medium.extinction, np.float64)
     E = np.asarray(scene.light.irradiance, np.float64)

@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from volgi.camera import camera_rays
+from volgi.camera import camera_rays, march_steps
 from volgi.errors import MethodError
 from volgi.features import method_features
 from volgi.medium import GridMedium
@@ -215,7 +215,7 @@ def eye_pass(scene: Scene, medium: GridMedium, grids: PhotonGrids, settings: Pho
     t0, t1 = _ray_box(o, d, lo, hi)
     hit = t1 > t0
     ds_max = float(min(medium.voxel_size)) / STEPS_PER_VOXEL
-    n = np.where(hit, np.maximum(np.ceil((t1 - t0) / ds_max), 1), 0).astype(np.int64)
+    n = np.where(hit, march_steps(t1 - t0, ds_max), 0)
     ds = np.where(hit, (t1 - t0) / np.maximum(n, 1), 0.0)
     ext = np.asarray(medium.extinction, np.float64)
     shape = grids.M.shape

@@ -35,7 +35,7 @@ from .diffusion_cg import diffusion_operator_kernel, pcg
 from .light_models import mean_cosine
 from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t, upload_medium
 from .raymarch import exp3, one_minus_exp3, shadow_optical_depth
-from .rays import CameraParams, camera_params, camera_ray, ray_box
+from .rays import CameraParams, camera_params, camera_ray, march_steps, ray_box
 from .sampling import trilinear
 from .slicer import render_half_angle
 
@@ -213,7 +213,7 @@ def eye_march_kernel(m: MediumGrid, cam: CameraParams, lo: wp.vec3, inv_h: wp.ve
     L = wp.vec3(0.0, 0.0, 0.0)
     T = wp.vec3(1.0, 1.0, 1.0)
     if t1 > t0:
-        n = wp.max(int(wp.ceil((t1 - t0) / step)), 1)
+        n = march_steps(t1 - t0, step)
         ds = (t1 - t0) / float(n)
         for s in range(n):
             x = o + (t0 + (float(s) + 0.5) * ds) * d

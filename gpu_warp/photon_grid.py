@@ -53,7 +53,7 @@ from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t, upload_medium
 from .pathtrace import check_majorant_depth
 from .pathtrace_kernel import roulette, scatter_direction
 from .phase import INV_4PI, PhaseParams, phase_params
-from .rays import CameraParams, camera_params, camera_ray, ray_box
+from .rays import CameraParams, camera_params, camera_ray, march_steps, ray_box
 from .raymarch import one_minus_exp
 from .sampling import axis_frac, axis_lo, trilinear
 from .slicer import render_half_angle
@@ -210,7 +210,7 @@ def eye_pass(m: MediumGrid, cam: CameraParams, cg: CoarseGrid, C: wp.array3d(dty
     t0, t1 = ray_box(o, d, m.box_min, m.box_max)
     L = wp.vec3(0.0, 0.0, 0.0)
     if t1 > t0:
-        n = wp.max(int(wp.ceil((t1 - t0) / step)), 1)
+        n = march_steps(t1 - t0, step)
         ds = (t1 - t0) / float(n)
         T = wp.vec3(1.0, 1.0, 1.0)
         for k in range(n):

@@ -52,7 +52,7 @@ from volgi.scene import Scene
 from .device import init_warp, warp_device
 from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t, upload_medium
 from .phase import INV_4PI, PhaseParams, phase_eval_directions, phase_params
-from .rays import CameraParams, camera_params, camera_ray, ray_box
+from .rays import CameraParams, camera_params, camera_ray, march_steps, ray_box
 
 wp = init_warp()
 
@@ -79,11 +79,11 @@ def exp3(x: wp.vec3):
 def shadow_optical_depth(m: MediumGrid, x: wp.vec3, to_light: wp.vec3, step: float,
                          offset: float):
     """Achromatic optical depth from ``x`` to the box along ``to_light`` by a
-    midpoint march with ``n = ceil(length / step)`` steps shifted by ``offset``."""
+    midpoint march with ``n = march_steps(length, step)`` steps shifted by ``offset``."""
     t0, t1 = ray_box(x, to_light, m.box_min, m.box_max)
     tau = float(0.0)
     if t1 > t0:
-        n = wp.max(int(wp.ceil((t1 - t0) / step)), 1)
+        n = march_steps(t1 - t0, step)
         ds = (t1 - t0) / float(n)
         for i in range(n):
             tau += sample_sigma_t(m, x + (t0 + (float(i) + offset) * ds) * to_light)
@@ -121,7 +121,7 @@ def make_raymarch_kernel(scatter: bool, anisotropic: bool, albedo_grid: bool,
         T = wp.vec3(1.0, 1.0, 1.0)   # eye transmittance per channel
         if t1 > t0:
             state = wp.rand_init(seed, row * cam.width + col)
-            n = wp.max(int(wp.ceil((t1 - t0) / step)), 1)
+            n = march_steps(t1 - t0, step)
             ds = (t1 - t0) / float(n)
             p = INV_4PI
             if wp.static(anisotropic):

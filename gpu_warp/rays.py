@@ -16,11 +16,13 @@ from __future__ import annotations
 from typing import Any
 
 from volgi.camera import camera_frame
+from volgi.constants import STEP_SLACK
 from volgi.scene import CameraSpec
 
 from .device import init_warp
 
 wp = init_warp()
+_SLACK = wp.constant(STEP_SLACK)
 
 
 @wp.struct
@@ -87,6 +89,12 @@ def _inverse(d: Any):
     if d == type(d)(0.0):
         d = type(d)(1.0e-30)
     return type(d)(1.0) / d
+
+
+@wp.func
+def march_steps(length: float, step: float):
+    """Midpoint steps over a chord (:func:`volgi.camera.march_steps`)."""
+    return wp.max(int(wp.ceil(length / step - _SLACK)), 1)
 
 
 @wp.func

@@ -204,3 +204,60 @@ def test_emission_absorption_reads_the_albedo_map(backend, irradiance, ambient):
     expect = 0.2 * (irradiance / (4 * math.pi) + ambient) * (1 - math.exp(-2.0))
     img = render(sc, "emission_absorption", backend).image
     np.testing.assert_allclose(img, expect, rtol=1e-4)
+
+
+def _dense_sphere_source(backend):
+    """The diffusion source ``q0`` (3, nz, ny, nx) of the 4x5x4 sphere below."""
+    import cpu_reference.diffusion as cd
+    import gpu_warp.diffusion as gd
+    from gpu_warp.medium_grid import upload_medium
+    from volgi.diffusion_grid import medium_grid
+    sc = scene_from_dict({"volume": {"source": "sphere", "resolution": [4, 5, 4]},
+                          "medium": {"density_scale": 1000.0, "albedo": 1.0},
+                          "light": {"direction": [0.0, -1.0, 0.0], "irradiance": 1.0},
+                          "camera": {"width": 4, "height": 4}}, "regression.toml")
+    medium = prepare_medium(sc)
+    grid = medium_grid(medium, sc.render.diffusion_grid)
+    step = float(min(medium.voxel_size))
+    if backend == "numpy":
+        return cd.sun_source(grid, medium, sc, step)
+    q = gd.sun_source(grid, medium, upload_medium(medium, "cpu"), sc, step, "cpu")
+    return np.moveaxis(q.numpy(), -1, 0)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "warp-cpu"])
+def test_diffusion_source_under_an_empty_voxel(backend):
+    """Found by the NumPy-Warp property (density 1000, albedo 1, a 4x5x4
+    sphere lit from above): the ring of cells second from the top has an
+    empty voxel above it, so its stratum (chord 0.4 along the light, sigma_t
+    1000) is unshaded and keeps all the light: q0 = albedo (1 - e^-400) / 0.4
+    = 2.5 (closed form). Warp gave 1.6e-6: its float32 shadow chord was
+    1.0000001 steps long, so it took two steps and sampled the dense voxel
+    below; the step count now forgives STEP_SLACK (volgi.camera.march_steps)."""
+    q = _dense_sphere_source(backend)[0, :, 3, :]          # (z, x) at the second row from the top
+    ring = np.array([[0, 1, 1, 0], [1, 0, 0, 1], [1, 0, 0, 1], [0, 1, 1, 0]], bool)
+    np.testing.assert_allclose(q[ring], 2.5, rtol=1e-6)
+
+
+def test_march_steps_forgives_a_rounded_whole_chord():
+    """A chord of exactly k steps takes k steps whether its length was
+    rounded up in float32 or not; one a STEP_SLACK longer takes k + 1."""
+    import warp as wp
+    from gpu_warp.rays import march_steps as wp_steps
+    from volgi.camera import march_steps
+    from volgi.constants import STEP_SLACK
+
+    @wp.kernel
+    def steps(length: wp.array(dtype=float), step: float, out: wp.array(dtype=int)):
+        i = wp.tid()
+        out[i] = wp_steps(length[i], step)
+
+    step = 0.4
+    lengths = np.float32([0.4, np.nextafter(np.float32(0.4), np.float32(1)), 1.2, 0.0,
+                          0.4 * (1 + 2 * STEP_SLACK)])
+    out = wp.zeros(len(lengths), dtype=int, device="cpu")
+    wp.launch(steps, dim=len(lengths), inputs=[wp.array(lengths, dtype=float, device="cpu"),
+                                               step], outputs=[out], device="cpu")
+    expect = [1, 1, 3, 1, 2]
+    assert list(out.numpy()) == expect
+    assert list(march_steps(lengths.astype(np.float64), step)) == expect

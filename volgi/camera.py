@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .constants import STEP_SLACK
 from .scene import CameraSpec
 
 
@@ -63,6 +64,13 @@ def camera_rays(cam: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
         dirs = f.forward + offs
         dirs /= np.linalg.norm(dirs, axis=-1, keepdims=True)
     return origins, dirs
+
+
+def march_steps(length, step):
+    """Midpoint steps over chords ``length`` (array): ``ceil(length / step -
+    STEP_SLACK)``, at least 1 (``gpu_warp.raymarch.march_steps`` is the twin)."""
+    n = np.ceil(np.asarray(length, np.float64) / step - STEP_SLACK)
+    return np.maximum(n, 1).astype(np.int64)
 
 
 def ray_box(origins: np.ndarray, dirs: np.ndarray, box_min, box_max):
