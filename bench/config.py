@@ -45,6 +45,7 @@ class BenchConfig:
     features_backends: Optional[tuple] = None
     backend_sweep: dict = field(default_factory=dict)
     threads: Optional[int] = None
+    twins: bool = True
     async_scoring: bool = True
     #: :data:`bench.scoring.METRICS_ENGINES`; worker threads scoring GPU rows
     #: (NumPy engine only: ``torch-cuda`` scores on the main thread).

@@ -13,14 +13,18 @@
 #   4. carry [.gpu/part01, .gpu/unpack.sh, .commit] : STEPS="tests slicer torch" bash bench/gpu_session.sh
 #   5. carry [.commit]                     : STEPS="pathtrace rival" bash bench/gpu_session.sh
 #   6. carry [.commit]                     : STEPS="orbit" bash bench/gpu_session.sh
+# A short session (11 minutes of device time): 1, then carry [.gpu/part01, .gpu/unpack.sh,
+# .commit, .whl] : mkdir -p /tmp/gpu/whl && cp .whl/* /tmp/gpu/whl/ && STEPS="tests majorant" bash bench/gpu_session.sh
 # Steps: tests (the whole CUDA-parametrised suite), slicer (kernel versions 1-3, every
 # light-buffer method), torch (eager and CUDA-graph baseline), pathtrace (against
 # Mitsuba cuda_ad_rgb, lookups counted in the kernel), rival (fast models against
 # pathtrace+OIDN on CUDA), orbit (60-frame camera orbit, still and moving light:
-# per-frame time, error and flicker). `bench/gpu_full.sh` is the `volgi bench --full` call.
+# per-frame time, error and flicker), majorant (each majorant mode's lookups per sample
+# and seconds on cloud 256^3, full depth and depth 1: why the grid with 9x fewer lookups
+# ran 4x slower than the global majorant). `bench/gpu_full.sh` is the `volgi bench --full` call.
 set -u
 OUT=${OUT:-/tmp/out}
-STEPS=${STEPS:-"tests slicer torch pathtrace rival orbit"}
+STEPS=${STEPS:-"tests slicer torch pathtrace rival orbit majorant"}
 mkdir -p "$OUT"
 if [ ! -d /tmp/gpu/site/warp ]; then source .gpu/unpack.sh || exit 1; fi
 if [ ! -d /tmp/site/colour ]; then
@@ -43,6 +47,15 @@ if step tests; then
   echo "== conformance on cuda:0 (every test parametrised on cuda:0)"
   timeout ${T_TESTS:-240} python3 -m pytest -q -p no:cacheprovider -n ${T_WORKERS:-8} -k "cuda" tests \
       2>&1 | tail -25 | tee "$OUT/pytest_cuda.txt"
+fi
+if step majorant; then
+  echo "== majorant modes: lookups and seconds (cloud 256^3, 512x512, 256 spp)"
+  for depth in full 1; do
+    md=""; [ "$depth" = 1 ] && md="--max-depth 1"
+    timeout ${T_MAJ:-150} python3 -m bench.majorant_lookups --backend warp-cuda --scenes cloud \
+        --volume 256 --size 512 --spp 256 --time $md --out "$OUT/majorant_$depth" \
+        2>&1 | tee "$OUT/majorant_$depth.txt" | tail -8
+  done
 fi
 if step slicer; then
   echo "== slicer bench (versions 1, 2, 3)"

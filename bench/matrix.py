@@ -80,11 +80,14 @@ def applies(key: str, method: str, backend: str) -> bool:
     return True
 
 
-def runs_on(method: str, backend: str) -> bool:
+def runs_on(method: str, backend: str, twins: bool = True) -> bool:
     """Whether the registry puts ``method`` on ``backend`` (a name it does not
-    know stays in the matrix, to be skipped with its reason)."""
+    know stays in the matrix, to be skipped with its reason); ``twins``: also
+    where that entry is a reference twin."""
     info = vm.METHODS.get(method)
-    return info is None or backend not in vm.BACKENDS or backend in info.backends
+    if info is None or backend not in vm.BACKENDS:
+        return True
+    return backend in info.backends and (twins or vm.BACKENDS[backend].family not in info.twins)
 
 
 def role_of(method: str) -> str:
@@ -107,7 +110,7 @@ def build_runs(cases: list[SceneCase], cfg: BenchConfig) -> list[Run]:
             # the reference's path depth, so that depth truncation is no part of the error
             depth = {"max_depth": int(cfg.ref_max_depth)} \
                 if role == "rival" and cfg.ref_max_depth else {}
-            for backend in (b for b in cfg.backends if runs_on(method, b)):
+            for backend in (b for b in cfg.backends if runs_on(method, b, cfg.twins)):
                 sweep = {**cfg.sweep, **cfg.backend_sweep.get(backend, {})}
                 points = [coerce_settings(p, case.scene) for p in sweep_points(sweep, cfg.sweep_mode)]
                 first = None

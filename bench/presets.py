@@ -104,6 +104,9 @@ class Preset:
         slow backend can run fewer settings).
     threads : int or None
         ``torch.set_num_threads`` for the run (None: Torch's default).
+    twins : bool
+        Also time the reference twins (:attr:`volgi.registry.MethodInfo.twins`);
+        naming ``--backends`` turns this on.
     """
 
     name: str
@@ -126,6 +129,7 @@ class Preset:
     features_backends: Optional[tuple] = None
     backend_sweep: dict = field(default_factory=dict)
     threads: Optional[int] = None
+    twins: bool = True
 
 
 # The quick preset fits in two minutes of this 2-core Xeon's CPU time (the
@@ -140,7 +144,10 @@ class Preset:
 #   noise floor and still falls as 1/sqrt(spp);
 # - Torch, which runs the CPU reference's code and gives NumPy's errors to
 #   three digits or more, is timed at one slice count (64) and has no
-#   full-pipeline twin (NumPy and warp-cpu show what planning saves).
+#   full-pipeline twin (NumPy and warp-cpu show what planning saves);
+# - the 3-D methods' reference twins are left out: on NumPy and Torch a
+#   diffusion frame takes 5-10 s (a frame of a new light, which is what the
+#   bench times), 36 of them were four minutes.
 QUICK = Preset(
     name="quick",
     max_scenes=3,
@@ -149,6 +156,7 @@ QUICK = Preset(
     sweep={"slices": (32, 64, 128), "spp": RIVAL_SPP},
     backend_sweep={"torch": {"slices": (64,)}},
     features_backends=("numpy", "warp-cpu"),
+    twins=False,
     threads=1,  # steady Torch timings on a shared 2-core machine (--threads overrides)
     fixed={"light_buffer": 64, "taps": 4},
     repeat=2,

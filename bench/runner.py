@@ -41,7 +41,7 @@ import numpy as np
 
 from volgi import render as vm
 from volgi.features import full_features
-from volgi.registry import BACKENDS
+from volgi.registry import BACKENDS, forget_light_state
 
 from . import contact, plots
 from .cases import downsample_medium, load_scenes, prepare_medium, reference_render
@@ -278,8 +278,12 @@ class Bench:
         frames = {s: scene.with_render(seed=s) for s in (seed, other)}
         kw = {"features": full_features()} if run.role == "full_features" else {}
         infos: list[dict] = []
+        # a method that keeps its light between frames is timed on frames of a new light
+        kept = vm.METHODS[run.method].light_state if run.method in vm.METHODS else False
 
-        def call(s=seed):
+        def call(s=seed, fresh=kept):
+            if fresh:
+                forget_light_state()
             return vm.render(frames[s], run.method, run.backend, medium=case.medium, **kw)
 
         def own_seconds(result):
@@ -300,6 +304,8 @@ class Bench:
                  "seed": seed, **_own_medians(infos),
                  **stability_fields(warm, image, (seed, other),
                                     method_note(run.method, scene.render))}
+        if kept:   # ... and once reusing it: a camera move under the same light
+            extra["time_reuse"] = time_render(lambda: call(fresh=False), 0, run.backend).times[0]
         return image, timing_fields(t.first_s, t.times, t.own), extra
 
     def _run_peer(self, case: SceneCase, run: Run):

@@ -28,6 +28,7 @@ from volgi.features import method_features
 from volgi.medium import GridMedium
 from volgi.photon_grid import GridCache, PhotonGrids, PhotonSettings, cache_key, check_light, \
     grid_shape, light_key, light_source, lobe_mean_cosine, mass_grid
+from volgi.registry import register_light_cache
 from volgi.results import RenderResult
 from volgi.scene import Scene
 
@@ -37,6 +38,7 @@ from .slicer import render_half_angle
 
 #: the CPU reference's grids (NumPy), apart from the Warp twin's
 CACHE = GridCache()
+register_light_cache(CACHE.clear)
 STEPS_PER_VOXEL = 2.0
 RR_DEPTH = 3
 

@@ -27,6 +27,7 @@ import numpy as np
 from volgi.diffusion_grid import FLUX_LIMITERS, DiffusionGrid, chord_along, medium_grid, sub_samples
 from volgi.features import Features
 from volgi.medium import GridMedium
+from volgi.registry import register_light_cache
 from volgi.results import RenderResult
 from volgi.scene import Scene
 
@@ -422,3 +423,6 @@ def render_diffusion(scene: Scene, medium: GridMedium, device: str, features: Fe
 def clear_cache() -> None:
     """Forget every cached solve (a bench timing the solve itself)."""
     _SOLVES.clear()
+
+
+register_light_cache(clear_cache)

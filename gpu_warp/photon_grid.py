@@ -44,6 +44,7 @@ from volgi.features import Features, method_features
 from volgi.medium import GridMedium
 from volgi.photon_grid import GridCache, PhotonGrids, PhotonSettings, cache_key, check_light, \
     grid_shape, light_key, light_source, lobe_mean_cosine, mass_grid, medium_digest
+from volgi.registry import register_light_cache
 from volgi.results import RenderResult
 from volgi.scene import Scene
 
@@ -62,6 +63,7 @@ wp = init_warp()
 
 #: the grids, cached per medium and settings and keyed on the light
 CACHE = GridCache()
+register_light_cache(CACHE.clear)
 #: eye march steps per fine voxel
 STEPS_PER_VOXEL = 2.0
 

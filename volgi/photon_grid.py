@@ -244,6 +244,10 @@ class GridCache:
         self.refreshes += 1
         return e.grids, "refreshed"
 
+    def clear(self) -> None:
+        """Forget every grid (the counts stay)."""
+        self.entries.clear()
+
     def _store(self, key, entry):
         if key not in self.entries and len(self.entries) >= self.capacity:
             self.entries.pop(next(iter(self.entries)))

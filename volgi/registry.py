@@ -87,6 +87,22 @@ def family_runner(family: str) -> FamilyRunner:
                           f"and gpu_warp, or measure, which imports both)") from None
 
 
+_LIGHT_CACHES: list[Callable[[], None]] = []
+
+
+def register_light_cache(clear: Callable[[], None]) -> None:
+    """Called by a stage module that keeps light transport between frames
+    (a method with :attr:`MethodInfo.light_state`): ``clear()`` forgets it."""
+    if clear not in _LIGHT_CACHES:
+        _LIGHT_CACHES.append(clear)
+
+
+def forget_light_state() -> None:
+    """Forget every kept light transport: the next frame solves its light anew."""
+    for clear in _LIGHT_CACHES:
+        clear()
+
+
 def backends_of(family: str) -> tuple[str, ...]:
     return tuple(n for n, b in BACKENDS.items() if b.family == family)
 
@@ -246,6 +262,14 @@ class MethodInfo:
         deterministic for a seed, but its backends agree in distribution, not
         to float rounding, so the slicers' exact cross-backend properties
         leave it to its own tests.
+    light_state : bool
+        It keeps its light transport between frames of one light and medium
+        (a camera move reuses it; :func:`register_light_cache`). A timing of
+        it says which frame it is: a new light, or a reuse.
+    twins : tuple of str
+        Families whose entry is a reference twin, kept to check the fast entry
+        stage by stage (tests/test_mirror.py) rather than to race it; a quick
+        bench leaves them out.
     """
 
     name: str
@@ -259,6 +283,8 @@ class MethodInfo:
     sweep: tuple[str, ...] = ()
     light: Optional[LightModelInfo] = None
     stochastic: bool = False
+    light_state: bool = False
+    twins: tuple[str, ...] = ()
 
     @property
     def backends(self) -> tuple[str, ...]:
@@ -317,14 +343,15 @@ METHODS: dict[str, MethodInfo] = {m.name: m for m in (
                "scattering", "slicer", lit=True, light_pass=True, indirect=True,
                reference="pathtrace", entry={"cpu": "diffusion", "warp": "diffusion"},
                sweep=_SLICER_KEYS + ("light_buffer", "diffusion_grid", "flux_limiter"),
-               light=KNISS),
+               light=KNISS, light_state=True, twins=("cpu",)),
     # shadowed's slicer (Kniss's light buffer) plus its own photon pass and eye
     # march, as shadow_volume is a slicer of its own with Kniss's light
     MethodInfo("photon_grid", "shadows + multiple scattering from photons traced in 3-D and "
                "gathered on a coarse grid (Elek et al. 2012)", "slicer", lit=True,
                light_pass=True, indirect=True, reference="pathtrace",
                entry={"cpu": "photon_grid", "warp": "photon_grid"},
-               sweep=_SLICER_KEYS + ("light_buffer",), light=KNISS, stochastic=True),
+               sweep=_SLICER_KEYS + ("light_buffer",), light=KNISS, stochastic=True,
+               light_state=True, twins=("cpu",)),
     MethodInfo("shadow_volume", "shadows from a light-attenuation volume swept first",
                "slicer", lit=True, light_pass=True, indirect=False,
                reference="raymarch_single", entry=_SHADOW_VOLUME,
