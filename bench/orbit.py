@@ -29,19 +29,22 @@ the method changes exactly as the light transport does), beside the
 reference's own noise on ``dR`` (``flicker_floor``).
 
 Before a method's orbit, one warm-up frame at 8x8 pixels under the reversed
-light loads its kernels without handing the orbit a cached grid of its light.
-Caches live as long as the process: the moving orbit's first frame (the still
-orbit's light) may find the still orbit's grid, and ``reused_at`` says so.
+light loads its kernels; the kept light state is then forgotten
+(:func:`volgi.registry.forget_light_state`), so the orbit starts from nothing.
+Caches live as long as the process otherwise: the moving orbit's first frame
+(the still orbit's light) may find the still orbit's grid, and ``reused_at``
+says so.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import Optional
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from volgi.registry import METHODS
+from volgi.registry import METHODS, forget_light_state
 from volgi.render import render, resolve_backend
 from volgi.scene_io import load_scene
 from volgi.scenes import builtin_scenes
@@ -139,16 +142,45 @@ def references(frames, backend: str, spp: int, medium, cache_dir=DEFAULT_CACHE_D
                             cache_dir=cache_dir) for i, sc in enumerate(frames)]
 
 
-def render_orbit(frames, method: str, backend: str, medium, spp: int) -> tuple[list, list, list]:
+def parse_options(items) -> dict:
+    """``["photon_grid:refresh=0.25", ...]`` -> ``{"photon_grid": {"refresh": 0.25}}``
+    (numbers as int or float, true/false as bool, else the string)."""
+    out: dict = {}
+    for item in items or ():
+        head, sep, value = item.partition("=")
+        method, colon, key = head.partition(":")
+        if not (sep and colon and method and key):
+            raise ValueError(f"--option: expected METHOD:KEY=VALUE, got {item!r}")
+        out.setdefault(method, {})[key] = _value(value)
+    return out
+
+
+def _value(text: str):
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def render_orbit(frames, method: str, backend: str, medium, spp: int,
+                 options: Optional[dict] = None) -> tuple[list, list, list]:
     """Every frame rendered in order: images, seconds (synchronised wall clock)
-    and infos. The rival takes ``spp`` and a fresh seed a frame."""
+    and infos. The rival takes ``spp`` and a fresh seed a frame; ``options``
+    go to every render of the method."""
     clock = WallClock(backend_sync(backend))
     per_frame = METHODS[method].full_transport
     warm = frame_scene(frames[0], 1, 0.0, 180.0).with_camera(width=8, height=8)
-    render(warm, method, backend, medium=medium, **(dict(spp=1, seed=99) if per_frame else {}))
+    extra = dict(options or {})
+    render(warm, method, backend, medium=medium,
+           **{**extra, **(dict(spp=1, seed=99) if per_frame else {})})
+    forget_light_state()    # a temporal scheme would blend the warm-up's light into frame 0
     images, seconds, infos = [], [], []
     for i, sc in enumerate(frames):
-        opts = dict(spp=spp, seed=i) if per_frame else {}
+        opts = {**extra, **(dict(spp=spp, seed=i) if per_frame else {})}
         res, s = clock(lambda: render(sc, method, backend, medium=medium, **opts))
         images.append(np.asarray(res.image))
         seconds.append(s)
@@ -201,6 +233,9 @@ class OrbitBench(Study):
         p.add_argument("--camera-step", type=float, default=6.0, help="degrees a frame")
         p.add_argument("--light-step", type=float, default=1.0,
                        help="degrees a frame of the moving orbit")
+        p.add_argument("--option", action="append", default=[], metavar="METHOD:KEY=VALUE",
+                       help="a render option of one method (repeatable), e.g. "
+                            "photon_grid:refresh=0.25 (Elek's temporal scheme)")
         p.add_argument("--small", action="store_true",
                        help=f"a quick check: {SMALL['frames']} frames of {SMALL['size']}^2, "
                             f"{SMALL['ref_spp']} spp references")
@@ -231,7 +266,12 @@ class OrbitBench(Study):
         if bad:
             raise ValueError(f"--scenes: no built-in scene {', '.join(bad)} "
                              f"(expected {', '.join(known)})")
-        return [Case(f"{s}/{o}/{m}", dict(scene=s, orbit=o, method=m))
+        opts = parse_options(args.option)
+        bad = [m for m in opts if m not in self._methods(args)]
+        if bad:
+            raise ValueError(f"--option: {', '.join(bad)} is not an orbit method")
+        return [Case(f"{s}/{o}/{m}" + "".join(f"+{k}={v}" for k, v in opts.get(m, {}).items()),
+                     dict(scene=s, orbit=o, method=m, options=opts.get(m, {})))
                 for s in scenes for o in ORBITS for m in self._methods(args)]
 
     def run(self, case, args):
@@ -248,10 +288,11 @@ class OrbitBench(Study):
         frames = orbit_scenes(scene, s["frames"], args.camera_step, light_step)
         refs = references(frames, backend, s["ref_spp"], medium)
         images, seconds, infos = render_orbit(frames, p["method"], backend, medium,
-                                              args.rival_spp)
+                                              args.rival_spp, p.get("options"))
         row = orbit_row(p["method"], images, seconds, infos, refs)
         floor = _finite(noise_rel_l2(r.image, r.std_error) for r in refs)
         row.update(scene=p["scene"], orbit=p["orbit"], size=s["size"], ref_spp=s["ref_spp"],
+                   options=p.get("options") or {},
                    camera_step=args.camera_step, light_step=light_step,
                    ref_noise_mean=float(np.mean(floor)) if floor else None)
         print(f"{case.key}: {row['total_s']:.2f} s, {1e3 * row['per_frame_s']:.1f} ms/frame, "

@@ -126,3 +126,35 @@ def test_bad_flags_are_one_line(capsys):
     assert "--scenes: no built-in scene nowhere" in capsys.readouterr().err
     assert bs.main(orbit.STUDY, ["--list", "--backend", "warp-cpu", "--methods", "pathtrace"]) == 2
     assert "--methods: pathtrace not among" in capsys.readouterr().err
+
+
+def test_options_parse_and_bad_ones_are_one_line(capsys):
+    assert orbit.parse_options(["photon_grid:refresh=0.25", "photon_grid:lobe=false",
+                                "photon_grid:photons=4096"]) == \
+        {"photon_grid": {"refresh": 0.25, "lobe": False, "photons": 4096}}
+    assert bs.main(orbit.STUDY, ["--list", "--backend", "warp-cpu", "--option", "refresh=1"]) == 2
+    assert "--option: expected METHOD:KEY=VALUE" in capsys.readouterr().err
+    assert bs.main(orbit.STUDY, ["--list", "--backend", "warp-cpu", "--option", "nope:a=1"]) == 2
+    assert "--option: nope is not an orbit method" in capsys.readouterr().err
+
+
+def test_the_photon_grid_refreshes_a_subset_under_the_moving_light(tmp_path, monkeypatch):
+    """photon_grid with refresh 1/2 (4 frames, a real render): the still orbit
+    builds its grid on frame 0 and reuses it on frames 1-3; the moving orbit
+    (the light differs every frame, so nothing can be ``cached``) builds on
+    frame 0 and re-traces one of its two photon subsets on each of frames 1-3
+    (``refreshed``: Elek's scheme). The warm-up's light is forgotten before
+    either, so neither frame 0 blends it in."""
+    monkeypatch.setattr(orbit, "DEFAULT_CACHE_DIR", tmp_path / "refs")
+    monkeypatch.setattr(orbit.references, "__defaults__", (tmp_path / "refs",))
+    out = tmp_path / "out"
+    argv = ["--out", str(out), "--backend", "warp-cpu", "--scenes", "sphere", "--frames", "4",
+            "--size", "12", "--ref-spp", "4", "--slices", "16", "--light-buffer", "16",
+            "--methods", "photon_grid", "--option", "photon_grid:refresh=0.5",
+            "--option", "photon_grid:photons=2048"]
+    assert bs.main(orbit.STUDY, argv) == 0
+    rows = {r["orbit"]: r for r in json.loads((out / "orbit.json").read_text())["rows"]}
+    assert rows["still"]["reused_at"] == [1, 2, 3]
+    assert rows["moving"]["reused_at"] == [1, 2, 3]
+    assert rows["moving"]["reused_keys"] == ["photon_pass"]
+    assert rows["moving"]["options"] == {"refresh": 0.5, "photons": 2048}
