@@ -236,7 +236,9 @@ def _how_to_read() -> list[str]:
     refs = "; ".join(f"`{r}` for {', '.join(ms)}" for r, ms in by_ref.items())
     return ["", "How to read this: times are the median of the timed repeats after one "
             "warm-up call (the warm-up, which includes compilation, is the *first call* "
-            "column); errors are on linear radiance (relative L2, RMSE, PSNR and SSIM with "
+            "column; a method that keeps its light between frames is timed on frames of a "
+            "new light, and *reuse* is one frame that reuses it, as a camera move under a "
+            "still light does); errors are on linear radiance (relative L2, RMSE, PSNR and SSIM with "
             "the reference's maximum as data range) and on the sRGB display images (mean "
             "and 95th-percentile CIEDE2000). Each mode is scored against its primary "
             f"reference ({refs}; the gap of a mode without light transport to its reference "
@@ -305,7 +307,8 @@ def _runs_table(srows: list[dict]) -> str:
     for r in sorted((r for r in srows if r.get("role") in SCORED_ROLES and r.get("status") == "ok"),
                     key=_run_order):
         body.append([r["method"], r["backend"], _settings(r),
-                     f"{_t(r.get('time_median'))} [{_t(r.get('time_min'))}, {_t(r.get('time_max'))}]",
+                     f"{_t(r.get('time_median'))} [{_t(r.get('time_min'))}, {_t(r.get('time_max'))}]"
+                     + (f" (reuse {_t(r['time_reuse'])})" if r.get("time_reuse") else ""),
                      _t(r.get("compile_s")), r.get("ref_name") or "–", _f(r.get("ref_rel_l2")),
                      _f(r.get("ref_rmse")), _f(r.get("ref_psnr"), ".1f"), _f(r.get("ref_ssim"), ".3f"),
                      f"{_f(r.get('ref_de_mean'), '.2f')} / {_f(r.get('ref_de_p95'), '.2f')}",
