@@ -50,7 +50,7 @@ if step tests; then
 fi
 if step majorant; then
   echo "== majorant modes: lookups and seconds (cloud 256^3, 512x512, 256 spp)"
-  for depth in full 1; do
+  for depth in ${MAJ_DEPTHS:-full 1}; do
     md=""; [ "$depth" = 1 ] && md="--max-depth 1"
     timeout ${T_MAJ:-150} python3 -m bench.majorant_lookups --backend warp-cuda --scenes cloud \
         --volume 256 --size 512 --spp 256 --time $md --out "$OUT/majorant_$depth" \
