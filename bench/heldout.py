@@ -21,15 +21,15 @@ are within 0.10.
 """
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
 
 from measure.metrics import noise_rel_l2, rel_l2
-from measure.timing import backend_sync
+from measure.timing import WallClock, backend_sync
 from volgi.registry import METHODS, forget_light_state
 from volgi.render import render, resolve_backend
+from volgi.transfer_functions import prepare_medium
 
 from .calibration_sets import generated_set
 from .study import Case, Study, main
@@ -52,15 +52,6 @@ def _scenes() -> dict:
 def _reference(name: str):
     with np.load(REFERENCES) as z:
         return z[f"{name}__image"], z[f"{name}__std_error"]
-
-
-def _timed(fn, backend: str):
-    sync = backend_sync(backend)
-    sync()
-    t0 = time.perf_counter()
-    out = fn()
-    sync()
-    return out, time.perf_counter() - t0
 
 
 class Heldout(Study):
@@ -97,12 +88,13 @@ class Heldout(Study):
         backend = resolve_backend(args.backend)
         scene = _scenes()[p["scene"]]
         ref, se = _reference(p["scene"])
-        opts = dict(p["options"])
-        render(scene, p["method"], backend, **{**opts, **({"seed": 7} if opts else {})})
+        opts = dict(p["options"], medium=prepare_medium(scene))
+        render(scene, p["method"], backend, **{**opts, **({"seed": 7} if "spp" in opts else {})})
         forget_light_state()
-        res, seconds = _timed(lambda: render(scene, p["method"], backend, **opts), backend)
+        res, seconds = WallClock(backend_sync(backend))(
+            lambda: render(scene, p["method"], backend, **opts))
         err = rel_l2(ref, np.asarray(res.image, np.float64))
-        return [dict(scene=p["scene"], method=p["method"], backend=backend, options=opts,
+        return [dict(scene=p["scene"], method=p["method"], backend=backend, options=p["options"],
                      rel_l2=float(err), noise_floor=noise_rel_l2(ref, se), seconds=seconds,
                      within_goal=bool(err <= GOAL))]
 

@@ -32,7 +32,7 @@ from skimage.metrics import normalized_root_mse
 
 from volgi.error_budget import planned_methods, settings_grid
 from volgi.imageio import write_text_atomic
-from volgi.registry import METHODS
+from volgi.registry import BACKENDS, METHODS, forget_light_state
 from volgi.render import render
 from volgi.scene_io import load_scene
 from volgi.pilot import planning_stats
@@ -101,10 +101,24 @@ def error_rows(target, methods, log) -> list[dict]:
     return rows
 
 
+def timed_on(method: str, backend: str) -> bool:
+    """Whether the time model gets rows of ``method`` on ``backend``: where it
+    runs, and not as a reference twin (:attr:`volgi.registry.MethodInfo.twins`)."""
+    info = METHODS[method]
+    return backend in info.backends and BACKENDS[backend].family not in info.twins
+
+
 def seconds_of(sc, med, m, s, b) -> float:
     """The median of :data:`REPEATS` renders after a warm-up, or the warm-up
-    alone where it took over :data:`LONG_S` (nothing left to compile by then)."""
-    call = lambda: render_plan(sc, med, m, s, b)     # noqa: E731
+    alone where it took over :data:`LONG_S` (nothing left to compile by then);
+    a method that keeps its light is timed on frames of a new light."""
+    fresh = METHODS[m].light_state
+
+    def call():
+        if fresh:
+            forget_light_state()
+        return render_plan(sc, med, m, s, b)
+
     warm = benchmark(call, 0)
     if warm.first_s > LONG_S:
         return warm.first_s
@@ -119,7 +133,7 @@ def time_rows(scene, methods, log) -> list[dict]:
         st = timed_stats(sc, med)[0]
         for b in TIME_BACKENDS:
             for m in methods:
-                if b not in METHODS[m].backends:
+                if not timed_on(m, b):
                     continue
                 for s in settings_grid(m):
                     rows.append({"kind": "time", "scene": sc.name, "method": m,
@@ -141,7 +155,7 @@ def builtin_time_rows(methods, log) -> list[dict]:
             st = timed_stats(sc, med)[0]
             for b in TIME_BACKENDS:
                 for m in methods:
-                    if b in METHODS[m].backends:
+                    if timed_on(m, b):
                         s = settings_grid(m)[1]
                         rows.append({"kind": "time", "scene": f"{sc.name}@own", "method": m,
                                      "settings": dict(s), "backend": b, "device": "cpu",
