@@ -32,7 +32,7 @@ from volgi.render import render, resolve_backend
 from volgi.transfer_functions import prepare_medium
 
 from .calibration_sets import generated_set
-from .study import Case, Study, main
+from .study import Case, Study, main, pick_methods
 
 REFERENCES = Path(__file__).resolve().parent / "results" / "calibration" / "references.npz"
 RIVAL = "pathtrace_oidn"
@@ -69,12 +69,7 @@ class Heldout(Study):
         return {"backend": resolve_backend(args.backend)}
 
     def _methods(self, args) -> tuple[str, ...]:
-        ours = heldout_methods(resolve_backend(args.backend))
-        asked = tuple(m for m in args.methods.split(",") if m) or ours
-        bad = [m for m in asked if m not in ours]
-        if bad:
-            raise ValueError(f"--methods: {', '.join(bad)} not among {', '.join(ours)}")
-        return asked
+        return pick_methods(args.methods, heldout_methods(resolve_backend(args.backend)))
 
     def cases(self, args):
         spps = [int(s) for s in args.rival_spp.split(",") if s]

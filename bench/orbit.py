@@ -54,7 +54,7 @@ from measure.metrics import noise_debiased, noise_rel_l2, rel_l2
 from measure.reference_cache import DEFAULT_CACHE_DIR, reference_image
 from measure.timing import WallClock, backend_sync
 
-from .study import Case, Study, main
+from .study import Case, Study, main, pick_methods
 
 ORBITS = ("still", "moving")
 #: info values by which a renderer says it reused work it had cached
@@ -251,13 +251,7 @@ class OrbitBench(Study):
         return {"backend": resolve_backend(args.backend)}
 
     def _methods(self, args) -> tuple[str, ...]:
-        backend = resolve_backend(args.backend)
-        ours = orbit_methods(backend)
-        asked = tuple(m for m in args.methods.split(",") if m) or ours
-        bad = [m for m in asked if m not in ours]
-        if bad:
-            raise ValueError(f"--methods: {', '.join(bad)} not among {', '.join(ours)}")
-        return asked
+        return pick_methods(args.methods, orbit_methods(resolve_backend(args.backend)))
 
     def cases(self, args):
         known = builtin_scenes()

@@ -81,6 +81,16 @@ class Study:
         return None
 
 
+def pick_methods(asked: str, known: tuple) -> tuple:
+    """The comma-separated ``--methods`` among ``known`` (all of them when
+    empty); a name outside them is a one-line error."""
+    picked = tuple(m for m in asked.split(",") if m) or tuple(known)
+    bad = [m for m in picked if m not in known]
+    if bad:
+        raise ValueError(f"--methods: {', '.join(bad)} not among {', '.join(known)}")
+    return picked
+
+
 def module_of(study: Study) -> str:
     """The module that defines ``study`` (``bench.gpu_slicer_bench``), also when it
     runs as ``python -m``."""
