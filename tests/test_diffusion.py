@@ -301,3 +301,31 @@ def test_a_medium_of_nothing_renders_black():
     sc = _scene()
     ms, st = cd.multiple_scattering(sc, medium)
     assert np.all(ms == 0.0) and np.all(st["fluence"] == 0.0)
+
+
+def test_a_thin_axis_gets_cells_as_far_as_its_voxels_go():
+    """A slab 0.4 thick in a 3-wide box, 16x8x16 voxels: 16 cells along its
+    long sides gave it 2 across; now MIN_AXIS_CELLS (8) of them, or its voxels
+    where it has fewer (4)."""
+    from volgi.diffusion_grid import MIN_AXIS_CELLS, medium_grid
+    thin = GridMedium(sigma_t=np.ones((16, 4, 16), np.float32), box_min=(-1.5, -0.2, -1.5),
+                      box_max=(1.5, 0.2, 1.5), albedo_const=(0.9, 0.9, 0.9))
+    assert medium_grid(thin, 32).shape == (16, 4, 16)         # (z, y, x): all 4 voxels
+    slab = GridMedium(sigma_t=np.ones((16, 8, 16), np.float32), box_min=(-1.5, -0.2, -1.5),
+                      box_max=(1.5, 0.2, 1.5), albedo_const=(0.9, 0.9, 0.9))
+    assert medium_grid(slab, 32).shape == (16, MIN_AXIS_CELLS, 16)
+
+
+def test_the_held_out_slab_lit_from_behind_against_its_reference():
+    """The held-out calibration slab lit from behind (tau 7.2 across, albedo
+    0.81, g 0.35), against its committed 8192-spp pathtrace reference
+    (bench/results/calibration/references.npz; noise floor 0.079): with 2
+    cells across the slab the transmitted light came out 2x too bright (rel
+    L2 0.99); with 8, 0.15."""
+    from bench.calibration_sets import generated_set
+    from bench.heldout import _reference
+    sc = next(s for s in generated_set("test") if s.name == "test05_slab_behind")
+    ref, _ = _reference(sc.name)
+    img = render(sc, "diffusion", "warp-cpu").image
+    err = np.linalg.norm(img - ref) / np.linalg.norm(ref)
+    assert err < 0.2 and 0.8 < img.mean() / ref.mean() < 1.2, (err, img.mean() / ref.mean())

@@ -51,12 +51,20 @@ class DiffusionGrid:
         return np.stack([x, y, z], axis=-1)
 
 
-def diffusion_grid(box_min, box_max, n: int) -> DiffusionGrid:
+#: the fewest cells a grid gives an axis the medium resolves (fewer where it
+#: has fewer voxels there): a slab 0.4 thick in a 3-wide box got 2 cells across
+#: at 16 along its long sides, the multiply scattered light falls e-fold and
+#: more within a cell there, and the exit cell's mean made the light through
+#: the slab 2x too bright (held-out slab lit from behind: 0.99 -> 0.15)
+MIN_AXIS_CELLS = 8
+
+
+def diffusion_grid(box_min, box_max, n: int, least=(1, 1, 1)) -> DiffusionGrid:
     """``n`` cells along the box's longest side, as many of the same size as
-    fit along the others (at least one)."""
+    fit along the others, and at least ``least`` ``(x, y, z)`` (at least one)."""
     ext = np.subtract(box_max, box_min).astype(np.float64)
     longest = float(ext.max())
-    counts = [max(1, int(round(n * e / longest))) for e in ext]          # (x, y, z)
+    counts = [max(1, int(round(n * e / longest)), int(m)) for e, m in zip(ext, least)]  # (x, y, z)
     h = tuple(float(e / c) for e, c in zip(ext, counts))
     return DiffusionGrid((counts[2], counts[1], counts[0]), h,
                          tuple(map(float, box_min)), tuple(map(float, box_max)))
@@ -65,8 +73,11 @@ def diffusion_grid(box_min, box_max, n: int) -> DiffusionGrid:
 def medium_grid(medium, n: int) -> DiffusionGrid:
     """The grid of ``render.diffusion_grid = n`` over a medium: at most as fine
     as the medium's own voxels along its longest side (finer cells would hold
-    no more of the medium, and cost n^4: the cells times CG's iterations)."""
-    return diffusion_grid(medium.box_min, medium.box_max, min(int(n), max(medium.shape_xyz)))
+    no more of the medium, and cost n^4: the cells times CG's iterations), and
+    :data:`MIN_AXIS_CELLS` across a thin axis as far as its voxels go."""
+    least = tuple(min(f, MIN_AXIS_CELLS) for f in medium.shape_xyz)
+    return diffusion_grid(medium.box_min, medium.box_max, min(int(n), max(medium.shape_xyz)),
+                          least)
 
 
 def sub_samples(fine_xyz, grid: DiffusionGrid, cap: int) -> tuple[int, int, int]:
