@@ -109,7 +109,8 @@ def build_parser(study: Study, prog: Optional[str] = None) -> argparse.ArgumentP
                    help=f"results folder: <out>/{study.name}.json and .csv "
                         f"(default {study.default_out})")
     p.add_argument("--no-resume", action="store_true",
-                   help="run every case again (default: skip cases already in --out)")
+                   help="run every case again (default: skip cases already in --out); "
+                        "with --only, those cases, keeping the others' rows")
     p.add_argument("--only", default="", help="comma-separated case keys to run (default: all)")
     p.add_argument("--list", action="store_true", help="print the case keys and exit")
     study.add_arguments(p)
@@ -159,13 +160,16 @@ def run_cases(study: Study, args, argv: list[str]) -> int:
         raise ValueError(f"--only: no case {', '.join(unknown)} in {study.name}")
     cases = [c for c in cases if not only or c.key in only]
     module = module_of(study)
-    store = ResultStore(args.out, resume=not args.no_resume, owner=module, stem=study.name)
+    # --no-resume with --only reruns the named cases and keeps the others' rows
+    store = ResultStore(args.out, resume=not args.no_resume or bool(only), owner=module,
+                        stem=study.name)
     failed = 0
     try:
         store.update_meta(study=study.name, summary=study.summary,
                           environment=run_record(module, argv, **study.devices(args)))
         mine = study_args(args)
-        done = {r["case"] for r in store.ok_rows() if r.get("args") == mine}
+        done = set() if args.no_resume else \
+            {r["case"] for r in store.ok_rows() if r.get("args") == mine}
         for case in cases:
             if case.key in done:
                 continue

@@ -71,6 +71,10 @@ def test_resume_skips_done_cases_and_reruns_on_other_settings(tmp_path):
     assert sorted(r["square"] for r in _record(tmp_path)["rows"]) == [3, 12, 27]
     bs.main(s, ["--out", str(tmp_path), "--scale", "3", "--no-resume", "--only", "2"])
     assert s.calls[6:] == ["2"]
+    # ... keeping the other cases' rows (it once dropped them)
+    assert sorted(r["square"] for r in _record(tmp_path)["rows"]) == [3, 12, 27]
+    bs.main(s, ["--out", str(tmp_path), "--scale", "3", "--no-resume"])
+    assert s.calls[7:] == ["1", "2", "3"]
 
 
 def test_a_failing_case_is_a_row_and_the_others_go_on(tmp_path, capsys):
