@@ -254,3 +254,24 @@ def test_eye_pass_stage_agrees_on_the_same_grid(lobe):
                                 device="cpu") for a in (g.C, g.D, g.W2, g.M)))
     warp = warp_pg.eye_image(sc, medium, "cpu", up, settings)
     assert cpu.max() > 0 and normalized_root_mse(cpu, warp) < 1e-4
+
+
+def test_the_held_out_slab_lit_from_behind_against_its_reference():
+    """The held-out calibration slab lit from behind (0.4 thick in a 3-wide box,
+    16x8x16 voxels, tau 7.2 across, albedo 0.81, g 0.35) against its committed
+    8192-spp pathtrace reference (bench/results/calibration/references.npz;
+    noise floor 0.079): with 3 grid cells across the slab the transmitted light
+    came out 1.65x too bright (rel L2 0.68); with MIN_AXIS_CELLS (8), 1.10x
+    and 0.21."""
+    from bench.calibration_sets import generated_set
+    from bench.heldout import _reference
+    from volgi.constants import MIN_AXIS_CELLS
+    from volgi.photon_grid import grid_shape
+    from volgi.transfer_functions import prepare_medium
+    sc = next(s for s in generated_set("test") if s.name == "test05_slab_behind")
+    med = prepare_medium(sc)
+    assert grid_shape(med, 16) == (16, MIN_AXIS_CELLS, 16)
+    ref, _ = _reference(sc.name)
+    img = render(sc, "photon_grid", "warp-cpu", medium=med).image
+    err = np.linalg.norm(img - ref) / np.linalg.norm(ref)
+    assert err < 0.3 and 0.85 < img.mean() / ref.mean() < 1.25, (err, img.mean() / ref.mean())

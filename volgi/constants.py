@@ -16,3 +16,10 @@ GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
 #: float32 and 1.0 in float64, and one extra step moved the diffusion source
 #: by 100% at density 1000 (tests/test_properties.py found it)
 STEP_SLACK = 1e-3
+#: the fewest cells the 3-D methods' grids give an axis the medium resolves
+#: (fewer where it has fewer voxels there): a slab 0.4 thick in a 3-wide box got
+#: 2 diffusion cells (3 photon cells) across at 16 along its long sides, the
+#: multiply scattered light falls e-fold and more within a cell there, and the
+#: exit cell's mean made the light through the slab 2x (1.65x) too bright
+#: (held-out slab lit from behind: diffusion 0.99 -> 0.15, photon_grid 0.68 -> 0.21)
+MIN_AXIS_CELLS = 8

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .constants import MIN_AXIS_CELLS
+
 #: flux limiters by name: ``lambda(R)``; ``none`` is classic diffusion (1/3)
 FLUX_LIMITERS = ("levermore_pomraning", "wilson", "none")
 #: what the eye sees of the multiply-scattered fluence (section 4b)
@@ -51,12 +53,6 @@ class DiffusionGrid:
         return np.stack([x, y, z], axis=-1)
 
 
-#: the fewest cells a grid gives an axis the medium resolves (fewer where it
-#: has fewer voxels there): a slab 0.4 thick in a 3-wide box got 2 cells across
-#: at 16 along its long sides, the multiply scattered light falls e-fold and
-#: more within a cell there, and the exit cell's mean made the light through
-#: the slab 2x too bright (held-out slab lit from behind: 0.99 -> 0.15)
-MIN_AXIS_CELLS = 8
 
 
 def diffusion_grid(box_min, box_max, n: int, least=(1, 1, 1)) -> DiffusionGrid:
