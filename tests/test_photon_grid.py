@@ -275,3 +275,17 @@ def test_the_held_out_slab_lit_from_behind_against_its_reference():
     img = render(sc, "photon_grid", "warp-cpu", medium=med).image
     err = np.linalg.norm(img - ref) / np.linalg.norm(ref)
     assert err < 0.3 and 0.85 < img.mean() / ref.mean() < 1.25, (err, img.mean() / ref.mean())
+
+
+def test_a_coarse_grid_stays_coarse_on_a_thin_axis():
+    """The thin-axis floor never asks for more cells than the grid's own count:
+    grid 4 on a cube of 32^3 voxels is 4^3, and on the 16x8x16-voxel slab
+    4x4x4 (thin axis 4 = min(voxels 8, MIN_AXIS_CELLS, 4))."""
+    from volgi.medium import GridMedium
+    from volgi.photon_grid import grid_shape
+    cube = GridMedium(sigma_t=np.ones((32, 32, 32), np.float32), box_min=(-1, -1, -1),
+                      box_max=(1, 1, 1))
+    slab = GridMedium(sigma_t=np.ones((16, 8, 16), np.float32), box_min=(-1.5, -0.2, -1.5),
+                      box_max=(1.5, 0.2, 1.5))
+    assert grid_shape(cube, 4) == (4, 4, 4) and grid_shape(slab, 4) == (4, 4, 4)
+    assert grid_shape(slab, 16) == (16, 8, 16)

@@ -70,10 +70,11 @@ def medium_grid(medium, n: int) -> DiffusionGrid:
     """The grid of ``render.diffusion_grid = n`` over a medium: at most as fine
     as the medium's own voxels along its longest side (finer cells would hold
     no more of the medium, and cost n^4: the cells times CG's iterations), and
-    :data:`MIN_AXIS_CELLS` across a thin axis as far as its voxels go."""
-    least = tuple(min(f, MIN_AXIS_CELLS) for f in medium.shape_xyz)
-    return diffusion_grid(medium.box_min, medium.box_max, min(int(n), max(medium.shape_xyz)),
-                          least)
+    :data:`MIN_AXIS_CELLS` across a thin axis as far as its voxels go (never
+    more than ``n``)."""
+    n = min(int(n), max(medium.shape_xyz))
+    least = tuple(min(f, MIN_AXIS_CELLS, n) for f in medium.shape_xyz)
+    return diffusion_grid(medium.box_min, medium.box_max, n, least)
 
 
 def sub_samples(fine_xyz, grid: DiffusionGrid, cap: int) -> tuple[int, int, int]:

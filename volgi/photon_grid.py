@@ -79,9 +79,9 @@ class PhotonSettings:
 def grid_shape(medium: GridMedium, cells: int) -> tuple[int, int, int]:
     """``(gz, gy, gx)``: ``cells`` along the longest box side, the others in
     proportion, and at least :data:`volgi.constants.MIN_AXIS_CELLS` across an
-    axis as far as the medium's voxels go there."""
+    axis as far as the medium's voxels go there (never more than ``cells``)."""
     ext = np.subtract(medium.box_max, medium.box_min).astype(np.float64)   # (x, y, z)
-    n = [max(1, int(math.ceil(cells * e / ext.max() - 1e-9)), min(f, MIN_AXIS_CELLS))
+    n = [max(1, int(math.ceil(cells * e / ext.max() - 1e-9)), min(f, MIN_AXIS_CELLS, cells))
          for e, f in zip(ext, medium.shape_xyz)]
     shape = (n[2], n[1], n[0])
     if int(np.prod(shape)) * 8 * 4 > MAX_GRID_BYTES:
