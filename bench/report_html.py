@@ -42,7 +42,9 @@ THUMB_SIDE = 160
 #: The results table's columns: (header, row key, kind).
 COLUMNS = (("scene", "scene", "s"), ("method", "method", "s"), ("backend", "backend", "s"),
            ("role", "role", "s"), ("settings", "settings_str", "s"),
-           ("time median (ms)", "time_median", "ms"), ("reference", "ref_name", "s"),
+           ("time median (ms)", "time_median", "ms"),
+           ("reuse (ms)", "time_reuse", "ms"),
+           ("reference", "ref_name", "s"),
            ("rel L2 vs reference", "ref_rel_l2", "g"), ("rel L2 vs pathtrace", "pt_rel_l2", "g"),
            ("PSNR dB", "ref_psnr", "f1"), ("SSIM", "ref_ssim", "f3"),
            ("ΔE00 mean", "ref_de_mean", "f2"), ("flicker", "stability_rel_l2", "g"),
