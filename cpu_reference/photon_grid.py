@@ -27,7 +27,7 @@ from volgi.errors import MethodError
 from volgi.features import method_features
 from volgi.medium import GridMedium
 from volgi.photon_grid import GridCache, PhotonGrids, PhotonSettings, cache_key, check_light, \
-    grid_shape, light_key, light_source, lobe_mean_cosine, mass_grid
+    LOBE_MIN_SPREAD, grid_shape, light_key, light_source, lobe_mean_cosine, mass_grid
 from volgi.registry import register_light_cache
 from volgi.results import RenderResult
 from volgi.scene import Scene
@@ -180,7 +180,7 @@ def lobe_phase(D, W, W2, g, to_eye):
     """The eye lobe of :func:`gpu_warp.photon_grid.lobe_phase`, per row."""
     n2 = (D * D).sum(axis=1)
     den = W * W - W2
-    ok = (den > 0.0) & (n2 > 0.0)
+    ok = (den > LOBE_MIN_SPREAD * W * W) & (n2 > 0.0)
     gl = np.sqrt(np.clip((n2 - W2) / np.where(ok, den, 1.0), 0.0, 1.0))
     geff = np.clip(g * gl, -0.999, 0.999)
     cos_t = (D * to_eye).sum(axis=1) / np.sqrt(np.where(ok, n2, 1.0))

@@ -43,7 +43,8 @@ from volgi.errors import MethodError
 from volgi.features import Features, method_features
 from volgi.medium import GridMedium
 from volgi.photon_grid import GridCache, PhotonGrids, PhotonSettings, cache_key, check_light, \
-    grid_shape, light_key, light_source, lobe_mean_cosine, mass_grid, medium_digest
+    LOBE_MIN_SPREAD, grid_shape, light_key, light_source, lobe_mean_cosine, mass_grid, \
+    medium_digest
 from volgi.registry import register_light_cache
 from volgi.results import RenderResult
 from volgi.scene import Scene
@@ -63,6 +64,7 @@ wp = init_warp()
 
 #: the grids, cached per medium and settings and keyed on the light
 CACHE = GridCache()
+_SPREAD = wp.constant(LOBE_MIN_SPREAD)
 register_light_cache(CACHE.clear)
 #: eye march steps per fine voxel
 STEPS_PER_VOXEL = 2.0
@@ -195,7 +197,7 @@ def lobe_phase(Dx: wp.vec3, W: float, W2x: float, g: float, to_eye: wp.vec3):
     direction convolved with the HG phase of mean cosine ``g``."""
     n2 = wp.dot(Dx, Dx)
     den = W * W - W2x
-    if den <= 0.0 or n2 <= 0.0:
+    if den <= _SPREAD * W * W or n2 <= 0.0:
         return INV_4PI
     gl = wp.sqrt(wp.clamp((n2 - W2x) / den, 0.0, 1.0))
     geff = wp.clamp(g * gl, -0.999, 0.999)

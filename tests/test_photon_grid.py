@@ -236,10 +236,14 @@ def test_bad_settings_are_one_line_errors():
 
 
 @pytest.mark.parametrize("lobe", [True, False])
-def test_eye_pass_stage_agrees_on_the_same_grid(lobe):
+@pytest.mark.parametrize("cells", [6, 12])
+def test_eye_pass_stage_agrees_on_the_same_grid(lobe, cells):
     """Stage 2 alone, fed one grid (the NumPy reference's photons): the Warp
     eye pass matches the NumPy one to float32 rounding (relative L2 < 1e-4),
-    with the lobe and without, on a chromatic-albedo medium."""
+    with the lobe and without, on a chromatic-albedo medium. At 12 cells 95 of
+    the 636 lit cells hold one photon, whose lobe spread W^2 - W2 is 0, or
+    +-1 ulp in float32: the twins were 1.7e-3 apart until a spread had to
+    exceed LOBE_MIN_SPREAD of W^2."""
     import warp as wp
 
     from volgi.photon_grid import PhotonGrids, PhotonSettings
@@ -247,7 +251,7 @@ def test_eye_pass_stage_agrees_on_the_same_grid(lobe):
     sc = sphere(size=12, phase=PhaseSpec("hg", g=0.6))
     sc = dataclasses.replace(sc, medium=dataclasses.replace(sc.medium, albedo=(0.9, 0.6, 0.3)))
     medium = prepare_medium(sc)
-    settings = PhotonSettings(photons=5000, grid=6, lobe=lobe)
+    settings = PhotonSettings(photons=5000, grid=cells, lobe=lobe)
     g = cpu_pg.trace_photons(sc, medium, settings, 5000, 3)
     cpu = cpu_pg.eye_pass(sc, medium, g, settings)
     up = PhotonGrids(*(wp.array(a.astype(np.float32), dtype=wp.vec3 if a.ndim == 4 else float,

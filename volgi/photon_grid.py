@@ -37,6 +37,11 @@ from .scene import PhaseSpec, Scene
 DEFAULT_PHOTONS = 1 << 17
 #: grid cells along the box's longest side by default
 DEFAULT_GRID = 16
+#: the eye lobe's spread needs ``W^2 - W2`` above this share of ``W^2`` (more
+#: than 1.001 effective photons): of one photon it is 0, in float32 +-1 ulp, and
+#: the lobe's g_L came out anywhere in [0, 1] on Warp where NumPy's float64 had
+#: the isotropic 0 (the twins 1.7e-3 apart at 5000 photons on a 12-cell grid)
+LOBE_MIN_SPREAD = 1.0e-3
 #: most grid cells along a side; most photons per frame (int32 photon ids)
 MAX_GRID = 512
 MAX_PHOTONS = 2 ** 31 - 1
