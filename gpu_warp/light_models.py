@@ -45,7 +45,7 @@ from .light_buffer import (draw_slice_light_view_direct, make_blur_light_buffer,
                            make_tile_blur)
 from .medium_grid import MediumGrid
 from .phase import PhaseParams, eval_phase_warp, lobe_shape64, phase_eval_terms
-from .sampling import bilinear3, make_sample_albedo, sample_sigma, store
+from .sampling import bilinear3, make_load_light, make_sample_albedo, sample_sigma, store
 from .shading import P_INDIRECT
 from .transfer import make_slice_opacity
 from volgi.registry import register_light_model
@@ -275,6 +275,7 @@ def make_octave_next_slice_kernel(k: KernelSpec):
     (:meth:`cpu_reference.light_models.OctaveLight.next_slice`)."""
     LDT, CH = k.light_dtype, k.light_channels
     next_optical_depth = make_next_optical_depth(k.chromatic)
+    load_light = make_load_light(CH)
 
     @wp.kernel(enable_backward=False, module="unique")
     def next_slice_kernel(fcs: wp.array(dtype=FrameConsts), slice_i: int, src: int, dst: int,
@@ -284,9 +285,7 @@ def make_octave_next_slice_kernel(k: KernelSpec):
         """``tau_{i+1} = tau_i + sigma_t ds``: reads slot ``src``, writes slot ``dst``."""
         q = wp.tid()
         rng = tex.slice_range[q]
-        Dv = wp.vec3(float(D[src, q, 0]))
-        if wp.static(CH == 3):
-            Dv = wp.vec3(float(D[src, q, 0]), float(D[src, q, 1]), float(D[src, q, 2]))
+        Dv = load_light(D, src, q)
         Dn = Dv
         if slice_i >= rng[0] and slice_i <= rng[1]:
             fc = fcs[0]
@@ -307,6 +306,7 @@ def make_scattered_next_slice_kernel(k: KernelSpec):
     slice_opacity = make_slice_opacity(k.chromatic)
     sample_albedo = make_sample_albedo(k.het_albedo)
     scatter_light = make_scatter_light(k)
+    load_light, load_light3 = make_load_light(CH), make_load_light(3)
 
     @wp.kernel(enable_backward=False, module="unique")
     def next_slice_kernel(fcs: wp.array(dtype=FrameConsts), slice_i: int, src: int, dst: int,
@@ -316,11 +316,9 @@ def make_scattered_next_slice_kernel(k: KernelSpec):
         """``D (1 - alpha)`` and ``scatter_light``: reads slot ``src``, writes slot ``dst``."""
         q = wp.tid()
         rng = tex.slice_range[q]
-        Dv = wp.vec3(float(D[src, q, 0]))
-        if wp.static(CH == 3):
-            Dv = wp.vec3(float(D[src, q, 0]), float(D[src, q, 1]), float(D[src, q, 2]))
+        Dv = load_light(D, src, q)
         Dn = Dv
-        Iv = wp.vec3(float(I[src, q, 0]), float(I[src, q, 1]), float(I[src, q, 2]))
+        Iv = load_light3(I, src, q)
         if slice_i >= rng[0] and slice_i <= rng[1]:
             fc = fcs[0]
             g = tex.g0[q] + float(slice_offset(fc, slice_i)) * tex.gs[q]
@@ -372,6 +370,7 @@ def make_scattered_indirect_step(k: KernelSpec):
     of :mod:`gpu_warp.light_fused` (``scatter_light`` reading the block's tile;
     Kniss's: :func:`gpu_warp.light_buffer.make_indirect_step`)."""
     LDT = k.light_dtype
+    load_light = make_load_light(k.light_channels)
     slice_opacity = make_slice_opacity(k.chromatic)
     sample_albedo = make_sample_albedo(k.het_albedo)
     tile_blur = make_tile_blur(k.n_taps, k.blue_noise)
@@ -395,9 +394,7 @@ def make_scattered_indirect_step(k: KernelSpec):
         sig3 = wp.vec3(sig)
         if wp.static(k.chromatic):
             sig3 = sig * fc.extinction
-        Dv = wp.vec3(float(D[i, q, 0]))
-        if wp.static(k.light_channels == 3):
-            Dv = wp.vec3(float(D[i, q, 0]), float(D[i, q, 1]), float(D[i, q, 2]))
+        Dv = load_light(D, i, q)
         alpha = slice_opacity(sig, fc.ds_light, fc.extinction)
         r_tex, att = scatter_terms(fc, sig3, albedo, mp.c_s, mp.c_r, mp.one_minus_g)
         cos_r, sin_r = tap_rotation(a, b, i)

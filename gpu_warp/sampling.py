@@ -181,6 +181,20 @@ def trilinear_slots(buf: wp.array3d(dtype=Any), res_u: int, res_v: int, c: int,
     return (c0 + fk * (c1 - c0)) * mask
 
 
+@build_once
+def make_load_light(channels: int):
+    """``load_light(buf, slot, q)``: texel ``q`` of a light buffer's ``slot`` as a
+    ``vec3`` in float32 (a one-channel buffer's value in all three), either precision."""
+
+    @wp.func
+    def load_light(buf: Any, slot: int, q: int):
+        if wp.static(channels == 3):
+            return wp.vec3(float(buf[slot, q, 0]), float(buf[slot, q, 1]), float(buf[slot, q, 2]))
+        return wp.vec3(float(buf[slot, q, 0]))
+
+    return load_light
+
+
 @wp.func
 def store(buf: wp.array3d(dtype=wp.float32), slot: int, q: int, c: int, v: float):
     """Write a float32 value into a light buffer of either precision."""

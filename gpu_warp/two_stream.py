@@ -18,7 +18,7 @@ from .light_buffer import make_lookup_direct
 from .light_models import mean_cosine, model_consts, scaled_phase
 from .medium_grid import MediumGrid
 from .phase import PhaseParams, phase_eval_terms
-from .sampling import bilinear3, make_sample_albedo, sample_sigma, store
+from .sampling import bilinear3, make_load_light, make_sample_albedo, sample_sigma, store
 from .shading import P_INDIRECT
 from .transfer import opacity3
 from volgi.registry import register_light_model
@@ -157,6 +157,7 @@ def make_solve_two_stream(k: KernelSpec):
     scratch memory."""
     LDT, CH = k.light_dtype, k.light_channels
     layer = make_two_stream_layer(k)
+    load_light, load_light3 = make_load_light(CH), make_load_light(3)
 
     @wp.func
     def solve_two_stream(fc: FrameConsts, mp: ModelParams, sigma: k.sigma_type,
@@ -186,11 +187,8 @@ def make_solve_two_stream(k: KernelSpec):
         F_up = wp.vec3(0.0)
         for j in range(n):
             i = n - 1 - j
-            Dpi = wp.vec3(float(I[pk0 + i, q, 0]), float(I[pk0 + i, q, 1]),
-                          float(I[pk0 + i, q, 2]))
-            Dvi = wp.vec3(float(D[i, q, 0]))
-            if wp.static(CH == 3):
-                Dvi = wp.vec3(float(D[i, q, 0]), float(D[i, q, 1]), float(D[i, q, 2]))
+            Dpi = load_light3(I, pk0 + i, q)
+            Dvi = load_light(D, i, q)
             alpha, alpha_p, R, T, sc, alb_p = layer(fc, mp, sigma, medium, tex, q, i,
                                                     Dpi + Dvi)
             F_up = adding_up(I, q, i, up0, F_up, R, T, sc, mp.back)

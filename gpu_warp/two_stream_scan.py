@@ -37,7 +37,7 @@ from .geometry import FrameConsts
 from .kernel_spec import KernelSpec, ModelParams, build_once
 from .light_scan import n_chunks, scan_chunk
 from .medium_grid import MediumGrid
-from .sampling import store
+from .sampling import make_load_light, store
 from .two_stream import MIN_ESCAPE, adding_down, adding_up, make_two_stream_layer
 
 wp = init_warp()
@@ -209,16 +209,15 @@ def make_up_layer(k: KernelSpec):
     second sweep recomputes them (from the slots the first sweep wrote)."""
     LDT, CH = k.light_dtype, k.light_channels
     layer = make_two_stream_layer(k)
+    load_light, load_light3 = make_load_light(CH), make_load_light(3)
 
     @wp.func
     def up_layer(fc: FrameConsts, mp: ModelParams, sigma: k.sigma_type, medium: MediumGrid,
                  tex: LightTexels, q: int, i: int, D: wp.array3d(dtype=LDT),
                  I: wp.array3d(dtype=float)):
         pk0 = 2 * D.shape[0]
-        Dpi = wp.vec3(I[pk0 + i, q, 0], I[pk0 + i, q, 1], I[pk0 + i, q, 2])
-        Dvi = wp.vec3(float(D[i, q, 0]))
-        if wp.static(CH == 3):
-            Dvi = wp.vec3(float(D[i, q, 0]), float(D[i, q, 1]), float(D[i, q, 2]))
+        Dpi = load_light3(I, pk0 + i, q)
+        Dvi = load_light(D, i, q)
         alpha, alpha_p, R, T, sc, alb_p = layer(fc, mp, sigma, medium, tex, q, i, Dpi + Dvi)
         return R, T, sc
 
