@@ -78,13 +78,45 @@ def register_family(family: str, render: Callable, entries: tuple[str, ...],
                                            tuple(entries))
 
 
+#: the entry-point group the backend packages advertise their families in
+#: (``pyproject.toml``: ``[project.entry-points."volgi.backends"]``, family = package)
+BACKEND_ENTRY_POINTS = "volgi.backends"
+
+
+def _load_family(family: str) -> None:
+    """Import the package that advertises ``family`` as an entry point of
+    :data:`BACKEND_ENTRY_POINTS`; importing it registers the family.
+
+    The core names no backend: the installed distribution's metadata does, so
+    ``volgi.render.render`` works without importing a backend first. An arrow
+    down, declared in ``pyproject.toml`` (``tests/test_api.py`` checks that
+    every entry point names a backend room of the import test's floors)."""
+    from importlib.metadata import entry_points
+    for ep in entry_points(group=BACKEND_ENTRY_POINTS, name=family):
+        ep.load()
+
+
+_PROBED: set[str] = set()
+
+
 def family_runner(family: str) -> FamilyRunner:
-    """The runner ``family`` registered; a one-line error when its package was never imported."""
+    """The runner ``family`` registered, loading its package through its entry
+    point on first need and probing its devices once (quietly); a one-line
+    error when no installed package provides it."""
+    if family not in _FAMILY_RUNNERS:
+        _load_family(family)
     try:
-        return _FAMILY_RUNNERS[family]
+        runner = _FAMILY_RUNNERS[family]
     except KeyError:
-        raise MethodError(f"backend: the {family} family is not loaded (import cpu_reference "
-                          f"and gpu_warp, or measure, which imports both)") from None
+        raise MethodError(f"backend: the {family} family is not loaded (no package advertises "
+                          f"it as a {BACKEND_ENTRY_POINTS!r} entry point; reinstall volgi with "
+                          f"`pip install -e .`, or import its package first)") from None
+    if family not in _PROBED:      # once: Warp's native no-CUDA-driver line dropped
+        _PROBED.add(family)
+        from .native_output import dropping_native_lines
+        with dropping_native_lines():
+            runner.cuda_available()
+    return runner
 
 
 _LIGHT_CACHES: list[Callable[[], None]] = []
