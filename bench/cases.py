@@ -29,7 +29,7 @@ from volgi.transfer_functions import prepare_medium as _prepare
 from .config import BenchConfig, SceneCase
 from .matrix import coerce_settings
 from .presets import QUICK_SCENES, REFERENCE_BACKEND
-from measure.reference_cache import code_version, reference_image
+from measure.reference_cache import code_version, converged_reference, reference_image
 
 
 def prepare_medium(scene, cache_dir: Optional[Path] = None):
@@ -153,19 +153,29 @@ def _file_stamp(path) -> bytes:
 
 
 def reference_render(scene, medium, method: str, spp: int, max_depth: Optional[int],
-                     cache_dir: Path, refresh: bool = False):
+                     cache_dir: Path, refresh: bool = False, ref_error: Optional[float] = None,
+                     progress=None):
     """Render a ground truth; returns ``(image, std_error or None, info)``.
 
     Goes through :func:`measure.reference_cache.reference_image`, so a ground
-    truth is rendered once per scene, settings and code version.
+    truth is rendered once per scene, settings and code version; with
+    ``ref_error``, ``pathtrace`` is traced until its noise floor is at most that
+    (at most ``spp`` samples, :func:`measure.reference_cache.converged_reference`,
+    calling ``progress`` after each chunk).
     """
     changes = {"spp": int(spp)}
     if max_depth:
         changes["max_depth"] = int(max_depth)
     scene = scene.with_render(**changes)
-    out = reference_image(scene, method=method, backend=REFERENCE_BACKEND, spp=int(spp),
-                          cache_dir=cache_dir, medium=medium,
-                          max_depth=int(max_depth) if max_depth else None, refresh=refresh)
+    if method == "pathtrace" and ref_error:
+        out = converged_reference(scene, float(ref_error), max_spp=int(spp),
+                                  backend=REFERENCE_BACKEND, cache_dir=cache_dir, medium=medium,
+                                  max_depth=int(max_depth) if max_depth else None,
+                                  progress=progress, refresh=refresh)
+    else:
+        out = reference_image(scene, method=method, backend=REFERENCE_BACKEND, spp=int(spp),
+                              cache_dir=cache_dir, medium=medium,
+                              max_depth=int(max_depth) if max_depth else None, refresh=refresh)
     image = np.asarray(out.image, dtype=np.float32)
     std = None if out.std_error is None else np.asarray(out.std_error, dtype=np.float32)
     return image, std, dict(out.info or {})

@@ -7,6 +7,7 @@ Examples
 --------
 ::
 
+    volgi bench my.toml            # which method, at which setting, for 5 / 10 / 20 %
     volgi bench --quick
     volgi bench cloud smoke --methods shadowed,multiple --backends numpy,torch \\
         --sweep slices=64,128,256 taps=1,4,8 --repeat 5 --out bench_out
@@ -22,7 +23,8 @@ from pathlib import Path
 from .config import BenchConfig
 from .locking import EXIT_BUSY, BenchBusy, BenchInterrupted, stop_on_signals
 from .peers import PEERS
-from .presets import ALL_BACKENDS, DEFAULT, MODES, PRESETS, RIVAL_SPP, RIVALS
+from .presets import (ALL_BACKENDS, DEFAULT, DEFAULT_REF_ERROR, DEFAULT_SWEEP, MODES, PRESETS,
+                      RIVAL_SPP, RIVALS)
 
 
 def _csv_list(values) -> tuple:
@@ -66,6 +68,16 @@ def _seconds(text: str) -> float:
     return v
 
 
+def _fraction(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = -1.0
+    if not 0.0 <= v < 1.0:
+        raise argparse.ArgumentTypeError(f"expected a relative error in [0, 1), got {text!r}")
+    return v
+
+
 def _size(text: str) -> tuple[int, int]:
     w, _, h = text.lower().partition("x")
     return int(w), int(h or w)
@@ -76,8 +88,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "bench", help="speed/accuracy benchmark of every mode, backend and setting",
         description="Render every scene x method x setting x backend, time it (warm-up, "
-                    "then median of repeats), score it against raymarch_single/pathtrace and "
-                    "write results.json, results.csv, images, plots and report.md.")
+                    "then median of repeats), score it against the path-traced truth (and "
+                    "single scattering against raymarch_single) and write results.json, "
+                    "results.csv, images, plots, report.md and report.html, which open with "
+                    "the method and settings to use for a budget of 1/5/10/20 %% relative "
+                    "error. On its defaults it runs every mode and the rival on the fastest "
+                    "backend here, sweeping each method's cost knob ("
+                    + ", ".join(f"{k}={','.join(map(str, v))}" for k, v in DEFAULT_SWEEP.items())
+                    + f"), against a reference traced until its noise floor is "
+                    f"{DEFAULT_REF_ERROR:.3g} (a third of 5 %%), with progress and the time left.")
     p.add_argument("scenes", nargs="*", help="built-in scene names or scene TOML paths "
                    "(default: the preset's; all built-ins)")
     g = p.add_mutually_exclusive_group()
@@ -102,7 +121,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--size", type=_size, metavar="WxH", help="image size override")
     p.add_argument("--volume-res", type=int, metavar="N",
                    help="longest voxel side of every volume (resolution override)")
-    p.add_argument("--spp", type=int, help="samples per pixel of the pathtrace reference")
+    p.add_argument("--spp", type=int, help="samples per pixel of the pathtrace reference "
+                   "(alone: a fixed count; with --ref-error: the most it may take)")
+    p.add_argument("--ref-error", type=_fraction, metavar="E",
+                   help="trace the reference until its noise floor (relative L2 of its "
+                        f"standard error) is E (default {DEFAULT_REF_ERROR:.3g}: a third of the "
+                        "smallest budget resolved, 5 %%; 0.0033 resolves 1 %%); 0: a fixed --spp")
     p.add_argument("--max-depth", type=int, help="path depth of the pathtrace reference")
     p.add_argument("--max-scenes", type=int, help="how many built-ins when no scene is named")
     p.add_argument("--threads", type=int, help="torch.set_num_threads for the run")
@@ -127,6 +151,8 @@ def config_from_args(args):
     peers, methods, backends = (_none_or_list(v) for v in (args.peers, args.methods,
                                                            args.backends))
     width, height = args.size if args.size else (None, None)
+    # --spp alone is a fixed count; --ref-error 0 turns convergence off
+    ref_error = args.ref_error if args.ref_error is not None else (0.0 if args.spp else None)
     cfg = BenchConfig.from_preset(
         preset, args.out or Path("bench_out") / preset.name,
         scenes=list(args.scenes) or None,
@@ -136,6 +162,7 @@ def config_from_args(args):
         max_repeat_s=args.max_repeat_s,
         width=width, height=height, volume_max=args.volume_res, ref_spp=args.spp,
         ref_max_depth=args.max_depth, threads=args.threads,
+        ref_error=ref_error,
         twins=True if backends else None, max_scenes=args.max_scenes, peers=peers,
         features_check=False if args.no_features_check else None,
         resume=False if args.no_resume else None,
@@ -146,7 +173,17 @@ def config_from_args(args):
     )
     if args.sweep:  # an explicit sweep replaces the preset's per-backend one too
         cfg.backend_sweep = {}
+    if cfg.ref_error == 0.0:
+        cfg.ref_error = None
     return cfg
+
+
+def resolve_backends(cfg) -> None:
+    """``warp`` (the default's backend) as the device it picks here, so that every
+    row names the backend that ran (``warp-cuda`` or ``warp-cpu``)."""
+    from volgi.render import resolve_backend
+    cfg.backends = tuple(dict.fromkeys(resolve_backend(b) if b == "warp" else b
+                                       for b in cfg.backends))
 
 
 def run(args) -> int:
@@ -158,6 +195,7 @@ def run(args) -> int:
     # not when the command line is built
     from .runner import Bench
     cfg = config_from_args(args)
+    resolve_backends(cfg)
     try:
         bench = Bench(cfg)
     except BenchBusy as exc:            # another bench writes this folder

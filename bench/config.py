@@ -39,6 +39,7 @@ class BenchConfig:
     height: Optional[int] = None
     volume_max: Optional[int] = None
     ref_spp: int = 64
+    ref_error: Optional[float] = None
     ref_max_depth: Optional[int] = None
     peers: tuple = ()
     features_check: bool = True

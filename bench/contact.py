@@ -92,7 +92,7 @@ def pick_rows(rows: list[dict]) -> list[dict]:
     """The columns of a sheet, in order: the ``pathtrace`` reference, the most
     accurate ``pathtrace_oidn`` row (least relative L2 against pathtrace) and
     the raw ``pathtrace`` row at its spp and backend, the other references, the
-    most accurate run of each mode (against its primary reference), the peers."""
+    most accurate run of each mode (against the path-traced truth), the peers."""
     ok = [r for r in rows if r.get("status") == "ok" and r.get("npy")]
     by = lambda role, method=None: [r for r in ok if r.get("role") == role  # noqa: E731
                                     and (method is None or r["method"] == method)]
@@ -110,7 +110,7 @@ def pick_rows(rows: list[dict]) -> list[dict]:
     cols += [r for r in refs if r not in cols]
     order = {m: i for i, m in enumerate(MODES)}
     modes = sorted({r["method"] for r in by("mode")}, key=lambda m: (order.get(m, len(order)), m))
-    cols += [_best(by("mode", m), "ref_rel_l2") for m in modes]
+    cols += [_best(by("mode", m), "pt_rel_l2") for m in modes]   # nearest the full truth
     return cols + sorted(by("peer"), key=lambda r: r["method"])
 
 
@@ -129,11 +129,18 @@ def _title(r: dict) -> str:
     if r.get("role") == "reference":
         return f"{r['method']} (truth)" if r["method"] == "pathtrace" else f"{r['method']} (ref)"
     if r.get("role") == "rival":
-        return f"{r['method']}\n{r['backend']} {(r.get('settings') or {}).get('spp', '?')} spp"
+        return f"{r['method']}\n{r['backend']} {rival_spp(r)} spp"
     if r.get("role") == "peer":
         return r["method"]
     setting = f"{r['backend']} {r.get('settings_str', '')}".replace(";", " ")
     return "\n".join([r["method"]] + textwrap.wrap(setting, 28))
+
+
+def rival_spp(r: dict):
+    """The samples per pixel a rival row traced: its setting, else what it recorded
+    (a run that did not sweep ``spp`` renders at the scene's own count)."""
+    spp = (r.get("settings") or {}).get("spp", r.get("spp"))
+    return "?" if spp is None else spp
 
 
 def _heat(img, ref, exposure: float) -> Optional[np.ndarray]:
@@ -225,7 +232,7 @@ def contact_sheet(out, scene: str, rows: list[dict], exposure: float = 1.0) -> O
     return save_figure(fig, Path(out) / f"contact_{scene}.png", dpi=100)
 
 
-def summary_sheet(out, scenes: dict, path) -> Optional[Path]:
+def summary_sheet(out, scenes: dict, path, preset: str = "") -> Optional[Path]:
     """One figure of every scene: the truth, the rival and the modes (images, and
     error against the truth under each), as :func:`contact_sheet` draws them.
 
@@ -237,6 +244,8 @@ def summary_sheet(out, scenes: dict, path) -> Optional[Path]:
         Scene name -> ``(rows, exposure)``.
     path : path-like
         The PNG to write.
+    preset : str
+        The bench preset that made the rows (``quick`` is named in the title).
     """
     plt = pyplot()
     blocks = []
@@ -262,7 +271,8 @@ def summary_sheet(out, scenes: dict, path) -> Optional[Path]:
                         ha="right", va="center", rotation=90, transform=row_img[0].transAxes)
     if im is not None:
         _colour_bar(fig, im, [1.0 - 0.9 / width, 0.3, 0.12 / width, 0.4])
-    fig.suptitle("volgi quick bench: path-traced truth, the denoised rival and the slicer "
+    run = "volgi quick bench" if preset == "quick" else "volgi bench"
+    fig.suptitle(f"{run}: path-traced truth, the denoised rival and the slicer "
                  "modes; under each, its error against the truth", fontsize=10, y=0.995)
     return save_figure(fig, path, dpi=90)
 

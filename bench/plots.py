@@ -27,8 +27,15 @@ MARKERS = dict(zip(list(BACKENDS) + [p.backend for p in PEERS.values()],
 #: Row roles that are points of the error-time plot.
 TIMED_ROLES = ("mode", "rival", "peer")
 #: Panels of the error-time plot: (row key of the error, its noise key, title).
-PANELS = (("ref_rel_l2", "ref_noise_rel_l2", "against its primary reference"),
-          ("pt_rel_l2", "pt_noise_rel_l2", "against pathtrace"))
+#: The Pareto front is the first panel's: every row against the full truth. The
+#: second is single scattering alone, the rows whose primary reference is
+#: ``raymarch_single``, with no front (their error there leaves out the
+#: multiple scattering they do not model).
+PANELS = (("pt_rel_l2", "pt_noise_rel_l2", "against pathtrace, the full truth"),
+          ("ref_rel_l2", "ref_noise_rel_l2",
+           "single scattering only: against raymarch_single (no front)"))
+#: The reference of the single-scattering panel.
+SINGLE_REFERENCE = "raymarch_single"
 
 
 def _save(fig, path: Path) -> Path:
@@ -40,9 +47,11 @@ def _num(v) -> Optional[float]:
 
 
 def timed_rows(rows: list[dict], err_key: str) -> list[dict]:
-    """Mode, rival and peer rows with a positive time and error under ``err_key``."""
+    """Mode, rival and peer rows with a positive time and error under ``err_key``
+    (``ref_rel_l2``: only the rows scored against ``raymarch_single``)."""
     return [r for r in rows if r.get("status") == "ok" and r.get("role") in TIMED_ROLES
-            and _num(r.get("time_median")) and _num(r.get(err_key))]
+            and _num(r.get("time_median")) and _num(r.get(err_key))
+            and (err_key != "ref_rel_l2" or r.get("ref_name") == SINGLE_REFERENCE)]
 
 
 def _rival_curves(ax, pts: list[dict], key: str, colours: dict) -> None:
@@ -88,7 +97,7 @@ def error_vs_time(out, scene: str, rows: list[dict]) -> Optional[Path]:
                 ax.hlines([r[key] for r in spans], [r["time_min"] for r in spans],
                           [r["time_max"] for r in spans], color=colours[method], lw=0.8,
                           alpha=0.6)
-        front = pareto_front(t, e)
+        front = pareto_front(t, e) if key == "pt_rel_l2" else []
         if front:
             ax.step([t[i] for i in front], [e[i] for i in front], where="post", color="k",
                     lw=1.2, label="Pareto front")

@@ -1,5 +1,13 @@
 """Bench presets (``--quick``, ``--full``) and the tables the run matrix reads.
 
+The default (neither flag) answers a user's question on the user's own scene:
+which method, at which setting, for a budget of relative error. It runs every
+mode and the rival on the fastest backend here (``warp``: CUDA if present, else
+Warp's CPU device), sweeping each method's cost knob (:data:`COST_KNOBS`: the
+first key its registry entry sweeps, slices or spp, at :data:`DEFAULT_SWEEP`),
+against a reference converged to a stated noise floor (:data:`DEFAULT_REF_ERROR`,
+a third of the smallest budget it resolves); peers run only when named.
+
 ``--quick`` is the README's main job: every mode and the rival (the path
 tracer at a few samples per pixel, with and without OIDN), three built-in
 scenes, small images and volumes, a path-traced reference with its standard
@@ -11,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Optional
 
+from measure.metrics import ERROR_TARGETS
 from volgi.registry import BACKENDS, GROUND_TRUTH_METHODS, METHODS, SLICER_METHODS, WARP_BACKENDS
 
 from .peers import PEERS
@@ -59,6 +68,26 @@ FULL_SWEEP = {
     "precision": ("float32", "float16"),
     "spp": RIVAL_SPP,
 }
+#: Each method's cost knob: the first render key its registry entry sweeps
+#: (:attr:`volgi.registry.MethodInfo.sweep`): ``slices`` for the slicers,
+#: ``spp`` for the path tracers.
+COST_KNOBS = {m.name: m.sweep[0] for m in METHODS.values() if m.sweep}
+#: The values the default run gives each cost knob (slices 32 to 256; the rival
+#: from 1 spp to 256, where the raw path tracer's own noise falls to a few per cent).
+KNOB_VALUES = {"slices": (32, 64, 128, 256), "spp": (1, 4, 16, 64, 256)}
+#: The default run's sweep: every cost knob of :data:`MODES` and :data:`RIVALS`.
+DEFAULT_SWEEP = {k: KNOB_VALUES[k] for k in dict.fromkeys(COST_KNOBS[m] for m in MODES + RIVALS
+                                                           if m in COST_KNOBS)}
+#: The smallest budget (relative L2 against the path tracer) the default run
+#: resolves: its reference's noise floor is at most a third of it.
+RESOLVED_TARGET = 0.05
+#: The reference's noise floor over the smallest budget it is to resolve.
+REF_ERROR_FACTOR = 1.0 / 3.0
+#: The default run's reference target: the noise floor ``pathtrace`` converges to.
+DEFAULT_REF_ERROR = REF_ERROR_FACTOR * min(t for t in ERROR_TARGETS if t >= RESOLVED_TARGET)
+#: Most samples per pixel of a converging reference (it stops there, its floor
+#: then stated beside every result).
+DEFAULT_REF_MAX_SPP = 65536
 #: Built-in scenes ``--quick`` prefers, in order (the first ``max_scenes`` found).
 QUICK_SCENES = ("cloud", "sphere", "wax_back", "head", "slab", "wax_front", "frog")
 
@@ -91,7 +120,12 @@ class Preset:
     volume_max : int or None
         Longest voxel side after the resolution override.
     ref_spp : int
-        Samples per pixel of the path-traced reference.
+        Samples per pixel of the path-traced reference; with ``ref_error``,
+        the most it may take.
+    ref_error : float or None
+        The noise floor the reference converges to (relative L2 of its standard
+        error; :func:`measure.reference_cache.converged_reference`); None: a
+        fixed ``ref_spp``.
     ref_max_depth : int or None
     peers : tuple of str
         ``vtk``, ``mitsuba``.
@@ -123,8 +157,9 @@ class Preset:
     height: Optional[int] = None
     volume_max: Optional[int] = None
     ref_spp: int = 64
+    ref_error: Optional[float] = None
     ref_max_depth: Optional[int] = None
-    peers: tuple = ("vtk",)
+    peers: tuple = ()
     features_check: bool = True
     features_backends: Optional[tuple] = None
     backend_sweep: dict = field(default_factory=dict)
@@ -180,8 +215,14 @@ FULL = Preset(
     peers=("vtk", "mitsuba"),
 )
 
-#: The default when neither --quick nor --full is given: the scene's own
-#: settings, every mode on the CPU backends.
-DEFAULT = Preset(name="default", backends=("numpy", "torch"), repeat=3, ref_spp=64)
+#: The default when neither --quick nor --full is given: every mode and the
+#: rival on the fastest backend (``warp``, resolved to the device present when
+#: the bench runs), each method's cost knob swept, a reference converged to
+#: :data:`DEFAULT_REF_ERROR`, no peers, no reference twins and no full-pipeline
+#: comparison (they answer the developer's questions, not the user's).
+DEFAULT = Preset(name="default", methods=MODES + RIVALS, backends=("warp",),
+                 sweep=DEFAULT_SWEEP, repeat=3, max_repeat_s=2.0,
+                 ref_spp=DEFAULT_REF_MAX_SPP, ref_error=DEFAULT_REF_ERROR,
+                 features_check=False, twins=False, peers=())
 
 PRESETS = {p.name: p for p in (QUICK, FULL, DEFAULT)}

@@ -1,7 +1,9 @@
 """``report.md``: the bench's tables and plots, readable on its own.
 
-Sections: the run (preset, commit, devices, libraries, time and the bench's own
-overhead), the reference's noise floor per scene, then per scene the
+Sections: which method for a budget (:mod:`bench.recommend`: for 1 / 5 / 10 /
+20 % relative error against the path-traced truth, the method, settings and
+time on this device), the run (preset, commit, devices, libraries, time and the
+bench's own overhead), the reference's noise floor per scene, then per scene the
 references, the features the planner modelled and the time that saved, the
 rival (the path tracer at a few spp, raw and denoised), every run with its
 errors beside the reference's own noise and its temporal stability, the
@@ -17,31 +19,14 @@ import numpy as np
 
 from volgi.imageio import write_text_atomic
 
-from measure.metrics import ERROR_TARGETS, NOISE_FLOOR_FACTOR, pathtrace_time_to_error, rel_l2
+from measure.metrics import NOISE_FLOOR_FACTOR, rel_l2
 from .plots import convergence_groups
 from .presets import MODES, PRIMARY_REFERENCE, RIVALS
+from .recommend import (FLOOR_MARK, SCORED_ROLES, TIME_TO_ERROR_HEADER, fmt_seconds, fmt_settings,
+                        fmt_value, label, recommendation_lines, time_to_error)
 from .report_html import write_report_html
 
-
-def _f(v, spec: str = ".3g", none: str = "–") -> str:
-    if v is None or v == "":
-        return none
-    if isinstance(v, float):
-        if math.isinf(v):
-            return "∞" if v > 0 else "-∞"
-        if math.isnan(v):
-            return "nan"
-    try:
-        return format(v, spec)
-    except (TypeError, ValueError):
-        return str(v)
-
-
-def _t(v) -> str:
-    """Seconds, readable (ms below 1 s)."""
-    if not isinstance(v, (int, float)) or not math.isfinite(v):
-        return "–"
-    return f"{v * 1e3:.3g} ms" if v < 1.0 else f"{v:.3g} s"
+_f, _t, _settings, _label = fmt_value, fmt_seconds, fmt_settings, label
 
 
 def _table(header: list[str], rows: list[list[str]]) -> str:
@@ -51,11 +36,6 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(esc(c) for c in r) + " |" for r in rows]
     return "\n".join(lines) + "\n"
-
-
-def _settings(r: dict) -> str:
-    s = r.get("settings_str") or "-"
-    return s.replace(";", ", ")
 
 
 def _run_order(r: dict):
@@ -105,74 +85,10 @@ def features_table(out: Path, rows: list[dict]) -> list[list[str]]:
     return table
 
 
-#: Roles of the rows the time-to-error table and the runs table list.
-SCORED_ROLES = ("mode", "rival", "peer")
-#: Marks an error within NOISE_FLOOR_FACTOR of the reference's noise floor.
-FLOOR_MARK = "‡"
-
-
 def _err(r: dict, key: str = "pt_rel_l2") -> str:
     """An error with the noise-floor mark where the row has it."""
     mark = f" {FLOOR_MARK}" if r.get(key.replace("rel_l2", "at_noise_floor")) else ""
     return _f(r.get(key)) + mark
-
-
-def _label(r: dict) -> str:
-    return f"{r['method']} (rival)" if r.get("role") == "rival" else r["method"]
-
-
-def time_to_error(rows: list[dict]) -> list[list[str]]:
-    """Fastest run of each mode, rival and peer reaching each target (relative L2
-    against pathtrace), and what the path tracer needs for the same target,
-    extrapolated from its reference. A target below the reference's noise floor
-    cannot be verified (``unresolved``); a hit within NOISE_FLOOR_FACTOR of it
-    is marked :data:`FLOOR_MARK`."""
-    table = []
-    for scene in sorted({r["scene"] for r in rows}):
-        srows = [r for r in rows if r["scene"] == scene and r.get("status") == "ok"]
-        pt = next((r for r in srows if r["method"] == "pathtrace" and r.get("role") == "reference"),
-                  None)
-        floor = pt.get("noise_rel_l2") if pt is not None else None
-        groups: dict[tuple, list] = {}
-        for r in srows:
-            if r.get("role") in SCORED_ROLES and isinstance(r.get("pt_rel_l2"), float):
-                rank = {"mode": 0, "peer": 1, "rival": 2}[r["role"]]  # the rival beside the truth
-                groups.setdefault((rank, _label(r)), []).append(r)
-        for (_, label), scored in sorted(groups.items()):
-            cells = [scene, label]
-            for target in ERROR_TARGETS:
-                hits = [r for r in scored if r["pt_rel_l2"] <= target
-                        and isinstance(r.get("time_median"), float)]
-                best = min(hits, key=lambda r: r["time_median"]) if hits else None
-                if best is not None:
-                    mark = f" {FLOOR_MARK}" if best.get("pt_at_noise_floor") else ""
-                    cells.append(f"{_t(best['time_median'])} ({best['backend']}, "
-                                 f"{_settings(best)}){mark}")
-                else:
-                    cells.append("unresolved (< ref noise)" if isinstance(floor, float)
-                                 and target < floor else "not reached")
-            best_err = min(scored, key=lambda r: r["pt_rel_l2"])
-            cells.append(f"{_err(best_err)} in {_t(best_err.get('time_median'))} "
-                         f"({best_err['backend']}, {_settings(best_err)})")
-            table.append(cells)
-        if pt is not None:
-            table.append(_extrapolated(scene, pt))
-    return table
-
-
-def _extrapolated(scene: str, pt: dict) -> list[str]:
-    """The path tracer's time to each target from its reference's noise (c/sqrt(spp))."""
-    cells = [scene, f"pathtrace (extrapolated from {pt.get('spp')} spp)"]
-    for target in ERROR_TARGETS:
-        t = pathtrace_time_to_error(target, pt.get("noise_rel_l2"), pt.get("spp") or 0,
-                                    pt.get("time_median") or 0.0)
-        spp = (pt.get("spp") or 0) * (pt["noise_rel_l2"] / target) ** 2 \
-            if t is not None else None
-        if spp is not None and spp < 1.0:  # one sample is the least it can take
-            t, spp = t / spp, 1.0
-        cells.append(f"{_t(t)} ({_f(spp, '.0f')} spp)" if t is not None else "–")
-    cells.append(f"{_f(pt.get('noise_rel_l2'))} (own noise) in {_t(pt.get('time_median'))}")
-    return cells
 
 
 def _run_section(rows: list[dict], meta: dict) -> list[str]:
@@ -240,9 +156,11 @@ def _how_to_read() -> list[str]:
             "new light, and *reuse* is one frame that reuses it, as a camera move under a "
             "still light does); errors are on linear radiance (relative L2, RMSE, PSNR and SSIM with "
             "the reference's maximum as data range) and on the sRGB display images (mean "
-            "and 95th-percentile CIEDE2000). Each mode is scored against its primary "
-            f"reference ({refs}; the gap of a mode without light transport to its reference "
-            "is the transport it leaves out) and against `pathtrace`. The *noise* columns are "
+            "and 95th-percentile CIEDE2000). Every run is scored against the full truth, "
+            "`pathtrace`: the error columns, the Pareto front and the recommendations. "
+            "Single scattering's own error, against `raymarch_single` (the primary reference "
+            f"of {refs}), is a separate column, *single scattering only*: the slicing error "
+            "alone, leaving out the multiple scattering those modes do not model. The *noise* columns are "
             "the relative L2 of the reference's own standard error: an error near it is Monte "
             "Carlo noise, not a fault of the method. The rival rows "
             f"({', '.join(f'`{m}`' for m in RIVALS)} at a few samples per pixel, the denoiser "
@@ -272,7 +190,8 @@ def noise_floor_lines(rows: list[dict]) -> list[str]:
             "f, and a measured error e holds it in quadrature (e^2 ~ e_true^2 + f^2, the "
             "*less ref noise* column), so the bench cannot tell apart errors below about "
             f"{NOISE_FLOOR_FACTOR:g} f: rows there are marked {FLOOR_MARK} (*at the reference's "
-            "noise floor*), and targets below f are *unresolved*. Halving the floor takes a "
+            f"noise floor*), and budgets below {NOISE_FLOOR_FACTOR:g} f are *unresolved*. "
+            "Halving the floor takes a "
             "reference of 4x the samples.", "",
             _table(["scene", "reference spp", "noise floor f", f"{NOISE_FLOOR_FACTOR:g} f",
                     f"rows at the floor ({FLOOR_MARK})"], body)]
@@ -301,24 +220,30 @@ def rival_table(srows: list[dict]) -> str:
                    "flicker"], body)
 
 
+def single_error(r: dict) -> str:
+    """The single-scattering-only error: against ``raymarch_single``, for the rows
+    scored against it (the methods that model single scattering alone)."""
+    return _f(r.get("ref_rel_l2")) if r.get("ref_name") == "raymarch_single" else "–"
+
+
 def _runs_table(srows: list[dict]) -> str:
-    """Every finished mode, rival and peer run of a scene with its errors."""
+    """Every finished mode, rival and peer run of a scene with its errors against
+    the full truth (``pathtrace``), and single scattering's apart."""
     body = []
     for r in sorted((r for r in srows if r.get("role") in SCORED_ROLES and r.get("status") == "ok"),
                     key=_run_order):
         body.append([r["method"], r["backend"], _settings(r),
                      f"{_t(r.get('time_median'))} [{_t(r.get('time_min'))}, {_t(r.get('time_max'))}]"
                      + (f" (reuse {_t(r['time_reuse'])})" if r.get("time_reuse") else ""),
-                     _t(r.get("compile_s")), r.get("ref_name") or "–", _f(r.get("ref_rel_l2")),
-                     _f(r.get("ref_rmse")), _f(r.get("ref_psnr"), ".1f"), _f(r.get("ref_ssim"), ".3f"),
-                     f"{_f(r.get('ref_de_mean'), '.2f')} / {_f(r.get('ref_de_p95'), '.2f')}",
-                     _f(r.get("ref_noise_rel_l2"), ".2g", "0"), _err(r),
+                     _t(r.get("compile_s")), _err(r),
+                     _f(r.get("pt_rmse")), _f(r.get("pt_psnr"), ".1f"), _f(r.get("pt_ssim"), ".3f"),
+                     f"{_f(r.get('pt_de_mean'), '.2f')} / {_f(r.get('pt_de_p95'), '.2f')}",
                      _f(r.get("pt_noise_rel_l2"), ".2g"), _f(r.get("pt_rel_l2_debiased")),
-                     _f(r.get("stability_rel_l2"))])
+                     single_error(r), _f(r.get("stability_rel_l2"))])
     return _table(["method", "backend", "settings", "time median [min, max]", "first call",
-                   "reference", "rel L2", "RMSE", "PSNR dB", "SSIM", "ΔE00 mean / p95",
-                   "ref noise", "rel L2 vs pathtrace", "pathtrace noise", "less ref noise",
-                   "flicker"], body)
+                   "rel L2 vs pathtrace (full truth)", "RMSE", "PSNR dB", "SSIM",
+                   "ΔE00 mean / p95", "pathtrace noise", "less ref noise",
+                   "single scattering only: rel L2 vs raymarch_single", "flicker"], body)
 
 
 def _scene_section(out: Path, scene: str, srows: list[dict], smeta: dict) -> list[str]:
@@ -389,22 +314,22 @@ def write_report(out, rows: list[dict], meta: dict) -> Path:
     """Write ``report.md`` into ``out`` from the store's rows and meta, and
     ``report.html`` beside it (:mod:`bench.report_html`)."""
     out = Path(out)
-    lines = ["# volgi bench report", ""] + _run_section(rows, meta) + _how_to_read()
+    lines = ["# volgi bench report", ""] + recommendation_lines(rows, out)
+    lines += ["## Time to reach an error", "",
+              "Fastest run of each mode whose relative L2 against `pathtrace` is at most "
+              "each budget, and the time the path tracer itself needs (its relative error "
+              "falls as c/sqrt(spp): spp = spp0 (noise0 / target)^2 at the measured time "
+              "per spp). The rival rows are the path tracer measured at a few spp, raw and "
+              "denoised. A budget under "
+              f"{NOISE_FLOOR_FACTOR:g}x the reference's own noise cannot be verified "
+              f"(*unresolved*); {FLOOR_MARK}: the run's error is at the reference's noise "
+              "floor.", ""]
+    lines.append(_table(TIME_TO_ERROR_HEADER, time_to_error(rows)))
+    lines += ["## The run", ""] + _run_section(rows, meta) + _how_to_read()
     lines += noise_floor_lines(rows)
     for scene in sorted({r["scene"] for r in rows}):
         srows = [r for r in rows if r["scene"] == scene]
         lines += _scene_section(out, scene, srows, meta.get("scenes", {}).get(scene, {}))
-    lines += ["## Time to reach an error", "",
-              "Fastest run of each mode whose relative L2 against `pathtrace` is at most "
-              "each target, and the time the path tracer itself needs (its relative error "
-              "falls as c/sqrt(spp): spp = spp0 (noise0 / target)^2 at the measured time "
-              "per spp). The rival rows are the path tracer measured at a few spp, raw and "
-              "denoised. A target below the reference's own noise cannot be verified "
-              f"(*unresolved*); {FLOOR_MARK}: the run's error is at the reference's noise "
-              "floor.", ""]
-    lines.append(_table(["scene", "method"] + [f"≤ {int(t * 100)} %" for t in ERROR_TARGETS]
-                        + ["least error reached"],
-                        time_to_error(rows)))
     skipped = [r for r in rows if r.get("status") in ("skipped", "failed")]
     lines += ["## Skipped and failed runs", ""]
     lines.append(_table(["scene", "method", "backend", "settings", "status", "reason"],

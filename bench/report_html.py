@@ -5,7 +5,11 @@ Written beside ``report.md`` by :func:`bench.report.write_report` (so by every
 and no network: the styles, the scripts (``bench/html/``) and every image are
 inside the file, images as base64 PNG data. It holds
 
-- the results table, sortable by any column (click its header);
+- first, which method for a budget (:mod:`bench.recommend`: the same
+  answers as ``report.md`` opens with) and the time-to-error table;
+- the results table, sortable by any column (click its header), every error
+  against the full truth (``pathtrace``), single scattering's against
+  ``raymarch_single`` in a column of its own;
 - per scene, the error-against-time plot (against the path-traced truth,
   log-log, the Pareto front joined), where hovering a point shows that row's
   image and its error map, drawn as the contact sheets draw them
@@ -34,7 +38,9 @@ from measure.metrics import LUMINANCE, exposure_for, pareto_front
 from volgi.imageio import to_srgb8, write_text_atomic
 
 from .contact import HEAT_CMAP, HEAT_RANGE
-from .plots import TIMED_ROLES
+from .plots import SINGLE_REFERENCE, TIMED_ROLES
+from .recommend import (CHECK_HEADER, RECOMMEND_HEADER, TIME_TO_ERROR_HEADER, by_scene, intro,
+                        load_checks, pick_cells, recommend, sentence, time_to_error)
 from .store import _decode_row
 
 #: Largest side of a row's thumbnail in the page (pixels).
@@ -44,11 +50,11 @@ COLUMNS = (("scene", "scene", "s"), ("method", "method", "s"), ("backend", "back
            ("role", "role", "s"), ("settings", "settings_str", "s"),
            ("time median (ms)", "time_median", "ms"),
            ("reuse (ms)", "time_reuse", "ms"),
-           ("reference", "ref_name", "s"),
-           ("rel L2 vs reference", "ref_rel_l2", "g"), ("rel L2 vs pathtrace", "pt_rel_l2", "g"),
-           ("PSNR dB", "ref_psnr", "f1"), ("SSIM", "ref_ssim", "f3"),
-           ("ΔE00 mean", "ref_de_mean", "f2"), ("flicker", "stability_rel_l2", "g"),
-           ("status", "status", "s"))
+           ("rel L2 vs pathtrace (full truth)", "pt_rel_l2", "g"),
+           ("PSNR dB", "pt_psnr", "f1"), ("SSIM", "pt_ssim", "f3"),
+           ("ΔE00 mean", "pt_de_mean", "f2"),
+           ("single scattering only: rel L2 vs raymarch_single", "single_rel_l2", "g"),
+           ("flicker", "stability_rel_l2", "g"), ("status", "status", "s"))
 
 
 def load_rows(folder) -> list[dict]:
@@ -157,7 +163,54 @@ def _cell(v, kind: str) -> tuple[str, str]:
     return (f"{v:.3g}" if kind == "g" else f"{v:.{kind[1]}f}"), repr(float(v))
 
 
+def _single(r: dict) -> dict:
+    """The row with ``single_rel_l2``: its error against ``raymarch_single`` where
+    that is what it is scored against (single scattering only), else none."""
+    return {**r, "single_rel_l2": r.get("ref_rel_l2") if r.get("ref_name") == SINGLE_REFERENCE
+            else None}
+
+
+def md_inline(text: str) -> str:
+    """A table cell of the markdown report as HTML (escaped; ``**b**`` and `` `c` ``)."""
+    import re
+    t = html.escape(str(text))
+    t = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", t)
+    return re.sub(r"`(.+?)`", r"<code>\1</code>", t)
+
+
+def plain_table(header: list[str], body: list[list[str]], table_id: str, cls: str = "") -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    rows = "".join("<tr>" + "".join(f"<td>{md_inline(c)}</td>" for c in r) + "</tr>"
+                   for r in body)
+    c = f' class="{cls}"' if cls else ""
+    return (f'<table id="{table_id}"{c}><thead><tr>{head}</tr></thead>'
+            f"<tbody>{rows}</tbody></table>")
+
+
+def recommendation_html(out: Path, rows: list[dict]) -> str:
+    """The section the page opens with: which method for a budget, per scene
+    (:func:`bench.recommend.recommend`, as ``report.md`` has it)."""
+    checks = load_checks(out)
+    header = RECOMMEND_HEADER + ([CHECK_HEADER] if checks is not None else [])
+    parts = [f'<section id="recommendation"><h2>Which method for a budget</h2>'
+             f"<p>{md_inline(intro(rows))}</p>"]
+    for i, (scene, picks) in enumerate(by_scene(recommend(rows)).items()):
+        parts.append(f'<h3>{html.escape(scene)}</h3><p class="answer">{md_inline(sentence(picks))}'
+                     f"</p>" + plain_table(header, [pick_cells(p, checks) for p in picks],
+                                           f"recommend-{i}", "recommend"))
+    return "".join(parts) + "</section>"
+
+
+def time_to_error_html(rows: list[dict]) -> str:
+    return ('<section id="time-to-error"><h2>Time to reach an error</h2><p class="hint">Fastest '
+            "run of each method within each budget of relative L2 against the path-traced "
+            "truth; the path tracer's own time extrapolated from its reference.</p>"
+            + plain_table(TIME_TO_ERROR_HEADER, time_to_error(rows), "time-to-error-table")
+            + "</section>")
+
+
 def results_table(rows: list[dict]) -> str:
+    rows = [_single(r) for r in rows]
     head = "".join(f'<th data-kind="{"s" if k == "s" else "n"}">{html.escape(h)}</th>'
                    for h, _, k in COLUMNS)
     body = []
@@ -220,12 +273,15 @@ def render_html(out, rows: list[dict], meta: dict) -> str:
 <style>{_asset("report.css")}</style></head>
 <body>
 <h1>volgi bench report</h1>
+{recommendation_html(out, rows)}
+{time_to_error_html(rows)}
+<h2>Results</h2>
 <p>{len(rows)} rows, {len(scenes)} scenes; commit {html.escape(str(meta.get("git_commit", "?")))}.
 Errors are relative L2 (scikit-image <code>normalized_root_mse</code>); error maps are
 <code>|L - L_ref| / L_99.5(pathtrace)</code> on luminance, log scale {HEAT_RANGE[0]:g} to
 {HEAT_RANGE[1]:g} of display white, as on the contact sheets. <code>report.md</code> beside
 this file has every table.</p>
-<h2>Results</h2><p class="hint">Click a column header to sort.</p>
+<p class="hint">Click a column header to sort.</p>
 {results_table(rows)}
 {sections}
 {summary_html}

@@ -126,11 +126,14 @@ class Bench:
             row.update(status="skipped", reason=case.medium_error)
             self.rec.add(row)
             return
+        # pathtrace converged to the stated floor (cfg.ref_error), its progress on the bar
+        kw = dict(ref_error=self.cfg.ref_error, progress=_ref_progress(case.name, pbar)) \
+            if method == "pathtrace" and self.cfg.ref_error else {}
         try:
             with self.clock.measure("render"):
                 (img, std, info), wall = WallClock()(lambda: reference_render(
                     case.scene, case.medium, method, spp, self.cfg.ref_max_depth,
-                    self.out / "cache"))
+                    self.out / "cache", **kw))
             if not np.all(np.isfinite(img)):
                 raise FloatingPointError(f"{method} reference has non-finite pixels")
         except Exception as exc:  # noqa: BLE001
@@ -168,7 +171,11 @@ class Bench:
                    time_std=0.0, repeats=1, compile_s=wall, wall_s=wall, cached=cached,
                    spp=int(info.get("spp", spp)) if method == "pathtrace" else None,
                    device=self.rec.readable_device(info.get("device"), row["device"]))
-        if method == "pathtrace" and not cached:
+        if method == "pathtrace" and info.get("time_per_spp"):   # a converged reference
+            per = float(info["time_per_spp"])
+            row.update(time_per_spp=per, time_median=per * row["spp"], time_min=per * row["spp"],
+                       time_max=per * row["spp"], target_noise=info.get("target_noise"))
+        elif method == "pathtrace" and not cached:
             self._time_per_spp(case, row)
         if cached and old and old.get("time_median"):
             row.update({k: old[k] for k in ("time_median", "time_min", "time_max",
@@ -302,6 +309,8 @@ class Bench:
                  "device": self.rec.readable_device(result.info.get("device"),
                                                     self.rec.device(run.backend), run.backend),
                  "seed": seed, **_own_medians(infos),
+                 **({"spp": int(result.info["spp"])} if run.role == "rival"
+                    and "spp" in result.info else {}),
                  **stability_fields(warm, image, (seed, other),
                                     method_note(run.method, scene.render))}
         if kept:   # ... and once reusing it: a camera move under the same light
@@ -365,7 +374,8 @@ class Bench:
                     contact.contact_sheet(self.out, case.name, srows, self.exposure(case))
                     plots.error_vs_time(self.out, case.name, srows)
                     plots.error_vs_slices(self.out, case.name, srows)
-                contact.summary_sheet(self.out, sheets, self.out / "contact_sheet.png")
+                contact.summary_sheet(self.out, sheets, self.out / "contact_sheet.png",
+                                      preset=self.cfg.preset)
         history = list(self.store.meta.get("timing_history", []))
         self.rec.record_timing(history)  # the report quotes it
         with self.clock.measure("report"):
@@ -421,6 +431,18 @@ class Bench:
             self._pool.shutdown()
         self.fill_missing_scores()
         return self.finish(cases)
+
+
+def _ref_progress(scene: str, pbar):
+    """A converging reference's progress on the bar (None without one)."""
+    if pbar is None or getattr(pbar, "disable", False):
+        return None
+
+    def show(p):
+        left = "?" if p.seconds_left is None else f"{p.seconds_left:.0f} s"
+        pbar.set_postfix_str(f"{scene} pathtrace reference: {p.spp}/{p.spp_needed} spp, "
+                             f"noise {p.noise:.3g} -> {p.target:.3g}, about {left} left")
+    return show
 
 
 def _checked(image, scene, run: Run) -> np.ndarray:

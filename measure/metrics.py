@@ -37,7 +37,7 @@ DELTA_E_PERCENTILE = 95.0
 #: window that fits.
 SSIM_WIN_SIZE = 7
 #: Relative-L2 targets of the time-to-error table.
-ERROR_TARGETS = (0.01, 0.05, 0.10)
+ERROR_TARGETS = (0.01, 0.05, 0.10, 0.20)
 #: An error at most this many times the reference's noise floor is "at the
 #: reference's noise floor": against a reference of relative noise f, a perfect
 #: image already scores f, and an image of true error f scores about 1.4 f
