@@ -40,4 +40,9 @@ def _render(entry, *request, **options):
     return run_method(ENTRIES[entry](), *request, **options)
 
 
-register_family("cpu", _render, tuple(ENTRIES))
+def _resident(medium, backend):
+    from .resident import CpuResident
+    return CpuResident(medium, backend)
+
+
+register_family("cpu", _render, tuple(ENTRIES), resident=_resident)

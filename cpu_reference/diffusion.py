@@ -40,6 +40,7 @@ from volgi.scene import Scene
 
 from .backend import Backend
 from .light_models import mean_cosine
+from .resident import resident_of
 from .sampling import sample_albedo, trilinear, world_to_grid
 from .slicer import render_half_angle
 
@@ -360,16 +361,37 @@ def multiple_scattering(scene: Scene, medium: GridMedium, eye: str = "p1",
                         n: Optional[int] = None):
     """Every stage after the slicer: ``(image, stages)`` with the multiply
     scattered radiance ``(H, W, 3)`` and each stage's output."""
-    grid = medium_grid(medium, n or scene.render.diffusion_grid)
+    n = int(n or scene.render.diffusion_grid)
     name = limiter_name or scene.render.flux_limiter
     g = mean_cosine(scene.medium.phase)
-    sig_t, albedo = coarse_medium(grid, medium)
+    state = resident_of(medium)
+    solve = lambda: _solve(scene, medium, n, name, g, first_moment)  # noqa: E731
+    if state is None:
+        stages = solve()
+    else:       # the fluence is per unit irradiance: a new irradiance reuses it
+        key = (tuple(scene.light.direction), repr(scene.medium.phase), n, name,
+               bool(first_moment))
+        solves = state.light_state("diffusion", dict)
+        stages = solves.get(key)
+        if stages is None:
+            stages = solves[key] = solve()
+    img = eye_march(scene, medium, stages["grid"], stages["fluence"], stages["flux"], g, eye)
+    return img, stages
+
+
+def _solve(scene: Scene, medium: GridMedium, n: int, name: str, g: float,
+           first_moment: bool) -> dict:
+    """Stages 1-3: the coarse medium (kept in a resident medium's state), the
+    sun's source and the solve."""
+    grid = medium_grid(medium, n)
+    state = resident_of(medium)
+    coarse = lambda: coarse_medium(grid, medium)  # noqa: E731
+    sig_t, albedo = coarse() if state is None else state.part(("coarse", n), coarse)
     q0 = sun_source(grid, medium, scene, float(min(medium.voxel_size)))
     phi, flux, info = solve_diffusion(grid, sig_t, albedo, q0, g, scene.light.direction,
                                       name, first_moment)
-    img = eye_march(scene, medium, grid, phi, flux, g, eye)
-    return img, {"grid": grid, "sigma_t": sig_t, "albedo": albedo, "source": q0,
-                 "fluence": phi, "flux": flux, "info": info}
+    return {"grid": grid, "sigma_t": sig_t, "albedo": albedo, "source": q0,
+            "fluence": phi, "flux": flux, "info": info}
 
 
 def render_diffusion(scene: Scene, medium: GridMedium, B: Backend, features: Features, *,

@@ -35,7 +35,19 @@ class MediumArrays:
 
 
 def upload_medium(B: Backend, medium: GridMedium, features: Features) -> MediumArrays:
-    """Upload what ``features`` samples of ``medium`` to the backend ``B``."""
+    """Upload what ``features`` samples of ``medium`` to the backend ``B``:
+    once per backend, precision and plan for a resident medium
+    (:mod:`cpu_reference.resident`), else now."""
+    state = medium.__dict__.get("_resident")
+    if state is None:
+        return _upload(B, medium, features)
+    key = ("arrays", B.name, str(B.dtype), str(B.device), bool(features.surfaces),
+           bool(features.heterogeneous_albedo), bool(features.emission),
+           bool(features.chromatic))
+    return state.part(key, lambda: _upload(B, medium, features))
+
+
+def _upload(B: Backend, medium: GridMedium, features: Features) -> MediumArrays:
     up = B.asarray                                # upload in the working precision
     grad, g_ref = None, 1.0
     if features.surfaces:

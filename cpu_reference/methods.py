@@ -23,11 +23,15 @@ from .backend import get_backend
 
 def run_method(entry, scene: Scene, medium: GridMedium, method: str, backend: str, *,
                features: Features, trace=None, progress=False, params=None,
-               precision="float32", **options) -> RenderResult:
+               precision="float32", state=None, **options) -> RenderResult:
     """Render with the NumPy/Torch reference (``backend``: numpy, torch or
     torch-cuda; ``precision``: float32 or float64); ``params`` (model
-    coefficients, :mod:`volgi.models`) go to the entry as a keyword."""
+    coefficients, :mod:`volgi.models`) go to the entry as a keyword. With a
+    resident ``state`` (:class:`cpu_reference.resident.CpuResident`) the
+    entry renders its medium view, whose uploads and light state it keeps."""
     B = get_backend(backend, precision)
+    if state is not None:
+        medium = state.medium
     t0 = time.perf_counter()
     extra = {} if params is None else {"params": params}
     result = entry(scene, medium, B, features, method=method, trace=trace, progress=progress,

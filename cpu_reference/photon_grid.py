@@ -28,19 +28,24 @@ from volgi.features import method_features
 from volgi.medium import GridMedium
 from volgi.photon_grid import GridCache, PhotonGrids, PhotonSettings, cache_key, check_light, \
     LOBE_MIN_SPREAD, grid_shape, light_key, light_source, lobe_mean_cosine, mass_grid
-from volgi.registry import register_light_cache
 from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .phase import phase_sample
+from .resident import resident_of
 from .sampling import _axis, trilinear, world_to_grid
 from .slicer import render_half_angle
 
-#: the CPU reference's grids (NumPy), apart from the Warp twin's
-CACHE = GridCache()
-register_light_cache(CACHE.clear)
 STEPS_PER_VOXEL = 2.0
 RR_DEPTH = 3
+
+
+def cell_masses(medium: GridMedium, shape):
+    """:func:`volgi.photon_grid.mass_grid`, kept in a resident medium's state."""
+    state = resident_of(medium)
+    if state is None:
+        return mass_grid(medium, shape)
+    return state.part(("mass", tuple(shape)), lambda: mass_grid(medium, shape))
 
 
 def _sample(medium: GridMedium, grid, x: np.ndarray, channels: int = 0):
@@ -101,7 +106,7 @@ def trace_photons(scene: Scene, medium: GridMedium, settings: PhotonSettings, n:
     """Stage 1: ``n`` photons into fresh grids (NumPy float64)."""
     shape = grid_shape(medium, settings.grid)
     grids = PhotonGrids(np.zeros(shape + (3,)), np.zeros(shape + (3,)), np.zeros(shape),
-                        mass_grid(medium, shape))
+                        cell_masses(medium, shape))
     w_l = check_light(scene)
     if w_l is None or medium.sigma_t_max <= 0.0:
         return grids
@@ -256,7 +261,9 @@ def render_photon_grid(scene: Scene, medium: GridMedium, B, features, *, method:
         raise MethodError(f"photon_grid: unknown options {sorted(options)} (expected photons, "
                           "grid, refresh, lobe, seed)")
     _check_depth(scene, medium)
-    grids, how = CACHE.get(cache_key(scene, medium, settings, "numpy"), light_key(scene),
+    state = resident_of(medium)
+    cache = GridCache() if state is None else state.light_state("photon_grid", GridCache)
+    grids, how = cache.get(cache_key(scene, settings, "numpy"), light_key(scene),
                            settings, lambda n, seed: trace_photons(scene, medium, settings, n,
                                                                    seed), _lincomb)
     ms = eye_pass(scene, medium, grids, settings) if features.indirect else 0.0

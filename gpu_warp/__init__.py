@@ -58,4 +58,15 @@ def _render(entry, *request, **options):
     return run_method(ENTRIES[entry](), *request, **options)
 
 
-register_family("warp", _render, tuple(ENTRIES), cuda_available=cuda_available)
+def _resident(medium, backend):
+    from .resident import make_resident
+    return make_resident(medium, backend)
+
+
+def _memory_bytes(backend):
+    from .resident import memory_bytes
+    return memory_bytes(backend)
+
+
+register_family("warp", _render, tuple(ENTRIES), cuda_available=cuda_available,
+                resident=_resident, memory_bytes=_memory_bytes)

@@ -27,14 +27,14 @@ import numpy as np
 from volgi.diffusion_grid import FLUX_LIMITERS, DiffusionGrid, chord_along, medium_grid, sub_samples
 from volgi.features import Features
 from volgi.medium import GridMedium
-from volgi.registry import register_light_cache
 from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .device import init_warp
 from .diffusion_cg import diffusion_operator_kernel, pcg
 from .light_models import mean_cosine
-from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t, upload_medium
+from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t
+from .resident import resident_for
 from .raymarch import exp3, one_minus_exp3, shadow_optical_depth
 from .rays import CameraParams, camera_params, camera_ray, march_steps, ray_box
 from .sampling import trilinear
@@ -362,67 +362,61 @@ def eye_march(scene: Scene, medium: GridMedium, m: MediumGrid, grid: DiffusionGr
     return img.numpy()
 
 
-_SOLVES: dict = {}
-_MAX_SOLVES = 4
+#: diffusion solves kept per resident state (one per light direction and settings)
+MAX_SOLVES = 4
 
 
-def cached_solve(scene: Scene, medium: GridMedium, m: MediumGrid, device: str,
-                 first_moment: bool = True, limiter_name=None, n=None):
-    """Stages 1-3 for this light and medium, solved once: ``(grid, phi, flux,
-    info, hit)``; keyed on the medium's identity, the light's direction, the
-    phase function and the grid settings (the fluence is per unit irradiance,
-    so a change of irradiance reuses it)."""
+def cached_solve(scene: Scene, state, first_moment: bool = True, limiter_name=None, n=None):
+    """Stages 1-3 for this light on the resident medium ``state``, solved
+    once: ``(grid, phi, flux, info, hit)``. Kept in the state's light state,
+    keyed on the light's direction, the phase function and the grid settings
+    (the fluence is per unit irradiance, so a change of irradiance reuses it);
+    the coarse medium, which the light does not change, is a resident part."""
+    medium, device, m = state.medium, state.device, state.grid()
     n = int(n or scene.render.diffusion_grid)
     name = limiter_name or scene.render.flux_limiter
-    key = (id(medium), device, tuple(scene.light.direction), repr(scene.medium.phase), n, name,
-           bool(first_moment))
-    hit = _SOLVES.get(key)
-    if hit is not None and hit[0] is medium:
-        return (*hit[1:], True)
+    key = (tuple(scene.light.direction), repr(scene.medium.phase), n, name, bool(first_moment))
+    solves = state.light_state("diffusion", dict)
+    hit = solves.get(key)
+    if hit is not None:
+        return (*hit, True)
     grid = medium_grid(medium, n)
     g = mean_cosine(scene.medium.phase)
-    sigma, albedo = coarse_medium(grid, medium, m, device)
+    sigma, albedo = state.part(("coarse", n), lambda: coarse_medium(grid, medium, m, device))
     q0 = sun_source(grid, medium, m, scene, float(min(medium.voxel_size)), device)
     phi, flux, info = solve_diffusion(grid, sigma, albedo, q0, g, scene.light.direction, name,
                                       first_moment, device)
-    if len(_SOLVES) >= _MAX_SOLVES:
-        _SOLVES.pop(next(iter(_SOLVES)))
-    _SOLVES[key] = (medium, grid, phi, flux, info)
+    if len(solves) >= MAX_SOLVES:
+        solves.pop(next(iter(solves)))
+    solves[key] = (grid, phi, flux, info)
     return grid, phi, flux, info, False
 
 
 def multiple_scattering(scene: Scene, medium: GridMedium, device: str, eye: str = "p1",
-                        first_moment: bool = True, limiter_name=None, n=None):
+                        first_moment: bool = True, limiter_name=None, n=None, state=None):
     """``(image, info)``: the multiply-scattered radiance (``cpu_reference.diffusion.multiple_scattering``)."""
-    m = upload_medium(medium, device)
-    grid, phi, flux, info, hit = cached_solve(scene, medium, m, device, first_moment,
-                                              limiter_name, n)
-    img = eye_march(scene, medium, m, grid, phi, flux, mean_cosine(scene.medium.phase), eye,
-                    device=device)
+    state = resident_for(medium, device, state)
+    grid, phi, flux, info, hit = cached_solve(scene, state, first_moment, limiter_name, n)
+    img = eye_march(scene, medium, state.grid(), grid, phi, flux,
+                    mean_cosine(scene.medium.phase), eye, device=device)
     return img, {**info, "cached": hit, "grid": grid.shape}
 
 
 def render_diffusion(scene: Scene, medium: GridMedium, device: str, features: Features, *,
-                     method: str, trace=None, progress=False, **options) -> RenderResult:
+                     method: str, trace=None, progress=False, state=None,
+                     **options) -> RenderResult:
     """The ``warp`` entry of ``diffusion``: ``shadowed`` by the Warp slicer plus
     :func:`multiple_scattering` (``cpu_reference.diffusion.render_diffusion``)."""
+    state = resident_for(medium, device, state)
     single = Features(**{**features.as_dict(), "indirect": False})
     res = render_half_angle(scene, medium, device, single, method="shadowed", trace=trace,
-                            progress=progress, **options)
+                            progress=progress, state=state, **options)
     if not features.indirect:
         return res
     t0 = time.perf_counter()
-    ms, info = multiple_scattering(scene, medium, device)
+    ms, info = multiple_scattering(scene, medium, device, state=state)
     wp.synchronize_device(device)
     dt = time.perf_counter() - t0
     res.info.update(diffusion=info, diffusion_seconds=dt, seconds=res.info["seconds"] + dt)
     return RenderResult((res.image + ms).astype(np.float32), features, trace=res.trace,
                         info=res.info)
-
-
-def clear_cache() -> None:
-    """Forget every cached solve (a bench timing the solve itself)."""
-    _SOLVES.clear()
-
-
-register_light_cache(clear_cache)

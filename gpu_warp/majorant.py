@@ -20,8 +20,9 @@ estimator stays unbiased; only the cost (and, for transmittance, the
 variance) changes.
 
 A point's trilinear footprint reaches the voxel centres on either side of it,
-so a block's majorant is the maximum over the block dilated by one voxel
-(:func:`majorant_grid`). With ``block`` at least the volume's largest side
+so a block's majorant is the maximum over the block dilated by one voxel,
+reduced on the device (:func:`majorant_grid_kernel`; its NumPy twin is
+:func:`cpu_reference.majorant.majorant_grid`). With ``block`` at least the volume's largest side
 there is one block and this is the global majorant.
 """
 from __future__ import annotations
@@ -60,25 +61,49 @@ class MajorantGrid:
     voxel_min: float                     # smallest voxel side, world units
 
 
-def majorant_grid(sigma_t: np.ndarray, block: int) -> np.ndarray:
-    """``(bz, by, bx)`` maxima of ``sigma_t`` ``(z, y, x)`` over blocks of
-    ``block`` voxels, each block dilated by one voxel on every side."""
-    if sigma_t.size == 0:
-        return np.zeros((1, 1, 1), np.float32)
-    dil = np.pad(sigma_t.astype(np.float32), 1, mode="edge")
-    for axis in range(3):          # one-voxel dilation: a running max of width 3
-        n = dil.shape[axis] - 2
-        a = np.take(dil, range(0, n), axis=axis)
-        b = np.take(dil, range(1, n + 1), axis=axis)
-        c = np.take(dil, range(2, n + 2), axis=axis)
-        dil = np.pad(np.maximum(np.maximum(a, b), c), [(1, 1) if k == axis else (0, 0)
-                                                       for k in range(3)], mode="edge")
-    dil = dil[1:-1, 1:-1, 1:-1]    # (z, y, x): max over the 3^3 neighbourhood
-    nb = [-(-s // block) for s in dil.shape]
-    padded = np.zeros([n * block for n in nb], np.float32)
-    padded[:dil.shape[0], :dil.shape[1], :dil.shape[2]] = dil
-    blocks = padded.reshape(nb[0], block, nb[1], block, nb[2], block)
-    return np.ascontiguousarray(blocks.max(axis=(1, 3, 5)))
+@wp.kernel(enable_backward=False)
+def majorant_grid_kernel(sigma: wp.array3d(dtype=float), block: int,
+                         out: wp.array3d(dtype=float)):
+    """One thread per block: the maximum of ``sigma`` over the block dilated by
+    one voxel on every side (clamped at the border), the device twin of
+    :func:`cpu_reference.majorant.majorant_grid`."""
+    bz, by, bx = wp.tid()
+    nz = sigma.shape[0]
+    ny = sigma.shape[1]
+    nx = sigma.shape[2]
+    z0 = wp.max(bz * block - 1, 0)
+    z1 = wp.min((bz + 1) * block + 1, nz)
+    y0 = wp.max(by * block - 1, 0)
+    y1 = wp.min((by + 1) * block + 1, ny)
+    x0 = wp.max(bx * block - 1, 0)
+    x1 = wp.min((bx + 1) * block + 1, nx)
+    m = float(0.0)
+    for k in range(z0, z1):
+        for j in range(y0, y1):
+            for i in range(x0, x1):
+                m = wp.max(m, sigma[k, j, i])
+    out[bz, by, bx] = m
+
+
+def majorant_grid_device(sigma, block: int):
+    """``(bz, by, bx)`` block majorants of the device extinction ``sigma``
+    (``wp.array3d``, ``(z, y, x)``) on its own device, by
+    :func:`majorant_grid_kernel`; nothing crosses to the host."""
+    shape = tuple(int(s) for s in sigma.shape)
+    if min(shape) == 0:
+        return wp.zeros((1, 1, 1), dtype=float, device=sigma.device)
+    nb = tuple(-(-s // block) for s in shape)
+    out = wp.empty(nb, dtype=float, device=sigma.device)
+    wp.launch(majorant_grid_kernel, dim=nb, inputs=[sigma, int(block), out],
+              device=sigma.device)
+    return out
+
+
+def majorant_grid(sigma_t: np.ndarray, block: int, device: str = "cpu") -> np.ndarray:
+    """:func:`majorant_grid_device` of a host ``sigma_t``, read back (studies
+    and tests; a renderer keeps the device array)."""
+    sig = wp.array(np.ascontiguousarray(sigma_t, np.float32), dtype=float, device=device)
+    return majorant_grid_device(sig, max(int(block), 1)).numpy()
 
 
 def block_side(shape, block: int) -> int:
@@ -89,15 +114,19 @@ def block_side(shape, block: int) -> int:
 
 
 def upload_majorant(medium: GridMedium, device: str, block: int = DEFAULT_BLOCK,
-                    regular_depth: float = REGULAR_DEPTH) -> MajorantGrid:
-    """The :func:`majorant_grid` of ``medium`` on ``device``; ``block <= 0``
+                    regular_depth: float = REGULAR_DEPTH, sigma=None) -> MajorantGrid:
+    """The majorant grid of ``medium`` on ``device``, reduced there from the
+    device extinction ``sigma`` (uploaded here when not given); ``block <= 0``
     means one block (the global majorant); ``regular_depth`` 0 tracks every
     non-empty block regularly, ``inf`` none."""
     shape = medium.sigma_t.shape
     block = block_side(shape, block)
-    grid = majorant_grid(medium.sigma_t, max(block, 1))     # (bz, by, bx)
+    if sigma is None:
+        sigma = wp.array(np.ascontiguousarray(medium.sigma_t, np.float32), dtype=float,
+                         device=device)
+    grid = majorant_grid_device(sigma, max(block, 1))     # (bz, by, bx)
     g = MajorantGrid()
-    g.sigma_max = wp.array(grid, dtype=float, device=device)
+    g.sigma_max = grid
     vox = np.asarray(medium.voxel_size, np.float64)
     cell = vox * block
     g.box_min = wp.vec3(*[float(v) for v in medium.box_min])

@@ -100,8 +100,10 @@ def sigma_texture(medium: GridMedium, device: str):
                         normalized_coords=False, device=device)
 
 
-def sigma_sampler(grid: MediumGrid, medium: GridMedium, device: str, sampler: str):
-    """The extinction volume the kernels sample, and a note on how: ``(sigma, note)``."""
+def sigma_sampler(grid: MediumGrid, state, device: str, sampler: str):
+    """The extinction volume the kernels sample, and a note on how: ``(sigma,
+    note)``; the texture is the resident ``state``'s
+    (:meth:`gpu_warp.resident.WarpResident.texture`)."""
     if sampler not in ("array", "texture"):
         raise ValueError(f"render.sampler: expected array or texture, got {sampler!r}")
     if sampler == "array":
@@ -109,7 +111,7 @@ def sigma_sampler(grid: MediumGrid, medium: GridMedium, device: str, sampler: st
     note = "texture sampler: sigma_t by hardware trilinear; albedo/emission/gradient by array"
     if device == "cpu":
         note += " (Warp cpu device: textures filtered in software)"
-    return sigma_texture(medium, device), note
+    return state.texture(), note
 
 
 @wp.func

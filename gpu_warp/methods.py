@@ -1,11 +1,12 @@
 """The Warp backend's family runner (registered by ``gpu_warp/__init__.py``)
-and the cache of slicer renderers.
+and the slicer renderers kept in a resident state.
 
 :func:`volgi.render.render` resolves a method's ``warp`` entry (for example
 :func:`gpu_warp.slicer.render_half_angle`, :func:`gpu_warp.pathtrace.render_pathtrace`)
-and hands it to :func:`run_method` with the request. Slicer renderers are
-cached per medium identity and settings (:func:`get_renderer`), so repeated
-frames reuse kernels, uploads and CUDA graphs.
+and hands it to :func:`run_method` with the request and the medium's resident
+state (:class:`gpu_warp.resident.WarpResident`). Slicer renderers live in that
+state, keyed by their settings (:func:`get_renderer`), so repeated frames
+reuse kernels, buffers and CUDA graphs.
 """
 from __future__ import annotations
 
@@ -21,41 +22,40 @@ from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .device import init_warp, warp_device
+from .resident import resident_for
 
-_RENDERERS: dict = {}
-_MAX_CACHED = 8
+#: slicer renderers kept per resident state (each holds its light buffers)
+MAX_RENDERERS = 8
 
 
-def renderer_key(scene: Scene, medium: GridMedium, method: str, device: str,
-                 features: Features, version: int, params=None):
-    """Cache key: medium identity + everything but camera pose, light and a
-    model's continuous coefficients (its integer ones, the octave count, are
-    built in)."""
+def renderer_key(scene: Scene, method: str, device: str, features: Features, version: int,
+                 params=None):
+    """Everything a renderer is built for but the medium (whose state holds it),
+    the camera pose, the light and a model's continuous coefficients (its
+    integer ones, the octave count, are built in)."""
     r = scene.render
     built_in = build_key(method, params)
-    return (id(medium), method, device, features.key(), repr(scene.medium), version,
+    return (method, device, features.key(), repr(scene.medium), version,
             r.slices, r.light_buffer, r.taps, r.cone_angle, r.jitter, r.blur,
             r.surface_shading, r.background, r.sampler, r.precision,
             scene.camera.width, scene.camera.height, built_in)
 
 
 def get_renderer(make, scene: Scene, medium: GridMedium, method: str, device: str,
-                 features: Features, version: int = 2, params=None):
-    """The cached renderer for these settings, built by ``make(scene, medium,
-    method, device, features, version=version, params=params)`` on first use."""
-    key = renderer_key(scene, medium, method, device, features, version, params)
-    rd = _RENDERERS.get(key)
-    if rd is None or rd.medium is not medium:
-        rd = make(scene, medium, method, device, features, version=version, params=params)
-        if len(_RENDERERS) >= _MAX_CACHED:
-            _RENDERERS.pop(next(iter(_RENDERERS)))
-        _RENDERERS[key] = rd
-    return rd
+                 features: Features, version: int = 2, params=None, state=None):
+    """The renderer for these settings kept in the resident ``state`` (a fresh
+    one of ``medium`` when None), built by ``make(scene, medium, method,
+    device, features, version=version, params=params, state=state)`` on first use."""
+    state = resident_for(medium, device, state)
+    key = (make.__name__,) + renderer_key(scene, method, device, features, version, params)
+    return state.kept("renderer", key, lambda: make(scene, medium, method, device, features,
+                                                     version=version, params=params,
+                                                     state=state), MAX_RENDERERS)
 
 
 def render_with_renderer(make, scene: Scene, medium: GridMedium, device: str,
                          features: Features, *, method: str, trace=None, progress=False,
-                         version=None, params=None, **options) -> RenderResult:
+                         version=None, params=None, state=None, **options) -> RenderResult:
     """One slicer frame with a cached renderer built by ``make``.
 
     ``version``: 1 naive per-slice port, 2 sweeps (default; a trace forces 1).
@@ -70,7 +70,7 @@ def render_with_renderer(make, scene: Scene, medium: GridMedium, device: str,
         raise MethodError("trace: stage buffers are recorded by kernel version 1 only")
     wp = init_warp()
     t0 = time.perf_counter()
-    rd = get_renderer(make, scene, medium, method, device, features, version, params)
+    rd = get_renderer(make, scene, medium, method, device, features, version, params, state)
     t1 = time.perf_counter()
     img, tr = rd.render(scene, trace=trace, params=params or {})
     wp.synchronize_device(device)
@@ -85,7 +85,7 @@ def render_with_renderer(make, scene: Scene, medium: GridMedium, device: str,
 
 
 def run_method(entry, scene: Scene, medium: GridMedium, method: str, backend: str, *,
-               features: Features, trace=None, progress=False, params=None,
+               features: Features, trace=None, progress=False, params=None, state=None,
                **options) -> RenderResult:
     """Render with the Warp backend (``backend``: warp, warp-cpu or warp-cuda):
     ``entry(scene, medium, device, features, method=..., trace=..., progress=...,
@@ -97,7 +97,7 @@ def run_method(entry, scene: Scene, medium: GridMedium, method: str, backend: st
     device = warp_device(backend)
     extra = {} if params is None else {"params": params}
     return entry(scene, medium, device, features, method=method, trace=trace,
-                 progress=progress, **extra, **options)
+                 progress=progress, state=state, **extra, **options)
 
 
 class StageRecorder:

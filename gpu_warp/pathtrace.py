@@ -44,8 +44,8 @@ from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .device import init_warp
-from .majorant import DEFAULT_BLOCK, REGULAR_DEPTH, block_side, upload_majorant
-from .medium_grid import upload_medium
+from .majorant import DEFAULT_BLOCK, REGULAR_DEPTH, block_side
+from .resident import resident_for
 from .pathtrace_kernel import make_pathtrace_kernel
 from .phase import phase_params
 from .rays import camera_params
@@ -117,13 +117,14 @@ def _run_batches(kernel, inputs, buf: PathBuffers, shape, dev: str, spp: int, ba
     return n, batch, image, std_error, rel
 
 
-def _kernel_inputs(scene: Scene, medium: GridMedium, dev: str, block: int, max_depth: int,
-                   rr_depth: int, regular_depth: float = REGULAR_DEPTH):
-    """The kernel's leading arguments (medium, majorants, camera, light, limits)."""
+def _kernel_inputs(scene: Scene, state, block: int, max_depth: int, rr_depth: int,
+                   regular_depth: float = REGULAR_DEPTH):
+    """The kernel's leading arguments (the resident medium and majorants,
+    camera, light, limits)."""
     light = scene.light
     w_l = np.asarray(light.direction, dtype=np.float64)
     w_l = w_l / np.linalg.norm(w_l)
-    return [upload_medium(medium, dev), upload_majorant(medium, dev, block, regular_depth),
+    return [state.grid(), state.majorant(block, regular_depth),
             camera_params(scene.camera), phase_params(scene.medium.phase),
             wp.vec3(*w_l.tolist()), wp.vec3(*light.irradiance), wp.vec3(*light.ambient),
             wp.vec3(*scene.render.background), max_depth, int(rr_depth)]
@@ -135,7 +136,7 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
                      progress: bool = False, *, batch_spp: int | None = None,
                      rr_depth: int = 3, trace=None, count_lookups: bool = False,
                      majorant: str = "grid", aov: bool = False, method: str = "pathtrace",
-                     **options) -> RenderResult:
+                     state=None, **options) -> RenderResult:
     """Monte Carlo path tracing of the full RTE, progressive, with std errors.
 
     Parameters
@@ -168,6 +169,9 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     aov : bool
         Also return the first collision's mean albedo and normal per pixel in
         ``info["aov_albedo"]``, ``info["aov_normal"]`` (the denoiser's guides).
+    state : WarpResident, optional
+        The medium resident on the device (:mod:`gpu_warp.resident`): its
+        upload and majorant grids; built now when not given.
 
     Returns
     -------
@@ -192,7 +196,8 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     kernel = make_pathtrace_kernel(flags["sun"], flags["ambient"], flags["anisotropic"],
                                    flags["albedo_grid"], flags["emission"], flags["chromatic"],
                                    bool(count_lookups), flags["scatter"], bool(aov))
-    inputs = _kernel_inputs(scene, medium, dev, block, max_depth, rr_depth, regular_depth)
+    inputs = _kernel_inputs(scene, resident_for(medium, dev, state), block, max_depth, rr_depth,
+                            regular_depth)
     shape = (scene.camera.height, scene.camera.width)
     buf = PathBuffers.zeros(shape, dev, count_lookups, aov)
     n, batch, image, std_error, rel = _run_batches(kernel, inputs, buf, shape, dev, spp,

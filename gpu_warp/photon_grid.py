@@ -29,7 +29,10 @@ Stages (the same names in :mod:`cpu_reference.photon_grid`):
 3. the slicer's ``shadowed`` image (exact single scattering with shadows), to
    which the march is added.
 
-The grid is view-independent and cached (:class:`volgi.photon_grid.GridCache`).
+The grid is view-independent and kept, keyed on the light, in the medium's
+resident state (:class:`volgi.photon_grid.GridCache` in
+:class:`gpu_warp.resident.WarpResident`), with the medium, its majorant grid
+and the cell masses (:func:`mass_grid_device`, reduced on the device).
 """
 from __future__ import annotations
 
@@ -43,15 +46,14 @@ from volgi.errors import MethodError
 from volgi.features import Features, method_features
 from volgi.medium import GridMedium
 from volgi.photon_grid import GridCache, PhotonGrids, PhotonSettings, cache_key, check_light, \
-    LOBE_MIN_SPREAD, grid_shape, light_key, light_source, lobe_mean_cosine, mass_grid, \
-    medium_digest
-from volgi.registry import register_light_cache
+    LOBE_MIN_SPREAD, _cell_weights, grid_shape, light_key, light_source, lobe_mean_cosine
 from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .device import init_warp
-from .majorant import DEFAULT_BLOCK, MajorantGrid, track, upload_majorant
-from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t, upload_medium
+from .majorant import DEFAULT_BLOCK, MajorantGrid, track
+from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t
+from .resident import resident_for
 from .pathtrace import check_majorant_depth
 from .pathtrace_kernel import roulette, scatter_direction
 from .phase import INV_4PI, PhaseParams, phase_params
@@ -62,10 +64,7 @@ from .slicer import render_half_angle
 
 wp = init_warp()
 
-#: the grids, cached per medium and settings and keyed on the light
-CACHE = GridCache()
 _SPREAD = wp.constant(LOBE_MIN_SPREAD)
-register_light_cache(CACHE.clear)
 #: eye march steps per fine voxel
 STEPS_PER_VOXEL = 2.0
 
@@ -266,33 +265,70 @@ def _source(scene: Scene, medium: GridMedium, w_l, n: int) -> Source:
     return s
 
 
-_UPLOADS: dict = {}
+@wp.kernel(enable_backward=False)
+def contract_sigma_kernel(src: wp.array3d(dtype=float), K: wp.array2d(dtype=wp.float64),
+                          lo: wp.array(dtype=int), hi: wp.array(dtype=int),
+                          out: wp.array3d(dtype=wp.float64)):
+    """``out[c, p, q] = sum_i K[c, i] src[p, q, i]`` over the nonzero range of
+    row ``c``: one axis of :func:`volgi.photon_grid.mass_grid`'s separable
+    integral, the new axis put first (three passes give ``(gz, gy, gx)``)."""
+    c, p, q = wp.tid()
+    acc = wp.float64(0.0)
+    for i in range(lo[c], hi[c]):
+        acc += K[c, i] * wp.float64(src[p, q, i])
+    out[c, p, q] = acc
 
 
-def uploads(medium: GridMedium, dev: str, shape):
-    """The medium, its majorant grid and the cell masses on ``dev``, kept for
-    the last few media by content (a moving light re-traces photons every
-    frame, and a caller may prepare the same medium again each frame)."""
-    key = (medium_digest(medium), dev, tuple(shape))
-    hit = _UPLOADS.get(key)
-    if hit is None:
-        if len(_UPLOADS) >= 4:
-            _UPLOADS.pop(next(iter(_UPLOADS)))
-        M = wp.array(mass_grid(medium, shape).astype(np.float32), dtype=float, device=dev)
-        hit = (upload_medium(medium, dev), upload_majorant(medium, dev, DEFAULT_BLOCK), M)
-        _UPLOADS[key] = hit
-    return hit
+@wp.kernel(enable_backward=False)
+def contract_kernel(src: wp.array3d(dtype=wp.float64), K: wp.array2d(dtype=wp.float64),
+                    lo: wp.array(dtype=int), hi: wp.array(dtype=int),
+                    out: wp.array3d(dtype=wp.float64)):
+    """:func:`contract_sigma_kernel` for the later passes (float64 input)."""
+    c, p, q = wp.tid()
+    acc = wp.float64(0.0)
+    for i in range(lo[c], hi[c]):
+        acc += K[c, i] * src[p, q, i]
+    out[c, p, q] = acc
 
 
-def trace_photons(scene: Scene, medium: GridMedium, dev: str, settings: PhotonSettings,
-                  n: int, seed: int, lookups) -> PhotonGrids:
-    """Stage 1: shoot ``n`` photons with ``seed``; the grids stay on ``dev``."""
+def mass_grid_device(medium: GridMedium, sigma, shape):
+    """:func:`volgi.photon_grid.mass_grid` from the device extinction
+    ``sigma``: the same 1-D cell weights (built from the shapes alone), applied
+    axis by axis on the device in float64; ``(gz, gy, gx)`` float32."""
+    dev = sigma.device
+    ext = np.subtract(medium.box_max, medium.box_min).astype(np.float64)   # (x, y, z)
+    src, kern = sigma, contract_sigma_kernel
+    for axis in (2, 1, 0):                       # x, then y, then z: the last axis each time
+        K = _cell_weights(int(sigma.shape[axis]), int(shape[axis]), float(ext[2 - axis]))
+        nz = K != 0
+        lo = np.where(nz.any(1), nz.argmax(1), 0).astype(np.int32)
+        hi = np.where(nz.any(1), K.shape[1] - nz[:, ::-1].argmax(1), 0).astype(np.int32)
+        out = wp.empty((K.shape[0], src.shape[0], src.shape[1]), dtype=wp.float64, device=dev)
+        wp.launch(kern, dim=out.shape, device=dev,
+                  inputs=[src, wp.array(K, dtype=wp.float64, device=dev),
+                          wp.array(lo, dtype=int, device=dev), wp.array(hi, dtype=int, device=dev),
+                          out])
+        src, kern = out, contract_kernel
+    return wp.array(src.numpy().astype(np.float32), dtype=float, device=dev)
+
+
+def cell_masses(state, shape):
+    """The cell masses of the photon grid ``shape``, kept in the resident state."""
+    return state.part(("mass", tuple(shape)),
+                      lambda: mass_grid_device(state.medium, state.grid().sigma_t, shape))
+
+
+def trace_photons(scene: Scene, state, settings: PhotonSettings, n: int, seed: int,
+                  lookups) -> PhotonGrids:
+    """Stage 1: shoot ``n`` photons with ``seed`` through the resident medium
+    ``state``; the grids stay on its device."""
+    medium, dev = state.medium, state.device
     shape = grid_shape(medium, settings.grid)
     w_l = check_light(scene)
     C = wp.zeros(shape, dtype=wp.vec3, device=dev)
     D = wp.zeros(shape, dtype=wp.vec3, device=dev)
     W2 = wp.zeros(shape, dtype=float, device=dev)
-    m, mg, M = uploads(medium, dev, shape)
+    m, mg, M = state.grid(), state.majorant(DEFAULT_BLOCK), cell_masses(state, shape)
     if w_l is not None and medium.sigma_t.size and float(medium.sigma_t_max) > 0.0:
         kernel = make_photon_kernel(not scene.medium.phase.is_isotropic,
                                     medium.albedo is not None, bool(scene.medium.chromatic_extinction))
@@ -311,15 +347,15 @@ def _lincomb(terms):
     return wp.array(out.astype(np.float32), dtype=a0.dtype, device=a0.device)
 
 
-def eye_image(scene: Scene, medium: GridMedium, dev: str, grids: PhotonGrids,
-              settings: PhotonSettings) -> np.ndarray:
+def eye_image(scene: Scene, state, grids: PhotonGrids, settings: PhotonSettings) -> np.ndarray:
     """Stage 2: the multiply-scattered radiance along every eye ray, (H, W, 3)."""
+    medium, dev = state.medium, state.device
     H, W = scene.camera.height, scene.camera.width
     out = wp.zeros((H, W), dtype=wp.vec3, device=dev)
     shape = grid_shape(medium, settings.grid)
     step = float(min(medium.voxel_size)) / STEPS_PER_VOXEL
     wp.launch(eye_pass, dim=(H, W), device=dev,
-              inputs=[uploads(medium, dev, shape)[0], camera_params(scene.camera),
+              inputs=[state.grid(), camera_params(scene.camera),
                       _coarse(medium, shape), grids.C, grids.D, grids.W2, grids.M,
                       float(lobe_mean_cosine(scene.medium.phase)), int(settings.lobe),
                       int(medium.albedo is not None), step, out])
@@ -328,7 +364,7 @@ def eye_image(scene: Scene, medium: GridMedium, dev: str, grids: PhotonGrids,
 
 def render_photon_grid(scene: Scene, medium: GridMedium, device: str, features: Features, *,
                        method: str = "photon_grid", trace=None, progress=False,
-                       count_lookups: bool = False, **options) -> RenderResult:
+                       count_lookups: bool = False, state=None, **options) -> RenderResult:
     """``shadowed`` plus the photon grid's multiply-scattered light.
 
     Options: ``photons``, ``grid``, ``refresh``, ``lobe``, ``seed``
@@ -340,16 +376,18 @@ def render_photon_grid(scene: Scene, medium: GridMedium, device: str, features: 
         raise MethodError(f"photon_grid: unknown options {sorted(options)} (expected photons, "
                           "grid, refresh, lobe, seed, count_lookups)")
     check_majorant_depth(scene, medium)
+    state = resident_for(medium, device, state)
     t0 = time.perf_counter()
     lookups = wp.zeros(1, dtype=wp.int64, device=device)
-    grids, how = CACHE.get(cache_key(scene, medium, settings, device), light_key(scene),
-                           settings, lambda n, seed: trace_photons(scene, medium, device, settings,
-                                                                   n, seed, lookups), _lincomb)
+    cache = state.light_state("photon_grid", GridCache)
+    grids, how = cache.get(cache_key(scene, settings, device), light_key(scene), settings,
+                           lambda n, seed: trace_photons(scene, state, settings, n, seed, lookups),
+                           _lincomb)
     t1 = time.perf_counter()
-    ms = eye_image(scene, medium, device, grids, settings) if features.indirect else 0.0
+    ms = eye_image(scene, state, grids, settings) if features.indirect else 0.0
     t2 = time.perf_counter()
     single = render_half_angle(scene, medium, device, features & method_features("shadowed"),
-                               method="shadowed", trace=trace, progress=progress)
+                               method="shadowed", trace=trace, progress=progress, state=state)
     img = (single.image + ms).astype(np.float32)
     info = dict(single.info, method=method, photons=settings.photons, grid=settings.grid,
                 grid_shape=grid_shape(medium, settings.grid), refresh=settings.refresh,

@@ -50,7 +50,8 @@ from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .device import init_warp, warp_device
-from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t, upload_medium
+from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t
+from .resident import resident_for
 from .phase import INV_4PI, PhaseParams, phase_eval_directions, phase_params
 from .rays import CameraParams, camera_params, camera_ray, march_steps, ray_box
 
@@ -199,7 +200,7 @@ def render_raymarch_single(scene: Scene, medium: GridMedium, device: str,
                            *, step: float | None = None, tol: float = 1e-3,
                            max_level: int = 6, min_level: int = 1, jitter: bool = False,
                            seed: int | None = None, method: str = "raymarch_single",
-                           **options) -> RenderResult:
+                           state=None, **options) -> RenderResult:
     """Exact single scattering with attenuation, converged by step refinement.
 
     Parameters
@@ -221,6 +222,8 @@ def render_raymarch_single(scene: Scene, medium: GridMedium, device: str,
         Stratified jittered sample positions (False: step midpoints).
     seed : int, optional
         Jitter seed (default ``scene.render.seed``).
+    state : WarpResident, optional
+        The medium resident on the device (built now when not given).
 
     Returns
     -------
@@ -234,7 +237,7 @@ def render_raymarch_single(scene: Scene, medium: GridMedium, device: str,
     kernel = make_raymarch_kernel(flags["sun"], flags["anisotropic"], flags["albedo_grid"],
                                   flags["emission"], flags["chromatic"], bool(jitter),
                                   flags["ambient"])
-    m = upload_medium(medium, dev)
+    m = resident_for(medium, dev, state).grid()
     cam = camera_params(scene.camera)
     light = scene.light
     w_l = np.asarray(light.direction, dtype=np.float64)

@@ -39,10 +39,11 @@ class ShadowVolumeRenderer(HalfAngleRenderer):
     shadow_volume = True
 
     def __init__(self, scene: Scene, medium: GridMedium, method: str, device: str,
-                 features: Features, version: int = 2, graph: bool = True, params=None):
+                 features: Features, version: int = 2, graph: bool = True, params=None,
+                 state=None):
         no_indirect = Features(**{**features.as_dict(), "indirect": False})
         super().__init__(scene, medium, "shadow_volume", device, no_indirect, version=version,
-                         graph=graph, params=params)
+                         graph=graph, params=params, state=state)
         self.fcs_light = wp.zeros(1, dtype=FrameConsts, device=device)
 
     def _light_slots(self) -> int:

@@ -64,7 +64,8 @@ from .kernel_spec import (Emission, KernelSpec, ModelParams, build_once, buffer_
                           kernel_spec, modelled)
 from .light_buffer import tap_offsets
 from .light_pass import LightPass
-from .medium_grid import MediumGrid, sigma_sampler, upload_medium
+from .medium_grid import MediumGrid, sigma_sampler
+from .resident import resident_for
 from .methods import StageRecorder, render_with_renderer
 from .phase import PhaseParams, phase_eval_terms, phase_params
 from .sampling import make_sample_albedo, sample_sigma, trilinear
@@ -251,7 +252,7 @@ class HalfAngleRenderer:
 
     def __init__(self, scene: Scene, medium: GridMedium, method: str, device: str,
                  features: Features, version: int = 2, graph: bool = True, params=None,
-                 fuse=(16, 8), scan_chunk=None):
+                 fuse=(16, 8), scan_chunk=None, state=None):
         self.method, self.device, self.features = method, device, features
         self.version = int(version)
         if self.version not in (1, 2, 3):
@@ -269,8 +270,9 @@ class HalfAngleRenderer:
         if k.light:
             self.kernels.update(next_slice=self.model.next_slice and self.model.next_slice(k),
                                 sweep=self.model.sweep and self.model.sweep(k))
-        self.grid = upload_medium(medium, device, features)
-        self.sigma, self.sampler_note = sigma_sampler(self.grid, medium, device, r.sampler)
+        state = resident_for(medium, device, state)
+        self.grid = state.grid(features)
+        self.sigma, self.sampler_note = sigma_sampler(self.grid, state, device, r.sampler)
         self.medium, self.scene = medium, scene
         self.phase = phase_params(scene.medium.phase) if k.anisotropic else PhaseParams()
         H, W = scene.camera.height, scene.camera.width
@@ -465,11 +467,12 @@ class HalfAngleRenderer:
 
 
 def render_half_angle(scene: Scene, medium: GridMedium, device: str, features: Features, *,
-                      method: str, trace=None, progress=False, params=None, **options):
+                      method: str, trace=None, progress=False, params=None, state=None,
+                      **options):
     """Render one frame by half-angle slicing (the ``warp`` entry of the slicer
     methods; mirrors :func:`cpu_reference.slicer.render_half_angle`, whose
     signature it has, the Warp ``device`` for the array backend); ``params``:
     the coefficients of the method's light model over its defaults."""
     return render_with_renderer(HalfAngleRenderer, scene, medium, device, features,
                                 method=method, trace=trace, progress=progress, params=params,
-                                **options)
+                                state=state, **options)

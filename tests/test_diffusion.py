@@ -281,16 +281,18 @@ def _close(cpu: np.ndarray, warp: np.ndarray, rel: float, scale=None):
 
 def test_solve_is_cached_for_a_moving_camera():
     """A second frame from another camera under the same light reuses the
-    solve (counted), a new light direction solves again."""
+    solve (counted), a new light direction solves again: the solves live in
+    the medium's resident state."""
+    from gpu_warp.resident import WarpResident
     sc = _scene()
     medium = prepare_medium(sc)
-    gd.clear_cache()
-    _, a = gd.multiple_scattering(sc, medium, "cpu")
+    state = WarpResident(medium, "cpu")
+    _, a = gd.multiple_scattering(sc, medium, "cpu", state=state)
     moved = Scene(**{**sc.__dict__, "camera": CameraSpec(position=(4.0, 0.0, 0.0), width=16,
                                                          height=16)})
-    _, b = gd.multiple_scattering(moved, medium, "cpu")
+    _, b = gd.multiple_scattering(moved, medium, "cpu", state=state)
     relit = Scene(**{**sc.__dict__, "light": LightSpec(direction=(1.0, 0.0, 0.0))})
-    _, c = gd.multiple_scattering(relit, medium, "cpu")
+    _, c = gd.multiple_scattering(relit, medium, "cpu", state=state)
     assert (a["cached"], b["cached"], c["cached"]) == (False, True, False)
 
 

@@ -81,7 +81,6 @@ def test_dense_sphere_costs_at_most_10x_a_thin_one():
     for d in (3.0, 3.0e5):
         sc = sphere(density=d, size=8)
         r = render(sc, "pathtrace", "warp-cpu", spp=2, seed=3, count_lookups=True)
-        warp_pg.CACHE.entries.clear()
         p = render(sc, "photon_grid", "warp-cpu", photons=4096, count_lookups=True)
         per[d] = (r.info["volume_lookups"] / 128, p.info["photon_lookups"] / 4096)
     assert per[3.0e5][0] <= 10 * per[3.0][0], per
@@ -93,12 +92,10 @@ def test_dense_sphere_costs_at_most_10x_a_thin_one():
 @pytest.mark.parametrize("backend", ["numpy", "warp-cpu"])
 def test_same_seed_same_image(backend):
     """Deterministic for a seed (Warp's CPU device runs the atomics in order);
-    another seed gives another image."""
+    another seed gives another image (each call prepares its medium: no kept grid)."""
     sc = sphere()
     imgs = []
     for seed in (4, 4, 5):
-        warp_pg.CACHE.entries.clear()
-        cpu_pg.CACHE.entries.clear()
         imgs.append(render(sc, "photon_grid", backend, photons=4000, grid=8, seed=seed).image)
     assert np.array_equal(imgs[0], imgs[1])
     assert not np.array_equal(imgs[0], imgs[2])
@@ -106,20 +103,22 @@ def test_same_seed_same_image(backend):
 
 def test_grid_is_built_once_under_a_moving_camera():
     """Three camera poses under a still light: one photon pass; a moved light
-    with refresh 1/4 re-shoots a quarter and blends (no new build)."""
-    warp_pg.CACHE.entries.clear()
-    b0, r0 = warp_pg.CACHE.builds, warp_pg.CACHE.refreshes
+    with refresh 1/4 re-shoots a quarter and blends (no new build). The grid
+    lives in the renderer's resident state."""
+    from volgi.render import Renderer
+    rd = Renderer(sphere(), "warp-cpu")
     hows = []
     for x in (0.0, 1.0, -1.5):
         cam = CameraSpec(position=(x, 0.5, 4.0), target=(0.0, 0.0, 0.0), width=8, height=8)
-        hows.append(render(sphere(camera=cam), "photon_grid", "warp-cpu", photons=4000,
-                           grid=8, refresh=0.25).info["photon_pass"])
-    assert hows == ["built", "cached", "cached"] and warp_pg.CACHE.builds == b0 + 1
+        hows.append(rd.render("photon_grid", scene=sphere(camera=cam), photons=4000,
+                              grid=8, refresh=0.25).info["photon_pass"])
+    cache = rd.state.light["photon_grid"]
+    assert hows == ["built", "cached", "cached"] and (cache.builds, cache.refreshes) == (1, 0)
     moved = LightSpec(direction=(1.0, -0.02, 0.0), irradiance=(1.0, 1.0, 1.0))
-    r = render(sphere(light=moved, size=8), "photon_grid", "warp-cpu", photons=4000, grid=8,
-               refresh=0.25)
+    r = rd.render("photon_grid", scene=sphere(light=moved, size=8), photons=4000, grid=8,
+                  refresh=0.25)
     assert r.info["photon_pass"] == "refreshed"
-    assert (warp_pg.CACHE.builds, warp_pg.CACHE.refreshes) == (b0 + 1, r0 + 1)
+    assert (cache.builds, cache.refreshes) == (1, 1)
 
 
 def _order(xs, errs):
@@ -256,7 +255,8 @@ def test_eye_pass_stage_agrees_on_the_same_grid(lobe, cells):
     cpu = cpu_pg.eye_pass(sc, medium, g, settings)
     up = PhotonGrids(*(wp.array(a.astype(np.float32), dtype=wp.vec3 if a.ndim == 4 else float,
                                 device="cpu") for a in (g.C, g.D, g.W2, g.M)))
-    warp = warp_pg.eye_image(sc, medium, "cpu", up, settings)
+    from gpu_warp.resident import WarpResident
+    warp = warp_pg.eye_image(sc, WarpResident(medium, "cpu"), up, settings)
     assert cpu.max() > 0 and normalized_root_mse(cpu, warp) < 1e-4
 
 

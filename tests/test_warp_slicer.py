@@ -208,8 +208,10 @@ def test_sweep_matches_reference(device, name):
     assert err <= tol, f"image: {err:.3g} > {tol:.3g}"
     key = "optical_depth" if "optical_depth" in r32.trace else "light_buffer"
     if key in r32.trace and name != "shadow_volume":
+        from volgi.render import resident_renderer
         rd = get_renderer(HalfAngleRenderer, scene, medium, scene.render.method, device,
-                          w.features, 2)
+                          w.features, 2, state=resident_renderer(scene, medium,
+                                                                 BACKEND[device]).state)
         vol = rd.light_volume()                      # slot k + 1: after light pass k
         r32l, r64l = np.stack(r32.trace[key]), np.stack(r64.trace[key])
         assert np.abs(vol[1:] - r32l).max() <= tolerance(r32l, r64l)
@@ -291,11 +293,15 @@ def test_model_params_match_reference(device, name):
     params = OTHER_PARAMS[method]
     _, _, r32, r64 = reference(name, params=params)
     assert np.abs(r32.image - d32.image).max() > 100 * tolerance(r32.image, r64.image)
+    from volgi.render import resident_renderer
     w2 = render(scene, backend=BACKEND[device], medium=medium)             # defaults first
-    rd = get_renderer(HalfAngleRenderer, scene, medium, method, device, w2.features, 2)
+    state = resident_renderer(scene, medium, BACKEND[device]).state
+    rd = get_renderer(HalfAngleRenderer, scene, medium, method, device, w2.features, 2,
+                      state=state)
     kernels = dict(rd.kernels)
     w2 = render(scene, backend=BACKEND[device], medium=medium, params=dict(params))
-    assert get_renderer(HalfAngleRenderer, scene, medium, method, device, w2.features, 2) is rd
+    assert get_renderer(HalfAngleRenderer, scene, medium, method, device, w2.features, 2,
+                        state=state) is rd
     assert rd.kernels == kernels
     tol = tolerance(r32.image, r64.image)
     assert np.abs(w2.image - r32.image).max() <= tol

@@ -9,6 +9,7 @@ the Warp upload all call it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Optional
 
 import numpy as np
@@ -79,8 +80,10 @@ class GridMedium:
     def voxel_size(self) -> tuple[float, float, float]:
         return voxel_size(self.sigma_t, self.box_min, self.box_max)
 
-    @property
+    @cached_property
     def sigma_t_max(self) -> float:
+        """The densest voxel's extinction, in its densest channel (one pass,
+        kept: the medium is immutable)."""
         return float(self.sigma_t.max()) * max(self.extinction) if self.sigma_t.size else 0.0
 
 

@@ -15,13 +15,12 @@ deposit; this module holds what they share:
   the medium is shot);
 - :func:`mass_grid`: ``int sigma_t dV`` per grid cell, the denominator that
   turns deposited power into a fluence (see :func:`gpu_warp.photon_grid`);
-- :class:`GridCache`: the view-independent grid cached on the light and the
-  medium, refreshed by Elek's temporal scheme when the light moves (a
+- :class:`GridCache`: the view-independent grid cached on the light in the
+  medium's resident state (:mod:`volgi.resident`), refreshed by Elek's temporal scheme when the light moves (a
   fraction of the photons re-traced each frame).
 """
 from __future__ import annotations
 
-import hashlib
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Optional
@@ -270,25 +269,13 @@ def frame_seed(seed: int, frame: int) -> int:
     return int((z ^ (z >> 31)) & 0x7FFFFFFF)
 
 
-def medium_digest(medium: GridMedium) -> str:
-    """A hash of the medium's content (extinction, albedo, box): a medium
-    prepared again from the same scene keys the same grid."""
-    h = hashlib.blake2b(digest_size=16)
-    for a in (medium.sigma_t, medium.albedo):
-        if a is not None:
-            h.update(np.ascontiguousarray(a).tobytes())
-            h.update(repr(a.shape).encode())
-    h.update(repr((medium.box_min, medium.box_max, medium.extinction,
-                   medium.albedo_const)).encode())
-    return h.hexdigest()
-
-
-def cache_key(scene: Scene, medium: GridMedium, settings: PhotonSettings, backend: str) -> tuple:
-    """What the grid depends on besides the light: the medium, its optics, the
-    photon settings and the backend (the camera and the eye-side lobe are not)."""
+def cache_key(scene: Scene, settings: PhotonSettings, backend: str) -> tuple:
+    """What the grid depends on besides the medium (whose resident state holds
+    the cache) and the light: its optics, the photon settings and the backend
+    (the camera and the eye-side lobe are not)."""
     r = scene.render
-    return (medium_digest(medium), repr(scene.medium), settings.photons, settings.grid,
-            settings.refresh, settings.seed, r.max_depth, backend)
+    return (repr(scene.medium), settings.photons, settings.grid, settings.refresh,
+            settings.seed, r.max_depth, backend)
 
 
 def light_key(scene: Scene) -> tuple:

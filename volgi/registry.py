@@ -63,19 +63,25 @@ class FamilyRunner:
     render: Callable
     cuda_available: Callable[[], bool]
     entries: tuple[str, ...]
+    resident: Callable = None          # (medium, backend) -> volgi.resident.ResidentState
+    memory_bytes: Callable = lambda backend: None   # the backend's device memory, or None
 
 
 _FAMILY_RUNNERS: dict[str, FamilyRunner] = {}
 
 
 def register_family(family: str, render: Callable, entries: tuple[str, ...],
-                    cuda_available: Optional[Callable[[], bool]] = None) -> None:
+                    cuda_available: Optional[Callable[[], bool]] = None, *,
+                    resident: Callable, memory_bytes: Optional[Callable] = None) -> None:
     """Called by a backend package on import: ``render`` renders the ``entries``
-    (the names a method's :attr:`MethodInfo.entry` uses) on ``family``."""
+    (the names a method's :attr:`MethodInfo.entry` uses) on ``family``;
+    ``resident(medium, backend)`` builds a medium's resident state there;
+    ``memory_bytes(backend)`` is the device's memory (None: unknown)."""
     if family not in {b.family for b in BACKENDS.values()}:
         raise ValueError(f"family: expected one of the BACKENDS' families, got {family!r}")
     _FAMILY_RUNNERS[family] = FamilyRunner(family, render, cuda_available or (lambda: False),
-                                           tuple(entries))
+                                           tuple(entries), resident,
+                                           memory_bytes or (lambda backend: None))
 
 
 #: the entry-point group the backend packages advertise their families in
@@ -119,20 +125,14 @@ def family_runner(family: str) -> FamilyRunner:
     return runner
 
 
-_LIGHT_CACHES: list[Callable[[], None]] = []
-
-
-def register_light_cache(clear: Callable[[], None]) -> None:
-    """Called by a stage module that keeps light transport between frames
-    (a method with :attr:`MethodInfo.light_state`): ``clear()`` forgets it."""
-    if clear not in _LIGHT_CACHES:
-        _LIGHT_CACHES.append(clear)
-
-
 def forget_light_state() -> None:
-    """Forget every kept light transport: the next frame solves its light anew."""
-    for clear in _LIGHT_CACHES:
-        clear()
+    """Forget the light transport every live resident state keeps
+    (:meth:`volgi.resident.ResidentState.forget_light`): the next frame of
+    each solves its light anew. A caller holding a
+    :class:`volgi.render.Renderer` calls its ``forget_light`` instead."""
+    from .resident import LIVE
+    for state in list(LIVE):
+        state.forget_light()
 
 
 def backends_of(family: str) -> tuple[str, ...]:
@@ -296,7 +296,7 @@ class MethodInfo:
         leave it to its own tests.
     light_state : bool
         It keeps its light transport between frames of one light and medium
-        (a camera move reuses it; :func:`register_light_cache`). A timing of
+        (a camera move reuses it; kept in the resident state, :mod:`volgi.resident`). A timing of
         it says which frame it is: a new light, or a reuse.
     twins : tuple of str
         Families whose entry is a reference twin, kept to check the fast entry

@@ -1,0 +1,94 @@
+"""What a backend keeps of one medium between frames: its resident state.
+
+A frame reads the medium's extinction, albedo and emission, the majorant grid,
+the gradient volume and the coarse media of the grid methods. None of these
+depends on the camera or the light, so a backend builds each once, on its
+device, into a :class:`ResidentState` held by the caller's
+:class:`volgi.render.Renderer`; frames read them from there and never pass over
+the host volume again. Light state (photon grids, diffusion solutions, slicer
+renderers with their light buffers) lives in the same object, keyed by the
+settings it depends on, so a moved camera reuses it and
+:meth:`ResidentState.forget_light` drops it.
+
+Both backend families subclass it (:mod:`gpu_warp.resident`,
+:mod:`cpu_reference.resident`). Every part is built through :meth:`part`,
+which counts and times the build: a test counts that a second frame builds
+nothing, and the bench reports build time apart from frame time.
+"""
+from __future__ import annotations
+
+import time
+import weakref
+from collections import Counter
+from typing import Callable
+
+from .medium import GridMedium
+
+#: every live state, so that :func:`volgi.registry.forget_light_state` reaches
+#: them (a set of objects callers hold, not a cache: it keeps none alive)
+LIVE: "weakref.WeakSet[ResidentState]" = weakref.WeakSet()
+
+
+class ResidentState:
+    """The parts of one medium a backend keeps on ``device``.
+
+    ``parts``: built once per medium (keyed by what they depend on: a feature
+    set, a block size, a grid shape); ``light``: per-light state by name;
+    ``builds``: how many times each part was built; ``build_seconds``: all the
+    time spent building parts.
+    """
+
+    def __init__(self, medium: GridMedium, device: str):
+        self.medium, self.device = medium, device
+        self.parts: dict = {}
+        self.light: dict = {}
+        self.stores: dict = {}
+        self.builds: Counter = Counter()
+        self.build_seconds = 0.0
+        self._pending = 0.0
+        LIVE.add(self)
+
+    def part(self, key: tuple, make: Callable[[], object]):
+        """The part under ``key`` (its first item names it), built by ``make()``
+        on first use."""
+        hit = self.parts.get(key)
+        if hit is None:
+            t0 = time.perf_counter()
+            hit = make()
+            dt = time.perf_counter() - t0
+            self.parts[key] = hit
+            self.builds[key[0]] += 1
+            self.build_seconds += dt
+            self._pending += dt
+        return hit
+
+    def kept(self, store: str, key: tuple, make: Callable[[], object], capacity: int = 8):
+        """Like :meth:`part`, in a bounded ``store`` (the oldest goes first):
+        per-setting objects such as slicer renderers with their buffers."""
+        kept = self.stores.setdefault(store, {})
+        hit = kept.get(key)
+        if hit is None:
+            if len(kept) >= capacity:
+                kept.pop(next(iter(kept)))
+            hit = kept[key] = self.part((store,) + key, make)
+            self.parts.pop((store,) + key)
+        return hit
+
+    def light_state(self, name: str, make: Callable[[], object]):
+        """The light state ``name`` (a cache object the method keys by light)."""
+        hit = self.light.get(name)
+        if hit is None:
+            hit = self.light[name] = make()
+        return hit
+
+    def forget_light(self) -> None:
+        """Drop every light state: the next frame solves its light anew."""
+        self.light.clear()
+
+    def take_build_seconds(self) -> float:
+        """Build time spent since the last call (what a frame spent building)."""
+        dt, self._pending = self._pending, 0.0
+        return dt
+
+    def build_all(self, scene) -> None:
+        """Build the parts every frame of ``scene`` reads (a backend overrides it)."""
