@@ -15,6 +15,10 @@ $(BIN)/volgi: pyproject.toml
 	@# the browser tests of `volgi explore` and report.html drive Debian's chromium; best effort, they skip without it
 	-@command -v chromium >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
 	   (apt-get install -y -qq chromium >/dev/null 2>&1 || (apt-get update -qq && apt-get install -y -qq chromium >/dev/null 2>&1)); } || true
+	@# `.vdb` volumes are read by OpenVDB's own Python bindings (Debian: python3-openvdb), in the
+	@# system Python they are built for (volgi/vdb.py); best effort, the tests skip without them
+	-@/usr/bin/python3 -c "import pyopenvdb" >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+	   (apt-get install -y -qq python3-openvdb >/dev/null 2>&1 || (apt-get update -qq && apt-get install -y -qq python3-openvdb >/dev/null 2>&1)); } || true
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q "$(TORCH)"

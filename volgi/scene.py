@@ -115,13 +115,16 @@ class TransferSpec:
     the scalar; albedo and emission come from ``[medium]``). ``labels`` maps an
     integer label to ``(density, (r, g, b) albedo, (r, g, b) emission)`` for label
     volumes (:data:`LABEL_DENSITY` when an entry gives no density); it excludes
-    the piecewise-linear maps.
+    the piecewise-linear maps. ``preset`` names the
+    :data:`volgi.transfer_functions.TRANSFER_PRESETS` entry the maps came from
+    (the maps themselves are filled in, and win where the file gives its own).
     """
 
     density: Optional[tuple[tuple[float, float], ...]] = None
     albedo: Optional[tuple[tuple[float, float, float, float], ...]] = None
     emission: Optional[tuple[tuple[float, float, float, float], ...]] = None
     labels: Optional[dict[int, tuple[float, RGB, RGB]]] = None
+    preset: Optional[str] = None
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ import math
 import os
 import tomllib
 from pathlib import Path
+from dataclasses import replace
 from typing import Any, Mapping, Optional
 
 from .errors import SceneError
@@ -36,10 +37,11 @@ from .scene import (CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Sc
 from .scene_checks import Checker, show
 from .scene_schema import (KEYS, PHASE_G_TYPES, SECTION_TYPES, SIMPLE_KINDS, default_of,
                            keys_in, range_words)
-from .volumes import BUILTIN_VOLUMES, VOLUME_SUFFIXES, VTK_SUFFIXES
+from .transfer_functions import TRANSFER_PRESETS
+from .volumes import BUILTIN_VOLUMES, NAMED_ARRAY_SUFFIXES, VOLUME_SUFFIXES, VTK_SUFFIXES
 
 __all__ = ["SceneError", "load_scene", "scene_from_dict", "check_limits",
-           "VOLUME_SUFFIXES", "VTK_SUFFIXES"]
+           "VOLUME_SUFFIXES", "VTK_SUFFIXES", "NAMED_ARRAY_SUFFIXES"]
 
 _LABEL = "transfer.labels.<label>"
 
@@ -101,7 +103,10 @@ def _parse_volume(ck: Checker, d: Any) -> VolumeSpec:
     if source not in BUILTIN_VOLUMES:
         suffix = Path(source).suffix.lower()
         if suffix not in VOLUME_SUFFIXES:
-            hint = difflib.get_close_matches(source, list(BUILTIN_VOLUMES), n=1, cutoff=0.6)
+            # a name is compared with the built-in names; a file name is not
+            # (`sphere.xyz` is no misspelt `sphere`)
+            hint = [] if suffix else difflib.get_close_matches(source, list(BUILTIN_VOLUMES),
+                                                                n=1, cutoff=0.6)
             raise ck.error("volume.source", (
                 f"expected a built-in volume ({', '.join(BUILTIN_VOLUMES)}) or a file ending "
                 f"in {'/'.join(VOLUME_SUFFIXES)}, got {show(source)}"
@@ -114,9 +119,9 @@ def _parse_volume(ck: Checker, d: Any) -> VolumeSpec:
                            "only for procedural sources (a file or frog keeps its own; "
                            "use volume.downsample)")
         resolution = _resolution(ck, t["resolution"])
-    if "array" in t and (path is None or path.suffix.lower() not in VTK_SUFFIXES):
-        raise ck.error("volume.array", "only for VTK-readable files (" +
-                       "/".join(VTK_SUFFIXES) + ")")
+    if "array" in t and (path is None or path.suffix.lower() not in NAMED_ARRAY_SUFFIXES):
+        raise ck.error("volume.array", "only for VTK-readable and VDB files (" +
+                       "/".join(NAMED_ARRAY_SUFFIXES) + ")")
     if "downsample" in t and procedural:
         raise ck.error("volume.downsample", "only for file and frog volumes "
                        "(procedural sources take volume.resolution)")
@@ -181,16 +186,30 @@ def _parse_labels(ck: Checker, value: Any, medium: MediumSpec) -> dict[int, tupl
     return dict(sorted(labels.items()))
 
 
+def _preset(ck: Checker, d: Any):
+    """The :class:`volgi.transfer_functions.TransferPreset` ``[transfer] preset``
+    names, or None."""
+    if not isinstance(d, dict) or "preset" not in d:
+        return None
+    return TRANSFER_PRESETS[ck.check(KEYS["transfer.preset"], d["preset"])]
+
+
 def _parse_transfer(ck: Checker, d: Any, medium: MediumSpec) -> TransferSpec:
     t = _section(ck, d, "transfer")
     maps = [k for k in ("density", "albedo", "emission") if k in t]
     if "labels" in t:
-        if maps:
-            raise ck.error(f"transfer.{maps[0]}",
-                           "a label table excludes piecewise-linear maps (use transfer.labels.N."
-                           f"{maps[0]})")
+        if maps or "preset" in t:
+            first = maps[0] if maps else "preset"
+            raise ck.error(f"transfer.{first}",
+                           "a label table excludes piecewise-linear maps and presets (use "
+                           f"transfer.labels.N.{maps[0] if maps else 'density'})")
         return TransferSpec(labels=_parse_labels(ck, t["labels"], medium))
-    return TransferSpec(**{k: _control_points(ck, t[k], f"transfer.{k}") for k in maps})
+    given = {k: _control_points(ck, t[k], f"transfer.{k}") for k in maps}
+    preset = _preset(ck, t)
+    if preset is not None:   # the preset's maps, where the section gives none of its own
+        given = {"density": preset.density, "albedo": preset.albedo, **given,
+                 "preset": preset.name}
+    return TransferSpec(**given)
 
 
 # ---------------------------------------------------------------------------
@@ -364,6 +383,9 @@ def scene_from_dict(d: dict, path: Optional[os.PathLike | str] = None) -> Scene:
     name = ck.get(d, "name") if "name" in d else (p.stem if p else "scene")
     volume = _parse_volume(ck, d["volume"])
     medium = _parse_medium(ck, d.get("medium", {}))
+    preset = _preset(ck, d.get("transfer", {}))
+    if preset is not None and "density_scale" not in (d.get("medium") or {}):
+        medium = replace(medium, density_scale=preset.density_scale)
     scene = Scene(name=name, volume=volume, medium=medium,
                   light=_parse_light(ck, d.get("light", {})),
                   camera=_parse_camera(ck, d.get("camera", {})),

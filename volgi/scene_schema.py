@@ -33,6 +33,7 @@ from .limits import (FLOAT32_MAX, INT32_MAX, MAX_LIGHT_BUFFER, MAX_RADIANCE,
                      MAX_SAMPLES_PER_RAY, MAX_TAPS, MAX_DIFFUSION_GRID)
 from .diffusion_grid import FLUX_LIMITERS
 from .registry import LOBE_TYPES, METHODS, PHASES
+from .transfer_functions import TRANSFER_PRESETS
 from .volumes import BUILTIN_VOLUMES, VOLUME_SUFFIXES
 
 #: ``Key.default`` for a key whose default is the dataclass field of its name
@@ -127,8 +128,13 @@ _KEYS = (
     Key("description", "string", "Free text: which figure of the seed the scene reproduces."),
     # ---- [volume]
     Key("volume.source", "source", "A built-in volume or a file path, relative to the scene "
-        "file's folder. Files hold densities `(z, y, x)` (`.npy`) or VTK image data "
-        "(read with their spacing).", default=REQUIRED),
+        "file's folder. Files hold raw values `(z, y, x)` (`.npy`), VTK image data (read "
+        "with their spacing), an OpenVDB grid (`.vdb`, read by OpenVDB's Python bindings, "
+        "Debian's `python3-openvdb`) or a NanoVDB grid (`.nvdb`, read by Warp's `wp.Volume`); "
+        "a sparse grid is read densely over its active voxels' bounding box, with its voxel "
+        "size as spacing. Raw values are densities unless `[transfer]` maps them: they must "
+        "be >= 0 without a density map or preset, and may be negative (Hounsfield units, "
+        "a level set's signed distance) with one.", default=REQUIRED),
     Key("volume.resolution", "resolution", "Voxel counts `[x, y, z]` of a procedural source "
         "(one integer: a cube).", "voxels", lo=1, limit=INT32_MAX,
         why="all voxels together index as int32 and must fit in memory",
@@ -136,8 +142,10 @@ _KEYS = (
     Key("volume.size", "vec3", "World extent `[x, y, z]` of the box.", "world units",
         lo=0.0, lo_open=True, limit=FLOAT32_MAX, why=_F32,
         note="default: longest side 2, the others by voxel count x spacing"),
-    Key("volume.array", "string", "Name of the array to read from a VTK file.",
-        note="VTK-readable files only; default: the active or only array"),
+    Key("volume.array", "string", "Name of the array to read from a VTK file, or of the "
+        "grid to read from a `.vdb` or `.nvdb` file.",
+        note="VTK and VDB files only; default: the active or only array, or the grid "
+        "`density`, else the only scalar grid"),
     Key("volume.seed", "integer", "Seed of a procedural source's noise.", lo=0),
     Key("volume.downsample", "integer", "Keep every n-th voxel per axis (labels) or average "
         "n^3 blocks (densities); 1 keeps all.", lo=1, note="file and frog volumes only"),
@@ -150,6 +158,11 @@ _KEYS = (
     Key("transfer.emission", "points", "Emitted radiance at scalar `s`: `[[s, r, g, b], ...]` "
         "(`medium.emission` when absent).", "radiance per unit opacity", lo=0.0,
         limit=MAX_RADIANCE, why=_RAD, width=3, note="excludes `labels`"),
+    Key("transfer.preset", "choice", "Named density and albedo maps: " + "; ".join(
+        f"`{n}` {p.summary}" for n, p in TRANSFER_PRESETS.items()) + ". The control points "
+        "are listed under *Transfer presets* below. A `density` or `albedo` given beside it "
+        "replaces that map; the preset's `density_scale` applies unless `[medium]` gives one.",
+        choices=tuple(TRANSFER_PRESETS), note="excludes `labels`"),
     Key("transfer.labels", "labels", "Per-label density, albedo and emission for a label "
         "volume (see `[transfer.labels.<label>]`); voxels are looked up by nearest label. "
         "Labels not in the table are empty.", note="excludes density/albedo/emission maps"),
@@ -380,7 +393,22 @@ def format_reference() -> str:
                 f"`{k.name}`", _TYPE_WORDS[k.kind], _default(k), _allowed(k),
                 _limit(k), k.unit, meaning)) + " |")
         out.append("")
-    return "\n".join(out + _whole_scene())
+    return "\n".join(out + _presets() + _whole_scene())
+
+
+def _presets() -> list[str]:
+    """The control points of every ``transfer.preset``."""
+    out = ["## Transfer presets", "",
+           "`[transfer] preset = \"NAME\"` stands for these maps (scalar `s` in the file's "
+           "own units), clamped at the end points like any map:", ""]
+    for p in TRANSFER_PRESETS.values():
+        dens = ", ".join(f"[{_number(a)}, {_number(b)}]" for a, b in p.density)
+        alb = ", ".join("[" + ", ".join(_number(v) for v in pt) + "]" for pt in p.albedo)
+        out += [f"### `{p.name}`", "", p.summary[0].upper() + p.summary[1:] + ".",
+                *([""] + [p.notes] if p.notes else []), "",
+                "```toml", "[transfer]", f"density = [{dens}]", f"albedo = [{alb}]", "",
+                "[medium]", f"density_scale = {_number(p.density_scale)}", "```", ""]
+    return out
 
 
 def _whole_scene() -> list[str]:

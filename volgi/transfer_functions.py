@@ -24,6 +24,7 @@ extinction gradient that surface shading reads on both backends.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
@@ -33,6 +34,55 @@ from .limits import FLOAT32_MAX
 from .medium import GridMedium, Volume
 from .scene import Scene
 from .volumes import load_volume
+
+# ---------------------------------------------------------------------------
+# presets: transfer maps a [transfer] section names instead of writing them out
+
+
+@dataclass(frozen=True)
+class TransferPreset:
+    """Named ``[transfer]`` maps (``transfer.preset = "<name>"``): the density
+    ``(s, d)`` and albedo ``(s, r, g, b)`` control points a scene gets unless it
+    gives its own ``density`` or ``albedo``, and the ``density_scale`` they are
+    made for (a box of longest side 2)."""
+
+    name: str
+    summary: str
+    density: tuple[tuple[float, float], ...]
+    albedo: tuple[tuple[float, float, float, float], ...]
+    density_scale: float
+    notes: str = ""
+
+
+_SOFT = (0.9, 0.6, 0.5)        # soft tissue: pink, red scattered most
+_BONE = (0.95, 0.93, 0.85)     # bone: ivory
+
+#: A CT in Hounsfield units (HU: water 0, air -1000). Typical values (e.g.
+#: Bushberg et al., *The Essential Physics of Medical Imaging*, 3rd ed., ch. 10):
+#: air -1000, lung -900 to -500, fat -100 to -50, water 0, soft tissue and blood
+#: +20 to +80, cancellous bone +300 to +800, cortical bone +1000 and above.
+#: Air and lung are empty; fat and soft tissue a faint haze (density 0.005 to
+#: 0.01, so the skin's outline shows); bone ramps from +150 to full density at
+#: +700. Values below -1000 (outside the scanner's circle) and above +3000
+#: (metal) clamp to the end points.
+CT_HOUNSFIELD = TransferPreset(
+    "ct_hounsfield",
+    "a CT in Hounsfield units: air and lung (below -200 HU) empty, fat and soft tissue "
+    "(-150 to +150 HU) a faint pink haze (density 0.005 to 0.01), bone (+150 to +700 HU and above) dense ivory; "
+    "made for density_scale 20 on a box of side 2",
+    density=((-1000.0, 0.0), (-200.0, 0.0), (-150.0, 0.005), (150.0, 0.01), (700.0, 1.0),
+             (3000.0, 1.0)),
+    albedo=((-1000.0, *_SOFT), (150.0, *_SOFT), (400.0, *_BONE), (3000.0, *_BONE)),
+    density_scale=20.0,
+    notes="Typical Hounsfield values (Bushberg et al., *The Essential Physics of Medical "
+          "Imaging*, 3rd ed., ch. 10): air -1000, lung -900 to -500, fat -100 to -50, water 0, "
+          "soft tissue and blood +20 to +80, cancellous bone +300 to +800, cortical bone "
+          "+1000 and above. Values below -1000 (outside the scanner's field) and above "
+          "+3000 (metal) clamp to the end points. A `.nrrd` or `.mha` CT keeps its voxel "
+          "spacing; `volume.downsample = 2` averages 2^3 blocks of a large scan.")
+
+#: presets by name (the choices of ``transfer.preset``)
+TRANSFER_PRESETS = {p.name: p for p in (CT_HOUNSFIELD,)}
 
 
 def _interp_rgb(s: np.ndarray, points) -> np.ndarray:
