@@ -379,7 +379,7 @@ def check(out, factor: int = CHECK_FACTOR, progress: bool = True) -> list[dict]:
             scene = case.scene.with_render(spp=n, **({"max_depth": int(cfg.ref_max_depth)}
                                                      if cfg.ref_max_depth else {}))
             ref = converged_reference(
-                scene, 1e-9, max_spp=n, medium=medium, stream=1, cache_dir=out / "cache",
+                scene, None, max_spp=n, medium=medium, stream=1, cache_dir=out / "cache",
                 max_depth=int(cfg.ref_max_depth) if cfg.ref_max_depth else None,
                 progress=print_progress(f"check {p.scene}: reference") if progress else None)
             refs[p.scene] = (case, medium, ref)

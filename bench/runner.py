@@ -114,6 +114,8 @@ class Bench:
             return
         spp = self.cfg.ref_spp if method == "pathtrace" else 1
         settings = {"spp": spp} if method == "pathtrace" else {}
+        if method == "pathtrace" and self.cfg.ref_error:   # converged: its cap and target
+            settings = {"max_spp": spp, "target_noise": float(self.cfg.ref_error)}
         if method == "pathtrace" and self.cfg.ref_max_depth:
             settings["max_depth"] = int(self.cfg.ref_max_depth)
         row = self.rec.base_row(case, method, REFERENCE_BACKEND, settings, "reference")
@@ -315,6 +317,7 @@ class Bench:
                                     method_note(run.method, scene.render))}
         if kept:   # ... and once reusing it: a camera move under the same light
             extra["time_reuse"] = time_render(lambda: call(fresh=False), 0, run.backend).times[0]
+        extra["time_build"] = build_seconds(case, run, t.first_result)
         return image, timing_fields(t.first_s, t.times, t.own), extra
 
     def _run_peer(self, case: SceneCase, run: Run):
@@ -494,3 +497,13 @@ def run_bench(cfg: BenchConfig) -> dict:
     ``overhead_s`` and ``overhead_pct`` (everything else) and per-bucket times.
     """
     return Bench(cfg).run()
+
+
+def build_seconds(case: SceneCase, run: Run, first) -> float:
+    """The resident build a method's frames stand on: the medium's
+    :class:`volgi.render.Renderer` on this backend (shared by the methods of a
+    case) plus what the method's first frame built of its own (its majorant,
+    masses, coarse medium, renderer); apart from every frame time."""
+    rd = vm.resident_renderer(case.scene, case.medium, vm.resolve_backend(run.backend))
+    return float(rd.build_seconds + first.info.get("resident_build_seconds", 0.0))
+

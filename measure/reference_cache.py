@@ -219,8 +219,8 @@ class Progress:
         Samples per pixel traced so far.
     noise : float
         Its noise floor now (relative L2 of the standard error).
-    target : float
-        The floor it converges to.
+    target : float or None
+        The floor it converges to (None: it traces ``max_spp``).
     spp_needed : int
         The samples the floor is estimated to need (``spp (noise / target)^2``,
         at most ``max_spp``).
@@ -233,17 +233,18 @@ class Progress:
 
     spp: int
     noise: float
-    target: float
+    target: Optional[float]
     spp_needed: int
     max_spp: int
     seconds: float
     seconds_left: Optional[float]
 
     def line(self, label: str = "reference") -> str:
-        left = "?" if self.seconds_left is None else _secs(self.seconds_left)
-        return (f"{label}: {self.spp} spp, noise floor {self.noise:.4f} (target "
-                f"{self.target:.4f}), about {self.spp_needed} spp needed (at most "
-                f"{self.max_spp}), {_secs(self.seconds)} so far, about {left} left")
+        left = "(estimating)" if self.seconds_left is None else _secs(self.seconds_left)
+        goal = f"{self.spp_needed} spp" if self.target is None else \
+            f"target {self.target:.4f}), about {self.spp_needed} spp needed (at most {self.max_spp}"
+        return (f"{label}: {self.spp} spp, noise floor {self.noise:.4f} ({goal}), "
+                f"{_secs(self.seconds)} so far, about {left} left")
 
 
 def _secs(s: float) -> str:
@@ -279,7 +280,7 @@ class _Pool:
         return mean.astype(np.float32), np.sqrt(var / n).astype(np.float32)
 
 
-def converged_reference(scene: Scene, target_noise: float, *, max_spp: int = 65536,
+def converged_reference(scene: Scene, target_noise: Optional[float], *, max_spp: int = 65536,
                         backend: str = "warp", cache_dir: Optional[Path] = None,
                         medium=None, max_depth: Optional[int] = None,
                         seed: Optional[int] = None, stream: int = 0,
@@ -296,8 +297,9 @@ def converged_reference(scene: Scene, target_noise: float, *, max_spp: int = 655
 
     Parameters
     ----------
-    target_noise : float
-        The noise floor to reach, relative L2 of the standard error.
+    target_noise : float or None
+        The noise floor to reach, relative L2 of the standard error (None:
+        exactly ``max_spp`` samples, in the same chunks and seeds).
     max_spp : int
         Most samples per pixel.
     stream : int
@@ -315,13 +317,14 @@ def converged_reference(scene: Scene, target_noise: float, *, max_spp: int = 655
     """
     from .metrics import noise_rel_l2   # metrics imports scikit-image: not at import time
 
-    if not target_noise > 0:
-        raise ValueError(f"target_noise: expected > 0, got {target_noise!r}")
+    if target_noise is not None and not target_noise > 0:
+        raise ValueError(f"target_noise: expected > 0 or None, got {target_noise!r}")
+    goal = 0.0 if target_noise is None else float(target_noise)
     r = scene.render
     max_depth = int(r.max_depth if max_depth is None else max_depth)
     seed = int(r.seed if seed is None else seed)
     max_spp = int(max_spp)
-    params = dict(target_noise=float(target_noise), max_spp=max_spp, max_depth=max_depth,
+    params = dict(target_noise=target_noise and float(target_noise), max_spp=max_spp, max_depth=max_depth,
                   seed=seed, stream=int(stream), probe=PROBE_SPP, quantum=CHUNK_QUANTUM)
     path = _entry(scene, "pathtrace", backend, dict(params, converged=True), cache_dir)
     if path.is_file() and not refresh:
@@ -329,7 +332,7 @@ def converged_reference(scene: Scene, target_noise: float, *, max_spp: int = 655
 
     pool, t0, rates, info, chunk = _Pool(), time.perf_counter(), [], {}, 0
     noise, spp_needed = math.inf, min(PROBE_SPP, max_spp)
-    while pool.n < max_spp and (chunk == 0 or noise > target_noise):
+    while pool.n < max_spp and (chunk == 0 or noise > goal):
         k = _next_chunk(pool.n, spp_needed, rates, max_spp)
         tc = time.perf_counter()
         res = render(scene, "pathtrace", backend, medium=medium, spp=k, max_depth=max_depth,
@@ -343,19 +346,20 @@ def converged_reference(scene: Scene, target_noise: float, *, max_spp: int = 655
         chunk += 1
         image, std = pool.mean_std()
         noise = noise_rel_l2(image, std) if pool.n > 1 else math.inf
-        spp_needed = max_spp if not math.isfinite(noise) else \
-            min(max_spp, max(pool.n, math.ceil(pool.n * (noise / target_noise) ** 2)))
+        spp_needed = max_spp if not (math.isfinite(noise) and goal > 0) else \
+            min(max_spp, max(pool.n, math.ceil(pool.n * (noise / goal) ** 2)))
         rate = float(np.median(rates)) if chunk > 1 else None
         if progress is not None:
-            progress(Progress(pool.n, noise, float(target_noise), spp_needed, max_spp,
+            progress(Progress(pool.n, noise, target_noise, spp_needed, max_spp,
                               time.perf_counter() - t0,
                               None if rate is None else max(spp_needed - pool.n, 0) * rate))
     image, std = pool.mean_std()
     total = time.perf_counter() - t0
     info = dict(backend=info.get("backend", "warp"), device=info.get("device"),
                 method="pathtrace", spp=pool.n, chunks=chunk, max_depth=max_depth, seed=seed,
-                stream=int(stream), noise_rel_l2=noise, target_noise=float(target_noise),
-                max_spp=max_spp, reached=bool(noise <= target_noise), time_s=total,
+                stream=int(stream), noise_rel_l2=noise, target_noise=target_noise,
+                max_spp=max_spp, reached=bool(noise <= goal or pool.n >= max_spp
+                                              and target_noise is None), time_s=total,
                 time_per_spp=float(np.median(rates)) if chunk > 1 else None,
                 truncated_fraction=pool.truncated / pool.n, flags=info.get("flags"))
     return _write(path, RenderResult(image=image, features=plan_features(scene, "pathtrace"),

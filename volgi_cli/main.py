@@ -171,8 +171,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     add_budget_args(r, render_command=True)
     r.add_argument("--verify", action="store_true",
-                   help="with --max-error: also render the path-traced reference and print the "
-                        "real error")
+                   help="with --max-error: also trace pathtrace until its noise floor is a "
+                        "quarter of the budget (at most 16384 spp: minutes at 256x256 on a CPU; "
+                        "it says what it traces, then shows progress and the time left; cached "
+                        "in ~/.cache/volgi or $VOLGI_CACHE) and print the real error")
     r.set_defaults(func=cmd_render)
 
     s = sub.add_parser("scenes", help="list the built-in scenes")

@@ -9,10 +9,11 @@ the converged path tracer and reports the real error.
 """
 from __future__ import annotations
 
+import sys
 import time
 
 from measure.metrics import noise_rel_l2
-from measure.reference_cache import reference_image
+from measure.reference_cache import PROBE_SPP, converged_reference, print_progress
 
 from volgi.error_budget import DEVICE_CLASSES, Prediction, choose, load_model
 from volgi.errors import MethodError
@@ -113,16 +114,26 @@ def check_budget_flags(args) -> None:
                               "the other")
 
 
-def verify(scene, medium, image, pred: Prediction, budget: float) -> str:
+def verify(scene, medium, image, pred: Prediction, budget: float, quiet: bool = False) -> str:
     """The real error against a path-traced reference converged until its own
-    noise is a quarter of the budget (or :data:`VERIFY_MAX_SPP` samples)."""
+    noise floor (relative L2 of its standard error) is a quarter of the budget
+    (or :data:`VERIFY_MAX_SPP` samples). It says first what it will trace, then
+    its progress and the time left on stderr (``quiet``: neither)."""
     from skimage.metrics import normalized_root_mse   # 0.6 s of scipy.stats: not at start-up
-    ref = reference_image(scene, "pathtrace", "warp", spp=VERIFY_MAX_SPP, medium=medium,
-                          target_rel_error=budget / 4)
+    target = budget / 4
+    w, h = scene.camera.width, scene.camera.height
+    if not quiet:
+        print(f"verify: tracing pathtrace at {w}x{h} ({w * h} pixels) until its noise floor is "
+              f"{target:.4g} (a quarter of --max-error), at most {VERIFY_MAX_SPP} spp; a "
+              f"{PROBE_SPP}-spp probe estimates the samples and time (read back if cached)",
+              file=sys.stderr, flush=True)
+    ref = converged_reference(scene, target, max_spp=VERIFY_MAX_SPP, medium=medium,
+                              progress=None if quiet else print_progress("verify: pathtrace"))
     err = float(normalized_root_mse(ref.image, image))
     floor = noise_rel_l2(ref.image, ref.std_error) or 0.0
-    return (f"verified: relative L2 {err:.4f} against pathtrace at {ref.info.get('spp')} spp "
-            f"(its noise floor {floor:.4f}); predicted {pred.error:.4f} "
+    cached = " (cached)" if ref.info.get("cache") == "hit" else ""
+    return (f"verified: relative L2 {err:.4f} against pathtrace at {ref.info.get('spp')} spp"
+            f"{cached} (its noise floor {floor:.4f}); predicted {pred.error:.4f} "
             f"[{pred.error_lo:.4f}, {pred.error_hi:.4f}]")
 
 
@@ -142,5 +153,6 @@ def render_budget(scene, args):
              f"{best.error_hi:.3f}], {best.ms:.1f} ms ({best.why}); "
              f"{METHODS[plan.method].summary}"]
     if getattr(args, "verify", False):
-        lines.append(verify(scene, medium, result.image, best, args.max_error))   # the scene's own reference
+        lines.append(verify(scene, medium, result.image, best, args.max_error,   # its own reference
+                            quiet=getattr(args, "quiet", False)))
     return result, dt, lines
