@@ -6,7 +6,9 @@ docstring). A majorant that falls below it anywhere biases the ground truth
 with no sign in its standard errors, so these tests check the invariant
 itself, on media built to break it:
 
-- :func:`majorant_grid` (the NumPy reduction) is at least the trilinearly
+- ``majorant_grid``, both twins (the NumPy reduction in
+  :mod:`cpu_reference.majorant`, Warp's ``majorant_grid_kernel`` on every
+  device), is at least the trilinearly
   interpolated extinction at every point of its block, closed blocks, boundary
   points in both. Expected values: the interpolation of an independent library
   (``scipy.ndimage.map_coordinates``, ``order=1``, ``mode="nearest"``: the
@@ -41,10 +43,14 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-try:        # the lead is moving the NumPy reduction into cpu_reference (issue 27 brief)
-    from cpu_reference.majorant import majorant_grid
-except ImportError:     # pragma: no cover - before the move
-    from gpu_warp.majorant import majorant_grid
+from cpu_reference.majorant import majorant_grid as numpy_majorant_grid
+from gpu_warp.device import available_warp_devices
+from gpu_warp.majorant import majorant_grid as device_majorant_grid
+
+#: the twins: the NumPy reduction and the Warp one (``majorant_grid_kernel``) on every device
+IMPLS = {"numpy": numpy_majorant_grid,
+         **{f"warp-{d}": (lambda sigma, block, d=d: device_majorant_grid(sigma, block, d))
+            for d in available_warp_devices()}}
 
 BLOCK = 8
 RNG = np.random.default_rng(27)
@@ -142,14 +148,15 @@ def _dilated_block_max(sigma, block):
 # --------------------------------------------------------------------------- the NumPy reduction
 
 
+@pytest.mark.parametrize("impl", list(IMPLS))
 @pytest.mark.parametrize("block", [1, 3, BLOCK])
 @pytest.mark.parametrize("name", list(MEDIA))
-def test_majorant_bounds_interpolated_extinction(name, block):
+def test_majorant_bounds_interpolated_extinction(name, block, impl):
     """``majorant >= sup`` of the trilinear extinction over each closed block
     (scipy's interpolation on a quarter-voxel lattice: exact, see the module
     docstring), and equal to the one-voxel-dilated block maximum."""
     sigma = MEDIA[name]
-    maj = majorant_grid(sigma, block)
+    maj = IMPLS[impl](sigma, block)
     sup = _block_sup(_lattice_values(sigma), sigma.shape, block)
     assert maj.shape == sup.shape and maj.dtype == np.float32
     short = sup - maj.astype(np.float64)
@@ -159,12 +166,13 @@ def test_majorant_bounds_interpolated_extinction(name, block):
     np.testing.assert_array_equal(maj, _dilated_block_max(sigma, block))
 
 
+@pytest.mark.parametrize("impl", list(IMPLS))
 @pytest.mark.parametrize("name", ["blob", "hot_interior", "step_x_before_boundary"])
-def test_majorant_bounds_random_points(name):
+def test_majorant_bounds_random_points(name, impl):
     """The same bound at 20,000 uniform random points (not on any lattice):
     each point checked against its own block's majorant."""
     sigma = MEDIA[name]
-    maj = majorant_grid(sigma, BLOCK)
+    maj = IMPLS[impl](sigma, BLOCK)
     n = 20000
     u = RNG.uniform(0.0, 1.0, (3, n)) * np.array(sigma.shape, float)[:, None]   # voxel units
     vals = ndimage.map_coordinates(sigma.astype(np.float64), u - 0.5, order=1, mode="nearest")
@@ -172,48 +180,53 @@ def test_majorant_bounds_random_points(name):
     assert np.all(maj[k[0], k[1], k[2]] >= vals * (1 - 1e-6))
 
 
+@pytest.mark.parametrize("impl", list(IMPLS))
 @pytest.mark.parametrize("extinction", [(1.0, 2.5, 0.3), (0.0, 1.0, 40.0)])
 @pytest.mark.parametrize("name", ["step_x", "sheet_first_voxel_of_block", "hot_block_corner"])
-def test_majorant_bounds_chromatic_extinction(name, extinction):
+def test_majorant_bounds_chromatic_extinction(name, extinction, impl):
     """Channel ``c`` tracks ``extinction[c] x sigma_t`` against
     ``extinction[c] x majorant`` (``track``'s ``scale``): the bound holds per
     channel on the channel's own interpolated extinction."""
     sigma = MEDIA[name]
-    maj = majorant_grid(sigma, BLOCK).astype(np.float64)
+    maj = IMPLS[impl](sigma, BLOCK).astype(np.float64)
     for e in extinction:
         sup = _block_sup(_lattice_values(e * sigma.astype(np.float64)), sigma.shape, BLOCK)
         assert np.all(e * maj >= sup * (1 - 1e-6))
 
 
-def test_majorant_one_block_is_global_max():
+@pytest.mark.parametrize("impl", list(IMPLS))
+def test_majorant_one_block_is_global_max(impl):
     """``block`` at least the largest side: one block, the densest voxel
     (the global majorant of ``majorant="global"``)."""
     for sigma in MEDIA.values():
-        maj = majorant_grid(sigma, max(sigma.shape))
+        maj = IMPLS[impl](sigma, max(sigma.shape))
         assert maj.shape == (1, 1, 1) and maj[0, 0, 0] == sigma.max()
 
 
-def test_majorant_empty_and_zero():
+@pytest.mark.parametrize("impl", list(IMPLS))
+def test_majorant_empty_and_zero(impl):
     """No voxels: one zero block; an all-zero medium: every block zero (empty
     blocks cost nothing); one voxel: itself."""
+    majorant_grid = IMPLS[impl]
     assert majorant_grid(np.zeros((0, 4, 4), np.float32), BLOCK).tolist() == [[[0.0]]]
     z = majorant_grid(np.zeros((9, 17, 3), np.float32), 4)
     assert z.shape == (3, 5, 1) and not z.any()
     assert majorant_grid(np.full((1, 1, 1), 2.5, np.float32), BLOCK).tolist() == [[[2.5]]]
 
 
-def test_majorant_leaves_far_blocks_empty():
+@pytest.mark.parametrize("impl", list(IMPLS))
+def test_majorant_leaves_far_blocks_empty(impl):
     """The dilation is one voxel, not more: on the step at x = 8 (block 8), the
     blocks two away from it stay zero and the walk skips them; block size 4
     puts the step's neighbour block ``x in [4, 8)`` at the dense value (its
     last voxel's footprint reaches voxel 8) and ``x in [0, 4)`` at zero."""
-    maj = majorant_grid(MEDIA["step_x"], 4)         # (4, 4, 4) blocks
+    maj = IMPLS[impl](MEDIA["step_x"], 4)           # (4, 4, 4) blocks
     assert np.all(maj[..., 0] == 0.0) and np.all(maj[..., 1:] == 5.0)
 
 
 # --------------------------------------------------------------------------- the tracker on Warp
 
-from gpu_warp.device import available_warp_devices, init_warp  # noqa: E402
+from gpu_warp.device import init_warp  # noqa: E402
 from gpu_warp.majorant import MajorantGrid, track, upload_majorant  # noqa: E402
 from gpu_warp.medium_grid import MediumGrid, sample_sigma_t, upload_medium  # noqa: E402
 from gpu_warp.pathtrace import MAJORANT_MODES  # noqa: E402
@@ -316,6 +329,10 @@ TRACK_CASES = {
     "hot_corner": (_hot((16, 16, 16), (BLOCK, BLOCK, BLOCK), value=40.0),
                    [((7.9, 7.8, 0.0), (7.9, 7.8, 16.0)), ((0.0, 0.0, 0.0), (16.0, 16.0, 16.0)),
                     ((0.0, 7.6, 8.2), (16.0, 8.1, 7.7))]),
+    # 20 x 12 x 6 voxels on the cube: partial blocks, unequal voxel sides
+    "step_anisotropic": (_step((6, 12, 20), 2, BLOCK, value=1.5),
+                         [((7.8, 2.0, 0.0), (7.8, 10.0, 6.0)), ((0.0, 3.0, 1.0), (20.0, 9.0, 5.0)),
+                          ((7.9, 0.0, 3.3), (7.9, 12.0, 3.3)), ((16.5, 11.0, 0.0), (16.5, 1.0, 6.0))]),
     "checkerboard": (_checker((16, 16, 16), BLOCK, dense=1.2),
                      [((7.7, 0.0, 3.0), (7.7, 16.0, 3.0)), ((0.0, 7.8, 7.8), (16.0, 7.8, 7.8)),
                       ((0.0, 1.0, 2.0), (16.0, 15.0, 13.0))]),
