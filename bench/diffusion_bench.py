@@ -29,9 +29,8 @@ import numpy as np
 
 from cpu_reference.diffusion import eye_march, multiple_scattering
 from cpu_reference.light_models import mean_cosine
-from gpu_warp.diffusion import clear_cache
 from volgi.imageio import save_png, write_text_atomic
-from volgi.render import render
+from volgi.render import render, resident_renderer
 from measure.environment import run_record
 from measure.metrics import rel_l2
 from measure.timing import time_render
@@ -93,9 +92,10 @@ def scene_record(t, repeat: int, out: Path) -> dict:
             base = res.image
         if method == "two_stream":
             two = res.image
-    clear_cache()
+    resident = resident_renderer(t.scene, t.medium, "warp-cpu")
+    resident.forget_light()
     first = render(t.scene, "diffusion", "warp-cpu", medium=t.medium)     # compiles and solves
-    clear_cache()
+    resident.forget_light()
     t0 = time.perf_counter()
     cold = render(t.scene, "diffusion", "warp-cpu", medium=t.medium)
     cold_s = time.perf_counter() - t0

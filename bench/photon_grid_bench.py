@@ -25,11 +25,10 @@ from pathlib import Path
 import numpy as np
 from skimage.metrics import normalized_root_mse
 
-import gpu_warp.photon_grid as pg
 from measure.reference_cache import reference_image
 from volgi.imageio import save_png
 from measure.environment import run_record
-from volgi.render import render
+from volgi.render import Renderer, render
 from volgi.scene_io import load_scene
 from volgi.scenes import builtin_scenes
 
@@ -38,12 +37,13 @@ RIVALS = ("two_stream", "multiple", "shadowed")
 
 def _time_photon_grid(sc, backend, kw, repeat):
     build, frame = [], []
+    rd = Renderer(sc, backend)
     for _ in range(repeat):
-        pg.CACHE.entries.clear()
-        r = render(sc, "photon_grid", backend, **kw)
+        rd.forget_light()
+        r = rd.render("photon_grid", **kw)
         build.append(r.info["photon_seconds"])
         t0 = time.perf_counter()
-        r = render(sc, "photon_grid", backend, **kw)
+        r = rd.render("photon_grid", **kw)
         frame.append(time.perf_counter() - t0)
     return r, min(build), min(frame), r.info["eye_seconds"]
 

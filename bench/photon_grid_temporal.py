@@ -19,8 +19,7 @@ import time
 import numpy as np
 from skimage.metrics import normalized_root_mse
 
-from volgi.registry import forget_light_state
-from volgi.render import render
+from volgi.render import Renderer
 from volgi.scene_io import load_scene
 from volgi.scenes import builtin_scenes
 
@@ -38,11 +37,12 @@ def _turned(scene, degrees):
 
 
 def sequence(scenes, photons, refresh, backend):
-    """Every frame in order from no kept grid: images and photon-pass seconds."""
-    forget_light_state()
+    """Every frame in order on one resident medium, from no kept grid: images
+    and photon-pass seconds."""
+    rd = Renderer(scenes[0], backend)
     imgs, secs = [], []
     for sc in scenes:
-        r = render(sc, "photon_grid", backend, photons=photons, refresh=refresh)
+        r = rd.render("photon_grid", scene=sc, photons=photons, refresh=refresh)
         imgs.append(r.image)
         secs.append(r.info["photon_seconds"])
     return imgs, secs

@@ -304,20 +304,44 @@ def render_mitsuba(scene: Scene, medium: GridMedium, spp: int = 64, max_depth: i
     image : ndarray
         ``(H, W, 3)`` float32 linear radiance, row 0 at the top.
     seconds : float
-        Wall time of scene loading plus rendering (JIT variants synchronised).
+        Wall time of scene loading plus rendering (JIT variants synchronised);
+        :class:`ResidentMitsuba` times the two apart.
     """
-    import drjit as dr
-    import mitsuba as mi
     t0 = time.perf_counter()
-    d = mitsuba_scene_dict(scene, medium, max_depth=max_depth, spp=spp, seed=seed,
-                           variant=variant, rr_depth=rr_depth)
-    ms = mi.load_dict(d)
-    img = mi.render(ms, spp=int(spp), seed=int(seed))
-    arr = np.array(img, dtype=np.float32)
-    dr.sync_thread()
-    seconds = time.perf_counter() - t0
-    arr = arr.reshape(scene.camera.height, scene.camera.width, -1)[..., :3]
-    return np.nan_to_num(arr, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32), seconds
+    ms = ResidentMitsuba(scene, medium, max_depth=max_depth, spp=spp, seed=seed,
+                         variant=variant, rr_depth=rr_depth)
+    arr, _ = ms.render(spp, seed)
+    return arr, time.perf_counter() - t0
+
+
+class ResidentMitsuba:
+    """A Mitsuba scene loaded once (``mi.load_dict``: its volume on the
+    device), then frames (``mi.render``), timed apart as ours are: the build
+    in ``build_seconds``, each frame by :meth:`render`."""
+
+    def __init__(self, scene: Scene, medium: GridMedium, max_depth: int = 1, spp: int = 64,
+                 seed: int = 0, variant: str = "scalar_rgb", rr_depth: Optional[int] = None):
+        import drjit as dr
+        import mitsuba as mi
+        t0 = time.perf_counter()
+        d = mitsuba_scene_dict(scene, medium, max_depth=max_depth, spp=spp, seed=seed,
+                               variant=variant, rr_depth=rr_depth)
+        self.scene = mi.load_dict(d)
+        dr.sync_thread()
+        self.build_seconds = time.perf_counter() - t0
+        self.hw = (scene.camera.height, scene.camera.width)
+
+    def render(self, spp: int, seed: int = 0) -> tuple[np.ndarray, float]:
+        """``(image, seconds)``: one frame, synchronised, read back."""
+        import drjit as dr
+        import mitsuba as mi
+        t0 = time.perf_counter()
+        img = mi.render(self.scene, spp=int(spp), seed=int(seed))
+        arr = np.array(img, dtype=np.float32)
+        dr.sync_thread()
+        seconds = time.perf_counter() - t0
+        arr = arr.reshape(*self.hw, -1)[..., :3]
+        return np.nan_to_num(arr, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32), seconds
 
 
 def bench_render(scene: Scene, medium: GridMedium, *, spp: int, max_depth: int,

@@ -1,0 +1,195 @@
+"""How each method's cost grows with its work: volume size, image size, build apart from frame.
+
+``python -m bench.scale [--volumes 96,192,384,512] [--sizes 256,512,1024]
+[--methods all] [--backend warp-cuda] [--spp 64] [--repeat 3] [--mitsuba]
+[--out DIR]`` renders the built-in ``cloud`` with its volume regenerated at
+each ``--volumes`` side (``volume.resolution``) and its camera at each
+``--sizes`` side, with every method of the registry that runs on the backend,
+on one resident scene per volume (:class:`volgi.render.Renderer`). Per method
+and size it records:
+
+- ``build_s``: the resident scene's build (upload, majorant) plus what the
+  method's first frame built for itself (its renderer, masses, coarse medium,
+  gradient, texture), apart from any frame, with the resident modules loaded
+  before (``first_s``, the first frame's wall time, holds its kernels' compile); ``prepare_s``: the host medium's preparation
+  from the scene (the transfer functions), also apart;
+- ``new_light_ms``: a frame after :meth:`~volgi.render.Renderer.forget_light`
+  (for the methods that keep light between frames: the photon pass, the
+  diffusion solve), median of ``--repeat``;
+- ``frame_ms``: a repeat frame (a camera move under the same light);
+- ``kernel_ms``: the device time of the kernels and graphs that one repeat
+  frame launched (Warp's CUDA activity timing, ``wp.timing_begin``), and
+  ``api_over_kernel``: ``frame_ms / kernel_ms``, the share of a frame that is
+  not kernels (on the CPU device there is no activity timing: None);
+- with ``--mitsuba``, Mitsuba 3's ``volpath`` (``cuda_ad_rgb`` on a GPU) on the
+  same scene at the same spp and full depth: its scene load (``build_s``) and
+  its render (``frame_ms``), each timed alone, against ``pathtrace``.
+
+A study of :mod:`bench.study`: one case per volume side; rows in
+``DIR/scale.json``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from measure.timing import WallClock, backend_sync
+from volgi.registry import METHODS
+from volgi.render import Renderer, resolve_backend
+from volgi.scene_io import load_scene
+from volgi.scenes import scene_path
+from volgi.transfer_functions import prepare_medium
+
+from .study import Case, Study, main
+
+#: per-method frame options: the path tracers' samples come from --spp
+OPTIONS = {"pathtrace_oidn": {"spp": 4}, "photon_grid": {}}
+
+
+def cloud(side: int, pixels: int):
+    sc = load_scene(scene_path("cloud"))
+    sc = dataclasses.replace(sc, volume=dataclasses.replace(sc.volume, resolution=(side,) * 3))
+    return sc.with_camera(width=pixels, height=pixels)
+
+
+def kernel_seconds(fn, device: str):
+    """``(result, seconds)``: the device time of the kernels and graphs ``fn``
+    launched (None on a device Warp cannot time)."""
+    from gpu_warp.device import init_warp
+    wp = init_warp()
+    if not str(device).startswith("cuda"):
+        return fn(), None
+    wp.synchronize_device(device)
+    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL | wp.TIMING_GRAPH)
+    out = fn()
+    wp.synchronize_device(device)
+    results = wp.timing_end()
+    return out, sum(r.elapsed for r in results) / 1e3
+
+
+def _load_modules(backend: str) -> None:
+    """Build a tiny resident scene first, so that no build timed below pays
+    for loading (compiling) the resident modules' kernels."""
+    tiny = load_scene(scene_path("sphere")).with_camera(width=4, height=4)
+    rd = Renderer(tiny, backend)
+    rd.state.gradient()
+    rd.state.texture()
+
+
+def method_rows(rd: Renderer, scene, method: str, args) -> dict:
+    opts = dict(OPTIONS.get(method, {}))
+    if method == "pathtrace":
+        opts["spp"] = args.spp
+    clock = WallClock(backend_sync(rd.backend))
+    first, first_s = clock(lambda: rd.render(method, scene=scene, **opts))
+    build = rd.build_seconds + first.info.get("resident_build_seconds", 0.0)
+    row = dict(method=method, options=opts, build_s=build, first_s=first_s)
+    if METHODS[method].light_state:
+        new = []
+        for _ in range(args.repeat):
+            rd.forget_light()
+            new.append(clock(lambda: rd.render(method, scene=scene, **opts))[1])
+        row["new_light_ms"] = 1e3 * float(np.median(new))
+    frames = [clock(lambda: rd.render(method, scene=scene, **opts))[1]
+              for _ in range(args.repeat)]
+    row["frame_ms"] = 1e3 * float(np.median(frames))
+    _, k = kernel_seconds(lambda: rd.render(method, scene=scene, **opts), rd.state.device)
+    row["kernel_ms"] = None if k is None else 1e3 * k
+    row["api_over_kernel"] = None if not k else row["frame_ms"] / row["kernel_ms"]
+    return row
+
+
+def mitsuba_row(scene, medium, spp: int, gpu: bool) -> dict:
+    """Mitsuba's volpath at full depth: scene load and render timed apart."""
+    from .peers.mitsuba_peer import ResidentMitsuba
+    try:
+        ms = ResidentMitsuba(scene, medium, max_depth=-1,
+                             variant="cuda_ad_rgb" if gpu else "scalar_rgb")
+        ms.render(spp, seed=1)                          # JIT
+        frames = [ms.render(spp, seed=s)[1] for s in (2, 3)]
+    except Exception as exc:  # noqa: BLE001 - the peer is optional
+        return dict(method="mitsuba", error=f"{type(exc).__name__}: {exc}")
+    return dict(method="mitsuba", options={"spp": spp}, build_s=ms.build_seconds,
+                frame_ms=1e3 * float(np.median(frames)))
+
+
+class Scale(Study):
+    name = "scale"
+    summary = __doc__.splitlines()[0]
+    default_out = "out/scale"
+
+    def add_arguments(self, p):
+        p.add_argument("--volumes", default="96,192,384,512")
+        p.add_argument("--sizes", default="256,512,1024")
+        p.add_argument("--methods", default="all")
+        p.add_argument("--backend", default="warp-cuda")
+        p.add_argument("--spp", type=int, default=64)
+        p.add_argument("--repeat", type=int, default=3)
+        p.add_argument("--mitsuba", action="store_true")
+
+    def _methods(self, args):
+        backend = resolve_backend(args.backend)
+        known = [m for m, i in METHODS.items() if backend in i.backends]
+        if args.methods == "all":
+            return known
+        asked = args.methods.split(",")
+        bad = [m for m in asked if m not in known]
+        if bad:
+            raise ValueError(f"--methods: {', '.join(bad)} not on {backend} "
+                             f"(expected some of {', '.join(known)})")
+        return asked
+
+    def cases(self, args):
+        return [Case(f"cloud{int(v)}", {"side": int(v)}) for v in args.volumes.split(",")]
+
+    def devices(self, args):
+        from measure.environment import device_name
+        return {"device": device_name(resolve_backend(args.backend))}
+
+    def run(self, case, args):
+        _load_modules(args.backend)
+        side = case.params["side"]
+        sizes = [int(s) for s in args.sizes.split(",")]
+        t0 = time.perf_counter()
+        medium = prepare_medium(cloud(side, sizes[0]))
+        prepare_s = time.perf_counter() - t0
+        rows = []
+        for px in sizes:
+            scene = cloud(side, px)
+            rd = Renderer(scene, args.backend, medium=medium)
+            for method in self._methods(args):
+                row = method_rows(rd, scene, method, args)
+                rows.append(dict(volume=side, pixels=px, prepare_s=prepare_s, **row))
+                print(_line(rows[-1]), flush=True)
+            if args.mitsuba:
+                gpu = rd.state.device.startswith("cuda")
+                rows.append(dict(volume=side, pixels=px, prepare_s=prepare_s,
+                                 **mitsuba_row(scene, medium, args.spp, gpu)))
+                print(_line(rows[-1]), flush=True)
+        return rows
+
+    def report(self, rows, args):
+        print("volume pixels method: build s | new light ms | frame ms | kernels ms | frame/kernels")
+        for r in sorted(rows, key=lambda r: (r["volume"], r["pixels"], r["method"])):
+            print(_line(r))
+
+
+def _f(v, fmt=".1f"):
+    return "-" if v is None else format(v, fmt)
+
+
+def _line(r) -> str:
+    if "error" in r:
+        return f"{r['volume']:4d}^3 {r['pixels']:5d}^2 {r['method']:<20} {r['error']}"
+    return (f"{r['volume']:4d}^3 {r['pixels']:5d}^2 {r['method']:<20} "
+            f"{_f(r.get('build_s'), '.3f')} | {_f(r.get('new_light_ms'))} | "
+            f"{_f(r.get('frame_ms'))} | {_f(r.get('kernel_ms'))} | "
+            f"{_f(r.get('api_over_kernel'), '.2f')}")
+
+
+STUDY = Scale()
+
+if __name__ == "__main__":
+    raise SystemExit(main(STUDY))
