@@ -174,8 +174,8 @@ def pick_cells(p: Pick, checks: Optional[dict] = None) -> list[str]:
                  or "–"]
     else:
         why = {"unresolved": f"unresolved: the reference's noise floor {fmt_value(p.floor)} is "
-                             f"above {pct(p.budget)} / {NOISE_FLOOR_FACTOR:g}; rerun with "
-                             f"`--ref-error {p.budget / 3:.2g}`",
+                             f"more than 1/{NOISE_FLOOR_FACTOR:g} of {pct(p.budget)}; rerun "
+                             f"with `--ref-error {p.budget / 3:.2g}`",
                "not reached": "not reached by any run",
                "no reference": "no path-traced reference"}[p.status]
         near = f"least error: {fmt_value(p.closest['pt_rel_l2'])}, {_plan(p.closest)} " \
