@@ -149,6 +149,12 @@ def test_coefficients_stay_in_their_ranges():
             assert p.lo <= c.values()[p.name] <= p.hi
 
 
+#: a deterministic re-render's error against the committed one: measured 5e-8
+#: relative (float32 images, float64 sums; 2026-12-24), the bound leaves two
+#: decades for another CPU's or NumPy's reassociation of float32 sums
+RERENDER_RTOL = 1e-5
+
+
 def _committed(model: str) -> dict:
     path = RESULTS / f"{model}.json"
     if not path.is_file():
@@ -159,8 +165,10 @@ def _committed(model: str) -> dict:
 @pytest.mark.parametrize("model", list(PARAMS))
 def test_shipped_defaults_reproduce_committed_table(model):
     """The shipped coefficients are the fitted ones, and re-rendering the
-    held-out scenes with them gives the committed errors within each
-    reference's noise floor (against the committed references)."""
+    held-out scenes with them gives the committed errors (against the
+    committed references) to :data:`RERENDER_RTOL`: the render is deterministic
+    NumPy, so the reference's noise floor (up to 90 % of an error on
+    ``test00_cloud_front``) would let a model drift unseen."""
     table = _committed(model)
     assert load_defaults()[model] == table["params"]
     assert load_defaults()[model] != {k: v for k, v in PRIOR[model].items()}
@@ -173,7 +181,8 @@ def test_shipped_defaults_reproduce_committed_table(model):
         t = Target("calib-test", sc, prepare_medium(sc), ref, se)
         assert t.floor == pytest.approx(rows[sc.name]["noise_floor"], rel=1e-5)
         (err,) = evaluate(model, [t], None)
-        assert abs(err - rows[sc.name]["after"]) <= t.floor, (sc.name, err, rows[sc.name])
+        assert err == pytest.approx(rows[sc.name]["after"], rel=RERENDER_RTOL), \
+            (sc.name, err, rows[sc.name])
 
 
 def test_params_toml_round_trips(tmp_path):
@@ -221,37 +230,38 @@ def furnace_references():
 
 
 #: measured with the shipped (fitted) defaults, 16 x 16 px, 128 slices, light
-#: buffer 32; the path tracer at 1024 spp (standard error of the total 0.15%)
-ENERGY_MEASURED = {("octaves", "reflected"): (0.544, -302),
-                   ("octaves", "transmitted"): (0.513, -299),
-                   ("multiple_ec", "reflected"): (0.511, -324),
-                   ("multiple_ec", "transmitted"): (0.515, -298),
-                   ("two_stream", "reflected"): (0.608, -260),
-                   ("two_stream", "transmitted"): (0.582, -257)}
+#: buffer 32; the path tracer at 1024 spp (standard error of the total 0.15%):
+#: each model's share of the path tracer's energy on the albedo-1 slab (it loses
+#: light there: before the fit octaves 0.937/0.916, multiple_ec 0.568/0.586,
+#: two_stream 1.006/1.012 reflected/transmitted). Re-measured 2026-12-24
+#: (z -302, -299, -324, -298, -260, -257 standard errors from 1).
+ENERGY_MEASURED = {("octaves", "reflected"): 0.5444,
+                   ("octaves", "transmitted"): 0.5131,
+                   ("multiple_ec", "reflected"): 0.5109,
+                   ("multiple_ec", "transmitted"): 0.5147,
+                   ("two_stream", "reflected"): 0.6079,
+                   ("two_stream", "transmitted"): 0.5817}
+#: the figures above are rounded to 4 decimals
+ENERGY_ROUNDING = 5e-5
 
-
-def _energy_case(model: str, side: str):
-    if (model, side) not in ENERGY_MEASURED:          # expected to hold
-        return pytest.param(model, side)
-    ratio, z = ENERGY_MEASURED[(model, side)]
-    return pytest.param(model, side, marks=pytest.mark.xfail(strict=True, reason=(
-        f"{model} loses light on the albedo-1 slab ({side}): {ratio:.3f} of the path "
-        f"tracer's energy, {z} standard errors (before the fit: octaves 0.937/0.916, "
-        f"multiple_ec 0.568/0.586, two_stream 1.006/1.012 reflected/transmitted)")))
-
-
-ENERGY_CASES = [_energy_case(m, s) for m in PARAMS for s in ("reflected", "transmitted")]
+ENERGY_CASES = [(m, s) for m in PARAMS for s in ("reflected", "transmitted")]
 
 
 @pytest.mark.parametrize("model,side", ENERGY_CASES)
 def test_energy_on_white_slab_matches_path_tracer(model, side, furnace_references):
     """Sum of the model's image against the path tracer's (independent pixels:
-    the sum's standard error is sqrt(sum se^2)), within K_SIGMA of it."""
+    the sum's standard error is sqrt(sum se^2)). A model that keeps the light
+    is within K_SIGMA of it; one known to lose light (:data:`ENERGY_MEASURED`)
+    is within K_SIGMA of its measured share, so the test fails when the model
+    changes, for better or worse, and on any NaN."""
     sc, med, energy, se = furnace_references[side]
     e_model = float(render(sc, model, "numpy", medium=med).image.astype(np.float64).sum())
-    z = (e_model - energy) / se
-    assert abs(z) <= K_SIGMA, (f"{model} {side}: energy {e_model / energy:.4f} of the path "
-                               f"tracer's ({z:+.1f} standard errors)")
+    expected = ENERGY_MEASURED.get((model, side), 1.0)
+    band = K_SIGMA * se / energy + (ENERGY_ROUNDING if (model, side) in ENERGY_MEASURED else 0.0)
+    ratio = e_model / energy
+    assert abs(ratio - expected) <= band, (
+        f"{model} {side}: energy {ratio:.4f} of the path tracer's, expected "
+        f"{expected:.4f} +- {band:.4f} ({(ratio - expected) * energy / se:+.1f} standard errors)")
 
 
 #: two_stream at its physical coefficients (gain 1, c_d 2, c_b 1): measured 1.0064
