@@ -217,7 +217,12 @@ def test_plan_and_render_to_a_loose_budget_and_verify(tmp_path, capsys):
     img = np.load(out)
     assert img.shape == (24, 24, 3) and np.isfinite(img).all() and img.max() > 0
     measured = float(text.split("verified: relative L2 ")[1].split()[0])
-    assert 0.0 <= measured < 1.0
+    floor = float(text.split("its noise floor ")[1].split(")")[0])
+    # the budget asked for, and no better than the reference's own noise allows
+    # (against a reference of relative noise f an image scores about
+    # sqrt(e^2 + f^2) >= f; 0.7 f leaves room for the noise of that estimate)
+    assert 0.7 * floor <= measured <= 0.5, (measured, floor)
+    assert floor <= 0.5 / 4 + 1e-9          # the verify's floor: a quarter of the budget
 
 
 def test_a_bad_error_model_file_is_named_in_one_line(tmp_path, capsys):
