@@ -38,8 +38,8 @@ import pytest
 from volgi.models import model_params
 from volgi.render import render
 
-from gpu_warp.light_fused import FusedIndirect, halo_for
-from gpu_warp.light_scan import n_chunks, scan_chunk
+from gpu_warp.light_fused import REACH_MARGIN, FusedIndirect, halo_for
+from gpu_warp.light_scan import SCAN_THREADS, n_chunks, scan_chunk
 from gpu_warp.slicer import HalfAngleRenderer
 from tests.test_warp_slicer import (CASES, DEVICES, F16_ULP, SLICES, _scene, reference,
                                     tolerance)
@@ -187,17 +187,31 @@ def test_wider_blur_falls_back_to_per_slice(device):
 
 
 def test_chunking_and_halo():
-    """Chunks cover every slot; the scan aims for about a million threads; the
-    halo grows a texel at a time with the blur's reach."""
-    assert scan_chunk(513, 65536) == 33 and n_chunks(513, 33) == 16
-    assert scan_chunk(17, 576) == 1 and scan_chunk(1, 4) == 1
-    for slots, q in ((17, 576), (513, 65536), (7, 1)):
+    """Chunks cover every slot; the scan aims for about :data:`SCAN_THREADS`
+    threads; the halo is the least that holds the blur's reach.
+
+    Expected values from the rules in the docstrings, computed here: chunks
+    per ray ``c = min(slots, ceil(SCAN_THREADS / texels))``, slices per chunk
+    ``L = ceil(slots / c)`` (at 513 slots and a 256^2 light buffer: c = 2^20 /
+    2^16 = 16, L = ceil(513 / 16) = 33, and 16 chunks of 33 cover 513); the
+    halo ``h`` is the smallest integer >= 1 with ``reach + REACH_MARGIN < h``
+    (:meth:`FusedIndirect.fits`)."""
+    for slots, q in ((513, 65536), (17, 576), (1, 4), (7, 1), (4096, 3), (100, 1 << 20)):
+        c = min(slots, -(-SCAN_THREADS // q))
         L = scan_chunk(slots, q)
+        assert L == max(1, -(-slots // c)), (slots, q)
         assert (n_chunks(slots, L) - 1) * L < slots <= n_chunks(slots, L) * L
-    assert [halo_for(r) for r in (0.0, 0.2, 0.98, 0.995, 1.5)] == [1, 1, 1, 2, 2]
+        assert n_chunks(slots, L) <= c         # never more threads than aimed for
+    assert scan_chunk(513, 65536) == 33 and n_chunks(513, 33) == 16     # worked above
     f = FusedIndirect.__new__(FusedIndirect)
-    f.halo = 1
-    assert f.fits(0.98) and not f.fits(0.995)
+    for reach in (0.0, 0.2, 0.98, 1 - REACH_MARGIN, 0.995, 1.5, 2.99, 3.0, 7.25):
+        h = halo_for(reach)
+        f.halo = h
+        assert h >= 1 and f.fits(reach), reach
+        f.halo = h - 1
+        assert h == 1 or not f.fits(reach), reach       # the least halo that fits
+    # at the margin: 0.98 + 0.01 < 1 fits one texel, 0.995 + 0.01 does not
+    assert [halo_for(r) for r in (0.0, 0.98, 0.995, 1.5)] == [1, 1, 2, 2]
 
 
 LANES_SCRIPT = """
