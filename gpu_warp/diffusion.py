@@ -34,6 +34,7 @@ from .device import init_warp
 from .diffusion_cg import diffusion_operator_kernel, pcg
 from .light_models import mean_cosine
 from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t
+from .frame_image import DeviceImage
 from .resident import resident_for
 from .raymarch import exp3, one_minus_exp3, shadow_optical_depth
 from .rays import CameraParams, camera_params, camera_ray, march_steps, ray_box
@@ -350,8 +351,9 @@ def _solve_channel(grid, phi, D, sig_tr, sig_a, q0, gw, kind, ch, device):
 
 
 def eye_march(scene: Scene, medium: GridMedium, m: MediumGrid, grid: DiffusionGrid, phi, flux,
-              g: float, eye: str = "p1", step=None, device: str = "cpu") -> np.ndarray:
-    """``(H, W, 3)`` multiply-scattered radiance (``cpu_reference.diffusion.eye_march``)."""
+              g: float, eye: str = "p1", step=None, device: str = "cpu") -> "DeviceImage":
+    """``(H, W, 3)`` multiply-scattered radiance (``cpu_reference.diffusion.eye_march``),
+    left on the device (``.fetch()`` reads it)."""
     cam = camera_params(scene.camera)
     step = float(min(medium.voxel_size)) if step is None else float(step)
     img = wp.zeros((cam.height, cam.width), dtype=wp.vec3, device=device)
@@ -359,7 +361,7 @@ def eye_march(scene: Scene, medium: GridMedium, m: MediumGrid, grid: DiffusionGr
               inputs=[m, cam, _v3(grid.box_min), _v3([1.0 / h for h in grid.h]), phi, *flux,
                       float(g), EYE_CODES[eye], int(medium.albedo is not None),
                       _v3(scene.light.irradiance), step, img])
-    return img.numpy()
+    return DeviceImage(img, (cam.height, cam.width))
 
 
 #: diffusion solves kept per resident state (one per light direction and settings)
@@ -395,6 +397,15 @@ def cached_solve(scene: Scene, state, first_moment: bool = True, limiter_name=No
 def multiple_scattering(scene: Scene, medium: GridMedium, device: str, eye: str = "p1",
                         first_moment: bool = True, limiter_name=None, n=None, state=None):
     """``(image, info)``: the multiply-scattered radiance (``cpu_reference.diffusion.multiple_scattering``)."""
+    img, info = multiple_scattering_device(scene, medium, device, eye, first_moment,
+                                           limiter_name, n, state)
+    return img.fetch(), info
+
+
+def multiple_scattering_device(scene: Scene, medium: GridMedium, device: str, eye: str = "p1",
+                               first_moment: bool = True, limiter_name=None, n=None,
+                               state=None):
+    """:func:`multiple_scattering` with the image left on the device."""
     state = resident_for(medium, device, state)
     grid, phi, flux, info, hit = cached_solve(scene, state, first_moment, limiter_name, n)
     img = eye_march(scene, medium, state.grid(), grid, phi, flux,
@@ -414,9 +425,9 @@ def render_diffusion(scene: Scene, medium: GridMedium, device: str, features: Fe
     if not features.indirect:
         return res
     t0 = time.perf_counter()
-    ms, info = multiple_scattering(scene, medium, device, state=state)
-    wp.synchronize_device(device)
+    ms, info = multiple_scattering_device(scene, medium, device, state=state)
+    img = (res.device_image + ms).check(method)
     dt = time.perf_counter() - t0
     res.info.update(diffusion=info, diffusion_seconds=dt, seconds=res.info["seconds"] + dt)
-    return RenderResult((res.image + ms).astype(np.float32), features, trace=res.trace,
-                        info=res.info)
+    return RenderResult(None, features, trace=res.trace, info=res.info, fetch=img.fetch,
+                        device_image=img)

@@ -72,8 +72,8 @@ def render_with_renderer(make, scene: Scene, medium: GridMedium, device: str,
     t0 = time.perf_counter()
     rd = get_renderer(make, scene, medium, method, device, features, version, params, state)
     t1 = time.perf_counter()
-    img, tr = rd.render(scene, trace=trace, params=params or {})
-    wp.synchronize_device(device)
+    img, tr = rd.render_device(scene, trace=trace, params=params or {})
+    img.check(f"{method} on {device}")          # a counter read back: the frame has ended
     t2 = time.perf_counter()
     info = {"seconds": t2 - t0, "build_seconds": t1 - t0, "frame_seconds": t2 - t1,
             "device": device, "kernel_version": version, "sampler": rd.sampler,
@@ -81,7 +81,7 @@ def render_with_renderer(make, scene: Scene, medium: GridMedium, device: str,
             "kernel_key": features.key(), "cuda_graph": bool(rd.use_graph and not trace)}
     if rd.sampler_note:
         info["sampler_note"] = rd.sampler_note
-    return RenderResult(img, features, trace=tr, info=info)
+    return RenderResult(None, features, trace=tr, info=info, fetch=img.fetch, device_image=img)
 
 
 def run_method(entry, scene: Scene, medium: GridMedium, method: str, backend: str, *,

@@ -45,6 +45,7 @@ from volgi.scene import Scene
 
 from .device import init_warp
 from .majorant import DEFAULT_BLOCK, REGULAR_DEPTH, block_side
+from .frame_image import DeviceImage
 from .resident import resident_for
 from .pathtrace_kernel import make_pathtrace_kernel
 from .phase import phase_params
@@ -95,12 +96,67 @@ class PathBuffers:
                 self.aov_albedo, self.aov_normal]
 
 
+@wp.kernel(enable_backward=False)
+def finalize_kernel(s: wp.array2d(dtype=wp.vec3d), s2: wp.array2d(dtype=wp.vec3d), n: int,
+                    truncated: wp.array2d(dtype=wp.int32), image: wp.array2d(dtype=wp.vec3),
+                    std_error: wp.array2d(dtype=wp.vec3), sums: wp.array(dtype=wp.float64)):
+    """Per pixel the mean and its standard error, in float64, NaN and inf made
+    0 (the host's ``np.nan_to_num``); into ``sums`` the sum of ``|mean|``,
+    of ``std_error^2`` and of the truncated paths, for :func:`relative_error`."""
+    i, j = wp.tid()
+    nf = wp.float64(n)
+    m = wp.vec3()
+    e = wp.vec3()
+    for c in range(3):
+        mean = s[i, j][c] / nf
+        var = wp.float64(0.0)
+        if n > 1:
+            var = wp.max(s2[i, j][c] - nf * mean * mean, wp.float64(0.0)) / (nf - wp.float64(1.0))
+        se = wp.sqrt(var / nf)
+        mc = float(mean)
+        ec = float(se)
+        if wp.isfinite(mc):
+            m[c] = mc
+        if wp.isfinite(ec):
+            e[c] = ec
+    image[i, j] = m
+    std_error[i, j] = e
+    wp.atomic_add(sums, 0, wp.float64(wp.abs(m[0]) + wp.abs(m[1]) + wp.abs(m[2])))
+    wp.atomic_add(sums, 1, wp.float64(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]))
+    wp.atomic_add(sums, 2, wp.float64(truncated[i, j]))
+
+
+@dataclass
+class Estimate:
+    """The image and its standard error on the device after ``n`` samples,
+    with the image-level figures read back (three numbers)."""
+
+    image: object           # (H, W) vec3
+    std_error: object       # (H, W) vec3, or None for one sample
+    rel_error: float
+    truncated: float        # paths cut at max_depth, summed
+
+
+def estimate(buf: PathBuffers, n: int, shape, dev: str) -> Estimate:
+    img = wp.empty(shape, dtype=wp.vec3, device=dev)
+    se = wp.empty(shape, dtype=wp.vec3, device=dev)
+    sums = wp.zeros(3, dtype=wp.float64, device=dev)
+    wp.launch(finalize_kernel, dim=shape, device=dev,
+              inputs=[buf.radiance_sum, buf.radiance_sq_sum, int(n), buf.truncated, img, se, sums])
+    a, e2, trunc = (float(v) for v in sums.numpy())
+    k = 3.0 * shape[0] * shape[1]
+    mean, rms = a / k, math.sqrt(e2 / k)
+    rel = rms / mean if mean > 0 else (0.0 if rms == 0 else math.inf)
+    if n < 2:       # one sample has no spread to measure: no standard error
+        se, rel = None, math.inf
+    return Estimate(img, se, rel, trunc)
+
+
 def _run_batches(kernel, inputs, buf: PathBuffers, shape, dev: str, spp: int, batch_spp: int,
                  seed: int, target_rel_error, progress: bool):
     """Launch batches of ``batch_spp`` samples until ``spp`` or the target
-    relative error; returns ``(n, batches, image, std_error, rel_error)``."""
-    n, batch, rel = 0, 0, math.inf
-    image = std_error = None
+    relative error; returns ``(n, batches, estimate)``, the estimate on the device."""
+    n, batch, est = 0, 0, None
     while n < spp:
         k = min(batch_spp, spp - n)
         wp.launch(kernel, dim=shape, inputs=inputs + [k, _batch_seed(seed, batch)]
@@ -108,13 +164,18 @@ def _run_batches(kernel, inputs, buf: PathBuffers, shape, dev: str, spp: int, ba
         n += k
         batch += 1
         if target_rel_error is not None or progress or n >= spp:
-            image, std_error = _mean_and_std_error(buf.radiance_sum, buf.radiance_sq_sum, n)
-            rel = relative_error(image, std_error) if std_error is not None else math.inf
+            est = estimate(buf, n, shape, dev)
             if progress:
-                print(f"pathtrace: {n} spp, relative error {rel:.3g}")
-            if target_rel_error is not None and n >= 2 * batch_spp and rel < target_rel_error:
+                print(f"pathtrace: {n} spp, noise {est.rel_error:.3g} (rms std error / mean)")
+            if target_rel_error is not None and n >= 2 * batch_spp \
+                    and est.rel_error < target_rel_error:
                 break
-    return n, batch, image, std_error, rel
+    return n, batch, est
+
+
+def _host(a, hw):
+    """A fetch of a device ``(H, W)`` vec3 array as ``(H, W, 3)`` float32."""
+    return lambda: a.numpy().reshape(*hw, 3).astype(np.float32)
 
 
 def _kernel_inputs(scene: Scene, state, block: int, max_depth: int, rr_depth: int,
@@ -200,20 +261,22 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
                             regular_depth)
     shape = (scene.camera.height, scene.camera.width)
     buf = PathBuffers.zeros(shape, dev, count_lookups, aov)
-    n, batch, image, std_error, rel = _run_batches(kernel, inputs, buf, shape, dev, spp,
-                                                   batch_spp, seed, target_rel_error, progress)
+    n, batch, est = _run_batches(kernel, inputs, buf, shape, dev, spp, batch_spp, seed,
+                                 target_rel_error, progress)
     info = dict(backend="warp", device=dev, method="pathtrace", spp=n, batches=batch,
                 batch_spp=batch_spp, max_depth=max_depth, rr_depth=rr_depth, seed=seed,
-                rel_error=rel, target_rel_error=target_rel_error, flags=flags,
+                rel_error=est.rel_error, target_rel_error=target_rel_error, flags=flags,
                 majorant=majorant, time_s=time.perf_counter() - t_start,
-                truncated_fraction=float(buf.truncated.numpy().sum()) / float(n * shape[0]
-                                                                               * shape[1]))
+                truncated_fraction=est.truncated / float(n * shape[0] * shape[1]))
     if count_lookups:
         info["volume_lookups"] = int(buf.lookups.numpy().sum())
     if aov:
         info["aov_albedo"] = (buf.aov_albedo.numpy() / n).astype(np.float32)
         info["aov_normal"] = (buf.aov_normal.numpy() / n).astype(np.float32)
-    return RenderResult(image=image, features=features, std_error=std_error, info=info)
+    return RenderResult(None, features, info=info, fetch=_host(est.image, shape),
+                        device_image=DeviceImage(est.image, shape),
+                        fetch_std_error=None if est.std_error is None
+                        else _host(est.std_error, shape))
 
 
 #: ``majorant=`` -> (voxels per block side, ``regular_depth``); ``block`` 0 is
@@ -255,15 +318,3 @@ def check_majorant_depth(scene: Scene, medium: GridMedium, block: int = DEFAULT_
             f"{depth:.3g}, so delta tracking would take about that many steps to cross it; "
             f"the limit is {MAX_MAJORANT_DEPTH:.0e} (lower density_scale, or render this "
             f"medium with raymarch_single or a slicer)")
-
-
-def _mean_and_std_error(radiance_sum, radiance_sq_sum, n: int):
-    s = radiance_sum.numpy().astype(np.float64)        # (H, W, 3)
-    s2 = radiance_sq_sum.numpy().astype(np.float64)
-    mean = s / n
-    if n < 2:     # one sample has no spread to measure: no standard error
-        return np.nan_to_num(mean, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32), None
-    var = np.maximum(s2 - n * mean * mean, 0.0) / (n - 1)
-    std_error = np.sqrt(var / n)
-    clean = lambda a: np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)  # noqa: E731
-    return clean(mean), clean(std_error)

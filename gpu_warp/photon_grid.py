@@ -37,7 +37,6 @@ and the cell masses (:func:`mass_grid_device`, reduced on the device).
 from __future__ import annotations
 
 import functools
-import math
 import time
 
 import numpy as np
@@ -53,6 +52,7 @@ from volgi.scene import Scene
 from .device import init_warp
 from .majorant import DEFAULT_BLOCK, MajorantGrid, track
 from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t
+from .frame_image import DeviceImage
 from .resident import resident_for
 from .pathtrace import check_majorant_depth
 from .pathtrace_kernel import roulette, scatter_direction
@@ -341,7 +341,10 @@ def trace_photons(scene: Scene, state, settings: PhotonSettings, n: int, seed: i
 
 
 def _lincomb(terms):
-    """``sum w a`` of device arrays (through the host: a few grids a frame)."""
+    """``sum w a`` of device arrays (through the host: a few coarse grids a
+    frame of a moving light; one grid of weight 1 is itself)."""
+    if len(terms) == 1 and terms[0][0] == 1.0:
+        return terms[0][1]
     out = sum(w * a.numpy().astype(np.float64) for w, a in terms)
     a0 = terms[0][1]
     return wp.array(out.astype(np.float32), dtype=a0.dtype, device=a0.device)
@@ -349,6 +352,12 @@ def _lincomb(terms):
 
 def eye_image(scene: Scene, state, grids: PhotonGrids, settings: PhotonSettings) -> np.ndarray:
     """Stage 2: the multiply-scattered radiance along every eye ray, (H, W, 3)."""
+    return eye_image_device(scene, state, grids, settings).fetch()
+
+
+def eye_image_device(scene: Scene, state, grids: PhotonGrids,
+                     settings: PhotonSettings) -> DeviceImage:
+    """:func:`eye_image` left on the device."""
     medium, dev = state.medium, state.device
     H, W = scene.camera.height, scene.camera.width
     out = wp.zeros((H, W), dtype=wp.vec3, device=dev)
@@ -359,7 +368,7 @@ def eye_image(scene: Scene, state, grids: PhotonGrids, settings: PhotonSettings)
                       _coarse(medium, shape), grids.C, grids.D, grids.W2, grids.M,
                       float(lobe_mean_cosine(scene.medium.phase)), int(settings.lobe),
                       int(medium.albedo is not None), step, out])
-    return out.numpy().astype(np.float32)
+    return DeviceImage(out, (H, W))
 
 
 def render_photon_grid(scene: Scene, medium: GridMedium, device: str, features: Features, *,
@@ -383,18 +392,20 @@ def render_photon_grid(scene: Scene, medium: GridMedium, device: str, features: 
     grids, how = cache.get(cache_key(scene, settings, device), light_key(scene), settings,
                            lambda n, seed: trace_photons(scene, state, settings, n, seed, lookups),
                            _lincomb)
+    wp.synchronize_device(device)
     t1 = time.perf_counter()
-    ms = eye_image(scene, state, grids, settings) if features.indirect else 0.0
-    t2 = time.perf_counter()
     single = render_half_angle(scene, medium, device, features & method_features("shadowed"),
                                method="shadowed", trace=trace, progress=progress, state=state)
-    img = (single.image + ms).astype(np.float32)
+    t2 = time.perf_counter()
+    img = single.device_image
+    if features.indirect:
+        img = (img + eye_image_device(scene, state, grids, settings)).check(method)
+    t3 = time.perf_counter()
     info = dict(single.info, method=method, photons=settings.photons, grid=settings.grid,
                 grid_shape=grid_shape(medium, settings.grid), refresh=settings.refresh,
-                photon_pass=how, photon_seconds=t1 - t0, eye_seconds=t2 - t1,
+                photon_pass=how, photon_seconds=t1 - t0, eye_seconds=t3 - t2,
                 seconds=time.perf_counter() - t0, lobe=settings.lobe)
     if count_lookups:
         info["photon_lookups"] = int(lookups.numpy()[0])
-    if not math.isfinite(float(img.sum())):
-        raise FloatingPointError("photon_grid: non-finite image")
-    return RenderResult(img, features, trace=single.trace, info=info)
+    return RenderResult(None, features, trace=single.trace, info=info, fetch=img.fetch,
+                        device_image=img)

@@ -65,6 +65,7 @@ from .kernel_spec import (Emission, KernelSpec, ModelParams, build_once, buffer_
 from .light_buffer import tap_offsets
 from .light_pass import LightPass
 from .medium_grid import MediumGrid, sigma_sampler
+from .frame_image import DeviceImage
 from .resident import resident_for
 from .methods import StageRecorder, render_with_renderer
 from .phase import PhaseParams, phase_eval_terms, phase_params
@@ -412,6 +413,13 @@ class HalfAngleRenderer:
         """Render a frame; ``scene`` may differ from the built one only in camera
         (same image size) and light; ``params``: the model's coefficients over
         its defaults (None: as last time). Returns ``(image (H, W, 3) float32, trace)``."""
+        img, tr = self.render_device(scene, trace, params)
+        return img.fetch(), tr
+
+    def render_device(self, scene: Optional[Scene] = None, trace: Optional[set] = None,
+                      params=None):
+        """:meth:`render` with the image left on the device: ``(image, trace)``,
+        the image a :class:`gpu_warp.frame_image.DeviceImage`."""
         scene = scene or self.scene
         if params is not None and self.params is not None:
             new = model_params(self.method, params)
@@ -433,9 +441,13 @@ class HalfAngleRenderer:
             self._launch_frame(rec)
         else:
             self._replay()
-        H, W = self.hw
-        img = self.image.numpy().reshape(H, W, 3).astype(np.float32)
-        return img, (rec.out if rec else None)
+        return self.frame_image(), (rec.out if rec else None)
+
+    def frame_image(self):
+        """This frame's image as a :class:`gpu_warp.frame_image.DeviceImage`:
+        a device copy (the next frame reuses the buffer), checked for finite
+        values there, read back only when asked for."""
+        return DeviceImage(wp.clone(self.image), self.hw)
 
     def launch(self, scene: Optional[Scene] = None):
         """Enqueue one frame without reading it back (for timing)."""

@@ -263,7 +263,7 @@ def test_cpu_and_warp_agree_stage_by_stage():
     for k in range(3):
         _close(flux_c[k], flux_w[k].numpy(), 1e-4, scale=float(np.abs(phi_c).max()))
     img_c = cd.eye_march(sc, medium, grid, phi_c, flux_c, g)
-    img_w = gd.eye_march(sc, medium, m, grid, phi_w, flux_w, g, device="cpu")
+    img_w = gd.eye_march(sc, medium, m, grid, phi_w, flux_w, g, device="cpu").fetch()
     _close(img_c, img_w, 1e-4)
     full_c = render(sc, "diffusion", "numpy").image
     full_w = render(sc, "diffusion", "warp-cpu").image

@@ -130,7 +130,7 @@ class Renderer:
         result = family_runner(self.family).render(
             info.entry[self.family], scene, self.medium, method, self.backend,
             features=features, trace=trace, progress=progress, state=self.state, **options)
-        if not np.all(np.isfinite(result.image)):
+        if result.on_host and not np.all(np.isfinite(result.image)):   # else checked there
             raise FloatingPointError(f"{method} on {self.backend} produced non-finite pixels")
         result.info.setdefault("method", method)
         result.info.setdefault("backend", self.backend)
