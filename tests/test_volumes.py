@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from volgi.scene_io import scene_from_dict
-from volgi.volumes import BUILTIN_VOLUMES, PROCEDURAL, fbm, load_volume
+from volgi.volumes import BUILTIN_VOLUMES, PROCEDURAL, fbm, frog_path, load_volume
 
 
 def _scene(**volume):
@@ -99,17 +99,40 @@ def test_voxel_volume():
     assert v.box_max == (1.0, 1.0, 1.0)
 
 
+def _vti_header(path):
+    """Extent, spacing and the label range from a ``.vti`` file's own XML
+    header (its first kilobytes, read as text: no VTK involved)."""
+    import re
+    head = path.read_bytes()[:4096].decode("latin-1")
+    ext = [int(v) for v in re.search(r'WholeExtent="([^"]+)"', head).group(1).split()]
+    spacing = [float(v) for v in re.search(r'Spacing="([^"]+)"', head).group(1).split()]
+    lo = float(re.search(r'RangeMin="([^"]+)"', head).group(1))
+    hi = float(re.search(r'RangeMax="([^"]+)"', head).group(1))
+    counts = [ext[1] - ext[0] + 1, ext[3] - ext[2] + 1, ext[5] - ext[4] + 1]   # (x, y, z)
+    return counts, spacing, lo, hi
+
+
 def test_frog_labels():
+    """Expected values from the file's header: the full-resolution labels span
+    exactly its ``RangeMin..RangeMax``; downsampled by 8, the labels are every
+    8th voxel of those (``volgi.volumes._downsample``: offset 4, counts
+    ``n // 8``), the box's longest side is 2 and its aspect is the header's
+    extent x spacing."""
     assert "frog" in BUILTIN_VOLUMES
+    (nx, ny, nz), spacing, lo, hi = _vti_header(frog_path())
+    full = load_volume(_scene(source="frog", downsample=1))
+    assert full.is_labels and full.scalar.shape == (nz, ny, nx)
+    assert full.scalar.min() == lo and full.scalar.max() == hi
     v = load_volume(_scene(source="frog", downsample=8))
     assert v.is_labels
     assert v.scalar.dtype == np.float32 and v.scalar.ndim == 3
-    np.testing.assert_array_equal(v.scalar, np.rint(v.scalar))
-    assert v.scalar.max() >= 13 and v.scalar.min() == 0
-    # 500 x 470 x 136 at spacing (1, 1, 1.5): x longest; every 8th voxel kept
-    assert v.scalar.shape == (17, 58, 62)
-    np.testing.assert_allclose(v.box_max[0], 1.0)
-    np.testing.assert_allclose(v.box_max[2] / v.box_max[0], 17 * 8 * 1.5 / (62 * 8))
+    assert v.scalar.shape == (nz // 8, ny // 8, nx // 8)
+    np.testing.assert_array_equal(
+        v.scalar, full.scalar[4:nz // 8 * 8:8, 4:ny // 8 * 8:8, 4:nx // 8 * 8:8])
+    extent = np.array([nx // 8 * 8 * spacing[0], ny // 8 * 8 * spacing[1],
+                       nz // 8 * 8 * spacing[2]])
+    np.testing.assert_allclose(np.subtract(v.box_max, v.box_min), 2.0 * extent / extent.max(),
+                               rtol=1e-12)
 
 
 def test_labels_must_be_integers(tmp_path):
