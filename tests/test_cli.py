@@ -147,3 +147,82 @@ def test_render_defaults_to_the_fastest_backend_and_says_which(scene_file, tmp_p
     assert main(["render", str(scene_file), "-o", str(tmp_path / "d.npy")]) == 0
     out = capsys.readouterr().out
     assert "shadowed on warp-cpu" in out or "shadowed on warp-cuda" in out
+
+
+# --- issue 28: the smaller things a user notices --------------------------------
+
+
+def test_version(capsys):
+    from importlib.metadata import version
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.strip() == f"volgi {version('volgi')}"
+
+
+def test_scenes_has_column_headers(capsys):
+    assert main(["scenes"]) == 0
+    head, *rows = capsys.readouterr().out.splitlines()
+    assert head.split() == ["SCENE", "METHOD", "VOLUME", "SIZE", "FILE"]
+    assert all(len(r.split()) == 5 for r in rows)
+
+
+@pytest.mark.parametrize("value", ["-1", "0", "nan", "inf", "bright"])
+def test_exposure_must_be_positive_or_auto(value, scene_file, tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["render", str(scene_file), "--exposure", value, "-o", str(tmp_path / "x.png")])
+    assert e.value.code == 2 and "expected a number > 0 or 'auto'" in capsys.readouterr().err
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_auto_exposure_maps_the_995th_percentile_to_white(scene_file, tmp_path, capsys):
+    """The bench's display exposure (``measure.metrics.exposure_for``) applied to
+    the image written beside it as .npy."""
+    from measure.metrics import exposure_for
+    assert main(["render", str(scene_file), "--backend", "numpy", "-o",
+                 str(tmp_path / "x.npy")]) == 0
+    expected = exposure_for(np.load(tmp_path / "x.npy"))
+    assert main(["render", str(scene_file), "--backend", "numpy", "--exposure", "auto", "-o",
+                 str(tmp_path / "x.png")]) == 0
+    out = capsys.readouterr().out
+    assert f"exposure auto {expected:.4g}" in out
+
+
+def test_set_changes_a_scene_key_and_is_checked(scene_file, tmp_path, capsys):
+    args = ["render", str(scene_file), "--backend", "numpy", "-o"]
+    assert main(args + [str(tmp_path / "a.npy")]) == 0
+    assert main(args + [str(tmp_path / "b.npy"), "--set", "medium.density_scale=0"]) == 0
+    a, b = np.load(tmp_path / "a.npy"), np.load(tmp_path / "b.npy")
+    assert a.max() > 0 and b.max() == 0           # an empty medium shows the black background
+    capsys.readouterr()
+    assert main(args + [str(tmp_path / "c.npy"), "--set", "medium.albdo=0.5"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "medium.albdo" in err and "did you mean 'albedo'" in err and "\n" not in err
+
+
+def test_a_volume_file_renders_with_the_default_scene(tmp_path, capsys):
+    """``volgi render v.npy``; negative values need a map, and say so."""
+    a = np.zeros((8, 8, 8), np.float32)
+    a[2:6, 2:6, 2:6] = 2.0
+    np.save(tmp_path / "v.npy", a - 1.0)
+    args = ["render", str(tmp_path / "v.npy"), "--width", "8", "--height", "8", "-o"]
+    assert main(args + [str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err
+    assert "got minimum -1" in err and "[transfer] density map or preset" in err
+    assert main(args + [str(tmp_path / "x.png"), "--set", "transfer.density=[[-1, 0], [1, 4]]"]) \
+        == 0
+    assert "v.npy: shadowed on warp-" in capsys.readouterr().out
+
+
+def test_unknown_file_gets_no_builtin_suggestion(tmp_path, capsys):
+    assert main(["render", "sphere.vdb", "-o", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "volgi: error: sphere.vdb: file does not exist"
+
+
+def test_reference_options_have_help(capsys):
+    with pytest.raises(SystemExit):
+        main(["reference", "--help"])
+    out = " ".join(capsys.readouterr().out.split())     # argparse wraps lines
+    for words in ("samples per pixel", "noise (rms std error / mean)", "exact single",
+                  "image width"):
+        assert words in out, words

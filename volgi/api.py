@@ -38,7 +38,7 @@ from .scene_io import VOLUME_SUFFIXES, check_limits, load_scene, scene_from_dict
 from .scenes import builtin_scenes
 from .transfer_functions import prepare_medium
 
-__all__ = ["render", "render_result", "prepare", "Prepared", "scene_of"]
+__all__ = ["render", "render_result", "prepare", "Prepared", "scene_of", "scene_for"]
 
 #: the ``[render]`` and ``[camera]`` keys :func:`render` takes as keywords (the
 #: command line's flags), by the section they change
@@ -144,6 +144,22 @@ def _array_scene(scalar, spacing, settings: Mapping, origin: str) -> Prepared:
     return Prepared(scene, prepare_medium(scene, volume))
 
 
+def scene_for(source: Union[str, os.PathLike], settings: Optional[Mapping] = None) -> Scene:
+    """The scene of a built-in name, a ``.toml`` file or a volume file (the
+    default scene around it, named after the file), with ``settings`` laid
+    over it (as :func:`prepare`); the volume itself is read later."""
+    settings = dict(settings or {})
+    kind, path = _resolve(os.fspath(source))
+    if kind == "toml":
+        return scene_from_dict(_merge(_read_toml(path), settings), path) if settings \
+            else load_scene(path)
+    vol = dict(settings.pop("volume", {}) or {})
+    if "source" in vol:
+        raise SceneError(f"{path}: volume.source: given twice (the file is the source)")
+    return scene_from_dict({"name": path.stem, **settings,
+                            "volume": {**vol, "source": str(path)}})
+
+
 def _changes(scene: Scene, keys: Mapping[str, Any]) -> Scene:
     """The command line's flags as keywords: ``method``, ``slices``,
     ``light_buffer``, ``spp``, ``width``, ``height``, checked against the scene
@@ -219,17 +235,7 @@ def prepare(source: Source = "cloud", *, spacing=None, settings: Optional[Mappin
     if isinstance(source, (str, os.PathLike)):
         if spacing is not None:
             raise SceneError("spacing: only for a volume in memory (a file brings its own)")
-        kind, path = _resolve(os.fspath(source))
-        if kind == "toml":
-            scene = scene_from_dict(_merge(_read_toml(path), settings), path) if settings \
-                else load_scene(path)
-        else:
-            vol = dict(settings.pop("volume", {}) or {})
-            if "source" in vol:
-                raise SceneError(f"{path}: volume.source: given twice (the file is the source)")
-            scene = scene_from_dict({"name": path.stem, **settings,
-                                     "volume": {**vol, "source": str(path)}})
-        scene = _changes(scene, flags)
+        scene = _changes(scene_for(source, settings), flags)
         return Prepared(scene, prepare_medium(scene))
     if _is_image_data(source):
         from .volumes import _VolumeFileError, image_data_scalars

@@ -8,8 +8,12 @@ status 2; ``--debug`` shows the traceback instead.
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
 import time
+import tomllib
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import measure  # noqa: F401  (wires the backends: registering them imports no stage code)
@@ -17,12 +21,14 @@ from bench.calibrate import add_parser as add_calibrate
 from bench.cli import add_parser as add_bench
 from bench.render_all import render_all
 from lessons.cli import add_parser as add_lesson
+from measure.metrics import exposure_for
 from measure.reference_cache import reference_image
+from volgi.api import scene_for
 from volgi.imageio import save_npy, save_png
 from volgi.registry import BACKENDS, GROUND_TRUTH_METHODS, METHODS, WARP_BACKENDS, default_backend
-from volgi.render import render
-from volgi.scene_io import check_limits, load_scene
-from volgi.scenes import builtin_scenes, scene_path
+from volgi.render import render, resolve_backend
+from volgi.scene_io import VOLUME_SUFFIXES, check_limits, load_scene
+from volgi.scenes import builtin_scenes
 from volgi_explore.cli import add_parser as add_explore
 
 from .plan import add_budget_args, render_budget
@@ -34,6 +40,7 @@ EPILOG = """examples:
   volgi render cloud -o out/cloud.png            render a built-in scene with its own settings
   volgi render cloud --method shadowed --slices 256 -o out/cloud_shadowed.png
   volgi render my_scene.toml --backend torch --width 512 --height 512 -o out/img.npy
+  volgi render ct.nrrd --set transfer.preset=ct_hounsfield --exposure auto -o out/ct.png
   volgi render-all -o out/render                 every built-in scene in every mode + contact sheets
   volgi plan cloud --max-error 0.1              rank methods by predicted error and time
   volgi render cloud --max-error 0.1 --verify -o out/cloud.png   the cheapest plan that meets it
@@ -52,6 +59,44 @@ def _positive_int(text: str) -> int:
     return v
 
 
+def _exposure(text: str):
+    """``--exposure``: a finite number > 0, or ``auto``."""
+    if text == "auto":
+        return text
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a number > 0 or 'auto', got {text!r}")
+    return v
+
+
+def _setting(text: str) -> tuple[str, object]:
+    """``--set section.key=VALUE``: the value is read as TOML (``3``, ``[1, 0.5, 0]``,
+    ``"hg"``), else taken as a string."""
+    key, eq, value = text.partition("=")
+    if not eq or "." not in key or not key.split(".")[0]:
+        raise argparse.ArgumentTypeError(f"expected section.key=VALUE, got {text!r}")
+    try:
+        parsed = tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value
+    return key.strip(), parsed
+
+
+def _settings(pairs) -> dict:
+    """The ``--set`` pairs as TOML sections (``medium.phase.g=0.5`` nests)."""
+    out: dict = {}
+    for key, value in pairs or ():
+        *sections, name = key.split(".")
+        table = out
+        for sec in sections:
+            table = table.setdefault(sec, {})
+        table[name] = value
+    return out
+
+
 #: what a scene key is called on the command line, for messages about a flag
 FLAG_NAMES = {"render.slices": "--slices", "render.light_buffer": "--light-buffer",
               "render.spp": "--spp", "camera.width": "--width", "camera.height": "--height"}
@@ -60,7 +105,7 @@ FLAG_NAMES = {"render.slices": "--slices", "render.light_buffer": "--light-buffe
 def _load(scene_arg: str, args, planned: bool = True):
     """The scene with the command line's flags applied (``planned=False``: not
     the method, slices and spp, which the error-budget planner chooses)."""
-    scene = load_scene(scene_path(scene_arg))
+    scene = scene_for(scene_arg, settings=_settings(getattr(args, "set", None)))
     changes = {}
     if not planned:
         args = argparse.Namespace(**{k: v for k, v in vars(args).items()
@@ -100,27 +145,32 @@ def cmd_render(args) -> int:
     else:
         scene, lines = _load(args.scene, args), []
         t0 = time.perf_counter()
-        backend = args.backend or default_backend(scene.render.method)
+        # the backend that runs (warp -> warp-cpu or warp-cuda), named in the summary
+        backend = resolve_backend(args.backend or default_backend(scene.render.method))
         result = render(scene, backend=backend, progress=not args.quiet)
         dt = time.perf_counter() - t0
+    exposure = exposure_for(result.image) if args.exposure == "auto" else args.exposure
     if out.suffix == ".npy":
         save_npy(out, result.image)
     else:
-        save_png(out, result.image, exposure=args.exposure)
+        save_png(out, result.image, exposure=exposure)
     for line in lines:
         print(line)
     if not args.quiet:
+        auto = " auto" if args.exposure == "auto" else ""
         print(f"{args.scene}: {result.info['method']} on {result.info['backend']} in {dt:.2f} s "
-              f"-> {out} (exposure {args.exposure:g}; modelled: {result.features.describe()})")
+              f"-> {out} (exposure{auto} {exposure:.4g}; modelled: "
+              f"{result.features.describe()})")
     return 0
 
 
 def cmd_scenes(args) -> int:
+    print(f"{'SCENE':12s} {'METHOD':20s} {'VOLUME':14s} {'SIZE':9s} FILE")
     for name, path in builtin_scenes().items():
         sc = load_scene(path)
         cam = sc.camera
         print(f"{name:12s} {sc.render.method:20s} {sc.volume.source:14s} "
-              f"{cam.width}x{cam.height}  {path}")
+              f"{f'{cam.width}x{cam.height}':9s} {path}")
     return 0
 
 
@@ -135,10 +185,17 @@ def cmd_reference(args) -> int:
     ref = reference_image(scene, method=args.method or "pathtrace", backend=args.backend,
                           spp=scene.render.spp)
     info = ref.info
-    print(f"{scene.name}: {info.get('method')} reference, {info.get('spp')} spp, relative error "
-          f"{info.get('rel_error', float('nan')):.3g}, cache {info.get('cache')} -> "
+    print(f"{scene.name}: {info.get('method')} reference, {info.get('spp')} spp, noise (rms std "
+          f"error / mean) {info.get('rel_error', float('nan')):.3g}, cache {info.get('cache')} -> "
           f"{info.get('cache_path')}")
     return 0
+
+
+def _version() -> str:
+    try:
+        return version("volgi")
+    except PackageNotFoundError:     # a source tree that was never installed
+        return "0+unknown"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -149,13 +206,16 @@ def build_parser() -> argparse.ArgumentParser:
                     "every approximation against.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    p.add_argument("--version", action="version", version=f"volgi {_version()}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     r = sub.add_parser("render", help="render one scene to .png or .npy",
                        description="Render SCENE (a built-in name or a .toml file) to an image. "
                                    ".npy files hold float32 (H, W, 3) linear radiance; .png files "
                                    "are sRGB-encoded after scaling by --exposure.")
-    r.add_argument("scene", help="built-in scene name (see `volgi scenes`) or path to a .toml file")
+    r.add_argument("scene", help="built-in scene name (see `volgi scenes`), a .toml scene file, "
+                                 "or a volume file (" + "/".join(VOLUME_SUFFIXES) + ") with the "
+                                 "default scene around it")
     r.add_argument("--method", choices=list(METHODS), help="lighting method (default: the scene's)")
     r.add_argument("--backend", choices=list(BACKENDS),
                    help="numpy/torch: CPU reference; torch-cuda: reference on a GPU; warp: Warp "
@@ -166,7 +226,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--spp", type=_positive_int, help="samples per pixel (pathtrace)")
     r.add_argument("--width", type=_positive_int, help="image width in pixels")
     r.add_argument("--height", type=_positive_int, help="image height in pixels")
-    r.add_argument("--exposure", type=float, default=1.0, help="PNG exposure multiplier (default 1)")
+    r.add_argument("--exposure", type=_exposure, default=1.0,
+                   help="PNG exposure multiplier > 0 (default 1), or 'auto': the 99.5th "
+                        "percentile of luminance maps to white, as the bench's images")
+    r.add_argument("--set", type=_setting, action="append", metavar="SECTION.KEY=VALUE",
+                   help="change one scene key, as in a scene file (the value is TOML): "
+                        "--set medium.density_scale=12 --set transfer.preset=ct_hounsfield; "
+                        "repeat for more")
     r.add_argument("-o", "--output", required=True, help="output file, .png or .npy")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     add_budget_args(r, render_command=True)
@@ -188,13 +254,22 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("-q", "--quiet", action="store_true")
     a.set_defaults(func=cmd_render_all)
 
-    f = sub.add_parser("reference", help="compute and cache a ground-truth image of a scene")
-    f.add_argument("scene")
-    f.add_argument("--method", choices=list(GROUND_TRUTH_METHODS), default="pathtrace")
-    f.add_argument("--backend", default="warp", choices=list(WARP_BACKENDS))
-    f.add_argument("--spp", type=_positive_int)
-    f.add_argument("--width", type=_positive_int)
-    f.add_argument("--height", type=_positive_int)
+    f = sub.add_parser("reference", help="compute and cache a ground-truth image of a scene",
+                       description="Render SCENE's ground truth and keep it in the reference "
+                                   "cache, where the bench and --verify find it; prints its "
+                                   "samples per pixel and its noise (rms std error / mean).")
+    f.add_argument("scene", help="built-in scene name, a .toml scene file or a volume file")
+    f.add_argument("--method", choices=list(GROUND_TRUTH_METHODS), default="pathtrace",
+                   help="pathtrace: the full transport (default); raymarch_single: exact "
+                        "single scattering")
+    f.add_argument("--backend", default="warp", choices=list(WARP_BACKENDS),
+                   help="Warp device (default warp: CUDA if present, else CPU)")
+    f.add_argument("--spp", type=_positive_int,
+                   help="samples per pixel of pathtrace (default: the scene's render.spp)")
+    f.add_argument("--width", type=_positive_int, help="image width in pixels (default: the "
+                                                       "scene's)")
+    f.add_argument("--height", type=_positive_int, help="image height in pixels (default: the "
+                                                        "scene's)")
     f.set_defaults(func=cmd_reference)
 
     pl = add_plan(sub)
@@ -220,6 +295,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("volgi: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:          # `volgi scenes | head`: the reader left, nothing is wrong
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())   # no flush error at exit
+        return 0
     except (ValueError, RuntimeError, OSError, FloatingPointError, ImportError) as e:
         if debug:
             raise
