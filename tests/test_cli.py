@@ -226,3 +226,15 @@ def test_reference_options_have_help(capsys):
     for words in ("samples per pixel", "noise (rms std error / mean)", "exact single",
                   "image width"):
         assert words in out, words
+
+
+@pytest.mark.parametrize("method", ["pathtrace", "pathtrace_oidn"])
+def test_summary_names_the_device_for_the_path_tracers(method, scene_file, tmp_path, capsys):
+    """The README's promise, ``... on warp-cpu``, for the methods whose own
+    info says ``warp``."""
+    if method == "pathtrace_oidn":
+        pytest.importorskip("pyoidn")
+    assert main(["render", str(scene_file), "--method", method, "--spp", "2", "-o",
+                 str(tmp_path / "x.npy")]) == 0
+    out = capsys.readouterr().out
+    assert f"{method} on warp-cpu" in out or f"{method} on warp-cuda" in out

@@ -142,6 +142,7 @@ def cmd_render(args) -> int:
                 raise ValueError(f"--{flag.replace('_', '-')}: needs --max-error")
     if args.max_error is not None:
         result, dt, lines = render_budget(_load(args.scene, args, planned=False), args)
+        backend = result.info["backend"]
     else:
         scene, lines = _load(args.scene, args), []
         t0 = time.perf_counter()
@@ -158,7 +159,7 @@ def cmd_render(args) -> int:
         print(line)
     if not args.quiet:
         auto = " auto" if args.exposure == "auto" else ""
-        print(f"{args.scene}: {result.info['method']} on {result.info['backend']} in {dt:.2f} s "
+        print(f"{args.scene}: {result.info['method']} on {backend} in {dt:.2f} s "
               f"-> {out} (exposure{auto} {exposure:.4g}; modelled: "
               f"{result.features.describe()})")
     return 0
