@@ -55,8 +55,8 @@ class ShadowVolumeRenderer(HalfAngleRenderer):
         d_v = camera_frame(scene.camera).forward
         fc, _ = setup_frame(scene, self.medium, self.n, slice_dir=d_v, light_pass=self.spec.light,
                             shadow_planes=(light_slicing.s[0], light_slicing.dh))
-        wp.copy(self.fcs, wp.array([fc], dtype=FrameConsts, device="cpu"))
-        wp.copy(self.fcs_light, wp.array([fl], dtype=FrameConsts, device="cpu"))
+        self.fcs.fill_(fc)   # a struct fill: no host array made
+        self.fcs_light.fill_(fl)   # a struct fill: no host array made
         self._fc_host = fc
 
     def _launch_frame(self, recorder=None):

@@ -324,10 +324,10 @@ class HalfAngleRenderer:
         """Host: the frame constants (:func:`gpu_warp.frame.setup_frame`) and
         the model's coefficients (:func:`gpu_warp.light_models.model_consts`)."""
         fc, _ = setup_frame(scene, self.medium, self.n, light_pass=self.spec.light)
-        wp.copy(self.fcs, wp.array([fc], dtype=FrameConsts, device="cpu"))
+        self.fcs.fill_(fc)   # a struct fill: no host array made
         if self.params is not None:
             mc = self.model.consts(self.method, self.params, scene.medium.phase)
-            wp.copy(self.models, wp.array([mc], dtype=ModelParams, device="cpu"))
+            self.models.fill_(mc)   # a struct fill: no host array made
         if self.spec.indirect:
             prop = self.tap_table(scene, fc)
             self.tap_prop.assign(prop)

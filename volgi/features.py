@@ -7,7 +7,7 @@ specialises its kernels on it when they are built.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, fields
 
 from .registry import METHODS
 from .scene import Scene
@@ -52,19 +52,22 @@ class Features:
     ambient: bool
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        # not dataclasses.asdict: its deep copy is most of a slicer frame's host time
+        return {name: getattr(self, name) for name in FEATURE_NAMES}
 
     def key(self) -> str:
         """A short stable string naming the feature set (kernel cache key)."""
-        return "".join("1" if v else "0" for v in asdict(self).values())
+        return "".join("1" if getattr(self, n) else "0" for n in FEATURE_NAMES)
 
     def __and__(self, other: "Features") -> "Features":
-        a, b = asdict(self), asdict(other)
-        return Features(**{k: a[k] and b[k] for k in a})
+        return Features(*(getattr(self, n) and getattr(other, n) for n in FEATURE_NAMES))
 
     def describe(self) -> str:
-        on = [k for k, v in asdict(self).items() if v]
+        on = [k for k, v in self.as_dict().items() if v]
         return ", ".join(on) if on else "absorption only"
+
+
+FEATURE_NAMES = tuple(f.name for f in fields(Features))
 
 
 def full_features() -> Features:
