@@ -333,6 +333,16 @@ TRACK_CASES = {
     "step_anisotropic": (_step((6, 12, 20), 2, BLOCK, value=1.5),
                          [((7.8, 2.0, 0.0), (7.8, 10.0, 6.0)), ((0.0, 3.0, 1.0), (20.0, 9.0, 5.0)),
                           ((7.9, 0.0, 3.3), (7.9, 12.0, 3.3)), ((16.5, 11.0, 0.0), (16.5, 1.0, 6.0))]),
+    # four blocks along x, 0.1 except voxels 18..23 at 2.0 (inside the third
+    # block, beyond the second's dilation): a walk that keeps a block's
+    # majorant past its far face tracks that slab with 0.1
+    "dense_third_block": (np.where((np.arange(32) >= 18) & (np.arange(32) < 24), 2.0, 0.1)
+                          .astype(np.float32)[None, None, :].repeat(8, 0).repeat(8, 1),
+                          [((0.0, 4.1, 3.9), (32.0, 4.1, 3.9)), ((32.0, 2.5, 6.0), (0.0, 5.5, 2.0)),
+                           ((0.0, 0.5, 7.5), (32.0, 7.0, 0.5))]),
+    "dense_third_block_z": (np.where((np.arange(32) >= 18) & (np.arange(32) < 24), 2.0, 0.1)
+                            .astype(np.float32)[:, None, None].repeat(8, 1).repeat(8, 2),
+                            [((4.1, 3.9, 0.0), (4.1, 3.9, 32.0)), ((0.5, 7.5, 0.0), (7.0, 0.5, 32.0))]),
     "checkerboard": (_checker((16, 16, 16), BLOCK, dense=1.2),
                      [((7.7, 0.0, 3.0), (7.7, 16.0, 3.0)), ((0.0, 7.8, 7.8), (16.0, 7.8, 7.8)),
                       ((0.0, 1.0, 2.0), (16.0, 15.0, 13.0))]),
