@@ -21,7 +21,9 @@
 # pathtrace+OIDN on CUDA), orbit (60-frame camera orbit, still and moving light:
 # per-frame time, error and flicker), majorant (each majorant mode's lookups per sample
 # and seconds on cloud 256^3, full depth and depth 1: why the grid with 9x fewer lookups
-# ran 4x slower than the global majorant). `bench/gpu_full.sh` is the `volgi bench --full` call.
+# ran 4x slower than the global majorant), resident (tests/test_resident.py on cuda:0), scale
+# (bench.scale: build, new-light, frame and kernel time of every method over volume and image
+# size, Mitsuba's load and render apart). `bench/gpu_full.sh` is the `volgi bench --full` call.
 set -u
 OUT=${OUT:-/tmp/out}
 STEPS=${STEPS:-"tests slicer torch pathtrace rival orbit majorant"}
@@ -56,6 +58,17 @@ if step majorant; then
         --volume 256 --size 512 --spp 256 --time $md --out "$OUT/majorant_$depth" \
         2>&1 | tee "$OUT/majorant_$depth.txt" | tail -8
   done
+fi
+if step resident; then
+  echo "== the resident scene on cuda:0 (tests/test_resident.py, every method)"
+  timeout ${T_RESIDENT:-240} python3 -m pytest -q -p no:cacheprovider -x tests/test_resident.py \
+      2>&1 | tail -15 | tee "$OUT/pytest_resident.txt"
+fi
+if step scale; then
+  echo "== bench.scale: build, new light, frame and kernel time per method and size"
+  timeout ${T_SCALE:-420} python3 -m bench.scale --backend warp-cuda --out "$OUT/scale" \
+      ${SCALE_ARGS:---volumes 96,192,384,512 --sizes 256,512,1024 --mitsuba} \
+      2>&1 | tee "$OUT/scale.txt" | tail -60
 fi
 if step slicer; then
   echo "== slicer bench (versions 1, 2, 3)"

@@ -16,7 +16,8 @@ and size it records:
 - ``new_light_ms``: a frame after :meth:`~volgi.render.Renderer.forget_light`
   (for the methods that keep light between frames: the photon pass, the
   diffusion solve), median of ``--repeat``;
-- ``frame_ms``: a repeat frame (a camera move under the same light);
+- ``frame_ms``: a repeat frame, the camera moved a quarter degree (under the
+  same light, so a kept light is reused);
 - ``kernel_ms``: the device time of the kernels and graphs that one repeat
   frame launched (Warp's CUDA activity timing, ``wp.timing_begin``), and
   ``api_over_kernel``: ``frame_ms / kernel_ms``, the share of a frame that is
@@ -78,6 +79,16 @@ def _load_modules(backend: str) -> None:
     rd.state.texture()
 
 
+def nudged(scene, k: int):
+    """The camera turned ``k`` quarter-degrees about the vertical through its
+    target: each timed repeat frame is a camera move, not the same frame again."""
+    a = np.radians(0.25 * k)
+    cam = scene.camera
+    x, y, z = np.subtract(cam.position, cam.target)
+    pos = np.add(cam.target, (x * np.cos(a) + z * np.sin(a), y, -x * np.sin(a) + z * np.cos(a)))
+    return dataclasses.replace(scene, camera=dataclasses.replace(cam, position=tuple(pos)))
+
+
 def method_rows(rd: Renderer, scene, method: str, args) -> dict:
     opts = dict(OPTIONS.get(method, {}))
     if method == "pathtrace":
@@ -92,10 +103,11 @@ def method_rows(rd: Renderer, scene, method: str, args) -> dict:
             rd.forget_light()
             new.append(clock(lambda: rd.render(method, scene=scene, **opts))[1])
         row["new_light_ms"] = 1e3 * float(np.median(new))
-    frames = [clock(lambda: rd.render(method, scene=scene, **opts))[1]
-              for _ in range(args.repeat)]
+    frames = [clock(lambda: rd.render(method, scene=nudged(scene, k + 1), **opts))[1]
+              for k in range(args.repeat)]
     row["frame_ms"] = 1e3 * float(np.median(frames))
-    _, k = kernel_seconds(lambda: rd.render(method, scene=scene, **opts), rd.state.device)
+    _, k = kernel_seconds(lambda: rd.render(method, scene=nudged(scene, -1), **opts),
+                          rd.state.device)
     row["kernel_ms"] = None if k is None else 1e3 * k
     row["api_over_kernel"] = None if not k else row["frame_ms"] / row["kernel_ms"]
     return row

@@ -24,7 +24,15 @@ def _has_oidn() -> bool:
     return True
 
 
-CASES = [(m, b) for m, info in METHODS.items() for b in ("numpy", "warp-cpu")
+def _cuda() -> bool:
+    from gpu_warp.device import cuda_available
+    return cuda_available()
+
+
+NO_CUDA = pytest.mark.skipif(not _cuda(), reason="no CUDA device: the warp-cuda case runs on a GPU")
+BACKENDS = ["numpy", "warp-cpu", pytest.param("warp-cuda", marks=NO_CUDA)]
+CASES = [pytest.param(m, b, marks=[NO_CUDA] if b == "warp-cuda" else [])
+         for m, info in METHODS.items() for b in ("numpy", "warp-cpu", "warp-cuda")
          if b in info.backends and (m != "pathtrace_oidn" or _has_oidn())]
 
 
@@ -81,7 +89,7 @@ def test_a_frame_reads_no_host_volume_and_equals_the_one_shot_render(method, bac
     np.testing.assert_allclose(again, expected, rtol=0, atol=2e-6 * peak)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "warp-cpu"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_an_unchanged_medium_builds_nothing_and_a_changed_one_changes_the_image(backend):
     """Frames count their builds: the second frame of a medium builds no part;
     an explicit update with a denser medium builds anew and darkens the
@@ -116,18 +124,19 @@ def test_render_reuses_the_state_kept_on_the_medium_by_identity():
     assert other.__dict__["_volgi_renderers"]["warp-cpu"].state is not state
 
 
-def test_the_device_majorant_equals_its_numpy_twin_exactly():
+@pytest.mark.parametrize("device", ["cpu", pytest.param("cuda:0", marks=NO_CUDA)])
+def test_the_device_majorant_equals_its_numpy_twin_exactly(device):
     """The Warp reduction and the NumPy twin agree bit for bit (a maximum
     rounds nothing), on a volume whose sides are not multiples of the block,
     with hot single voxels at block corners."""
     from cpu_reference.majorant import majorant_grid as numpy_twin
-    from gpu_warp.majorant import majorant_grid as device
+    from gpu_warp.majorant import majorant_grid as on_device
     rng = np.random.default_rng(3)
     sig = rng.random((13, 9, 17)).astype(np.float32)
     sig[7, 0, 8] = 50.0                      # a block corner: its dilation reaches 3 blocks
     sig[12, 8, 16] = 80.0
     for block in (1, 4, 8, 17):
-        np.testing.assert_array_equal(device(sig, block), numpy_twin(sig, block))
+        np.testing.assert_array_equal(on_device(sig, block, device), numpy_twin(sig, block))
 
 
 def test_the_device_gradient_equals_numpys():
