@@ -22,15 +22,44 @@ def _warp_cpu_jit() -> bool:
 WARP_CPU_JIT = _warp_cpu_jit()
 
 
+def _innermost_frame(tb):
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    return tb.tb_frame.f_code
+
+
+def warp_cpu_jit_cause(exc: BaseException):
+    """Where a failure is Warp's missing CPU compiler, the cause in one line,
+    else None. The match is on the exception's type and origin, not on its
+    message: an ``AttributeError`` raised in Warp's own ``build.py:build_cpu``
+    (``runtime.llvm`` is None without warp-clang), here or anywhere down the
+    exception's ``__cause__`` / ``__context__`` chain (a renderer that wraps it)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        tb = exc.__traceback__
+        if isinstance(exc, AttributeError) and tb is not None:
+            code = _innermost_frame(tb)
+            parts = os.path.normpath(code.co_filename).split(os.sep)
+            if code.co_name == "build_cpu" and parts[-1] == "build.py" and "warp" in parts:
+                return (f"{type(exc).__name__} in {'/'.join(parts[-3:])}:{code.co_name}: "
+                        f"{exc}")
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):
     """Without the CPU JIT, a CUDA test that builds its reference on Warp's CPU
-    device is skipped, saying so, instead of failing in warp-clang's absence."""
+    device is skipped, saying so and why (the exception and where Warp raised
+    it), instead of failing in warp-clang's absence. Any other failure, one
+    whose message merely mentions the compiler included, stays a failure."""
     outcome = yield
     rep = outcome.get_result()
     if WARP_CPU_JIT or call.excinfo is None or rep.when != "call":
         return
-    if "wp_compile_cpp" in str(call.excinfo.value) or "wp_compile_cpp" in str(rep.longrepr):
+    cause = warp_cpu_jit_cause(call.excinfo.value)
+    if cause is not None:
         rep.outcome = "skipped"
         rep.longrepr = (str(item.path), item.location[1] or 0,
-                        "Skipped: Warp's CPU JIT (warp-clang) is not on this machine")
+                        f"Skipped: Warp's CPU JIT (warp-clang) is not on this machine ({cause})")

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from cpu_reference.phase import phase_eval
-from gpu_warp.device import available_warp_devices
+from tests.devices import DEVICES
 from gpu_warp.pathtrace import render_pathtrace
 from gpu_warp.raymarch import render_raymarch_single
 from volgi.closed_forms import slab_scene, slab_single_scattering
@@ -23,7 +23,6 @@ from volgi.medium import GridMedium
 from volgi.scene import (CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene,
                          VolumeSpec)
 
-DEVICES = available_warp_devices()
 HG = PhaseSpec("hg", g=0.6)
 
 SLAB_T = 0.5         # thickness along y

@@ -44,13 +44,14 @@ import pytest
 from scipy import ndimage
 
 from cpu_reference.majorant import majorant_grid as numpy_majorant_grid
-from gpu_warp.device import available_warp_devices
 from gpu_warp.majorant import majorant_grid as device_majorant_grid
+from tests.devices import DEVICES, NO_CUDA
 
 #: the twins: the NumPy reduction and the Warp one (``majorant_grid_kernel``) on every device
 IMPLS = {"numpy": numpy_majorant_grid,
-         **{f"warp-{d}": (lambda sigma, block, d=d: device_majorant_grid(sigma, block, d))
-            for d in available_warp_devices()}}
+         "warp-cpu": lambda sigma, block: device_majorant_grid(sigma, block, "cpu"),
+         "warp-cuda": lambda sigma, block: device_majorant_grid(sigma, block, "cuda:0")}
+IMPL_PARAMS = ["numpy", "warp-cpu", pytest.param("warp-cuda", marks=NO_CUDA)]
 
 BLOCK = 8
 RNG = np.random.default_rng(27)
@@ -148,7 +149,7 @@ def _dilated_block_max(sigma, block):
 # --------------------------------------------------------------------------- the NumPy reduction
 
 
-@pytest.mark.parametrize("impl", list(IMPLS))
+@pytest.mark.parametrize("impl", IMPL_PARAMS)
 @pytest.mark.parametrize("block", [1, 3, BLOCK])
 @pytest.mark.parametrize("name", list(MEDIA))
 def test_majorant_bounds_interpolated_extinction(name, block, impl):
@@ -166,7 +167,7 @@ def test_majorant_bounds_interpolated_extinction(name, block, impl):
     np.testing.assert_array_equal(maj, _dilated_block_max(sigma, block))
 
 
-@pytest.mark.parametrize("impl", list(IMPLS))
+@pytest.mark.parametrize("impl", IMPL_PARAMS)
 @pytest.mark.parametrize("name", ["blob", "hot_interior", "step_x_before_boundary"])
 def test_majorant_bounds_random_points(name, impl):
     """The same bound at 20,000 uniform random points (not on any lattice):
@@ -180,7 +181,7 @@ def test_majorant_bounds_random_points(name, impl):
     assert np.all(maj[k[0], k[1], k[2]] >= vals * (1 - 1e-6))
 
 
-@pytest.mark.parametrize("impl", list(IMPLS))
+@pytest.mark.parametrize("impl", IMPL_PARAMS)
 @pytest.mark.parametrize("extinction", [(1.0, 2.5, 0.3), (0.0, 1.0, 40.0)])
 @pytest.mark.parametrize("name", ["step_x", "sheet_first_voxel_of_block", "hot_block_corner"])
 def test_majorant_bounds_chromatic_extinction(name, extinction, impl):
@@ -194,7 +195,7 @@ def test_majorant_bounds_chromatic_extinction(name, extinction, impl):
         assert np.all(e * maj >= sup * (1 - 1e-6))
 
 
-@pytest.mark.parametrize("impl", list(IMPLS))
+@pytest.mark.parametrize("impl", IMPL_PARAMS)
 def test_majorant_one_block_is_global_max(impl):
     """``block`` at least the largest side: one block, the densest voxel
     (the global majorant of ``majorant="global"``)."""
@@ -203,7 +204,7 @@ def test_majorant_one_block_is_global_max(impl):
         assert maj.shape == (1, 1, 1) and maj[0, 0, 0] == sigma.max()
 
 
-@pytest.mark.parametrize("impl", list(IMPLS))
+@pytest.mark.parametrize("impl", IMPL_PARAMS)
 def test_majorant_empty_and_zero(impl):
     """No voxels: one zero block; an all-zero medium: every block zero (empty
     blocks cost nothing); one voxel: itself."""
@@ -214,7 +215,7 @@ def test_majorant_empty_and_zero(impl):
     assert majorant_grid(np.full((1, 1, 1), 2.5, np.float32), BLOCK).tolist() == [[[2.5]]]
 
 
-@pytest.mark.parametrize("impl", list(IMPLS))
+@pytest.mark.parametrize("impl", IMPL_PARAMS)
 def test_majorant_leaves_far_blocks_empty(impl):
     """The dilation is one voxel, not more: on the step at x = 8 (block 8), the
     blocks two away from it stay zero and the walk skips them; block size 4
@@ -236,7 +237,6 @@ from volgi.camera import ray_box as np_ray_box  # noqa: E402
 from volgi.medium import GridMedium  # noqa: E402
 
 wp = init_warp()
-DEVICES = available_warp_devices()
 BOX = ((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0))
 
 

@@ -16,10 +16,9 @@ from scipy import integrate, stats
 
 from cpu_reference.phase import (PHASE_FUNCTIONS, hg_sample_mu, phase_eval,
                                  phase_mean_cosine, phase_sample)
-from gpu_warp.device import available_warp_devices
+from tests.devices import DEVICES
 from volgi.scene import PhaseSpec
 
-DEVICES = available_warp_devices()
 
 HG = lambda g: PhaseSpec("hg", g=g)  # noqa: E731
 

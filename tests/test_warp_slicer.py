@@ -41,7 +41,7 @@ from volgi.medium import GridMedium
 from volgi.render import render
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, VolumeSpec
 
-from gpu_warp.device import available_warp_devices
+from tests.devices import DEVICES
 from volgi.closed_forms import slab_reflected, slab_scene
 
 K_FP32 = 4.0
@@ -51,7 +51,6 @@ F16_ULP = 2.0 ** -11
 N = 24
 SLICES = 16
 
-DEVICES = available_warp_devices()
 BACKEND = {"cpu": "warp-cpu", "cuda:0": "warp-cuda"}
 
 
