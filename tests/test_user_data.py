@@ -193,3 +193,38 @@ def test_vdb_grids_by_name(vdb_sphere):
                                          r"'velocity'\]\)"):
         load_volume(scene_from_dict({"volume": {"source": str(vdb_sphere),
                                                 "array": "density"}}))
+
+
+# --- every method, on each of the three -------------------------------------
+
+LIGHT = {"direction": [0.5, -0.7, -1.0], "irradiance": 3.0}
+LEVEL_SET = {"density": [[-0.05, 1.0], [0.05, 0.0]]}
+SMALL = dict(width=12, height=12, slices=16, light_buffer=16, spp=2)
+
+
+@pytest.fixture(scope="module")
+def prepared(request, ct_file):
+    import volgi
+    kind = request.param
+    if kind == "ct":
+        return volgi.prepare(ct_file, settings={"transfer": {"preset": "ct_hounsfield"},
+                                                "light": LIGHT}, **SMALL)
+    if kind == "nvdb":
+        return volgi.prepare(TORUS, settings={"transfer": LEVEL_SET, "light": LIGHT,
+                                              "medium": {"density_scale": 4.0}}, **SMALL)
+    if openvdb_python() is None:
+        pytest.skip("no Python with OpenVDB's bindings (python3-openvdb)")
+    return volgi.prepare(request.getfixturevalue("vdb_sphere"), settings={"transfer": LEVEL_SET, "light": LIGHT,
+                                        "medium": {"density_scale": 3.0}}, **SMALL)
+
+
+@pytest.mark.parametrize("prepared", ["ct", "vdb", "nvdb"], indirect=True)
+@pytest.mark.parametrize("method", list(__import__("volgi").METHODS))
+def test_every_method_renders_each_users_volume(prepared, method):
+    """On its default backend (Warp where it has kernels): a finite image with
+    light in it (issue 28's goal: each renders in every method)."""
+    import volgi
+    if method == "pathtrace_oidn":
+        pytest.importorskip("pyoidn")
+    image = volgi.render(prepared, method=method)
+    assert image.shape == (12, 12, 3) and np.isfinite(image).all() and image.max() > 0

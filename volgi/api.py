@@ -300,9 +300,12 @@ def render_result(source: Source = "cloud", method: Optional[str] = None,
                        slices=slices, light_buffer=light_buffer, spp=spp, width=width,
                        height=height)
     scene = prepared.scene
-    backend = backend or default_backend(scene.render.method)
-    return render_module.render(scene, scene.render.method, backend, medium=prepared.medium,
-                                progress=progress, **options)
+    # the backend that runs (warp -> warp-cpu or warp-cuda), as volgi render names it
+    backend = render_module.resolve_backend(backend or default_backend(scene.render.method))
+    result = render_module.render(scene, scene.render.method, backend, medium=prepared.medium,
+                                  progress=progress, **options)
+    result.info["backend"] = backend    # the path tracers' own info says "warp"
+    return result
 
 
 def render(source: Source = "cloud", method: Optional[str] = None,

@@ -94,8 +94,10 @@ def _pick(path: Path, grids: list[dict], name: Optional[str]) -> dict:
 # ---------------------------------------------------------------------------
 # OpenVDB, in a child process
 
-#: run by the Python that has OpenVDB's bindings: ``argv = [path, grid or "",
-#: out.npy or ""]``; prints one JSON line (the grids, or an error)
+#: run by the Python that has OpenVDB's bindings: ``argv = [path, grid index or
+#: "", out.npy or ""]``; prints one JSON line (the grids, or an error). A grid is
+#: read by name, or with every grid of the file where it has none (OpenVDB reads
+#: single grids by name only)
 _CHILD = r"""
 import json, sys
 try:
@@ -105,7 +107,7 @@ except ImportError:
         import openvdb as vdb
     except ImportError as exc:
         print(json.dumps({"missing": str(exc)})); sys.exit(0)
-path, want, out = sys.argv[1], sys.argv[2] or None, sys.argv[3] or None
+path, want, out = sys.argv[1], sys.argv[2], sys.argv[3] or None
 try:
     grids = vdb.readAllGridMetadata(path)
 except Exception as exc:
@@ -115,11 +117,13 @@ info = [{"name": g.name, "type": g.valueTypeName, "class": g.gridClass} for g in
 if out is None:
     print(json.dumps({"grids": info})); sys.exit(0)
 import numpy as np
-g = vdb.read(path, want)
+index = int(want)
+name = info[index]["name"]
+g = vdb.read(path, name) if name else vdb.readAll(path)[0][index]
 lo, hi = g.evalActiveVoxelBoundingBox()
 counts = [max(h - l + 1, 0) for l, h in zip(lo, hi)]
 if min(counts) <= 0:
-    print(json.dumps({"error": "grid %r has no active voxels" % want})); sys.exit(0)
+    print(json.dumps({"error": "grid %r has no active voxels" % name})); sys.exit(0)
 dtype = {"double": np.float64, "int32": np.int32, "int64": np.int64, "bool": np.bool_}.get(
     g.valueTypeName, np.float32)
 a = np.empty(counts, dtype=dtype)                    # (x, y, z), as OpenVDB indexes
@@ -191,10 +195,11 @@ def read_vdb(path: Path, grid: Optional[str] = None
     exe = openvdb_python()
     if exe is None:
         raise VdbError(OPENVDB_HINT)
-    chosen = _pick(path, _run_child(exe, path, None, None)["grids"], grid)
+    grids = _run_child(exe, path, None, None)["grids"]
+    index = grids.index(_pick(path, grids, grid))
     with tempfile.TemporaryDirectory(prefix="volgi-vdb-") as tmp:
         out = str(Path(tmp) / "grid.npy")
-        reply = _run_child(exe, path, chosen["name"], out)
+        reply = _run_child(exe, path, str(index), out)
         _check_dense(path, reply["counts"])
         a = np.load(out)                                          # (z, y, x) float32
     return a, tuple(float(v) for v in reply["voxel_size"])       # type: ignore[return-value]
