@@ -3,8 +3,10 @@
 One server for the module, on a tiny scene (32^2 pixels, 16 slices, a 32^2
 light buffer; NumPy live, the truth 8 spp on Warp's CPU device). Each test
 opens its own tab: a new session. Expected values: the relative L2 shown must
-equal :func:`measure.metrics.rel_l2` between the server's truth and the image
-``volgi render`` writes for the same setting.
+equal its definition, ``||test - truth|| / ||truth||`` written out here in
+float64 (not :func:`measure.metrics.rel_l2`, which the page itself uses and so
+cannot check), between the server's truth and the image ``volgi render`` writes
+for the same setting.
 """
 from __future__ import annotations
 
@@ -16,7 +18,6 @@ import urllib.request
 import numpy as np
 import pytest
 
-from measure.metrics import rel_l2
 from volgi_cli.main import main
 from tests.browser import PageLog, browser, screenshot_dir  # noqa: F401 - the fixture
 
@@ -146,7 +147,11 @@ def test_rel_l2_shown_equals_cli_render(tab, server, scene_file, tmp_path):
         truth = np.load(__import__("io").BytesIO(r.read()))
     out = tmp_path / "cli.npy"
     assert main(["render", str(scene_file), "--backend", "numpy", "-q", "-o", str(out)]) == 0
-    assert shown == pytest.approx(rel_l2(truth, np.load(out)), abs=1e-6)
+    test = np.load(out).astype(np.float64)
+    truth = truth.astype(np.float64)
+    expected = float(np.sqrt(np.sum((test - truth) ** 2)) / np.sqrt(np.sum(truth ** 2)))
+    assert 0.0 < expected < 1.0 and np.all(np.isfinite(test))
+    assert shown == pytest.approx(expected, rel=1e-5, abs=1e-7)
     page.screenshot(path=str(screenshot_dir() / "explore_truth.png"))
 
 
