@@ -41,9 +41,32 @@ def test_every_slicer_mode_is_finite_nonempty_and_ordered(case):
     assert np.all(images["multiple"] >= images["shadowed"] - tol)
 
 
-@pytest.mark.parametrize("method", ["raymarch_single", "pathtrace"])
-def test_ground_truths_run_on_every_scene(case, method):
-    scene, medium = case
-    scene = scene.with_camera(width=16, height=16).with_render(spp=4, max_depth=4)
-    res = render(scene, method, "warp-cpu", medium=medium)
-    assert np.all(np.isfinite(res.image)) and res.image.max() > 0
+def _sun_only(scene, medium):
+    """The scene lit by its sun alone (no ambient, no emission): where
+    ``pathtrace`` at ``max_depth=1`` is exact single scattering, the quantity
+    ``raymarch_single`` computes (``gpu_warp/pathtrace.py``)."""
+    scene = dataclasses.replace(scene, light=dataclasses.replace(scene.light,
+                                                                 ambient=(0.0, 0.0, 0.0)))
+    return scene, dataclasses.replace(medium, emission=None)
+
+
+def test_ground_truths_agree_on_every_scene(case):
+    """The two ground truths on every built-in, sun only: ``pathtrace`` at
+    depth 1 equals ``raymarch_single`` (exact single scattering, converged to
+    1e-3) within 4 standard errors of the image mean, and with every order of
+    scattering it only adds light (at least single scattering, 4 standard errors
+    below at most). A black, NaN or constant image fails either."""
+    scene, medium = _sun_only(*case)
+    scene = scene.with_camera(width=16, height=16).with_render(spp=64, max_depth=1)
+    rm = render(scene, "raymarch_single", "warp-cpu", medium=medium).image.astype(np.float64)
+    pt = render(scene, "pathtrace", "warp-cpu", medium=medium, seed=3)
+    img, se = pt.image.astype(np.float64), pt.std_error.astype(np.float64)
+    se_mean = float(np.sqrt(np.sum(se ** 2))) / img.size
+    bg = np.asarray(scene.render.background, np.float64)
+    assert np.abs(rm - bg).max() > 1e-3 * max(float(rm.max()), 1e-30), "only background"
+    assert se_mean > 0 and abs(img.mean() - rm.mean()) <= 4 * se_mean, (img.mean(), rm.mean(),
+                                                                        se_mean)
+    full = render(scene.with_render(spp=16, max_depth=64), "pathtrace", "warp-cpu",
+                  medium=medium, seed=4)
+    se_full = float(np.sqrt(np.sum(full.std_error.astype(np.float64) ** 2))) / img.size
+    assert full.image.astype(np.float64).mean() >= rm.mean() - 4 * se_full
