@@ -377,3 +377,14 @@ def test_unknown_key_lists_come_from_the_schema():
         for name in keys_in(section):
             msg = _error(_with(**{f"{section}__{name}x": 1}))
             assert f"{section}.{name}x: unknown key" in msg, msg
+
+
+def test_head_ships_without_surface_shading_and_its_shaded_variant_loads():
+    """Issue 28: the built-in head's rings come with surface_shading; the shaded
+    look is an example file beside the built-ins, not one of them."""
+    from volgi.scenes import scenes_dir
+    head = load_scene(builtin_scenes()["head"])
+    shaded = load_scene(scenes_dir() / "variants" / "head_shaded.toml")
+    assert head.render.surface_shading == 0.0 and shaded.render.surface_shading == 0.5
+    assert "head_shaded" not in builtin_scenes() and shaded.name == "head_shaded"
+    assert shaded.volume == head.volume and shaded.transfer == head.transfer
