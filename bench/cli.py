@@ -91,12 +91,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "then median of repeats), score it against the path-traced truth (and "
                     "single scattering against raymarch_single) and write results.json, "
                     "results.csv, images, plots, report.md and report.html, which open with "
-                    "the method and settings to use for a budget of 1/5/10/20 %% relative "
+                    "the method and settings to use for a budget of 1/5/10/20 % relative "
                     "error. On its defaults it runs every mode and the rival on the fastest "
                     "backend here, sweeping each method's cost knob ("
                     + ", ".join(f"{k}={','.join(map(str, v))}" for k, v in DEFAULT_SWEEP.items())
                     + f"), against a reference traced until its noise floor is "
-                    f"{DEFAULT_REF_ERROR:.3g} (a third of 5 %%), with progress and the time left.")
+                    f"{DEFAULT_REF_ERROR:.3g} (a third of 5 %), with progress and the time left. "
+                    "Peers (VTK, Mitsuba) run only when named.")
     p.add_argument("scenes", nargs="*", help="built-in scene names or scene TOML paths "
                    "(default: the preset's; all built-ins)")
     g = p.add_mutually_exclusive_group()

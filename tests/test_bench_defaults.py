@@ -176,3 +176,25 @@ def test_a_rival_row_names_its_spp_on_the_contact_sheet():
            "spp": 64}
     assert contact._title(row).endswith("64 spp")
     assert contact.rival_spp({**row, "settings": {"spp": 8}}) == 8
+
+
+def test_verify_says_what_it_traces_and_shows_progress(tmp_path, monkeypatch, capsys):
+    """``volgi render --max-error E --verify``: first what it will trace (pixels,
+    the floor, the cap), then a line per chunk with the time left, on stderr;
+    the reference goes to the user cache (here ``$VOLGI_CACHE``)."""
+    pytest.importorskip("warp")
+    from volgi_cli.main import main as volgi_main
+
+    monkeypatch.setenv("VOLGI_CACHE", str(tmp_path / "cache"))
+    monkeypatch.chdir(tmp_path)
+    assert volgi_main(["render", "slab", "--max-error", "0.5", "--width", "16", "--height", "16",
+                       "--verify", "-o", str(tmp_path / "slab.npy")]) == 0
+    cap = capsys.readouterr()
+    err = [line for line in cap.err.splitlines() if line.startswith("verify:")]
+    assert err[0].startswith("verify: tracing pathtrace at 16x16 (256 pixels) until its noise "
+                             "floor is 0.125") and "at most 16384 spp" in err[0]
+    assert len(err) >= 2 and all("spp, noise floor" in line and "left" in line
+                                 for line in err[1:])
+    assert "verified: relative L2 " in cap.out
+    assert list((tmp_path / "cache" / "reference").glob("*.npz"))
+    assert not (tmp_path / ".cache").exists()       # nothing in the directory one stands in
