@@ -6,8 +6,9 @@ few samples per pixel and hands the image to Intel Open Image Denoise
 radiance), optionally with the first collision's albedo and normal as guides
 (``aux``; measured on the cloud at 128x128 and 1-64 spp they do not help:
 relative L2 0.0953 with them against 0.0935 without at 4 spp, so they are off
-by default). On a CUDA backend the denoiser runs on OIDN's CUDA device
-(Torch CUDA tensors), elsewhere on its CPU device. The frame time includes the
+by default). On a CUDA backend the denoiser runs on OIDN's CUDA device on
+the image where the path tracer left it (Warp and Torch share the memory:
+:func:`denoise_on_device`), elsewhere on its CPU device. The frame time includes the
 denoiser. The result is biased (a denoiser trades noise for blur), so it has
 no standard error; the bench scores it against the converged path tracer like
 any approximation.
@@ -67,11 +68,36 @@ def render_pathtrace_denoised(scene: Scene, medium: GridMedium, device: str,
     t1 = time.perf_counter()
     albedo = noisy.info.pop("aov_albedo", None)
     normal = noisy.info.pop("aov_normal", None)
-    image = oidn_denoise(noisy.image, albedo, normal, cuda=str(device).startswith("cuda"))
+    on_device = str(device).startswith("cuda") and albedo is None
+    if on_device:
+        out = denoise_on_device(noisy.device_image)
+    else:
+        image = oidn_denoise(noisy.image, albedo, normal, cuda=str(device).startswith("cuda"))
+        image = np.nan_to_num(image, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
     t2 = time.perf_counter()
-    image = np.nan_to_num(image, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
     info = {**noisy.info, "method": method, "aux": bool(aux), "noisy_rel_error":
             noisy.info.get("rel_error"), "pathtrace_seconds": t1 - t0,
             "denoise_seconds": t2 - t1, "seconds": t2 - t0}
     info.pop("rel_error", None)
+    if on_device:
+        return RenderResult(None, features, info=info, fetch=out.fetch, device_image=out)
     return RenderResult(image=image, features=features, std_error=None, info=info)
+
+
+def denoise_on_device(noisy):
+    """OIDN's CUDA device on the path tracer's image where it lies: the Warp
+    array seen by Torch without a copy (``wp.to_torch``), denoised, and the
+    result seen by Warp the same way; NaN and inf made 0 there. Returns a
+    :class:`gpu_warp.frame_image.DeviceImage` (it holds the Torch tensor)."""
+    import pyoidn
+    import torch
+    import warp as wp
+    from .frame_image import DeviceImage
+    wp.synchronize_device(noisy.pixels.device)     # OIDN runs on Torch's stream
+    rgb = torch.clamp(wp.to_torch(noisy.pixels).reshape(*noisy.hw, 3), min=0.0).contiguous()
+    out = torch.nan_to_num(pyoidn.denoise(rgb, hdr=True), nan=0.0, posinf=0.0, neginf=0.0)
+    out = out.reshape(-1, 3).contiguous()
+    torch.cuda.synchronize()
+    img = DeviceImage(wp.from_torch(out, dtype=wp.vec3), noisy.hw)
+    img.keep = out
+    return img
