@@ -200,7 +200,9 @@ def noise_floor_lines(rows: list[dict]) -> list[str]:
 def rival_table(srows: list[dict]) -> str:
     """The rival per backend and spp: raw and denoised path tracer side by side."""
     ok = [r for r in srows if r.get("role") == "rival" and r.get("status") == "ok"]
-    by = {(r["backend"], (r.get("settings") or {}).get("spp"), r["method"]): r for r in ok}
+    # the spp a row traced: its setting, else what it recorded (no spp sweep: the scene's)
+    by = {(r["backend"], (r.get("settings") or {}).get("spp", r.get("spp")), r["method"]): r
+          for r in ok}
     body = []
     for backend, spp in sorted({k[:2] for k in by}, key=lambda k: (k[0], k[1] or 0)):
         raw, den = by.get((backend, spp, "pathtrace")), by.get((backend, spp, "pathtrace_oidn"))
