@@ -238,3 +238,17 @@ def test_summary_names_the_device_for_the_path_tracers(method, scene_file, tmp_p
                  str(tmp_path / "x.npy")]) == 0
     out = capsys.readouterr().out
     assert f"{method} on warp-cpu" in out or f"{method} on warp-cuda" in out
+
+
+@pytest.mark.parametrize("command", [["render", "slab", "--backend", "warp-cpu", "--width", "8",
+                                      "--height", "8", "-o", "x.png"],
+                                     ["reference", "slab", "--spp", "1", "--width", "4",
+                                      "--height", "4"]])
+def test_no_cuda_driver_warning_on_a_cpu_command(command, tmp_path, monkeypatch):
+    """Warp's native "Could not find or load the NVIDIA CUDA driver" line, printed
+    on every start of a machine without CUDA, is dropped (issue 28)."""
+    monkeypatch.setenv("VOLGI_CACHE", str(tmp_path / "cache"))
+    r = subprocess.run([sys.executable, "-m", "volgi_cli", *command], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "CUDA driver" not in r.stderr and "CUDA driver" not in r.stdout

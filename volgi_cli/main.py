@@ -25,7 +25,9 @@ from measure.metrics import exposure_for
 from measure.reference_cache import reference_image
 from volgi.api import scene_for
 from volgi.imageio import save_npy, save_png
-from volgi.registry import BACKENDS, GROUND_TRUTH_METHODS, METHODS, WARP_BACKENDS, default_backend
+from volgi.errors import MethodError
+from volgi.registry import (BACKENDS, GROUND_TRUTH_METHODS, METHODS, WARP_BACKENDS,
+                            default_backend, family_runner)
 from volgi.render import render, resolve_backend
 from volgi.scene_io import VOLUME_SUFFIXES, check_limits, load_scene
 from volgi.scenes import builtin_scenes
@@ -283,6 +285,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: commands whose rooms start Warp themselves (the bench's timer and environment
+#: record, the explorer's truth process): the registry's quiet probe goes first
+WARP_COMMANDS = ("bench", "calibrate", "explore", "reference")
+
+
+def _start_warp_quietly() -> None:
+    """Start the ``warp`` family through the registry, which drops Warp's
+    native no-CUDA-driver line (``volgi.native_output``); later starts are no-ops.
+    ``render`` and ``plan`` reach the registry before any Warp call of their own."""
+    try:
+        family_runner("warp")
+    except MethodError:           # no Warp: the command says so where it needs it
+        pass
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
@@ -292,6 +309,8 @@ def main(argv=None) -> int:
         if not getattr(args, "func", None):
             parser.print_help()
             return 2
+        if args.command in WARP_COMMANDS:
+            _start_warp_quietly()
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("volgi: interrupted", file=sys.stderr)
