@@ -74,7 +74,8 @@ def cloud(kind: str = "plain") -> GridMedium:
 def _scene(method, light=(0.3, -0.8, -0.5), medium=None, render_kw=None, **med):
     base = dict(albedo=(0.9, 0.8, 0.7))
     base.update(med)
-    rk = dict(method=method, slices=SLICES, light_buffer=N)
+    # a background that is not black, so the final composite over it is checked too
+    rk = dict(method=method, slices=SLICES, light_buffer=N, background=(0.05, 0.1, 0.15))
     rk.update(render_kw or {})
     return Scene("cloud", VolumeSpec("cloud"), MediumSpec(**base),
                  LightSpec(direction=tuple(np.asarray(light) / np.linalg.norm(light))),
