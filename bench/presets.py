@@ -23,6 +23,7 @@ from measure.metrics import ERROR_TARGETS
 from volgi.registry import BACKENDS, GROUND_TRUTH_METHODS, METHODS, SLICER_METHODS, WARP_BACKENDS
 
 from .peers import PEERS
+from .recommend import REF_ERROR_FACTOR  # the floor over the smallest budget it resolves
 
 #: The rendering modes (the slicers), in the seed's ladder order.
 MODES = SLICER_METHODS
@@ -81,8 +82,6 @@ DEFAULT_SWEEP = {k: KNOB_VALUES[k] for k in dict.fromkeys(COST_KNOBS[m] for m in
 #: The smallest budget (relative L2 against the path tracer) the default run
 #: resolves: its reference's noise floor is at most a third of it.
 RESOLVED_TARGET = 0.05
-#: The reference's noise floor over the smallest budget it is to resolve.
-REF_ERROR_FACTOR = 1.0 / 3.0
 #: The default run's reference target: the noise floor ``pathtrace`` converges to.
 DEFAULT_REF_ERROR = REF_ERROR_FACTOR * min(t for t in ERROR_TARGETS if t >= RESOLVED_TARGET)
 #: Most samples per pixel of a converging reference (it stops there, its floor

@@ -39,6 +39,9 @@ CHECK_FACTOR = 4
 CHECK_FILE = "check.json"
 #: Rows that also meet a budget, listed beside the pick (the fastest of each other method).
 ALSO = 3
+#: The floor that resolves a budget, over the budget (the bench's default is a
+#: third of its smallest resolved budget, :data:`bench.presets.REF_ERROR_FACTOR`).
+REF_ERROR_FACTOR = 1.0 / 3.0
 
 
 # --- formatting (the reports' own) -------------------------------------------
@@ -119,6 +122,7 @@ class Pick:
     budget: float
     status: str
     floor: Optional[float] = None
+    truth: Optional[dict] = None
     row: Optional[dict] = None
     closest: Optional[dict] = None
     also: list = field(default_factory=list)
@@ -141,18 +145,18 @@ def recommend(rows: list[dict], budgets=BUDGETS) -> list[Pick]:
                 picks.append(Pick(scene, b, "no reference"))
                 continue
             if not resolved(b, floor):
-                picks.append(Pick(scene, b, "unresolved", floor, closest=closest))
+                picks.append(Pick(scene, b, "unresolved", floor, pt, closest=closest))
                 continue
             hits = sorted((r for r in cand if r["pt_rel_l2"] <= b), key=lambda r: r["time_median"])
             if not hits:
-                picks.append(Pick(scene, b, "not reached", floor, closest=closest))
+                picks.append(Pick(scene, b, "not reached", floor, pt, closest=closest))
                 continue
             also, seen = [], {hits[0]["method"]}
             for r in hits[1:]:
                 if r["method"] not in seen and len(also) < ALSO:
                     seen.add(r["method"])
                     also.append(r)
-            picks.append(Pick(scene, b, "ok", floor, hits[0], closest, also))
+            picks.append(Pick(scene, b, "ok", floor, pt, hits[0], closest, also))
     return picks
 
 
@@ -174,8 +178,8 @@ def pick_cells(p: Pick, checks: Optional[dict] = None) -> list[str]:
                  or "–"]
     else:
         why = {"unresolved": f"unresolved: the reference's noise floor {fmt_value(p.floor)} is "
-                             f"more than 1/{NOISE_FLOOR_FACTOR:g} of {pct(p.budget)}; rerun "
-                             f"with `--ref-error {p.budget / 3:.2g}`",
+                             f"more than 1/{NOISE_FLOOR_FACTOR:g} of {pct(p.budget)}; "
+                             + rerun_hint(p),
                "not reached": "not reached by any run",
                "no reference": "no path-traced reference"}[p.status]
         near = f"least error: {fmt_value(p.closest['pt_rel_l2'])}, {_plan(p.closest)} " \
@@ -184,6 +188,21 @@ def pick_cells(p: Pick, checks: Optional[dict] = None) -> list[str]:
     if checks is not None:
         cells.append(check_cell(check))
     return cells
+
+
+def rerun_hint(p: Pick) -> str:
+    """The flags that resolve ``p.budget`` (a floor of a third of it), with the
+    samples and time the reference would take at its measured rate."""
+    target = p.budget * REF_ERROR_FACTOR
+    pt = p.truth or {}
+    spp, floor, per = pt.get("spp"), p.floor, pt.get("time_per_spp")
+    if not (spp and isinstance(floor, (int, float)) and floor > 0):
+        return f"rerun with `--ref-error {target:.2g}`"
+    need = int(math.ceil(spp * (floor / target) ** 2))
+    cap = 1 << max(need - 1, 1).bit_length()          # the next power of two
+    when = f", about {fmt_seconds(need * per)} here" if isinstance(per, (int, float)) else ""
+    return (f"rerun with `--ref-error {target:.2g} --spp {cap}` (about {need} spp"
+            f"{when})")
 
 
 RECOMMEND_HEADER = ["budget", "use", "settings", "time on this device", "rel L2 vs truth",
