@@ -19,8 +19,6 @@ calls :func:`volgi.api.render`.
 from __future__ import annotations
 
 import types as _types
-from importlib.metadata import PackageNotFoundError as _NotInstalled
-from importlib.metadata import version as _version
 
 from . import render as _render_module
 from .api import Prepared, prepare, render_result, scene_of
@@ -32,12 +30,6 @@ from .scene import Scene
 from .scene_io import load_scene, scene_from_dict
 from .scenes import builtin_scenes
 
-try:
-    __version__ = _version("volgi")
-except _NotInstalled:          # a source tree that was never installed
-    __version__ = "0+unknown"
-
-
 class _CallableModule(_types.ModuleType):
     """The module :mod:`volgi.render`, callable as :func:`volgi.api.render`."""
 
@@ -48,6 +40,18 @@ class _CallableModule(_types.ModuleType):
 
 _render_module.__class__ = _CallableModule
 render = _render_module   # noqa: F811  (the submodule's attribute, kept: now callable)
+
+
+def __getattr__(name: str):
+    """``volgi.__version__``, read from the installed metadata when asked for
+    (importlib.metadata is not loaded by ``import volgi``)."""
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+        try:
+            return version("volgi")
+        except PackageNotFoundError:     # a source tree that was never installed
+            return "0+unknown"
+    raise AttributeError(f"module 'volgi' has no attribute {name!r}")
 
 
 def scene_names() -> tuple[str, ...]:

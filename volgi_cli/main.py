@@ -13,7 +13,6 @@ import os
 import sys
 import time
 import tomllib
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import measure  # noqa: F401  (wires the backends: registering them imports no stage code)
@@ -194,11 +193,13 @@ def cmd_reference(args) -> int:
     return 0
 
 
-def _version() -> str:
-    try:
-        return version("volgi")
-    except PackageNotFoundError:     # a source tree that was never installed
-        return "0+unknown"
+class _Version(argparse.Action):
+    """``--version``: the installed metadata, read only when asked for."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        import volgi
+        print(f"volgi {volgi.__version__}")
+        parser.exit()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -209,7 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "every approximation against.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--debug", action="store_true", help="show tracebacks of errors")
-    p.add_argument("--version", action="version", version=f"volgi {_version()}")
+    p.add_argument("--version", action=_Version, nargs=0, help="print the version and exit")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     r = sub.add_parser("render", help="render one scene to .png or .npy",
