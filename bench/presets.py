@@ -16,6 +16,7 @@ GPU. ``--full`` is the GPU run: every scene, every backend, the whole sweep.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -83,7 +84,8 @@ DEFAULT_SWEEP = {k: KNOB_VALUES[k] for k in dict.fromkeys(COST_KNOBS[m] for m in
 #: resolves: its reference's noise floor is at most a third of it.
 RESOLVED_TARGET = 0.05
 #: The default run's reference target: the noise floor ``pathtrace`` converges to.
-DEFAULT_REF_ERROR = REF_ERROR_FACTOR * min(t for t in ERROR_TARGETS if t >= RESOLVED_TARGET)
+DEFAULT_REF_ERROR = math.floor(1e4 * REF_ERROR_FACTOR * min(
+    t for t in ERROR_TARGETS if t >= RESOLVED_TARGET)) / 1e4   # 0.0166: at most a third of 5 %
 #: Most samples per pixel of a converging reference (it stops there, its floor
 #: then stated beside every result).
 DEFAULT_REF_MAX_SPP = 65536

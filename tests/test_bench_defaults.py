@@ -48,7 +48,7 @@ def test_defaults_sweep_each_cost_knob_and_name_no_peer():
         assert knob == ("spp" if m in presets.RIVALS else "slices")
         assert len(cfg.sweep[knob]) >= 3
     # the reference: a third of the smallest budget it resolves, capped in samples
-    assert cfg.ref_error == pytest.approx(presets.RESOLVED_TARGET / 3)
+    assert 0.99 * presets.RESOLVED_TARGET / 3 <= cfg.ref_error <= presets.RESOLVED_TARGET / 3
     assert cfg.ref_spp == presets.DEFAULT_REF_MAX_SPP
     # peers and fixed counts only when asked for
     assert cli.config_from_args(_args(["my.toml", "--peers", "vtk"])).peers == ("vtk",)
