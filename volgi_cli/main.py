@@ -22,6 +22,7 @@ from bench.render_all import render_all
 from lessons.cli import add_parser as add_lesson
 from measure.metrics import exposure_for
 from measure.reference_cache import reference_image
+import volgi
 from volgi.api import scene_for
 from volgi.imageio import save_npy, save_png
 from volgi.errors import MethodError
@@ -197,7 +198,6 @@ class _Version(argparse.Action):
     """``--version``: the installed metadata, read only when asked for."""
 
     def __call__(self, parser, namespace, values, option_string=None):
-        import volgi
         print(f"volgi {volgi.__version__}")
         parser.exit()
 
