@@ -228,3 +228,18 @@ def test_every_method_renders_each_users_volume(prepared, method):
         pytest.importorskip("pyoidn")
     image = volgi.render(prepared, method=method)
     assert image.shape == (12, 12, 3) and np.isfinite(image).all() and image.max() > 0
+
+
+@needs_openvdb
+def test_vdb_unnamed_fog_grid(tmp_path):
+    """A grid without a name (OpenVDB reads single grids by name only) is
+    read by its place in the file: a fog box of value 0.5 filled by OpenVDB,
+    its voxel size 0.25 the spacing."""
+    path = tmp_path / "fog.vdb"
+    script = ("import pyopenvdb as vdb; g = vdb.FloatGrid(); g.fill((0, 0, 0), (5, 3, 1), 0.5); "
+              "g.transform = vdb.createLinearTransform(voxelSize=0.25); "
+              "vdb.write(%r, grids=[g])" % str(path))
+    subprocess.run([openvdb_python(), "-c", script], check=True)
+    vol = load_volume(scene_from_dict({"volume": {"source": str(path)}}))
+    np.testing.assert_array_equal(vol.scalar, np.full((2, 4, 6), 0.5, np.float32))  # (z, y, x)
+    np.testing.assert_allclose(np.subtract(vol.box_max, vol.box_min), [2.0, 4 / 3, 2 / 3])
