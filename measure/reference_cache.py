@@ -240,11 +240,12 @@ class Progress:
     seconds_left: Optional[float]
 
     def line(self, label: str = "reference") -> str:
-        left = "(estimating)" if self.seconds_left is None else _secs(self.seconds_left)
+        left = "time left: estimating" if self.seconds_left is None else \
+            f"about {_secs(self.seconds_left)} left"
         goal = f"{self.spp_needed} spp" if self.target is None else \
             f"target {self.target:.4f}), about {self.spp_needed} spp needed (at most {self.max_spp}"
         return (f"{label}: {self.spp} spp, noise floor {self.noise:.4f} ({goal}), "
-                f"{_secs(self.seconds)} so far, about {left} left")
+                f"{_secs(self.seconds)} so far, {left}")
 
 
 def _secs(s: float) -> str:
