@@ -442,9 +442,10 @@ def _ref_progress(scene: str, pbar):
         return None
 
     def show(p):
-        left = "?" if p.seconds_left is None else f"{p.seconds_left:.0f} s"
+        left = "time left: estimating" if p.seconds_left is None else \
+            f"about {p.seconds_left:.0f} s left"
         pbar.set_postfix_str(f"{scene} pathtrace reference: {p.spp}/{p.spp_needed} spp, "
-                             f"noise {p.noise:.3g} -> {p.target:.3g}, about {left} left")
+                             f"noise {p.noise:.3g} -> {p.target:.3g}, {left}")
     return show
 
 
