@@ -137,6 +137,13 @@ def test_array_volume_matches_the_same_array_from_a_file(tmp_path):
     np.testing.assert_allclose(mem, disk, rtol=1e-6, atol=1e-7)
 
 
+def test_array_downsample_averages_blocks():
+    a = np.arange(8 * 8 * 8, dtype=np.float32).reshape(8, 8, 8)
+    p = volgi.prepare(a, settings={"volume": {"downsample": 2}})
+    assert p.medium.sigma_t.shape == (4, 4, 4) and p.scene.volume.resolution == (4, 4, 4)
+    np.testing.assert_allclose(p.medium.sigma_t[0, 0, 0], a[:2, :2, :2].mean())
+
+
 def test_array_scene_names_change_with_the_content():
     a = np.zeros((4, 4, 4), np.float32)
     b = a.copy()
@@ -155,6 +162,11 @@ def test_array_scene_names_change_with_the_content():
     (lambda: volgi.prepare("cloud", method="nope"), "method: expected one of"),
     (lambda: volgi.prepare("cloud", settings={"medium": {"albdo": 1}}), "did you mean"),
     (lambda: volgi.prepare("sphere.xyz"), "expected a built-in scene"),
+    (lambda: volgi.prepare(np.zeros((4, 4, 4)), spacing=(1, 2)), "<array>: spacing: expected"),
+    (lambda: volgi.prepare(np.zeros((4, 4, 4)), spacing=-1), "voxel spacing of 3 finite"),
+    (lambda: volgi.prepare(np.zeros((4, 4, 4)), settings={"volume": {"downsample": 0}}),
+     "volume.downsample: expected an integer >= 1"),
+    (lambda: volgi.prepare(np.zeros((4, 4, 4), dtype=object)), "expected real numbers"),
 ])
 def test_errors_are_one_line(call, words):
     with pytest.raises((volgi.SceneError, volgi.MethodError)) as e:

@@ -132,15 +132,21 @@ def _array_scene(scalar, spacing, settings: Mapping, origin: str) -> Prepared:
     if "size" in vol_keys:
         placeholder["size"] = vol_keys["size"]
     scene = scene_from_dict({"name": "array", **settings, "volume": placeholder})
-    scene = replace(scene, volume=VolumeSpec(
-        source=_array_source(scalar), resolution=(nx, ny, nz), size=scene.volume.size,
-        downsample=int(vol_keys.get("downsample", 1))))
-    spacing = (1.0, 1.0, 1.0) if spacing is None else tuple(np.broadcast_to(
-        np.asarray(spacing, dtype=np.float64), (3,)))
+    down = vol_keys.get("downsample", 1)
+    if isinstance(down, bool) or not isinstance(down, (int, np.integer)) or down < 1:
+        raise SceneError(f"<array>: volume.downsample: expected an integer >= 1, got {down!r}")
+    scene = replace(scene, volume=VolumeSpec(source="<array>", resolution=(nx, ny, nz),
+                                             size=scene.volume.size, downsample=int(down)))
+    try:
+        spacing = (1.0, 1.0, 1.0) if spacing is None else tuple(
+            float(c) for c in np.broadcast_to(np.asarray(spacing, dtype=np.float64), (3,)))
+    except (TypeError, ValueError):
+        raise SceneError(f"<array>: spacing: expected one number or 3 numbers (x, y, z) > 0, "
+                         f"got {spacing!r}") from None
     volume = volume_from_array(scalar, spacing, scene, origin)
-    if scene.volume.downsample > 1:      # the medium's voxels, for the memory estimate
-        n = volume.scalar.shape
-        scene = replace(scene, volume=replace(scene.volume, resolution=(n[2], n[1], n[0])))
+    n = volume.scalar.shape              # the medium's voxels (after any downsampling)
+    scene = replace(scene, volume=replace(scene.volume, source=_array_source(volume.scalar),
+                                          resolution=(n[2], n[1], n[0])))
     return Prepared(scene, prepare_medium(scene, volume))
 
 
