@@ -243,3 +243,13 @@ def test_vdb_unnamed_fog_grid(tmp_path):
     vol = load_volume(scene_from_dict({"volume": {"source": str(path)}}))
     np.testing.assert_array_equal(vol.scalar, np.full((2, 4, 6), 0.5, np.float32))  # (z, y, x)
     np.testing.assert_allclose(np.subtract(vol.box_max, vol.box_min), [2.0, 4 / 3, 2 / 3])
+
+
+def test_scene_path_suggests_no_builtin_for_a_volume_file_name():
+    """``volgi bench sphere.vdb`` (the bench resolves scenes by name or .toml)."""
+    from volgi.scenes import scene_path
+    with pytest.raises(SceneError) as e:
+        scene_path("sphere.vdb")
+    assert "did you mean" not in str(e.value)
+    with pytest.raises(SceneError, match="did you mean 'sphere'"):
+        scene_path("sphre")

@@ -36,8 +36,11 @@ def scene_path(name_or_path: str | os.PathLike) -> Path:
     p = Path(name_or_path).expanduser()
     if p.is_file():
         return p
-    close = difflib.get_close_matches(Path(key).stem if key.endswith(".toml") else key,
-                                      list(builtins), n=1, cutoff=0.6)
+    suffix = Path(key).suffix.lower()
+    # a name or a .toml file may be a misspelt built-in; another file name is not
+    # (`sphere.vdb` is no `sphere`)
+    close = [] if suffix not in ("", ".toml") else difflib.get_close_matches(
+        Path(key).stem if suffix == ".toml" else key, list(builtins), n=1, cutoff=0.6)
     hint = f"; did you mean {close[0]!r}?" if close else \
         f"; built-in scenes: {', '.join(builtins)}"
     raise SceneError(f"{key}: not a built-in scene or a scene file{hint}")
