@@ -203,8 +203,8 @@ GROUPS = {
         ],
     ),
     "metrics": (
-        ["tests/test_bench.py", "tests/test_bench_metrics_pace.py", "-k",
-         "Metrics or metrics or noise or floor"],
+        ["tests/test_bench.py", "tests/test_bench_metrics_pace.py", "tests/test_bench_rival.py",
+         "-k", "Metrics or metrics or noise or floor or NoiseFloor"],
         [
             M("rel_l2 squared", "measure/metrics.py",
               "    return float(normalized_root_mse(a, b))\n",

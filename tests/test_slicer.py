@@ -206,16 +206,69 @@ EXTREMES = {
 }
 
 
+#: background of the extremes: not black, so each image carries its transmittance
+EXTREME_BG = (0.1, 0.2, 0.3)
+#: shadow_volume against shadowed on the cases where both sample the blob alike:
+#: measured at most 0.0041 relative L2 (2026-12-24); the degenerate cases (one
+#: slice, the camera inside, opaque at 1e30 where the two sample its edge at
+#: different points) differ by up to 0.29 and are held to the bounds only
+SHADOW_VOLUME_GAP = 0.02
+SHADOW_VOLUME_DEGENERATE = {"one_slice", "camera_inside", "sigma_huge"}
+
+
 @pytest.mark.parametrize("case", sorted(EXTREMES))
-@pytest.mark.parametrize("method", SLICERS)
-def test_extremes_give_finite_images(case, method):
-    """``docs/ALGORITHM.md`` section 7: no NaN or inf reaches an image."""
+def test_extremes_give_bounded_images(case):
+    """``docs/ALGORITHM.md`` section 7 on every slicer: no NaN or inf, and each
+    image where the shading formula of ``cpu_reference/shading.py`` puts it.
+
+    With constant albedo ``w`` and no emission, ``emission_absorption`` shades
+    ``s = w E / (4 pi)``, so its image is ``a (1 - T) + bg T`` with ``a = w E /
+    (4 pi)``: that gives each pixel's transmittance ``T``. Then (closed forms of
+    the compositing sum ``sum T_k alpha_k = 1 - T``, the phase at the pixel's
+    ``mu = dot(w_l, -d)``, :func:`cpu_reference.phase.phase_eval`):
+
+    - ``single`` (every sample sees ``E``) is ``bg T + w E p(mu) (1 - T)``, to 1e-5;
+    - ``shadowed`` lies between ``bg T`` (no light arrives) and ``single``;
+    - ``multiple`` at least ``shadowed`` and at most ``bg T + w E (p + 1/(4 pi))
+      (1 - T)`` (light and indirect buffers in [0, 1]);
+    - ``shadow_volume`` in ``[0, bg + w E p]`` and within :data:`SHADOW_VOLUME_GAP`
+      of ``shadowed`` where the two sample alike.
+    A black, NaN or constant image fails these wherever the medium is seen.
+    """
+    from dataclasses import replace
+
+    from cpu_reference.phase import phase_eval
+    from volgi.camera import camera_rays
     scene, med = _small_scene(**EXTREMES[case])
-    img = render(scene, method, medium=med).image
-    assert img.dtype == np.float32 and img.shape == (scene.camera.height, scene.camera.width, 3)
-    assert np.all(np.isfinite(img)) and np.all(img >= 0)
+    scene = replace(scene, render=replace(scene.render, background=EXTREME_BG))
+    imgs = {}
+    for m in SLICERS:
+        img = render(scene, m, medium=med).image
+        assert img.dtype == np.float32 and img.shape == (scene.camera.height, scene.camera.width, 3)
+        assert np.all(np.isfinite(img)) and np.all(img >= 0), m
+        imgs[m] = img.astype(np.float64)
+    bg, w = np.asarray(EXTREME_BG), np.asarray(med.albedo_const)
+    E = np.asarray(scene.light.irradiance)
+    a = w * E / (4 * np.pi)
+    T = (a - imgs["emission_absorption"]) / (a - bg)                   # (H, W, 3)
+    assert np.all(T >= -1e-5) and np.all(T <= 1 + 1e-5)
+    _o, d = camera_rays(scene.camera)
+    w_l = np.asarray(scene.light.direction, float)
+    p = phase_eval(scene.medium.phase, -(d @ (w_l / np.linalg.norm(w_l))))[..., None]
+    single = bg * T + w * E * p * (1 - T)
+    tol = 1e-5 * max(float(single.max()), 1e-30) + 1e-7
+    np.testing.assert_allclose(imgs["single"], single, rtol=0, atol=tol)
+    assert np.all(imgs["shadowed"] >= bg * T - tol) and np.all(imgs["shadowed"] <= single + tol)
+    assert np.all(imgs["multiple"] >= imgs["shadowed"] - tol)
+    assert np.all(imgs["multiple"] <= bg * T + w * E * (p + 1 / (4 * np.pi)) * (1 - T) + tol)
+    assert np.all(imgs["shadow_volume"] <= np.maximum(bg, w * E * p) + tol)
+    if case not in SHADOW_VOLUME_DEGENERATE:
+        assert normalized_root_mse(imgs["shadowed"], imgs["shadow_volume"]) <= SHADOW_VOLUME_GAP
     if case == "sigma_zero":
-        assert img.max() == 0.0
+        for m, img in imgs.items():
+            np.testing.assert_allclose(img, np.broadcast_to(bg, img.shape), rtol=1e-6, err_msg=m)
+    if case in ("sigma_huge", "one_slice"):          # opaque: the blob hides the background
+        assert T.min() < 1e-5
 
 
 def test_empty_and_one_voxel_volumes():
