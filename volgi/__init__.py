@@ -8,8 +8,9 @@
 
 The one-call API is :mod:`volgi.api` (:func:`~volgi.api.render`,
 :func:`~volgi.api.render_result`, :func:`~volgi.api.prepare`). Importing
-``volgi`` loads NumPy and the core, never a backend: Warp or Torch load with
-the first render that needs them.
+``volgi`` loads NumPy and the core's rendering layer, never a backend: Warp or
+Torch load with the first render that needs them. The other names below load
+on first use (so ``python -m volgi.scene_schema`` finds its module unloaded).
 
 ``volgi.render`` is both that function and the module :mod:`volgi.render`
 (the layer the bench and the backends work with: ``volgi.render.render(scene,
@@ -18,17 +19,11 @@ calls :func:`volgi.api.render`.
 """
 from __future__ import annotations
 
+import importlib as _importlib
 import types as _types
 
 from . import render as _render_module
-from .api import Prepared, prepare, render_result, scene_of
-from .errors import MethodError, SceneError
-from .imageio import save_npy, save_png
-from .registry import BACKENDS, METHODS, default_backend
-from .results import RenderResult
-from .scene import Scene
-from .scene_io import load_scene, scene_from_dict
-from .scenes import builtin_scenes
+
 
 class _CallableModule(_types.ModuleType):
     """The module :mod:`volgi.render`, callable as :func:`volgi.api.render`."""
@@ -41,10 +36,24 @@ class _CallableModule(_types.ModuleType):
 _render_module.__class__ = _CallableModule
 render = _render_module   # noqa: F811  (the submodule's attribute, kept: now callable)
 
+#: public name -> the core module it lives in (imported on first use)
+_LAZY = {
+    "render_result": "api", "prepare": "api", "Prepared": "api", "scene_of": "api",
+    "scene_for": "api", "load_scene": "scene_io", "scene_from_dict": "scene_io",
+    "save_png": "imageio", "save_npy": "imageio", "Scene": "scene",
+    "RenderResult": "results", "METHODS": "registry", "BACKENDS": "registry",
+    "default_backend": "registry", "SceneError": "errors", "MethodError": "errors",
+    "builtin_scenes": "scenes",
+}
+
 
 def __getattr__(name: str):
-    """``volgi.__version__``, read from the installed metadata when asked for
-    (importlib.metadata is not loaded by ``import volgi``)."""
+    """The names of :data:`_LAZY`, and ``__version__`` (read from the installed
+    metadata when asked for)."""
+    if name in _LAZY:
+        value = getattr(_importlib.import_module(f"{__package__}.{_LAZY[name]}"), name)
+        globals()[name] = value
+        return value
     if name == "__version__":
         from importlib.metadata import PackageNotFoundError, version
         try:
@@ -54,12 +63,14 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'volgi' has no attribute {name!r}")
 
 
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY) | {"__version__"})
+
+
 def scene_names() -> tuple[str, ...]:
     """The built-in scenes' names (``volgi scenes``)."""
+    from .scenes import builtin_scenes
     return tuple(builtin_scenes())
 
 
-__all__ = ["render", "render_result", "prepare", "Prepared", "scene_of", "scene_names",
-           "load_scene", "scene_from_dict", "save_png", "save_npy", "Scene", "RenderResult",
-           "METHODS", "BACKENDS", "default_backend", "SceneError", "MethodError",
-           "__version__"]
+__all__ = ["render", "scene_names", *_LAZY, "__version__"]
