@@ -193,18 +193,45 @@ EXTREMES = {
 
 @pytest.mark.parametrize("device", DEVICES)
 @pytest.mark.parametrize("case", list(EXTREMES))
-def test_extremes_are_finite(device, case):
+def test_extremes_are_finite_and_agree(device, case):
+    """Every extreme: finite, non-negative, and at most what one scattering can
+    send, ``max(bg, w E p(mu))`` per pixel (``mu = dot(w_l, -d)``,
+    :func:`cpu_reference.phase.phase_eval`) for ``raymarch_single`` and
+    ``pathtrace`` at depth 1 (within 4.5 of its standard errors). Where
+    ``raymarch_single`` converges (all but density 1e5, whose surface its steps
+    cannot resolve), ``pathtrace`` at depth 1 equals it within 4 standard errors
+    of the image mean. The full-depth path tracer stays finite."""
+    from cpu_reference.phase import phase_eval
+    from volgi.camera import camera_rays
     scene, medium = blob_case(size_px=8, **EXTREMES[case])
     feats = plan_features(scene, "pathtrace", medium)
-    rm = render_raymarch_single(scene, medium, device, feats, max_level=2)
-    pt = render_pathtrace(scene, medium, device, feats, spp=8, seed=1, max_depth=16)
-    for img in (rm.image, pt.image, pt.std_error):
+    converges = case != "sigma_t_huge"
+    rm = render_raymarch_single(scene, medium, device, feats, tol=1e-3,
+                                max_level=8 if converges else 2)
+    pt = render_pathtrace(scene, medium, device, feats, spp=256, seed=1, max_depth=1)
+    full = render_pathtrace(scene, medium, device, feats, spp=8, seed=1, max_depth=16)
+    for img in (rm.image, pt.image, pt.std_error, full.image, full.std_error):
         assert img.shape == (8, 8, 3) and img.dtype == np.float32
         assert np.all(np.isfinite(img)) and np.all(img >= 0)
+    _o, d = camera_rays(scene.camera)
+    w_l = np.asarray(scene.light.direction, np.float64)
+    p = phase_eval(scene.medium.phase, -(d @ (w_l / np.linalg.norm(w_l))))[..., None]
+    ceiling = np.maximum(np.asarray(scene.render.background),
+                         np.asarray(medium.albedo_const) * np.asarray(scene.light.irradiance) * p)
+    assert np.all(rm.image <= ceiling * (1 + 1e-4))
+    assert np.all(pt.image <= ceiling + 4.5 * pt.std_error + 1e-6)
     if case in ("sigma_t_zero", "empty_volume"):     # nothing but the background
         np.testing.assert_allclose(rm.image, np.broadcast_to((0.05, 0.05, 0.1), (8, 8, 3)),
                                    rtol=1e-6)
         np.testing.assert_allclose(pt.image, rm.image, rtol=1e-6)
+        np.testing.assert_allclose(full.image, rm.image, rtol=1e-6)
+        return
+    assert rm.image.max() > 0.01 and pt.image.max() > 0.01       # something is lit
+    if converges:
+        assert rm.info["converged"]
+        se = float(np.sqrt(np.sum(pt.std_error.astype(np.float64) ** 2))) / pt.image.size
+        assert abs(float(pt.image.mean()) - float(rm.image.mean())) <= 4 * se + 1e-3 * float(
+            rm.image.mean()), (pt.image.mean(), rm.image.mean(), se)
 
 
 def test_reference_cache_roundtrip(tmp_path):
