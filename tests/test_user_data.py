@@ -253,3 +253,18 @@ def test_scene_path_suggests_no_builtin_for_a_volume_file_name():
     assert "did you mean" not in str(e.value)
     with pytest.raises(SceneError, match="did you mean 'sphere'"):
         scene_path("sphre")
+
+
+def test_vdb_without_openvdb_says_what_to_install(tmp_path, monkeypatch):
+    """A Python without the bindings (this venv's) is passed over; with none
+    left the error names the Debian package and the variable."""
+    import sys
+    from volgi import vdb
+    monkeypatch.setattr(vdb, "OPENVDB_PYTHONS", ())
+    monkeypatch.setenv(vdb.OPENVDB_ENV, sys.executable)
+    (tmp_path / "a.vdb").write_bytes(b"not read")
+    with pytest.raises(SceneError) as e:
+        load_volume(scene_from_dict({"volume": {"source": str(tmp_path / "a.vdb")}}))
+    msg = str(e.value)
+    assert "apt-get install python3-openvdb" in msg and vdb.OPENVDB_ENV in msg
+    assert "\n" not in msg and "volume.source" in msg
