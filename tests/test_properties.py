@@ -69,12 +69,13 @@ WARP_SLICERS = tuple(n for n, m in METHODS.items()
                      if m.is_slicer and not m.stochastic and "warp" in m.entry)
 
 
-DENOISER_NOT_CONSTANT = ("OIDN's RT filter does not keep a constant image: 1.0 everywhere comes "
-                         "back in [0.81, 1.13] at 8x8 (gpu_warp/denoise.py; pinned by "
-                         "test_denoiser_keeps_a_constant_image, strict)")
-#: (method, backend) -> why its furnace is known to fail; run=False: the
-#: strict regression test named in the reason fails first when it is fixed
-FURNACE_KNOWN = {("pathtrace_oidn", "warp-cpu"): DENOISER_NOT_CONSTANT}
+#: (method, backend) left out of the furnace property, and why. OIDN's RT filter
+#: does not keep a constant image (1.0 everywhere comes back in [0.81, 1.13] at
+#: 8x8): its measured range is asserted by
+#: tests/test_property_regressions.py::test_denoiser_keeps_a_constant_image,
+#: which fails when the denoiser changes either way; a never-run xfail here
+#: would only hide the case from the count
+FURNACE_LEFT_OUT = {("pathtrace_oidn", "warp-cpu")}
 #: method -> why a property is known to fail for it, per property (the mean
 #: cosine of peaked lobes, octaves with the sun off on Warp and the albedo map of
 #: emission_absorption were, and are fixed: tests/test_property_regressions.py)
@@ -409,9 +410,10 @@ def test_slicers_converge_to_raymarch_single_first_order(seed, scale, light, eye
 
 # --- 8: the white furnace --------------------------------------------------------
 
-FURNACE_CASES = [_case(m, b, known=FURNACE_KNOWN) for m, info in METHODS.items()
+FURNACE_CASES = [_case(m, b) for m, info in METHODS.items()
                  for b in (("numpy",) if "cpu" in info.entry else ())
-                 + (("warp-cpu",) if "warp" in info.entry else ())]
+                 + (("warp-cpu",) if "warp" in info.entry else ())
+                 if (m, b) not in FURNACE_LEFT_OUT]
 
 
 def _furnace(d: dict, method: str) -> dict:

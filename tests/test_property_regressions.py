@@ -3,11 +3,10 @@ each as a fixed, minimal regression test with its physical expectation.
 
 Fixed at the root: the surface-shading gradient overflowing float32,
 ray_box dividing by a denormal direction component, and an all-zero emission
-map letting [medium] emission through. Marked
-``xfail(strict=True)`` where the root is in ``cpu_reference/`` or
-``gpu_warp/`` (being restructured): each fails today as stated, and fails
-loudly (XPASS) once fixed, so the mark and the matching ``run=False`` mark in
-:mod:`tests.test_properties` are removed together.
+map letting [medium] emission through. A known limitation that stays (the
+denoiser does not keep a constant image) is pinned as measured, so the test
+fails when it changes either way; :mod:`tests.test_properties` leaves that
+case out of its furnace property and names this test.
 """
 from __future__ import annotations
 
@@ -122,7 +121,9 @@ def test_mean_cosine_of_a_peaked_lobe(spec):
 def test_multiple_ec_with_a_peaked_cornette_shanks_lobe():
     """Found by the linearity property: multiple_ec on numpy, density 1000,
     albedo 1, Cornette-Shanks g = 0.9999, light along +z, 2 slices: expected
-    finite pixels (warp-cpu gives them: max 0.0395); got FloatingPointError."""
+    finite pixels (warp-cpu gave them: max 0.0395 then); got FloatingPointError.
+    Expected now: the Warp twin's image (agreement with the other backend, to
+    float32 rounding; both max 0.0192, 2026-12-24), and not dark."""
     sc = _scene(medium={"density_scale": 1000.0,
                         "phase": {"type": "cornette_shanks", "g": 0.9999}},
                 light={"direction": [0.0, 0.0, 1.0]},
@@ -130,6 +131,9 @@ def test_multiple_ec_with_a_peaked_cornette_shanks_lobe():
                 render={"slices": 2})
     img = render(sc, "multiple_ec", "numpy").image
     assert np.all(np.isfinite(img))
+    np.testing.assert_allclose(img, render(sc, "multiple_ec", "warp-cpu").image, rtol=1e-5,
+                               atol=1e-7)
+    assert img.max() > 0.01
 
 
 @pytest.mark.parametrize("ambient", [0.0, 1.0])
@@ -147,23 +151,34 @@ def test_octaves_on_warp_with_the_sun_off(ambient):
     np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-7)
 
 
-@pytest.mark.xfail(strict=True, reason="OIDN's RT filter (gpu_warp/denoise.py) is a CNN "
-                   "that does not map a constant image to itself")
+#: OIDN's RT filter on a constant image of 1 (the furnace at 2 spp), measured
+#: 2026-12-24 on this CPU: side -> (min, max, mean); deterministic run to run
+DENOISER_CONSTANT_MEASURED = {8: (0.8100, 1.1317, 0.9969), 32: (0.9476, 1.0549, 1.0004)}
+#: OIDN picks its CPU kernels by ISA: another machine may round differently
+DENOISER_BAND = 0.01
+
+
 @pytest.mark.parametrize("n", [8, 32])
 def test_denoiser_keeps_a_constant_image(n):
     """Found by the furnace property: pathtrace_oidn in the white furnace.
     The path tracer returns exactly 1 per pixel there (no noise to remove),
-    and a denoiser given a noise-free constant image should return it;
-    got [0.81, 1.13] at 8x8 and up to 5.5 % off at 32x32 (in the furnace, as
-    from oidn_denoise on np.ones directly)."""
+    and a denoiser given a noise-free constant image should return it; OIDN's
+    RT filter (gpu_warp/denoise.py) is a CNN that does not: its range is pinned
+    here as measured (:data:`DENOISER_CONSTANT_MEASURED`), so the test fails when
+    the denoiser changes, for better (a constant kept) or worse, and on NaN.
+    The path tracer's own furnace is exact (checked first)."""
     sc = _scene(light={"irradiance": 0.0, "ambient": 1.0},
                 render={"background": 1.0, "max_depth": 2 ** 31 - 1},
                 camera={"width": n, "height": n})
+    raw = render(sc, "pathtrace", "warp-cpu", spp=2).image
+    np.testing.assert_allclose(raw, 1.0, rtol=1e-6)
     try:
-        img = render(sc, "pathtrace_oidn", "warp-cpu", spp=2).image
+        img = render(sc, "pathtrace_oidn", "warp-cpu", spp=2).image.astype(np.float64)
     except ImportError:  # pragma: no cover - pyoidn is in the dev extra
         pytest.skip("needs pyoidn")
-    assert np.abs(img - 1.0).max() <= 1e-3
+    lo, hi, mean = DENOISER_CONSTANT_MEASURED[n]
+    got = (img.min(), img.max(), img.mean())
+    assert np.allclose(got, (lo, hi, mean), rtol=0, atol=DENOISER_BAND), got
 
 
 @pytest.mark.parametrize("backend", ["numpy", "warp-cpu"])
