@@ -22,6 +22,7 @@ the grid called ``density`` is read, else the file's only scalar grid.
 """
 from __future__ import annotations
 
+import functools
 import json
 import os
 import shutil
@@ -136,9 +137,13 @@ print(json.dumps({"voxel_size": list(g.transform.voxelSize()), "lo": list(lo),
 
 def openvdb_python() -> Optional[str]:
     """The first interpreter of :data:`OPENVDB_ENV` and :data:`OPENVDB_PYTHONS`
-    that imports OpenVDB's bindings, or None."""
-    for cand in ([os.environ[OPENVDB_ENV]] if os.environ.get(OPENVDB_ENV) else []) + \
-            list(OPENVDB_PYTHONS):
+    that imports OpenVDB's bindings, or None (looked up once per setting)."""
+    return _find_openvdb_python(os.environ.get(OPENVDB_ENV) or None, tuple(OPENVDB_PYTHONS))
+
+
+@functools.lru_cache(maxsize=8)
+def _find_openvdb_python(env: Optional[str], candidates: tuple) -> Optional[str]:
+    for cand in ([env] if env else []) + list(candidates):
         exe = shutil.which(cand)
         if exe is None:
             continue
