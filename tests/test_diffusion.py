@@ -215,6 +215,11 @@ TWIN_TOLERANCE = {
     # different iterates of the same bounded cycle
     "g 0.999": 0.5,
 }
+#: where the twins agree in size only, how far their image totals may differ
+#: (relative): measured 0.21 (density 1e6) and 0.044 (g 0.999), 2026-12-24;
+#: elsewhere the pixel tolerance above holds and 1e-3 here with it. So a twin
+#: that adds nothing (an all-zero image) fails every case.
+TWIN_TOTAL = {"density 1e6": 0.4, "g 0.999": 0.15}
 
 
 @pytest.mark.parametrize("case", EXTREMES)
@@ -224,7 +229,8 @@ def test_extremes_are_finite_and_bounded(case):
     at most quadruples the isotropic share where |E| <= phi (the limiter's
     bound; the source's first moment may exceed it, so the bound is checked
     here, not implied); CPU and Warp agree (:data:`TWIN_TOLERANCE` says where
-    less and why)."""
+    less and why), and where they agree in size only their totals agree
+    (:data:`TWIN_TOTAL`)."""
     sc = _scene(**EXTREMES[case])
     medium = prepare_medium(sc)
     ms_cpu, _ = cd.multiple_scattering(sc, medium)
@@ -234,6 +240,10 @@ def test_extremes_are_finite_and_bounded(case):
         assert ms.max() <= 4.0 / math.pi, ms.max()
     scale = max(float(np.abs(ms_cpu).max()), 1e-12)
     assert np.abs(ms_cpu - ms_warp).max() <= TWIN_TOLERANCE.get(case, 1e-3) * scale + 1e-7
+    total_cpu = float(np.sum(ms_cpu, dtype=np.float64))
+    total_warp = float(np.sum(ms_warp, dtype=np.float64))
+    assert total_cpu > 0.0 and abs(total_warp / total_cpu - 1.0) <= TWIN_TOTAL.get(case, 1e-3), \
+        (total_cpu, total_warp)
 
 
 # --- CPU reference against the Warp twin, stage by stage --------------------------
