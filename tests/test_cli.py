@@ -96,12 +96,15 @@ def test_console_script_help_and_no_traceback(tmp_path):
 
 def test_reference_command_caches_a_ground_truth(scene_file, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("VOLGI_CACHE", str(tmp_path / "cache"))   # the user cache (issue 28)
     args = ["reference", str(scene_file), "--spp", "4", "--width", "8", "--height", "8"]
     assert main(args) == 0
     first = capsys.readouterr().out
     assert "cache miss" in first and ".npz" in first
     assert main(args) == 0
     assert "cache hit" in capsys.readouterr().out
+    assert list((tmp_path / "cache" / "reference").glob("*.npz"))
+    assert not (tmp_path / ".cache").exists()   # never in the directory one stands in
 
 
 @pytest.mark.parametrize("flags, name", [
