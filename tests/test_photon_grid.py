@@ -191,7 +191,8 @@ def test_extremes_finite_and_bounded_by_the_path_tracer(case):
     At density x1e6 the grid's share is far *below* the path tracer's: the
     light that scatters twice stays in a skin ~1e-6 thick, and a cell's
     sigma-weighted fluence averages it over the cell's whole mass (grid
-    resolution, not noise), so only the upper bound is asserted there. The
+    resolution, not noise), so the upper bound and a share above zero are
+    asserted there (measured 1.5e-7 against 7e-4 +- 8e-4). The
     slicer's own single scattering is what overshoots at that density
     (0.0076 against the path tracer's 0.0003 here), which this test leaves out.
 
@@ -199,7 +200,9 @@ def test_extremes_finite_and_bounded_by_the_path_tracer(case):
     radiance (a needle along the light for g -> 1, light going back and forth
     along it for g -> -1, whose mean direction is near zero, so the lobe turns
     isotropic): there the bound is what the grid would see of an isotropic
-    medium, 2x the path tracer's share with the isotropic phase."""
+    medium, 2x the path tracer's share with the isotropic phase; from below,
+    half that isotropic share for g -> -1 (the lobe has turned isotropic) and
+    half the true phase's share for g -> 1."""
     sc = sphere(size=8, **EXTREMES[case])
     img = render(sc, "photon_grid", "warp-cpu", photons=8000, grid=8).image
     assert np.all(np.isfinite(img)) and img.min() >= 0.0
@@ -208,10 +211,15 @@ def test_extremes_finite_and_bounded_by_the_path_tracer(case):
     pt_ms, err = _pathtrace_ms(dataclasses.replace(
         sc, medium=dataclasses.replace(sc.medium, phase=PhaseSpec("isotropic"))) if peaked else sc)
     assert ms <= 2.0 * pt_ms + err, (ms, pt_ms, err)
-    if case != "density_x1e6" and not peaked:
+    if case != "density_x1e6" and case != "g_plus":
         assert ms >= 0.5 * pt_ms - err, (ms, pt_ms, err)
+    if case == "g_plus":          # the needle: at least half the true phase's share
+        pt_true, err_true = _pathtrace_ms(sc)
+        assert ms >= 0.5 * pt_true - err_true, (ms, pt_true, err_true)
     if case == "albedo_0":
         assert ms == 0.0
+    else:                         # photons reach the grid: it adds light (1.5e-7 at x1e6)
+        assert ms > 0.0, ms
 
 
 def test_cpu_reference_and_warp_agree_in_distribution():
