@@ -8,32 +8,36 @@ itself, on media built to break it:
 
 - ``majorant_grid``, both twins (the NumPy reduction in
   :mod:`cpu_reference.majorant`, Warp's ``majorant_grid_kernel`` on every
-  device), is at least the trilinearly
-  interpolated extinction at every point of its block, closed blocks, boundary
-  points in both. Expected values: the interpolation of an independent library
+  device), is at least the trilinearly interpolated extinction at every point
+  of its block (closed blocks: boundary points count in both). Expected
+  values: the interpolation of an independent library
   (``scipy.ndimage.map_coordinates``, ``order=1``, ``mode="nearest"``: the
   spec's cell-centred, border-clamped trilinear, ``docs/ALGORITHM.md``
   section 2) on a lattice a quarter voxel apart. Trilinear extinction is
   multilinear inside each cell of the centre lattice, so its supremum over a
   block is reached at a corner of a cell clipped to the block: points on
   half-voxel planes or block faces, all of them on the lattice, so the check
-  is exact, not statistical. It also equals the docstring's definition, the
-  maximum over the block dilated by one voxel, computed here by loops.
+  is exact, not statistical. The grid also equals the docstring's definition,
+  the maximum over the block dilated by one voxel, computed here by loops.
 - Regular tracking's per-cell reads (:func:`gpu_warp.regular_tracking.segment_samples`)
   are the trilinear extinction at the segment's points and inside the bound
   of the one cell's eight corners; the regular walk's optical depth equals a
-  converged quadrature (scipy trilinear, 4,000-point Simpson per ray).
-- :func:`gpu_warp.majorant.track`, in every majorant mode, gives ratio- and
-  delta-tracking transmittances whose means agree with ``exp(-tau)`` of that
-  quadrature within 4 binomial / sample standard errors.
-- ``pathtrace`` at ``max_depth=1`` matches ``raymarch_single`` (exact single
-  scattering) and the closed-form transmittance on a density step across a
-  block boundary, a one-voxel wall and a checkerboard of dense and empty
-  blocks.
+  converged quadrature (scipy's trilinear, the trapezoid rule on 8,001 points
+  a chord).
+- :func:`gpu_warp.majorant.track`, in every majorant mode: the mean ratio-
+  tracking transmittance is ``exp(-tau)`` of that quadrature within 5 standard
+  errors, and delta tracking's collision distances follow ``1 - exp(-tau(t))``
+  within the DKW band.
+- ``pathtrace`` matches the closed-form transmittance (albedo 0) and, at
+  ``max_depth=1``, ``raymarch_single`` (exact single scattering) on a density
+  step across a block boundary, a one-voxel wall and a checkerboard of dense
+  and empty blocks.
 
-Each was checked against the planted bug of issue 27 (the one-voxel dilation
-dropped from ``majorant_grid``): every test below that reads the majorant fails
-with it (``python -m tests.mutate majorant``).
+Checked against planted bugs, the one of issue 27 first (the one-voxel dilation
+dropped): ``python -m tests.mutate majorant tracking`` plants them one at a
+time and lists any these tests let through (none, 2026-12-24). With the NumPy
+twin's dilation dropped its invariant tests fail; with the device twin's, the
+invariant, tracker and path-tracer tests all fail.
 """
 from __future__ import annotations
 
@@ -331,8 +335,10 @@ TRACK_CASES = {
                     ((0.0, 7.6, 8.2), (16.0, 8.1, 7.7))]),
     # 20 x 12 x 6 voxels on the cube: partial blocks, unequal voxel sides
     "step_anisotropic": (_step((6, 12, 20), 2, BLOCK, value=1.5),
-                         [((7.8, 2.0, 0.0), (7.8, 10.0, 6.0)), ((0.0, 3.0, 1.0), (20.0, 9.0, 5.0)),
-                          ((7.9, 0.0, 3.3), (7.9, 12.0, 3.3)), ((16.5, 11.0, 0.0), (16.5, 1.0, 6.0))]),
+                         [((7.8, 2.0, 0.0), (7.8, 10.0, 6.0)),
+                          ((0.0, 3.0, 1.0), (20.0, 9.0, 5.0)),
+                          ((7.9, 0.0, 3.3), (7.9, 12.0, 3.3)),
+                          ((16.5, 11.0, 0.0), (16.5, 1.0, 6.0))]),
     # four blocks along x, 0.1 except voxels 18..23 at 2.0 (inside the third
     # block, beyond the second's dilation): a walk that keeps a block's
     # majorant past its far face tracks that slab with 0.1
@@ -342,7 +348,8 @@ TRACK_CASES = {
                            ((0.0, 0.5, 7.5), (32.0, 7.0, 0.5))]),
     "dense_third_block_z": (np.where((np.arange(32) >= 18) & (np.arange(32) < 24), 2.0, 0.1)
                             .astype(np.float32)[:, None, None].repeat(8, 1).repeat(8, 2),
-                            [((4.1, 3.9, 0.0), (4.1, 3.9, 32.0)), ((0.5, 7.5, 0.0), (7.0, 0.5, 32.0))]),
+                            [((4.1, 3.9, 0.0), (4.1, 3.9, 32.0)),
+                             ((0.5, 7.5, 0.0), (7.0, 0.5, 32.0))]),
     "checkerboard": (_checker((16, 16, 16), BLOCK, dense=1.2),
                      [((7.7, 0.0, 3.0), (7.7, 16.0, 3.0)), ((0.0, 7.8, 7.8), (16.0, 7.8, 7.8)),
                       ((0.0, 1.0, 2.0), (16.0, 15.0, 13.0))]),
