@@ -192,3 +192,17 @@ def load_scenes(cfg: BenchConfig) -> list[SceneCase]:
     if len(set(names)) != len(names):
         raise ValueError(f"scene: names must be unique, got {names}")
     return cases
+
+
+def reference_progress(scene: str, pbar):
+    """A converging reference's progress (:class:`measure.reference_cache.Progress`)
+    on the bench's bar, with the time left (None without a bar)."""
+    if pbar is None or getattr(pbar, "disable", False):
+        return None
+
+    def show(p):
+        left = "time left: estimating" if p.seconds_left is None else \
+            f"about {p.seconds_left:.0f} s left"
+        pbar.set_postfix_str(f"{scene} pathtrace reference: {p.spp}/{p.spp_needed} spp, "
+                             f"noise {p.noise:.3g} -> {p.target:.3g}, {left}")
+    return show

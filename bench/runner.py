@@ -44,7 +44,8 @@ from volgi.features import full_features
 from volgi.registry import BACKENDS, forget_light_state
 
 from . import contact, plots
-from .cases import downsample_medium, load_scenes, prepare_medium, reference_render
+from .cases import (downsample_medium, load_scenes, prepare_medium, reference_progress,
+                    reference_render)
 from .config import BenchConfig, Run, SceneCase
 from measure.environment import backend_unavailable, cpu_name, cuda_present, run_record
 from .matrix import build_runs, reference_methods
@@ -129,7 +130,7 @@ class Bench:
             self.rec.add(row)
             return
         # pathtrace converged to the stated floor (cfg.ref_error), its progress on the bar
-        kw = dict(ref_error=self.cfg.ref_error, progress=_ref_progress(case.name, pbar)) \
+        kw = dict(ref_error=self.cfg.ref_error, progress=reference_progress(case.name, pbar)) \
             if method == "pathtrace" and self.cfg.ref_error else {}
         try:
             with self.clock.measure("render"):
@@ -174,9 +175,9 @@ class Bench:
                    spp=int(info.get("spp", spp)) if method == "pathtrace" else None,
                    device=self.rec.readable_device(info.get("device"), row["device"]))
         if method == "pathtrace" and info.get("time_per_spp"):   # a converged reference
-            per = float(info["time_per_spp"])
-            row.update(time_per_spp=per, time_median=per * row["spp"], time_min=per * row["spp"],
-                       time_max=per * row["spp"], target_noise=info.get("target_noise"))
+            per, n = float(info["time_per_spp"]), row["spp"]
+            row.update(time_per_spp=per, time_median=per * n, time_min=per * n, time_max=per * n,
+                       target_noise=info.get("target_noise"))
         elif method == "pathtrace" and not cached:
             self._time_per_spp(case, row)
         if cached and old and old.get("time_median"):
@@ -434,19 +435,6 @@ class Bench:
             self._pool.shutdown()
         self.fill_missing_scores()
         return self.finish(cases)
-
-
-def _ref_progress(scene: str, pbar):
-    """A converging reference's progress on the bar (None without one)."""
-    if pbar is None or getattr(pbar, "disable", False):
-        return None
-
-    def show(p):
-        left = "time left: estimating" if p.seconds_left is None else \
-            f"about {p.seconds_left:.0f} s left"
-        pbar.set_postfix_str(f"{scene} pathtrace reference: {p.spp}/{p.spp_needed} spp, "
-                             f"noise {p.noise:.3g} -> {p.target:.3g}, {left}")
-    return show
 
 
 def _checked(image, scene, run: Run) -> np.ndarray:
