@@ -213,6 +213,9 @@ def run(args) -> int:
     counts = {s: sum(r.get("status") == s for r in rows) for s in ("ok", "skipped", "failed")}
     print(f"bench: {counts['ok']} ok, {counts['skipped']} skipped, {counts['failed']} failed "
           f"-> {cfg.out / 'report.md'}")
+    from .recommend import by_scene, recommend, sentence
+    for scene, picks in by_scene(recommend(rows)).items():   # the report's first section
+        print(f"bench: {scene}: " + sentence(picks).replace("**", ""))
     b = summary["buckets"]
     print(f"bench: wall {summary['total_s']:.1f} s, rendering {summary['render_s']:.1f} s, "
           f"bench overhead {summary['overhead_s']:.2f} s ({summary['overhead_pct']:.1f} %: "

@@ -143,27 +143,30 @@ def test_converged_reference_reaches_its_floor_with_progress(monkeypatch, tmp_pa
 
 
 # --- a real tiny default run ---------------------------------------------------------
-def test_a_tiny_default_run_answers(tmp_path, monkeypatch):
+def test_a_tiny_default_run_answers(tmp_path, monkeypatch, capsys):
+    """``volgi bench`` through its CLI on a 12x12 slab: the reference converges to
+    its floor, the rival records its spp, no peer runs, the report opens with the
+    recommendation and the command prints it."""
     pytest.importorskip("pyoidn")
-    from bench import presets
-    from bench.config import BenchConfig
-    from bench.runner import Bench
+    from bench import cli
 
     monkeypatch.setenv("VOLGI_CACHE", str(tmp_path / "cache"))
-    cfg = BenchConfig.from_preset(
-        presets.DEFAULT, tmp_path / "out", scenes=[_tiny_scene()],
-        methods=("shadowed", "pathtrace_oidn"), backends=("warp-cpu",),
-        sweep={"slices": (8, 16), "spp": (1, 4)}, repeat=1, ref_error=0.1, ref_spp=2048,
-        ref_max_depth=4, progress=False)
-    Bench(cfg).run()
-    rows = json.loads((tmp_path / "out" / "results.json").read_text())["rows"]
+    out = tmp_path / "out"
+    assert cli.main(["bench", "slab", "--size", "12x12", "--volume-res", "8",
+                     "--methods", "shadowed", "pathtrace_oidn", "--backends", "warp-cpu",
+                     "--sweep", "slices=8,16", "spp=1,4", "--repeat", "1", "--ref-error", "0.1",
+                     "--spp", "2048", "--max-depth", "4", "--no-progress", "--no-features-check",
+                     "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "bench: slab: For a budget of 1 % / 5 % / 10 % / 20 %" in printed
+    rows = json.loads((out / "results.json").read_text())["rows"]
     pt = next(r for r in rows if r["method"] == "pathtrace" and r["role"] == "reference")
     assert pt["noise_rel_l2"] <= 0.1 and pt["spp"] > 16 and pt["time_per_spp"] > 0
     assert pt["settings"] == {"max_spp": 2048, "target_noise": 0.1, "max_depth": 4}
     rivals = [r for r in rows if r["role"] == "rival"]
     assert rivals and all(r["spp"] == r["settings"]["spp"] for r in rivals)
     assert not [r for r in rows if r["role"] == "peer"]
-    report = (tmp_path / "out" / "report.md").read_text()
+    report = (out / "report.md").read_text()
     first = [line for line in report.splitlines() if line.startswith("## ")][0]
     assert first == "## Which method for a budget"
     assert "For a budget of 1 % / 5 % / 10 % / 20 %" in report
