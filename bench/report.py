@@ -236,13 +236,16 @@ def _runs_table(srows: list[dict]) -> str:
                     key=_run_order):
         body.append([r["method"], r["backend"], _settings(r),
                      f"{_t(r.get('time_median'))} [{_t(r.get('time_min'))}, {_t(r.get('time_max'))}]"
-                     + (f" (reuse {_t(r['time_reuse'])})" if r.get("time_reuse") else ""),
+                     + (f" (reuse {_t(r['time_reuse'])})" if r.get("time_reuse") else "")
+                     + (f"; build {_t(r['time_build'])}" if r.get("time_build") is not None
+                        else ""),
                      _t(r.get("compile_s")), _err(r),
                      _f(r.get("pt_rmse")), _f(r.get("pt_psnr"), ".1f"), _f(r.get("pt_ssim"), ".3f"),
                      f"{_f(r.get('pt_de_mean'), '.2f')} / {_f(r.get('pt_de_p95'), '.2f')}",
                      _f(r.get("pt_noise_rel_l2"), ".2g"), _f(r.get("pt_rel_l2_debiased")),
                      single_error(r), _f(r.get("stability_rel_l2"))])
-    return _table(["method", "backend", "settings", "time median [min, max]", "first call",
+    return _table(["method", "backend", "settings", "time median [min, max] (reuse; build)",
+                   "first call",
                    "rel L2 vs pathtrace (full truth)", "RMSE", "PSNR dB", "SSIM",
                    "ΔE00 mean / p95", "pathtrace noise", "less ref noise",
                    "single scattering only: rel L2 vs raymarch_single", "flicker"], body)

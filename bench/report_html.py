@@ -50,6 +50,7 @@ COLUMNS = (("scene", "scene", "s"), ("method", "method", "s"), ("backend", "back
            ("role", "role", "s"), ("settings", "settings_str", "s"),
            ("time median (ms)", "time_median", "ms"),
            ("reuse (ms)", "time_reuse", "ms"),
+           ("build (ms)", "time_build", "ms"),
            ("rel L2 vs pathtrace (full truth)", "pt_rel_l2", "g"),
            ("PSNR dB", "pt_psnr", "f1"), ("SSIM", "pt_ssim", "f3"),
            ("ΔE00 mean", "pt_de_mean", "f2"),

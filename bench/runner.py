@@ -488,11 +488,13 @@ def run_bench(cfg: BenchConfig) -> dict:
     return Bench(cfg).run()
 
 
-def build_seconds(case: SceneCase, run: Run, first) -> float:
-    """The resident build a method's frames stand on: the medium's
-    :class:`volgi.render.Renderer` on this backend (shared by the methods of a
-    case) plus what the method's first frame built of its own (its majorant,
-    masses, coarse medium, renderer); apart from every frame time."""
-    rd = vm.resident_renderer(case.scene, case.medium, vm.resolve_backend(run.backend))
-    return float(rd.build_seconds + first.info.get("resident_build_seconds", 0.0))
-
+def build_seconds(case: SceneCase, run: Run, first) -> Optional[float]:
+    """The resident build a method's frames stand on, from its first frame's
+    info: the medium's :class:`volgi.render.Renderer` on this backend (shared
+    by the methods of a case) plus what that frame built of its own (its
+    majorant, masses, coarse medium, renderer); apart from every frame time.
+    None where the frame reports no build."""
+    info = first.info or {}
+    if "renderer_build_seconds" not in info:
+        return None
+    return float(info["renderer_build_seconds"] + info.get("resident_build_seconds", 0.0))

@@ -120,7 +120,8 @@ class Renderer:
         """One frame of ``method`` (default ``scene.render.method``) for
         ``scene`` (default the build's): the parameters of :func:`render`.
         ``info["resident_build_seconds"]`` is what the frame spent building
-        resident parts it was the first to need (0 on a repeat frame)."""
+        resident parts it was the first to need (0 on a repeat frame),
+        ``info["renderer_build_seconds"]`` the build of the object itself."""
         scene = self.scene if scene is None else scene
         method = method or scene.render.method
         info = _method_info(method, self.backend)
@@ -135,6 +136,7 @@ class Renderer:
         result.info.setdefault("method", method)
         result.info.setdefault("backend", self.backend)
         result.info["resident_build_seconds"] = self.state.take_build_seconds()
+        result.info["renderer_build_seconds"] = self.build_seconds
         return result
 
 
