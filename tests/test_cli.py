@@ -255,3 +255,10 @@ def test_no_cuda_driver_warning_on_a_cpu_command(command, tmp_path, monkeypatch)
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "CUDA driver" not in r.stderr and "CUDA driver" not in r.stdout
+
+
+def test_reference_and_plan_take_set(capsys):
+    for cmd in ("reference", "plan"):
+        with pytest.raises(SystemExit):
+            main([cmd, "--help"])
+        assert "--set SECTION.KEY=VALUE" in capsys.readouterr().out

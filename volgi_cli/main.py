@@ -87,6 +87,14 @@ def _setting(text: str) -> tuple[str, object]:
     return key.strip(), parsed
 
 
+def add_set_arg(p) -> None:
+    """``--set SECTION.KEY=VALUE`` (repeatable) on a command that loads a scene."""
+    p.add_argument("--set", type=_setting, action="append", metavar="SECTION.KEY=VALUE",
+                   help="change one scene key, as in a scene file (the value is TOML): "
+                        "--set medium.density_scale=12 --set transfer.preset=ct_hounsfield; "
+                        "repeat for more")
+
+
 def _settings(pairs) -> dict:
     """The ``--set`` pairs as TOML sections (``medium.phase.g=0.5`` nests)."""
     out: dict = {}
@@ -233,10 +241,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--exposure", type=_exposure, default=1.0,
                    help="PNG exposure multiplier > 0 (default 1), or 'auto': the 99.5th "
                         "percentile of luminance maps to white, as the bench's images")
-    r.add_argument("--set", type=_setting, action="append", metavar="SECTION.KEY=VALUE",
-                   help="change one scene key, as in a scene file (the value is TOML): "
-                        "--set medium.density_scale=12 --set transfer.preset=ct_hounsfield; "
-                        "repeat for more")
+    add_set_arg(r)
     r.add_argument("-o", "--output", required=True, help="output file, .png or .npy")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     add_budget_args(r, render_command=True)
@@ -274,9 +279,11 @@ def build_parser() -> argparse.ArgumentParser:
                                                        "scene's)")
     f.add_argument("--height", type=_positive_int, help="image height in pixels (default: the "
                                                         "scene's)")
+    add_set_arg(f)
     f.set_defaults(func=cmd_reference)
 
     pl = add_plan(sub)
+    add_set_arg(pl)
     pl.set_defaults(func=lambda a: cmd_plan(a, _load(a.scene, a)))
 
     add_bench(sub)

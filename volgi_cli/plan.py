@@ -45,7 +45,7 @@ def add_parser(subparsers):
         description="Predict, from cheap statistics of the scene, each method's relative L2 "
                     "error against the converged path tracer and its frame time, and rank the "
                     "plans: those meeting --max-error cheapest first.")
-    p.add_argument("scene", help="built-in scene name or path to a .toml file")
+    p.add_argument("scene", help="built-in scene name, a .toml scene file or a volume file")
     p.add_argument("--backend", choices=list(BACKENDS), help="plan for this backend only")
     p.add_argument("--width", type=int, help="image width in pixels (default: the scene's)")
     p.add_argument("--height", type=int, help="image height in pixels (default: the scene's)")
