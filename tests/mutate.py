@@ -17,9 +17,11 @@ committed), and for each mutant writes the changed file there, runs its
 group's tests with ``pytest -x -q`` from that folder (the copy's packages come
 first on ``sys.path``, ahead of the editable install), and restores the file.
 
-A mutant is *killed* when pytest reports a failure (exit status 1), *survives*
-when the tests pass (0), and is an *error* otherwise (collection failed,
-timeout). Each group's tests run once unmutated first; a group whose baseline
+A mutant is *killed* when a test's check fails on it (pytest exit status 1,
+the first failure an ``AssertionError``), *survives* when the tests pass (0),
+and is an *error* otherwise: the mutated code raised (a Warp compile error,
+an exception: a broken mutant, not a caught one), collection failed, or the
+run timed out. Each group's tests run once unmutated first; a group whose baseline
 fails is not mutated. Warp modules a mutant changes are compiled afresh
 (Warp's kernel cache is keyed by source), so the first run of a Warp mutant is
 slow on a CPU; later runs reuse the cache.
@@ -291,15 +293,23 @@ def _pytest(base: Path, args, timeout: float):
     env = dict(os.environ, PYTHONPATH=str(base) + os.pathsep + os.environ.get("PYTHONPATH", ""),
                PYTHONDONTWRITEBYTECODE="1")
     cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-           "-p", "no:randomly", *args]
+           "-p", "no:randomly", "-rf", *args]
     t0 = time.perf_counter()
     try:
         r = subprocess.run(cmd, cwd=base, env=env, capture_output=True, text=True,
                            timeout=timeout)
     except subprocess.TimeoutExpired:
         return "timeout", time.perf_counter() - t0, ""
-    tail = (r.stdout + r.stderr).strip().splitlines()
-    return r.returncode, time.perf_counter() - t0, tail[-1] if tail else ""
+    lines = (r.stdout + r.stderr).strip().splitlines()
+    failed = [ln for ln in lines if ln.startswith("FAILED ")]
+    # "FAILED path::test - Type: message": a kill is a failed check
+    # (AssertionError, numpy's assert_*), not a mutant that breaks the code
+    rc = r.returncode
+    if rc == 1 and failed and " - " in failed[0]:
+        kind = failed[0].split(" - ", 1)[1].split(":", 1)[0].strip()
+        if kind not in ("AssertionError", "assert"):
+            rc = f"raised {kind}"
+    return rc, time.perf_counter() - t0, (failed[0] if failed else lines[-1] if lines else "")
 
 
 def run(groups, worktree: bool = False, timeout: float = 900.0, out=sys.stdout, tests=None,
