@@ -6,6 +6,8 @@ cases run in the suite; Warp runs on its CPU device.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from skimage.metrics import normalized_root_mse
@@ -98,12 +100,27 @@ def test_slicers_agree_on_forward_peaked_lobes(g, toward, method):
 
 def test_pathtrace_tracks_density_1e8_regularly():
     """density 1e8 never finished, then was refused; regular tracking (one
-    lookup a cell, gpu_warp/regular_tracking.py) renders it: finite, bounded by
-    the lit sphere's single-scattering albedo, in few lookups a path."""
-    sc = _scene(density=1e8, size=4)
-    res = render(sc, "pathtrace", "warp-cpu", spp=2, count_lookups=True)
-    assert np.all(np.isfinite(res.image)) and res.image.max() <= 1.0
-    assert res.info["volume_lookups"] / (4 * 4 * 2) < 100
+    lookup a cell, gpu_warp/regular_tracking.py) renders it in few lookups a
+    path, and right: lit from behind, the opaque sphere lets nothing through
+    (exactly 0, as at 1e6); lit from the front, its image is the one at 1e6
+    within 4 combined standard errors (at either density the skin where the
+    optical depth reaches 1 is under 1e-5 world units: the surface, and so what
+    it reflects, no longer depends on the density; measured 0.0237 +- 0.0008
+    and 0.0246 +- 0.0009)."""
+    behind = LightSpec(direction=(0.0, 0.0, 1.0), irradiance=(1.0, 1.0, 1.0))
+    front = LightSpec(direction=(0.0, 0.0, -1.0), irradiance=(1.0, 1.0, 1.0))
+    res = render(_scene(density=1e8, size=4, light=behind), "pathtrace", "warp-cpu", spp=16,
+                 count_lookups=True)
+    assert np.all(res.image == 0.0)
+    assert res.info["volume_lookups"] / (4 * 4 * 16) < 100
+    lit = [render(_scene(density=d, size=4, light=front), "pathtrace", "warp-cpu", spp=64)
+           for d in (1e8, 1e6)]
+    means = [float(r.image.astype(np.float64).mean()) for r in lit]
+    se = [float(np.sqrt(np.sum(r.std_error.astype(np.float64) ** 2))) / r.image.size
+          for r in lit]
+    assert np.all(np.isfinite(lit[0].image)) and lit[0].image.max() <= 1.0
+    assert means[0] > 10 * se[0]                  # the lit face is seen
+    assert abs(means[0] - means[1]) <= 4 * math.hypot(*se), (means, se)
 
 
 def test_pathtrace_refuses_a_voxel_beyond_float32():
