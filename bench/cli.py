@@ -20,6 +20,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from volgi.render import resolve_backend
+
 from .config import BenchConfig
 from .locking import EXIT_BUSY, BenchBusy, BenchInterrupted, stop_on_signals
 from .peers import PEERS
@@ -182,7 +184,6 @@ def config_from_args(args):
 def resolve_backends(cfg) -> None:
     """``warp`` (the default's backend) as the device it picks here, so that every
     row names the backend that ran (``warp-cuda`` or ``warp-cpu``)."""
-    from volgi.render import resolve_backend
     cfg.backends = tuple(dict.fromkeys(resolve_backend(b) if b == "warp" else b
                                        for b in cfg.backends))
 

@@ -25,7 +25,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
-from measure.metrics import ERROR_TARGETS, NOISE_FLOOR_FACTOR, pathtrace_time_to_error
+import numpy as np
+
+from measure.metrics import (ERROR_TARGETS, NOISE_FLOOR_FACTOR, noise_rel_l2,
+                             pathtrace_time_to_error, rel_l2)
+from measure.reference_cache import converged_reference, print_progress
+from volgi import render as vm
+from volgi.registry import forget_light_state
 
 #: The budgets the reports answer (relative L2 against ``pathtrace``).
 BUDGETS = ERROR_TARGETS
@@ -364,13 +370,6 @@ def check(out, factor: int = CHECK_FACTOR, progress: bool = True) -> list[dict]:
     ``stream=1``). Each recommended row is scored twice: its saved image, and
     the same plan rendered again at a seed the bench did not use. Writes
     ``out/check.json`` and the reports again; returns the records."""
-    import numpy as np
-
-    from measure.metrics import noise_rel_l2, rel_l2
-    from measure.reference_cache import converged_reference, print_progress
-    from volgi import render as vm
-    from volgi.registry import forget_light_state
-
     from .cases import downsample_medium, load_scenes, prepare_medium
     from .report import write_report
     from .report_html import load_rows

@@ -36,6 +36,8 @@ import time
 
 import numpy as np
 
+from gpu_warp.device import init_warp
+from measure.environment import device_name
 from measure.timing import WallClock, backend_sync
 from volgi.registry import METHODS
 from volgi.render import Renderer, resolve_backend
@@ -58,7 +60,6 @@ def cloud(side: int, pixels: int):
 def kernel_seconds(fn, device: str):
     """``(result, seconds)``: the device time of the kernels and graphs ``fn``
     launched (None on a device Warp cannot time)."""
-    from gpu_warp.device import init_warp
     wp = init_warp()
     if not str(device).startswith("cuda"):
         return fn(), None
@@ -157,7 +158,6 @@ class Scale(Study):
         return [Case(f"cloud{int(v)}", {"side": int(v)}) for v in args.volumes.split(",")]
 
     def devices(self, args):
-        from measure.environment import device_name
         return {"device": device_name(resolve_backend(args.backend))}
 
     def run(self, case, args):
