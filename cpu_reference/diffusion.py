@@ -402,7 +402,7 @@ def render_diffusion(scene: Scene, medium: GridMedium, B: Backend, features: Fea
     ``diffusion_source`` and ``diffusion_fluence``, one grid each."""
     single = Features(**{**features.as_dict(), "indirect": False})
     res = render_half_angle(scene, medium, B, single, method="shadowed", trace=trace,
-                            progress=progress, **options)
+                            progress=progress and "diffusion: shadowed slices", **options)
     if not features.indirect:
         return res
     ms, stages = multiple_scattering(scene, medium)

@@ -268,7 +268,8 @@ def render_photon_grid(scene: Scene, medium: GridMedium, B, features, *, method:
                                                                    seed), _lincomb)
     ms = eye_pass(scene, medium, grids, settings) if features.indirect else 0.0
     single = render_half_angle(scene, medium, B, features & method_features("shadowed"),
-                               method="shadowed", trace=trace, progress=progress)
+                               method="shadowed", trace=trace,
+                               progress=progress and "photon_grid: shadowed slices")
     img = (single.image + ms).astype(np.float32)
     if not np.isfinite(img).all():
         raise FloatingPointError("photon_grid: non-finite image")

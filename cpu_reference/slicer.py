@@ -181,8 +181,9 @@ def render_half_angle_array(B: Backend, scene: Scene, medium: GridMedium, method
         light = light_model(method).initial_light(B, F, features, coef, scene)
     rec = _Recorder(B, trace, (H, W), F)
     it = range(n)
-    if progress:
-        it = tqdm(it, desc=f"{method} slices", leave=False)
+    if progress:        # a caller that slices for another method names it (a str)
+        it = tqdm(it, desc=progress if isinstance(progress, str) else f"{method} slices",
+                  leave=False)
     for i in it:
         C, T = draw_slice(B, F, i, light, C, T, method, features, scene)
         rec.eye(C, T)

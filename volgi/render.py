@@ -134,7 +134,7 @@ class Renderer:
         if result.on_host and not np.all(np.isfinite(result.image)):   # else checked there
             raise FloatingPointError(f"{method} on {self.backend} produced non-finite pixels")
         result.info.setdefault("method", method)
-        result.info.setdefault("backend", self.backend)
+        result.info["backend"] = self.backend          # the one that ran, resolved
         result.info["resident_build_seconds"] = self.state.take_build_seconds()
         result.info["renderer_build_seconds"] = self.build_seconds
         return result
