@@ -291,7 +291,7 @@ def _locate(base: Path, m: Mutant):
 
 def _pytest(base: Path, args, timeout: float):
     env = dict(os.environ, PYTHONPATH=str(base) + os.pathsep + os.environ.get("PYTHONPATH", ""),
-               PYTHONDONTWRITEBYTECODE="1")
+               PYTHONDONTWRITEBYTECODE="1", COLUMNS="1000")     # summary lines untruncated
     cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
            "-p", "no:randomly", "-rf", *args]
     t0 = time.perf_counter()
@@ -306,9 +306,9 @@ def _pytest(base: Path, args, timeout: float):
     # (AssertionError, numpy's assert_*), not a mutant that breaks the code
     rc = r.returncode
     if rc == 1 and failed and " - " in failed[0]:
-        kind = failed[0].split(" - ", 1)[1].split(":", 1)[0].strip()
-        if kind not in ("AssertionError", "assert"):
-            rc = f"raised {kind}"
+        message = failed[0].split(" - ", 1)[1].strip()
+        if not message.startswith(("assert", "AssertionError", "Failed:")):
+            rc = f"raised {message.split(':', 1)[0]}"
     return rc, time.perf_counter() - t0, (failed[0] if failed else lines[-1] if lines else "")
 
 
