@@ -1,0 +1,388 @@
+"""Pilots: the error-budget planner measures before it promises (issue 29).
+
+Statistics of the medium cannot tell where a per-ray model or P1 diffusion
+fails; a render can. :func:`plan_with_pilots` renders the candidate plans at a
+reduced size against a path-traced *pilot truth* of the same size and states
+for each plan ``P(error <= budget)`` at full size:
+
+1. **Prior.** The log-linear model of :mod:`volgi.error_budget` orders the
+   plans and prunes the hopeless ones (its lower bound, predicted log error
+   minus :data:`PRUNE_Z` sigma, above the budget).
+2. **Pilot truth.** ``pathtrace`` at the pilot size, traced in chunks at seeds
+   of their own until its noise floor (relative L2 of its standard error) is
+   :data:`TRUTH_FRACTION` of the budget, at most :data:`TRUTH_MAX_SPP` samples
+   (:class:`TruthPool`).
+3. **Successive halving** (as Hyperband spends its budget on configurations):
+   every candidate at the first size of :data:`PILOT_SIDES`, then the
+   cheapest :data:`ETA`-th of those still likely to meet the budget (and the
+   closest) at the next, twice the side. A pilot is a frame of the scene's
+   :class:`volgi.render.Renderer` with a smaller camera.
+4. **Measured error, debiased.** ``D = sum (x - r)^2`` against the truth ``r``
+   of standard error ``s`` holds the truth's noise ``S = sum s^2``:
+   ``e^2 = (D - S) / (sum r^2 - S)`` with variance
+   ``(4 sum ((x - r)^2 - s^2)+ s^2 + 2 sum s^4 + (FLOOR_REL_SD S)^2) / T^2``
+   (:func:`pilot_error`).
+5. **Transfer** to full size per method (:mod:`volgi.pilot_transfer`) and
+   ``P = Phi((log budget - mu) / s)``.
+6. **Time from measurement.** The pilot's own frame time, scaled to the full
+   size by the time model's work counts (:func:`volgi.error_budget.time_columns`),
+   plus, for the methods that keep light state (``diffusion``'s CG solve,
+   ``photon_grid``'s photon pass), the light's own time, measured as the first
+   frame of a fresh light minus a repeat frame: it does not grow with pixels.
+
+The chosen plan is the cheapest whose ``P >= confidence`` (and, with
+``max_ms``, whose predicted time fits). Plans are cached on the medium by
+light, view class (:func:`view_class`), size and budget, so an orbit or the
+explorer plans once per class.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Callable, Optional
+
+import numpy as np
+
+from .error_budget import Prediction, load_model, plans as all_plans, predict_plan, time_columns
+from .errors import MethodError
+from .pilot import planning_stats
+from .pilot_transfer import load_transfer, p_meets
+from .registry import BACKENDS, METHODS
+from .render import resident_renderer
+from .scene import Scene
+
+#: longest image side of each successive-halving level (capped at the full size)
+PILOT_SIDES = (8, 16)
+#: the share of a level's candidates the next level renders (at least MIN_KEEP)
+ETA = 3
+MIN_KEEP = 4
+#: a candidate below this probability at a level is not rendered again
+P_KEEP = 0.02
+#: the prior prunes a plan whose lower bound (log error - PRUNE_Z sigma) is over the budget
+PRUNE_Z = 2.0
+#: the pilot truth's noise floor target, relative to the budget
+TRUTH_FRACTION = 1.0 / 3.0
+TRUTH_FIRST_SPP = 256
+TRUTH_MAX_SPP = 16384
+TRUTH_MAX_DEPTH = 1024
+TRUTH_SEED = 15485863
+#: the candidates' seed (not the truth's, so their noise is independent)
+PILOT_SEED = 7919
+#: relative uncertainty of the truth's own squared noise (its per-pixel
+#: variance estimate), added to the measurement's variance
+FLOOR_REL_SD = 0.1
+CONFIDENCE = 0.9
+#: bins of the angle between the view and the light for the plan cache
+VIEW_CLASS_DEGREES = 30.0
+
+_WARM: set = set()
+
+
+def rel_l2(truth: np.ndarray, image: np.ndarray) -> float:
+    """``||image - truth|| / ||truth||`` (scikit-image's ``normalized_root_mse``)."""
+    t = np.asarray(truth, np.float64)
+    d = np.asarray(image, np.float64) - t
+    return float(np.sqrt(np.sum(d * d) / max(np.sum(t * t), 1e-300)))
+
+
+def pilot_size(scene: Scene, side: int) -> tuple[int, int]:
+    """The camera of a pilot level: longest side ``side``, the aspect kept,
+    never above the full size."""
+    w, h = scene.camera.width, scene.camera.height
+    k = min(1.0, side / max(w, h))
+    return max(1, round(w * k)), max(1, round(h * k))
+
+
+@dataclass
+class Truth:
+    image: np.ndarray        # (H, W, 3) mean radiance
+    std_error: np.ndarray    # (H, W, 3) standard error of the mean
+    spp: int
+    floor: float             # relative L2 of std_error
+    seconds: float
+
+
+class TruthPool:
+    """Pilot truths per size, pooled over chunks at seeds of their own: a
+    later budget that needs a lower floor traces on from what is there."""
+
+    def __init__(self, renderer, scene: Scene, max_spp: int = TRUTH_MAX_SPP):
+        self.renderer, self.scene, self.max_spp = renderer, scene, int(max_spp)
+        self.pools: dict = {}
+
+    def truth(self, size: tuple, target_floor: float) -> Truth:
+        p = self.pools.setdefault(size, {"sum": 0.0, "var": 0.0, "n": 0, "chunks": 0, "s": 0.0})
+        sc = self.scene.with_camera(width=size[0], height=size[1])
+        while True:
+            if p["n"]:
+                img = p["sum"] / p["n"]
+                std = np.sqrt(p["var"]) / p["n"]
+                floor = rel_l2(img, img + std)
+                if floor <= target_floor or p["n"] >= self.max_spp:
+                    return Truth(img, std, p["n"], floor, p["s"])
+                need = p["n"] * (floor / target_floor) ** 2 * 1.15
+                k = int(min(max(need - p["n"], TRUTH_FIRST_SPP), self.max_spp - p["n"]))
+            else:
+                k = min(TRUTH_FIRST_SPP, self.max_spp)
+            t0 = time.perf_counter()
+            r = self.renderer.render("pathtrace", scene=sc, spp=k, max_depth=TRUTH_MAX_DEPTH,
+                                     seed=TRUTH_SEED + 1009 * p["chunks"])
+            p["s"] += time.perf_counter() - t0
+            se = np.zeros_like(r.image) if r.std_error is None else r.std_error
+            p["sum"] = p["sum"] + k * np.asarray(r.image, np.float64)
+            p["var"] = p["var"] + (k * np.asarray(se, np.float64)) ** 2
+            p["n"] += k
+            p["chunks"] += 1
+
+
+def pilot_error(truth: Truth, image: np.ndarray) -> tuple[float, float, float]:
+    """``(measured, e_hat, sd_log)``: the raw relative L2 against the truth,
+    the estimate against the noise-free truth (module docstring, step 4;
+    floored at one standard deviation of ``e^2``) and the sd of its log."""
+    r = np.asarray(truth.image, np.float64)
+    s2 = np.asarray(truth.std_error, np.float64) ** 2
+    d2 = (np.asarray(image, np.float64) - r) ** 2
+    D, S, R = float(d2.sum()), float(s2.sum()), float((r * r).sum())
+    T = max(R - S, 1e-12 * R, 1e-300)
+    var = (4.0 * float((np.maximum(d2 - s2, 0.0) * s2).sum()) + 2.0 * float((s2 * s2).sum())
+           + (FLOOR_REL_SD * S) ** 2) / (T * T)
+    e2, sd = (D - S) / T, math.sqrt(var)
+    e2_hat = max(e2, sd, 1e-12)
+    return math.sqrt(D / max(R, 1e-300)), math.sqrt(e2_hat), min(0.5 * sd / e2_hat, 3.0)
+
+
+@dataclass
+class Estimate:
+    """One plan: its prior, its deepest pilot and what they say at full size."""
+
+    plan: object                    # volgi.error_budget.Plan
+    prior: Prediction
+    side: tuple = (0, 0)            # the deepest pilot's size ((0, 0): pruned by the prior)
+    measured: float = math.nan      # raw relative L2 of the pilot against its truth
+    pilot_error: float = math.nan   # against the noise-free truth (estimated)
+    error: float = math.nan         # predicted full-size error (median)
+    error_lo: float = math.nan      # central 80%
+    error_hi: float = math.nan
+    p: float = 0.0                  # P(full-size error <= budget)
+    ms: float = math.nan            # predicted full-size frame time (a new light)
+    pilot_ms: float = math.nan      # the pilot frame's measured time
+    light_ms: float = 0.0           # the light's own time (light-state methods)
+    levels: int = 0
+    meets: bool = False
+    note: str = ""
+
+
+@dataclass
+class PilotPlan:
+    """The planner's answer: every estimate ranked (those meeting the budget at
+    the confidence cheapest first, then the rest by probability), the chosen
+    one (None when none meets), and what the planning cost."""
+
+    budget: float
+    confidence: float
+    estimates: list
+    chosen: Optional[Estimate]
+    truth_floor: float
+    truth_spp: int
+    truth_size: tuple
+    seconds: float
+    pilots: int
+    cached: bool = False
+    impossible: bool = False
+    message: str = ""
+    levels: list = field(default_factory=list)
+
+
+def view_class(scene: Scene) -> tuple:
+    """The plan cache's view class: the view-light angle in bins of
+    :data:`VIEW_CLASS_DEGREES`, and the image size."""
+    cam = scene.camera
+    v = np.asarray(cam.target, float) - np.asarray(cam.position, float)
+    w = np.asarray(scene.light.direction, float)
+    c = float(np.clip(v @ w / (np.linalg.norm(v) * np.linalg.norm(w) + 1e-300), -1.0, 1.0))
+    return (int(math.degrees(math.acos(c)) // VIEW_CLASS_DEGREES), cam.width, cam.height)
+
+
+def _cache_key(scene, backend, budget, confidence, max_ms, methods) -> tuple:
+    r = scene.render
+    settings = tuple(sorted((k, v) for k, v in vars(r).items()
+                            if k not in ("method", "slices", "spp", "seed")))
+    return (backend, repr(scene.light), repr(scene.medium.phase), view_class(scene), settings,
+            float(budget), float(confidence), max_ms, methods)
+
+
+def _work(model, stats, plan, size, scene, device) -> Optional[float]:
+    tc = model.time.get((device, plan.backend, plan.method))
+    if tc is None:
+        return None
+    return float(tc @ time_columns(stats, plan.method, plan.settings, size[0], size[1],
+                                   scene.render.light_buffer, scene.render.taps))
+
+
+class _Pilots:
+    """One planning run's state: the renderer, the truths, the light times."""
+
+    def __init__(self, scene, medium, backend, model, transfer, stats, log):
+        self.scene, self.backend, self.model, self.transfer = scene, backend, model, transfer
+        self.stats, self.log = stats, log
+        self.rd = resident_renderer(scene, medium, backend)
+        self.truths = TruthPool(self.rd, scene)
+        self.device = BACKENDS[backend].device
+        self.light_s = medium.__dict__.setdefault("_volgi_light_seconds", {})
+        self.frames = 0
+
+    def frame(self, plan, size) -> tuple[np.ndarray, float]:
+        sc = self.scene.with_camera(width=size[0], height=size[1]).with_render(
+            **plan.scene_changes())
+        kw = {"seed": PILOT_SEED} if "spp" in dict(plan.settings) else {}
+        t0 = time.perf_counter()
+        r = self.rd.render(plan.method, scene=sc, **kw)
+        img = r.image
+        self.frames += 1
+        return img, time.perf_counter() - t0 - r.info.get("resident_build_seconds", 0.0)
+
+    def timed_frame(self, plan, size) -> tuple[np.ndarray, float]:
+        """The frame and its time, with the light's own time measured first for
+        a light-state method (fresh frame minus repeat), and every method's
+        first frame in this process untimed (kernels load then)."""
+        info = METHODS[plan.method]
+        key = (self.backend, plan.method, repr(self.scene.light.direction),
+               repr(self.scene.medium.phase))
+        if (self.backend, plan.method) not in _WARM:
+            self.frame(plan, size)
+            _WARM.add((self.backend, plan.method))
+        if info.light_state and key not in self.light_s:
+            self.rd.forget_light()
+            _, fresh = self.frame(plan, size)
+            img, again = self.frame(plan, size)
+            self.light_s[key] = max(fresh - again, 0.0)
+            return img, again
+        return self.frame(plan, size)
+
+    def light_seconds(self, plan) -> float:
+        key = (self.backend, plan.method, repr(self.scene.light.direction),
+               repr(self.scene.medium.phase))
+        return self.light_s.get(key, 0.0)
+
+    def estimate(self, est: Estimate, truth: Truth, size: tuple, budget: float) -> Estimate:
+        img, sec = self.timed_frame(est.plan, size)
+        measured, e_hat, sd_log = pilot_error(truth, img)
+        full = (self.scene.camera.width, self.scene.camera.height)
+        ratio = max(full) / max(size)
+        mu, s = self.transfer.of(est.plan.method).predict(math.log(e_hat), sd_log, ratio)
+        w_full = _work(self.model, self.stats, est.plan, full, self.scene, self.device)
+        w_pilot = _work(self.model, self.stats, est.plan, size, self.scene, self.device)
+        scale = (w_full / w_pilot if w_full and w_pilot
+                 else full[0] * full[1] / (size[0] * size[1]))
+        light = self.light_seconds(est.plan)
+        z = 1.2816
+        return replace(est, side=size, measured=measured, pilot_error=e_hat, error=math.exp(mu),
+                       error_lo=math.exp(mu - z * s), error_hi=math.exp(mu + z * s),
+                       p=p_meets(mu, s, budget), pilot_ms=1e3 * sec, light_ms=1e3 * light,
+                       ms=1e3 * (light + sec * scale), levels=est.levels + 1)
+
+
+def _survivors(ests: list, max_ms) -> list:
+    """The next level's candidates: the cheapest ETA-th (at least MIN_KEEP) of
+    those likely enough to meet the budget in time, and the closest."""
+    ok = sorted((e for e in ests if e.p >= P_KEEP and (max_ms is None or e.ms <= max_ms)),
+                key=lambda e: e.ms)
+    keep = ok[:max(math.ceil(len(ests) / ETA), MIN_KEEP)]
+    best = max(ests, key=lambda e: (e.p, -e.error))
+    return keep + ([best] if best not in keep else [])
+
+
+def rank(ests: list, confidence: float, max_ms) -> list:
+    marked = [replace(e, meets=e.levels > 0 and e.p >= confidence
+                      and (max_ms is None or e.ms <= max_ms)) for e in ests]
+    good = sorted((e for e in marked if e.meets), key=lambda e: e.ms)
+    rest = sorted((e for e in marked if not e.meets),
+                  key=lambda e: (e.levels == 0, -e.p, e.error if e.levels else e.prior.error))
+    return good + rest
+
+
+def plan_with_pilots(scene: Scene, medium, max_error: float, *, backend: str = "warp-cpu",
+                     confidence: float = CONFIDENCE, max_ms: Optional[float] = None,
+                     model=None, transfer=None, methods: Optional[tuple] = None,
+                     max_truth_spp: int = TRUTH_MAX_SPP, cache: bool = True,
+                     log: Optional[Callable[[str], None]] = None) -> PilotPlan:
+    """Plan ``scene`` for ``max_error`` (relative L2 against the converged
+    path tracer) with pilots: the module docstring's steps. ``methods``
+    restricts the candidates; ``max_truth_spp`` is the most samples the pilot
+    truth may trace (a budget under its floor there is *impossible*: the
+    answer names the closest plan and the floor)."""
+    if not (isinstance(max_error, (int, float)) and max_error > 0 and math.isfinite(max_error)):
+        raise MethodError(f"--max-error: expected a positive relative L2 error, got {max_error!r}")
+    if not 0.0 < confidence < 1.0:
+        raise MethodError(f"--confidence: expected a probability in (0, 1), got {confidence!r}")
+    if max_ms is not None and not (max_ms > 0 and math.isfinite(max_ms)):
+        raise MethodError(f"--max-ms: expected a positive time in milliseconds, got {max_ms!r}")
+    key = _cache_key(scene, backend, max_error, confidence, max_ms, methods)
+    kept = medium.__dict__.setdefault("_volgi_plans", {})
+    if cache and key in kept:
+        return replace(kept[key], cached=True, seconds=0.0)
+    t0 = time.perf_counter()
+    model = load_model() if model is None else model
+    transfer = load_transfer() if transfer is None else transfer
+    stats = planning_stats(scene, medium, backend)
+    full = (scene.camera.width, scene.camera.height, scene.render.light_buffer, scene.render.taps)
+    dev = BACKENDS[backend].device
+    cands = [p for p in (predict_plan(model, stats, pl, full, dev)
+                         for pl in all_plans(model, dev, backend, methods)) if p is not None]
+    if not cands:
+        raise MethodError(f"--backend: the planner has no plans on {backend}")
+    ests = [Estimate(p.plan, p) for p in cands]
+    sigma = {m: em.sigma for m, em in model.error.items()}
+    live = [e for e in ests
+            if e.prior.error * math.exp(-PRUNE_Z * sigma[e.plan.method]) <= max_error]
+    for e in ests:
+        if e not in live:
+            e.note = "pruned by the prior"
+    if not live:     # the prior is only a prior: the closest few still get a pilot
+        live = sorted(ests, key=lambda e: e.prior.error)[:MIN_KEEP]
+    run = _Pilots(scene, medium, backend, model, transfer, stats, log)
+    sizes = list(dict.fromkeys(pilot_size(scene, s) for s in PILOT_SIDES))
+    run.truths.max_spp = int(max_truth_spp)
+    done: dict = {}
+    impossible, levels, truth = False, [], None
+    for i, size in enumerate(sizes):
+        truth = run.truths.truth(size, max_error * TRUTH_FRACTION)
+        levels.append({"size": size, "candidates": len(live), "truth_spp": truth.spp,
+                       "truth_floor": truth.floor})
+        live = [run.estimate(e, truth, size, max_error) for e in live]
+        done.update({id(e.plan): e for e in live})
+        if log:
+            log(f"pilots at {size[0]}x{size[1]}: {len(live)} plans against pathtrace at "
+                f"{truth.spp} spp (floor {truth.floor:.4f})")
+        if truth.floor > max_error:
+            impossible = True
+            break
+        if i + 1 < len(sizes):
+            live = _survivors(live, max_ms)
+    final = [done.get(id(e.plan), e) for e in ests]
+    ranked = rank(final, confidence, max_ms)
+    chosen = ranked[0] if ranked[0].meets and not impossible else None
+    out = PilotPlan(max_error, confidence, ranked, chosen, truth.floor, truth.spp,
+                    tuple(sizes[len(levels) - 1]), time.perf_counter() - t0, run.frames,
+                    impossible=impossible, levels=levels)
+    out.message = answer_line(out, max_ms)
+    if cache:
+        kept[key] = out
+    return out
+
+
+def answer_line(pp: PilotPlan, max_ms=None) -> str:
+    """The one line the planner answers with."""
+    best = pp.estimates[0]
+    closest = (f"{best.plan.label} (pilot error {best.pilot_error:.3g}, predicted "
+               f"{best.error:.3g}, P(error <= {pp.budget:g}) = {best.p:.2f}, {best.ms:.1f} ms)")
+    if pp.impossible:
+        return (f"--max-error {pp.budget:g} is below the pilot truth's noise floor "
+                f"{pp.truth_floor:.3g} (pathtrace at {pp.truth_spp} spp, the most the planner "
+                f"traces, at {pp.truth_size[0]}x{pp.truth_size[1]}); the closest plan is {closest}")
+    if pp.chosen is None:
+        limit = f" within {max_ms:g} ms" if max_ms is not None else ""
+        return (f"no plan meets --max-error {pp.budget:g}{limit} with probability "
+                f"{pp.confidence:g}; the closest is {closest}")
+    return f"chosen: {closest}"
