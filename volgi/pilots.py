@@ -378,11 +378,12 @@ def answer_line(pp: PilotPlan, max_ms=None) -> str:
     closest = (f"{best.plan.label} (pilot error {best.pilot_error:.3g}, predicted "
                f"{best.error:.3g}, P(error <= {pp.budget:g}) = {best.p:.2f}, {best.ms:.1f} ms)")
     if pp.impossible:
-        return (f"--max-error {pp.budget:g} is below the pilot truth's noise floor "
-                f"{pp.truth_floor:.3g} (pathtrace at {pp.truth_spp} spp, the most the planner "
-                f"traces, at {pp.truth_size[0]}x{pp.truth_size[1]}); the closest plan is {closest}")
+        return (f"no plan is predicted to meet --max-error {pp.budget:g}: it is below the pilot "
+                f"truth's noise floor {pp.truth_floor:.3g} (pathtrace at {pp.truth_spp} spp, the "
+                f"most the planner traces, at {pp.truth_size[0]}x{pp.truth_size[1]}); the "
+                f"closest is {closest}")
     if pp.chosen is None:
         limit = f" within {max_ms:g} ms" if max_ms is not None else ""
-        return (f"no plan meets --max-error {pp.budget:g}{limit} with probability "
+        return (f"no plan is predicted to meet --max-error {pp.budget:g}{limit} with probability "
                 f"{pp.confidence:g}; the closest is {closest}")
     return f"chosen: {closest}"

@@ -1,11 +1,13 @@
 """``volgi plan`` and ``volgi render --max-error``: the error-budget planner on
-the command line (the model is :mod:`volgi.error_budget`).
+the command line (pilots: :mod:`volgi.pilots`; the prior: :mod:`volgi.error_budget`).
 
-``volgi plan SCENE --max-error E`` prints every plan ranked: those predicted to
-meet the budget (their upper error bound at most ``E``, and their time at most
-``--max-ms`` when given) cheapest first, then the rest by error. ``volgi render
-SCENE --max-error E`` renders the first and prints it; ``--verify`` also renders
-the converged path tracer and reports the real error.
+``volgi plan SCENE --max-error E`` renders pilots of the candidate plans and
+prints every plan ranked: those whose probability of meeting the budget is at
+least ``--confidence`` (default 0.9), and whose time is at most ``--max-ms``
+when given, cheapest first, then the rest by probability; then how long the
+planning took. ``volgi render SCENE --max-error E`` renders the first and
+prints it; ``--verify`` also renders the converged path tracer and reports the
+real error. ``--prior-only`` ranks by the regression alone (no pilots).
 """
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ from measure.reference_cache import PROBE_SPP, converged_reference, print_progre
 
 from volgi.error_budget import DEVICE_CLASSES, Prediction, choose, load_model
 from volgi.errors import MethodError
+from volgi.pilots import CONFIDENCE, Estimate, PilotPlan, plan_with_pilots
 from volgi.registry import BACKENDS, METHODS
 from volgi.render import render, resolve_backend
 from volgi.pilot import planning_stats
@@ -37,6 +40,10 @@ def add_budget_args(p, render_command: bool) -> None:
     p.add_argument("--device", choices=DEVICE_CLASSES,
                    help="device class to plan for (default: the --backend's, else cpu)")
     p.add_argument("--error-model", help="error-model TOML (default: the shipped one)")
+    p.add_argument("--confidence", type=float, default=CONFIDENCE,
+                   help=f"the least probability of meeting --max-error (default {CONFIDENCE})")
+    p.add_argument("--prior-only", action="store_true",
+                   help="rank by the regression on scene statistics alone, without pilots")
 
 
 def add_parser(subparsers):
@@ -64,14 +71,29 @@ def device_of(args) -> str:
     return args.device or "cpu"
 
 
-def plan_scene(scene, args) -> tuple[list[Prediction], object]:
+def plan_backend(args) -> str:
+    """The backend the pilots render on: ``--backend``, else Warp on the device."""
+    dev = device_of(args)
+    backend = resolve_backend(args.backend or "warp")
+    if BACKENDS[backend].device != dev:
+        raise MethodError(f"--device: the pilots render on Warp, which runs on "
+                          f"{BACKENDS[backend].device} here, not {dev}; pass --prior-only")
+    return backend
+
+
+def plan_scene(scene, args):
+    """``(PilotPlan or list of Predictions, medium)``."""
     medium = prepare_medium(scene)
-    stats = planning_stats(scene, medium)
-    size = (scene.camera.width, scene.camera.height, scene.render.light_buffer, scene.render.taps)
-    backend = resolve_backend(args.backend) if args.backend else None
-    preds = choose(load_model(args.error_model), stats, size, args.max_error, device_of(args),
-                   backend, args.max_ms)
-    return preds, medium
+    model = load_model(args.error_model)
+    if getattr(args, "prior_only", False):
+        stats = planning_stats(scene, medium)
+        size = (scene.camera.width, scene.camera.height, scene.render.light_buffer,
+                scene.render.taps)
+        backend = resolve_backend(args.backend) if args.backend else None
+        return choose(model, stats, size, args.max_error, device_of(args), backend,
+                      args.max_ms), medium
+    return plan_with_pilots(scene, medium, args.max_error, backend=plan_backend(args),
+                            confidence=args.confidence, max_ms=args.max_ms, model=model), medium
 
 
 def _row(p: Prediction) -> str:
@@ -86,6 +108,30 @@ def print_table(preds: list[Prediction], limit) -> None:
         print(_row(p))
 
 
+def _pilot_row(e: Estimate) -> str:
+    if not e.levels:
+        return f"{e.plan.label:40s} {'-':>7s} {'-':>6s} {'':24s} {'':>9s} {'no':>5s}  {e.note}"
+    side = f"{e.side[0]}x{e.side[1]}"
+    return (f"{e.plan.label:40s} {side:>7s} {e.p:6.2f} {e.error:7.3f} [{e.error_lo:.3f}, "
+            f"{e.error_hi:.3f}] {e.ms:9.1f} {'yes' if e.meets else 'no':>5s}  "
+            f"pilot {e.pilot_error:.3f}")
+
+
+def print_pilot_table(pp: PilotPlan, limit) -> None:
+    print(f"{'plan':40s} {'pilot':>7s} {'P':>6s} {'error':>7s} {'80% interval':>16s} "
+          f"{'ms':>9s} {'meets':>5s}")
+    for e in pp.estimates[:limit]:
+        print(_pilot_row(e))
+
+
+def planning_line(pp: PilotPlan) -> str:
+    if pp.cached:
+        return "planned: from the plan cache (same scene, view class and budget)"
+    return (f"planned in {pp.seconds:.2f} s: {pp.pilots} pilot frames, truth pathtrace at "
+            f"{pp.truth_spp} spp (floor {pp.truth_floor:.4f}) at {pp.truth_size[0]}x"
+            f"{pp.truth_size[1]}")
+
+
 def failure(preds: list[Prediction], args) -> str:
     best = preds[0]
     limit = f" within {args.max_ms:g} ms" if args.max_ms is not None else ""
@@ -95,16 +141,23 @@ def failure(preds: list[Prediction], args) -> str:
 
 
 def cmd_plan(args, scene) -> int:
-    preds, _ = plan_scene(scene, args)
+    planned, _ = plan_scene(scene, args)
     print(f"{scene.name}: budget relative L2 {args.max_error:g}"
           + (f", {args.max_ms:g} ms" if args.max_ms is not None else "")
-          + f", device {device_of(args)}")
-    print_table(preds, None if args.all else TABLE_ROWS)
-    if not preds[0].meets:
-        print(failure(preds, args))
-        return 1
-    print(f"chosen: {preds[0].plan.label}")
-    return 0
+          + f", device {device_of(args)}"
+          + ("" if args.prior_only else f", confidence {args.confidence:g}"))
+    limit = None if args.all else TABLE_ROWS
+    if args.prior_only:
+        print_table(planned, limit)
+        if not planned[0].meets:
+            print(failure(planned, args))
+            return 1
+        print(f"chosen: {planned[0].plan.label}")
+        return 0
+    print_pilot_table(planned, limit)
+    print(planning_line(planned))
+    print(planned.message)
+    return 0 if planned.chosen is not None else 1
 
 
 def check_budget_flags(args) -> None:
@@ -114,7 +167,7 @@ def check_budget_flags(args) -> None:
                               "the other")
 
 
-def verify(scene, medium, image, pred: Prediction, budget: float, quiet: bool = False) -> str:
+def verify(scene, medium, image, pred, budget: float, quiet: bool = False) -> str:
     """The real error against a path-traced reference converged until its own
     noise floor (relative L2 of its standard error) is a quarter of the budget
     (or :data:`VERIFY_MAX_SPP` samples). It says first what it will trace, then
@@ -140,18 +193,26 @@ def verify(scene, medium, image, pred: Prediction, budget: float, quiet: bool = 
 def render_budget(scene, args):
     """Choose the plan, render it; returns (result, seconds, lines to print)."""
     check_budget_flags(args)
-    preds, medium = plan_scene(scene, args)
-    best = preds[0]
-    if not best.meets:
-        raise MethodError(failure(preds, args))
+    planned, medium = plan_scene(scene, args)
+    if getattr(args, "prior_only", False):
+        best = planned[0]
+        if not best.meets:
+            raise MethodError(failure(planned, args))
+        said = f"predicted error {best.error:.3f} [{best.error_lo:.3f}, {best.error_hi:.3f}], " \
+               f"{best.ms:.1f} ms ({best.why})"
+    else:
+        if planned.chosen is None:
+            raise MethodError(planned.message)
+        best = planned.chosen
+        said = (f"P(error <= {args.max_error:g}) = {best.p:.2f}, predicted error "
+                f"{best.error:.3f} [{best.error_lo:.3f}, {best.error_hi:.3f}], {best.ms:.1f} ms; "
+                + planning_line(planned))
     plan = best.plan
     chosen = scene.with_render(method=plan.method, **plan.scene_changes())
     t0 = time.perf_counter()
     result = render(chosen, backend=plan.backend, medium=medium, progress=not args.quiet)
     dt = time.perf_counter() - t0
-    lines = [f"plan: {plan.label}: predicted error {best.error:.3f} [{best.error_lo:.3f}, "
-             f"{best.error_hi:.3f}], {best.ms:.1f} ms ({best.why}); "
-             f"{METHODS[plan.method].summary}"]
+    lines = [f"plan: {plan.label}: {said}; {METHODS[plan.method].summary}"]
     if getattr(args, "verify", False):
         lines.append(verify(scene, medium, result.image, best, args.max_error,   # its own reference
                             quiet=getattr(args, "quiet", False)))

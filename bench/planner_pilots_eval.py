@@ -1,0 +1,232 @@
+"""The pilot planner (:func:`volgi.pilots.plan_with_pilots`) on scenes the
+transfer was never fitted on.
+
+``python -m bench.planner_pilots --evaluate``: for every held-out scene
+(``calib-test`` and the built-in scenes, at the sizes of
+``bench/results/planner/rows.json``) and every budget of :data:`BUDGETS` the
+planner runs as ``volgi plan`` does (pilots, confidence
+:data:`volgi.pilots.CONFIDENCE`); the full-size rows of that file then say
+whether the chosen plan met the budget and what it cost against the *oracle*,
+the cheapest plan whose measured error meets it. A row's cost is a frame of a
+new light: the rows were rendered with the light kept between settings, so
+the first setting of a light-state method holds its solve, which
+:func:`frame_costs` adds to the others; and a cost never falls as the setting
+rises (the first frame of a process pays start-up: a later, larger setting
+bounds it). Every stated probability is scored against its plan's measured
+full-size error (the reliability table).
+
+``--blobs``: three new blobs lit from the front, the back and the side at
+64x64 (:func:`blob_scene`), every plan rendered at full size against a
+converged path tracer (``measure.reference_cache.converged_reference``), for
+budgets 0.2 and 0.1.
+"""
+from __future__ import annotations
+
+import json
+import math
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+from skimage.metrics import normalized_root_mse
+
+from measure.reference_cache import converged_reference
+from volgi.error_budget import planned_methods, settings_grid
+from volgi.imageio import write_text_atomic
+from volgi.medium import GridMedium
+from volgi.pilots import CONFIDENCE, PILOT_SEED, plan_with_pilots
+from volgi.registry import METHODS
+from volgi.render import Renderer
+from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, \
+    VolumeSpec
+from volgi.transfer_functions import prepare_medium
+
+from .calibration_sets import resolve_groups
+from .planner_eval import summarise
+from .planner_pilots import FULL_ROWS, _key
+
+BUDGETS = (0.2, 0.1, 0.05, 0.02)
+HELD_OUT = "calib-test,builtin"
+BINS = (0.0, 0.5, 0.7, 0.8, 0.9, 0.95, 1.0001)
+
+
+def frame_costs(table: dict) -> dict:
+    """(method, settings) -> seconds of a frame of a new light (module docstring)."""
+    by = defaultdict(list)
+    for (m, s), r in table.items():
+        by[m].append((s, r["seconds"]))
+    out = {}
+    for m, rows in by.items():
+        order = [s for s in (tuple(sorted(dict(x).items())) for x in settings_grid(m))
+                 if s in dict(rows)]
+        sec = dict(rows)
+        cost = [sec[s] for s in order]
+        if METHODS[m].light_state and len(cost) > 1:
+            light = max(cost[0] - cost[1], 0.0)
+            cost = [cost[0]] + [c + light for c in cost[1:]]
+        for i in range(len(cost) - 2, -1, -1):
+            cost[i] = min(cost[i], cost[i + 1])
+        out.update({(m, s): c for s, c in zip(order, cost)})
+    return out
+
+
+def judge(pp, table: dict, costs: dict, budget: float, floor: float, scene: str) -> dict:
+    """One (scene, budget) pair in :func:`bench.planner_eval.summarise`'s terms."""
+    feas = [(costs[k], k) for k, r in table.items() if r["rel_l2"] <= budget]
+    oracle = min(feas) if feas else None
+    top = pp.estimates[0]
+    out = {"scene": scene, "budget": budget, "declined": pp.chosen is None,
+           "impossible": pp.impossible, "below_floor": budget < floor,
+           "closest": top.plan.label, "p": top.p, "predicted": top.error,
+           "oracle": None if oracle is None else f"{oracle[1][0]} {dict(oracle[1][1])}",
+           "oracle_seconds": None if oracle is None else oracle[0],
+           "planning_seconds": pp.seconds, "pilots": pp.pilots, "truth_spp": pp.truth_spp,
+           "truth_floor": pp.truth_floor, "message": pp.message}
+    if pp.chosen is not None:
+        k = (pp.chosen.plan.method, tuple(sorted(pp.chosen.plan.settings)))
+        r = table[k]
+        out.update(chosen=pp.chosen.plan.label, measured=r["rel_l2"], seconds=costs[k],
+                   predicted_seconds=pp.chosen.ms / 1e3, met=r["rel_l2"] <= budget)
+        if oracle is not None:
+            out["cost_ratio"] = costs[k] / oracle[0]
+    return out
+
+
+def reliability_points(pp, table: dict, budget: float, scene: str) -> list[dict]:
+    pts = []
+    for e in pp.estimates:
+        k = (e.plan.method, tuple(sorted(e.plan.settings)))
+        if e.levels and k in table:
+            pts.append({"scene": scene, "budget": budget, "plan": e.plan.label, "p": e.p,
+                        "met": table[k]["rel_l2"] <= budget, "measured": table[k]["rel_l2"],
+                        "predicted": e.error, "lo": e.error_lo, "hi": e.error_hi})
+    return pts
+
+
+def reliability(points: list[dict]) -> list[dict]:
+    out = []
+    for lo, hi in zip(BINS[:-1], BINS[1:]):
+        ps = [p for p in points if lo <= p["p"] < hi]
+        if ps:
+            out.append({"stated": f"[{lo:.2f}, {min(hi, 1.0):.2f}{']' if hi > 1 else ')'}",
+                        "n": len(ps), "mean_stated": float(np.mean([p["p"] for p in ps])),
+                        "met": float(np.mean([p["met"] for p in ps]))})
+    hi = [p for p in points if p["p"] >= CONFIDENCE]
+    out.append({"stated": f">= {CONFIDENCE}", "n": len(hi),
+                "mean_stated": float(np.mean([p["p"] for p in hi])) if hi else math.nan,
+                "met": float(np.mean([p["met"] for p in hi])) if hi else math.nan})
+    return out
+
+
+def evaluate_held_out(out: Path, max_scenes=None, budgets=BUDGETS, log=print) -> dict:
+    rows = json.loads(FULL_ROWS.read_text())["rows"]
+    tables, floors = defaultdict(dict), {}
+    for r in rows:
+        if r["kind"] == "error":
+            tables[r["scene"]][_key(r)[1:]] = r
+            floors[r["scene"]] = r["floor"]
+    pairs, points = [], []
+    t0 = time.perf_counter()
+    for group, scenes in resolve_groups(HELD_OUT):
+        for sc in scenes[:max_scenes]:
+            med, table = prepare_medium(sc), tables[sc.name]
+            costs = frame_costs(table)
+            for b in budgets:
+                pp = plan_with_pilots(sc, med, b)
+                pairs.append({**judge(pp, table, costs, b, floors[sc.name], sc.name),
+                              "group": group})
+                points += [{**p, "group": group} for p in reliability_points(pp, table, b, sc.name)]
+                p = pairs[-1]
+                log(f"  {group}/{sc.name} {b}: {p.get('chosen') or 'declined'} "
+                    f"{p.get('measured', float('nan')):.3f} (oracle {p['oracle']}, ratio "
+                    f"{p.get('cost_ratio', float('nan')):.2f}) planned in {pp.seconds:.2f} s")
+            _save(out, "eval_pilots.json", pairs, points, t0)
+    return _save(out, "eval_pilots.json", pairs, points, t0)
+
+
+def _save(out: Path, name: str, pairs: list, points: list, t0: float) -> dict:
+    groups = sorted({p["group"] for p in pairs})
+    summary = {g: {**{str(b): summarise([p for p in pairs if p["group"] == g and p["budget"] == b])
+                      for b in sorted({p["budget"] for p in pairs})},
+                   "all": summarise([p for p in pairs if p["group"] == g])} for g in groups}
+    doc = {"summary": summary, "reliability": reliability(points),
+           "reliability_by_group": {g: reliability([p for p in points if p["group"] == g])
+                                    for g in groups},
+           "planning_seconds_median": float(np.median([p["planning_seconds"] for p in pairs]))
+           if pairs else None, "seconds": time.perf_counter() - t0, "pairs": pairs,
+           "points": points}
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out / name, json.dumps(doc, indent=1, default=float))
+    return doc
+
+
+# ---------------------------------------------------------------- new scenes: blobs
+
+BLOB_LIGHTS = {"front": (0.0, -0.34, -0.94), "back": (0.0, -0.34, 0.94),
+               "side": (0.94, -0.34, 0.0)}
+
+
+def blob_scene(light: str, size: int = 64, n: int = 32, scale: float = 8.0, seed: int = 11):
+    """A lumpy ball of smoke (``n^3`` voxels, albedo 0.95, HG g 0.6) seen from
+    +z, lit from the front (light travelling with the view), the back or the
+    side, 20 degrees from above. Returns ``(scene, medium)``; none of the
+    calibration sets holds it."""
+    rng = np.random.default_rng(seed)
+    z, y, x = np.meshgrid(*(np.linspace(-1, 1, n),) * 3, indexing="ij")
+    ball = np.clip(1.0 - (x * x + y * y + z * z), 0.0, 1.0)
+    sigma_t = (scale * ball * (0.5 + 0.5 * rng.random(ball.shape))).astype(np.float32)
+    albedo = (0.95, 0.95, 0.95)
+    medium = GridMedium(sigma_t, (-1.0, -1.0, -1.0), (1.0, 1.0, 1.0), albedo_const=albedo)
+    scene = Scene(f"blob_{light}_s{seed}", VolumeSpec("blob"),
+                  MediumSpec(density_scale=scale, albedo=albedo, phase=PhaseSpec("hg", g=0.6)),
+                  LightSpec(direction=BLOB_LIGHTS[light], irradiance=(3.0, 3.0, 3.0)),
+                  CameraSpec(position=(0.0, 0.0, 3.5), width=size, height=size, fov=45.0),
+                  RenderSpec(method="shadowed", slices=128, light_buffer=64, taps=4))
+    return scene, medium
+
+
+def full_table_of(scene, medium, reference, log=print) -> dict:
+    """Every plan rendered at full size: (method, settings) -> {rel_l2, seconds, floor};
+    light-state methods on a fresh light for their first setting."""
+    rd = Renderer(scene, "warp-cpu", medium=medium)
+    table = {}
+    for m in planned_methods():
+        rd.forget_light()
+        for s in settings_grid(m):
+            sc = scene.with_render(**dict(s))
+            kw = {"seed": PILOT_SEED + 1} if "spp" in dict(s) else {}
+            if s == settings_grid(m)[0] and not METHODS[m].light_state:   # kernels load
+                rd.render(m, scene=sc.with_camera(width=8, height=8), **kw)
+            t0 = time.perf_counter()
+            r = rd.render(m, scene=sc, **kw)
+            table[(m, tuple(sorted(s)))] = {
+                "rel_l2": float(normalized_root_mse(reference.image, r.image)),
+                "seconds": time.perf_counter() - t0 - r.info.get("resident_build_seconds", 0.0)}
+    log(f"  {scene.name}: {len(table)} full-size plans")
+    return table
+
+
+def evaluate_blobs(out: Path, budgets=(0.2, 0.1), ref_floor: float = 0.02, log=print) -> dict:
+    pairs, points, t0 = [], [], time.perf_counter()
+    cache = Path(tempfile.gettempdir()) / "volgi_planner_blobs"
+    for light in BLOB_LIGHTS:
+        sc, med = blob_scene(light)
+        ref = converged_reference(sc, ref_floor, max_spp=65536, medium=med, cache_dir=cache,
+                                  max_depth=1024)
+        floor = float(ref.info["noise_rel_l2"])
+        log(f"  {sc.name}: reference {ref.info['spp']} spp, floor {floor:.4f}")
+        table = full_table_of(sc, med, ref, log)
+        costs = frame_costs(table)
+        for b in budgets:
+            pp = plan_with_pilots(sc, med, b)
+            pairs.append({**judge(pp, table, costs, b, floor, sc.name), "group": "blobs",
+                          "reference_spp": ref.info["spp"]})
+            points += [{**p, "group": "blobs"} for p in reliability_points(pp, table, b, sc.name)]
+            p = pairs[-1]
+            log(f"  {sc.name} {b}: {p.get('chosen') or pp.message} "
+                f"{p.get('measured', float('nan')):.3f} (oracle {p['oracle']}, ratio "
+                f"{p.get('cost_ratio', float('nan')):.2f}) planned in {pp.seconds:.2f} s")
+        _save(out, "eval_blobs.json", pairs, points, t0)
+    return _save(out, "eval_blobs.json", pairs, points, t0)
