@@ -192,6 +192,7 @@ class PilotPlan:
     impossible: bool = False
     message: str = ""
     levels: list = field(default_factory=list)
+    truths: dict = field(default_factory=dict)    # pilot size -> Truth
 
 
 def view_class(scene: Scene) -> tuple:
@@ -365,7 +366,8 @@ def plan_with_pilots(scene: Scene, medium, max_error: float, *, backend: str = "
     chosen = ranked[0] if ranked[0].meets and not impossible else None
     out = PilotPlan(max_error, confidence, ranked, chosen, truth.floor, truth.spp,
                     tuple(sizes[len(levels) - 1]), time.perf_counter() - t0, run.frames,
-                    impossible=impossible, levels=levels)
+                    impossible=impossible, levels=levels,
+                    truths={sz: run.truths.truth(sz, math.inf) for sz in sizes[:len(levels)]})
     out.message = answer_line(out, max_ms)
     if cache:
         kept[key] = out

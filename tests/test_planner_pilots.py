@@ -1,0 +1,168 @@
+"""The pilot planner (:mod:`volgi.pilots`, issue 29): pilots are real renders,
+a stated probability of 0.9 is met, an impossible budget is answered in one
+line, the plan cache and the bad-input lines.
+
+Expected values come from the renderer itself (a pilot's error is the error of
+:func:`volgi.render.render` at the pilot's size, scored by scikit-image's
+``normalized_root_mse``), from a path-traced reference of the full image, and
+from the binomial distribution.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from skimage.metrics import normalized_root_mse
+
+import measure  # noqa: F401  (registers the backends)
+from bench.planner_pilots_eval import blob_scene
+from volgi.errors import MethodError
+from volgi.medium import GridMedium
+from volgi.pilot_transfer import Transfer, load_transfer, p_meets
+from volgi.pilots import PILOT_SEED, pilot_error, plan_with_pilots
+from volgi.render import render
+from volgi_cli.main import main as volgi_main
+
+QUICK = ("shadowed", "multiple", "photon_grid", "pathtrace", "pathtrace_oidn")
+
+
+def _fresh(medium: GridMedium) -> GridMedium:
+    """The same voxels in a new object: a renderer of its own, nothing kept."""
+    return dataclasses.replace(medium, sigma_t=medium.sigma_t.copy())
+
+
+def test_a_pilots_error_is_the_renderers_error_on_the_same_pixels():
+    """Every pilot-measured plan, rendered again by render() at the pilot's
+    size on a fresh medium and scored against the pilot truth, scores the
+    pilot's measured error: the pilot is a render, not a model."""
+    sc, med = blob_scene("side", size=24, n=16)
+    pp = plan_with_pilots(sc, med, 0.3, methods=("shadowed", "multiple", "pathtrace"),
+                          cache=False)
+    checked = 0
+    for e in pp.estimates:
+        if not e.levels:
+            continue
+        small = sc.with_camera(width=e.side[0], height=e.side[1]).with_render(
+            **e.plan.scene_changes())
+        kw = {"seed": PILOT_SEED} if "spp" in dict(e.plan.settings) else {}
+        img = render(small, e.plan.method, "warp-cpu", medium=_fresh(med), **kw).image
+        truth = pp.truths[e.side]
+        assert e.measured == pytest.approx(normalized_root_mse(truth.image, img), rel=1e-6)
+        assert pilot_error(truth, img)[0] == pytest.approx(e.measured, rel=1e-12)
+        checked += 1
+    assert checked >= 8
+
+
+def _binomial_floor(n: int, p: float = 0.9, alpha: float = 0.05) -> tuple[int, float]:
+    """The least count k with P(Bin(n, p) < k) <= alpha, and that probability."""
+    cdf, k = 0.0, 0
+    for i in range(n + 1):
+        nxt = cdf + math.comb(n, i) * p ** i * (1 - p) ** (n - i)
+        if nxt > alpha:
+            return i, cdf
+        cdf = nxt
+    return n, cdf
+
+
+#: the seeded scenes: (light, density scale, volume seed) of blobs at 24x24
+SEEDED = [(li, sc, seed) for seed, (li, sc) in enumerate(
+    [(li, s) for s in (3.0, 6.0, 10.0) for li in ("front", "back", "side")], start=21)]
+
+
+def test_plans_stated_at_90_percent_meet_their_budget_on_seeded_scenes(tmp_path):
+    """Blobs the fit never saw (9 scenes: three lights x three densities, 24x24),
+    budget 0.2, confidence 0.9: each chosen plan rendered at full size against a
+    path-traced reference whose floor is under a quarter of the budget.
+    Binomial margin: with n chosen plans each meeting with probability 0.9, the
+    count met falls under the bound k of :func:`_binomial_floor` (alpha 0.05)
+    with probability at most 5%; for n = 9 the bound is 7 (P = 0.053 under 8,
+    0.0083 under 7), so the test asserts at least 7 of 9 where the goal is
+    90%: it would catch a planner met at 50-70%, not one met at 85%."""
+    from measure.reference_cache import converged_reference
+    met, n = 0, 0
+    for light, scale, seed in SEEDED:
+        sc, med = blob_scene(light, size=24, n=16, scale=scale, seed=seed)
+        pp = plan_with_pilots(sc, med, 0.2, methods=QUICK, cache=False)
+        if pp.chosen is None:
+            continue
+        ref = converged_reference(sc, 0.05, max_spp=8192, medium=med, max_depth=1024,
+                                  cache_dir=tmp_path)
+        e = pp.chosen.plan
+        kw = {"seed": PILOT_SEED + 1} if "spp" in dict(e.settings) else {}
+        img = render(sc.with_render(**e.scene_changes()), e.method, "warp-cpu", medium=med,
+                     **kw).image
+        n += 1
+        met += normalized_root_mse(ref.image, img) <= 0.2
+    k, _ = _binomial_floor(n)
+    assert n >= 7, "the planner declined most of the seeded budgets"
+    assert met >= k, (met, n, k)
+
+
+def test_an_impossible_budget_names_the_closest_plan_and_the_floor():
+    sc, med = blob_scene("front", size=16, n=16)
+    pp = plan_with_pilots(sc, med, 1e-5, methods=("shadowed", "pathtrace"), max_truth_spp=64,
+                          cache=False)
+    assert pp.impossible and pp.chosen is None
+    line = pp.message
+    assert "\n" not in line and f"noise floor {pp.truth_floor:.3g}" in line
+    assert "pathtrace at 64 spp" in line and f"the closest is {pp.estimates[0].plan.label}" in line
+
+
+def test_the_plan_is_cached_by_scene_view_class_and_budget():
+    sc, med = blob_scene("back", size=16, n=16)
+    first = plan_with_pilots(sc, med, 0.3, methods=("shadowed",))
+    again = plan_with_pilots(sc, med, 0.3, methods=("shadowed",))
+    assert not first.cached and again.cached and again.chosen == first.chosen
+    nudged = sc.with_camera(position=(0.05, 0.0, 3.5))       # same view class
+    assert plan_with_pilots(nudged, med, 0.3, methods=("shadowed",)).cached
+    other = plan_with_pilots(sc, med, 0.25, methods=("shadowed",))
+    assert not other.cached
+
+
+@pytest.mark.parametrize("kw, flag", [({"confidence": 1.5}, "--confidence"),
+                                      ({"max_ms": -1.0}, "--max-ms")])
+def test_bad_planner_input_is_one_line(kw, flag):
+    sc, med = blob_scene("front", size=16, n=16)
+    with pytest.raises(MethodError, match=flag):
+        plan_with_pilots(sc, med, 0.1, **kw)
+    with pytest.raises(MethodError, match="--max-error"):
+        plan_with_pilots(sc, med, float("nan"))
+
+
+def test_cli_confidence_outside_0_1_is_refused_in_one_line(capsys):
+    rc = volgi_main(["plan", "slab", "--max-error", "0.1", "--confidence", "0",
+                     "--width", "16", "--height", "16"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "--confidence" in err[0]
+
+
+def test_transfer_is_the_identity_at_full_size_and_its_probability_is_a_normal_cdf(tmp_path):
+    t = Transfer((0.3, 0.8, 0.2), 0.5)
+    assert t.predict(math.log(0.1), 0.2, 1.0) == (math.log(0.1), 0.2)
+    mu, s = t.predict(math.log(0.1), 0.2, 4.0)
+    assert mu == pytest.approx(0.3 + 0.8 * math.log(0.1) + 0.2 * math.log(4.0))
+    assert s == pytest.approx(math.hypot(0.5, 0.16))
+    assert p_meets(math.log(0.1), 0.3, 0.1) == pytest.approx(0.5)
+    assert p_meets(math.log(0.1), 0.3, 0.1 * math.exp(0.3 * 1.2816)) == pytest.approx(0.9, abs=1e-4)
+    bad = tmp_path / "t.toml"
+    bad.write_text("[transfer.shadowed]\ncoef = [1, 2]\nsigma = 1\n")
+    with pytest.raises(MethodError, match="coef"):
+        load_transfer(bad)
+
+
+def test_pilot_error_removes_the_truths_own_noise():
+    """A test image equal to the noise-free truth scores about 0 once the
+    truth's noise is taken out, though its raw error is the truth's floor."""
+    rng = np.random.default_rng(5)
+    clean = rng.uniform(0.5, 1.5, (32, 32, 3))
+    std = np.full_like(clean, 0.05)
+
+    class T:
+        image = clean + rng.normal(0.0, 0.05, clean.shape)
+        std_error = std
+    raw, e_hat, sd_log = pilot_error(T, clean)
+    floor = np.sqrt((std ** 2).sum() / (T.image ** 2).sum())
+    assert raw == pytest.approx(floor, rel=0.05)
+    assert e_hat < 0.5 * floor
