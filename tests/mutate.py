@@ -18,10 +18,10 @@ group's tests with ``pytest -x -q`` from that folder (the copy's packages come
 first on ``sys.path``, ahead of the editable install), and restores the file.
 
 A mutant is *killed* when a test's check fails on it (pytest exit status 1,
-the first failure an ``AssertionError``), *survives* when the tests pass (0),
-and is an *error* otherwise: the mutated code raised (a Warp compile error,
-an exception: a broken mutant, not a caught one), collection failed, or the
-run timed out. Each group's tests run once unmutated first; a group whose baseline
+the first failure an assertion: :data:`CHECK_ERRORS`), *crashed* when the
+first failure is the mutated code raising (it is caught, but by a crash, not
+a check), *survives* when the tests pass (0), and is an *error* otherwise
+(collection failed, timeout; a group whose baseline fails). Each group's tests run once unmutated first; a group whose baseline
 fails is not mutated. Warp modules a mutant changes are compiled afresh
 (Warp's kernel cache is keyed by source), so the first run of a Warp mutant is
 slow on a CPU; later runs reuse the cache.
@@ -289,6 +289,11 @@ def _locate(base: Path, m: Mutant):
     return None
 
 
+#: exception names that are a test's check failing (pytest's own, numpy's
+#: assert_*, the lessons' checker), as opposed to the mutated code raising
+CHECK_ERRORS = ("AssertionError", "Failed", "CheckFailed")
+
+
 def _pytest(base: Path, args, timeout: float):
     env = dict(os.environ, PYTHONPATH=str(base) + os.pathsep + os.environ.get("PYTHONPATH", ""),
                PYTHONDONTWRITEBYTECODE="1", COLUMNS="1000")     # summary lines untruncated
@@ -307,8 +312,9 @@ def _pytest(base: Path, args, timeout: float):
     rc = r.returncode
     if rc == 1 and failed and " - " in failed[0]:
         message = failed[0].split(" - ", 1)[1].strip()
-        if not message.startswith(("assert", "AssertionError", "Failed:")):
-            rc = f"raised {message.split(':', 1)[0]}"
+        kind = message.split(":", 1)[0].strip()
+        if not (message.startswith("assert") or kind.endswith(CHECK_ERRORS)):
+            rc = "crashed"
     return rc, time.perf_counter() - t0, (failed[0] if failed else lines[-1] if lines else "")
 
 
@@ -335,7 +341,8 @@ def run(groups, worktree: bool = False, timeout: float = 900.0, out=sys.stdout, 
             args, mutants = GROUPS[g]
             args = tests or args
             mutants = [m for m in mutants if not only or only in m.name]
-            res = results[g] = {"killed": [], "survived": [], "error": [], "stale": []}
+            res = results[g] = {"killed": [], "crashed": [], "survived": [], "error": [],
+                                "stale": []}
             rc, dt, tail = _pytest(base, args, timeout)
             print(f"[{g}] baseline: {'pass' if rc == 0 else 'FAIL'} in {dt:.0f} s ({tail})",
                   file=out, flush=True)
@@ -355,13 +362,13 @@ def run(groups, worktree: bool = False, timeout: float = 900.0, out=sys.stdout, 
                     rc, dt, tail = _pytest(base, args, timeout)
                 finally:
                     path.write_text(original)
-                kind = {0: "survived", 1: "killed"}.get(rc, "error")
+                kind = {0: "survived", 1: "killed", "crashed": "crashed"}.get(rc, "error")
                 res[kind].append(m.name)
                 print(f"[{g}] {kind.upper():9s} {m.name} ({path.relative_to(base)}, {dt:.0f} s)"
                       + ("" if kind == "killed" else f": {tail}"), file=out, flush=True)
-            print(f"[{g}] {len(mutants)} mutants: {len(res['killed'])} killed, "
-                  f"{len(res['survived'])} survived, {len(res['error'])} errors, "
-                  f"{len(res['stale'])} stale", file=out, flush=True)
+            print(f"[{g}] {len(mutants)} mutants: {len(res['killed'])} killed by a check, "
+                  f"{len(res['crashed'])} crashed the tests, {len(res['survived'])} survived, "
+                  f"{len(res['error'])} errors, {len(res['stale'])} stale", file=out, flush=True)
     return results
 
 
