@@ -198,6 +198,7 @@ def main(argv=None) -> int:
     ap.add_argument("--fit", action="store_true", help="fit and validate the transfer")
     ap.add_argument("--evaluate", action="store_true", help="run the planner on held-out scenes")
     ap.add_argument("--blobs", action="store_true", help="the three new blob scenes at 64x64")
+    ap.add_argument("--report", action="store_true", help="write report.md from the results")
     ap.add_argument("--scenes", type=int, help="at most this many scenes per held-out group")
     ap.add_argument("-o", "--out", default=str(OUT))
     args = ap.parse_args(argv)
@@ -222,6 +223,9 @@ def main(argv=None) -> int:
             evaluate_held_out(out, args.scenes)
         if args.blobs:
             evaluate_blobs(out)
+    if args.report or args.evaluate or args.blobs:
+        from .planner_pilots_eval import report
+        print(report(out))
     return 0
 
 

@@ -208,6 +208,18 @@ def full_table_of(scene, medium, reference, log=print) -> dict:
     return table
 
 
+def blob_table(out: Path, scene, medium, ref, log=print) -> dict:
+    """:func:`full_table_of`, kept in ``blob_tables.json`` (by scene name)."""
+    path = out / "blob_tables.json"
+    kept = json.loads(path.read_text()) if path.exists() else {}
+    if scene.name not in kept:
+        t = full_table_of(scene, medium, ref, log)
+        kept[scene.name] = [{"method": m, "settings": dict(s), **r} for (m, s), r in t.items()]
+        out.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(path, json.dumps(kept, indent=1))
+    return {(r["method"], tuple(sorted(r["settings"].items()))): r for r in kept[scene.name]}
+
+
 def evaluate_blobs(out: Path, budgets=(0.2, 0.1), ref_floor: float = 0.02, log=print) -> dict:
     pairs, points, t0 = [], [], time.perf_counter()
     cache = Path(tempfile.gettempdir()) / "volgi_planner_blobs"
@@ -217,7 +229,7 @@ def evaluate_blobs(out: Path, budgets=(0.2, 0.1), ref_floor: float = 0.02, log=p
                                   max_depth=1024)
         floor = float(ref.info["noise_rel_l2"])
         log(f"  {sc.name}: reference {ref.info['spp']} spp, floor {floor:.4f}")
-        table = full_table_of(sc, med, ref, log)
+        table = blob_table(out, sc, med, ref, log)
         costs = frame_costs(table)
         for b in budgets:
             pp = plan_with_pilots(sc, med, b)
@@ -230,3 +242,65 @@ def evaluate_blobs(out: Path, budgets=(0.2, 0.1), ref_floor: float = 0.02, log=p
                 f"{p.get('cost_ratio', float('nan')):.2f}) planned in {pp.seconds:.2f} s")
         _save(out, "eval_blobs.json", pairs, points, t0)
     return _save(out, "eval_blobs.json", pairs, points, t0)
+
+
+# ---------------------------------------------------------------- the report
+
+def _summary_row(name: str, s: dict, by_budget: dict) -> str:
+    per = ", ".join(f"{t['met']}/{t['feasible']}" for _, t in sorted(by_budget.items(),
+                                                                      key=lambda kv: -float(kv[0])))
+    return (f"| {name} | {per} | {s['met']}/{s['feasible']} ({s['met_fraction']:.0%}) | "
+            f"{s['cost_within_2x']:.0%} | {s['cost_ratio_median']:.2f} | "
+            f"{s['infeasible']} ({s['infeasible_declined']}) |")
+
+
+def report(out: Path) -> str:
+    """``report.md`` from ``eval_pilots.json``, ``eval_blobs.json`` and ``transfer.json``."""
+    docs = {n: json.loads((out / n).read_text()) for n in ("eval_pilots.json", "eval_blobs.json")
+            if (out / n).exists()}
+    lines = ["# The pilot planner on held-out and new scenes (issue 29)", "",
+             "Made by `python -m bench.planner_pilots --measure --fit --evaluate --blobs` "
+             "(`bench/planner_pilots.py`, `bench/planner_pilots_eval.py`), warp-cpu, confidence "
+             f"{CONFIDENCE}.", "",
+             "| scenes | budgets (largest first): met / feasible | all feasible | cost <= 2x "
+             "oracle | median cost ratio | infeasible (declined) |", "|---|---|---|---|---|---|"]
+    pairs, points = [], []
+    for doc in docs.values():
+        for g, s in doc["summary"].items():
+            lines.append(_summary_row(g, s["all"], {b: t for b, t in s.items() if b != "all"}))
+        pairs += doc["pairs"]
+        points += doc["points"]
+    lines += ["", "## Reliability: stated P(error <= budget) against met", "",
+              "Every pilot-measured plan of every (scene, budget), scored by its measured "
+              "full-size error.", "", "| stated | plans | mean stated | met |", "|---|---|---|---|"]
+    lines += [f"| {r['stated']} | {r['n']} | {r['mean_stated']:.2f} | {r['met']:.0%} |"
+              for r in reliability(points)]
+    t = [p["planning_seconds"] for p in pairs]
+    if t:
+        lines += ["", f"Planning time (this shared 2-core CPU, loaded): median {np.median(t):.2f} s, "
+                      f"90th percentile {np.percentile(t, 90):.2f} s, most {max(t):.2f} s over "
+                      f"{len(t)} plans.", ""]
+    tr = out / "transfer.json"
+    if tr.exists():
+        doc = json.loads(tr.read_text())
+        lines += ["## The transfer from pilot to full size", "",
+                  "| method | a | b (log pilot error) | c (log side ratio) | sigma (leave one scene "
+                  "out) | rows |", "|---|---|---|---|---|---|"]
+        lines += [f"| {m} | {f['coef'][0]:.3f} | {f['coef'][1]:.3f} | {f['coef'][2]:.3f} | "
+                  f"{f['sigma']:.3f} | {f['rows']} |" for m, f in doc["fit"].items()]
+        lines += ["", "| group | resolved rows | inside the stated 80% interval | median abs log "
+                  "residual |", "|---|---|---|---|"]
+        lines += [f"| {g} | {v['n']} | {v['inside_80']:.0%} | {v['median_abs_log']:.3f} |"
+                  for g, v in doc["validation"].items()]
+    lines += ["", "## Misses and declines of feasible budgets", "",
+              "| group | scene | budget | chosen | P | predicted | measured | oracle |",
+              "|---|---|---|---|---|---|---|---|"]
+    for p in pairs:
+        if p["oracle"] is not None and not p.get("met"):
+            lines.append(f"| {p['group']} | {p['scene']} | {p['budget']} | "
+                         f"{p.get('chosen') or 'declined: closest ' + p['closest']} | "
+                         f"{p['p']:.2f} | {p['predicted']:.3f} | "
+                         f"{p.get('measured', float('nan')):.3f} | {p['oracle']} |")
+    text = "\n".join(lines) + "\n"
+    write_text_atomic(out / "report.md", text)
+    return text

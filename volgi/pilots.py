@@ -193,6 +193,7 @@ class PilotPlan:
     message: str = ""
     levels: list = field(default_factory=list)
     truths: dict = field(default_factory=dict)    # pilot size -> Truth
+    parts: dict = field(default_factory=dict)     # seconds: stats, truth, pilot frames
 
 
 def view_class(scene: Scene) -> tuple:
@@ -231,7 +232,7 @@ class _Pilots:
         self.truths = TruthPool(self.rd, scene)
         self.device = BACKENDS[backend].device
         self.light_s = medium.__dict__.setdefault("_volgi_light_seconds", {})
-        self.frames = 0
+        self.frames, self.frame_s = 0, 0.0
 
     def frame(self, plan, size) -> tuple[np.ndarray, float]:
         sc = self.scene.with_camera(width=size[0], height=size[1]).with_render(
@@ -241,6 +242,7 @@ class _Pilots:
         r = self.rd.render(plan.method, scene=sc, **kw)
         img = r.image
         self.frames += 1
+        self.frame_s += time.perf_counter() - t0
         return img, time.perf_counter() - t0 - r.info.get("resident_build_seconds", 0.0)
 
     def timed_frame(self, plan, size) -> tuple[np.ndarray, float]:
@@ -327,6 +329,7 @@ def plan_with_pilots(scene: Scene, medium, max_error: float, *, backend: str = "
     model = load_model() if model is None else model
     transfer = load_transfer() if transfer is None else transfer
     stats = planning_stats(scene, medium, backend)
+    t_stats = time.perf_counter() - t0
     full = (scene.camera.width, scene.camera.height, scene.render.light_buffer, scene.render.taps)
     dev = BACKENDS[backend].device
     cands = [p for p in (predict_plan(model, stats, pl, full, dev)
@@ -367,7 +370,9 @@ def plan_with_pilots(scene: Scene, medium, max_error: float, *, backend: str = "
     out = PilotPlan(max_error, confidence, ranked, chosen, truth.floor, truth.spp,
                     tuple(sizes[len(levels) - 1]), time.perf_counter() - t0, run.frames,
                     impossible=impossible, levels=levels,
-                    truths={sz: run.truths.truth(sz, math.inf) for sz in sizes[:len(levels)]})
+                    truths={sz: run.truths.truth(sz, math.inf) for sz in sizes[:len(levels)]},
+                    parts={"stats": t_stats, "truth": sum(p["s"] for p in run.truths.pools.values()),
+                           "pilot_frames": run.frame_s})
     out.message = answer_line(out, max_ms)
     if cache:
         kept[key] = out

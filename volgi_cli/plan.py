@@ -127,9 +127,11 @@ def print_pilot_table(pp: PilotPlan, limit) -> None:
 def planning_line(pp: PilotPlan) -> str:
     if pp.cached:
         return "planned: from the plan cache (same scene, view class and budget)"
-    return (f"planned in {pp.seconds:.2f} s: {pp.pilots} pilot frames, truth pathtrace at "
-            f"{pp.truth_spp} spp (floor {pp.truth_floor:.4f}) at {pp.truth_size[0]}x"
-            f"{pp.truth_size[1]}")
+    parts = pp.parts
+    return (f"planned in {pp.seconds:.2f} s (statistics {parts['stats']:.2f} s, truth "
+            f"{parts['truth']:.2f} s, {pp.pilots} pilot frames {parts['pilot_frames']:.2f} s): "
+            f"truth pathtrace at {pp.truth_spp} spp (floor {pp.truth_floor:.4f}) at "
+            f"{pp.truth_size[0]}x{pp.truth_size[1]}")
 
 
 def failure(preds: list[Prediction], args) -> str:
