@@ -46,6 +46,10 @@ TRAIN_FLOOR = 0.01
 #: a full-size error within this factor of its reference's floor is not resolved
 RESOLVED = 1.5
 RIDGE = 1e-3
+#: full-size errors the coefficients are fitted on, and those the sigma is taken from
+FIT_RANGE = (0.003, 2.0)
+SIGMA_RANGE = (0.01, 0.5)
+MIN_SIGMA_ROWS = 12
 BACKEND = "warp-cpu"
 
 
@@ -137,26 +141,42 @@ def _solve(X, y):
     return np.linalg.solve(X.T @ X + reg, X.T @ y)
 
 
+def loso_residuals(rs: list[dict]) -> np.ndarray:
+    """Each row's residual under the fit that left its scene out."""
+    X, y = _design(rs)
+    scenes = np.array([r["scene"] for r in rs])
+    out = y - X @ _solve(X, y)
+    for s in sorted(set(scenes)):
+        held = scenes == s
+        if not held.all():
+            out[held] = y[held] - X[held] @ _solve(X[~held], y[~held])
+    return out
+
+
 def fit_transfer(rows: list[dict]) -> dict:
-    """method -> {coef, sigma (leave-one-scene-out), rows, in_sample_sigma}."""
+    """method -> {coef, sigma, sigma_by_side, rows}: coefficients on the rows
+    whose full-size error lies in :data:`FIT_RANGE`; sigma per pilot side from
+    the leave-one-scene-out residuals of the rows in :data:`SIGMA_RANGE` (the
+    errors budgets are asked in: a path tracer at 4 spp, error 2, spreads far
+    more, and would widen every decision's interval)."""
     by = defaultdict(list)
     for r in rows:
-        by[r["method"]].append(r)
+        if FIT_RANGE[0] <= r["e_full"] <= FIT_RANGE[1]:
+            by[r["method"]].append(r)
     out = {}
     for m, rs in sorted(by.items()):
         X, y = _design(rs)
-        coef = _solve(X, y)
-        scenes = np.array([r["scene"] for r in rs])
-        resid = []
-        for s in sorted(set(scenes)):
-            held = scenes == s
-            if held.all():
-                continue
-            c = _solve(X[~held], y[~held])
-            resid.append(y[held] - X[held] @ c)
-        r = np.concatenate(resid) if resid else y - X @ coef
-        out[m] = {"coef": coef.tolist(), "sigma": float(np.sqrt(np.mean(r * r))),
-                  "rows": len(rs), "in_sample_sigma": float(np.std(y - X @ coef))}
+        res = loso_residuals(rs)
+        near = np.array([SIGMA_RANGE[0] <= r["e_full"] <= SIGMA_RANGE[1] for r in rs])
+        side = np.array([max(r["side"]) for r in rs])
+        by_side = {}
+        for sd in sorted(set(side.tolist())):
+            k = near & (side == sd)
+            if k.sum() >= MIN_SIGMA_ROWS:
+                by_side[str(sd)] = float(np.sqrt(np.mean(res[k] ** 2)))
+        pick = near if near.sum() >= MIN_SIGMA_ROWS else np.ones(len(rs), bool)
+        out[m] = {"coef": _solve(X, y).tolist(), "sigma": float(np.sqrt(np.mean(res[pick] ** 2))),
+                  "sigma_by_side": by_side, "rows": len(rs), "sigma_rows": int(near.sum())}
     return out
 
 
@@ -170,7 +190,7 @@ def validate(rows: list[dict], fit: dict, z: float = 1.2816) -> dict:
             continue
         a, b, c = t["coef"]
         mu = a + b * math.log(r["e_hat"]) + c * math.log(r["ratio"])
-        s = math.hypot(t["sigma"], b * r["sd_log"])
+        s = math.hypot(t["sigma_by_side"].get(str(max(r["side"])), t["sigma"]), b * r["sd_log"])
         res = math.log(max(r["e_full"], 1e-4)) - mu
         g = out[r["group"]]
         g["n"] += 1
@@ -185,7 +205,9 @@ def transfer_toml(fit: dict, fitted: str) -> str:
     lines = [f"fitted = {json.dumps(fitted)}", ""]
     for m, t in fit.items():
         lines += [f"[transfer.{m}]", "coef = [" + ", ".join(f"{x:.6g}" for x in t["coef"]) + "]",
-                  f"sigma = {t['sigma']:.6g}", f"rows = {t['rows']}", ""]
+                  f"sigma = {t['sigma']:.6g}", f"rows = {t['rows']}"]
+        lines += ["sigma_by_side = {" + ", ".join(f'"{k}" = {v:.6g}' for k, v in
+                                                   t["sigma_by_side"].items()) + "}", ""]
     return "\n".join(lines)
 
 

@@ -9,7 +9,7 @@ training scenes,
     log e_full = a + b log e_pilot + c log(side_full / side_pilot) + eps,
     eps ~ N(0, sigma^2),
 
-with ``sigma`` from leave-one-scene-out residuals (``python -m
+with ``sigma`` per pilot side from leave-one-scene-out residuals (``python -m
 bench.planner_pilots --fit``; coefficients in ``volgi/data/pilot_transfer.toml``).
 At ratio 1 the pilot *is* the full render and the transfer is the identity
 with no spread. :func:`p_meets` turns the predicted log error and its spread
@@ -38,14 +38,23 @@ class Transfer:
     coef: tuple
     sigma: float
     rows: int = 0
+    sigma_by_side: tuple = ()      # ((pilot side, sigma), ...): a larger pilot spreads less
 
-    def predict(self, log_e_pilot: float, sd_log_pilot: float, ratio: float) -> tuple[float, float]:
-        """``(mu, s)``: the full-size log error and its standard deviation."""
+    def spread(self, side: int) -> float:
+        """The sigma of the fitted pilot side nearest ``side`` (else :attr:`sigma`)."""
+        if not self.sigma_by_side:
+            return self.sigma
+        return min(self.sigma_by_side, key=lambda kv: abs(math.log(kv[0] / max(side, 1))))[1]
+
+    def predict(self, log_e_pilot: float, sd_log_pilot: float, ratio: float,
+                side: int = 0) -> tuple[float, float]:
+        """``(mu, s)``: the full-size log error and its standard deviation, for a
+        pilot of longest side ``side`` at ``ratio`` (full side over pilot side)."""
         if ratio <= 1.0 + 1e-9:
             return log_e_pilot, sd_log_pilot
         a, b, c = self.coef
         mu = a + b * log_e_pilot + c * math.log(ratio)
-        return mu, math.hypot(self.sigma, b * sd_log_pilot)
+        return mu, math.hypot(self.spread(side), b * sd_log_pilot)
 
 
 @dataclass(frozen=True)
@@ -73,7 +82,9 @@ def load_transfer(path=None) -> TransferModel:
     try:
         doc = tomllib.loads(text)
         methods = {m: Transfer(tuple(float(x) for x in t["coef"]), float(t["sigma"]),
-                               int(t.get("rows", 0)))
+                               int(t.get("rows", 0)),
+                               tuple(sorted((int(k), float(v))
+                                            for k, v in t.get("sigma_by_side", {}).items())))
                    for m, t in doc.get("transfer", {}).items()}
         if any(len(t.coef) != 3 for t in methods.values()):
             raise ValueError("coef: expected 3 numbers")

@@ -273,7 +273,8 @@ class _Pilots:
         measured, e_hat, sd_log = pilot_error(truth, img)
         full = (self.scene.camera.width, self.scene.camera.height)
         ratio = max(full) / max(size)
-        mu, s = self.transfer.of(est.plan.method).predict(math.log(e_hat), sd_log, ratio)
+        mu, s = self.transfer.of(est.plan.method).predict(math.log(e_hat), sd_log, ratio,
+                                                          max(size))
         w_full = _work(self.model, self.stats, est.plan, full, self.scene, self.device)
         w_pilot = _work(self.model, self.stats, est.plan, size, self.scene, self.device)
         scale = (w_full / w_pilot if w_full and w_pilot
