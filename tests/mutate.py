@@ -148,6 +148,20 @@ GROUPS = {
               "return t + (wp.floor(g_ahead) + 2.0 - g) / gd"),
         ],
     ),
+    "pathtrace": (
+        ["tests/test_majorant_invariants.py", "tests/test_ground_truth.py", "-k",
+         "pathtrace or white_furnace or chromatic or emission or extremes or roulette"],
+        [
+            M("next-event estimation without the phase", "gpu_warp/pathtrace_kernel.py",
+              "return p * T_l, state, n_look", "return INV_4PI * T_l, state, n_look"),
+            M("roulette survivors not reweighted", "gpu_warp/pathtrace_kernel.py",
+              "return int(1), w / q, state", "return int(1), w, state"),
+            M("chromatic: the tracked channel at weight 1", "gpu_warp/pathtrace_kernel.py",
+              "w[c] = 3.0", "w[c] = 1.0"),
+            M("albedo not applied at a collision", "gpu_warp/pathtrace_kernel.py",
+              "w = wp.cw_mul(w, albedo)", "w = w"),
+        ],
+    ),
     "phase": (
         ["tests/test_phase.py"],
         [

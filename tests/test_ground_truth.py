@@ -181,6 +181,25 @@ def test_pathtrace_deterministic_and_progressive(device):
     assert c.info["spp"] < 4096 and c.info["rel_error"] < 0.05
 
 
+@pytest.mark.parametrize("device", DEVICES)
+def test_russian_roulette_is_unbiased(device):
+    """Roulette from the first scattering on (``rr_depth=1``) and none at all
+    estimate the same expectation (every order of scattering, albedo below 1
+    so the throughput falls and paths are killed): the image means agree
+    within 4 combined standard errors; roulette must also have shortened the
+    paths, or it was never played."""
+    scene, medium = blob_case(size_px=8)
+    feats = plan_features(scene, "pathtrace", medium)
+    kw = dict(spp=256, seed=5, max_depth=64, count_lookups=True)
+    rr = render_pathtrace(scene, medium, device, feats, rr_depth=1, **kw)
+    none = render_pathtrace(scene, medium, device, feats, rr_depth=10 ** 6, **kw)
+    means = [float(r.image.astype(np.float64).mean()) for r in (rr, none)]
+    se = [float(np.sqrt(np.sum(r.std_error.astype(np.float64) ** 2))) / r.image.size
+          for r in (rr, none)]
+    assert abs(means[0] - means[1]) <= 4 * math.hypot(*se), (means, se)
+    assert rr.info["volume_lookups"] < none.info["volume_lookups"]
+
+
 EXTREMES = {
     "sigma_t_zero": dict(sigma_scale=0.0),
     "sigma_t_huge": dict(sigma_scale=1e5),
