@@ -181,6 +181,59 @@ def test_pathtrace_deterministic_and_progressive(device):
     assert c.info["spp"] < 4096 and c.info["rel_error"] < 0.05
 
 
+def _raymarch_scalars(device, tau):
+    """``one_minus_exp`` and ``centroid_fraction`` of :mod:`gpu_warp.raymarch`
+    at float32 ``tau`` on ``device``."""
+    from gpu_warp.device import init_warp
+    from gpu_warp.raymarch import centroid_fraction, one_minus_exp
+    wp = init_warp()
+
+    @wp.kernel(enable_backward=False)
+    def scalars(t: wp.array(dtype=float), a: wp.array(dtype=float), c: wp.array(dtype=float)):
+        i = wp.tid()
+        a[i] = one_minus_exp(t[i])
+        c[i] = centroid_fraction(t[i])
+
+    t = wp.array(tau.astype(np.float32), dtype=float, device=device)
+    a = wp.zeros(tau.size, dtype=float, device=device)
+    c = wp.zeros(tau.size, dtype=float, device=device)
+    wp.launch(scalars, dim=tau.size, inputs=[t, a, c], device=device)
+    return a.numpy().astype(np.float64), c.numpy().astype(np.float64)
+
+
+#: one float32 ulp of 1: the absolute error of ``1 - exp(-tau)`` formed in float32
+ULP1 = 2.0 ** -23
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_raymarch_step_weights_match_closed_forms(device):
+    """A step's opacity ``1 - exp(-tau)`` and the centroid of its weight,
+    ``1/tau - e^-tau / (1 - e^-tau)``, against the closed forms in float64
+    (``-expm1``) for tau from 1e-8 to 50, both sides of each series' switch
+    (1e-3 and 1e-2, compared in float32 as the kernel does).
+
+    Below a switch the series is exact to float32 (truncation ``tau^3/24``,
+    ``tau^3/720``): 2e-6 relative. Above, the kernel forms ``1 - exp(-tau)`` in
+    float32, exact to about one ulp of 1 (:data:`ULP1`) absolute, which the
+    centroid's difference of two ~1/tau terms magnifies by ``1/tau^2``. These
+    are the bounds asserted (measured 2.4e-5 relative for the opacity just
+    above 1e-3, 2.1e-4 absolute for the centroid near 1e-2: an accurate
+    ``expm1``, as :func:`gpu_warp.transfer.expm1`, would remove both)."""
+    tau = np.concatenate([np.geomspace(1e-8, 50.0, 400), [9.99e-4, 1e-3, 1.001e-3, 9.99e-3,
+                                                           1e-2, 1.001e-2]])
+    a, c = _raymarch_scalars(device, tau)
+    t32 = tau.astype(np.float32)
+    t = t32.astype(np.float64)
+    exact_a = -np.expm1(-t)
+    exact_c = 1.0 / t - np.exp(-t) / exact_a
+    series_a, series_c = t32 < np.float32(1e-3), t32 < np.float32(1e-2)
+    err_a, err_c = np.abs(a - exact_a), np.abs(c - exact_c)
+    assert np.all(err_a[series_a] <= 2e-6 * exact_a[series_a])
+    assert np.all(err_a[~series_a] <= 2e-6 * exact_a[~series_a] + 2 * ULP1)
+    assert np.all(err_c[series_c] <= 2e-6 * exact_c[series_c])
+    assert np.all(err_c[~series_c] <= 2e-6 + 2 * ULP1 / t[~series_c] ** 2)
+
+
 @pytest.mark.parametrize("device", DEVICES)
 def test_russian_roulette_is_unbiased(device):
     """Roulette from the first scattering on (``rr_depth=1``) and none at all
