@@ -432,7 +432,7 @@ def test_track_chromatic_scale(device):
 @pytest.mark.parametrize("device", DEVICES)
 def test_regular_walk_optical_depth_exact(device):
     """The regular walk without roulette returns ``exp(-tau)`` of the
-    quadrature to 1e-4 relative (float32 cell sums; the Simpson 3/8 rule is
+    quadrature to 1e-5 relative (float32 cell sums; the Simpson 3/8 rule is
     exact on the cubic of each cell), on 64 random rays through a lognormal
     medium (chords of every cell-crossing pattern)."""
     rng = np.random.default_rng(5)
@@ -447,8 +447,9 @@ def test_regular_walk_optical_depth_exact(device):
                                                        device=device),
                                               wp.array(d.astype(np.float32), dtype=wp.vec3,
                                                        device=device), 1.0, T], device=device)
-    np.testing.assert_allclose(-np.log(T.numpy().astype(np.float64)), cum[:, -1], rtol=1e-4,
-                               atol=1e-5)
+    # measured 6.6e-7 relative (float32 cell sums, exp and the log here)
+    np.testing.assert_allclose(-np.log(T.numpy().astype(np.float64)), cum[:, -1], rtol=1e-5,
+                               atol=1e-6)
 
 
 @pytest.mark.parametrize("device", DEVICES)
