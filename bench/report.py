@@ -20,6 +20,7 @@ import numpy as np
 from volgi.imageio import write_text_atomic
 
 from measure.metrics import NOISE_FLOOR_FACTOR, rel_l2
+from .orders_table import INTRO as ORDERS_INTRO, load_order_rows, markdown_table, settings_line
 from .plots import convergence_groups
 from .presets import MODES, PRIMARY_REFERENCE, RIVALS
 from .recommend import (FLOOR_MARK, SCORED_ROLES, TIME_TO_ERROR_HEADER, fmt_seconds, fmt_settings,
@@ -315,6 +316,16 @@ def _scene_section(out: Path, scene: str, srows: list[dict], smeta: dict) -> lis
     return lines
 
 
+def orders_lines(out: Path) -> list[str]:
+    """The section "Error by scattering order" (:mod:`bench.orders_table`),
+    or none when the folder holds no ``orders.json``."""
+    rows = load_order_rows(out)
+    if not rows:
+        return []
+    return ["## Error by scattering order", "", ORDERS_INTRO, "", settings_line(rows), "",
+            markdown_table(rows)]
+
+
 def write_report(out, rows: list[dict], meta: dict) -> Path:
     """Write ``report.md`` into ``out`` from the store's rows and meta, and
     ``report.html`` beside it (:mod:`bench.report_html`)."""
@@ -330,6 +341,7 @@ def write_report(out, rows: list[dict], meta: dict) -> Path:
               f"(*unresolved*); {FLOOR_MARK}: the run's error is at the reference's noise "
               "floor.", ""]
     lines.append(_table(TIME_TO_ERROR_HEADER, time_to_error(rows)))
+    lines += orders_lines(out)
     lines += ["## The run", ""] + _run_section(rows, meta) + _how_to_read()
     lines += noise_floor_lines(rows)
     for scene in sorted({r["scene"] for r in rows}):

@@ -7,6 +7,8 @@ inside the file, images as base64 PNG data. It holds
 
 - first, which method for a budget (:mod:`bench.recommend`: the same
   answers as ``report.md`` opens with) and the time-to-error table;
+- the error by scattering order, when the folder holds :mod:`bench.orders`'s
+  results (``orders.json``);
 - the results table, sortable by any column (click its header), every error
   against the full truth (``pathtrace``), single scattering's against
   ``raymarch_single`` in a column of its own;
@@ -38,6 +40,8 @@ from measure.metrics import LUMINANCE, exposure_for, pareto_front
 from volgi.imageio import to_srgb8, write_text_atomic
 
 from .contact import HEAT_CMAP, HEAT_RANGE
+from .orders_table import HEADER as ORDERS_HEADER, INTRO as ORDERS_INTRO, load_order_rows, \
+    order_table, settings_line
 from .plots import SINGLE_REFERENCE, TIMED_ROLES
 from .recommend import (CHECK_HEADER, RECOMMEND_HEADER, TIME_TO_ERROR_HEADER, by_scene, intro,
                         load_checks, pick_cells, recommend, sentence, time_to_error)
@@ -210,6 +214,17 @@ def time_to_error_html(rows: list[dict]) -> str:
             + "</section>")
 
 
+def orders_html(out: Path) -> str:
+    """The error by scattering order (:mod:`bench.orders_table`), or nothing
+    when the folder holds no ``orders.json``."""
+    rows = load_order_rows(out)
+    if not rows:
+        return ""
+    return ('<section id="orders"><h2>Error by scattering order</h2>'
+            f'<p class="hint">{md_inline(ORDERS_INTRO)} {md_inline(settings_line(rows))}</p>'
+            + plain_table(ORDERS_HEADER, order_table(rows), "orders-table") + "</section>")
+
+
 def results_table(rows: list[dict]) -> str:
     rows = [_single(r) for r in rows]
     head = "".join(f'<th data-kind="{"s" if k == "s" else "n"}">{html.escape(h)}</th>'
@@ -276,6 +291,7 @@ def render_html(out, rows: list[dict], meta: dict) -> str:
 <h1>volgi bench report</h1>
 {recommendation_html(out, rows)}
 {time_to_error_html(rows)}
+{orders_html(out)}
 <h2>Results</h2>
 <p>{len(rows)} rows, {len(scenes)} scenes; commit {html.escape(str(meta.get("git_commit", "?")))}.
 Errors are relative L2 (scikit-image <code>normalized_root_mse</code>); error maps are
