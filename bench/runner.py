@@ -345,6 +345,8 @@ class Bench:
         notes = "; ".join(map(str, out[2]))
         stable = stability_fields(np.asarray(t.first_result[0], dtype=np.float32), image, None,
                                   "same inputs (a peer takes no seed)")
+        if len(out) > 3:           # its scene's load, apart from the frame
+            stable["time_build"] = float(out[3])
         return image, timing, {"notes": notes, "features": "peer", **stable}
 
     # -- stage 5
@@ -490,10 +492,9 @@ def run_bench(cfg: BenchConfig) -> dict:
 
 def build_seconds(case: SceneCase, run: Run, first) -> Optional[float]:
     """The resident build a method's frames stand on, from its first frame's
-    info: the medium's :class:`volgi.render.Renderer` on this backend (shared
-    by the methods of a case) plus what that frame built of its own (its
-    majorant, masses, coarse medium, renderer); apart from every frame time.
-    None where the frame reports no build."""
+    info: the medium's :class:`volgi.render.Renderer` (shared by a case's
+    methods) plus what that frame built of its own (majorant, masses, coarse
+    medium, renderer); apart from every frame time. None where none is reported."""
     info = first.info or {}
     if "renderer_build_seconds" not in info:
         return None

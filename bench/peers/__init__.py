@@ -21,7 +21,10 @@ Every entry function has the signature
 ``spp`` and ``max_depth`` are the bench's reference settings (a peer that does
 not sample ignores them), ``gpu`` says whether a CUDA device is present,
 ``image`` is ``(H, W, 3)`` linear radiance, ``seconds`` the peer's own time
-and ``notes`` what of the scene it could not map.
+and ``notes`` what of the scene it could not map; a peer that loads a scene
+before it renders (Mitsuba's ``load_dict``) returns a fourth item, the load's
+seconds, and its ``seconds`` are the render's alone (the bench's build and
+frame columns, as for our methods).
 """
 from __future__ import annotations
 

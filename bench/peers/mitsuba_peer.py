@@ -353,13 +353,18 @@ def bench_render(scene: Scene, medium: GridMedium, *, spp: int, max_depth: int,
 
     Returns
     -------
-    image, seconds
-        As :func:`render_mitsuba`.
+    image : ndarray
+    seconds : float
+        The render alone (``mi.render``, synchronised).
     notes : list of str
         The variant and samples, then :func:`unmapped_features`.
+    build_seconds : float
+        The scene's load (``mi.load_dict``), apart: the bench's build column.
     """
     variant = "cuda_ad_rgb" if gpu else "scalar_rgb"
     spp = int(spp if gpu else min(spp, BENCH_CPU_SPP))
-    image, seconds = render_mitsuba(scene, medium, spp=spp, max_depth=int(max_depth),
-                                    seed=scene.render.seed, variant=variant)
-    return image, seconds, [f"variant {variant}, {spp} spp"] + unmapped_features(scene, medium)
+    ms = ResidentMitsuba(scene, medium, max_depth=int(max_depth), spp=spp,
+                         seed=scene.render.seed, variant=variant)
+    image, seconds = ms.render(spp, scene.render.seed)
+    notes = [f"variant {variant}, {spp} spp"] + unmapped_features(scene, medium)
+    return image, seconds, notes, ms.build_seconds
