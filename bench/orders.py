@@ -34,8 +34,13 @@ Every part is scored (:func:`score`) by its share of the reference's light,
 its relative L2 against the reference's part of the same order, its energy
 ratio, and the reference part's noise floor. Rows go to ``DIR/orders.json``;
 the table (:mod:`bench.orders_table`) is printed, written to ``DIR/orders.md``,
-and shown in the bench's ``report.md`` / ``report.html`` when ``DIR`` is the
-bench's folder. A figure per scene, ``DIR/orders_<scene>.png``: the parts of the
+and shown in the bench's ``report.md`` / ``report.html`` when ``DIR`` is a
+bench folder (``volgi bench --out DIR``, then ``python -m bench.orders --out
+DIR``: the study rewrites the folder's report with the section; a later bench
+run into it keeps the section while ``orders.json`` is there). A separate
+study rather than a column of the bench's own rows: the split needs three
+converged references per scene, where the bench has one, and one render per
+order of each method. A figure per scene, ``DIR/orders_<scene>.png``: the parts of the
 reference and of each method, one exposure, and each method's |error| x4.
 
 Scenes: the built-in ones (``builtin``) and three blobs lit from the front, the
@@ -44,6 +49,7 @@ made from a scene dict through :func:`volgi.api.prepare`).
 """
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,6 +66,8 @@ from volgi.scene_io import load_scene
 from volgi.scenes import builtin_scenes
 
 from .contact import image_grid
+from .report import write_report
+from .report_html import load_rows
 from .orders_table import INTRO, ORDER_PARTS, ORDERS_STEM, markdown_table, settings_line
 from .study import Case, Study, main, pick_methods
 
@@ -244,7 +252,7 @@ def order_figure(path, scene: str, ref: OrderSplit, tests: dict) -> Path:
 class Orders(Study):
     name = ORDERS_STEM
     summary = __doc__.splitlines()[0]
-    default_out = "out/bench"
+    default_out = "bench_out/orders"
 
     def add_arguments(self, p):
         p.add_argument("--scenes", default="builtin,blobs",
@@ -299,7 +307,12 @@ class Orders(Study):
         text = "\n".join(["# Error by scattering order", "", INTRO, "", settings_line(rows), "",
                           table])
         print(table)
-        write_text_atomic(Path(args.out) / f"{ORDERS_STEM}.md", text)
+        out = Path(args.out)
+        write_text_atomic(out / f"{ORDERS_STEM}.md", text)
+        if (out / "results.json").is_file():    # a bench folder: its report gains the section
+            meta = json.loads((out / "results.json").read_text(encoding="utf-8")).get("meta", {})
+            write_report(out, load_rows(out), meta)
+            print(f"{ORDERS_STEM}: the bench report in {out} rewritten with the table")
         by = {(r["scene"], r["method"], r["order"]): r.get("rel_l2") for r in rows}
         return {f"{s}/{m}/{o}": e for (s, m, o), e in by.items() if m != "pathtrace"}
 

@@ -7,6 +7,8 @@ seeded full render; the tolerances say where they come from. Tiny scenes (a
 """
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -108,9 +110,11 @@ def test_photon_grid_order_2_against_the_path_tracers(case):
 
 
 def test_study_writes_the_table_and_the_report_shows_it(tmp_path):
-    """The study into a folder: rows for every part, ``orders.md``, and the
-    bench report's section from that folder (none without ``orders.json``)."""
+    """The study into a bench folder (here one of no rows): rows for every
+    part, ``orders.md``, and the bench report rewritten with the section (none
+    without ``orders.json``)."""
     assert orders_lines(tmp_path) == [] and orders_html(tmp_path) == ""
+    (tmp_path / "results.json").write_text(json.dumps({"meta": {}, "rows": []}))
     rc = main(STUDY, ["--scenes", "blob_side", "--size", "8", "--methods", "photon_grid",
                "--target-noise", "0.05", "--photons", "4096", "--no-figures",
                "--cache", str(tmp_path / "cache"), "--out", str(tmp_path)])
@@ -122,3 +126,5 @@ def test_study_writes_the_table_and_the_report_shows_it(tmp_path):
     md = "\n".join(orders_lines(tmp_path))
     assert "## Error by scattering order" in md and "`photon_grid`" in md
     assert all(h in orders_html(tmp_path) for h in HEADER[:3])
+    assert "## Error by scattering order" in (tmp_path / "report.md").read_text()
+    assert 'id="orders-table"' in (tmp_path / "report.html").read_text()
