@@ -496,6 +496,5 @@ def build_seconds(case: SceneCase, run: Run, first) -> Optional[float]:
     methods) plus what that frame built of its own (majorant, masses, coarse
     medium, renderer); apart from every frame time. None where none is reported."""
     info = first.info or {}
-    if "renderer_build_seconds" not in info:
-        return None
-    return float(info["renderer_build_seconds"] + info.get("resident_build_seconds", 0.0))
+    base = info.get("renderer_build_seconds")
+    return None if base is None else float(base + info.get("resident_build_seconds", 0.0))
