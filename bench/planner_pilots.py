@@ -2,7 +2,7 @@
 
 ``python -m bench.planner_pilots --measure`` renders every plan of
 :func:`volgi.error_budget.settings_grid` at each pilot size of
-:data:`volgi.pilots.PILOT_SIDES` on the calibration and built-in scenes
+:func:`volgi.pilots.level_sides` on the calibration and built-in scenes
 (the scenes and sizes of ``bench/results/planner/rows.json``, whose full-size
 errors and times it is paired with), each against a pilot truth traced to a
 floor of :data:`TRAIN_FLOOR` (at most :data:`volgi.pilots.TRUTH_MAX_SPP`
@@ -32,7 +32,7 @@ import measure  # noqa: F401  (registers the backends)
 from volgi.error_budget import planned_methods, settings_grid
 from volgi.imageio import write_text_atomic
 from volgi.pilot_transfer import TRANSFER_FILE
-from volgi.pilots import PILOT_SEED, PILOT_SIDES, TruthPool, pilot_error, pilot_size
+from volgi.pilots import PILOT_SEED, PILOT_SIDES, TruthPool, level_sides, pilot_error, pilot_size
 from volgi.render import resident_renderer
 from volgi.transfer_functions import prepare_medium
 
@@ -67,7 +67,7 @@ def scene_rows(group: str, scene, medium, methods, log) -> list[dict]:
     rd = resident_renderer(scene, medium, BACKEND)
     pool = TruthPool(rd, scene)
     rows = []
-    for side in PILOT_SIDES:
+    for side in level_sides(scene):
         size = pilot_size(scene, side)
         truth = pool.truth(size, TRAIN_FLOOR)
         for m in methods:

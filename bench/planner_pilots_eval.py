@@ -83,7 +83,9 @@ def judge(pp, table: dict, costs: dict, budget: float, floor: float, scene: str)
            "oracle": None if oracle is None else f"{oracle[1][0]} {dict(oracle[1][1])}",
            "oracle_seconds": None if oracle is None else oracle[0],
            "planning_seconds": pp.seconds, "pilots": pp.pilots, "truth_spp": pp.truth_spp,
-           "truth_floor": pp.truth_floor, "message": pp.message}
+           "truth_floor": pp.truth_floor, "message": pp.message,
+           "estimates": [[e.plan.method, dict(e.plan.settings), e.p, e.ms]
+                         for e in pp.estimates if e.levels], "parts": pp.parts}
     if pp.chosen is not None:
         k = (pp.chosen.plan.method, tuple(sorted(pp.chosen.plan.settings)))
         r = table[k]
@@ -120,19 +122,39 @@ def reliability(points: list[dict]) -> list[dict]:
     return out
 
 
+def full_times(out: Path, scene, medium, log=print) -> dict:
+    """The scene's full-size frame times with the code as it is now, kept in
+    ``full_times.json``: the errors of ``rows.json`` stand (the renderers'
+    images have not changed since, only their speed: the resident scene and
+    the device-side image of 2026-12-24), its times do not."""
+    path = out / "full_times.json"
+    kept = json.loads(path.read_text()) if path.exists() else {}
+    if scene.name not in kept:
+        t = full_table_of(scene, medium, None, log)
+        kept[scene.name] = [{"method": m, "settings": dict(s), **r} for (m, s), r in t.items()]
+        out.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(path, json.dumps(kept, indent=1))
+    return {(r["method"], tuple(sorted(r["settings"].items()))): r["seconds"]
+            for r in kept[scene.name]}
+
+
 def evaluate_held_out(out: Path, max_scenes=None, budgets=BUDGETS, log=print) -> dict:
+    """The module docstring's held-out evaluation; costs from :func:`full_times`."""
     rows = json.loads(FULL_ROWS.read_text())["rows"]
     tables, floors = defaultdict(dict), {}
     for r in rows:
         if r["kind"] == "error":
             tables[r["scene"]][_key(r)[1:]] = r
             floors[r["scene"]] = r["floor"]
-    pairs, points = [], []
+    pairs, points, sweep_tables, sweep_costs = [], [], {}, {}
     t0 = time.perf_counter()
     for group, scenes in resolve_groups(HELD_OUT):
         for sc in scenes[:max_scenes]:
-            med, table = prepare_medium(sc), tables[sc.name]
+            med = prepare_medium(sc)
+            now = full_times(out, sc, med, log)
+            table = {k: {**r, "seconds": now[k]} for k, r in tables[sc.name].items()}
             costs = frame_costs(table)
+            sweep_tables[sc.name], sweep_costs[sc.name] = table, costs
             for b in budgets:
                 pp = plan_with_pilots(sc, med, b)
                 pairs.append({**judge(pp, table, costs, b, floors[sc.name], sc.name),
@@ -142,16 +164,18 @@ def evaluate_held_out(out: Path, max_scenes=None, budgets=BUDGETS, log=print) ->
                 log(f"  {group}/{sc.name} {b}: {p.get('chosen') or 'declined'} "
                     f"{p.get('measured', float('nan')):.3f} (oracle {p['oracle']}, ratio "
                     f"{p.get('cost_ratio', float('nan')):.2f}) planned in {pp.seconds:.2f} s")
-            _save(out, "eval_pilots.json", pairs, points, t0)
-    return _save(out, "eval_pilots.json", pairs, points, t0)
+            _save(out, "eval_pilots.json", pairs, points, t0,
+                  confidence_sweep(pairs, sweep_tables, sweep_costs))
+    return _save(out, "eval_pilots.json", pairs, points, t0,
+                 confidence_sweep(pairs, sweep_tables, sweep_costs))
 
 
-def _save(out: Path, name: str, pairs: list, points: list, t0: float) -> dict:
+def _save(out: Path, name: str, pairs: list, points: list, t0: float, sweep=None) -> dict:
     groups = sorted({p["group"] for p in pairs})
     summary = {g: {**{str(b): summarise([p for p in pairs if p["group"] == g and p["budget"] == b])
                       for b in sorted({p["budget"] for p in pairs})},
                    "all": summarise([p for p in pairs if p["group"] == g])} for g in groups}
-    doc = {"summary": summary, "reliability": reliability(points),
+    doc = {"summary": summary, "confidence_sweep": sweep, "reliability": reliability(points),
            "reliability_by_group": {g: reliability([p for p in points if p["group"] == g])
                                     for g in groups},
            "planning_seconds_median": float(np.median([p["planning_seconds"] for p in pairs]))
@@ -188,8 +212,9 @@ def blob_scene(light: str, size: int = 64, n: int = 32, scale: float = 8.0, seed
 
 
 def full_table_of(scene, medium, reference, log=print) -> dict:
-    """Every plan rendered at full size: (method, settings) -> {rel_l2, seconds, floor};
-    light-state methods on a fresh light for their first setting."""
+    """Every plan rendered at full size: (method, settings) -> {rel_l2, seconds}
+    (``seconds`` alone without a ``reference``); light-state methods on a fresh
+    light for their first setting, every method's kernels loaded first."""
     rd = Renderer(scene, "warp-cpu", medium=medium)
     table = {}
     for m in planned_methods():
@@ -201,9 +226,9 @@ def full_table_of(scene, medium, reference, log=print) -> dict:
                 rd.render(m, scene=sc.with_camera(width=8, height=8), **kw)
             t0 = time.perf_counter()
             r = rd.render(m, scene=sc, **kw)
-            table[(m, tuple(sorted(s)))] = {
-                "rel_l2": float(normalized_root_mse(reference.image, r.image)),
-                "seconds": time.perf_counter() - t0 - r.info.get("resident_build_seconds", 0.0)}
+            sec = time.perf_counter() - t0 - r.info.get("resident_build_seconds", 0.0)
+            table[(m, tuple(sorted(s)))] = {"seconds": sec} if reference is None else {
+                "rel_l2": float(normalized_root_mse(reference.image, r.image)), "seconds": sec}
     log(f"  {scene.name}: {len(table)} full-size plans")
     return table
 
@@ -222,6 +247,7 @@ def blob_table(out: Path, scene, medium, ref, log=print) -> dict:
 
 def evaluate_blobs(out: Path, budgets=(0.2, 0.1), ref_floor: float = 0.02, log=print) -> dict:
     pairs, points, t0 = [], [], time.perf_counter()
+    sweep_tables, sweep_costs = {}, {}
     cache = Path(tempfile.gettempdir()) / "volgi_planner_blobs"
     for light in BLOB_LIGHTS:
         sc, med = blob_scene(light)
@@ -231,6 +257,7 @@ def evaluate_blobs(out: Path, budgets=(0.2, 0.1), ref_floor: float = 0.02, log=p
         log(f"  {sc.name}: reference {ref.info['spp']} spp, floor {floor:.4f}")
         table = blob_table(out, sc, med, ref, log)
         costs = frame_costs(table)
+        sweep_tables[sc.name], sweep_costs[sc.name] = table, costs
         for b in budgets:
             pp = plan_with_pilots(sc, med, b)
             pairs.append({**judge(pp, table, costs, b, floor, sc.name), "group": "blobs",
@@ -240,11 +267,40 @@ def evaluate_blobs(out: Path, budgets=(0.2, 0.1), ref_floor: float = 0.02, log=p
             log(f"  {sc.name} {b}: {p.get('chosen') or pp.message} "
                 f"{p.get('measured', float('nan')):.3f} (oracle {p['oracle']}, ratio "
                 f"{p.get('cost_ratio', float('nan')):.2f}) planned in {pp.seconds:.2f} s")
-        _save(out, "eval_blobs.json", pairs, points, t0)
-    return _save(out, "eval_blobs.json", pairs, points, t0)
+        _save(out, "eval_blobs.json", pairs, points, t0,
+              confidence_sweep(pairs, sweep_tables, sweep_costs))
+    return _save(out, "eval_blobs.json", pairs, points, t0,
+                 confidence_sweep(pairs, sweep_tables, sweep_costs))
 
 
 # ---------------------------------------------------------------- the report
+
+SWEEP = (0.5, 0.7, 0.8, 0.9, 0.95)
+
+
+def confidence_sweep(pairs: list[dict], tables: dict, costs: dict) -> list[dict]:
+    """What another ``--confidence`` would have chosen from the same pilots
+    (the pilots do not depend on it): met / feasible and cost within 2x."""
+    out = []
+    for conf in SWEEP:
+        met = feas = within = chosen = 0
+        for p in pairs:
+            if p["oracle"] is None:
+                continue
+            feas += 1
+            ok = [(ms, m, s) for m, s, pr, ms in p["estimates"] if pr >= conf]
+            if not ok:
+                continue
+            _, m, s = min(ok, key=lambda t: t[0])
+            k = (m, tuple(sorted(s.items())))
+            row, cost = tables[p["scene"]][k], costs[p["scene"]][k]
+            chosen += 1
+            if row["rel_l2"] <= p["budget"]:
+                met += 1
+                within += cost <= 2.0 * p["oracle_seconds"]
+        out.append({"confidence": conf, "feasible": feas, "met": met, "chosen": chosen,
+                    "within_2x_of_met": within / met if met else math.nan})
+    return out
 
 def _summary_row(name: str, s: dict, by_budget: dict) -> str:
     per = ", ".join(f"{t['met']}/{t['feasible']}" for _, t in sorted(by_budget.items(),
@@ -270,6 +326,13 @@ def report(out: Path) -> str:
             lines.append(_summary_row(g, s["all"], {b: t for b, t in s.items() if b != "all"}))
         pairs += doc["pairs"]
         points += doc["points"]
+    lines += ["", "## Another confidence, the same pilots", "",
+              "| scenes | confidence | met / feasible | cost <= 2x oracle (of those met) |",
+              "|---|---|---|---|"]
+    for name, doc in docs.items():
+        for r in doc.get("confidence_sweep") or []:
+            lines.append(f"| {name.split('_')[1].split('.')[0]} | {r['confidence']} | "
+                         f"{r['met']}/{r['feasible']} | {r['within_2x_of_met']:.0%} |")
     lines += ["", "## Reliability: stated P(error <= budget) against met", "",
               "Every pilot-measured plan of every (scene, budget), scored by its measured "
               "full-size error.", "", "| stated | plans | mean stated | met |", "|---|---|---|---|"]

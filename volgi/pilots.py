@@ -13,7 +13,7 @@ for each plan ``P(error <= budget)`` at full size:
    :data:`TRUTH_FRACTION` of the budget, at most :data:`TRUTH_MAX_SPP` samples
    (:class:`TruthPool`).
 3. **Successive halving** (as Hyperband spends its budget on configurations):
-   every candidate at the first size of :data:`PILOT_SIDES`, then the
+   every candidate at the first size of :func:`level_sides`, then the
    cheapest :data:`ETA`-th of those still likely to meet the budget (and the
    closest) at the next, twice the side. A pilot is a frame of the scene's
    :class:`volgi.render.Renderer` with a smaller camera.
@@ -52,8 +52,11 @@ from .registry import BACKENDS, METHODS
 from .render import resident_renderer
 from .scene import Scene
 
-#: longest image side of each successive-halving level (capped at the full size)
+#: longest image side of each successive-halving level (capped at the full size) ...
 PILOT_SIDES = (8, 16)
+#: ... raised where the last level would be more than MAX_RATIO times smaller than
+#: the full image (the transfer is validated up to 8: blobs of 64 from 8 and 16)
+MAX_RATIO = 8
 #: the share of a level's candidates the next level renders (at least MIN_KEEP)
 ETA = 3
 MIN_KEEP = 4
@@ -84,6 +87,15 @@ def rel_l2(truth: np.ndarray, image: np.ndarray) -> float:
     t = np.asarray(truth, np.float64)
     d = np.asarray(image, np.float64) - t
     return float(np.sqrt(np.sum(d * d) / max(np.sum(t * t), 1e-300)))
+
+
+def level_sides(scene: Scene) -> list[int]:
+    """The pilot sides of the successive-halving levels: :data:`PILOT_SIDES`,
+    each at least ``full / (MAX_RATIO 2^(levels left))``, so that the last
+    level is at most :data:`MAX_RATIO` times smaller than the full image."""
+    full, n = max(scene.camera.width, scene.camera.height), len(PILOT_SIDES)
+    return [max(s, math.ceil(full / (MAX_RATIO * 2 ** (n - 1 - i))))
+            for i, s in enumerate(PILOT_SIDES)]
 
 
 def pilot_size(scene: Scene, side: int) -> tuple[int, int]:
@@ -347,7 +359,7 @@ def plan_with_pilots(scene: Scene, medium, max_error: float, *, backend: str = "
     if not live:     # the prior is only a prior: the closest few still get a pilot
         live = sorted(ests, key=lambda e: e.prior.error)[:MIN_KEEP]
     run = _Pilots(scene, medium, backend, model, transfer, stats, log)
-    sizes = list(dict.fromkeys(pilot_size(scene, s) for s in PILOT_SIDES))
+    sizes = list(dict.fromkeys(pilot_size(scene, s) for s in level_sides(scene)))
     run.truths.max_spp = int(max_truth_spp)
     done: dict = {}
     impossible, levels, truth = False, [], None
