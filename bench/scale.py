@@ -172,7 +172,10 @@ class Scale(Study):
             scene = cloud(side, px)
             rd = Renderer(scene, args.backend, medium=medium)
             for method in self._methods(args):
-                row = method_rows(rd, scene, method, args)
+                try:
+                    row = method_rows(rd, scene, method, args)
+                except Exception as exc:  # noqa: BLE001 - one method's failure is its row
+                    row = dict(method=method, error=f"{type(exc).__name__}: {exc}")
                 rows.append(dict(volume=side, pixels=px, prepare_s=prepare_s, **row))
                 print(_line(rows[-1]), flush=True)
             if args.mitsuba:
