@@ -184,3 +184,20 @@ def test_a_medium_larger_than_the_device_is_refused_at_build_in_one_line():
     check_device_memory(sc, med, 10 ** 9, "warp-cuda")
     with pytest.raises(MethodError):
         Renderer(sc, "warp-cpu").render("no_such_method")
+
+
+def test_the_renderer_refuses_before_it_allocates(monkeypatch):
+    """With a device of 1000 bytes the build stops at the estimate: the
+    backend's resident hook (the first allocation) is never called."""
+    import dataclasses as dc
+
+    from volgi import registry
+    runner = registry.family_runner("warp")
+
+    def never(medium, backend):
+        raise AssertionError("allocated before the memory check")
+
+    monkeypatch.setitem(registry._FAMILY_RUNNERS, "warp",
+                        dc.replace(runner, memory_bytes=lambda backend: 1000, resident=never))
+    with pytest.raises(SceneError, match="limit is 1e\\+03 bytes"):
+        Renderer(_scene(), "warp-cpu")
