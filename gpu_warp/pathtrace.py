@@ -173,6 +173,17 @@ def _run_batches(kernel, inputs, buf: PathBuffers, shape, dev: str, spp: int, ba
     return n, batch, est
 
 
+def _counted(buf: PathBuffers, n: int, count_lookups: bool, aov: bool) -> dict:
+    """The lookups and the denoiser's guides, read back where asked for."""
+    out = {}
+    if count_lookups:
+        out["volume_lookups"] = int(buf.lookups.numpy().sum())
+    if aov:
+        out["aov_albedo"] = (buf.aov_albedo.numpy() / n).astype(np.float32)
+        out["aov_normal"] = (buf.aov_normal.numpy() / n).astype(np.float32)
+    return out
+
+
 def _host(a, hw):
     """A fetch of a device ``(H, W)`` vec3 array as ``(H, W, 3)`` float32."""
     return lambda: a.numpy().reshape(*hw, 3).astype(np.float32)
@@ -231,8 +242,7 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
         Also return the first collision's mean albedo and normal per pixel in
         ``info["aov_albedo"]``, ``info["aov_normal"]`` (the denoiser's guides).
     state : WarpResident, optional
-        The medium resident on the device (:mod:`gpu_warp.resident`): its
-        upload and majorant grids; built now when not given.
+        The resident medium (:mod:`gpu_warp.resident`); built now if not given.
 
     Returns
     -------
@@ -257,8 +267,8 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     kernel = make_pathtrace_kernel(flags["sun"], flags["ambient"], flags["anisotropic"],
                                    flags["albedo_grid"], flags["emission"], flags["chromatic"],
                                    bool(count_lookups), flags["scatter"], bool(aov))
-    inputs = _kernel_inputs(scene, resident_for(medium, dev, state), block, max_depth, rr_depth,
-                            regular_depth)
+    inputs = _kernel_inputs(scene, resident_for(medium, dev, state), block, max_depth,
+                            rr_depth, regular_depth)
     shape = (scene.camera.height, scene.camera.width)
     buf = PathBuffers.zeros(shape, dev, count_lookups, aov)
     n, batch, est = _run_batches(kernel, inputs, buf, shape, dev, spp, batch_spp, seed,
@@ -267,16 +277,11 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
                 batch_spp=batch_spp, max_depth=max_depth, rr_depth=rr_depth, seed=seed,
                 rel_error=est.rel_error, target_rel_error=target_rel_error, flags=flags,
                 majorant=majorant, time_s=time.perf_counter() - t_start,
-                truncated_fraction=est.truncated / float(n * shape[0] * shape[1]))
-    if count_lookups:
-        info["volume_lookups"] = int(buf.lookups.numpy().sum())
-    if aov:
-        info["aov_albedo"] = (buf.aov_albedo.numpy() / n).astype(np.float32)
-        info["aov_normal"] = (buf.aov_normal.numpy() / n).astype(np.float32)
+                truncated_fraction=est.truncated / float(n * shape[0] * shape[1]),
+                **_counted(buf, n, count_lookups, aov))
+    se = None if est.std_error is None else _host(est.std_error, shape)
     return RenderResult(None, features, info=info, fetch=_host(est.image, shape),
-                        device_image=DeviceImage(est.image, shape),
-                        fetch_std_error=None if est.std_error is None
-                        else _host(est.std_error, shape))
+                        device_image=DeviceImage(est.image, shape), fetch_std_error=se)
 
 
 #: ``majorant=`` -> (voxels per block side, ``regular_depth``); ``block`` 0 is

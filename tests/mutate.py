@@ -71,7 +71,7 @@ def M(name, files, old, new):
 #: group -> (pytest arguments, mutants)
 GROUPS = {
     "majorant": (
-        ["tests/test_majorant_invariants.py"],
+        ["tests/test_majorant_invariants.py", "tests/test_pathtrace_stress.py"],
         [
             M("no one-voxel dilation (issue 27's planted bug)", MAJORANT_FILES,
               "for axis in range(3):", "for axis in range(0):"),
@@ -110,8 +110,8 @@ GROUPS = {
         ],
     ),
     "tracking": (
-        ["tests/test_majorant_invariants.py", "tests/test_ground_truth.py", "-k",
-         "track or regular or pathtrace or white_furnace or chromatic"],
+        ["tests/test_majorant_invariants.py", "tests/test_pathtrace_stress.py",
+         "tests/test_ground_truth.py", "-k", "track or regular or pathtrace or white_furnace or chromatic"],
         [
             M("delta tracking accepts null collisions", "gpu_warp/majorant.py",
               "if wp.randf(state) * mu < sigma:", "if wp.randf(state) * mu > sigma:"),
@@ -149,7 +149,7 @@ GROUPS = {
         ],
     ),
     "pathtrace": (
-        ["tests/test_majorant_invariants.py", "tests/test_ground_truth.py", "-k",
+        ["tests/test_pathtrace_stress.py", "tests/test_ground_truth.py", "-k",
          "pathtrace or white_furnace or chromatic or emission or extremes or roulette"],
         [
             M("next-event estimation without the phase", "gpu_warp/pathtrace_kernel.py",
@@ -163,7 +163,7 @@ GROUPS = {
         ],
     ),
     "raymarch": (
-        ["tests/test_ground_truth.py", "tests/test_majorant_invariants.py", "-k",
+        ["tests/test_ground_truth.py", "tests/test_pathtrace_stress.py", "-k",
          "raymarch or transmittance or emission or extremes or step_weights"],
         [
             M("shadow ray march without ds", "gpu_warp/raymarch.py",
@@ -418,7 +418,7 @@ def main(argv=None) -> int:
                     help="mutate a copy of the working tree instead of HEAD")
     ap.add_argument("--timeout", type=float, default=900.0, help="seconds per pytest run")
     ap.add_argument("--tests", help="pytest arguments replacing the groups' own (quoted), e.g. "
-                    "'tests/test_majorant_invariants.py -k pathtrace': which tests alone kill")
+                    "'tests/test_pathtrace_stress.py -k pathtrace': which tests alone kill")
     ap.add_argument("-m", "--mutant", help="only mutants whose name contains this")
     a = ap.parse_args(argv)
     unknown = [g for g in a.groups if g not in GROUPS]
