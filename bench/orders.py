@@ -43,15 +43,17 @@ converged references per scene, where the bench has one, and one render per
 order of each method. A figure per scene, ``DIR/orders_<scene>.png``: the parts of the
 reference and of each method, one exposure, and each method's |error| x4.
 
-Scenes: the built-in ones (``builtin``) and three blobs lit from the front, the
+Scenes: the built-in ones (``builtin``), three blobs lit from the front, the
 back and the side (``blobs``, :func:`blob_scene`: the lumpy ball of issue 30,
-made from a scene dict through :func:`volgi.api.prepare`).
+made from a scene dict through :func:`volgi.api.prepare`), and the built-ins
+with ambient light without it (``no_ambient``, :func:`scene_and_medium`: the
+slicers' ambient term is not split by order).
 """
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Optional
 
@@ -77,6 +79,8 @@ SPLIT_METHODS = ("photon_grid", "diffusion")
 #: camera (back), across it (side), 20 degrees from above; the camera is on +z
 BLOB_LIGHTS = {"front": (0.0, -0.34, -0.94), "back": (0.0, -0.34, 0.94),
                "side": (0.94, -0.34, 0.0)}
+#: the suffix of a built-in scene's name with its ambient light off
+NO_AMBIENT = "_no_ambient"
 #: the reference's streams: depth 1, depth 2, full; a check uses another
 STREAMS = {"1": 0, "2": 1, "full": 2}
 
@@ -209,26 +213,45 @@ def blob_scene(light: str, size: int = 32, n: int = 32, scale: float = 8.0, seed
         "render": {"method": "shadowed", "slices": 128, "light_buffer": 64, "taps": 4}})
 
 
+def _ambient_builtins() -> list[str]:
+    """The built-in scenes with ambient light (the frog and the head)."""
+    return [n for n, p in builtin_scenes().items() if load_scene(p).light.has_ambient]
+
+
 def scene_names(spec: str) -> list[str]:
-    """``builtin`` -> every built-in scene, ``blobs`` -> the three blobs, else names."""
+    """``builtin`` -> every built-in scene, ``blobs`` -> the three blobs,
+    ``no_ambient`` -> the built-ins with ambient light, without it
+    (``frog_no_ambient``: see :func:`scene_and_medium`), else names."""
     out = []
     for name in (s for s in spec.split(",") if s):
         out += list(builtin_scenes()) if name == "builtin" else \
-            [f"blob_{k}" for k in BLOB_LIGHTS] if name == "blobs" else [name]
-    known = set(builtin_scenes()) | {f"blob_{k}" for k in BLOB_LIGHTS}
+            [f"blob_{k}" for k in BLOB_LIGHTS] if name == "blobs" else \
+            [f"{n}{NO_AMBIENT}" for n in _ambient_builtins()] if name == "no_ambient" else [name]
+    known = set(builtin_scenes()) | {f"blob_{k}" for k in BLOB_LIGHTS} \
+        | {f"{n}{NO_AMBIENT}" for n in builtin_scenes()}
     bad = [n for n in out if n not in known]
     if bad:
         raise ValueError(f"--scenes: {', '.join(bad)}: not a built-in scene nor a blob "
-                         f"(expected builtin, blobs or names among {', '.join(sorted(known))})")
+                         f"(expected builtin, blobs, no_ambient or names among "
+                         f"{', '.join(sorted(known))})")
     return list(dict.fromkeys(out))
 
 
 def scene_and_medium(name: str, size: int):
-    """``(scene, medium)`` at ``size`` x ``size``; medium None: prepared by the Renderer."""
+    """``(scene, medium)`` at ``size`` x ``size``; medium None: prepared by the
+    Renderer. ``<builtin>_no_ambient``: the built-in scene with its ambient light
+    off. The slicers model ambient light as unshadowed single scattering (exact
+    in the white furnace: it stands for ambient light of every order), the path
+    tracer exactly, so with ambient light a slicer's order 1 holds ambient
+    light of higher orders and its orders 2+ lack it."""
     if name.startswith("blob_"):
         p = blob_scene(name[len("blob_"):], size=size)
         return p.scene, p.medium
-    return load_scene(builtin_scenes()[name]).with_camera(width=size, height=size), None
+    base = name[:-len(NO_AMBIENT)] if name.endswith(NO_AMBIENT) else name
+    scene = load_scene(builtin_scenes()[base]).with_camera(width=size, height=size)
+    if base != name:
+        scene = replace(scene, name=name, light=replace(scene.light, ambient=(0.0, 0.0, 0.0)))
+    return scene, None
 
 
 # ---------------------------------------------------------------- the figure

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from bench.orders import (STREAMS, STUDY, depth_references, photon_grid_split, reference_split,
-                          score, split_from_depths)
+                          scene_and_medium, scene_names, score, split_from_depths)
 from bench.orders_table import HEADER, ORDER_PARTS, load_order_rows
 from bench.study import main
 from bench.report import orders_lines
@@ -128,3 +128,14 @@ def test_study_writes_the_table_and_the_report_shows_it(tmp_path):
     assert all(h in orders_html(tmp_path) for h in HEADER[:3])
     assert "## Error by scattering order" in (tmp_path / "report.md").read_text()
     assert 'id="orders-table"' in (tmp_path / "report.html").read_text()
+
+
+def test_no_ambient_variants():
+    """``no_ambient``: the built-ins with ambient light (frog, head), named
+    ``<scene>_no_ambient``, with the ambient light off and nothing else changed."""
+    names = scene_names("no_ambient")
+    assert names == ["frog_no_ambient", "head_no_ambient"]
+    scene, medium = scene_and_medium("head_no_ambient", 8)
+    base, _ = scene_and_medium("head", 8)
+    assert medium is None and scene.light.ambient == (0.0, 0.0, 0.0) and base.light.has_ambient
+    assert scene.medium == base.medium and scene.camera == base.camera
