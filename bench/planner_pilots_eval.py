@@ -50,6 +50,9 @@ from .planner_pilots import FULL_ROWS, _key
 BUDGETS = (0.2, 0.1, 0.05, 0.02)
 HELD_OUT = "calib-test,builtin"
 BINS = (0.0, 0.5, 0.7, 0.8, 0.9, 0.95, 1.0001)
+#: a full-size frame shorter than this is timed REPEATS times (the median)
+REPEAT_BELOW_S = 0.3
+REPEATS = 3
 
 
 def frame_costs(table: dict) -> dict:
@@ -123,8 +126,8 @@ def reliability(points: list[dict]) -> list[dict]:
 
 
 def full_times(out: Path, scene, medium, log=print) -> dict:
-    """The scene's full-size frame times with the code as it is now, kept in
-    ``full_times.json``: the errors of ``rows.json`` stand (the renderers'
+    """The scene's full-size frame times with the code as it is now (the median
+    of :data:`REPEATS` under :data:`REPEAT_BELOW_S`), kept in ``full_times.json``: the errors of ``rows.json`` stand (the renderers'
     images have not changed since, only their speed: the resident scene and
     the device-side image of 2026-12-24), its times do not."""
     path = out / "full_times.json"
@@ -226,9 +229,18 @@ def full_table_of(scene, medium, reference, log=print) -> dict:
                 rd.render(m, scene=sc.with_camera(width=8, height=8), **kw)
             t0 = time.perf_counter()
             r = rd.render(m, scene=sc, **kw)
+            image = r.image                                 # read back, as a pilot's is
             sec = time.perf_counter() - t0 - r.info.get("resident_build_seconds", 0.0)
+            fresh = METHODS[m].light_state and s == settings_grid(m)[0]
+            if reference is None and sec < REPEAT_BELOW_S and not fresh:
+                again = []
+                for _ in range(REPEATS - 1):
+                    t0 = time.perf_counter()
+                    rd.render(m, scene=sc, **kw).image     # noqa: B018  (read back, as timed)
+                    again.append(time.perf_counter() - t0)
+                sec = float(np.median([sec] + again))
             table[(m, tuple(sorted(s)))] = {"seconds": sec} if reference is None else {
-                "rel_l2": float(normalized_root_mse(reference.image, r.image)), "seconds": sec}
+                "rel_l2": float(normalized_root_mse(reference.image, image)), "seconds": sec}
     log(f"  {scene.name}: {len(table)} full-size plans")
     return table
 
@@ -255,7 +267,8 @@ def evaluate_blobs(out: Path, budgets=(0.2, 0.1), ref_floor: float = 0.02, log=p
                                   max_depth=1024)
         floor = float(ref.info["noise_rel_l2"])
         log(f"  {sc.name}: reference {ref.info['spp']} spp, floor {floor:.4f}")
-        table = blob_table(out, sc, med, ref, log)
+        now = full_times(out, sc, med, log)
+        table = {k: {**r, "seconds": now[k]} for k, r in blob_table(out, sc, med, ref, log).items()}
         costs = frame_costs(table)
         sweep_tables[sc.name], sweep_costs[sc.name] = table, costs
         for b in budgets:
