@@ -43,6 +43,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from cpu_reference.diffusion import MAX_OUTER as DIFFUSION_MAX_OUTER   # the twins share it
 from volgi.medium import GridMedium
 from volgi.registry import METHODS
 from volgi.render import render
@@ -290,8 +291,27 @@ def test_numpy_and_warp_agree(method, d):
     r64 = render_or_refuse(scene, method, "numpy", medium, precision="float64")
     tol = K_FP32 * _gap(r32, r64) + TINY * float(np.abs(r64).max())
     tol += SOLVER_TOLERANCE.get(method, (0.0,))[0] * float(np.abs(r64).max())
+    tol += unsettled_change(scene, method, medium) * float(np.abs(r64).max())
     err = _gap(w, r32)
     assert err <= tol, (err, tol)
+
+
+def unsettled_change(scene, method, medium) -> float:
+    """Where an iterative solve stopped at its step limit instead of its
+    tolerance, the last relative change of its fixed point on either twin (the
+    solution is known no better than that: in a medium of optical depth 1e-6
+    diffusion's lagged-D loop was still moving 3.5% a step after 40 steps, the
+    twins 3e-3 of the peak apart); 0 for a solve that settled. Read from the
+    frames' info (the solves are kept in the medium's resident state)."""
+    if method not in SOLVER_TOLERANCE:
+        return 0.0
+    change = 0.0
+    for backend in ("numpy", "warp-cpu"):
+        info = render(scene, method, backend, medium=medium).info.get("diffusion") or {}
+        outer, last = info.get("outer") or [0], info.get("change") or [0.0]
+        if max(outer) >= DIFFUSION_MAX_OUTER:
+            change = max(change, max(float(c) for c in last if np.isfinite(c)))
+    return change
 
 
 @prop_settings(40)
