@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from volgi.render import render
+from volgi.render import Renderer
 
 from .checking import CheckFailed, Passed, Tolerance, call, compare, matches
 from .plumbing import student_stages
@@ -176,9 +176,11 @@ def check_render(stratum_source, n: int = 12) -> Passed:
     reference's render: same arithmetic, then a CG solve to ``1e-6``; allowed
     ``1e-5`` of the brightest pixel."""
     scene, medium = lopsided("diffusion", n=n, pixels=16, slices=16)
-    want = render(scene, "diffusion", "numpy", medium=medium).image
+    rd = Renderer(scene, "numpy", medium=medium)
+    want = rd.render("diffusion").image
+    rd.forget_light()           # the solve is kept per light: yours solves anew
     with student_stages(stratum_source=stratum_source):
-        got = render(scene, "diffusion", "numpy", medium=medium).image
+        got = rd.render("diffusion").image
     comp = compare_images("render", f"diffusion, lopsided scene, {n}^3 grid", got, want,
                           Tolerance(rtol=1e-5, why="the solver's tolerance"),
                           hint=lambda *_: "run the slab and energy checks first")
