@@ -174,9 +174,12 @@ def score(ref: OrderSplit, test: OrderSplit) -> list[dict]:
     """One dict per part ``test`` has: ``order``, ``share`` (the test part's
     sum over the reference's whole), ``ref_share``, ``rel_l2`` (against the
     reference part), ``rel_l2_debiased`` (the noise floor taken out in
-    quadrature, :func:`measure.metrics.noise_debiased`), ``energy`` (sum over
-    the reference part's sum) and ``noise`` (the reference part's floor)."""
+    quadrature, :func:`measure.metrics.noise_debiased`), ``of_image`` (the
+    part's error over the whole reference image's L2 norm: how much of the
+    image's error is in this order), ``energy`` (sum over the reference part's
+    sum) and ``noise`` (the reference part's floor)."""
     total = float(ref.parts["all"].sum())
+    whole = max(float(np.sqrt(np.sum(ref.parts["all"] ** 2))), 1e-30)
     out = []
     for order in ORDER_PARTS:
         if order not in test.parts:
@@ -187,6 +190,7 @@ def score(ref: OrderSplit, test: OrderSplit) -> list[dict]:
         rs = float(r.sum())
         out.append(dict(order=order, share=float(t.sum()) / total, ref_share=rs / total,
                         rel_l2=err, rel_l2_debiased=noise_debiased(err, noise),
+                        of_image=float(np.sqrt(np.sum((t - r) ** 2))) / whole,
                         energy=float(t.sum()) / rs if rs > 0 else None, noise=noise))
     return out
 

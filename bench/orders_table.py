@@ -10,7 +10,10 @@ light (sum of the order's image over the sum of the full image); ``error``:
 the relative L2 of the method's part of that order against the reference's
 part; ``energy``: the method's part's sum over the reference's; ``noise``: the
 relative L2 of the reference part's standard error, its own noise floor (an
-error below about twice it cannot be told from a perfect one).
+error below about twice it cannot be told from a perfect one); "of the image's
+error": the part's L2 error over the whole reference image's L2 norm (which
+order the image's error comes from: a large relative error of a small part
+weighs little).
 """
 from __future__ import annotations
 
@@ -31,7 +34,7 @@ ORDERS_STEM = "orders"
 
 HEADER = ["scene", "reference share 1 / 2 / 3+", "reference noise 1 / 2 / 3+", "method",
           "error 1", "error 2", "error 3+", "error 2+", "error, whole image",
-          "energy 1 / 2 / 3+ / 2+"]
+          "energy 1 / 2 / 3+ / 2+", "of the image's error 1 / 2 / 3+"]
 
 
 def _f(v, fmt: str = ".3f") -> str:
@@ -60,7 +63,8 @@ def order_table(rows: list[dict]) -> list[list[str]]:
             parts = by[(scene, method)]
             err = [_f(parts.get(o, {}).get("rel_l2")) for o in ORDER_PARTS]
             energy = " / ".join(_f(parts.get(o, {}).get("energy"), ".2f") for o in ORDER_PARTS[:4])
-            body.append([scene, share, noise, f"`{method}`", *err, energy])
+            where = " / ".join(_f(parts.get(o, {}).get("of_image")) for o in SPLIT_ORDERS)
+            body.append([scene, share, noise, f"`{method}`", *err, energy, where])
     return body
 
 
@@ -96,7 +100,9 @@ INTRO = ("Each order's part of the reference is the path tracer's `max_depth` 1 
          "the same photons); `diffusion` solves every order from 2 up at once, so only its "
          "single scattering and its orders 2+ are scored. Error: relative L2 of the part; "
          "energy: the part's sum over the reference part's; noise: the reference part's "
-         "own noise floor. Made by `python -m bench.orders --out <this folder>`.")
+         "own noise floor; of the image's error: the part's L2 error over the whole "
+         "reference image's L2 norm (the whole image's error is that of the parts' "
+         "sum, so where they cancel it is smaller than theirs). Made by `python -m bench.orders --out <this folder>`.")
 
 
 def load_order_rows(folder) -> Optional[list[dict]]:
