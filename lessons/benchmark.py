@@ -18,7 +18,8 @@ import numpy as np
 from measure.timing import WallClock, backend_sync, benchmark
 from gpu_warp.device import available_warp_devices, init_warp
 from gpu_warp.sampling import trilinear as _warp_trilinear
-from volgi.render import render
+from volgi.registry import METHODS
+from volgi.render import resident_renderer
 
 from .plumbing import student_stages
 
@@ -75,17 +76,26 @@ def time_calls(calls: dict, repeat: int = 3, max_s: Optional[float] = 10.0) -> d
 def render_calls(scene, medium, method: str, stages: dict,
                  warp: bool = True) -> dict[str, tuple[Callable, str]]:
     """Yours (NumPy, your stages in the renderer), the reference (NumPy) and
-    Warp on each of its devices, rendering ``method`` of ``scene``."""
+    Warp on each of its devices, rendering ``method`` of ``scene``: frames of
+    the medium's resident scene, each of a new light where the method keeps
+    its light between frames (as the bench times them; yours then runs your
+    stages every call)."""
+    fresh = METHODS[method].light_state
+
+    def frame(backend):
+        rd = resident_renderer(scene, medium, backend)
+        if fresh:
+            rd.forget_light()
+        return rd.render(method)
+
     def yours():
         with student_stages(**stages):
-            return render(scene, method, "numpy", medium=medium)
+            return frame("numpy")
     calls = {"yours (NumPy)": (yours, "numpy"),
-             "reference (NumPy)": (lambda: render(scene, method, "numpy", medium=medium),
-                                   "numpy")}
+             "reference (NumPy)": (lambda: frame("numpy"), "numpy")}
     for device in available_warp_devices() if warp else ():
         backend = _warp_backend(device)
-        calls[f"Warp ({device})"] = ((lambda b=backend: render(scene, method, b, medium=medium)),
-                                     backend)
+        calls[f"Warp ({device})"] = ((lambda b=backend: frame(b)), backend)
     return calls
 
 
