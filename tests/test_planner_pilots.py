@@ -45,8 +45,8 @@ def test_a_pilots_error_is_the_renderers_error_on_the_same_pixels():
         if not e.levels:
             continue
         small = sc.with_camera(width=e.side[0], height=e.side[1]).with_render(
-            **e.plan.scene_changes())
-        kw = {"seed": PILOT_SEED} if "spp" in dict(e.plan.settings) else {}
+            **dict(e.rendered))
+        kw = {"seed": PILOT_SEED} if "spp" in dict(e.rendered) else {}
         img = render(small, e.plan.method, "warp-cpu", medium=_fresh(med), **kw).image
         truth = pp.truths[e.side]
         assert e.measured == pytest.approx(normalized_root_mse(truth.image, img), rel=1e-6)

@@ -72,6 +72,10 @@ TRUTH_MAX_DEPTH = 1024
 TRUTH_SEED = 15485863
 #: the candidates' seed (not the truth's, so their noise is independent)
 PILOT_SEED = 7919
+#: the unbiased path tracer's pilot traces at most this many samples; at more
+#: its error is the pilot's times sqrt(PILOT_MAX_SPP / spp) and its time the
+#: pilot's times spp / PILOT_MAX_SPP (Monte Carlo noise; no bias to hide)
+PILOT_MAX_SPP = 256
 #: relative uncertainty of the truth's own squared noise (its per-pixel
 #: variance estimate), added to the measurement's variance
 FLOOR_REL_SD = 0.1
@@ -171,7 +175,7 @@ class Estimate:
     plan: object                    # volgi.error_budget.Plan
     prior: Prediction
     side: tuple = (0, 0)            # the deepest pilot's size ((0, 0): pruned by the prior)
-    measured: float = math.nan      # raw relative L2 of the pilot against its truth
+    measured: float = math.nan      # raw relative L2 of the pilot frame against its truth
     pilot_error: float = math.nan   # against the noise-free truth (estimated)
     error: float = math.nan         # predicted full-size error (median)
     error_lo: float = math.nan      # central 80%
@@ -183,6 +187,7 @@ class Estimate:
     levels: int = 0
     meets: bool = False
     note: str = ""
+    rendered: tuple = ()            # the settings the pilot rendered (spp capped: PILOT_MAX_SPP)
 
 
 @dataclass
@@ -259,15 +264,15 @@ class _Pilots:
 
     def timed_frame(self, plan, size) -> tuple[np.ndarray, float]:
         """The frame and its time, with the light's own time measured first for
-        a light-state method (fresh frame minus repeat), and every method's
-        first frame in this process untimed (kernels load then)."""
+        a light-state method (fresh frame minus repeat), and every other
+        method's first frame in this process untimed (kernels load then)."""
         info = METHODS[plan.method]
         key = (self.backend, plan.method, repr(self.scene.light.direction),
                repr(self.scene.medium.phase))
-        if (self.backend, plan.method) not in _WARM:
+        if (self.backend, plan.method) not in _WARM and not info.light_state:
             self.frame(plan, size)
-            _WARM.add((self.backend, plan.method))
-        if info.light_state and key not in self.light_s:
+        _WARM.add((self.backend, plan.method))
+        if info.light_state and key not in self.light_s:   # its kernels load in `fresh`
             self.rd.forget_light()
             _, fresh = self.frame(plan, size)
             img, again = self.frame(plan, size)
@@ -281,8 +286,15 @@ class _Pilots:
         return self.light_s.get(key, 0.0)
 
     def estimate(self, est: Estimate, truth: Truth, size: tuple, budget: float) -> Estimate:
-        img, sec = self.timed_frame(est.plan, size)
+        plan, k = est.plan, 1.0
+        spp = dict(plan.settings).get("spp", 0)
+        if METHODS[plan.method].kind == "ground_truth" and spp > PILOT_MAX_SPP:
+            plan = replace(plan, settings=tuple((n, PILOT_MAX_SPP if n == "spp" else v)
+                                                for n, v in plan.settings))
+            k = spp / PILOT_MAX_SPP
+        img, sec = self.timed_frame(plan, size)
         measured, e_hat, sd_log = pilot_error(truth, img)
+        e_hat, sec = e_hat / math.sqrt(k), sec * k      # unbiased: noise 1/sqrt(spp), work spp
         full = (self.scene.camera.width, self.scene.camera.height)
         ratio = max(full) / max(size)
         mu, s = self.transfer.of(est.plan.method).predict(math.log(e_hat), sd_log, ratio,
@@ -296,7 +308,8 @@ class _Pilots:
         return replace(est, side=size, measured=measured, pilot_error=e_hat, error=math.exp(mu),
                        error_lo=math.exp(mu - z * s), error_hi=math.exp(mu + z * s),
                        p=p_meets(mu, s, budget), pilot_ms=1e3 * sec, light_ms=1e3 * light,
-                       ms=1e3 * (light + sec * scale), levels=est.levels + 1)
+                       ms=1e3 * (light + sec * scale), levels=est.levels + 1,
+                       rendered=plan.settings)
 
 
 def _survivors(ests: list, max_ms) -> list:
