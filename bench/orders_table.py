@@ -34,7 +34,7 @@ ORDERS_STEM = "orders"
 
 HEADER = ["scene", "reference share 1 / 2 / 3+", "reference noise 1 / 2 / 3+", "method",
           "error 1", "error 2", "error 3+", "error 2+", "error, whole image",
-          "energy 1 / 2 / 3+ / 2+", "of the image's error 1 / 2 / 3+"]
+          "energy 1 / 2 / 3+ / 2+", "of the image's error 1 / 2 / 3+ / 2+"]
 
 
 def _f(v, fmt: str = ".3f") -> str:
@@ -63,7 +63,7 @@ def order_table(rows: list[dict]) -> list[list[str]]:
             parts = by[(scene, method)]
             err = [_f(parts.get(o, {}).get("rel_l2")) for o in ORDER_PARTS]
             energy = " / ".join(_f(parts.get(o, {}).get("energy"), ".2f") for o in ORDER_PARTS[:4])
-            where = " / ".join(_f(parts.get(o, {}).get("of_image")) for o in SPLIT_ORDERS)
+            where = " / ".join(_f(parts.get(o, {}).get("of_image")) for o in ORDER_PARTS[:4])
             body.append([scene, share, noise, f"`{method}`", *err, energy, where])
     return body
 
