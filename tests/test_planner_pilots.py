@@ -77,9 +77,11 @@ def test_plans_stated_at_90_percent_meet_their_budget_on_seeded_scenes(tmp_path)
     path-traced reference whose floor is under a quarter of the budget.
     Binomial margin: with n chosen plans each meeting with probability 0.9, the
     count met falls under the bound k of :func:`_binomial_floor` (alpha 0.05)
-    with probability at most 5%; for n = 9 the bound is 7 (P = 0.053 under 8,
-    0.0083 under 7), so the test asserts at least 7 of 9 where the goal is
-    90%: it would catch a planner met at 50-70%, not one met at 85%."""
+    with probability at most 5%; for n = 9 the bound is 6 (P(X < 6) = 0.0083;
+    P(X < 7) = 0.053 is over alpha), so the test asserts at least 6 of 9 where
+    the goal is 90%: it catches a planner met at 50%, not one met at 80%.
+    Measured 2026-12-24: 9 chosen, 8 met (the miss: 0.202 against a reference
+    of floor 0.049, the dense blob lit from behind, stated 0.92)."""
     from measure.reference_cache import converged_reference
     met, n = 0, 0
     for light, scale, seed in SEEDED:
