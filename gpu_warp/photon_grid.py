@@ -203,11 +203,22 @@ def lobe_phase(Dx: wp.vec3, W: float, W2x: float, g: float, to_eye: wp.vec3):
     return hg(wp.dot(Dx, to_eye) / wp.sqrt(n2), geff)
 
 
+@wp.func
+def block_is_empty(mg: MajorantGrid, x: wp.vec3):
+    """Whether the majorant block holding ``x`` bounds the trilinear extinction
+    by 0 (one read of the small block grid instead of eight of the volume)."""
+    q = wp.cw_mul(x - mg.box_min, mg.inv_cell)
+    i = wp.clamp(int(wp.floor(q[0])), 0, mg.dims[0] - 1)
+    j = wp.clamp(int(wp.floor(q[1])), 0, mg.dims[1] - 1)
+    k = wp.clamp(int(wp.floor(q[2])), 0, mg.dims[2] - 1)
+    return mg.sigma_max[k, j, i] <= 0.0
+
+
 @wp.kernel(enable_backward=False)
-def eye_pass(m: MediumGrid, cam: CameraParams, cg: CoarseGrid, C: wp.array3d(dtype=wp.vec3),
-             D: wp.array3d(dtype=wp.vec3), W2: wp.array3d(dtype=float),
-             M: wp.array3d(dtype=float), g: float, lobe: int, albedo_grid: int, step: float,
-             out: wp.array2d(dtype=wp.vec3)):
+def eye_pass(m: MediumGrid, mg: MajorantGrid, cam: CameraParams, cg: CoarseGrid,
+             C: wp.array3d(dtype=wp.vec3), D: wp.array3d(dtype=wp.vec3),
+             W2: wp.array3d(dtype=float), M: wp.array3d(dtype=float), g: float, lobe: int,
+             albedo_grid: int, step: float, out: wp.array2d(dtype=wp.vec3)):
     row, col = wp.tid()
     o, d = camera_ray(cam, row, col)
     t0, t1 = ray_box(o, d, m.box_min, m.box_max)
@@ -218,6 +229,8 @@ def eye_pass(m: MediumGrid, cam: CameraParams, cg: CoarseGrid, C: wp.array3d(dty
         T = wp.vec3(1.0, 1.0, 1.0)
         for k in range(n):
             x = o + (t0 + (float(k) + 0.5) * ds) * d
+            if block_is_empty(mg, x):      # sigma_t is 0 all over it: the step adds nothing
+                continue
             sig = sample_sigma_t(m, x)
             tau = sig * ds * m.extinction
             if sig > 0.0:
@@ -364,8 +377,8 @@ def eye_image_device(scene: Scene, state, grids: PhotonGrids,
     shape = grid_shape(medium, settings.grid)
     step = float(min(medium.voxel_size)) / STEPS_PER_VOXEL
     wp.launch(eye_pass, dim=(H, W), device=dev,
-              inputs=[state.grid(), camera_params(scene.camera),
-                      _coarse(medium, shape), grids.C, grids.D, grids.W2, grids.M,
+              inputs=[state.grid(), state.majorant(DEFAULT_BLOCK),
+                      camera_params(scene.camera), _coarse(medium, shape), grids.C, grids.D, grids.W2, grids.M,
                       float(lobe_mean_cosine(scene.medium.phase)), int(settings.lobe),
                       int(medium.albedo is not None), step, out])
     return DeviceImage(out, (H, W))
