@@ -112,3 +112,36 @@ def load_order_rows(folder) -> Optional[list[dict]]:
         return None
     rows = [r for r in load_results(path)["rows"] if r.get("status", "ok") == "ok"]
     return rows or None
+
+
+COMPACT_HEADER = ["scene", "reference share 1 / 2 / 3+", "its noise 1 / 2 / 3+",
+                  "`photon_grid` error 1 / 2 / 3+", "whole", "energy 1 / 2 / 3+",
+                  "of the image's error 1 / 2 / 3+", "`diffusion` error 2+", "whole",
+                  "energy 2+"]
+
+
+def _col(parts: dict, key: str, fmt: str = ".3f") -> str:
+    return " / ".join(_f(parts.get(o, {}).get(key), fmt) for o in SPLIT_ORDERS)
+
+
+def compact_table(rows: list[dict], scenes: Optional[list] = None) -> str:
+    """One line a scene, `photon_grid` and `diffusion` side by side (README's
+    table), in the order of ``scenes`` (default sorted)."""
+    by = _by(rows)
+    have = sorted({s for s, _ in by})
+    lines = ["| " + " | ".join(COMPACT_HEADER) + " |", "|" + "|".join("---" for _ in COMPACT_HEADER)
+             + "|"]
+    for s in [x for x in (scenes or have) if x in have]:
+        p, g, d = (by.get((s, m), {}) for m in ("pathtrace", "photon_grid", "diffusion"))
+        lines.append("| " + " | ".join([
+            s, _col(p, "ref_share", ".2f"), _col(p, "noise"), _col(g, "rel_l2"),
+            _f(g.get("all", {}).get("rel_l2")), _col(g, "energy", ".2f"), _col(g, "of_image"),
+            _f(d.get("2+", {}).get("rel_l2")), _f(d.get("all", {}).get("rel_l2")),
+            _f(d.get("2+", {}).get("energy"), ".2f")]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":     # python -m bench.orders_table FOLDER [SCENE,...]
+    import sys
+    _rows = load_order_rows(sys.argv[1]) or []
+    print(compact_table(_rows, sys.argv[2].split(",") if len(sys.argv) > 2 else None), end="")

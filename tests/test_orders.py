@@ -14,7 +14,7 @@ import pytest
 
 from bench.orders import (STREAMS, STUDY, depth_references, photon_grid_split, reference_split,
                           scene_and_medium, scene_names, score, split_from_depths)
-from bench.orders_table import HEADER, ORDER_PARTS, load_order_rows
+from bench.orders_table import HEADER, ORDER_PARTS, compact_table, load_order_rows
 from bench.study import main
 from bench.report import orders_lines
 from bench.report_html import orders_html
@@ -123,6 +123,7 @@ def test_study_writes_the_table_and_the_report_shows_it(tmp_path):
     got = {(r["method"], r["order"]) for r in rows}
     assert got == {(m, o) for m in ("pathtrace", "photon_grid") for o in ORDER_PARTS}
     assert "| blob_side |" in (tmp_path / "orders.md").read_text()
+    assert compact_table(rows).count("| blob_side |") == 1
     md = "\n".join(orders_lines(tmp_path))
     assert "## Error by scattering order" in md and "`photon_grid`" in md
     assert all(h in orders_html(tmp_path) for h in HEADER[:3])
