@@ -72,10 +72,6 @@ TRUTH_MAX_DEPTH = 1024
 TRUTH_SEED = 15485863
 #: the candidates' seed (not the truth's, so their noise is independent)
 PILOT_SEED = 7919
-#: the unbiased path tracer's pilot traces at most this many samples; at more
-#: its error is the pilot's times sqrt(PILOT_MAX_SPP / spp) and its time the
-#: pilot's times spp / PILOT_MAX_SPP (Monte Carlo noise; no bias to hide)
-PILOT_MAX_SPP = 256
 #: relative uncertainty of the truth's own squared noise (its per-pixel
 #: variance estimate), added to the measurement's variance
 FLOOR_REL_SD = 0.1
@@ -187,7 +183,7 @@ class Estimate:
     levels: int = 0
     meets: bool = False
     note: str = ""
-    rendered: tuple = ()            # the settings the pilot rendered (spp capped: PILOT_MAX_SPP)
+    rendered: tuple = ()            # the settings the pilot rendered
 
 
 @dataclass
@@ -286,15 +282,9 @@ class _Pilots:
         return self.light_s.get(key, 0.0)
 
     def estimate(self, est: Estimate, truth: Truth, size: tuple, budget: float) -> Estimate:
-        plan, k = est.plan, 1.0
-        spp = dict(plan.settings).get("spp", 0)
-        if METHODS[plan.method].kind == "ground_truth" and spp > PILOT_MAX_SPP:
-            plan = replace(plan, settings=tuple((n, PILOT_MAX_SPP if n == "spp" else v)
-                                                for n, v in plan.settings))
-            k = spp / PILOT_MAX_SPP
+        plan = est.plan
         img, sec = self.timed_frame(plan, size)
         measured, e_hat, sd_log = pilot_error(truth, img)
-        e_hat, sec = e_hat / math.sqrt(k), sec * k      # unbiased: noise 1/sqrt(spp), work spp
         full = (self.scene.camera.width, self.scene.camera.height)
         ratio = max(full) / max(size)
         mu, s = self.transfer.of(est.plan.method).predict(math.log(e_hat), sd_log, ratio,
