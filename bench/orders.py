@@ -62,7 +62,6 @@ import numpy as np
 from measure.metrics import exposure_for, noise_debiased, noise_rel_l2, rel_l2
 from measure.reference_cache import DEFAULT_CACHE_DIR, converged_reference
 from volgi.api import prepare
-from volgi.imageio import write_text_atomic
 from volgi.render import Renderer
 from volgi.scene_io import load_scene
 from volgi.scenes import builtin_scenes
@@ -70,7 +69,7 @@ from volgi.scenes import builtin_scenes
 from .contact import image_grid
 from .report import write_report
 from .report_html import load_rows
-from .orders_table import INTRO, ORDER_PARTS, ORDERS_STEM, markdown_table, settings_line
+from .orders_table import ORDER_PARTS, ORDERS_STEM, markdown_table, write_orders_md
 from .study import Case, Study, main, pick_methods
 
 #: the methods with an order split, and how each is split
@@ -331,11 +330,9 @@ class Orders(Study):
         table = markdown_table(rows)
         if not table:
             return None
-        text = "\n".join(["# Error by scattering order", "", INTRO, "", settings_line(rows), "",
-                          table])
         print(table)
         out = Path(args.out)
-        write_text_atomic(out / f"{ORDERS_STEM}.md", text)
+        write_orders_md(out, rows)
         if (out / "results.json").is_file():    # a bench folder: its report gains the section
             meta = json.loads((out / "results.json").read_text(encoding="utf-8")).get("meta", {})
             write_report(out, load_rows(out), meta)

@@ -21,6 +21,8 @@ import math
 from pathlib import Path
 from typing import Optional
 
+from volgi.imageio import write_text_atomic
+
 from .study import load_results
 
 #: the order parts a method is scored on: single scattering (with the light
@@ -103,6 +105,13 @@ INTRO = ("Each order's part of the reference is the path tracer's `max_depth` 1 
          "own noise floor; of the image's error: the part's L2 error over the whole "
          "reference image's L2 norm (the whole image's error is that of the parts' "
          "sum, so where they cancel it is smaller than theirs). Made by `python -m bench.orders --out <this folder>`.")
+
+
+def write_orders_md(folder, rows: list[dict]) -> Path:
+    """``<folder>/orders.md``: the intro, how the rows were made, the table."""
+    text = "\n".join(["# Error by scattering order", "", INTRO, "", settings_line(rows), "",
+                      markdown_table(rows)])
+    return write_text_atomic(Path(folder) / f"{ORDERS_STEM}.md", text)
 
 
 def load_order_rows(folder) -> Optional[list[dict]]:
