@@ -344,7 +344,7 @@ def report(out: Path) -> str:
               "|---|---|---|---|"]
     for name, doc in docs.items():
         for r in doc.get("confidence_sweep") or []:
-            lines.append(f"| {name.split('_')[1].split('.')[0]} | {r['confidence']} | "
+            lines.append(f"| {'blobs' if 'blobs' in name else 'held-out'} | {r['confidence']} | "
                          f"{r['met']}/{r['feasible']} | {r['within_2x_of_met']:.0%} |")
     lines += ["", "## Reliability: stated P(error <= budget) against met", "",
               "Every pilot-measured plan of every (scene, budget), scored by its measured "
