@@ -69,11 +69,14 @@ from volgi.scenes import builtin_scenes
 from .contact import image_grid
 from .report import write_report
 from .report_html import load_rows
+from .orders_lobes import two_lobes_split
 from .orders_table import ORDER_PARTS, ORDERS_STEM, markdown_table, write_orders_md
 from .study import Case, Study, main, pick_methods
 
 #: the methods with an order split, and how each is split
 SPLIT_METHODS = ("photon_grid", "diffusion")
+#: levers measured by order, on request (``--methods``): :mod:`bench.orders_lobes`
+LEVERS = ("photon_grid_two_lobes",)
 #: the blobs' light directions (travelling): with the view (front), towards the
 #: camera (back), across it (side), 20 degrees from above; the camera is on +z
 BLOB_LIGHTS = {"front": (0.0, -0.34, -0.94), "back": (0.0, -0.34, 0.94),
@@ -275,6 +278,11 @@ def order_figure(path, scene: str, ref: OrderSplit, tests: dict) -> Path:
 
 # ---------------------------------------------------------------- the study
 
+def _methods(args) -> tuple:
+    """``--methods`` among the split methods and the levers (default the methods)."""
+    return pick_methods(args.methods, SPLIT_METHODS + LEVERS) if args.methods else SPLIT_METHODS
+
+
 class Orders(Study):
     name = ORDERS_STEM
     summary = __doc__.splitlines()[0]
@@ -285,8 +293,9 @@ class Orders(Study):
                        help="comma-separated: builtin, blobs, or scene names (default both sets)")
         p.add_argument("--size", type=int, default=32, help="image side in pixels (default 32)")
         p.add_argument("--backend", default="warp-cpu")
-        p.add_argument("--methods", default="", help=f"among {', '.join(SPLIT_METHODS)} "
-                                                     "(default all)")
+        p.add_argument("--methods", default="",
+                       help=f"among {', '.join(SPLIT_METHODS + LEVERS)} (default "
+                            f"{', '.join(SPLIT_METHODS)})")
         p.add_argument("--target-noise", type=float, default=0.004,
                        help="noise floor of each depth's reference (default 0.004)")
         p.add_argument("--max-spp", type=int, default=65536)
@@ -297,7 +306,7 @@ class Orders(Study):
         p.add_argument("--no-figures", action="store_true")
 
     def cases(self, args):
-        pick_methods(args.methods, SPLIT_METHODS)
+        _methods(args)
         return [Case(n, {"scene": n}) for n in scene_names(args.scenes)]
 
     def run(self, case, args):
@@ -307,11 +316,13 @@ class Orders(Study):
                                 Path(args.cache), log=print)
         ref = reference_split(refs)
         tests = {}
-        for m in pick_methods(args.methods, SPLIT_METHODS):
+        opts = {k: v for k, v in (("photons", args.photons), ("grid", args.grid))
+                if v is not None}
+        for m in _methods(args):
             if m == "photon_grid":
-                opts = {k: v for k, v in (("photons", args.photons), ("grid", args.grid))
-                        if v is not None}
                 tests[m] = photon_grid_split(rd, scene, **opts)
+            elif m == "photon_grid_two_lobes":
+                tests[m] = two_lobes_split(rd, scene, **opts)
             else:
                 tests[m] = diffusion_split(rd, scene)
         if not args.no_figures:

@@ -14,6 +14,7 @@ import pytest
 
 from bench.orders import (STREAMS, STUDY, depth_references, photon_grid_split, reference_split,
                           scene_and_medium, scene_names, score, split_from_depths)
+from bench.orders_lobes import two_lobes_split
 from bench.orders_table import HEADER, ORDER_PARTS, compact_table, load_order_rows
 from bench.study import main
 from bench.report import orders_lines
@@ -140,3 +141,17 @@ def test_no_ambient_variants():
     base, _ = scene_and_medium("head", 8)
     assert medium is None and scene.light.ambient == (0.0, 0.0, 0.0) and base.light.has_ambient
     assert scene.medium == base.medium and scene.camera == base.camera
+
+
+def test_two_lobes_lever_has_photon_grids_photons(case):
+    """:mod:`bench.orders_lobes`: from ``photon_grid``'s own photons, so its
+    order 1 and order 2 are ``photon_grid``'s (the same eye pass of the same
+    grid: equal to float32 rounding), and its orders 3+ hold the same photon
+    power (the energy of the two orders-3+ parts within 10% of each other: only
+    the lobe differs)."""
+    scene, rd, _, _ = case
+    one = photon_grid_split(rd, scene, photons=1 << 14)
+    two = two_lobes_split(rd, scene, photons=1 << 14)
+    np.testing.assert_allclose(two.parts["1"], one.parts["1"], rtol=0, atol=0)
+    np.testing.assert_allclose(two.parts["2"], one.parts["2"], rtol=1e-4, atol=1e-6)
+    assert two.parts["3+"].sum() == pytest.approx(one.parts["3+"].sum(), rel=0.1)
