@@ -14,10 +14,7 @@ from typing import Optional
 
 from volgi.registry import BACKENDS
 
-from .app import Explorer, make_app
-from .engine import Engine
 from .settings import SIZES, SceneBook
-from .truth import TruthService
 
 DEFAULT_HOST = "127.0.0.1"
 
@@ -60,6 +57,11 @@ class Server:
                  truth_spp: int = 1024, truth_error: float = 0.02, truth_backend: str = "warp"):
         import uvicorn
 
+        # the page, the engine and the truth process load with the command, not with
+        # `volgi --help` (they bring the bench's report code)
+        from .app import Explorer, make_app
+        from .engine import Engine
+        from .truth import TruthService
         if bench is not None and not (Path(bench) / "results.json").is_file():
             raise ValueError(f"--bench: {bench}: expected a bench folder with results.json")
         if truth_spp < 2 or not truth_error > 0:
