@@ -302,6 +302,8 @@ class Orders(Study):
         p.add_argument("--photons", type=int, default=None,
                        help="photon_grid photons (default the method's)")
         p.add_argument("--grid", type=int, default=None, help="photon_grid grid (default its)")
+        p.add_argument("--lobes", type=int, default=None,
+                       help="photon_grid lobes a cell, 1 or 2 (default its)")
         p.add_argument("--cache", default=str(DEFAULT_CACHE_DIR), help="the references' cache")
         p.add_argument("--no-figures", action="store_true")
 
@@ -316,8 +318,8 @@ class Orders(Study):
                                 Path(args.cache), log=print)
         ref = reference_split(refs)
         tests = {}
-        opts = {k: v for k, v in (("photons", args.photons), ("grid", args.grid))
-                if v is not None}
+        opts = {k: v for k, v in (("photons", args.photons), ("grid", args.grid),
+                                  ("lobes", args.lobes)) if v is not None}
         for m in _methods(args):
             if m == "photon_grid":
                 tests[m] = photon_grid_split(rd, scene, **opts)

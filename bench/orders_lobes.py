@@ -17,6 +17,8 @@ grid memory and two eye passes. Warp backends only (``warp``, ``warp-cpu``).
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import warp as wp
 
@@ -32,7 +34,9 @@ def _minus(a, b):
 
 def order_grids(rd: Renderer, scene, settings: PhotonSettings):
     """``(order 2, orders 3+)`` photon grids of ``photon_grid``'s own photons
-    (one subset: ``refresh`` 1) on the renderer's resident medium."""
+    (one subset: ``refresh`` 1) on the renderer's resident medium, each traced
+    into one grid set (``lobes`` 1; ``lobes=2`` is this split built in)."""
+    settings = dataclasses.replace(settings, lobes=1)
     state = rd.state
     seed = frame_seed(settings.seed, 0)       # GridCache's seed of its one subset
     lookups = wp.zeros(1, dtype=wp.int64, device=state.device)

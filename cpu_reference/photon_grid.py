@@ -8,9 +8,11 @@ photons and pixels, small scenes only):
    grid and regular tracking change the cost, not the expectation), scattered
    by :func:`cpu_reference.phase.phase_sample`, with the path tracer's Russian
    roulette; collisions from the second on add power, power x direction and
-   squared power to the cell holding them (``np.add.at``).
+   squared power to the cell holding them (``np.add.at``): with two lobes the
+   second collisions to one grid set, the later ones to the other.
 2. ``eye_pass``: strata of half a voxel along each eye ray;
-   ``T (1 - exp(-sigma_t,c ds)) albedo_c (C_c / (ext_c M)) p_lobe``.
+   ``T (1 - exp(-sigma_t,c ds)) albedo_c (C_c / (ext_c M)) p_lobe``, summed
+   over the grid sets, each with its own lobe.
 3. ``shadowed`` from :func:`cpu_reference.slicer.render_half_angle`, plus 2.
 
 Random numbers come from ``numpy.random.default_rng(seed)``, so this agrees
@@ -74,13 +76,23 @@ def _rotate(w: np.ndarray, mu: np.ndarray, phi: np.ndarray) -> np.ndarray:
     return mu[:, None] * w + (st * np.cos(phi))[:, None] * t1 + (st * np.sin(phi))[:, None] * t2
 
 
-def _deposit(grids, shape, inv_cell, lo, x, w, d):
+def _deposit(sums, shape, inv_cell, lo, x, w, d):
+    """Add to one grid set ``sums = (C, D, W2)``."""
+    C, D, W2 = sums
     q = np.floor((x - lo) * inv_cell).astype(np.int64)
     i = [np.clip(q[:, a], 0, shape[2 - a] - 1) for a in range(3)]
     a = w.sum(axis=1)
-    np.add.at(grids.C, (i[2], i[1], i[0]), w)
-    np.add.at(grids.D, (i[2], i[1], i[0]), a[:, None] * d)
-    np.add.at(grids.W2, (i[2], i[1], i[0]), a * a)
+    np.add.at(C, (i[2], i[1], i[0]), w)
+    np.add.at(D, (i[2], i[1], i[0]), a[:, None] * d)
+    np.add.at(W2, (i[2], i[1], i[0]), a * a)
+
+
+def _empty_grids(medium: GridMedium, settings: PhotonSettings) -> PhotonGrids:
+    """Zero sums (``settings.lobes`` grid sets) and the cell masses."""
+    shape = grid_shape(medium, settings.grid, settings.lobes)
+    z = [np.zeros(shape + (3,)), np.zeros(shape + (3,)), np.zeros(shape)]
+    hi = [np.zeros_like(a) for a in z] if settings.lobes == 2 else [None] * 3
+    return PhotonGrids(*z, cell_masses(medium, shape), *hi)
 
 
 #: Most optical depth of the box's diagonal at the global majorant the NumPy
@@ -104,9 +116,9 @@ def _check_depth(scene: Scene, medium: GridMedium) -> None:
 def trace_photons(scene: Scene, medium: GridMedium, settings: PhotonSettings, n: int,
                   seed: int) -> PhotonGrids:
     """Stage 1: ``n`` photons into fresh grids (NumPy float64)."""
-    shape = grid_shape(medium, settings.grid)
-    grids = PhotonGrids(np.zeros(shape + (3,)), np.zeros(shape + (3,)), np.zeros(shape),
-                        cell_masses(medium, shape))
+    grids = _empty_grids(medium, settings)
+    shape = grids.M.shape
+    sets = grids.sets()
     w_l = check_light(scene)
     if w_l is None or medium.sigma_t_max <= 0.0:
         return grids
@@ -144,8 +156,10 @@ def trace_photons(scene: Scene, medium: GridMedium, settings: PhotonSettings, n:
         deep = n_coll[k] > scene.render.max_depth
         alive[k[deep]] = False
         k, x = k[~deep], x[~deep]
-        second = n_coll[k] >= 2
-        _deposit(grids, shape, inv_cell, lo, x[second], w[k[second]] * power, d[k[second]])
+        for j, sums in enumerate(sets):     # one set: from the 2nd on; two: the 2nd, the rest
+            sel = n_coll[k] >= 2 if len(sets) == 1 else \
+                (n_coll[k] == 2 if j == 0 else n_coll[k] >= 3)
+            _deposit(sums, shape, inv_cell, lo, x[sel], w[k[sel]] * power, d[k[sel]])
         alb = _sample(medium, medium.albedo, x, 3) if medium.albedo is not None \
             else np.asarray(medium.albedo_const, np.float64)
         w[k] *= alb
@@ -193,24 +207,28 @@ def lobe_phase(D, W, W2, g, to_eye):
 
 
 def _source(medium, grids, settings, x, to_eye, sig, tau, ds, shape, cell, g_phase):
-    """One stratum's ``(1 - exp(-sigma_t,c ds)) J_c / sigma_t,c`` at samples ``x``."""
+    """One stratum's ``(1 - exp(-sigma_t,c ds)) J_c / sigma_t,c`` at samples
+    ``x``: ``J`` summed over the grid sets, each with its own lobe."""
     lo = np.asarray(medium.box_min, np.float64)
     ext = np.asarray(medium.extinction, np.float64)
     gc = world_to_grid(x[:, 0], x[:, 1], x[:, 2], lo, cell)
     mass = trilinear(np, grids.M.reshape(-1), shape, *gc)
-    C = trilinear(np, grids.C.reshape(-1, 3), shape, *gc, channels=3)
-    p = np.full(x.shape[0], 1.0 / (4.0 * math.pi))
-    if settings.lobe:
-        Dx = trilinear(np, grids.D.reshape(-1, 3), shape, *gc, channels=3)
-        p = lobe_phase(Dx, C.sum(axis=1), trilinear_sq(grids.W2.reshape(-1), shape, *gc),
-                       g_phase, to_eye)
+    pc = np.zeros((x.shape[0], 3))
+    for Cg, Dg, W2g in grids.sets():
+        C = trilinear(np, Cg.reshape(-1, 3), shape, *gc, channels=3)
+        p = np.full(x.shape[0], 1.0 / (4.0 * math.pi))
+        if settings.lobe:
+            Dx = trilinear(np, Dg.reshape(-1, 3), shape, *gc, channels=3)
+            p = lobe_phase(Dx, C.sum(axis=1), trilinear_sq(W2g.reshape(-1), shape, *gc),
+                           g_phase, to_eye)
+        pc += p[:, None] * C
     alb = _sample(medium, medium.albedo, x, 3) if medium.albedo is not None \
         else np.asarray(medium.albedo_const, np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
-        src = np.where((mass > 0)[:, None], C / np.where(mass > 0, mass, 1.0)[:, None], 0.0)
+        src = np.where((mass > 0)[:, None], pc / np.where(mass > 0, mass, 1.0)[:, None], 0.0)
         per = np.where(ext > 0, -np.expm1(-tau) / np.where(ext > 0, ext, 1.0),
                        sig[:, None] * ds[:, None])
-    return per * alb * p[:, None] * src
+    return per * alb * src
 
 
 def eye_pass(scene: Scene, medium: GridMedium, grids: PhotonGrids, settings: PhotonSettings):
@@ -259,7 +277,7 @@ def render_photon_grid(scene: Scene, medium: GridMedium, B, features, *, method:
     options.pop("count_lookups", None)
     if options:
         raise MethodError(f"photon_grid: unknown options {sorted(options)} (expected photons, "
-                          "grid, refresh, lobe, seed)")
+                          "grid, refresh, lobe, lobes, seed)")
     _check_depth(scene, medium)
     state = resident_of(medium)
     cache = GridCache() if state is None else state.light_state("photon_grid", GridCache)
@@ -275,4 +293,4 @@ def render_photon_grid(scene: Scene, medium: GridMedium, B, features, *, method:
         raise FloatingPointError("photon_grid: non-finite image")
     return RenderResult(img, features, trace=single.trace,
                         info=dict(single.info, photon_pass=how, photons=settings.photons,
-                                  grid=settings.grid))
+                                  grid=settings.grid, lobes=settings.lobes))

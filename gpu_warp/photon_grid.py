@@ -10,7 +10,9 @@ Stages (the same names in :mod:`cpu_reference.photon_grid`):
    tracer's Russian roulette and ``max_depth``. From its second collision on
    (the first is single scattering, which the slicer computes exactly) each
    collision adds to the cell it falls in: the arriving power ``C`` (RGB), the
-   power times the travel direction ``D`` and the squared power ``W2``.
+   power times the travel direction ``D`` and the squared power ``W2``. With
+   two lobes (``lobes=2``) the second collisions add to one grid set and the
+   third and later to another (the masses are shared).
    Chromatic extinction: each photon tracks one channel, as the path tracer does.
 2. ``eye_pass``: one thread per pixel marches the eye ray. The collision
    estimator gives ``C_c = int_cell sigma_t,c phi_c dV``; dividing by the cell's
@@ -25,7 +27,11 @@ Stages (the same names in :mod:`cpu_reference.photon_grid`):
    ``W2`` of the cells mixed with the squared trilinear weights, the variance of
    the mix: with ``W2`` mixed linearly ``g_L`` came out too small, the lobe too
    isotropic and the lit side 5-8% too bright at 2^16 photons); an HG phase
-   of mean cosine ``g`` convolved with it is exactly HG with ``g g_L``.
+   of mean cosine ``g`` convolved with it is exactly HG with ``g g_L``. With
+   two grid sets each has its own lobe and their sources add (the forward
+   order-2 light and the nearly diffuse orders 3+ no longer share one lobe,
+   which sent too little of the orders 3+ back to the camera of a front-lit
+   medium: README's ``photon_grid`` by order).
 3. the slicer's ``shadowed`` image (exact single scattering with shadows), to
    which the march is added.
 
@@ -112,7 +118,9 @@ def make_photon_kernel(anisotropic: bool, albedo_grid: bool, chromatic: bool):
     def trace_photons(m: MediumGrid, mg: MajorantGrid, phase: PhaseParams, src: Source,
                       cg: CoarseGrid, max_depth: int, rr_depth: int, seed: int,
                       C: wp.array3d(dtype=wp.vec3), D: wp.array3d(dtype=wp.vec3),
-                      W2: wp.array3d(dtype=float), lookups: wp.array(dtype=wp.int64)):
+                      W2: wp.array3d(dtype=float), split: int,
+                      C_hi: wp.array3d(dtype=wp.vec3), D_hi: wp.array3d(dtype=wp.vec3),
+                      W2_hi: wp.array3d(dtype=float), lookups: wp.array(dtype=wp.int64)):
         tid = wp.tid()
         state = wp.rand_init(seed, tid)
         s = 2.0 * wp.randf(state) - 1.0
@@ -140,7 +148,9 @@ def make_photon_kernel(anisotropic: bool, albedo_grid: bool, chromatic: bool):
             n_coll += 1             # this collision scatters the n_coll-th time
             if n_coll > max_depth:
                 break
-            if n_coll >= 2:
+            if n_coll >= 3 and split != 0:      # two lobes: orders 3+ in their own set
+                deposit(cg, x, wp.cw_mul(w, src.power), d, C_hi, D_hi, W2_hi)
+            elif n_coll >= 2:
                 deposit(cg, x, wp.cw_mul(w, src.power), d, C, D, W2)
             albedo = m.albedo_const
             if wp.static(albedo_grid):
@@ -204,6 +214,21 @@ def lobe_phase(Dx: wp.vec3, W: float, W2x: float, g: float, to_eye: wp.vec3):
 
 
 @wp.func
+def set_source(C: wp.array3d(dtype=wp.vec3), D: wp.array3d(dtype=wp.vec3),
+               W2: wp.array3d(dtype=float), q: wp.vec3, mass: float, g: float, lobe: int,
+               to_eye: wp.vec3):
+    """One grid set's ``p_lobe C / M`` at grid coordinate ``q`` (mass > 0)."""
+    Cx = trilinear(C, q[0], q[1], q[2]) / mass
+    p = INV_4PI
+    if lobe != 0:
+        Dx = trilinear(D, q[0], q[1], q[2])
+        W2x = trilinear_sq(W2, q[0], q[1], q[2])
+        W = Cx[0] + Cx[1] + Cx[2]
+        p = lobe_phase(Dx, W * mass, W2x, g, to_eye)
+    return p * Cx
+
+
+@wp.func
 def block_is_empty(mg: MajorantGrid, x: wp.vec3):
     """Whether the majorant block holding ``x`` bounds the trilinear extinction
     by 0 (one read of the small block grid instead of eight of the volume)."""
@@ -217,7 +242,9 @@ def block_is_empty(mg: MajorantGrid, x: wp.vec3):
 @wp.kernel(enable_backward=False)
 def eye_pass(m: MediumGrid, mg: MajorantGrid, cam: CameraParams, cg: CoarseGrid,
              C: wp.array3d(dtype=wp.vec3), D: wp.array3d(dtype=wp.vec3),
-             W2: wp.array3d(dtype=float), M: wp.array3d(dtype=float), g: float, lobe: int,
+             W2: wp.array3d(dtype=float), sets: int, C_hi: wp.array3d(dtype=wp.vec3),
+             D_hi: wp.array3d(dtype=wp.vec3), W2_hi: wp.array3d(dtype=float),
+             M: wp.array3d(dtype=float), g: float, lobe: int,
              albedo_grid: int, step: float, out: wp.array2d(dtype=wp.vec3)):
     row, col = wp.tid()
     o, d = camera_ray(cam, row, col)
@@ -237,22 +264,18 @@ def eye_pass(m: MediumGrid, mg: MajorantGrid, cam: CameraParams, cg: CoarseGrid,
                 q = wp.cw_mul(x - cg.box_min, cg.inv_cell) - wp.vec3(0.5, 0.5, 0.5)
                 mass = trilinear(M, q[0], q[1], q[2])
                 if mass > 0.0:
-                    Cx = trilinear(C, q[0], q[1], q[2]) / mass
-                    p = INV_4PI
-                    if lobe != 0:
-                        Dx = trilinear(D, q[0], q[1], q[2])
-                        W2x = trilinear_sq(W2, q[0], q[1], q[2])
-                        W = Cx[0] + Cx[1] + Cx[2]
-                        p = lobe_phase(Dx, W * mass, W2x, g, -d)
+                    S = set_source(C, D, W2, q, mass, g, lobe, -d)
+                    if sets > 1:        # two lobes: the orders-3+ set's own
+                        S = S + set_source(C_hi, D_hi, W2_hi, q, mass, g, lobe, -d)
                     albedo = m.albedo_const
                     if albedo_grid != 0:
                         albedo = sample_rgb(m, m.albedo, x)
                     for c in range(3):
                         if m.extinction[c] > 0.0:
-                            L[c] += T[c] * one_minus_exp(tau[c]) * albedo[c] * p * Cx[c] \
+                            L[c] += T[c] * one_minus_exp(tau[c]) * albedo[c] * S[c] \
                                 / m.extinction[c]
                         else:       # no extinction in this channel: sources add unattenuated
-                            L[c] += T[c] * sig * ds * albedo[c] * p * Cx[c]
+                            L[c] += T[c] * sig * ds * albedo[c] * S[c]
             T = wp.vec3(T[0] * wp.exp(-tau[0]), T[1] * wp.exp(-tau[1]), T[2] * wp.exp(-tau[2]))
             if wp.max(wp.max(T[0], T[1]), T[2]) < 1.0e-7:
                 break
@@ -336,11 +359,10 @@ def trace_photons(scene: Scene, state, settings: PhotonSettings, n: int, seed: i
     """Stage 1: shoot ``n`` photons with ``seed`` through the resident medium
     ``state``; the grids stay on its device."""
     medium, dev = state.medium, state.device
-    shape = grid_shape(medium, settings.grid)
+    shape = grid_shape(medium, settings.grid, settings.lobes)
     w_l = check_light(scene)
-    C = wp.zeros(shape, dtype=wp.vec3, device=dev)
-    D = wp.zeros(shape, dtype=wp.vec3, device=dev)
-    W2 = wp.zeros(shape, dtype=float, device=dev)
+    sets = [(wp.zeros(shape, dtype=wp.vec3, device=dev), wp.zeros(shape, dtype=wp.vec3, device=dev),
+             wp.zeros(shape, dtype=float, device=dev)) for _ in range(settings.lobes)]
     m, mg, M = state.grid(), state.majorant(DEFAULT_BLOCK), cell_masses(state, shape)
     if w_l is not None and medium.sigma_t.size and float(medium.sigma_t_max) > 0.0:
         kernel = make_photon_kernel(not scene.medium.phase.is_isotropic,
@@ -349,8 +371,8 @@ def trace_photons(scene: Scene, state, settings: PhotonSettings, n: int, seed: i
                   inputs=[m, mg,
                           phase_params(scene.medium.phase), _source(scene, medium, w_l, n),
                           _coarse(medium, shape), int(scene.render.max_depth), 3, int(seed),
-                          C, D, W2, lookups])
-    return PhotonGrids(C, D, W2, M)
+                          *sets[0], int(len(sets) > 1), *sets[-1], lookups])
+    return PhotonGrids(*sets[0], M, *(sets[1] if len(sets) > 1 else (None,) * 3))
 
 
 def _lincomb(terms):
@@ -374,11 +396,13 @@ def eye_image_device(scene: Scene, state, grids: PhotonGrids,
     medium, dev = state.medium, state.device
     H, W = scene.camera.height, scene.camera.width
     out = wp.zeros((H, W), dtype=wp.vec3, device=dev)
-    shape = grid_shape(medium, settings.grid)
+    shape = grid_shape(medium, settings.grid, grids.lobes)
     step = float(min(medium.voxel_size)) / STEPS_PER_VOXEL
+    sets = grids.sets()
     wp.launch(eye_pass, dim=(H, W), device=dev,
               inputs=[state.grid(), state.majorant(DEFAULT_BLOCK),
-                      camera_params(scene.camera), _coarse(medium, shape), grids.C, grids.D, grids.W2, grids.M,
+                      camera_params(scene.camera), _coarse(medium, shape), *sets[0],
+                      len(sets), *sets[-1], grids.M,
                       float(lobe_mean_cosine(scene.medium.phase)), int(settings.lobe),
                       int(medium.albedo is not None), step, out])
     return DeviceImage(out, (H, W))
@@ -389,14 +413,14 @@ def render_photon_grid(scene: Scene, medium: GridMedium, device: str, features: 
                        count_lookups: bool = False, state=None, **options) -> RenderResult:
     """``shadowed`` plus the photon grid's multiply-scattered light.
 
-    Options: ``photons``, ``grid``, ``refresh``, ``lobe``, ``seed``
+    Options: ``photons``, ``grid``, ``refresh``, ``lobe``, ``lobes``, ``seed``
     (:class:`volgi.photon_grid.PhotonSettings`); ``count_lookups`` reports the
     photon pass's volume lookups in ``info["photon_lookups"]`` (0 when cached).
     """
     settings = PhotonSettings.from_options(scene, options)
     if options:
         raise MethodError(f"photon_grid: unknown options {sorted(options)} (expected photons, "
-                          "grid, refresh, lobe, seed, count_lookups)")
+                          "grid, refresh, lobe, lobes, seed, count_lookups)")
     check_majorant_depth(scene, medium)
     state = resident_for(medium, device, state)
     t0 = time.perf_counter()
@@ -415,7 +439,8 @@ def render_photon_grid(scene: Scene, medium: GridMedium, device: str, features: 
         img = (img + eye_image_device(scene, state, grids, settings)).check(method)
     t3 = time.perf_counter()
     info = dict(single.info, method=method, photons=settings.photons, grid=settings.grid,
-                grid_shape=grid_shape(medium, settings.grid), refresh=settings.refresh,
+                grid_shape=grid_shape(medium, settings.grid, settings.lobes),
+                refresh=settings.refresh, lobes=settings.lobes,
                 photon_pass=how, photon_seconds=t1 - t0, eye_seconds=t3 - t2,
                 seconds=time.perf_counter() - t0, lobe=settings.lobe)
     if count_lookups:

@@ -155,3 +155,18 @@ def test_two_lobes_lever_has_photon_grids_photons(case):
     np.testing.assert_allclose(two.parts["1"], one.parts["1"], rtol=0, atol=0)
     np.testing.assert_allclose(two.parts["2"], one.parts["2"], rtol=1e-4, atol=1e-6)
     assert two.parts["3+"].sum() == pytest.approx(one.parts["3+"].sum(), rel=0.1)
+
+
+def test_two_lobes_built_in_is_the_lever(case):
+    """``photon_grid`` with ``lobes=2`` (built in: one trace into two grid
+    sets, one eye pass summing two lobes) gives :mod:`bench.orders_lobes`'s
+    split (two traces subtracted, two eye passes) to float32 rounding, every
+    order; with ``lobes=1`` its orders 3+ differ (the one lobe)."""
+    scene, rd, _, _ = case
+    lever = two_lobes_split(rd, scene, photons=1 << 14)
+    built = photon_grid_split(rd, scene, photons=1 << 14, lobes=2)
+    one = photon_grid_split(rd, scene, photons=1 << 14, lobes=1)
+    scale = float(np.abs(lever.parts["all"]).max())
+    for o in ("1", "2", "3+", "all"):
+        np.testing.assert_allclose(built.parts[o], lever.parts[o], rtol=0, atol=1e-5 * scale)
+    assert np.abs(one.parts["3+"] - built.parts["3+"]).max() > 1e-3 * scale

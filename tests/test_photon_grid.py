@@ -258,7 +258,7 @@ def test_eye_pass_stage_agrees_on_the_same_grid(lobe, cells):
     sc = sphere(size=12, phase=PhaseSpec("hg", g=0.6))
     sc = dataclasses.replace(sc, medium=dataclasses.replace(sc.medium, albedo=(0.9, 0.6, 0.3)))
     medium = prepare_medium(sc)
-    settings = PhotonSettings(photons=5000, grid=cells, lobe=lobe)
+    settings = PhotonSettings(photons=5000, grid=cells, lobe=lobe, lobes=1)
     g = cpu_pg.trace_photons(sc, medium, settings, 5000, 3)
     cpu = cpu_pg.eye_pass(sc, medium, g, settings)
     up = PhotonGrids(*(wp.array(a.astype(np.float32), dtype=wp.vec3 if a.ndim == 4 else float,
@@ -301,3 +301,101 @@ def test_a_coarse_grid_stays_coarse_on_a_thin_axis():
                       box_max=(1.5, 0.2, 1.5))
     assert grid_shape(cube, 4) == (4, 4, 4) and grid_shape(slab, 4) == (4, 4, 4)
     assert grid_shape(slab, 16) == (16, 8, 16)
+
+
+def _two_lobe_case():
+    """A chromatic-albedo HG 0.6 sphere lit from the side, 8x8 pixels, and
+    two-lobe settings (5000 photons, 8 cells)."""
+    from volgi.photon_grid import PhotonSettings
+    from volgi.transfer_functions import prepare_medium
+    sc = sphere(size=8, phase=PhaseSpec("hg", g=0.6))
+    sc = dataclasses.replace(sc, medium=dataclasses.replace(sc.medium, albedo=(0.9, 0.6, 0.3)))
+    return sc, prepare_medium(sc), PhotonSettings(photons=5000, grid=8, lobes=2)
+
+
+def test_two_lobe_eye_pass_stage_agrees_on_the_same_grids():
+    """``lobes=2``: stage 2 alone, fed the NumPy reference's two grid sets
+    (order 2; orders 3+, both filled): the Warp eye pass matches the NumPy one
+    to float32 rounding (relative L2 < 1e-4), and each set's own lobe matters
+    (the two-lobe image differs from one lobe fitted to the sets' sum)."""
+    import warp as wp
+
+    from gpu_warp.resident import WarpResident
+    from volgi.photon_grid import PhotonGrids
+    sc, medium, settings = _two_lobe_case()
+    g = cpu_pg.trace_photons(sc, medium, settings, 5000, 3)
+    assert g.lobes == 2 and g.C.sum() > 0 and g.C_hi.sum() > 0
+    cpu = cpu_pg.eye_pass(sc, medium, g, settings)
+    up = PhotonGrids(*(wp.array(a.astype(np.float32), dtype=wp.vec3 if a.ndim == 4 else float,
+                                device="cpu")
+                       for a in (g.C, g.D, g.W2, g.M, g.C_hi, g.D_hi, g.W2_hi)))
+    warp = warp_pg.eye_image(sc, WarpResident(medium, "cpu"), up, settings)
+    assert cpu.max() > 0 and normalized_root_mse(cpu, warp) < 1e-4
+    one = PhotonGrids(g.C + g.C_hi, g.D + g.D_hi, g.W2 + g.W2_hi, g.M)
+    summed = cpu_pg.eye_pass(sc, medium, one, dataclasses.replace(settings, lobes=1))
+    assert normalized_root_mse(cpu, summed) > 1e-3
+
+
+@pytest.mark.parametrize("backend", ["numpy", "warp-cpu"])
+def test_two_lobes_hold_one_lobes_deposits_and_its_order_2(backend):
+    """``lobes=2`` against ``lobes=1``, same photons: the two grid sets sum to
+    the one set (float rounding), and at ``max_depth`` 2, where the orders-3+
+    set is empty, the image (orders 1 and 2) is the one-lobe image exactly."""
+    from volgi.photon_grid import PhotonSettings
+    sc, medium, settings = _two_lobe_case()
+    one_s = dataclasses.replace(settings, lobes=1)
+    if backend == "numpy":
+        two, one = (cpu_pg.trace_photons(sc, medium, s, 5000, 3) for s in (settings, one_s))
+        arr = np.asarray
+    else:
+        from gpu_warp.resident import WarpResident
+        state = WarpResident(medium, "cpu")
+        import warp as wp
+        lk = wp.zeros(1, dtype=wp.int64, device="cpu")
+        two, one = (warp_pg.trace_photons(sc, state, s, 5000, 3, lk) for s in (settings, one_s))
+        arr = lambda a: a.numpy().astype(np.float64)    # noqa: E731
+    for lo, hi, all_ in (("C", "C_hi", "C"), ("D", "D_hi", "D"), ("W2", "W2_hi", "W2")):
+        np.testing.assert_allclose(arr(getattr(two, lo)) + arr(getattr(two, hi)),
+                                   arr(getattr(one, all_)), rtol=1e-5, atol=1e-6)
+    s2 = dataclasses.replace(sc, render=dataclasses.replace(sc.render, max_depth=2))
+    a = render(s2, "photon_grid", backend, photons=5000, grid=8, lobes=2).image
+    b = render(s2, "photon_grid", backend, photons=5000, grid=8, lobes=1).image
+    assert b.max() > 0 and np.array_equal(a, b)
+    with pytest.raises(MethodError, match="photon_grid: lobes"):
+        PhotonSettings.from_options(sc, {"lobes": 3})
+
+
+def test_two_lobes_grid_memory_counts_both_sets():
+    """The memory check counts a second grid set: a grid that fits with one
+    lobe can be refused with two."""
+    from volgi.photon_grid import MAX_GRID_BYTES, grid_bytes, grid_shape
+    assert grid_bytes((4, 4, 4), 1) == 64 * 8 * 4 and grid_bytes((4, 4, 4), 2) == 64 * 15 * 4
+    med = _two_lobe_case()[1]
+    assert grid_shape(med, 8, 2) == grid_shape(med, 8, 1)
+    n = 400                             # 400^3 cells: 1.9 GiB with one set, 3.6 with two
+    assert grid_bytes((n,) * 3, 1) <= MAX_GRID_BYTES < grid_bytes((n,) * 3, 2)
+    assert grid_shape(med, n, 1) == (n,) * 3
+    with pytest.raises(MethodError, match=r"photon_grid: grid: .*2 lobe"):
+        grid_shape(med, n, 2)
+
+
+def test_temporal_refresh_carries_both_grid_sets():
+    """Elek's temporal scheme with two lobes: after a build and a refresh under
+    a moved light, each grid set of the cached grid is the mean of its
+    subsets' (refresh 1/2: two subsets), the orders-3+ set included."""
+    from volgi.photon_grid import GridCache
+    sc, medium, settings = _two_lobe_case()
+    settings = dataclasses.replace(settings, refresh=0.5, photons=2000)
+    cache = GridCache()
+
+    def trace(n, seed):
+        return cpu_pg.trace_photons(sc, medium, settings, n, seed)
+    for k, how in enumerate(("built", "refreshed")):
+        grids, got = cache.get(("pg",), (k,), settings, trace, cpu_pg._lincomb)
+        assert got == how and grids.lobes == 2
+        subs = cache.entries[("pg",)].subsets
+        for name in ("C", "D", "W2", "C_hi", "D_hi", "W2_hi"):
+            np.testing.assert_allclose(getattr(grids, name),
+                                       np.mean([getattr(s, name) for s in subs], axis=0),
+                                       rtol=1e-9, atol=1e-12)
+        assert grids.C_hi.sum() > 0 and np.array_equal(grids.M, subs[0].M)

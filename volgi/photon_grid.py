@@ -9,7 +9,8 @@ photon's power, direction and squared power to a coarse grid. Both backends
 deposit; this module holds what they share:
 
 - :class:`PhotonSettings`: photon count, grid resolution, temporal refresh
-  fraction, the lobe switch, validated with one-line errors;
+  fraction, the lobe switch, the lobes a cell (one for every order, or one
+  for order 2 and one for orders 3+), validated with one-line errors;
 - :func:`light_source`: the rectangle, perpendicular to the light, that the
   photons start on (it covers the box's shadow, so every photon that can hit
   the medium is shot);
@@ -44,8 +45,13 @@ LOBE_MIN_SPREAD = 1.0e-3
 #: most grid cells along a side; most photons per frame (int32 photon ids)
 MAX_GRID = 512
 MAX_PHOTONS = 2 ** 31 - 1
-#: most bytes the grids may take (8 float32 channels a cell)
+#: most bytes the grids may take (float32 channels a cell: the mass, and C,
+#: D, W2 (7) per grid set; see :func:`grid_bytes`)
 MAX_GRID_BYTES = 2 << 30
+#: eye lobes a cell by default: 2, one fitted to the order-2 deposits (a
+#: photon's 2nd collision) and one to the orders 3+ (its 3rd and later), each
+#: in a grid set of its own (issue 30, README's ``photon_grid`` by order)
+DEFAULT_LOBES = 2
 
 
 @dataclass(frozen=True)
@@ -53,22 +59,30 @@ class PhotonSettings:
     """``photons`` shot per full build, ``grid`` cells along the longest box
     side, ``refresh`` the fraction of photons re-shot per frame when the light
     moves (1: all), ``lobe`` the HG lobe of the mean photon direction (else
-    isotropic in-scattering), ``seed``."""
+    isotropic in-scattering), ``lobes`` the grid sets, each with its own lobe
+    (1: every collision from the 2nd on in one; 2: the 2nd collisions in one,
+    the 3rd and later in another), ``seed``."""
 
     photons: int = DEFAULT_PHOTONS
     grid: int = DEFAULT_GRID
     refresh: float = 1.0
     lobe: bool = True
     seed: int = 0
+    lobes: int = DEFAULT_LOBES
 
     @classmethod
     def from_options(cls, scene: Scene, options: dict) -> "PhotonSettings":
         """Pop the photon grid's options out of ``options`` and check them."""
+        lobes = options.pop("lobes", DEFAULT_LOBES)
+        if isinstance(lobes, str) or lobes not in (1, 2):
+            raise MethodError(f"photon_grid: lobes: expected 1 (one lobe a cell) or 2 (order 2 "
+                              f"and orders 3+ each with its own), got {lobes!r}")
         s = cls(photons=int(options.pop("photons", DEFAULT_PHOTONS)),
                 grid=int(options.pop("grid", DEFAULT_GRID)),
                 refresh=float(options.pop("refresh", 1.0)),
                 lobe=bool(options.pop("lobe", True)),
-                seed=int(options.pop("seed", scene.render.seed)))
+                seed=int(options.pop("seed", scene.render.seed)),
+                lobes=int(lobes))
         if not 1 <= s.photons <= MAX_PHOTONS:
             raise MethodError(f"photon_grid: photons: expected 1 to {MAX_PHOTONS}, got {s.photons}")
         if not 1 <= s.grid <= MAX_GRID:
@@ -80,17 +94,25 @@ class PhotonSettings:
         return s
 
 
-def grid_shape(medium: GridMedium, cells: int) -> tuple[int, int, int]:
+def grid_bytes(shape, lobes: int = 1) -> int:
+    """Bytes of the grids of ``shape``: float32 ``M`` and, per grid set, ``C``,
+    ``D`` (3 each) and ``W2``."""
+    return int(np.prod(shape)) * (1 + 7 * int(lobes)) * 4
+
+
+def grid_shape(medium: GridMedium, cells: int, lobes: int = 1) -> tuple[int, int, int]:
     """``(gz, gy, gx)``: ``cells`` along the longest box side, the others in
     proportion, and at least :data:`volgi.constants.MIN_AXIS_CELLS` across an
-    axis as far as the medium's voxels go there (never more than ``cells``)."""
+    axis as far as the medium's voxels go there (never more than ``cells``);
+    refused where ``lobes`` grid sets of it take over :data:`MAX_GRID_BYTES`."""
     ext = np.subtract(medium.box_max, medium.box_min).astype(np.float64)   # (x, y, z)
     n = [max(1, int(math.ceil(cells * e / ext.max() - 1e-9)), min(f, MIN_AXIS_CELLS, cells))
          for e, f in zip(ext, medium.shape_xyz)]
     shape = (n[2], n[1], n[0])
-    if int(np.prod(shape)) * 8 * 4 > MAX_GRID_BYTES:
-        raise MethodError(f"photon_grid: grid: {shape} cells need "
-                          f"{np.prod(shape) * 32 / 2**30:.1f} GiB, over {MAX_GRID_BYTES >> 30} GiB")
+    if grid_bytes(shape, lobes) > MAX_GRID_BYTES:
+        raise MethodError(f"photon_grid: grid: {shape} cells ({lobes} lobe(s)) need "
+                          f"{grid_bytes(shape, lobes) / 2**30:.1f} GiB, over "
+                          f"{MAX_GRID_BYTES >> 30} GiB")
     return shape
 
 
@@ -175,22 +197,45 @@ def lobe_mean_cosine(spec: PhaseSpec) -> float:
     return 0.0
 
 
+#: the deposited sums of a grid set, and of the orders-3+ set of two lobes
+GRID_SUMS = ("C", "D", "W2")
+UPPER_SUMS = ("C_hi", "D_hi", "W2_hi")
+
+
 @dataclass
 class PhotonGrids:
     """The deposited sums per cell: power ``C`` (gz, gy, gx, 3), power-weighted
     direction ``D`` (gz, gy, gx, 3), squared achromatic power ``W2`` (gz, gy, gx),
-    and the cell masses ``M`` (gz, gy, gx); backend arrays or NumPy."""
+    and the cell masses ``M`` (gz, gy, gx); backend arrays or NumPy. With two
+    lobes (:class:`PhotonSettings` ``lobes``) ``C, D, W2`` hold the photons'
+    2nd collisions and ``C_hi, D_hi, W2_hi`` their 3rd and later (the masses
+    are shared); with one they hold every collision and the ``_hi`` are None."""
 
     C: object
     D: object
     W2: object
     M: object
+    C_hi: object = None
+    D_hi: object = None
+    W2_hi: object = None
+
+    @property
+    def lobes(self) -> int:
+        return 1 if self.C_hi is None else 2
+
+    def sets(self) -> list:
+        """``[(C, D, W2), ...]``: each grid set, order 2 (or all) first."""
+        out = [(self.C, self.D, self.W2)]
+        if self.C_hi is not None:
+            out.append((self.C_hi, self.D_hi, self.W2_hi))
+        return out
 
     def combine(self, terms, lincomb: Callable) -> "PhotonGrids":
-        """``sum_k w_k G_k`` per sum over ``terms = [(w, G), ...]``, by the
-        backend's ``lincomb([(w, array), ...])`` (the masses stay)."""
-        return PhotonGrids(*(lincomb([(w, getattr(g, n)) for w, g in terms])
-                             for n in ("C", "D", "W2")), self.M)
+        """``sum_k w_k G_k`` per sum of every grid set over ``terms = [(w, G),
+        ...]``, by the backend's ``lincomb([(w, array), ...])`` (the masses stay)."""
+        names = GRID_SUMS + (UPPER_SUMS if self.C_hi is not None else ())
+        return PhotonGrids(M=self.M, **{n: lincomb([(w, getattr(g, n)) for w, g in terms])
+                                        for n in names})
 
 
 def n_subsets(settings: PhotonSettings) -> int:
@@ -272,10 +317,11 @@ def frame_seed(seed: int, frame: int) -> int:
 def cache_key(scene: Scene, settings: PhotonSettings, backend: str) -> tuple:
     """What the grid depends on besides the medium (whose resident state holds
     the cache) and the light: its optics, the photon settings and the backend
-    (the camera and the eye-side lobe are not)."""
+    (the camera and the eye-side lobe are not; the lobes a cell, which split
+    the deposits, are)."""
     r = scene.render
     return (repr(scene.medium), settings.photons, settings.grid, settings.refresh,
-            settings.seed, r.max_depth, backend)
+            settings.seed, r.max_depth, backend, settings.lobes)
 
 
 def light_key(scene: Scene) -> tuple:
