@@ -147,7 +147,7 @@ def reference_split(refs: dict) -> OrderSplit:
 def photon_grid_split(rd: Renderer, scene, **options) -> OrderSplit:
     """``photon_grid`` rendered at ``max_depth`` 1, 2 and the scene's, same
     photons (the scene's seed unless ``options`` gives one); ``options`` are the
-    method's (``photons``, ``grid``, ``lobe``)."""
+    method's (``photons``, ``grid``, ``lobe``, ``lobes``)."""
     imgs, secs = {}, {}
     for k, d in (("1", 1), ("2", 2), ("full", int(scene.render.max_depth))):
         t0 = time.perf_counter()

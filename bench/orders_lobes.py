@@ -14,6 +14,9 @@ two grids, each with its own lobe, from the same photons as ``photon_grid``
 subtracted: a photon's first two collisions are the same in both), and
 gathers each with the backend's own eye pass. The same photon pass, twice the
 grid memory and two eye passes. Warp backends only (``warp``, ``warp-cpu``).
+Built in since as ``photon_grid``'s ``lobes=2`` (its default: one trace into two
+grid sets, one eye pass); this stays as the check that the two agree
+(``tests/test_orders.py``).
 """
 from __future__ import annotations
 
