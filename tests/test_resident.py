@@ -91,15 +91,20 @@ def test_a_frame_reads_no_host_volume_and_equals_the_one_shot_render(method, bac
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_an_unchanged_medium_builds_nothing_and_a_changed_one_changes_the_image(backend):
-    """Frames count their builds: the second frame of a medium builds no part;
-    an explicit update with a denser medium builds anew and darkens the
-    sphere's transmittance (less background shows through)."""
+    """Frames count their builds: the second frame of a medium builds no part
+    (a slicer, whose renderer is kept, and the photon grid, which reads the
+    medium, its majorant and its cell masses every frame); an explicit update
+    with a denser medium builds anew and darkens the sphere's transmittance
+    (less background shows through)."""
     sc = _scene(background=[1.0, 1.0, 1.0])
     rd = Renderer(sc, backend)
     a = rd.render("shadowed").image
+    rd.render("photon_grid", **OPTIONS["photon_grid"])
     built = dict(rd.state.builds)
     b = rd.render("shadowed")
+    p = rd.render("photon_grid", **OPTIONS["photon_grid"])
     assert dict(rd.state.builds) == built and b.info["resident_build_seconds"] == 0.0
+    assert p.info["resident_build_seconds"] == 0.0
     np.testing.assert_array_equal(a, b.image)
     denser = dataclasses.replace(rd.medium, sigma_t=rd.medium.sigma_t * 4.0)
     old = rd.state
@@ -201,3 +206,21 @@ def test_the_renderer_refuses_before_it_allocates(monkeypatch):
                         dc.replace(runner, memory_bytes=lambda backend: 1000, resident=never))
     with pytest.raises(SceneError, match="limit is 1e\\+03 bytes"):
         Renderer(_scene(), "warp-cpu")
+
+
+@pytest.mark.parametrize("method", ["shadowed", "pathtrace", "photon_grid"])
+def test_an_image_left_on_the_device_is_its_own_frames(method):
+    """A frame's image read after the next frame (another camera) is still its
+    own: equal to a one-shot render of its scene (a renderer that reused its
+    image buffer without a copy would hand back the later frame)."""
+    from volgi.scene import CameraSpec
+    sc = _scene()
+    moved = dataclasses.replace(sc, camera=CameraSpec(position=(3.0, 1.0, 2.0),
+                                                      width=8, height=7))
+    opts = OPTIONS.get(method, {})
+    rd = Renderer(sc, "warp-cpu")
+    first = rd.render(method, **opts)
+    later = rd.render(method, scene=moved, **opts)
+    expected = render(sc, method, "warp-cpu", medium=prepare_medium(sc), **opts).image
+    assert not first.on_host and np.abs(later.image - expected).max() > 1e-3 * expected.max()
+    np.testing.assert_allclose(first.image, expected, rtol=0, atol=2e-6 * expected.max())
