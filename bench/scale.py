@@ -47,8 +47,6 @@ from volgi.transfer_functions import prepare_medium
 
 from .study import Case, Study, main
 
-#: per-method frame options: the path tracers' samples come from --spp
-OPTIONS = {"pathtrace_oidn": {"spp": 4}, "photon_grid": {}}
 
 
 def cloud(side: int, pixels: int):
@@ -90,10 +88,18 @@ def nudged(scene, k: int):
     return dataclasses.replace(scene, camera=dataclasses.replace(cam, position=tuple(pos)))
 
 
+def frame_options(method: str, args) -> dict:
+    """Samples per pixel for the methods whose cost knob is ``spp`` (registry
+    ``sweep``): ``--spp`` for a ground truth, ``--rival-spp`` for the others
+    (the denoised rival)."""
+    info = METHODS[method]
+    if "spp" not in info.sweep:
+        return {}
+    return {"spp": args.spp if info.is_ground_truth else args.rival_spp}
+
+
 def method_rows(rd: Renderer, scene, method: str, args) -> dict:
-    opts = dict(OPTIONS.get(method, {}))
-    if method == "pathtrace":
-        opts["spp"] = args.spp
+    opts = frame_options(method, args)
     clock = WallClock(backend_sync(rd.backend))
     first, first_s = clock(lambda: rd.render(method, scene=scene, **opts))
     build = rd.build_seconds + first.info.get("resident_build_seconds", 0.0)
@@ -138,7 +144,9 @@ class Scale(Study):
         p.add_argument("--sizes", default="256,512,1024")
         p.add_argument("--methods", default="all")
         p.add_argument("--backend", default="warp-cuda")
-        p.add_argument("--spp", type=int, default=64)
+        p.add_argument("--spp", type=int, default=64, help="the path tracer's samples per pixel")
+        p.add_argument("--rival-spp", type=int, default=4,
+                       help="samples per pixel of the denoised rival (default 4)")
         p.add_argument("--repeat", type=int, default=3)
         p.add_argument("--mitsuba", action="store_true")
 
