@@ -90,14 +90,14 @@ def upload_medium(medium: GridMedium, device: str,
     return m
 
 
-def sigma_texture(medium: GridMedium, device: str):
-    """``sigma_t`` as a ``wp.Texture3D`` for the hardware trilinear sampler:
-    (depth, height, width) = (z, y, x) data; unnormalised coordinates put texel
-    ``i`` at ``i + 0.5``; CLAMP is the reference's clamp at the border."""
-    return wp.Texture3D(np.ascontiguousarray(medium.sigma_t, np.float32),
-                        filter_mode=wp.TextureFilterMode.LINEAR,
+def sigma_texture(sigma):
+    """The device extinction ``sigma`` (``wp.array3d``) as a ``wp.Texture3D``
+    for the hardware trilinear sampler, on its device: (depth, height, width) =
+    (z, y, x) data; unnormalised coordinates put texel ``i`` at ``i + 0.5``;
+    CLAMP is the reference's clamp at the border."""
+    return wp.Texture3D(sigma, filter_mode=wp.TextureFilterMode.LINEAR,
                         address_mode=wp.TextureAddressMode.CLAMP,
-                        normalized_coords=False, device=device)
+                        normalized_coords=False, device=sigma.device)
 
 
 def sigma_sampler(grid: MediumGrid, state, device: str, sampler: str):

@@ -68,7 +68,7 @@ def render_with_renderer(make, scene: Scene, medium: GridMedium, device: str,
         version = 1 if trace else 2
     if trace and version != 1:
         raise MethodError("trace: stage buffers are recorded by kernel version 1 only")
-    wp = init_warp()
+    init_warp()
     t0 = time.perf_counter()
     rd = get_renderer(make, scene, medium, method, device, features, version, params, state)
     t1 = time.perf_counter()

@@ -18,7 +18,7 @@ from volgi.resident import ResidentState
 
 from .device import init_warp, warp_device
 from .majorant import DEFAULT_BLOCK, REGULAR_DEPTH, MajorantGrid, block_side, upload_majorant
-from .medium_grid import MediumGrid, upload_medium
+from .medium_grid import MediumGrid, sigma_texture, upload_medium
 
 wp = init_warp()
 
@@ -73,10 +73,7 @@ class WarpResident(ResidentState):
     def texture(self):
         """``sigma_t`` as a hardware-filtered ``wp.Texture3D`` (built from the
         device array: no host copy)."""
-        return self.part(("texture",), lambda: wp.Texture3D(
-            self.grid().sigma_t, filter_mode=wp.TextureFilterMode.LINEAR,
-            address_mode=wp.TextureAddressMode.CLAMP, normalized_coords=False,
-            device=self.device))
+        return self.part(("texture",), lambda: sigma_texture(self.grid().sigma_t))
 
 
 @wp.func

@@ -53,13 +53,17 @@ class ResidentState:
         on first use."""
         hit = self.parts.get(key)
         if hit is None:
-            t0 = time.perf_counter()
-            hit = make()
-            dt = time.perf_counter() - t0
-            self.parts[key] = hit
-            self.builds[key[0]] += 1
-            self.build_seconds += dt
-            self._pending += dt
+            hit = self.parts[key] = self._built(key[0], make)
+        return hit
+
+    def _built(self, name: str, make: Callable[[], object]):
+        """``make()``, counted under ``name`` and timed."""
+        t0 = time.perf_counter()
+        hit = make()
+        dt = time.perf_counter() - t0
+        self.builds[name] += 1
+        self.build_seconds += dt
+        self._pending += dt
         return hit
 
     def kept(self, store: str, key: tuple, make: Callable[[], object], capacity: int = 8):
@@ -70,8 +74,7 @@ class ResidentState:
         if hit is None:
             if len(kept) >= capacity:
                 kept.pop(next(iter(kept)))
-            hit = kept[key] = self.part((store,) + key, make)
-            self.parts.pop((store,) + key)
+            hit = kept[key] = self._built(store, make)
         return hit
 
     def light_state(self, name: str, make: Callable[[], object]):
