@@ -278,6 +278,11 @@ def order_figure(path, scene: str, ref: OrderSplit, tests: dict) -> Path:
 
 # ---------------------------------------------------------------- the study
 
+#: each split method and lever -> (its split, whether the photon options go to it)
+SPLITTERS = {"photon_grid": (photon_grid_split, True), "diffusion": (diffusion_split, False),
+             "photon_grid_two_lobes": (two_lobes_split, True)}
+
+
 def _methods(args) -> tuple:
     """``--methods`` among the split methods and the levers (default the methods)."""
     return pick_methods(args.methods, SPLIT_METHODS + LEVERS) if args.methods else SPLIT_METHODS
@@ -321,12 +326,8 @@ class Orders(Study):
         opts = {k: v for k, v in (("photons", args.photons), ("grid", args.grid),
                                   ("lobes", args.lobes)) if v is not None}
         for m in _methods(args):
-            if m == "photon_grid":
-                tests[m] = photon_grid_split(rd, scene, **opts)
-            elif m == "photon_grid_two_lobes":
-                tests[m] = two_lobes_split(rd, scene, **opts)
-            else:
-                tests[m] = diffusion_split(rd, scene)
+            split, takes_options = SPLITTERS[m]
+            tests[m] = split(rd, scene, **opts) if takes_options else split(rd, scene)
         if not args.no_figures:
             order_figure(Path(args.out) / f"orders_{scene.name}.png", scene.name, ref, tests)
         base = dict(scene=scene.name, size=args.size, backend=args.backend)
