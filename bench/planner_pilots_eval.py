@@ -130,15 +130,20 @@ def full_times(out: Path, scene, medium, log=print) -> dict:
     of :data:`REPEATS` under :data:`REPEAT_BELOW_S`), kept in ``full_times.json``: the errors of ``rows.json`` stand (the renderers'
     images have not changed since, only their speed: the resident scene and
     the device-side image of 2026-12-24), its times do not."""
-    path = out / "full_times.json"
+    table = kept_table(out / "full_times.json", scene, medium, None, log)
+    return {k: r["seconds"] for k, r in table.items()}
+
+
+def kept_table(path: Path, scene, medium, ref, log=print) -> dict:
+    """:func:`full_table_of` of ``scene``, kept in the JSON file ``path`` by
+    scene name (measured once)."""
     kept = json.loads(path.read_text()) if path.exists() else {}
     if scene.name not in kept:
-        t = full_table_of(scene, medium, None, log)
+        t = full_table_of(scene, medium, ref, log)
         kept[scene.name] = [{"method": m, "settings": dict(s), **r} for (m, s), r in t.items()]
-        out.mkdir(parents=True, exist_ok=True)
+        path.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(path, json.dumps(kept, indent=1))
-    return {(r["method"], tuple(sorted(r["settings"].items()))): r["seconds"]
-            for r in kept[scene.name]}
+    return {(r["method"], tuple(sorted(r["settings"].items()))): r for r in kept[scene.name]}
 
 
 def evaluate_held_out(out: Path, max_scenes=None, budgets=BUDGETS, log=print) -> dict:
@@ -250,14 +255,7 @@ def full_table_of(scene, medium, reference, log=print) -> dict:
 
 def blob_table(out: Path, scene, medium, ref, log=print) -> dict:
     """:func:`full_table_of`, kept in ``blob_tables.json`` (by scene name)."""
-    path = out / "blob_tables.json"
-    kept = json.loads(path.read_text()) if path.exists() else {}
-    if scene.name not in kept:
-        t = full_table_of(scene, medium, ref, log)
-        kept[scene.name] = [{"method": m, "settings": dict(s), **r} for (m, s), r in t.items()]
-        out.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(path, json.dumps(kept, indent=1))
-    return {(r["method"], tuple(sorted(r["settings"].items()))): r for r in kept[scene.name]}
+    return kept_table(out / "blob_tables.json", scene, medium, ref, log)
 
 
 def evaluate_blobs(out: Path, budgets=(0.2, 0.1), ref_floor: float = 0.02, log=print) -> dict:
