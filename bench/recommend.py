@@ -31,6 +31,7 @@ from measure.metrics import (ERROR_TARGETS, NOISE_FLOOR_FACTOR, noise_rel_l2,
                              pathtrace_time_to_error, rel_l2)
 from measure.reference_cache import converged_reference, print_progress
 from volgi import render as vm
+from volgi.imageio import write_text_atomic
 from volgi.registry import forget_light_state
 
 #: The budgets the reports answer (relative L2 against ``pathtrace``).
@@ -420,8 +421,8 @@ def check(out, factor: int = CHECK_FACTOR, progress: bool = True) -> list[dict]:
                             ref_noise=pt.get("noise_rel_l2"), check_spp=ref.info.get("spp"),
                             check_noise=noise_rel_l2(ref.image, ref.std_error),
                             meets=bool(errs) and all(e <= p.budget for e in errs)))
-    (out / CHECK_FILE).write_text(json.dumps(dict(factor=factor, checks=records), indent=1,
-                                             default=str), encoding="utf-8")
+    write_text_atomic(out / CHECK_FILE, json.dumps(dict(factor=factor, checks=records),
+                                                   indent=1, default=str))
     write_report(out, rows, meta)
     return records
 
