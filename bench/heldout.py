@@ -1,7 +1,7 @@
 """The methods on the held-out calibration scenes, against their committed references.
 
 ``python -m bench.heldout [--backend warp-cpu] [--methods a,b] [--rival-spp 4,16]
-[--out DIR]`` renders each of the 15 ``calib-test`` scenes
+[--option METHOD:KEY=VALUE ...] [--out DIR]`` renders each of the 15 ``calib-test`` scenes
 (:mod:`bench.calibration_sets`: clouds, slabs, spheres, wax blocks and a head
 phantom, albedo 0.5-0.999, g -0.5-0.9, optical thickness 0.1-50, lit from the
 front, the side and behind; 32x32 pixels, 128 slices, 32^3 voxels) with every
@@ -32,7 +32,7 @@ from volgi.render import render, resolve_backend
 from volgi.transfer_functions import prepare_medium
 
 from .calibration_sets import generated_set
-from .study import Case, Study, main, pick_methods
+from .study import Case, Study, main, parse_options, pick_methods
 
 REFERENCES = Path(__file__).resolve().parent / "results" / "calibration" / "references.npz"
 RIVAL = "pathtrace_oidn"
@@ -64,6 +64,9 @@ class Heldout(Study):
         p.add_argument("--methods", default="", help="comma-separated (default: every "
                        "approximation that carries multiply scattered light)")
         p.add_argument("--rival-spp", default="4,16", help="pathtrace_oidn's spp, comma-separated")
+        p.add_argument("--option", action="append", default=[], metavar="METHOD:KEY=VALUE",
+                       help="a method's render option (repeatable), part of the case key: "
+                       "the settings a planner would choose, e.g. photon_grid:photons=2097152")
 
     def devices(self, args):
         return {"backend": resolve_backend(args.backend)}
@@ -73,7 +76,12 @@ class Heldout(Study):
 
     def cases(self, args):
         spps = [int(s) for s in args.rival_spp.split(",") if s]
-        runs = [(m, {}) for m in self._methods(args)] + [(RIVAL, {"spp": s}) for s in spps]
+        opts = parse_options(args.option)
+        methods = self._methods(args)
+        bad = sorted(set(opts) - set(methods))
+        if bad:
+            raise ValueError(f"--option: {', '.join(bad)} is not among the methods run")
+        runs = [(m, opts.get(m, {})) for m in methods] + [(RIVAL, {"spp": s}) for s in spps]
         return [Case(f"{name}/{m}" + "".join(f"+{k}={v}" for k, v in o.items()),
                      dict(scene=name, method=m, options=o))
                 for name in _scenes() for m, o in runs]

@@ -54,7 +54,7 @@ from measure.metrics import noise_debiased, noise_rel_l2, rel_l2
 from measure.reference_cache import DEFAULT_CACHE_DIR, reference_image
 from measure.timing import WallClock, backend_sync
 
-from .study import Case, Study, main, pick_methods
+from .study import Case, Study, main, parse_options, pick_methods
 
 ORBITS = ("still", "moving")
 #: info values by which a renderer says it reused work it had cached
@@ -140,30 +140,6 @@ def flicker(refs, images, ref_errors) -> tuple[list, list]:
 def references(frames, backend: str, spp: int, medium, cache_dir=DEFAULT_CACHE_DIR) -> list:
     return [reference_image(sc, "pathtrace", backend, spp=spp, seed=1000 + i, medium=medium,
                             cache_dir=cache_dir) for i, sc in enumerate(frames)]
-
-
-def parse_options(items) -> dict:
-    """``["photon_grid:refresh=0.25", ...]`` -> ``{"photon_grid": {"refresh": 0.25}}``
-    (numbers as int or float, true/false as bool, else the string)."""
-    out: dict = {}
-    for item in items or ():
-        head, sep, value = item.partition("=")
-        method, colon, key = head.partition(":")
-        if not (sep and colon and method and key):
-            raise ValueError(f"--option: expected METHOD:KEY=VALUE, got {item!r}")
-        out.setdefault(method, {})[key] = _value(value)
-    return out
-
-
-def _value(text: str):
-    if text.lower() in ("true", "false"):
-        return text.lower() == "true"
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
 
 
 def render_orbit(frames, method: str, backend: str, medium, spp: int,

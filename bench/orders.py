@@ -66,6 +66,7 @@ from volgi.render import Renderer
 from volgi.scene_io import load_scene
 from volgi.scenes import builtin_scenes
 
+from .calibration_sets import generated_set
 from .contact import image_grid
 from .report import write_report
 from .report_html import load_rows
@@ -224,21 +225,28 @@ def _ambient_builtins() -> list[str]:
     return [n for n, p in builtin_scenes().items() if load_scene(p).light.has_ambient]
 
 
+def _heldout() -> dict:
+    """The 15 held-out calibration scenes (``calib-test``), by name."""
+    return {sc.name: sc for sc in generated_set("test")}
+
+
 def scene_names(spec: str) -> list[str]:
     """``builtin`` -> every built-in scene, ``blobs`` -> the three blobs,
     ``no_ambient`` -> the built-ins with ambient light, without it
-    (``frog_no_ambient``: see :func:`scene_and_medium`), else names."""
+    (``frog_no_ambient``: see :func:`scene_and_medium`), ``heldout`` -> the
+    held-out calibration scenes, else names."""
     out = []
     for name in (s for s in spec.split(",") if s):
         out += list(builtin_scenes()) if name == "builtin" else \
             [f"blob_{k}" for k in BLOB_LIGHTS] if name == "blobs" else \
-            [f"{n}{NO_AMBIENT}" for n in _ambient_builtins()] if name == "no_ambient" else [name]
+            [f"{n}{NO_AMBIENT}" for n in _ambient_builtins()] if name == "no_ambient" else \
+            list(_heldout()) if name == "heldout" else [name]
     known = set(builtin_scenes()) | {f"blob_{k}" for k in BLOB_LIGHTS} \
-        | {f"{n}{NO_AMBIENT}" for n in builtin_scenes()}
+        | {f"{n}{NO_AMBIENT}" for n in builtin_scenes()} | set(_heldout())
     bad = [n for n in out if n not in known]
     if bad:
         raise ValueError(f"--scenes: {', '.join(bad)}: not a built-in scene nor a blob "
-                         f"(expected builtin, blobs, no_ambient or names among "
+                         f"(expected builtin, blobs, no_ambient, heldout or names among "
                          f"{', '.join(sorted(known))})")
     return list(dict.fromkeys(out))
 
@@ -253,6 +261,8 @@ def scene_and_medium(name: str, size: int):
     if name.startswith("blob_"):
         p = blob_scene(name[len("blob_"):], size=size)
         return p.scene, p.medium
+    if name in _heldout():
+        return _heldout()[name].with_camera(width=size, height=size), None
     base = name[:-len(NO_AMBIENT)] if name.endswith(NO_AMBIENT) else name
     scene = load_scene(builtin_scenes()[base]).with_camera(width=size, height=size)
     if base != name:

@@ -91,6 +91,30 @@ def pick_methods(asked: str, known: tuple) -> tuple:
     return picked
 
 
+def parse_options(items) -> dict:
+    """``["photon_grid:refresh=0.25", ...]`` -> ``{"photon_grid": {"refresh": 0.25}}``
+    (numbers as int or float, true/false as bool, else the string)."""
+    out: dict = {}
+    for item in items or ():
+        head, sep, value = item.partition("=")
+        method, colon, key = head.partition(":")
+        if not (sep and colon and method and key):
+            raise ValueError(f"--option: expected METHOD:KEY=VALUE, got {item!r}")
+        out.setdefault(method, {})[key] = _value(value)
+    return out
+
+
+def _value(text: str):
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
 def module_of(study: Study) -> str:
     """The module that defines ``study`` (``bench.gpu_slicer_bench``), also when it
     runs as ``python -m``."""

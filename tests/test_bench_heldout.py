@@ -36,3 +36,31 @@ def test_a_scene_scores_as_the_calibration_recorded(tmp_path, scene):
     (row,) = json.loads((out / "heldout.json").read_text())["rows"]
     assert row["rel_l2"] == pytest.approx(_calibrated("two_stream", scene), abs=1e-3)
     assert 0 < row["noise_floor"] < row["rel_l2"] and row["seconds"] > 0
+
+
+def test_an_option_is_in_the_case_key_and_the_render(tmp_path):
+    """``--option photon_grid:photons=4096`` names the case and reaches the
+    render: fewer photons than the default change the image's error; an option
+    of a method not run is a one-line error."""
+    keys = [c.key for c in heldout.STUDY.cases(_args(["--methods", "photon_grid",
+                                                      "--option", "photon_grid:photons=4096"]))]
+    assert "test03_slab_front/photon_grid+photons=4096" in keys
+    errs = []
+    for extra in ([], ["--option", "photon_grid:photons=4096"]):
+        out = tmp_path / str(len(extra))
+        key = "test03_slab_front/photon_grid" + ("+photons=4096" if extra else "")
+        argv = ["--out", str(out), "--backend", "warp-cpu", "--methods", "photon_grid",
+                "--rival-spp", "", "--only", key, *extra]
+        assert bs.main(heldout.STUDY, argv) == 0
+        (row,) = json.loads((out / "heldout.json").read_text())["rows"]
+        errs.append(row["rel_l2"])
+    assert errs[0] != errs[1]
+    with pytest.raises(ValueError, match="--option: diffusion is not among the methods run"):
+        heldout.STUDY.cases(_args(["--methods", "photon_grid", "--option", "diffusion:grid=8"]))
+
+
+def _args(argv):
+    import argparse
+    p = argparse.ArgumentParser()
+    heldout.STUDY.add_arguments(p)
+    return p.parse_args(["--rival-spp", "", *argv])

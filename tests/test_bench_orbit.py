@@ -129,7 +129,7 @@ def test_bad_flags_are_one_line(capsys):
 
 
 def test_options_parse_and_bad_ones_are_one_line(capsys):
-    assert orbit.parse_options(["photon_grid:refresh=0.25", "photon_grid:lobe=false",
+    assert bs.parse_options(["photon_grid:refresh=0.25", "photon_grid:lobe=false",
                                 "photon_grid:photons=4096"]) == \
         {"photon_grid": {"refresh": 0.25, "lobe": False, "photons": 4096}}
     assert bs.main(orbit.STUDY, ["--list", "--backend", "warp-cpu", "--option", "refresh=1"]) == 2

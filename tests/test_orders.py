@@ -143,6 +143,18 @@ def test_no_ambient_variants():
     assert scene.medium == base.medium and scene.camera == base.camera
 
 
+def test_heldout_set_is_the_calibration_test_set():
+    """``heldout``: the 15 ``calib-test`` scenes of :mod:`bench.calibration_sets`,
+    at the asked size and otherwise as calibrated."""
+    from bench.calibration_sets import generated_set
+    names = scene_names("heldout")
+    assert names == [sc.name for sc in generated_set("test")] and len(names) == 15
+    scene, medium = scene_and_medium(names[2], 8)
+    calib = generated_set("test")[2]
+    assert medium is None and (scene.camera.width, scene.camera.height) == (8, 8)
+    assert scene.medium == calib.medium and scene.light == calib.light
+
+
 def test_two_lobes_lever_has_photon_grids_photons(case):
     """:mod:`bench.orders_lobes`: from ``photon_grid``'s own photons, so its
     order 1 and order 2 are ``photon_grid``'s (the same eye pass of the same
