@@ -25,6 +25,9 @@ class CpuResident(ResidentState):
 
     def __init__(self, medium: GridMedium, backend: str):
         view = dataclasses.replace(medium)
+        for kept in ("sigma_t_max", "sigma_t_mean"):     # computed at the build's check
+            if kept in medium.__dict__:
+                view.__dict__[kept] = medium.__dict__[kept]
         super().__init__(view, backend)
         object.__setattr__(view, "_resident", self)
 

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import math
+
 import numpy as np
 import pytest
 from skimage.metrics import normalized_root_mse
@@ -274,19 +276,38 @@ def test_the_held_out_slab_lit_from_behind_against_its_reference():
     8192-spp pathtrace reference (bench/results/calibration/references.npz;
     noise floor 0.079): with 3 grid cells across the slab the transmitted light
     came out 1.65x too bright (rel L2 0.68); with MIN_AXIS_CELLS (8), 1.10x
-    and 0.21."""
+    and 0.21; with a cell at most half a free path across (15 cells), 1.03x
+    and 0.18 (the rest is the default photons' noise: 4x as many on grid 32
+    give 0.09)."""
     from bench.calibration_sets import generated_set
     from bench.heldout import _reference
-    from volgi.constants import MIN_AXIS_CELLS
-    from volgi.photon_grid import grid_shape
+    from volgi.photon_grid import CELL_FREE_PATHS, grid_shape
     from volgi.transfer_functions import prepare_medium
     sc = next(s for s in generated_set("test") if s.name == "test05_slab_behind")
     med = prepare_medium(sc)
-    assert grid_shape(med, 16) == (16, MIN_AXIS_CELLS, 16)
+    across = math.ceil(sc.medium.density_scale * 0.4 / CELL_FREE_PATHS)
+    assert grid_shape(med, 16) == (16, across, 16) == (16, 15, 16)
     ref, _ = _reference(sc.name)
     img = render(sc, "photon_grid", "warp-cpu", medium=med).image
     err = np.linalg.norm(img - ref) / np.linalg.norm(ref)
-    assert err < 0.3 and 0.85 < img.mean() / ref.mean() < 1.25, (err, img.mean() / ref.mean())
+    assert err < 0.2 and 0.95 < img.mean() / ref.mean() < 1.06, (err, img.mean() / ref.mean())
+
+
+def test_a_cell_is_at_most_half_a_free_path_across_a_thin_axis():
+    """A slab of optical depth 6 across its thin axis gets 12 cells there
+    (6 / 0.5), never more than the grid's count along the long side, and a
+    thin axis of optical depth 1 keeps the voxel floor: closed forms of
+    :func:`volgi.photon_grid.grid_shape`. Empty voxels do not dilute the mean."""
+    from volgi.medium import GridMedium
+    from volgi.photon_grid import grid_shape
+    sig = np.zeros((16, 8, 16), np.float32)
+    sig[:, 1:7, :] = 20.0                          # 0.3 of the 0.4 thickness: tau 6
+    slab = GridMedium(sigma_t=sig, box_min=(-1.5, -0.15, -1.5), box_max=(1.5, 0.15, 1.5))
+    assert slab.sigma_t_mean == 20.0
+    assert grid_shape(slab, 32) == (32, 12, 32) and grid_shape(slab, 8) == (8, 8, 8)
+    thin = GridMedium(sigma_t=np.full((16, 8, 16), 10 / 3, np.float32),
+                      box_min=(-1.5, -0.15, -1.5), box_max=(1.5, 0.15, 1.5))
+    assert grid_shape(thin, 32) == (32, 8, 32)
 
 
 def test_a_coarse_grid_stays_coarse_on_a_thin_axis():

@@ -100,14 +100,29 @@ def grid_bytes(shape, lobes: int = 1) -> int:
     return int(np.prod(shape)) * (1 + 7 * int(lobes)) * 4
 
 
+#: a cell is at most this many mean free paths (at the medium's mean extinction)
+#: across a thin axis: the fluence under a lit face, and over the face the light
+#: leaves by, changes within the first free path, and a cell's ``C / M`` is its
+#: mean (issue 30: a slab of optical depth 7 lit from behind, 8 cells across,
+#: came out 9% too bright at its exit face; 16 cells, 1.5%)
+CELL_FREE_PATHS = 0.5
+
+
+def free_path_cells(medium: GridMedium, extent: float) -> int:
+    """Cells across ``extent`` for :data:`CELL_FREE_PATHS` free paths a cell."""
+    tau = float(medium.sigma_t_mean) * float(extent)
+    return int(math.ceil(min(tau, 1e9) / CELL_FREE_PATHS - 1e-9)) if tau > 0 else 1
+
+
 def grid_shape(medium: GridMedium, cells: int, lobes: int = 1) -> tuple[int, int, int]:
     """``(gz, gy, gx)``: ``cells`` along the longest box side, the others in
-    proportion, and at least :data:`volgi.constants.MIN_AXIS_CELLS` across an
-    axis as far as the medium's voxels go there (never more than ``cells``);
+    proportion, at least :data:`volgi.constants.MIN_AXIS_CELLS` across an
+    axis as far as the medium's voxels go there, and a cell at most
+    :data:`CELL_FREE_PATHS` mean free paths across (never more than ``cells``);
     refused where ``lobes`` grid sets of it take over :data:`MAX_GRID_BYTES`."""
     ext = np.subtract(medium.box_max, medium.box_min).astype(np.float64)   # (x, y, z)
-    n = [max(1, int(math.ceil(cells * e / ext.max() - 1e-9)), min(f, MIN_AXIS_CELLS, cells))
-         for e, f in zip(ext, medium.shape_xyz)]
+    n = [max(1, int(math.ceil(cells * e / ext.max() - 1e-9)), min(f, MIN_AXIS_CELLS, cells),
+             min(cells, free_path_cells(medium, e))) for e, f in zip(ext, medium.shape_xyz)]
     shape = (n[2], n[1], n[0])
     if grid_bytes(shape, lobes) > MAX_GRID_BYTES:
         raise MethodError(f"photon_grid: grid: {shape} cells ({lobes} lobe(s)) need "

@@ -53,6 +53,7 @@ def _check_medium(medium) -> None:
             and medium.albedo.max() <= 1):
         raise MethodError("medium.albedo: expected values in [0, 1]")
     medium.sigma_t_max     # noqa: B018  (computed once here, kept on the medium)
+    medium.sigma_t_mean    # noqa: B018
 
 
 class Renderer:
