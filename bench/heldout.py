@@ -66,7 +66,9 @@ class Heldout(Study):
         p.add_argument("--rival-spp", default="4,16", help="pathtrace_oidn's spp, comma-separated")
         p.add_argument("--option", action="append", default=[], metavar="METHOD:KEY=VALUE",
                        help="a method's render option (repeatable), part of the case key: "
-                       "the settings a planner would choose, e.g. photon_grid:photons=2097152")
+                       "the settings a planner would choose, e.g. photon_grid:photons=2097152; "
+                       "render:KEY=VALUE sets a scene [render] key for every method run "
+                       "(render:light_buffer=128)")
 
     def devices(self, args):
         return {"backend": resolve_backend(args.backend)}
@@ -77,19 +79,21 @@ class Heldout(Study):
     def cases(self, args):
         spps = [int(s) for s in args.rival_spp.split(",") if s]
         opts = parse_options(args.option)
+        scene_keys = opts.pop("render", {})
         methods = self._methods(args)
         bad = sorted(set(opts) - set(methods))
         if bad:
             raise ValueError(f"--option: {', '.join(bad)} is not among the methods run")
         runs = [(m, opts.get(m, {})) for m in methods] + [(RIVAL, {"spp": s}) for s in spps]
-        return [Case(f"{name}/{m}" + "".join(f"+{k}={v}" for k, v in o.items()),
-                     dict(scene=name, method=m, options=o))
+        tail = "".join(f"+render.{k}={v}" for k, v in scene_keys.items())
+        return [Case(f"{name}/{m}" + "".join(f"+{k}={v}" for k, v in o.items()) + tail,
+                     dict(scene=name, method=m, options=o, render=scene_keys))
                 for name in _scenes() for m, o in runs]
 
     def run(self, case, args):
         p = case.params
         backend = resolve_backend(args.backend)
-        scene = _scenes()[p["scene"]]
+        scene = _scenes()[p["scene"]].with_render(**p.get("render", {}))
         ref, se = _reference(p["scene"])
         opts = dict(p["options"], medium=prepare_medium(scene))
         render(scene, p["method"], backend, **{**opts, **({"seed": 7} if "spp" in opts else {})})
@@ -97,7 +101,9 @@ class Heldout(Study):
         res, seconds = WallClock(backend_sync(backend))(
             lambda: render(scene, p["method"], backend, **opts))
         err = rel_l2(ref, np.asarray(res.image, np.float64))
-        return [dict(scene=p["scene"], method=p["method"], backend=backend, options=p["options"],
+        return [dict(scene=p["scene"], method=p["method"], backend=backend,
+                     options={**p["options"], **{f"render.{k}": v
+                                                 for k, v in p.get("render", {}).items()}},
                      rel_l2=float(err), noise_floor=noise_rel_l2(ref, se), seconds=seconds,
                      within_goal=bool(err <= GOAL))]
 

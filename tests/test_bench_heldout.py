@@ -40,8 +40,9 @@ def test_a_scene_scores_as_the_calibration_recorded(tmp_path, scene):
 
 def test_an_option_is_in_the_case_key_and_the_render(tmp_path):
     """``--option photon_grid:photons=4096`` names the case and reaches the
-    render: fewer photons than the default change the image's error; an option
-    of a method not run is a one-line error."""
+    render: fewer photons than the default change the image's error;
+    ``render:KEY=VALUE`` is a scene [render] key of every method; an option of a
+    method not run is a one-line error."""
     keys = [c.key for c in heldout.STUDY.cases(_args(["--methods", "photon_grid",
                                                       "--option", "photon_grid:photons=4096"]))]
     assert "test03_slab_front/photon_grid+photons=4096" in keys
@@ -55,6 +56,11 @@ def test_an_option_is_in_the_case_key_and_the_render(tmp_path):
         (row,) = json.loads((out / "heldout.json").read_text())["rows"]
         errs.append(row["rel_l2"])
     assert errs[0] != errs[1]
+    (case,) = [c for c in heldout.STUDY.cases(_args(["--methods", "photon_grid", "--option",
+                                                     "render:light_buffer=64"]))
+               if c.key.startswith("test03_slab_front/")]
+    assert case.key == "test03_slab_front/photon_grid+render.light_buffer=64"
+    assert case.params["render"] == {"light_buffer": 64} and case.params["options"] == {}
     with pytest.raises(ValueError, match="--option: diffusion is not among the methods run"):
         heldout.STUDY.cases(_args(["--methods", "photon_grid", "--option", "diffusion:grid=8"]))
 
