@@ -32,7 +32,8 @@ import measure  # noqa: F401  (registers the backends)
 from volgi.error_budget import planned_methods, settings_grid
 from volgi.imageio import write_text_atomic
 from volgi.pilot_transfer import TRANSFER_FILE
-from volgi.pilots import PILOT_SEED, PILOT_SIDES, TruthPool, level_sides, pilot_error, pilot_size
+from volgi.pilots import (PILOT_SEED, PILOT_SIDES, TruthPool, level_sides, pilot_error,
+                          pilot_size, transfer_input)
 from volgi.render import resident_renderer
 from volgi.transfer_functions import prepare_medium
 
@@ -129,8 +130,14 @@ def paired(pilots: list[dict], full: dict) -> list[dict]:
     return out
 
 
+def _input(r: dict) -> tuple[float, float]:
+    """The transfer's input of a pilot row (:func:`volgi.pilots.transfer_input`)."""
+    return transfer_input(r["method"], r["settings"], r["truth_floor"], r["truth_spp"],
+                          r["e_hat"], r["sd_log"])
+
+
 def _design(rows: list[dict]) -> tuple[np.ndarray, np.ndarray]:
-    X = np.array([[1.0, math.log(r["e_hat"]), math.log(r["ratio"])] for r in rows])
+    X = np.array([[1.0, _input(r)[0], math.log(r["ratio"])] for r in rows])
     y = np.array([math.log(max(r["e_full"], 1e-4)) for r in rows])
     return X, y
 
@@ -189,8 +196,9 @@ def validate(rows: list[dict], fit: dict, z: float = 1.2816) -> dict:
         if t is None:
             continue
         a, b, c = t["coef"]
-        mu = a + b * math.log(r["e_hat"]) + c * math.log(r["ratio"])
-        s = math.hypot(t["sigma_by_side"].get(str(max(r["side"])), t["sigma"]), b * r["sd_log"])
+        log_e, sd_log = _input(r)
+        mu = a + b * log_e + c * math.log(r["ratio"])
+        s = math.hypot(t["sigma_by_side"].get(str(max(r["side"])), t["sigma"]), b * sd_log)
         res = math.log(max(r["e_full"], 1e-4)) - mu
         g = out[r["group"]]
         g["n"] += 1

@@ -168,14 +168,14 @@ def evaluate_held_out(out: Path, max_scenes=None, budgets=BUDGETS, log=print) ->
                 pairs.append({**judge(pp, table, costs, b, floors[sc.name], sc.name),
                               "group": group})
                 points += [{**p, "group": group} for p in reliability_points(pp, table, b, sc.name)]
-                _log_pair(f"{group}/{sc.name}", b, pairs[-1], pp, "declined")
+                _log_pair(f"{group}/{sc.name}", b, pairs[-1], pp, "declined", log)
             _save(out, "eval_pilots.json", pairs, points, t0,
                   confidence_sweep(pairs, sweep_tables, sweep_costs))
     return _save(out, "eval_pilots.json", pairs, points, t0,
                  confidence_sweep(pairs, sweep_tables, sweep_costs))
 
 
-def _log_pair(label: str, budget: float, p: dict, pp, unplanned: str) -> None:
+def _log_pair(label: str, budget: float, p: dict, pp, unplanned: str, log=print) -> None:
     log(f"  {label} {budget}: {p.get('chosen') or unplanned} "
         f"{p.get('measured', float('nan')):.3f} (oracle {p['oracle']}, ratio "
         f"{p.get('cost_ratio', float('nan')):.2f}) planned in {pp.seconds:.2f} s")
@@ -277,7 +277,7 @@ def evaluate_blobs(out: Path, budgets=(0.2, 0.1), ref_floor: float = 0.02, log=p
             pairs.append({**judge(pp, table, costs, b, floor, sc.name), "group": "blobs",
                           "reference_spp": ref.info["spp"]})
             points += [{**p, "group": "blobs"} for p in reliability_points(pp, table, b, sc.name)]
-            _log_pair(sc.name, b, pairs[-1], pp, pp.message)
+            _log_pair(sc.name, b, pairs[-1], pp, pp.message, log)
         _save(out, "eval_blobs.json", pairs, points, t0,
               confidence_sweep(pairs, sweep_tables, sweep_costs))
     return _save(out, "eval_blobs.json", pairs, points, t0,

@@ -21,8 +21,8 @@ from bench.planner_pilots_eval import blob_scene
 from volgi.errors import MethodError
 from volgi.medium import GridMedium
 from volgi.pilot_transfer import Transfer, load_transfer, p_meets
-from volgi.pilots import PILOT_SEED, pilot_error, plan_with_pilots
-from volgi.render import render
+from volgi.pilots import PILOT_SEED, TruthPool, pilot_error, plan_with_pilots, transfer_input
+from volgi.render import render, resident_renderer
 from volgi_cli.main import main as volgi_main
 
 QUICK = ("shadowed", "multiple", "photon_grid", "pathtrace", "pathtrace_oidn")
@@ -168,3 +168,26 @@ def test_pilot_error_removes_the_truths_own_noise():
     floor = np.sqrt((std ** 2).sum() / (T.image ** 2).sum())
     assert raw == pytest.approx(floor, rel=0.05)
     assert e_hat < 0.5 * floor
+
+
+def test_the_truths_own_estimator_has_the_truths_noise_scaled_by_its_samples():
+    """A ``pathtrace`` candidate's transfer input is the pilot truth's floor
+    scaled by ``sqrt(truth_spp / spp)`` (closed form), any other method's is its
+    pilot error; and the closed form predicts a real render: ``pathtrace`` at 64
+    spp, scored against a converged ``pathtrace`` of the same pixels, comes
+    within 15% of ``floor sqrt(truth_spp / 64)`` of a truth at 1,024 spp (the
+    converged one at 8,192 and its noise removed by :func:`pilot_error`; the
+    error of an unbiased estimate falls as 1 / sqrt(spp))."""
+    log_e, sd = transfer_input("pathtrace", {"spp": 16}, 0.01, 4096, 0.5, 0.3)
+    assert log_e == pytest.approx(math.log(0.01 * 16.0)) and 0 < sd < 0.1
+    assert transfer_input("shadowed", {"slices": 64}, 0.01, 4096, 0.5, 0.3) == \
+        (math.log(0.5), 0.3)
+    sc, med = blob_scene("side", size=16, n=16)
+    rd = resident_renderer(sc, med, "warp-cpu")
+    truth = TruthPool(rd, sc, max_spp=8192).truth((16, 16), 1e-9)     # its most samples
+    t1024 = TruthPool(rd, sc, max_spp=1024).truth((16, 16), 1e-9)
+    predicted = math.exp(transfer_input("pathtrace", {"spp": 64}, t1024.floor, t1024.spp,
+                                        1.0, 0.0)[0])
+    img = render(sc, "pathtrace", "warp-cpu", medium=_fresh(med), spp=64, seed=PILOT_SEED).image
+    measured = pilot_error(truth, img)[1]
+    assert measured == pytest.approx(predicted, rel=0.15), (measured, predicted, truth.floor)

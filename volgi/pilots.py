@@ -76,6 +76,9 @@ PILOT_SEED = 7919
 #: variance estimate), added to the measurement's variance
 FLOOR_REL_SD = 0.1
 CONFIDENCE = 0.9
+#: the pilot truth's estimator: a candidate that is it (at fewer samples) has the
+#: truth's own noise, scaled by the samples (:func:`transfer_input`)
+TRUTH_METHOD = "pathtrace"
 #: bins of the angle between the view and the light for the plan cache
 VIEW_CLASS_DEGREES = 30.0
 
@@ -138,7 +141,7 @@ class TruthPool:
             else:
                 k = min(TRUTH_FIRST_SPP, self.max_spp)
             t0 = time.perf_counter()
-            r = self.renderer.render("pathtrace", scene=sc, spp=k, max_depth=TRUTH_MAX_DEPTH,
+            r = self.renderer.render(TRUTH_METHOD, scene=sc, spp=k, max_depth=TRUTH_MAX_DEPTH,
                                      seed=TRUTH_SEED + 1009 * p["chunks"])
             p["s"] += time.perf_counter() - t0
             se = np.zeros_like(r.image) if r.std_error is None else r.std_error
@@ -162,6 +165,22 @@ def pilot_error(truth: Truth, image: np.ndarray) -> tuple[float, float, float]:
     e2, sd = (D - S) / T, math.sqrt(var)
     e2_hat = max(e2, sd, 1e-12)
     return math.sqrt(D / max(R, 1e-300)), math.sqrt(e2_hat), min(0.5 * sd / e2_hat, 3.0)
+
+
+def transfer_input(method: str, settings: dict, truth_floor: float, truth_spp: int,
+                   e_hat: float, sd_log: float) -> tuple[float, float]:
+    """``(log e, sd of log e)``, what the transfer carries to full size: the
+    pilot's error, or, for the truth's own estimator at ``spp`` samples, the
+    truth's noise floor scaled to them, ``floor sqrt(truth_spp / spp)`` (an
+    unbiased estimate's relative L2 falls as ``1 / sqrt(spp)``, and a pixel's
+    per-sample variance barely depends on the pixel count), with the floor's own
+    spread. On the held-out calibration scenes the log of the full-size error
+    over it has an sd of 0.085 where the pilot's own error, transferred, has 0.21
+    (``bench.planner_pilots --fit``)."""
+    if method == TRUTH_METHOD and "spp" in settings:
+        noise = max(truth_floor, 1e-12) * math.sqrt(truth_spp / max(settings["spp"], 1))
+        return math.log(noise), 0.5 * FLOOR_REL_SD
+    return math.log(e_hat), sd_log
 
 
 @dataclass
@@ -287,8 +306,9 @@ class _Pilots:
         measured, e_hat, sd_log = pilot_error(truth, img)
         full = (self.scene.camera.width, self.scene.camera.height)
         ratio = max(full) / max(size)
-        mu, s = self.transfer.of(est.plan.method).predict(math.log(e_hat), sd_log, ratio,
-                                                          max(size))
+        log_e, sd = transfer_input(plan.method, dict(plan.settings), truth.floor, truth.spp,
+                                   e_hat, sd_log)
+        mu, s = self.transfer.of(plan.method).predict(log_e, sd, ratio, max(size))
         w_full = _work(self.model, self.stats, est.plan, full, self.scene, self.device)
         w_pilot = _work(self.model, self.stats, est.plan, size, self.scene, self.device)
         scale = (w_full / w_pilot if w_full and w_pilot
