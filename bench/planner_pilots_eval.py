@@ -36,7 +36,7 @@ from measure.reference_cache import converged_reference
 from volgi.error_budget import planned_methods, settings_grid
 from volgi.imageio import write_text_atomic
 from volgi.medium import GridMedium
-from volgi.pilots import CONFIDENCE, PILOT_SEED, plan_with_pilots
+from volgi.pilots import CONFIDENCE, PILOT_SEED, TRUTH_METHOD, plan_with_pilots
 from volgi.registry import METHODS
 from volgi.render import Renderer
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, \
@@ -358,6 +358,9 @@ def report(out: Path) -> str:
     if tr.exists():
         doc = json.loads(tr.read_text())
         lines += ["## The transfer from pilot to full size", "",
+                  f"For `{TRUTH_METHOD}`, the pilot truth's own estimator, b multiplies the log "
+                  "of the truth's noise floor scaled by sqrt(truth spp / spp) "
+                  "(`volgi.pilots.transfer_input`), not of its pilot's error.", "",
                   "| method | a | b (log pilot error) | c (log side ratio) | sigma (leave one scene "
                   "out) | rows |", "|---|---|---|---|---|---|"]
         lines += [f"| {m} | {f['coef'][0]:.3f} | {f['coef'][1]:.3f} | {f['coef'][2]:.3f} | "
