@@ -29,7 +29,7 @@ from volgi.errors import MethodError
 from volgi.features import method_features
 from volgi.medium import GridMedium
 from volgi.photon_grid import GridCache, PhotonGrids, PhotonSettings, cache_key, check_light, \
-    LOBE_MIN_SPREAD, grid_shape, light_key, light_source, lobe_mean_cosine, mass_grid
+    LOBE_MIN_SPREAD, eye_step, grid_shape, light_key, light_source, lobe_mean_cosine, mass_grid
 from volgi.results import RenderResult
 from volgi.scene import Scene
 
@@ -38,7 +38,6 @@ from .resident import resident_of
 from .sampling import _axis, trilinear, world_to_grid
 from .slicer import render_half_angle
 
-STEPS_PER_VOXEL = 2.0
 RR_DEPTH = 3
 
 
@@ -239,7 +238,7 @@ def eye_pass(scene: Scene, medium: GridMedium, grids: PhotonGrids, settings: Pho
     lo, hi = np.asarray(medium.box_min, np.float64), np.asarray(medium.box_max, np.float64)
     t0, t1 = _ray_box(o, d, lo, hi)
     hit = t1 > t0
-    ds_max = float(min(medium.voxel_size)) / STEPS_PER_VOXEL
+    ds_max = eye_step(medium, scene.render.slices)
     n = np.where(hit, march_steps(t1 - t0, ds_max), 0)
     ds = np.where(hit, (t1 - t0) / np.maximum(n, 1), 0.0)
     ext = np.asarray(medium.extinction, np.float64)

@@ -51,7 +51,7 @@ from volgi.errors import MethodError
 from volgi.features import Features, method_features
 from volgi.medium import GridMedium
 from volgi.photon_grid import GridCache, PhotonGrids, PhotonSettings, cache_key, check_light, \
-    LOBE_MIN_SPREAD, _cell_weights, grid_shape, light_key, light_source, lobe_mean_cosine
+    LOBE_MIN_SPREAD, _cell_weights, eye_step, grid_shape, light_key, light_source, lobe_mean_cosine
 from volgi.results import RenderResult
 from volgi.scene import Scene
 
@@ -71,8 +71,6 @@ from .slicer import render_half_angle
 wp = init_warp()
 
 _SPREAD = wp.constant(LOBE_MIN_SPREAD)
-#: eye march steps per fine voxel
-STEPS_PER_VOXEL = 2.0
 
 
 @wp.struct
@@ -397,7 +395,7 @@ def eye_image_device(scene: Scene, state, grids: PhotonGrids,
     H, W = scene.camera.height, scene.camera.width
     out = wp.zeros((H, W), dtype=wp.vec3, device=dev)
     shape = grid_shape(medium, settings.grid, grids.lobes)
-    step = float(min(medium.voxel_size)) / STEPS_PER_VOXEL
+    step = eye_step(medium, scene.render.slices)
     sets = grids.sets()
     wp.launch(eye_pass, dim=(H, W), device=dev,
               inputs=[state.grid(), state.majorant(DEFAULT_BLOCK),

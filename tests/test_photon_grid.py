@@ -270,6 +270,35 @@ def test_eye_pass_stage_agrees_on_the_same_grid(lobe, cells):
     assert cpu.max() > 0 and normalized_root_mse(cpu, warp) < 1e-4
 
 
+def test_eye_strata_are_half_a_voxel_and_at_most_four_a_slice():
+    """:func:`volgi.photon_grid.eye_step` in closed form: half a voxel, or the
+    box's diagonal over 4 slices where that is longer (a 256^3 volume under 128
+    slices); and the twins' eye passes agree where the cap holds (4 slices on a
+    12^3 sphere: strata of 0.217 where half a voxel is 0.083), and the image
+    moves little from the half-voxel one (a smooth fluence)."""
+    import warp as wp
+
+    from gpu_warp.resident import WarpResident
+    from volgi.photon_grid import PhotonGrids, PhotonSettings, eye_step
+    from volgi.transfer_functions import prepare_medium
+    sc = sphere(size=12, phase=PhaseSpec("hg", g=0.6))
+    medium = prepare_medium(sc)
+    half = min(medium.voxel_size) / 2
+    diag = float(np.linalg.norm(np.subtract(medium.box_max, medium.box_min)))
+    assert eye_step(medium, 128) == pytest.approx(half)
+    assert eye_step(medium, 4) == pytest.approx(diag / 16) and diag / 16 > 2.5 * half
+    coarse = sc.with_render(slices=4)
+    settings = PhotonSettings(photons=5000, grid=6, lobes=1)
+    g = cpu_pg.trace_photons(coarse, medium, settings, 5000, 3)
+    cpu = cpu_pg.eye_pass(coarse, medium, g, settings)
+    up = PhotonGrids(*(wp.array(a.astype(np.float32), dtype=wp.vec3 if a.ndim == 4 else float,
+                                device="cpu") for a in (g.C, g.D, g.W2, g.M)))
+    warp = warp_pg.eye_image(coarse, WarpResident(medium, "cpu"), up, settings)
+    fine = cpu_pg.eye_pass(sc, medium, g, settings)
+    assert cpu.max() > 0 and normalized_root_mse(cpu, warp) < 1e-4
+    assert 0 < normalized_root_mse(fine, cpu) < 0.05      # measured 0.010
+
+
 def test_the_held_out_slab_lit_from_behind_against_its_reference():
     """The held-out calibration slab lit from behind (0.4 thick in a 3-wide box,
     16x8x16 voxels, tau 7.2 across, albedo 0.81, g 0.35) against its committed

@@ -114,6 +114,23 @@ def free_path_cells(medium: GridMedium, extent: float) -> int:
     return int(math.ceil(min(tau, 1e9) / CELL_FREE_PATHS - 1e-9)) if tau > 0 else 1
 
 
+#: the eye pass's strata: half a voxel, but at most this many a slice of the
+#: slicer whose image it adds to (cloud at 256^3 and 128 slices: half a voxel is
+#: 7x finer than a slice; 4 a slice is still more than one stratum a voxel)
+EYE_STEPS_PER_VOXEL = 2.0
+EYE_STRATA_PER_SLICE = 4
+
+
+def eye_step(medium: GridMedium, slices: int) -> float:
+    """The eye pass's longest stratum (world units): :data:`EYE_STEPS_PER_VOXEL`
+    a voxel, no finer than :data:`EYE_STRATA_PER_SLICE` a slice across the box's
+    diagonal; so a frame's eye pass does not grow with the voxels past the
+    slicer's own resolution."""
+    diag = float(np.linalg.norm(np.subtract(medium.box_max, medium.box_min)))
+    return max(float(min(medium.voxel_size)) / EYE_STEPS_PER_VOXEL,
+               diag / (EYE_STRATA_PER_SLICE * max(int(slices), 1)))
+
+
 def grid_shape(medium: GridMedium, cells: int, lobes: int = 1) -> tuple[int, int, int]:
     """``(gz, gy, gx)``: ``cells`` along the longest box side, the others in
     proportion, at least :data:`volgi.constants.MIN_AXIS_CELLS` across an
