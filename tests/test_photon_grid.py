@@ -10,8 +10,8 @@ distribution, bounded by the seed-to-seed spread each shows.
 from __future__ import annotations
 
 import dataclasses
-
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,6 +29,7 @@ from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec
 
 from .test_ground_truth import _mean_and_error, slab_case
 
+ROOT = Path(__file__).resolve().parents[1]
 SIDE_LIGHT = LightSpec(direction=(1.0, 0.0, 0.0), irradiance=(1.0, 1.0, 1.0))
 
 
@@ -449,3 +450,21 @@ def test_temporal_refresh_carries_both_grid_sets():
                                        np.mean([getattr(s, name) for s in subs], axis=0),
                                        rtol=1e-9, atol=1e-12)
         assert grids.C_hi.sum() > 0 and np.array_equal(grids.M, subs[0].M)
+
+
+@pytest.mark.parametrize("photons, grid, bound", [(1 << 17, 16, 0.08), (1 << 20, 32, 0.07)])
+def test_a_front_lit_dense_blob_is_within_ten_percent(photons, grid, bound):
+    """Issue 30's scene: the blob (32^3, optical depth 8 through its centre,
+    albedo 0.95, HG 0.6) lit from the camera's side, so its lit face looks at
+    the camera, at 32x32, against its committed reference (`pathtrace` at
+    65,536 spp, noise floor 0.008, bench/results/orders/blob_front_32_reference.npz,
+    from `python -m bench.orders`). One lobe a cell gave 0.091; two lobes at the
+    defaults 0.058, at 2^20 photons and grid 32 0.043; energy within 1%."""
+    from bench.orders import scene_and_medium
+    sc, med = scene_and_medium("blob_front", 32)
+    with np.load(ROOT / "bench/results/orders/blob_front_32_reference.npz") as z:
+        ref = z["image"].astype(np.float64)
+    img = np.asarray(render(sc, "photon_grid", "warp-cpu", medium=med, photons=photons,
+                            grid=grid).image, np.float64)
+    err = np.linalg.norm(img - ref) / np.linalg.norm(ref)
+    assert err <= bound <= 0.10 and abs(img.sum() / ref.sum() - 1.0) < 0.03, err
