@@ -40,8 +40,13 @@ def test_a_pilots_error_is_the_renderers_error_on_the_same_pixels():
     sc, med = blob_scene("side", size=24, n=16)
     pp = plan_with_pilots(sc, med, 0.3, methods=("shadowed", "multiple", "pathtrace"),
                           cache=False)
-    checked = 0
+    checked = closed = 0
     for e in pp.estimates:
+        if e.levels and not e.rendered:       # the truth's own estimator: not rendered
+            assert e.plan.method == "pathtrace" and e.pilot_error == pytest.approx(
+                pp.truths[e.side].floor * math.sqrt(pp.truths[e.side].spp / dict(e.plan.settings)["spp"]))
+            closed += 1
+            continue
         if not e.levels:
             continue
         small = sc.with_camera(width=e.side[0], height=e.side[1]).with_render(
@@ -52,7 +57,7 @@ def test_a_pilots_error_is_the_renderers_error_on_the_same_pixels():
         assert e.measured == pytest.approx(normalized_root_mse(truth.image, img), rel=1e-6)
         assert pilot_error(truth, img)[0] == pytest.approx(e.measured, rel=1e-12)
         checked += 1
-    assert checked >= 8
+    assert checked >= 8 and closed >= 1
 
 
 def _binomial_floor(n: int, p: float = 0.9, alpha: float = 0.05) -> tuple[int, float]:

@@ -116,6 +116,7 @@ class Truth:
     spp: int
     floor: float             # relative L2 of std_error
     seconds: float
+    sample_seconds: float = math.nan     # a frame's seconds per sample, its last chunk's
 
 
 class TruthPool:
@@ -125,17 +126,22 @@ class TruthPool:
     def __init__(self, renderer, scene: Scene, max_spp: int = TRUTH_MAX_SPP):
         self.renderer, self.scene, self.max_spp = renderer, scene, int(max_spp)
         self.pools: dict = {}
+        self.warm = False
 
     def truth(self, size: tuple, target_floor: float) -> Truth:
-        p = self.pools.setdefault(size, {"sum": 0.0, "var": 0.0, "n": 0, "chunks": 0, "s": 0.0})
+        p = self.pools.setdefault(size, {"sum": 0.0, "var": 0.0, "n": 0, "chunks": 0, "s": 0.0,
+                                         "rate": math.nan})
         sc = self.scene.with_camera(width=size[0], height=size[1])
+        if not self.warm:      # kernels load in an untimed sample
+            self.renderer.render(TRUTH_METHOD, scene=sc, spp=1, seed=TRUTH_SEED - 1)
+            self.warm = True
         while True:
             if p["n"]:
                 img = p["sum"] / p["n"]
                 std = np.sqrt(p["var"]) / p["n"]
                 floor = rel_l2(img, img + std)
                 if floor <= target_floor or p["n"] >= self.max_spp:
-                    return Truth(img, std, p["n"], floor, p["s"])
+                    return Truth(img, std, p["n"], floor, p["s"], p["rate"])
                 need = p["n"] * (floor / target_floor) ** 2 * 1.15
                 k = int(min(max(need - p["n"], TRUTH_FIRST_SPP), self.max_spp - p["n"]))
             else:
@@ -144,6 +150,7 @@ class TruthPool:
             r = self.renderer.render(TRUTH_METHOD, scene=sc, spp=k, max_depth=TRUTH_MAX_DEPTH,
                                      seed=TRUTH_SEED + 1009 * p["chunks"])
             p["s"] += time.perf_counter() - t0
+            p["rate"] = (time.perf_counter() - t0) / k
             se = np.zeros_like(r.image) if r.std_error is None else r.std_error
             p["sum"] = p["sum"] + k * np.asarray(r.image, np.float64)
             p["var"] = p["var"] + (k * np.asarray(se, np.float64)) ** 2
@@ -167,6 +174,11 @@ def pilot_error(truth: Truth, image: np.ndarray) -> tuple[float, float, float]:
     return math.sqrt(D / max(R, 1e-300)), math.sqrt(e2_hat), min(0.5 * sd / e2_hat, 3.0)
 
 
+def is_truth_estimator(method: str, settings: dict) -> bool:
+    """``method`` at ``settings`` is the pilot truth's own estimator at fewer samples."""
+    return method == TRUTH_METHOD and "spp" in settings
+
+
 def transfer_input(method: str, settings: dict, truth_floor: float, truth_spp: int,
                    e_hat: float, sd_log: float) -> tuple[float, float]:
     """``(log e, sd of log e)``, what the transfer carries to full size: the
@@ -177,7 +189,7 @@ def transfer_input(method: str, settings: dict, truth_floor: float, truth_spp: i
     spread. On the held-out calibration scenes the log of the full-size error
     over it has an sd of 0.085 where the pilot's own error, transferred, has 0.21
     (``bench.planner_pilots --fit``)."""
-    if method == TRUTH_METHOD and "spp" in settings:
+    if is_truth_estimator(method, settings):
         noise = max(truth_floor, 1e-12) * math.sqrt(truth_spp / max(settings["spp"], 1))
         return math.log(noise), 0.5 * FLOOR_REL_SD
     return math.log(e_hat), sd_log
@@ -202,7 +214,7 @@ class Estimate:
     levels: int = 0
     meets: bool = False
     note: str = ""
-    rendered: tuple = ()            # the settings the pilot rendered
+    rendered: tuple = ()            # the settings the pilot rendered (() when not rendered)
 
 
 @dataclass
@@ -300,14 +312,24 @@ class _Pilots:
                repr(self.scene.medium.phase))
         return self.light_s.get(key, 0.0)
 
-    def estimate(self, est: Estimate, truth: Truth, size: tuple, budget: float) -> Estimate:
-        plan = est.plan
+    def measure(self, plan, truth: Truth, size: tuple) -> tuple:
+        """``(measured, log e, sd of log e, frame seconds, rendered settings)`` of
+        ``plan`` at ``size``. The truth's own estimator is not rendered: its noise
+        is the truth's scaled by the samples (:func:`transfer_input`) and its
+        time the truth's per sample (the same kernels on the same pixels)."""
+        s = dict(plan.settings)
+        if is_truth_estimator(plan.method, s):
+            log_e, sd = transfer_input(plan.method, s, truth.floor, truth.spp, 1.0, 0.0)
+            return math.exp(log_e), log_e, sd, truth.sample_seconds * s["spp"], ()
         img, sec = self.timed_frame(plan, size)
         measured, e_hat, sd_log = pilot_error(truth, img)
+        return measured, math.log(e_hat), sd_log, sec, plan.settings
+
+    def estimate(self, est: Estimate, truth: Truth, size: tuple, budget: float) -> Estimate:
+        plan = est.plan
+        measured, log_e, sd, sec, rendered = self.measure(plan, truth, size)
         full = (self.scene.camera.width, self.scene.camera.height)
         ratio = max(full) / max(size)
-        log_e, sd = transfer_input(plan.method, dict(plan.settings), truth.floor, truth.spp,
-                                   e_hat, sd_log)
         mu, s = self.transfer.of(plan.method).predict(log_e, sd, ratio, max(size))
         w_full = _work(self.model, self.stats, est.plan, full, self.scene, self.device)
         w_pilot = _work(self.model, self.stats, est.plan, size, self.scene, self.device)
@@ -315,11 +337,11 @@ class _Pilots:
                  else full[0] * full[1] / (size[0] * size[1]))
         light = self.light_seconds(est.plan)
         z = 1.2816
-        return replace(est, side=size, measured=measured, pilot_error=e_hat, error=math.exp(mu),
-                       error_lo=math.exp(mu - z * s), error_hi=math.exp(mu + z * s),
-                       p=p_meets(mu, s, budget), pilot_ms=1e3 * sec, light_ms=1e3 * light,
-                       ms=1e3 * (light + sec * scale), levels=est.levels + 1,
-                       rendered=plan.settings)
+        return replace(est, side=size, measured=measured, pilot_error=math.exp(log_e),
+                       error=math.exp(mu), error_lo=math.exp(mu - z * s),
+                       error_hi=math.exp(mu + z * s), p=p_meets(mu, s, budget),
+                       pilot_ms=1e3 * sec, light_ms=1e3 * light, ms=1e3 * (light + sec * scale),
+                       levels=est.levels + 1, rendered=rendered)
 
 
 def _survivors(ests: list, max_ms) -> list:
