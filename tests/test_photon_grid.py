@@ -338,6 +338,9 @@ def test_a_cell_is_at_most_half_a_free_path_across_a_thin_axis():
     thin = GridMedium(sigma_t=np.full((16, 8, 16), 10 / 3, np.float32),
                       box_min=(-1.5, -0.15, -1.5), box_max=(1.5, 0.15, 1.5))
     assert grid_shape(thin, 32) == (32, 8, 32)
+    dense = GridMedium(sigma_t=np.full((16, 8, 16), 1e30, np.float32),
+                       box_min=(-1.5, -0.15, -1.5), box_max=(1.5, 0.15, 1.5))
+    assert grid_shape(dense, 32) == (32, 32, 32)      # capped at the grid's count, no overflow
 
 
 def test_a_coarse_grid_stays_coarse_on_a_thin_axis():
