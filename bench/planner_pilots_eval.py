@@ -136,11 +136,14 @@ def full_times(out: Path, scene, medium, log=print) -> dict:
 
 def kept_table(path: Path, scene, medium, ref, log=print) -> dict:
     """:func:`full_table_of` of ``scene``, kept in the JSON file ``path`` by
-    scene name (measured once)."""
+    scene name (measured once; plans the grid gained since are measured and added)."""
     kept = json.loads(path.read_text()) if path.exists() else {}
-    if scene.name not in kept:
-        t = full_table_of(scene, medium, ref, log)
-        kept[scene.name] = [{"method": m, "settings": dict(s), **r} for (m, s), r in t.items()]
+    have = {(r["method"], tuple(sorted(r["settings"].items()))) for r in kept.get(scene.name, [])}
+    missing = grid_keys() - have
+    if missing:
+        t = full_table_of(scene, medium, ref, log, only=None if not have else missing)
+        kept[scene.name] = kept.get(scene.name, []) + [
+            {"method": m, "settings": dict(s), **r} for (m, s), r in t.items()]
         path.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(path, json.dumps(kept, indent=1))
     return {(r["method"], tuple(sorted(r["settings"].items()))): r for r in kept[scene.name]}
@@ -222,15 +225,23 @@ def blob_scene(light: str, size: int = 64, n: int = 32, scale: float = 8.0, seed
     return scene, medium
 
 
-def full_table_of(scene, medium, reference, log=print) -> dict:
+def grid_keys() -> set:
+    """Every (method, settings) of the planner's grid, as table keys."""
+    return {(m, tuple(sorted(s))) for m in planned_methods() for s in settings_grid(m)}
+
+
+def full_table_of(scene, medium, reference, log=print, only=None) -> dict:
     """Every plan rendered at full size: (method, settings) -> {rel_l2, seconds}
     (``seconds`` alone without a ``reference``); light-state methods on a fresh
-    light for their first setting, every method's kernels loaded first."""
+    light for their first setting, every method's kernels loaded first.
+    ``only``: these table keys alone (plans added to the grid since)."""
     rd = Renderer(scene, "warp-cpu", medium=medium)
     table = {}
     for m in planned_methods():
         rd.forget_light()
         for s in settings_grid(m):
+            if only is not None and (m, tuple(sorted(s))) not in only:
+                continue
             sc = scene.with_render(**dict(s))
             kw = {"seed": PILOT_SEED + 1} if "spp" in dict(s) else {}
             if s == settings_grid(m)[0] and not METHODS[m].light_state:   # kernels load

@@ -196,3 +196,31 @@ def test_the_truths_own_estimator_has_the_truths_noise_scaled_by_its_samples():
     img = render(sc, "pathtrace", "warp-cpu", medium=_fresh(med), spp=64, seed=PILOT_SEED).image
     measured = pilot_error(truth, img)[1]
     assert measured == pytest.approx(predicted, rel=0.15), (measured, predicted, truth.floor)
+
+
+def test_a_kept_full_table_measures_only_the_plans_the_grid_gained(tmp_path, monkeypatch):
+    """``kept_table``: a scene kept with every plan but one renders that one
+    alone (``only``) and keeps the rest as they were; a scene not kept renders
+    the whole grid."""
+    import json
+    from types import SimpleNamespace
+
+    from bench import planner_pilots_eval as ev
+    keys = sorted(ev.grid_keys())
+    asked = []
+
+    def fake(scene, medium, ref, log=print, only=None):
+        asked.append(only)
+        return {k: {"seconds": 2.0} for k in (only if only is not None else keys)}
+
+    monkeypatch.setattr(ev, "full_table_of", fake)
+    path = tmp_path / "kept.json"
+    path.write_text(json.dumps({"s": [{"method": m, "settings": dict(s), "seconds": 1.0}
+                                      for m, s in keys[1:]]}))
+    table = ev.kept_table(path, SimpleNamespace(name="s"), None, None, log=lambda *_: None)
+    assert asked == [{keys[0]}] and table[keys[0]]["seconds"] == 2.0
+    assert all(table[k]["seconds"] == 1.0 for k in keys[1:]) and len(table) == len(keys)
+    ev.kept_table(path, SimpleNamespace(name="s"), None, None, log=lambda *_: None)
+    assert len(asked) == 1                                  # nothing missing: nothing rendered
+    ev.kept_table(path, SimpleNamespace(name="new"), None, None, log=lambda *_: None)
+    assert asked[-1] is None
