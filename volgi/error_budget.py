@@ -38,8 +38,9 @@ from .scene_stats import SceneStats
 #: the settings each kind of method is planned over
 SLICES = (32, 64, 128, 256)
 #: factor-2 steps, so that a plan one step more careful than the oracle costs
-#: about 2x, not 4x
-SPP = {"ground_truth": (4, 8, 16, 32, 64, 128, 256, 512, 1024, 2048, 4096),
+#: about 2x, not 4x; the path tracer up to 8192 (a 0.02 budget on the head and
+#: the front-lit sphere needs 4096 at a stated 0.7, 8192 at 0.99)
+SPP = {"ground_truth": (4, 8, 16, 32, 64, 128, 256, 512, 1024, 2048, 4096, 8192),
        "denoised": (1, 2, 4, 8, 16, 32, 64, 128, 256)}
 #: the upper error bound a plan must meet: predicted log error + Z_UPPER sigma
 #: (sigma from leave-one-scene-out residuals), about a one-sided 70% bound.
