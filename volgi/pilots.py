@@ -440,7 +440,8 @@ def plan_with_pilots(scene: Scene, medium, max_error: float, *, backend: str = "
 def answer_line(pp: PilotPlan, max_ms=None) -> str:
     """The one line the planner answers with."""
     best = pp.estimates[0]
-    closest = (f"{best.plan.label} (pilot error {best.pilot_error:.3g}, predicted "
+    what = "pilot error" if best.rendered or not best.levels else "truth-scaled noise"
+    closest = (f"{best.plan.label} ({what} {best.pilot_error:.3g}, predicted "
                f"{best.error:.3g}, P(error <= {pp.budget:g}) = {best.p:.2f}, {best.ms:.1f} ms)")
     if pp.impossible:
         return (f"no plan is predicted to meet --max-error {pp.budget:g}: it is below the pilot "
