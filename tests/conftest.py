@@ -28,12 +28,16 @@ def _innermost_frame(tb):
     return tb.tb_frame.f_code
 
 
-def warp_cpu_jit_cause(exc: BaseException):
+def warp_cpu_jit_cause(exc: BaseException, cpu_jit: bool | None = None):
     """Where a failure is Warp's missing CPU compiler, the cause in one line,
     else None. The match is on the exception's type and origin, not on its
     message: an ``AttributeError`` raised in Warp's own ``build.py:build_cpu``
     (``runtime.llvm`` is None without warp-clang), here or anywhere down the
-    exception's ``__cause__`` / ``__context__`` chain (a renderer that wraps it)."""
+    exception's ``__cause__`` / ``__context__`` chain (a renderer that wraps it),
+    or, on a machine without the CPU JIT (``cpu_jit``, default
+    :data:`WARP_CPU_JIT`), Warp's replay of that recorded build failure to a
+    later kernel load (``context.py:_raise_recorded_build_error``, ``from None``)."""
+    cpu_jit = WARP_CPU_JIT if cpu_jit is None else cpu_jit
     seen = set()
     while exc is not None and id(exc) not in seen:
         seen.add(id(exc))
@@ -44,6 +48,10 @@ def warp_cpu_jit_cause(exc: BaseException):
             if code.co_name == "build_cpu" and parts[-1] == "build.py" and "warp" in parts:
                 return (f"{type(exc).__name__} in {'/'.join(parts[-3:])}:{code.co_name}: "
                         f"{exc}")
+            if (code.co_name == "_raise_recorded_build_error" and "warp" in parts
+                    and not cpu_jit):       # Warp replays that failure, its chain cut
+                return (f"{type(exc).__name__} replayed by {'/'.join(parts[-3:])}:"
+                        f"{code.co_name}: {exc}")
         exc = exc.__cause__ or exc.__context__
     return None
 

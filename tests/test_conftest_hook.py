@@ -62,3 +62,21 @@ def test_another_error_in_build_cpu_is_not_the_cause():
                      WARP_BUILD, "exec"), ns)
         ns["build_cpu"]()
     assert warp_cpu_jit_cause(_raised(bad_flags)) is None
+
+
+WARP_CONTEXT = os.path.join(os.sep, "venv", "site-packages", "warp", "_src", "context.py")
+REPLAY = ("def _raise_recorded_build_error(build_error):\n"
+          "    replay = type(build_error)(*build_error.args)\n"
+          "    raise replay from None\n")
+
+
+def test_warps_replay_is_the_cause_only_without_the_cpu_jit():
+    """A later load of a module whose CPU build failed re-raises the recorded
+    error from ``context.py`` with its chain cut (seen on the H200, 2026-12-24):
+    the cause where the machine has no CPU JIT, a failure where it has one."""
+    ns = {}
+    exec(compile(REPLAY, WARP_CONTEXT, "exec"), ns)
+    first = _raised(_warp_build_cpu)
+    replay = _raised(lambda: ns["_raise_recorded_build_error"](first))
+    assert warp_cpu_jit_cause(replay, cpu_jit=False) is not None
+    assert warp_cpu_jit_cause(replay, cpu_jit=True) is None
