@@ -26,11 +26,11 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass, replace
-from importlib import resources
 from typing import Optional
 
 import numpy as np
 
+from .data_files import data_text
 from .errors import MethodError
 from .registry import BACKENDS, METHODS
 from .scene_stats import SceneStats
@@ -209,11 +209,7 @@ def load_model(path=None) -> Model:
     """The shipped model (``volgi/data/error_model.toml``) or the file ``path``."""
     where = f"volgi/data/{MODEL_FILE}" if path is None else str(path)
     try:
-        if path is None:
-            text = resources.files("volgi").joinpath("data", MODEL_FILE).read_text()
-        else:
-            text = open(path, encoding="utf-8").read()
-        return _parse(tomllib.loads(text))
+        return _parse(tomllib.loads(data_text(MODEL_FILE, path)))
     except FileNotFoundError:
         raise MethodError(f"{where}: no such error model; make one with "
                           "`python -m bench.planner`") from None

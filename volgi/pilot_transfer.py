@@ -21,8 +21,8 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass
-from importlib import resources
 
+from .data_files import data_text
 from .errors import MethodError
 
 TRANSFER_FILE = "pilot_transfer.toml"
@@ -71,10 +71,7 @@ def load_transfer(path=None) -> TransferModel:
     without a file every method gets the unfitted transfer (:data:`UNFITTED`)."""
     where = f"volgi/data/{TRANSFER_FILE}" if path is None else str(path)
     try:
-        if path is None:
-            text = resources.files("volgi").joinpath("data", TRANSFER_FILE).read_text()
-        else:
-            text = open(path, encoding="utf-8").read()
+        text = data_text(TRANSFER_FILE, path)
     except FileNotFoundError:
         if path is not None:
             raise MethodError(f"{where}: no such pilot transfer file") from None
