@@ -90,8 +90,8 @@ class GridMedium:
     def sigma_t_mean(self) -> float:
         """The mean extinction of the voxels that hold medium, in the densest
         channel (one pass, kept): the scale of a mean free path inside it."""
-        sig = self.sigma_t[self.sigma_t > 0] if self.sigma_t.size else self.sigma_t
-        return float(sig.mean(dtype=np.float64)) * max(self.extinction) if sig.size else 0.0
+        n = int(np.count_nonzero(self.sigma_t))       # extinction is never negative
+        return float(self.sigma_t.sum(dtype=np.float64)) / n * max(self.extinction) if n else 0.0
 
 
 def check_extinction(values: np.ndarray, where: str = "medium.sigma_t",

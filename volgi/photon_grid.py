@@ -104,7 +104,7 @@ def grid_bytes(shape, lobes: int = 1) -> int:
 #: across a thin axis: the fluence under a lit face, and over the face the light
 #: leaves by, changes within the first free path, and a cell's ``C / M`` is its
 #: mean (issue 30: a slab of optical depth 7 lit from behind, 8 cells across,
-#: came out 9% too bright at its exit face; 16 cells, 1.5%)
+#: came out 9% too bright at its exit face; 15 cells, 2%)
 CELL_FREE_PATHS = 0.5
 
 

@@ -149,8 +149,8 @@ class TruthPool:
             t0 = time.perf_counter()
             r = self.renderer.render(TRUTH_METHOD, scene=sc, spp=k, max_depth=TRUTH_MAX_DEPTH,
                                      seed=TRUTH_SEED + 1009 * p["chunks"])
-            p["s"] += time.perf_counter() - t0
-            p["rate"] = (time.perf_counter() - t0) / k
+            dt = time.perf_counter() - t0
+            p["s"], p["rate"] = p["s"] + dt, dt / k
             se = np.zeros_like(r.image) if r.std_error is None else r.std_error
             p["sum"] = p["sum"] + k * np.asarray(r.image, np.float64)
             p["var"] = p["var"] + (k * np.asarray(se, np.float64)) ** 2
