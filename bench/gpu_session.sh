@@ -24,7 +24,8 @@
 # and seconds on cloud 256^3, full depth and depth 1: why the grid with 9x fewer lookups
 # ran 4x slower than the global majorant), resident (tests/test_resident.py on cuda:0), scale
 # (bench.scale: build, new-light, frame and kernel time of every method over volume and image
-# size, Mitsuba's load and render apart). `bench/gpu_full.sh` is the `volgi bench --full` call.
+# size, Mitsuba's load and render apart), hostprof (bench.host_profile: a frame's host
+# time by function). `bench/gpu_full.sh` is the `volgi bench --full` call.
 set -u
 OUT=${OUT:-/tmp/out}
 STEPS=${STEPS:-"tests slicer torch pathtrace rival orbit majorant"}
@@ -62,7 +63,8 @@ if step majorant; then
 fi
 if step resident; then
   echo "== the resident scene on cuda:0 (tests/test_resident.py, every method)"
-  timeout ${T_RESIDENT:-240} python3 -m pytest -q -p no:cacheprovider -x tests/test_resident.py \
+  timeout ${T_RESIDENT:-240} python3 -m pytest -q -p no:cacheprovider tests/test_resident.py \
+      tests/test_medium_check.py tests/test_diffusion_cg.py tests/test_diffusion.py \
       2>&1 | tail -15 | tee "$OUT/pytest_resident.txt"
 fi
 if step scale; then
@@ -70,6 +72,11 @@ if step scale; then
   timeout ${T_SCALE:-420} python3 -m bench.scale --backend warp-cuda --out "$OUT/scale" \
       ${SCALE_ARGS:---volumes 96,192,384,512 --sizes 256,512,1024 --mitsuba} \
       2>&1 | tee "$OUT/scale.txt" | tail -60
+fi
+if step hostprof; then
+  echo "== bench.host_profile: each method's repeat frames under cProfile"
+  timeout ${T_HOSTPROF:-200} python3 -m bench.host_profile --backend warp-cuda --out "$OUT/host_profile" \
+      ${HOSTPROF_ARGS:-} 2>&1 | tee "$OUT/host_profile.txt" | tail -40
 fi
 if step slicer; then
   echo "== slicer bench (versions 1, 2, 3)"

@@ -2,6 +2,7 @@
 
 ``python -m bench.scale [--volumes 96,192,384,512] [--sizes 256,512,1024]
 [--methods all] [--backend warp-cuda] [--spp 64] [--repeat 3] [--mitsuba]
+[--slices N] [--light-buffer N]
 [--out DIR]`` renders the built-in ``cloud`` with its volume regenerated at
 each ``--volumes`` side (``volume.resolution``) and its camera at each
 ``--sizes`` side, with every method of the registry that runs on the backend,
@@ -49,9 +50,13 @@ from .study import Case, Study, main
 
 
 
-def cloud(side: int, pixels: int):
+def cloud(side: int, pixels: int, slices=None, light_buffer=None):
+    """The built-in cloud at ``side``^3 voxels and ``pixels``^2, with its
+    slicer settings where given (the slicer bench's 512 slices, 256^2 buffer)."""
     sc = load_scene(scene_path("cloud"))
-    sc = dataclasses.replace(sc, volume=dataclasses.replace(sc.volume, resolution=(side,) * 3))
+    r = {k: v for k, v in (("slices", slices), ("light_buffer", light_buffer)) if v}
+    sc = dataclasses.replace(sc, volume=dataclasses.replace(sc.volume, resolution=(side,) * 3),
+                             render=dataclasses.replace(sc.render, **r))
     return sc.with_camera(width=pixels, height=pixels)
 
 
@@ -149,6 +154,9 @@ class Scale(Study):
                        help="samples per pixel of the denoised rival (default 4)")
         p.add_argument("--repeat", type=int, default=3)
         p.add_argument("--mitsuba", action="store_true")
+        p.add_argument("--slices", type=int, default=None, help="render.slices (the scene's)")
+        p.add_argument("--light-buffer", type=int, default=None,
+                       help="render.light_buffer (the scene's)")
 
     def _methods(self, args):
         backend = resolve_backend(args.backend)
@@ -174,10 +182,11 @@ class Scale(Study):
         sizes = [int(s) for s in args.sizes.split(",")]
         t0 = time.perf_counter()
         medium = prepare_medium(cloud(side, sizes[0]))
+        dims = dict(slices=args.slices, light_buffer=args.light_buffer)
         prepare_s = time.perf_counter() - t0
         rows = []
         for px in sizes:
-            scene = cloud(side, px)
+            scene = cloud(side, px, **dims)
             rd = Renderer(scene, args.backend, medium=medium)
             for method in self._methods(args):
                 try:

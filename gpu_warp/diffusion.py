@@ -31,7 +31,7 @@ from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .device import init_warp
-from .diffusion_cg import diffusion_operator_kernel, pcg
+from .diffusion_cg import PCG, diffusion_operator_kernel
 from .light_models import mean_cosine
 from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t
 from .frame_image import DeviceImage
@@ -278,15 +278,13 @@ def cg_tolerance(change: float) -> float:
     return max(CG_RTOL, min(1e-2, 0.1 * change))
 
 
-def _solve_linear(D, sig_a, q0, gw, grid: DiffusionGrid, ch: int, x, device: str, rtol: float):
-    """Assemble channel ``ch`` and solve it by :func:`gpu_warp.diffusion_cg.pcg`;
-    ``x`` (float64) is the warm start and the result. Returns ``(iterations,
-    relative residual)``."""
-    N = grid.cells
-    diag, cx, cy, cz, b = (wp.empty(N, dtype=wp.float64, device=device) for _ in range(5))
-    wp.launch(diffusion_operator_kernel, dim=grid.shape, device=device,
-              inputs=[D, sig_a, q0, gw, _v3(grid.h), ch, diag, cx, cy, cz, b])
-    return pcg((diag, cx, cy, cz), b, x, grid.shape, rtol, 20 * N, device)
+def _solve_linear(D, sig_a, q0, gw, grid: DiffusionGrid, ch: int, cg: PCG, rtol: float):
+    """Assemble channel ``ch`` into the workspace ``cg`` and solve it there
+    (:class:`gpu_warp.diffusion_cg.PCG`); ``cg.x`` is the warm start and the
+    result. Returns ``(iterations, relative residual)``."""
+    wp.launch(diffusion_operator_kernel, dim=grid.shape, device=cg.device,
+              inputs=[D, sig_a, q0, gw, _v3(grid.h), ch, *cg.op, cg.b])
+    return cg.solve(rtol, 20 * grid.cells)
 
 
 def solve_diffusion(grid: DiffusionGrid, sigma, albedo, q0, g: float, w_l,
@@ -306,8 +304,9 @@ def solve_diffusion(grid: DiffusionGrid, sigma, albedo, q0, g: float, w_l,
     info = {"outer": [], "cg_iterations": [], "change": [], "residual": []}
     q_h = q0.numpy()
     channels = _distinct_channels(sig, alb, q_h)
+    cg = PCG(grid.shape, device)
     for c in sorted(set(channels)):
-        ch = _solve_channel(grid, phi, D, sig_tr, sig_a, q0, gw, kind, c, device)
+        ch = _solve_channel(grid, phi, D, sig_tr, sig_a, q0, gw, kind, c, cg)
         for k in info:
             info[k].append(ch[k])
     phi = wp.array(phi.numpy()[..., channels], dtype=wp.vec3, device=device)
@@ -329,17 +328,18 @@ def _distinct_channels(sig, alb, q) -> list:
     return out
 
 
-def _solve_channel(grid, phi, D, sig_tr, sig_a, q0, gw, kind, ch, device):
+def _solve_channel(grid, phi, D, sig_tr, sig_a, q0, gw, kind, ch, cg: PCG):
     """One channel's lagged-D iteration, ``phi[..., ch]`` in place."""
-    x = wp.zeros(grid.cells, dtype=wp.float64, device=device)
+    device = cg.device
+    cg.x.zero_()
     its, change, res, outer, prev = 0, math.inf, 0.0, 0, None
     for outer in range(1, MAX_OUTER + 1):
         wp.launch(diffusion_coefficient_kernel, dim=grid.shape, device=device,
                   inputs=[phi, sig_tr, _v3(grid.h), 1.0 / grid.L, kind, int(prev is None), ch, D])
-        k, res = _solve_linear(D, sig_a, q0, gw, grid, ch, x, device,
-                              CG_RTOL if kind == 2 else cg_tolerance(change))
+        k, res = _solve_linear(D, sig_a, q0, gw, grid, ch, cg,
+                               CG_RTOL if kind == 2 else cg_tolerance(change))
         its += k
-        wp.launch(store_channel_kernel, dim=grid.shape, device=device, inputs=[x, ch, phi])
+        wp.launch(store_channel_kernel, dim=grid.shape, device=device, inputs=[cg.x, ch, phi])
         new = phi.numpy()[..., ch].astype(np.float64)
         norm = float(np.linalg.norm(new))
         change = 0.0 if prev is None and kind == 2 else (

@@ -7,7 +7,8 @@ conductances of each cell's upper faces (``diffusion_operator_kernel``), and
 one CG iteration is six launches (``roll_kernel``, ``matvec_kernel``,
 ``update_kernel``, ``direction_kernel`` and two ``sum_kernel``) with every
 scalar on the device, so the host reads only the residual, every
-:data:`CHECK_EVERY` iterations. ``warp.optim.linear.cg`` on a ``warp.sparse``
+:data:`CHECK_EVERY` iterations (on CUDA, that block is one captured graph:
+:class:`PCG`). ``warp.optim.linear.cg`` on a ``warp.sparse``
 matrix of the same system took 30 ms an iteration on ``warp-cpu`` (32^3
 cells, this loaded 2-core CPU), a matrix-free kernel with atomic dot products
 19 ms; the row sums below about 1 ms.
@@ -112,8 +113,10 @@ def residual_kernel(x: wp.array(dtype=wp.float64), b: wp.array(dtype=wp.float64)
                     nz: int, ny: int, nx: int, r: wp.array(dtype=wp.float64),
                     z: wp.array(dtype=wp.float64), p: wp.array(dtype=wp.float64),
                     part: wp.array2d(dtype=wp.float64)):
-    """``r = b - A x``, ``z = p = r / diag``; the row's ``r . z`` (``part[2]``) and ``r . r`` (``part[3]``)."""
+    """``r = b - A x``, ``z = p = r / diag``; the row's ``b . b`` (``part[0]``),
+    ``r . z`` (``part[2]``) and ``r . r`` (``part[3]``)."""
     k, j = wp.tid()
+    bb = wp.float64(0.0)
     rz = wp.float64(0.0)
     rr = wp.float64(0.0)
     for i in range(nx):
@@ -123,8 +126,11 @@ def residual_kernel(x: wp.array(dtype=wp.float64), b: wp.array(dtype=wp.float64)
         r[n] = rv
         z[n] = zv
         p[n] = zv
+        bb += b[n] * b[n]
         rz += rv * zv
         rr += rv * rv
+    part[0, k * ny + j] = bb
+    part[1, k * ny + j] = wp.float64(0.0)
     part[2, k * ny + j] = rz
     part[3, k * ny + j] = rr
 
@@ -200,35 +206,79 @@ def roll_kernel(s: wp.array(dtype=wp.float64)):
     s[0] = s[2]
 
 
-def pcg(op, b, x, shape, rtol: float, maxiter: int, device: str):
-    """Solve ``A x = b`` (``op = (diag, cx, cy, cz)``) from ``x`` in place until
-    ``||b - A x|| <= rtol ||b||`` (checked every :data:`CHECK_EVERY`
-    iterations); returns ``(iterations, relative residual)``."""
-    nz, ny, nx = shape
-    N = nz * ny * nx
-    bn = float(np.linalg.norm(b.numpy()))
-    if bn == 0.0:
-        x.zero_()
-        return 0, 0.0
-    r, z, p, Ap = (wp.empty(N, dtype=wp.float64, device=device) for _ in range(4))
-    s = wp.zeros(4, dtype=wp.float64, device=device)
-    part = wp.zeros((4, nz * ny), dtype=wp.float64, device=device)
-    rows = (nz, ny)
-    wp.launch(residual_kernel, dim=rows, device=device,
-              inputs=[x, b, *op, nz, ny, nx, r, z, p, part])
-    wp.launch(sum_kernel, dim=1, device=device, inputs=[part, 2, 3, s])
-    res = math.sqrt(max(float(s.numpy()[3]), 0.0)) / bn
-    it = 0
-    while res > rtol and it < maxiter:
+class PCG:
+    """The workspace of one grid's solves on ``device``: the operator's rows
+    (``diag``, ``cx``, ``cy``, ``cz``, ``b``, filled by
+    :func:`diffusion_operator_kernel`), the CG vectors and the warm start
+    ``x``, made once, so that every solve of a light (each channel, each outer
+    step) launches into the same arrays. On CUDA a block of
+    :data:`CHECK_EVERY` iterations is captured once as a graph and replayed:
+    sixty launches become one, the host's launch cost being most of a solve on
+    a coarse grid."""
+
+    def __init__(self, shape, device: str):
+        self.shape, self.device = tuple(int(v) for v in shape), device
+        nz, ny, nx = self.shape
+        N = nz * ny * nx
+        vec = lambda: wp.zeros(N, dtype=wp.float64, device=device)  # noqa: E731
+        self.diag, self.cx, self.cy, self.cz, self.b = (vec() for _ in range(5))
+        self.r, self.z, self.p, self.Ap, self.x = (vec() for _ in range(5))
+        self.s = wp.zeros(4, dtype=wp.float64, device=device)
+        self.part = wp.zeros((4, nz * ny), dtype=wp.float64, device=device)
+        self.graph = None
+        self.use_graph = wp.get_device(device).is_cuda
+
+    @property
+    def op(self):
+        return (self.diag, self.cx, self.cy, self.cz)
+
+    def _start(self) -> tuple[float, float]:
+        """``r = b - A x`` and its norm, with ``||b||``: ``(||r||, ||b||)``."""
+        nz, ny, nx = self.shape
+        wp.launch(residual_kernel, dim=(nz, ny), device=self.device,
+                  inputs=[self.x, self.b, *self.op, nz, ny, nx, self.r, self.z, self.p,
+                          self.part])
+        wp.launch(sum_kernel, dim=1, device=self.device, inputs=[self.part, 0, 3, self.s])
+        s = self.s.numpy()
+        return math.sqrt(max(float(s[3]), 0.0)), math.sqrt(max(float(s[0]), 0.0))
+
+    def _block(self) -> None:
+        """:data:`CHECK_EVERY` iterations, every scalar on the device."""
+        nz, ny, nx = self.shape
+        dev, rows = self.device, (nz, ny)
         for _ in range(CHECK_EVERY):
-            wp.launch(roll_kernel, dim=1, device=device, inputs=[s])
-            wp.launch(matvec_kernel, dim=rows, device=device,
-                      inputs=[p, *op, nz, ny, nx, Ap, part])
-            wp.launch(sum_kernel, dim=1, device=device, inputs=[part, 1, 1, s])
-            wp.launch(update_kernel, dim=rows, device=device,
-                      inputs=[p, Ap, op[0], ny, nx, x, r, z, s, part])
-            wp.launch(sum_kernel, dim=1, device=device, inputs=[part, 2, 3, s])
-            wp.launch(direction_kernel, dim=N, device=device, inputs=[z, p, s])
-            it += 1
-        res = math.sqrt(max(float(s.numpy()[3]), 0.0)) / bn
-    return it, res
+            wp.launch(roll_kernel, dim=1, device=dev, inputs=[self.s])
+            wp.launch(matvec_kernel, dim=rows, device=dev,
+                      inputs=[self.p, *self.op, nz, ny, nx, self.Ap, self.part])
+            wp.launch(sum_kernel, dim=1, device=dev, inputs=[self.part, 1, 1, self.s])
+            wp.launch(update_kernel, dim=rows, device=dev,
+                      inputs=[self.p, self.Ap, self.diag, ny, nx, self.x, self.r, self.z,
+                              self.s, self.part])
+            wp.launch(sum_kernel, dim=1, device=dev, inputs=[self.part, 2, 3, self.s])
+            wp.launch(direction_kernel, dim=nz * ny * nx, device=dev,
+                      inputs=[self.z, self.p, self.s])
+
+    def _run_block(self) -> None:
+        if not self.use_graph:
+            self._block()
+            return
+        if self.graph is None:
+            with wp.ScopedCapture(device=self.device) as cap:
+                self._block()
+            self.graph = cap.graph
+        wp.capture_launch(self.graph)
+
+    def solve(self, rtol: float, maxiter: int) -> tuple[int, float]:
+        """Solve ``A x = b`` from ``x`` in place until ``||b - A x|| <= rtol
+        ||b||`` (checked every :data:`CHECK_EVERY` iterations); returns
+        ``(iterations, relative residual)``."""
+        rn, bn = self._start()
+        if bn == 0.0:
+            self.x.zero_()
+            return 0, 0.0
+        res, it = rn / bn, 0
+        while res > rtol and it < maxiter:
+            self._run_block()
+            it += CHECK_EVERY
+            res = math.sqrt(max(float(self.s.numpy()[3]), 0.0)) / bn
+        return it, res

@@ -42,29 +42,48 @@ wp = init_warp()
 TWO_PI64 = wp.constant(wp.float64(2.0 * math.pi))
 
 
+class TapTables:
+    """The blur's ``(N, K, 2)`` texel offsets per slice for one renderer
+    (jitter, slices and taps fixed): the rotated unit pattern is made once,
+    and a frame only scales it by its radius (:meth:`propagate`, :meth:`lookup`).
+
+    The eye-pass blur (lookup) has radius ``r sqrt(max(i, 1))`` and a per-slice
+    rotation (``blue_noise`` falls back to ``rotated``, as the reference does).
+    For ``blue_noise`` while propagating the per-texel rotation is applied in
+    the kernel, so that table holds the unrotated pattern.
+    """
+
+    def __init__(self, jitter: str, n_slices: int, taps: int):
+        self.prop_unit = self._rotated(jitter, n_slices, taps)
+        self.lookup_unit = self._rotated("rotated" if jitter == "blue_noise" else jitter,
+                                         n_slices, taps)
+        self.lookup_scale = np.sqrt(np.maximum(np.arange(max(n_slices, 1)), 1.0))[:, None, None]
+        if n_slices < 1:
+            self.lookup_unit[:] = 0.0
+            self.prop_unit[:] = 0.0
+
+    @staticmethod
+    def _rotated(jitter: str, n_slices: int, taps: int) -> np.ndarray:
+        """``(N, K, 2)`` float64: the unit pattern turned by each slice's angle."""
+        ox, oy = tap_pattern(taps).T                                  # (K,) unit disk
+        rot = np.array([0.0 if jitter == "blue_noise" else pattern_rotation(jitter, i, 1, 1)
+                        for i in range(max(n_slices, 1))])[:, None]   # (N, 1)
+        c, s_ = np.cos(rot), np.sin(rot)
+        return np.stack([ox * c - oy * s_, ox * s_ + oy * c], axis=-1)
+
+    def propagate(self, radius_texels: float) -> np.ndarray:
+        return (radius_texels * self.prop_unit).astype(np.float32)
+
+    def lookup(self, radius_texels: float) -> np.ndarray:
+        return ((radius_texels * self.lookup_scale) * self.lookup_unit).astype(np.float32)
+
+
 def tap_offsets(jitter: str, n_slices: int, taps: int, radius_texels: float,
                 lookup: bool = False) -> np.ndarray:
-    """``(N, K, 2)`` float32 texel offsets ``(du, dv)`` of the blur taps per slice.
-
-    ``lookup=True`` is the eye-pass blur: radius ``r sqrt(max(i, 1))`` and a
-    per-slice rotation (``blue_noise`` falls back to ``rotated``, as the
-    reference does). For ``blue_noise`` while propagating the per-texel rotation
-    is applied in the kernel, so the table holds the unrotated pattern scaled
-    by the radius.
-    """
-    pat = tap_pattern(taps)                                   # (K, 2) unit disk
-    out = np.zeros((max(n_slices, 1), pat.shape[0], 2), np.float64)   # (N, K, 2)
-    for i in range(n_slices):
-        r = radius_texels * math.sqrt(max(i, 1)) if lookup else radius_texels
-        jit = jitter
-        if lookup and jitter == "blue_noise":
-            jit = "rotated"
-        rot = 0.0 if jit == "blue_noise" else pattern_rotation(jit, i, 1, 1)
-        c, s_ = math.cos(rot), math.sin(rot)
-        for k, (ox, oy) in enumerate(pat):
-            out[i, k, 0] = r * (ox * c - oy * s_)
-            out[i, k, 1] = r * (ox * s_ + oy * c)
-    return out.astype(np.float32)
+    """``(N, K, 2)`` float32 texel offsets ``(du, dv)`` of the blur taps per
+    slice (:class:`TapTables`, made for one table)."""
+    t = TapTables(jitter, n_slices, taps)
+    return t.lookup(radius_texels) if lookup else t.propagate(radius_texels)
 
 
 @wp.func

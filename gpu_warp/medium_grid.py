@@ -26,6 +26,7 @@ from volgi.medium import GridMedium, check_extinction
 from volgi.transfer_functions import gradient_volume
 
 from .device import init_warp
+from .medium_check import check_on_device
 from .sampling import trilinear
 
 wp = init_warp()
@@ -58,7 +59,7 @@ def _vec3_grid(a: Optional[np.ndarray], device: str):
 
 
 def upload_medium(medium: GridMedium, device: str,
-                  features: Optional[Features] = None) -> MediumGrid:
+                  features: Optional[Features] = None, check: str = "host") -> MediumGrid:
     """Copy ``medium`` to ``device``; numpy ``(z, y, x[, 3])`` arrays keep their
     axis order, ``(x, y, z)`` tuples become ``vec3``.
 
@@ -66,9 +67,15 @@ def upload_medium(medium: GridMedium, device: str,
     renderers); with a plan only those it samples, and the gradient volume of
     :func:`volgi.transfer_functions.gradient_volume` when it shades surfaces
     (the slicer).
+
+    ``check``: where the extinction is checked (and its maximum found) before
+    a kernel reads it: ``"host"`` (NumPy passes) or ``"device"`` (one
+    reduction on the uploaded array, :func:`gpu_warp.medium_check.check_on_device`,
+    the resident build's).
     """
     sigma_t = np.ascontiguousarray(medium.sigma_t, dtype=np.float32)    # (z, y, x)
-    check_extinction(sigma_t)
+    if check == "host":
+        check_extinction(sigma_t)
     albedo, emission, grad, g_ref = medium.albedo, medium.emission, None, 1.0
     if features is not None:
         albedo = albedo if features.heterogeneous_albedo else None
@@ -86,7 +93,10 @@ def upload_medium(medium: GridMedium, device: str,
     m.inv_voxel = wp.vec3(*[1.0 / float(v) for v in medium.voxel_size])
     m.extinction = wp.vec3(*[float(v) for v in medium.extinction])
     m.albedo_const = wp.vec3(*[float(v) for v in medium.albedo_const])
-    m.sigma_t_max = float(sigma_t.max()) if sigma_t.size else 0.0
+    if check == "device":
+        m.sigma_t_max = check_on_device(medium, m.sigma_t)
+    else:
+        m.sigma_t_max = float(sigma_t.max()) if sigma_t.size else 0.0
     return m
 
 

@@ -28,6 +28,12 @@ class WarpResident(ResidentState):
     the medium has) and, on demand, the slicer's plan of it, the majorant grids,
     the gradient volume and the sigma texture."""
 
+    def check_medium(self, medium: GridMedium) -> None:
+        """The extinction checked where it was uploaded (one reduction on the
+        device, :mod:`gpu_warp.medium_check`): the build reads the host volume
+        only to copy it."""
+        self.grid()
+
     def build_all(self, scene) -> None:
         self.grid()
         self.majorant()
@@ -36,7 +42,8 @@ class WarpResident(ResidentState):
         """The medium on the device; with ``features`` the slicer's plan: the
         same arrays, with dummies for the grids it does not sample and the
         gradient volume when it shades surfaces."""
-        full = self.part(("medium",), lambda: upload_medium(self.medium, self.device))
+        full = self.part(("medium",), lambda: upload_medium(self.medium, self.device,
+                                                            check="device"))
         if features is None:
             return full
         key = ("plan", bool(features.heterogeneous_albedo), bool(features.emission),

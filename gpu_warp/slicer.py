@@ -62,7 +62,7 @@ from .geometry import (FrameConsts, eye_rays_on_slice, pixel_cosine_terms, ray_f
                        slice_offset)
 from .kernel_spec import (Emission, KernelSpec, ModelParams, build_once, buffer_dtype,
                           kernel_spec, modelled)
-from .light_buffer import tap_offsets
+from .light_buffer import TapTables
 from .light_pass import LightPass
 from .medium_grid import MediumGrid, sigma_sampler
 from .frame_image import DeviceImage
@@ -300,6 +300,7 @@ class HalfAngleRenderer:
                                            self.medium.sigma_t.shape)
         d_slots = self._light_slots()          # a renderer may keep another count (shadow volume)
         self.tap_prop = z((n, K, 2), float)                 # (N, K, 2) blur offsets, texels
+        self.taps = TapTables(self.scene.render.jitter, self.n, K)
         self.tap_lookup = z((n, K, 2), float)
         ldt = self.spec.light_dtype
         self.D = z((d_slots, self.Q, self.CH), ldt) if self.spec.light else z((1, 1, 1), ldt)
@@ -331,8 +332,7 @@ class HalfAngleRenderer:
         if self.spec.indirect:
             prop = self.tap_table(scene, fc)
             self.tap_prop.assign(prop)
-            self.tap_lookup.assign(tap_offsets(scene.render.jitter, self.n, self.spec.taps,
-                                               fc.r_tex, lookup=True))
+            self.tap_lookup.assign(self.taps.lookup(fc.r_tex))
             if self.light_pass is not None and self.light_pass.update(fc, prop):
                 self.graph = None                      # another launch sequence: capture again
         self._fc_host = fc
@@ -340,8 +340,7 @@ class HalfAngleRenderer:
     def tap_table(self, scene: Scene, fc: FrameConsts):
         """The ``(N, K, 2)`` tap table while propagating (scaled by the light
         model's ``tap_radius``)."""
-        return tap_offsets(scene.render.jitter, self.n, self.spec.taps,
-                           self.model.tap_radius(fc))
+        return self.taps.propagate(self.model.tap_radius(fc))
 
     def _eye_args(self):
         return [self.sigma, self.grid, self.eye, self.D, self.I, self.tap_lookup, self.models,

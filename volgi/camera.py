@@ -34,13 +34,22 @@ class CameraFrame:
     orthographic: bool
 
 
+def cross3(a, b) -> np.ndarray:
+    """``a x b`` of two 3-vectors, the products and differences of ``np.cross``
+    (equal to it bit for bit) without its axis handling, which costs a frame
+    set-up more than the rest of its arithmetic."""
+    a0, a1, a2 = (float(v) for v in a)
+    b0, b1, b2 = (float(v) for v in b)
+    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+
+
 def camera_frame(cam: CameraSpec) -> CameraFrame:
     eye = np.asarray(cam.position, dtype=np.float64)
     forward = np.asarray(cam.target, dtype=np.float64) - eye
     forward /= np.linalg.norm(forward)
-    right = np.cross(forward, np.asarray(cam.up, dtype=np.float64))
+    right = cross3(forward, cam.up)
     right /= np.linalg.norm(right)
-    up = np.cross(right, forward)
+    up = cross3(right, forward)
     aspect = cam.width / cam.height
     if cam.type == "orthographic":
         half_h = 0.5 * cam.extent

@@ -20,7 +20,7 @@ from typing import Optional
 
 import numpy as np
 
-from .camera import camera_frame
+from .camera import camera_frame, cross3
 from .constants import GOLDEN_ANGLE
 from .medium import GridMedium
 from .scene import Scene
@@ -103,9 +103,9 @@ def orthonormal_basis(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit vectors perpendicular to ``w`` and to each other
     (``lu x lv = w``), chosen without a singularity."""
     a = np.array([0.0, 1.0, 0.0]) if abs(w[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    lu = np.cross(a, w)
+    lu = cross3(a, w)
     lu /= np.linalg.norm(lu)
-    lv = np.cross(w, lu)
+    lv = cross3(w, lu)
     return lu, lv
 
 

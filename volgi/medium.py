@@ -116,12 +116,18 @@ def check_extinction(values: np.ndarray, where: str = "medium.sigma_t",
     """
     if not values.size or (np.isfinite(values).all() and values.min() >= 0):
         return
+    nan, inf = int(np.isnan(values).sum()), int(np.isinf(values).sum())
+    raise error(extinction_message(where, what, nan, inf, float(values.min()),
+                                   int((values < 0).sum())))
+
+
+def extinction_message(where: str, what: str, nan: int, inf: int, minimum: float,
+                       negative: int) -> str:
+    """The one line :func:`check_extinction` refuses a grid with, from its
+    counts (also reduced on a device: :mod:`gpu_warp.medium_check`)."""
     expected = f"{where}: expected finite, non-negative {what}"
-    nan = int(np.isnan(values).sum())
-    inf = int(np.isinf(values).sum())
     if nan or inf:
         parts = [f"{n} {kind} voxel{'s' if n > 1 else ''}"
                  for n, kind in ((nan, "NaN"), (inf, "inf")) if n]
-        raise error(f"{expected}, got {' and '.join(parts)}")
-    raise error(f"{expected}, got minimum {float(values.min()):g} "
-                f"({int((values < 0).sum())} negative voxels)")
+        return f"{expected}, got {' and '.join(parts)}"
+    return f"{expected}, got minimum {minimum:g} ({negative} negative voxels)"

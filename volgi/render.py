@@ -42,18 +42,16 @@ def resolve_backend(backend: str) -> str:
 
 
 def _check_medium(medium) -> None:
-    """Reject a medium no backend can render (NaN, inf or negative extinction,
-    albedo outside [0, 1]) before anything is allocated: once per build."""
+    """Reject a medium no backend can render (not 3-D, albedo outside [0, 1])
+    before anything is allocated: once per build. Its extinction is checked by
+    the backend's state where it lies (:meth:`volgi.resident.ResidentState.check_medium`)."""
     sig = medium.sigma_t
     if sig.ndim != 3:
         raise MethodError(f"medium.sigma_t: expected a 3-D (z, y, x) array, got shape {sig.shape}")
-    check_extinction(sig)
     if medium.albedo is not None and medium.albedo.size and not (
             np.isfinite(medium.albedo).all() and medium.albedo.min() >= 0
             and medium.albedo.max() <= 1):
         raise MethodError("medium.albedo: expected values in [0, 1]")
-    medium.sigma_t_max     # noqa: B018  (computed once here, kept on the medium)
-    medium.sigma_t_mean    # noqa: B018
 
 
 class Renderer:
@@ -100,6 +98,7 @@ class Renderer:
         runner = family_runner(self.family)
         check_device_memory(scene, medium, runner.memory_bytes(self.backend), self.backend)
         state = runner.resident(medium, self.backend)
+        state.check_medium(medium)
         state.build_all(scene)
         state.take_build_seconds()
         return state

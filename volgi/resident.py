@@ -22,7 +22,7 @@ import weakref
 from collections import Counter
 from typing import Callable
 
-from .medium import GridMedium
+from .medium import GridMedium, check_extinction
 
 #: every live state, so that :func:`volgi.registry.forget_light_state` reaches
 #: them (a set of objects callers hold, not a cache: it keeps none alive)
@@ -92,6 +92,16 @@ class ResidentState:
         """Build time spent since the last call (what a frame spent building)."""
         dt, self._pending = self._pending, 0.0
         return dt
+
+    def check_medium(self, medium: GridMedium) -> None:
+        """Refuse NaN, inf or negative extinction before any frame reads it,
+        and keep the medium's ``sigma_t_max`` and ``sigma_t_mean`` (found in
+        the same passes). Here on the host, kept on the caller's ``medium`` and
+        on the state's view of it; a device backend overrides it with one
+        reduction where the medium lies."""
+        check_extinction(medium.sigma_t)
+        for kept in ("sigma_t_max", "sigma_t_mean"):
+            self.medium.__dict__[kept] = getattr(medium, kept)
 
     def build_all(self, scene) -> None:
         """Build the parts every frame of ``scene`` reads (a backend overrides it)."""
