@@ -5,7 +5,8 @@ conjugate gradients on the 7-point operator, matrix-free.
 ``scipy.sparse.linalg.cg``; here the operator is kept as its diagonal and the
 conductances of each cell's upper faces (``diffusion_operator_kernel``), and
 one CG iteration is six launches (``roll_kernel``, ``matvec_kernel``,
-``update_kernel``, ``direction_kernel`` and two ``sum_kernel``) with every
+``update_kernel``, ``direction_kernel`` and two ``sum_kernel``), one thread a
+cell with the dot products summed by blocks, with every
 scalar on the device, so the host reads only the residual, every
 :data:`CHECK_EVERY` iterations (on CUDA, that block is one captured graph:
 :class:`PCG`). ``warp.optim.linear.cg`` on a ``warp.sparse``
@@ -20,10 +21,13 @@ import math
 import numpy as np
 
 from .device import init_warp
+from .kernel_spec import build_once
 
 wp = init_warp()
 
 CHECK_EVERY = 10
+#: threads of a block on CUDA (the cells' kernels and the block sums)
+BLOCK = 256
 
 
 @wp.func
@@ -100,82 +104,136 @@ def apply(x: wp.array(dtype=wp.float64), diag: wp.array(dtype=wp.float64),
     return y
 
 
-# Each kernel below runs one thread per grid row (k, j) over its nx cells and
-# leaves the row's share of a dot product in ``part``; ``sum_kernel`` adds the
-# rows in a fixed order (no atomics: the sums are deterministic, and Warp's CPU
-# atomics cost 15 ms a launch on a 32^3 grid).
+# The kernels below run one thread per ``span`` consecutive cells (1 on CUDA,
+# a grid row on the CPU device, where a thread is a core), in blocks of
+# ``wp.block_dim()`` threads (``wp.launch_tiled``; one thread a block on the
+# CPU device). Each
+# block leaves its share of a dot product in ``part[q, block]`` (a tile sum),
+# and ``sum_kernel`` adds the blocks, in a fixed order per device: the sums are
+# deterministic, with no atomics (Warp's CPU atomics cost 15 ms a launch on a
+# 32^3 grid). One thread per grid row, as before, left a 32^3 solve 1,024
+# threads and a one-thread sum: 0.26 ms an iteration on an H200.
 
 
-@wp.kernel(enable_backward=False)
-def residual_kernel(x: wp.array(dtype=wp.float64), b: wp.array(dtype=wp.float64),
-                    diag: wp.array(dtype=wp.float64), cx: wp.array(dtype=wp.float64),
-                    cy: wp.array(dtype=wp.float64), cz: wp.array(dtype=wp.float64),
-                    nz: int, ny: int, nx: int, r: wp.array(dtype=wp.float64),
-                    z: wp.array(dtype=wp.float64), p: wp.array(dtype=wp.float64),
-                    part: wp.array2d(dtype=wp.float64)):
-    """``r = b - A x``, ``z = p = r / diag``; the row's ``b . b`` (``part[0]``),
-    ``r . z`` (``part[2]``) and ``r . r`` (``part[3]``)."""
-    k, j = wp.tid()
-    bb = wp.float64(0.0)
-    rz = wp.float64(0.0)
-    rr = wp.float64(0.0)
-    for i in range(nx):
-        n = cell_index(k, j, i, ny, nx)
-        rv = b[n] - apply(x, diag, cx, cy, cz, k, j, i, nz, ny, nx)
-        zv = rv / diag[n]
-        r[n] = rv
-        z[n] = zv
-        p[n] = zv
-        bb += b[n] * b[n]
-        rz += rv * zv
-        rr += rv * rv
-    part[0, k * ny + j] = bb
-    part[1, k * ny + j] = wp.float64(0.0)
-    part[2, k * ny + j] = rz
-    part[3, k * ny + j] = rr
+@wp.func
+def next_cell(k: int, j: int, i: int, ny: int, nx: int):
+    """The flat order's next cell after ``(k, j, i)``."""
+    i += 1
+    if i == nx:
+        i = 0
+        j += 1
+        if j == ny:
+            j = 0
+            k += 1
+    return k, j, i
 
 
-@wp.kernel(enable_backward=False)
-def matvec_kernel(p: wp.array(dtype=wp.float64), diag: wp.array(dtype=wp.float64),
-                  cx: wp.array(dtype=wp.float64), cy: wp.array(dtype=wp.float64),
-                  cz: wp.array(dtype=wp.float64), nz: int, ny: int, nx: int,
-                  Ap: wp.array(dtype=wp.float64), part: wp.array2d(dtype=wp.float64)):
-    """``Ap = A p``; the row's ``p . Ap`` (``part[1]``)."""
-    k, j = wp.tid()
-    acc = wp.float64(0.0)
-    for i in range(nx):
-        n = cell_index(k, j, i, ny, nx)
-        v = apply(p, diag, cx, cy, cz, k, j, i, nz, ny, nx)
-        Ap[n] = v
-        acc += p[n] * v
-    part[1, k * ny + j] = acc
+@build_once
+def cg_kernels(tiled: bool):
+    """The per-cell kernels, their block shares summed by a tile sum
+    (``tiled``, CUDA) or stored as they are (the CPU device's one-thread blocks)."""
 
+    @wp.func
+    def block_share(part: wp.array2d(dtype=wp.float64), q: int, blk: int, v: wp.float64):
+        """``part[q, blk]``: the sum of ``v`` over the block's threads."""
+        if wp.static(tiled):
+            wp.tile_store(part[q], wp.tile_sum(wp.tile(v)), offset=blk)
+        else:
+            part[q, blk] = v
 
-@wp.kernel(enable_backward=False)
-def update_kernel(p: wp.array(dtype=wp.float64), Ap: wp.array(dtype=wp.float64),
-                  diag: wp.array(dtype=wp.float64), ny: int, nx: int,
-                  x: wp.array(dtype=wp.float64), r: wp.array(dtype=wp.float64),
-                  z: wp.array(dtype=wp.float64), s: wp.array(dtype=wp.float64),
-                  part: wp.array2d(dtype=wp.float64)):
-    """``x += alpha p``, ``r -= alpha Ap``, ``z = r / diag`` with ``alpha = s[0] / s[1]``;
-    the row's new ``r . z`` and ``r . r``."""
-    k, j = wp.tid()
-    alpha = wp.float64(0.0)
-    if s[1] > wp.float64(0.0):
-        alpha = s[0] / s[1]
-    rz = wp.float64(0.0)
-    rr = wp.float64(0.0)
-    for i in range(nx):
-        n = cell_index(k, j, i, ny, nx)
-        x[n] = x[n] + alpha * p[n]
-        rv = r[n] - alpha * Ap[n]
-        zv = rv / diag[n]
-        r[n] = rv
-        z[n] = zv
-        rz += rv * zv
-        rr += rv * rv
-    part[2, k * ny + j] = rz
-    part[3, k * ny + j] = rr
+    @wp.kernel(enable_backward=False)
+    def residual_kernel(x: wp.array(dtype=wp.float64), b: wp.array(dtype=wp.float64),
+                        diag: wp.array(dtype=wp.float64), cx: wp.array(dtype=wp.float64),
+                        cy: wp.array(dtype=wp.float64), cz: wp.array(dtype=wp.float64),
+                        nz: int, ny: int, nx: int, r: wp.array(dtype=wp.float64),
+                        z: wp.array(dtype=wp.float64), p: wp.array(dtype=wp.float64),
+                        part: wp.array2d(dtype=wp.float64), span: int):
+        """``r = b - A x``, ``z = p = r / diag``; the block's ``b . b``
+        (``part[0]``), ``r . z`` (``part[2]``) and ``r . r`` (``part[3]``)."""
+        blk, lane = wp.tid()
+        n0 = (blk * wp.block_dim() + lane) * span
+        bb = wp.float64(0.0)
+        rz = wp.float64(0.0)
+        rr = wp.float64(0.0)
+        k, j, i = n0 // (ny * nx), (n0 // nx) % ny, n0 % nx
+        for n in range(n0, wp.min(n0 + span, nz * ny * nx)):
+            rv = b[n] - apply(x, diag, cx, cy, cz, k, j, i, nz, ny, nx)
+            zv = rv / diag[n]
+            r[n] = rv
+            z[n] = zv
+            p[n] = zv
+            bb += b[n] * b[n]
+            rz += rv * zv
+            rr += rv * rv
+            k, j, i = next_cell(k, j, i, ny, nx)
+        block_share(part, 0, blk, bb)
+        block_share(part, 1, blk, wp.float64(0.0))
+        block_share(part, 2, blk, rz)
+        block_share(part, 3, blk, rr)
+
+    @wp.kernel(enable_backward=False)
+    def matvec_kernel(p: wp.array(dtype=wp.float64), diag: wp.array(dtype=wp.float64),
+                      cx: wp.array(dtype=wp.float64), cy: wp.array(dtype=wp.float64),
+                      cz: wp.array(dtype=wp.float64), nz: int, ny: int, nx: int,
+                      Ap: wp.array(dtype=wp.float64), part: wp.array2d(dtype=wp.float64),
+                      span: int):
+        """``Ap = A p``; the block's ``p . Ap`` (``part[1]``)."""
+        blk, lane = wp.tid()
+        n0 = (blk * wp.block_dim() + lane) * span
+        acc = wp.float64(0.0)
+        k, j, i = n0 // (ny * nx), (n0 // nx) % ny, n0 % nx
+        for n in range(n0, wp.min(n0 + span, nz * ny * nx)):
+            v = apply(p, diag, cx, cy, cz, k, j, i, nz, ny, nx)
+            Ap[n] = v
+            acc += p[n] * v
+            k, j, i = next_cell(k, j, i, ny, nx)
+        block_share(part, 1, blk, acc)
+
+    @wp.kernel(enable_backward=False)
+    def update_kernel(p: wp.array(dtype=wp.float64), Ap: wp.array(dtype=wp.float64),
+                      diag: wp.array(dtype=wp.float64), N: int,
+                      x: wp.array(dtype=wp.float64), r: wp.array(dtype=wp.float64),
+                      z: wp.array(dtype=wp.float64), s: wp.array(dtype=wp.float64),
+                      part: wp.array2d(dtype=wp.float64), span: int):
+        """``x += alpha p``, ``r -= alpha Ap``, ``z = r / diag`` with ``alpha =
+        s[0] / s[1]``; the block's new ``r . z`` and ``r . r``."""
+        blk, lane = wp.tid()
+        n0 = (blk * wp.block_dim() + lane) * span
+        alpha = wp.float64(0.0)
+        if s[1] > wp.float64(0.0):
+            alpha = s[0] / s[1]
+        rz = wp.float64(0.0)
+        rr = wp.float64(0.0)
+        for n in range(n0, wp.min(n0 + span, N)):
+            x[n] = x[n] + alpha * p[n]
+            rv = r[n] - alpha * Ap[n]
+            zv = rv / diag[n]
+            r[n] = rv
+            z[n] = zv
+            rz += rv * zv
+            rr += rv * rv
+        block_share(part, 2, blk, rz)
+        block_share(part, 3, blk, rr)
+
+    @wp.kernel(enable_backward=False)
+    def sum_kernel(part: wp.array2d(dtype=wp.float64), first: int, last: int,
+                   s: wp.array(dtype=wp.float64)):
+        """``s[q] = sum of part[q]`` for ``first <= q <= last``: one block,
+        each thread a strided share, then the block's sum."""
+        _, lane = wp.tid()
+        for q in range(first, last + 1):
+            acc = wp.float64(0.0)
+            n = lane
+            while n < part.shape[1]:
+                acc += part[q, n]
+                n += wp.block_dim()
+            if wp.static(tiled):
+                wp.tile_store(s, wp.tile_sum(wp.tile(acc)), offset=q)
+            else:
+                s[q] = acc
+
+    return dict(residual=residual_kernel, matvec=matvec_kernel, update=update_kernel,
+                sum=sum_kernel)
 
 
 @wp.kernel(enable_backward=False)
@@ -187,17 +245,6 @@ def direction_kernel(z: wp.array(dtype=wp.float64), p: wp.array(dtype=wp.float64
     if s[0] > wp.float64(0.0):
         beta = s[2] / s[0]
     p[n] = z[n] + beta * p[n]
-
-
-@wp.kernel(enable_backward=False)
-def sum_kernel(part: wp.array2d(dtype=wp.float64), first: int, last: int,
-               s: wp.array(dtype=wp.float64)):
-    """``s[q] = sum of part[q]`` for ``first <= q <= last``, rows in order."""
-    for q in range(first, last + 1):
-        acc = wp.float64(0.0)
-        for n in range(part.shape[1]):
-            acc += part[q, n]
-        s[q] = acc
 
 
 @wp.kernel(enable_backward=False)
@@ -223,10 +270,16 @@ class PCG:
         vec = lambda: wp.zeros(N, dtype=wp.float64, device=device)  # noqa: E731
         self.diag, self.cx, self.cy, self.cz, self.b = (vec() for _ in range(5))
         self.r, self.z, self.p, self.Ap, self.x = (vec() for _ in range(5))
+        cuda = wp.get_device(device).is_cuda
+        self.block = BLOCK if cuda else 1          # the CPU device's tiles are one thread
+        self.kernels = cg_kernels(cuda)
+        self.span = 1 if cuda else nx              # cells a thread
+        threads = math.ceil(N / self.span)
+        self.blocks = math.ceil(threads / self.block)
         self.s = wp.zeros(4, dtype=wp.float64, device=device)
-        self.part = wp.zeros((4, nz * ny), dtype=wp.float64, device=device)
+        self.part = wp.zeros((4, self.blocks), dtype=wp.float64, device=device)
         self.graph = None
-        self.use_graph = wp.get_device(device).is_cuda
+        self.use_graph = cuda
 
     @property
     def op(self):
@@ -235,28 +288,33 @@ class PCG:
     def _start(self) -> tuple[float, float]:
         """``r = b - A x`` and its norm, with ``||b||``: ``(||r||, ||b||)``."""
         nz, ny, nx = self.shape
-        wp.launch(residual_kernel, dim=(nz, ny), device=self.device,
-                  inputs=[self.x, self.b, *self.op, nz, ny, nx, self.r, self.z, self.p,
-                          self.part])
-        wp.launch(sum_kernel, dim=1, device=self.device, inputs=[self.part, 0, 3, self.s])
+        self._cells("residual", [self.x, self.b, *self.op, nz, ny, nx, self.r, self.z,
+                                 self.p, self.part])
+        self._sum(0, 3)
         s = self.s.numpy()
         return math.sqrt(max(float(s[3]), 0.0)), math.sqrt(max(float(s[0]), 0.0))
 
     def _block(self) -> None:
         """:data:`CHECK_EVERY` iterations, every scalar on the device."""
         nz, ny, nx = self.shape
-        dev, rows = self.device, (nz, ny)
+        dev, N = self.device, nz * ny * nx
         for _ in range(CHECK_EVERY):
             wp.launch(roll_kernel, dim=1, device=dev, inputs=[self.s])
-            wp.launch(matvec_kernel, dim=rows, device=dev,
-                      inputs=[self.p, *self.op, nz, ny, nx, self.Ap, self.part])
-            wp.launch(sum_kernel, dim=1, device=dev, inputs=[self.part, 1, 1, self.s])
-            wp.launch(update_kernel, dim=rows, device=dev,
-                      inputs=[self.p, self.Ap, self.diag, ny, nx, self.x, self.r, self.z,
-                              self.s, self.part])
-            wp.launch(sum_kernel, dim=1, device=dev, inputs=[self.part, 2, 3, self.s])
-            wp.launch(direction_kernel, dim=nz * ny * nx, device=dev,
-                      inputs=[self.z, self.p, self.s])
+            self._cells("matvec", [self.p, *self.op, nz, ny, nx, self.Ap, self.part])
+            self._sum(1, 1)
+            self._cells("update", [self.p, self.Ap, self.diag, N, self.x, self.r, self.z,
+                                   self.s, self.part])
+            self._sum(2, 3)
+            wp.launch(direction_kernel, dim=N, device=dev, inputs=[self.z, self.p, self.s])
+
+    def _cells(self, name: str, inputs) -> None:
+        """The kernel ``name`` over every cell, in blocks of :attr:`block` threads."""
+        wp.launch_tiled(self.kernels[name], dim=[self.blocks], inputs=inputs + [self.span],
+                        block_dim=self.block, device=self.device)
+
+    def _sum(self, first: int, last: int) -> None:
+        wp.launch_tiled(self.kernels["sum"], dim=[1], inputs=[self.part, first, last, self.s],
+                        block_dim=self.block, device=self.device)
 
     def _run_block(self) -> None:
         if not self.use_graph:

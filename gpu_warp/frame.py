@@ -10,6 +10,7 @@ float64 as the reference does in NumPy.
 """
 import numpy as np
 
+from volgi.camera import camera_frame
 from volgi.frame import SlicingSetup, setup_slicing
 from volgi.medium import GridMedium
 from volgi.scene import Scene
@@ -49,9 +50,10 @@ def setup_frame(scene: Scene, medium: GridMedium, n_slices: int, slice_dir=None,
     ``shadow_planes``: ``(s0, dh)`` of the swept shadow volume the eye pass
     reads (:mod:`gpu_warp.shadow_volume`), plane ``k`` at ``dot(w_l, x) = s0 + k dh``.
     """
-    sl = setup_slicing(scene, medium, n_slices, slice_dir, light_pass)
+    cam = camera_frame(scene.camera)
+    sl = setup_slicing(scene, medium, n_slices, slice_dir, light_pass, cam.forward)
     fc = FrameConsts()
-    fc.camera = camera_params(scene.camera, wp.float64)
+    fc.camera = camera_params(scene.camera, wp.float64, cam)
     fc.h = _v64(sl.vectors.h)
     fc.s_min, fc.dh = sl.s_min, sl.dh
     fc.n_slices = int(n_slices)

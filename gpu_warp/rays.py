@@ -55,10 +55,11 @@ class CameraParams64:
     orthographic: int
 
 
-def camera_params(cam: CameraSpec, dtype=wp.float32):
-    """The :func:`volgi.camera.camera_frame` of ``cam`` as a Warp struct:
-    :class:`CameraParams` (``dtype`` float32) or :class:`CameraParams64`."""
-    f = camera_frame(cam)
+def camera_params(cam: CameraSpec, dtype=wp.float32, frame=None):
+    """The :func:`volgi.camera.camera_frame` of ``cam`` (or the ``frame``
+    already made of it) as a Warp struct: :class:`CameraParams` (``dtype``
+    float32) or :class:`CameraParams64`."""
+    f = camera_frame(cam) if frame is None else frame
     c = CameraParams64() if dtype == wp.float64 else CameraParams()
     vec = wp.vec3d if dtype == wp.float64 else wp.vec3
     c.eye, c.forward, c.right, c.up = (vec(*v.tolist()) for v in (f.eye, f.forward, f.right, f.up))

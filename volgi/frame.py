@@ -147,10 +147,11 @@ class SlicingSetup:
     blur_radius_texels: float
 
 
-def slice_vectors(scene: Scene, slice_dir=None) -> SliceVectors:
+def slice_vectors(scene: Scene, slice_dir=None, d_v=None) -> SliceVectors:
     """:func:`calc_vectors` for the scene's camera and light, or, with
-    ``slice_dir`` given, slices perpendicular to it (view- or light-aligned)."""
-    d_v = camera_frame(scene.camera).forward
+    ``slice_dir`` given, slices perpendicular to it (view- or light-aligned);
+    ``d_v``: the camera's forward vector, where the caller has its frame."""
+    d_v = camera_frame(scene.camera).forward if d_v is None else d_v
     w_l = np.asarray(scene.light.direction, np.float64)
     if slice_dir is None:
         return calc_vectors(d_v, w_l)
@@ -159,7 +160,7 @@ def slice_vectors(scene: Scene, slice_dir=None) -> SliceVectors:
 
 
 def setup_slicing(scene: Scene, medium: GridMedium, n_slices: int, slice_dir=None,
-                  light_pass: bool = True) -> SlicingSetup:
+                  light_pass: bool = True, d_v=None) -> SlicingSetup:
     """Slice planes, light frame and blur radius of one frame.
 
     ``light_pass`` False (no light is propagated slice by slice, e.g. the eye
@@ -167,7 +168,7 @@ def setup_slicing(scene: Scene, medium: GridMedium, n_slices: int, slice_dir=Non
     measured along the slice normal's angle to the light, ``ds / |cos_light|``,
     rather than through the light frame.
     """
-    vec = slice_vectors(scene, slice_dir)
+    vec = slice_vectors(scene, slice_dir, d_v)
     s, dh = slice_planes(vec.h, medium.box_min, medium.box_max, n_slices)
     s_min = float((box_corners(medium.box_min, medium.box_max) @ vec.h).min())
     lf = light_frame(scene.light.direction, medium.box_min, medium.box_max,
