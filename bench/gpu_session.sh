@@ -25,7 +25,7 @@
 # ran 4x slower than the global majorant), resident (tests/test_resident.py on cuda:0), scale
 # (bench.scale: build, new-light, frame and kernel time of every method over volume and image
 # size, Mitsuba's load and render apart), hostprof (bench.host_profile: a frame's host
-# time by function). `bench/gpu_full.sh` is the `volgi bench --full` call.
+# time by function), benchoh (volgi bench on warp-cuda: the harness's overhead). `bench/gpu_full.sh` is the `volgi bench --full` call.
 set -u
 OUT=${OUT:-/tmp/out}
 STEPS=${STEPS:-"tests slicer torch pathtrace rival orbit majorant"}
@@ -78,6 +78,12 @@ if step hostprof; then
   timeout ${T_HOSTPROF:-200} python3 -m bench.host_profile --backend warp-cuda --out "$OUT/host_profile" \
       ${HOSTPROF_ARGS:-} 2>&1 | tee "$OUT/host_profile.txt" | tail -40
 fi
+if step benchoh; then
+  echo "== volgi bench on warp-cuda: the harness's own overhead (report.md's timing lines)"
+  timeout ${T_BENCH:-240} python3 -m volgi_cli.main bench ${BENCH_ARGS:-cloud sphere} --backends warp-cuda \
+      --peers none --no-plots --no-progress --out "$OUT/bench" 2>&1 | tail -15 | tee "$OUT/bench.txt"
+  grep -i "overhead" "$OUT/bench/report.md" | head -10
+fi
 if step slicer; then
   echo "== slicer bench (versions 1, 2, 3)"
   timeout ${T_SLICER:-300} python3 -m bench.gpu_slicer_bench --out "$OUT" ${SLICER_ARGS:-} \
@@ -94,7 +100,7 @@ fi
 if step rival; then
   echo "== fast models vs the denoised path tracer"
   timeout ${T_RIVAL:-240} python3 -m bench.rival_bench --backend warp-cuda --out "$OUT/rival" --repeat 5 \
-      2>&1 | tee "$OUT/rival.txt" | tail -30
+      ${RIVAL_ARGS:-} 2>&1 | tee "$OUT/rival.txt" | tail -30
   ls "$OUT/rival"
 fi
 if step orbit; then
