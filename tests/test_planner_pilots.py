@@ -33,6 +33,22 @@ def _fresh(medium: GridMedium) -> GridMedium:
     return dataclasses.replace(medium, sigma_t=medium.sigma_t.copy())
 
 
+def test_the_bound_skips_only_plans_after_one_that_meets(monkeypatch):
+    """Branch and bound: a plan left unpiloted comes, in the prior's time
+    order, after a plan that meets the budget (so it could not be the
+    cheapest that does); without the bound every candidate is piloted."""
+    import volgi.pilots as vp
+    sc, med = blob_scene("side", size=24, n=16)
+    pp = plan_with_pilots(sc, med, 0.3, methods=QUICK, cache=False)
+    skipped = [e for e in pp.estimates if e.note.startswith(vp.SKIPPED)]
+    assert pp.chosen is not None and skipped
+    for e in skipped:
+        assert any(m.meets and m.prior.ms <= e.prior.ms for m in pp.estimates)
+    monkeypatch.setattr(vp, "BOUND", math.inf)
+    full = plan_with_pilots(sc, _fresh(med), 0.3, methods=QUICK, cache=False)
+    assert not [e for e in full.estimates if e.note.startswith(vp.SKIPPED)]
+
+
 def test_a_pilots_error_is_the_renderers_error_on_the_same_pixels():
     """Every pilot-measured plan, rendered again by render() at the pilot's
     size on a fresh medium and scored against the pilot truth, scores the
@@ -57,7 +73,7 @@ def test_a_pilots_error_is_the_renderers_error_on_the_same_pixels():
         assert e.measured == pytest.approx(normalized_root_mse(truth.image, img), rel=1e-6)
         assert pilot_error(truth, img)[0] == pytest.approx(e.measured, rel=1e-12)
         checked += 1
-    assert checked >= 8 and closed >= 1
+    assert checked >= 4 and closed >= 1
 
 
 def _binomial_floor(n: int, p: float = 0.9, alpha: float = 0.05) -> tuple[int, float]:

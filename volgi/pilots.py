@@ -16,7 +16,10 @@ for each plan ``P(error <= budget)`` at full size:
    every candidate at the first size of :func:`level_sides`, then the
    cheapest :data:`ETA`-th of those still likely to meet the budget (and the
    closest) at the next, twice the side. A pilot is a frame of the scene's
-   :class:`volgi.render.Renderer` with a smaller camera.
+   :class:`volgi.render.Renderer` with a smaller camera. Within a level the
+   candidates go cheapest first, and one predicted to cost over :data:`BOUND`
+   times a plan that already meets the budget is not rendered (branch and
+   bound: the answer is the cheapest plan that meets it).
 4. **Measured error, debiased.** ``D = sum (x - r)^2`` against the truth ``r``
    of standard error ``s`` holds the truth's noise ``S = sum s^2``:
    ``e^2 = (D - S) / (sum r^2 - S)`` with variance
@@ -53,7 +56,7 @@ from .render import resident_renderer
 from .scene import Scene
 
 #: longest image side of each successive-halving level (capped at the full size) ...
-PILOT_SIDES = (8, 16)
+PILOT_SIDES = (16,)
 #: ... raised where the last level would be more than MAX_RATIO times smaller than
 #: the full image (the transfer is validated up to 8: blobs of 64 from 8 and 16)
 MAX_RATIO = 8
@@ -64,6 +67,11 @@ MIN_KEEP = 4
 P_KEEP = 0.02
 #: the prior prunes a plan whose lower bound (log error - PRUNE_Z sigma) is over the budget
 PRUNE_Z = 2.0
+#: a level pilots its candidates cheapest first (by the prior's time, scaled by the
+#: measured-over-prior ratio so far) and skips those over BOUND times the cheapest
+#: plan that already meets the budget: they cannot be chosen
+BOUND = 2.0
+SKIPPED = "not piloted"
 #: the pilot truth's noise floor target, relative to the budget
 TRUTH_FRACTION = 1.0 / 3.0
 TRUTH_FIRST_SPP = 256
@@ -344,14 +352,38 @@ class _Pilots:
                        levels=est.levels + 1, rendered=rendered)
 
 
+def _pilot_level(run, live: list, truth, size: tuple, budget: float, confidence: float,
+                 max_ms) -> list:
+    """One level's pilots, cheapest first by the prior's time (scaled by the
+    median measured-over-prior ratio of the pilots so far), skipping a plan
+    predicted over :data:`BOUND` times the cheapest that meets the budget."""
+    out, best, ratios = [], math.inf, []
+    for e in sorted(live, key=lambda e: e.prior.ms):
+        scale = float(np.median(ratios)) if ratios else 1.0
+        if e.prior.ms * scale > BOUND * best:
+            out.append(replace(e, note=f"{SKIPPED}: predicted over {BOUND:g}x a plan "
+                                       f"that meets the budget"))
+            continue
+        est = run.estimate(e, truth, size, budget)
+        if e.prior.ms > 0 and math.isfinite(est.ms):
+            ratios.append(est.ms / e.prior.ms)
+        if est.p >= confidence and (max_ms is None or est.ms <= max_ms):
+            best = min(best, est.ms)
+        out.append(est)
+    return out
+
+
 def _survivors(ests: list, max_ms) -> list:
     """The next level's candidates: the cheapest ETA-th (at least MIN_KEEP) of
-    those likely enough to meet the budget in time, and the closest."""
-    ok = sorted((e for e in ests if e.p >= P_KEEP and (max_ms is None or e.ms <= max_ms)),
+    those piloted and likely enough to meet the budget in time, the closest, and
+    those the bound skipped."""
+    piloted = [e for e in ests if not e.note.startswith(SKIPPED)]
+    ok = sorted((e for e in piloted if e.p >= P_KEEP and (max_ms is None or e.ms <= max_ms)),
                 key=lambda e: e.ms)
-    keep = ok[:max(math.ceil(len(ests) / ETA), MIN_KEEP)]
-    best = max(ests, key=lambda e: (e.p, -e.error))
-    return keep + ([best] if best not in keep else [])
+    keep = ok[:max(math.ceil(len(piloted) / ETA), MIN_KEEP)]
+    best = max(piloted, key=lambda e: (e.p, -e.error))
+    # a plan the bound skipped is still a candidate: the next level's bound may need it
+    return keep + ([best] if best not in keep else []) + [e for e in ests if e not in piloted]
 
 
 def rank(ests: list, confidence: float, max_ms) -> list:
@@ -412,7 +444,7 @@ def plan_with_pilots(scene: Scene, medium, max_error: float, *, backend: str = "
         truth = run.truths.truth(size, max_error * TRUTH_FRACTION)
         levels.append({"size": size, "candidates": len(live), "truth_spp": truth.spp,
                        "truth_floor": truth.floor})
-        live = [run.estimate(e, truth, size, max_error) for e in live]
+        live = _pilot_level(run, live, truth, size, max_error, confidence, max_ms)
         done.update({id(e.plan): e for e in live})
         if log:
             log(f"pilots at {size[0]}x{size[1]}: {len(live)} plans against pathtrace at "
