@@ -12,10 +12,12 @@ for each plan ``P(error <= budget)`` at full size:
    of their own until its noise floor (relative L2 of its standard error) is
    :data:`TRUTH_FRACTION` of the budget, at most :data:`TRUTH_MAX_SPP` samples
    (:class:`TruthPool`).
-3. **Successive halving** (as Hyperband spends its budget on configurations):
-   every candidate at the first size of :func:`level_sides`, then the
-   cheapest :data:`ETA`-th of those still likely to meet the budget (and the
-   closest) at the next, twice the side. A pilot is a frame of the scene's
+3. **Levels** (successive halving, as Hyperband spends its budget on
+   configurations, where :data:`PILOT_SIDES` names more than one): every
+   candidate at the first size of :func:`level_sides`, then the cheapest
+   :data:`ETA`-th of those still likely to meet the budget (and the closest)
+   at the next. One level is the default: a slicer's pilot costs nearly the
+   same at 16 and 32 pixels (its light pass does not shrink with the camera). A pilot is a frame of the scene's
    :class:`volgi.render.Renderer` with a smaller camera. Within a level the
    candidates go cheapest first, and one predicted to cost over :data:`BOUND`
    times a plan that already meets the budget is not rendered (branch and
@@ -55,7 +57,7 @@ from .registry import BACKENDS, METHODS
 from .render import resident_renderer
 from .scene import Scene
 
-#: longest image side of each successive-halving level (capped at the full size) ...
+#: longest image side of each pilot level (capped at the full size) ...
 PILOT_SIDES = (16,)
 #: ... raised where the last level would be more than MAX_RATIO times smaller than
 #: the full image (the transfer is validated up to 8: blobs of 64 from 8 and 16)
