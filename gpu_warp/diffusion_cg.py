@@ -128,11 +128,14 @@ def next_cell(k: int, j: int, i: int, ny: int, nx: int):
     return k, j, i
 
 
-@build_once
-def cg_kernels(tiled: bool):
+def cg_kernels(tiled: bool) -> dict:
     """The per-cell kernels, their block shares summed by a tile sum
     (``tiled``, CUDA) or stored as they are (the CPU device's one-thread blocks)."""
+    return {**_operator_kernels(tiled), **_update_kernels(tiled)}
 
+
+@build_once
+def make_block_share(tiled: bool):
     @wp.func
     def block_share(part: wp.array2d(dtype=wp.float64), q: int, blk: int, v: wp.float64):
         """``part[q, blk]``: the sum of ``v`` over the block's threads."""
@@ -140,6 +143,14 @@ def cg_kernels(tiled: bool):
             wp.tile_store(part[q], wp.tile_sum(wp.tile(v)), offset=blk)
         else:
             part[q, blk] = v
+
+    return block_share
+
+
+@build_once
+def _operator_kernels(tiled: bool) -> dict:
+    """``residual`` (the start of a solve) and ``matvec``."""
+    block_share = make_block_share(tiled)
 
     @wp.kernel(enable_backward=False)
     def residual_kernel(x: wp.array(dtype=wp.float64), b: wp.array(dtype=wp.float64),
@@ -189,6 +200,14 @@ def cg_kernels(tiled: bool):
             k, j, i = next_cell(k, j, i, ny, nx)
         block_share(part, 1, blk, acc)
 
+    return dict(residual=residual_kernel, matvec=matvec_kernel)
+
+
+@build_once
+def _update_kernels(tiled: bool) -> dict:
+    """``update`` (x, r and z of an iteration) and ``sum`` (the blocks' shares)."""
+    block_share = make_block_share(tiled)
+
     @wp.kernel(enable_backward=False)
     def update_kernel(p: wp.array(dtype=wp.float64), Ap: wp.array(dtype=wp.float64),
                       diag: wp.array(dtype=wp.float64), N: int,
@@ -232,8 +251,7 @@ def cg_kernels(tiled: bool):
             else:
                 s[q] = acc
 
-    return dict(residual=residual_kernel, matvec=matvec_kernel, update=update_kernel,
-                sum=sum_kernel)
+    return dict(update=update_kernel, sum=sum_kernel)
 
 
 @wp.kernel(enable_backward=False)
