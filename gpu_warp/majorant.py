@@ -27,6 +27,8 @@ there is one block and this is the global majorant.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from volgi.medium import GridMedium
@@ -37,8 +39,14 @@ from .regular_tracking import regular_walk
 
 wp = init_warp()
 
-#: voxels per block side of the default grid
+#: voxels per block side of the default grid, at least ...
 DEFAULT_BLOCK = 8
+#: ... and at most this many blocks along the longest side: a tracker pays a
+#: grid step per block it crosses, and on an H100 at 512^2, 64 spp, cloud at
+#: 512^3, 8-voxel blocks (64 a side) took 113 ms a frame, 64-voxel blocks 43 ms
+#: and the global majorant 47 ms (1.35 and 15.3 lookups a sample); at 128^3,
+#: 8-voxel 41.5 ms, 16-voxel 35.8 ms (bench/results/h100/majorant_blocks_2026-12-24/)
+MAX_BLOCKS_PER_SIDE = 8
 #: below this transmittance, ratio tracking plays Russian roulette
 RR_THRESHOLD_T = 0.1
 #: majorant optical depth per voxel above which a block is tracked regularly:
@@ -107,10 +115,14 @@ def majorant_grid(sigma_t: np.ndarray, block: int, device: str = "cpu") -> np.nd
 
 
 def block_side(shape, block: int) -> int:
-    """Voxels per block side for a ``(z, y, x)`` grid: ``block`` capped at the
-    largest side, and ``block <= 0`` meaning one block (the global majorant)."""
+    """Voxels per block side for a ``(z, y, x)`` grid: ``block``, raised so
+    that the longest side has at most :data:`MAX_BLOCKS_PER_SIDE` blocks,
+    capped at the largest side; ``block <= 0`` means one block (the global
+    majorant)."""
     largest = max(max(shape), 1)
-    return largest if block <= 0 else min(int(block), largest)
+    if block <= 0:
+        return largest
+    return min(max(int(block), math.ceil(largest / MAX_BLOCKS_PER_SIDE)), largest)
 
 
 def upload_majorant(medium: GridMedium, device: str, block: int = DEFAULT_BLOCK,
