@@ -45,7 +45,9 @@ DEFAULT_BLOCK = 8
 #: grid step per block it crosses, and on an H100 at 512^2, 64 spp, cloud at
 #: 512^3, 8-voxel blocks (64 a side) took 113 ms a frame, 64-voxel blocks 43 ms
 #: and the global majorant 47 ms (1.35 and 15.3 lookups a sample); at 128^3,
-#: 8-voxel 41.5 ms, 16-voxel 35.8 ms (bench/results/h100/majorant_blocks_2026-12-24/)
+#: 8-voxel 41.5 ms, 16-voxel 35.8 ms (bench/results/h100/majorant_blocks_2026-12-24/).
+#: On this project's CPU (warp-cpu, 256^3, 32^2, 4 spp, alternating in one
+#: process) 8- and 32-voxel blocks cost the same, 4.6 and 4.7 ms.
 MAX_BLOCKS_PER_SIDE = 8
 #: below this transmittance, ratio tracking plays Russian roulette
 RR_THRESHOLD_T = 0.1
