@@ -1,4 +1,4 @@
-# Issue 26: the majorant block side on warp-cpu, alternating in one process (cloud 256^3, 32^2, 4 spp): 8 voxels 4.56 ms, 32 voxels 4.71 ms (min of 6 trials, 2026-12-24 22:20 UTC).
+# Issue 26: the majorant block side on warp-cpu, alternating in one process (cloud 256^3, 32^2, 4 spp): 8 voxels 4.56 ms, 32 voxels 4.71 ms (min of 6 trials, 2026-12-24 22:17 UTC).
 # PYTHONPATH=. env -u OPENBLAS_CORETYPE python bench/results/adhoc_2026-12-24/majorant_blocks_cpu.py
 import time, dataclasses, numpy as np
 import gpu_warp.majorant as M
