@@ -6,7 +6,7 @@
 #   python3 -m pip download --no-deps --only-binary=:all: --python-version 3.12 \
 #       --implementation cp --platform manylinux_2_17_x86_64 -d .whl array-api-compat colour-science
 #   git rev-parse --short=12 HEAD > .commit
-# Fewest calls: `bash bench/gpu_bundle.sh pack`, then its header's five calls.
+# Fewest calls: `bash bench/gpu_bundle.sh pack`, then its header's calls (one per part, six at 28 MiB).
 # Or (each call's carry stays under the 64 MiB a call may send, the tree included):
 #   1. carry [.gpu/part00]                 : mkdir -p /tmp/gpu && cp .gpu/part00 /tmp/gpu/ && echo ok
 #   2. carry [.gpu/pyoidn.tar.xz, .whl]    : mkdir -p /tmp/gpu/site && tar -xJf .gpu/pyoidn.tar.xz -C /tmp/gpu/site && cp -r .whl /tmp/gpu/whl && echo ok
