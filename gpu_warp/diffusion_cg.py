@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from .device import init_warp
 from .kernel_spec import build_once
 

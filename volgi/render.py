@@ -19,7 +19,6 @@ import numpy as np
 
 from .errors import MethodError
 from .features import Features, method_features, plan_features
-from .medium import check_extinction
 from .transfer_functions import prepare_medium
 from .limits import refuse_memory
 from .registry import BACKENDS, CPU_BACKENDS, METHODS, WARP_BACKENDS, default_backend, \
