@@ -25,7 +25,7 @@ from volgi.render import Renderer, resolve_backend
 from volgi.transfer_functions import prepare_medium
 
 from .scale import cloud, frame_options, nudged
-from .study import Case, Study, main
+from .study import Case, Study, main, pick_methods
 
 #: path fragments of the functions kept in a row
 KEPT = ("volgi/", "gpu_warp/", "cpu_reference/", "warp/_src/context.py", "warp/_src/types.py")
@@ -62,12 +62,8 @@ class HostProfile(Study):
 
     def cases(self, args):
         backend = resolve_backend(args.backend)
-        known = [m for m, i in METHODS.items() if backend in i.backends]
-        asked = known if args.methods == "all" else args.methods.split(",")
-        bad = [m for m in asked if m not in known]
-        if bad:
-            raise ValueError(f"--methods: {', '.join(bad)} not on {backend} "
-                             f"(expected some of {', '.join(known)})")
+        known = tuple(m for m, i in METHODS.items() if backend in i.backends)
+        asked = pick_methods("" if args.methods == "all" else args.methods, known)
         return [Case(m, {"method": m}) for m in asked]
 
     def devices(self, args):

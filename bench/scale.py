@@ -46,7 +46,7 @@ from volgi.scene_io import load_scene
 from volgi.scenes import scene_path
 from volgi.transfer_functions import prepare_medium
 
-from .study import Case, Study, main
+from .study import Case, Study, main, pick_methods
 
 
 
@@ -160,15 +160,8 @@ class Scale(Study):
 
     def _methods(self, args):
         backend = resolve_backend(args.backend)
-        known = [m for m, i in METHODS.items() if backend in i.backends]
-        if args.methods == "all":
-            return known
-        asked = args.methods.split(",")
-        bad = [m for m in asked if m not in known]
-        if bad:
-            raise ValueError(f"--methods: {', '.join(bad)} not on {backend} "
-                             f"(expected some of {', '.join(known)})")
-        return asked
+        known = tuple(m for m, i in METHODS.items() if backend in i.backends)
+        return pick_methods("" if args.methods == "all" else args.methods, known)
 
     def cases(self, args):
         return [Case(f"cloud{int(v)}", {"side": int(v)}) for v in args.volumes.split(",")]

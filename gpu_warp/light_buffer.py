@@ -13,9 +13,9 @@ Kniss et al. 2003 (mirrors :mod:`cpu_reference.light_buffer`, stage for stage).
   reads of the light that reached its slice.
 
 The tap pattern (:func:`volgi.frame.tap_pattern`) and its per-slice rotation
-(:func:`volgi.frame.pattern_rotation`) are host functions; :func:`tap_offsets`
-turns them into a ``(N, K, 2)`` table of texel offsets per slice, uploaded once
-per frame (the radius depends on the frame). ``blue_noise`` jitter rotates the
+(:func:`volgi.frame.pattern_rotation`) are host functions; :class:`TapTables`
+turns them, once per renderer, into a ``(N, K, 2)`` table of texel offsets per
+slice, scaled and uploaded each frame (the radius depends on the frame). ``blue_noise`` jitter rotates the
 pattern per texel; :func:`blue_noise_rotation` is the same interleaved gradient
 noise, evaluated in the kernel in float64.
 """
@@ -76,14 +76,6 @@ class TapTables:
 
     def lookup(self, radius_texels: float) -> np.ndarray:
         return ((radius_texels * self.lookup_scale) * self.lookup_unit).astype(np.float32)
-
-
-def tap_offsets(jitter: str, n_slices: int, taps: int, radius_texels: float,
-                lookup: bool = False) -> np.ndarray:
-    """``(N, K, 2)`` float32 texel offsets ``(du, dv)`` of the blur taps per
-    slice (:class:`TapTables`, made for one table)."""
-    t = TapTables(jitter, n_slices, taps)
-    return t.lookup(radius_texels) if lookup else t.propagate(radius_texels)
 
 
 @wp.func
@@ -164,7 +156,7 @@ def make_blur_light_buffer(taps: int, per_texel_rotation: bool):
                           cos_r: wp.float64, sin_r: wp.float64, radius: float):
         """Average ``K`` bilinear taps of slot ``slot`` of ``I`` around texel
         coordinates ``(tu, tv)``; the taps are row ``slice_i`` of ``offsets``
-        (:func:`tap_offsets`) times ``radius`` (1 where the table holds the
+        (:class:`TapTables`) times ``radius`` (1 where the table holds the
         frame's radius; a per-texel radius where it holds the unit pattern)."""
         acc = wp.vec3(0.0)
         for j in range(wp.static(K)):
