@@ -27,6 +27,7 @@ there is one block and this is the global majorant.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -170,70 +171,94 @@ def _axis_setup(o: float, d: float, lo: float, cell: float, idx: int):
     return 1.0e30, 1.0e30, 0
 
 
-@wp.func
-def track(m: MediumGrid, g: MajorantGrid, o: wp.vec3, d: wp.vec3, t0: float, t1: float,
-          scale: float, state: wp.uint32, ratio: int):
-    """Walk ``o + t d`` over ``(t0, t1)`` block by block for extinction
-    ``scale * sigma_t``.
+def needs_regular(medium: GridMedium, regular_depth: float = REGULAR_DEPTH) -> bool:
+    """Whether any block of ``medium`` can be dense enough to be tracked
+    regularly: its densest voxel, at the largest channel's extinction, deeper
+    than ``regular_depth`` per voxel. Where none can, the tracker is built
+    without the regular walk (:func:`make_track`)."""
+    sigma = float(medium.sigma_t_max) * max(float(e) for e in medium.extinction)
+    return sigma * float(np.min(medium.voxel_size)) > regular_depth
 
-    ``ratio == 0``: delta tracking, stops at the first real collision.
-    ``ratio == 1``: ratio tracking, multiplies the transmittance by
-    ``1 - sigma / majorant`` at every tentative collision (Russian roulette
-    below :data:`RR_THRESHOLD_T`). Returns ``(collided, t, T, state, lookups)``.
-    """
-    q = wp.cw_mul(o + t0 * d - g.box_min, g.inv_cell)
-    ix = wp.clamp(int(wp.floor(q[0])), 0, g.dims[0] - 1)
-    iy = wp.clamp(int(wp.floor(q[1])), 0, g.dims[1] - 1)
-    iz = wp.clamp(int(wp.floor(q[2])), 0, g.dims[2] - 1)
-    tnx, tsx, sx = _axis_setup(o[0], d[0], g.box_min[0], g.cell[0], ix)
-    tny, tsy, sy = _axis_setup(o[1], d[1], g.box_min[1], g.cell[1], iy)
-    tnz, tsz, sz = _axis_setup(o[2], d[2], g.box_min[2], g.cell[2], iz)
-    t = t0
-    T = float(1.0)
-    n_look = int(0)
-    while True:
-        t_exit = wp.min(wp.min(wp.min(tnx, tny), tnz), t1)
-        mu = scale * g.sigma_max[iz, iy, ix]
-        if mu * g.voxel_min > g.regular_depth:
-            status, t_hit, T, state, n_reg = regular_walk(m, o, d, t, t_exit, scale, ratio, T,
-                                                          RR_THRESHOLD_T, state)
-            n_look += n_reg
-            if status == 1:
-                return int(1), t_hit, T, state, n_look
-            if status == 2:
-                return int(0), t1, 0.0, state, n_look
-        elif mu > 0.0:
-            while True:
-                t = free_flight_step(t, -wp.log(1.0 - wp.randf(state)) / mu)
-                if t >= t_exit:
+
+@functools.lru_cache(maxsize=None)
+def make_track(regular: bool):
+    """Build ``track``; ``regular`` False leaves the regular walk out, for
+    media where :func:`needs_regular` says no block reaches it: a kernel pays
+    registers for every branch it holds, taken or not."""
+
+    @wp.func
+    def track(m: MediumGrid, g: MajorantGrid, o: wp.vec3, d: wp.vec3, t0: float, t1: float,
+              scale: float, state: wp.uint32, ratio: int):
+        """Walk ``o + t d`` over ``(t0, t1)`` block by block for extinction
+        ``scale * sigma_t``.
+
+        ``ratio == 0``: delta tracking, stops at the first real collision.
+        ``ratio == 1``: ratio tracking, multiplies the transmittance by
+        ``1 - sigma / majorant`` at every tentative collision (Russian roulette
+        below :data:`RR_THRESHOLD_T`). Returns ``(collided, t, T, state, lookups)``.
+        """
+        q = wp.cw_mul(o + t0 * d - g.box_min, g.inv_cell)
+        ix = wp.clamp(int(wp.floor(q[0])), 0, g.dims[0] - 1)
+        iy = wp.clamp(int(wp.floor(q[1])), 0, g.dims[1] - 1)
+        iz = wp.clamp(int(wp.floor(q[2])), 0, g.dims[2] - 1)
+        tnx, tsx, sx = _axis_setup(o[0], d[0], g.box_min[0], g.cell[0], ix)
+        tny, tsy, sy = _axis_setup(o[1], d[1], g.box_min[1], g.cell[1], iy)
+        tnz, tsz, sz = _axis_setup(o[2], d[2], g.box_min[2], g.cell[2], iz)
+        t = t0
+        T = float(1.0)
+        n_look = int(0)
+        while True:
+            t_exit = wp.min(wp.min(wp.min(tnx, tny), tnz), t1)
+            mu = scale * g.sigma_max[iz, iy, ix]
+            dense = int(0)
+            if wp.static(regular):      # compiled in only where some block needs it
+                if mu * g.voxel_min > g.regular_depth:
+                    dense = 1
+                    status, t_hit, T, state, n_reg = regular_walk(m, o, d, t, t_exit, scale,
+                                                                  ratio, T, RR_THRESHOLD_T, state)
+                    n_look += n_reg
+                    if status == 1:
+                        return int(1), t_hit, T, state, n_look
+                    if status == 2:
+                        return int(0), t1, 0.0, state, n_look
+            if dense == 0 and mu > 0.0:
+                while True:
+                    t = free_flight_step(t, -wp.log(1.0 - wp.randf(state)) / mu)
+                    if t >= t_exit:
+                        break
+                    n_look += 1
+                    sigma = scale * sample_sigma_t(m, o + t * d)
+                    if ratio == 0:
+                        if wp.randf(state) * mu < sigma:
+                            return int(1), t, T, state, n_look
+                    else:
+                        T *= 1.0 - sigma / mu
+                        if T < RR_THRESHOLD_T:
+                            if wp.randf(state) * RR_THRESHOLD_T >= T:
+                                return int(0), t1, 0.0, state, n_look
+                            T = RR_THRESHOLD_T
+            t = wp.max(t_exit, t0)          # memoryless: draw afresh at the boundary
+            if t_exit >= t1:
+                break
+            if tnx <= tny and tnx <= tnz:
+                ix += sx
+                tnx += tsx
+                if ix < 0 or ix >= g.dims[0]:
                     break
-                n_look += 1
-                sigma = scale * sample_sigma_t(m, o + t * d)
-                if ratio == 0:
-                    if wp.randf(state) * mu < sigma:
-                        return int(1), t, T, state, n_look
-                else:
-                    T *= 1.0 - sigma / mu
-                    if T < RR_THRESHOLD_T:
-                        if wp.randf(state) * RR_THRESHOLD_T >= T:
-                            return int(0), t1, 0.0, state, n_look
-                        T = RR_THRESHOLD_T
-        t = wp.max(t_exit, t0)          # memoryless: draw afresh at the boundary
-        if t_exit >= t1:
-            break
-        if tnx <= tny and tnx <= tnz:
-            ix += sx
-            tnx += tsx
-            if ix < 0 or ix >= g.dims[0]:
-                break
-        elif tny <= tnz:
-            iy += sy
-            tny += tsy
-            if iy < 0 or iy >= g.dims[1]:
-                break
-        else:
-            iz += sz
-            tnz += tsz
-            if iz < 0 or iz >= g.dims[2]:
-                break
-    return int(0), t1, T, state, n_look
+            elif tny <= tnz:
+                iy += sy
+                tny += tsy
+                if iy < 0 or iy >= g.dims[1]:
+                    break
+            else:
+                iz += sz
+                tnz += tsz
+                if iz < 0 or iz >= g.dims[2]:
+                    break
+        return int(0), t1, T, state, n_look
+
+    return track
+
+
+#: the tracker with the regular walk, for media of any density
+track = make_track(True)

@@ -44,7 +44,7 @@ from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .device import init_warp
-from .majorant import DEFAULT_BLOCK, REGULAR_DEPTH, block_side
+from .majorant import DEFAULT_BLOCK, REGULAR_DEPTH, block_side, needs_regular
 from .frame_image import DeviceImage
 from .resident import resident_for
 from .pathtrace_kernel import make_pathtrace_kernel
@@ -266,7 +266,8 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     flags = ground_truth_flags(scene, medium, features)
     kernel = make_pathtrace_kernel(flags["sun"], flags["ambient"], flags["anisotropic"],
                                    flags["albedo_grid"], flags["emission"], flags["chromatic"],
-                                   bool(count_lookups), flags["scatter"], bool(aov))
+                                   bool(count_lookups), flags["scatter"], bool(aov),
+                                   needs_regular(medium, regular_depth))
     inputs = _kernel_inputs(scene, resident_for(medium, dev, state), block, max_depth,
                             rr_depth, regular_depth)
     shape = (scene.camera.height, scene.camera.width)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import functools
 
 from .device import init_warp
-from .majorant import MajorantGrid, track
+from .majorant import MajorantGrid, make_track
 from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t
 from .phase import INV_4PI, PhaseParams, direction_about, phase_eval_directions, \
     phase_sample_direction
@@ -37,18 +37,26 @@ def scatter_direction(phase: PhaseParams, dir: wp.vec3, anisotropic: int, state:
     return uniform_sphere(state)
 
 
-@wp.func
-def next_event(m: MediumGrid, mg: MajorantGrid, phase: PhaseParams, x: wp.vec3, dir: wp.vec3,
-               w_l: wp.vec3, scale: float, anisotropic: int, state: wp.uint32):
-    """Next-event estimation towards the sun from ``x``: ``p(dot(w_l, -dir))``
-    times the transmittance to the box by ratio tracking; returns
-    ``(p T, state, lookups)``."""
-    p = INV_4PI
-    if anisotropic != 0:
-        p = phase_eval_directions(phase, w_l, dir)
-    s0, s1 = ray_box(x, -w_l, m.box_min, m.box_max)
-    _hit, _t, T_l, state, n_look = track(m, mg, x, -w_l, s0, s1, scale, state, 1)
-    return p * T_l, state, n_look
+@functools.lru_cache(maxsize=None)
+def make_next_event(regular: bool):
+    """Build ``next_event`` on the tracker of :func:`gpu_warp.majorant.make_track`."""
+    track = make_track(regular)
+
+    @wp.func
+    def next_event(m: MediumGrid, mg: MajorantGrid, phase: PhaseParams, x: wp.vec3,
+                   dir: wp.vec3, w_l: wp.vec3, scale: float, anisotropic: int,
+                   state: wp.uint32):
+        """Next-event estimation towards the sun from ``x``: ``p(dot(w_l, -dir))``
+        times the transmittance to the box by ratio tracking; returns
+        ``(p T, state, lookups)``."""
+        p = INV_4PI
+        if anisotropic != 0:
+            p = phase_eval_directions(phase, w_l, dir)
+        s0, s1 = ray_box(x, -w_l, m.box_min, m.box_max)
+        _hit, _t, T_l, state, n_look = track(m, mg, x, -w_l, s0, s1, scale, state, 1)
+        return p * T_l, state, n_look
+
+    return next_event
 
 
 @wp.func
@@ -87,7 +95,7 @@ def to_vec3d(v: wp.vec3):
 @functools.lru_cache(maxsize=None)
 def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_grid: bool,
                           emission: bool, chromatic: bool, count_lookups: bool = False,
-                          scatter: bool = True, aov: bool = False):
+                          scatter: bool = True, aov: bool = False, regular: bool = True):
     """Build the path-tracing kernel for one feature set (cached).
 
     ``count_lookups``: also write the volume lookups of each pixel (the bench's
@@ -95,8 +103,12 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
     medium scatters and some light source, the sun, ambient light or emission,
     can reach it that way). ``aov``: also sum the first collision's albedo and
     normal per pixel (:func:`first_hit_aov`, the denoiser's guides).
+    ``regular``: the tracker holds the regular walk (False where no block of
+    the medium is dense enough for it, :func:`gpu_warp.majorant.needs_regular`).
     """
     aniso = 1 if anisotropic else 0
+    track = make_track(regular)
+    next_event = make_next_event(regular)
 
     # one body: the path loop carries throughput, position, direction and RNG
     # state from stage to stage, which Warp functions can only hand back by value
