@@ -54,6 +54,11 @@ from .raymarch import _device, ground_truth_flags
 
 wp = init_warp()
 
+#: CUDA threads a block and registers a thread (0: the compiler's choice) of
+#: the path-tracing kernel
+BLOCK_DIM = 256
+MAX_REGISTERS = 0
+
 
 def _batch_seed(seed: int, batch: int) -> int:
     """Decorrelated 31-bit seed per (seed, batch) (splitmix-style integer hash)."""
@@ -160,7 +165,7 @@ def _run_batches(kernel, inputs, buf: PathBuffers, shape, dev: str, spp: int, ba
     while n < spp:
         k = min(batch_spp, spp - n)
         wp.launch(kernel, dim=shape, inputs=inputs + [k, _batch_seed(seed, batch)]
-                  + buf.outputs(), device=dev)
+                  + buf.outputs(), device=dev, block_dim=BLOCK_DIM)
         n += k
         batch += 1
         if target_rel_error is not None or progress or n >= spp:
@@ -267,7 +272,7 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     kernel = make_pathtrace_kernel(flags["sun"], flags["ambient"], flags["anisotropic"],
                                    flags["albedo_grid"], flags["emission"], flags["chromatic"],
                                    bool(count_lookups), flags["scatter"], bool(aov),
-                                   needs_regular(medium, regular_depth))
+                                   needs_regular(medium, regular_depth), MAX_REGISTERS)
     inputs = _kernel_inputs(scene, resident_for(medium, dev, state), block, max_depth,
                             rr_depth, regular_depth)
     shape = (scene.camera.height, scene.camera.width)

@@ -95,7 +95,8 @@ def to_vec3d(v: wp.vec3):
 @functools.lru_cache(maxsize=None)
 def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_grid: bool,
                           emission: bool, chromatic: bool, count_lookups: bool = False,
-                          scatter: bool = True, aov: bool = False, regular: bool = True):
+                          scatter: bool = True, aov: bool = False, regular: bool = True,
+                          max_registers: int = 0):
     """Build the path-tracing kernel for one feature set (cached).
 
     ``count_lookups``: also write the volume lookups of each pixel (the bench's
@@ -105,6 +106,7 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
     normal per pixel (:func:`first_hit_aov`, the denoiser's guides).
     ``regular``: the tracker holds the regular walk (False where no block of
     the medium is dense enough for it, :func:`gpu_warp.majorant.needs_regular`).
+    ``max_registers``: CUDA's ``__maxnreg__`` for the kernel (0: the compiler's choice).
     """
     aniso = 1 if anisotropic else 0
     track = make_track(regular)
@@ -112,7 +114,9 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
 
     # one body: the path loop carries throughput, position, direction and RNG
     # state from stage to stage, which Warp functions can only hand back by value
-    @wp.kernel(enable_backward=False, module="unique")
+    regs = {"cuda_max_registers": int(max_registers)} if max_registers else {}
+
+    @wp.kernel(enable_backward=False, module="unique", **regs)
     def pathtrace_kernel(m: MediumGrid, mg: MajorantGrid, cam: CameraParams, phase: PhaseParams,
                          w_l: wp.vec3, irradiance: wp.vec3, ambient_radiance: wp.vec3,
                          background: wp.vec3, max_depth: int, rr_depth: int,
