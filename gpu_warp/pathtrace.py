@@ -56,8 +56,8 @@ wp = init_warp()
 
 #: CUDA threads a block and registers a thread (0: the compiler's choice) of
 #: the path-tracing kernel
-BLOCK_DIM = 256
-MAX_REGISTERS = 0
+BLOCK_DIM = 64
+MAX_REGISTERS = 128
 
 
 def _batch_seed(seed: int, batch: int) -> int:
