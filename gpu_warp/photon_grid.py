@@ -56,10 +56,11 @@ from volgi.results import RenderResult
 from volgi.scene import Scene
 
 from .device import init_warp
-from .majorant import DEFAULT_BLOCK, MajorantGrid, track
+from .majorant import DEFAULT_BLOCK, MajorantGrid, make_track, needs_regular
 from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t
 from .frame_image import DeviceImage
 from .resident import resident_for
+from . import pathtrace
 from .pathtrace import check_majorant_depth
 from .pathtrace_kernel import roulette, scatter_direction
 from .phase import INV_4PI, PhaseParams, phase_params
@@ -108,11 +109,15 @@ def deposit(cg: CoarseGrid, x: wp.vec3, w: wp.vec3, d: wp.vec3, C: wp.array3d(dt
 
 
 @functools.lru_cache(maxsize=None)
-def make_photon_kernel(anisotropic: bool, albedo_grid: bool, chromatic: bool):
-    """The photon-tracing kernel for one feature set (cached)."""
+def make_photon_kernel(anisotropic: bool, albedo_grid: bool, chromatic: bool,
+                       regular: bool = True, max_registers: int = 0):
+    """The photon-tracing kernel for one feature set (cached); ``regular`` and
+    ``max_registers`` as :func:`gpu_warp.pathtrace_kernel.make_pathtrace_kernel`'s."""
     aniso = 1 if anisotropic else 0
+    track = make_track(regular)
+    regs = {"cuda_max_registers": int(max_registers)} if max_registers else {}
 
-    @wp.kernel(enable_backward=False, module="unique")
+    @wp.kernel(enable_backward=False, module="unique", **regs)
     def trace_photons(m: MediumGrid, mg: MajorantGrid, phase: PhaseParams, src: Source,
                       cg: CoarseGrid, max_depth: int, rr_depth: int, seed: int,
                       C: wp.array3d(dtype=wp.vec3), D: wp.array3d(dtype=wp.vec3),
@@ -364,8 +369,9 @@ def trace_photons(scene: Scene, state, settings: PhotonSettings, n: int, seed: i
     m, mg, M = state.grid(), state.majorant(DEFAULT_BLOCK), cell_masses(state, shape)
     if w_l is not None and medium.sigma_t.size and float(medium.sigma_t_max) > 0.0:
         kernel = make_photon_kernel(not scene.medium.phase.is_isotropic,
-                                    medium.albedo is not None, bool(scene.medium.chromatic_extinction))
-        wp.launch(kernel, dim=n, device=dev,
+                                    medium.albedo is not None, bool(scene.medium.chromatic_extinction),
+                                    needs_regular(medium), pathtrace.MAX_REGISTERS)
+        wp.launch(kernel, dim=n, device=dev, block_dim=pathtrace.BLOCK_DIM,
                   inputs=[m, mg,
                           phase_params(scene.medium.phase), _source(scene, medium, w_l, n),
                           _coarse(medium, shape), int(scene.render.max_depth), 3, int(seed),

@@ -49,3 +49,17 @@ def test_kernel_without_the_walk_equals_the_full_kernel(device, sigma, monkeypat
     full = pathtrace.render_pathtrace(scene, medium, device, feats, **kw).image
     assert float(full.mean()) > 0.0
     np.testing.assert_allclose(lean, full, rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_photon_kernel_without_the_walk_equals_the_full_kernel(device, monkeypatch):
+    """The same for the photon grid's photon pass (the tracker it shares)."""
+    import gpu_warp.photon_grid as photon_grid
+    scene, medium = _stress_scene(_step((16, 16, 16), 2, BLOCK, value=1.5), _ortho_z(px=12))
+    feats = plan_features(scene, "photon_grid", medium)
+    kw = dict(photons=4096, grid=8)
+    lean = photon_grid.render_photon_grid(scene, medium, device, feats, **kw).image
+    monkeypatch.setattr(photon_grid, "needs_regular", lambda *_a: True)
+    full = photon_grid.render_photon_grid(scene, medium, device, feats, **kw).image
+    assert float(full.mean()) > 0.0
+    np.testing.assert_allclose(lean, full, rtol=1e-5, atol=1e-7)
