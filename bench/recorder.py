@@ -197,3 +197,14 @@ class Writer:
             key, exc = next(iter(self._errors.items()))
             del self._errors[key]
             raise exc
+
+
+def checked_image(image, scene, run) -> np.ndarray:
+    """``image`` as float32 ``(H, W, 3)``, refused when its shape is wrong or a pixel
+    is not finite."""
+    image = np.asarray(image, dtype=np.float32)
+    if image.shape != (scene.camera.height, scene.camera.width, 3):
+        raise ValueError(f"{run.method} returned an image of shape {image.shape}")
+    if not np.all(np.isfinite(image)):
+        raise FloatingPointError(f"{run.method} on {run.backend} produced non-finite pixels")
+    return image

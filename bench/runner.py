@@ -52,11 +52,12 @@ from .matrix import build_runs, reference_methods
 from measure.metrics import noise_rel_l2
 from .peers import PEERS, peer_unavailable
 from .presets import REFERENCE_BACKEND
-from .recorder import Recorder
+from .recorder import Recorder, checked_image
 from .report import write_report
 from .scoring import Scorer, floor_flags
 from .stability import frame_seeds, method_note, reference_stability, stability_fields
-from measure.timing import WallClock, info_seconds, seconds_from_info, time_render, timing_fields
+from measure.timing import WallClock, info_seconds, own_medians, seconds_from_info, time_render, \
+    timing_fields
 
 #: Exceptions that mean "this method/backend is not available here" (row skipped,
 #: the remaining settings of the same method/backend are skipped at once).
@@ -132,6 +133,7 @@ class Bench:
         # pathtrace converged to the stated floor (cfg.ref_error), its progress on the bar
         kw = dict(ref_error=self.cfg.ref_error, progress=reference_progress(case.name, pbar)) \
             if method == "pathtrace" and self.cfg.ref_error else {}
+        beside_start = self.scorer.starting     # then timed again once the start is done
         try:
             with self.clock.measure("render"):
                 (img, std, info), wall = WallClock()(lambda: reference_render(
@@ -144,7 +146,8 @@ class Bench:
                        reason=f"{type(exc).__name__}: {exc}")
             self.rec.add(row)
             return
-        self._reference_row(case, method, row, info, spp, wall)
+        self.scorer.wait_engine()
+        self._reference_row(case, method, row, info, spp, wall, beside_start)
         self.scorer.refs[(case.name, method)] = (img, std, row)
         self.rec.save(case, f"ref_{method}", img, row, self.exposure(case), std)
         row["noise_rel_l2"] = noise_rel_l2(img, std)
@@ -165,8 +168,10 @@ class Bench:
         return True
 
     def _reference_row(self, case: SceneCase, method: str, row: dict, info: dict, spp: int,
-                       wall: float) -> None:
-        """The timing fields of a reference row (a cache hit keeps the first render's)."""
+                       wall: float, retime: bool = False) -> None:
+        """The timing fields of a reference row (a cache hit keeps the first
+        render's; ``retime``: a path-traced one rendered beside the metrics
+        engine's start is timed again, alone, by :meth:`_time_per_spp`)."""
         old = self.store.get(row["key"])
         cached = info.get("cache") == "hit" or bool(info.get("cached"))
         secs = seconds_from_info(info) or wall
@@ -174,11 +179,13 @@ class Bench:
                    time_std=0.0, repeats=1, compile_s=wall, wall_s=wall, cached=cached,
                    spp=int(info.get("spp", spp)) if method == "pathtrace" else None,
                    device=self.rec.readable_device(info.get("device"), row["device"]))
-        if method == "pathtrace" and info.get("time_per_spp"):   # a converged reference
+        if method == "pathtrace" and info.get("time_per_spp") and not (retime and not cached):
             per, n = float(info["time_per_spp"]), row["spp"]
             row.update(time_per_spp=per, time_median=per * n, time_min=per * n, time_max=per * n,
                        target_noise=info.get("target_noise"))
         elif method == "pathtrace" and not cached:
+            if info.get("target_noise") is not None:
+                row["target_noise"] = info["target_noise"]
             self._time_per_spp(case, row)
         if cached and old and old.get("time_median"):
             row.update({k: old[k] for k in ("time_median", "time_min", "time_max",
@@ -220,6 +227,7 @@ class Bench:
         if self.store.done(row["key"]):
             return
         row["noise_floor"] = self.scorer.noise_floor(case.name)
+        self.scorer.wait_engine()       # no timed render beside the engine's start
         if pbar is not None:
             pbar.set_postfix_str(f"{case.name} {run.method} {run.backend}")
         if not _on_gpu(run):
@@ -304,14 +312,14 @@ class Bench:
             t = time_render(call, self.cfg.repeat, run.backend, own_seconds,
                             self.cfg.max_repeat_s, first=lambda: call(other))
             result = t.result if infos else call()  # no timed call: a frame at the first seed
-        image = _checked(result.image, scene, run)
-        warm = _checked(t.first_result.image, scene, run)
+        image = checked_image(result.image, scene, run)
+        warm = checked_image(t.first_result.image, scene, run)
         feats = result.features
         extra = {"features": feats.describe() if feats is not None else "",
                  "features_key": feats.key() if feats is not None else "",
                  "device": self.rec.readable_device(result.info.get("device"),
                                                     self.rec.device(run.backend), run.backend),
-                 "seed": seed, **_own_medians(infos),
+                 "seed": seed, **own_medians(infos),
                  **({"spp": int(result.info["spp"])} if run.role == "rival"
                     and "spp" in result.info else {}),
                  **stability_fields(warm, image, (seed, other),
@@ -421,6 +429,7 @@ class Bench:
                                                 "width": c.scene.camera.width,
                                                 "height": c.scene.camera.height}
                                           for c in cases}})
+        self.scorer.start_engine()
         with tqdm(total=len(runs) + len(cases) * len(ref_methods), desc="bench", unit="run",
                   disable=not cfg.progress, dynamic_ncols=True, file=sys.stderr) as pbar:
             for case in cases:
@@ -437,25 +446,6 @@ class Bench:
             self._pool.shutdown()
         self.fill_missing_scores()
         return self.finish(cases)
-
-
-def _checked(image, scene, run: Run) -> np.ndarray:
-    """``image`` as float32 ``(H, W, 3)``, refused when its shape is wrong or a pixel
-    is not finite."""
-    image = np.asarray(image, dtype=np.float32)
-    if image.shape != (scene.camera.height, scene.camera.width, 3):
-        raise ValueError(f"{run.method} returned an image of shape {image.shape}")
-    if not np.all(np.isfinite(image)):
-        raise FloatingPointError(f"{run.method} on {run.backend} produced non-finite pixels")
-    return image
-
-
-def _own_medians(infos: list[dict]) -> dict:
-    """Median of every ``*_seconds`` part a method reports (``pathtrace_oidn``:
-    ``pathtrace_seconds``, ``denoise_seconds``) over the timed calls."""
-    keys = {k for info in infos for k, v in info.items()
-            if k.endswith("_seconds") and isinstance(v, (int, float))}
-    return {f"{k}_median": float(np.median([i[k] for i in infos if k in i])) for k in sorted(keys)}
 
 
 def _unsupported(run: Run) -> Optional[str]:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import threading
 from typing import Optional
 
+import numpy as np
 import torch
 
 from measure import metrics as bm
@@ -29,6 +30,19 @@ from measure.timing import Clock
 #: (:class:`measure.metrics_torch.TorchReference`, float64), ``auto``: ``torch-cuda``
 #: where a CUDA device is, else ``numpy`` (Torch on the CPU is the slower of the two).
 METRICS_ENGINES = ("auto", "numpy", "torch-cuda", "torch-cpu")
+#: side of the image pair :meth:`Scorer.start_engine` scores to load the Torch
+#: engine's kernels
+START_SIDE = 16
+
+
+def _start_torch_engine(device: str) -> None:
+    """Score a small image pair once on ``device``: the CUDA context's Torch
+    side, its kernels and libraries load here (6.7 s on an H100, against
+    4.5-5.5 ms a row after, ``bench/results/h100/resident_2026-12-24d/``)."""
+    rng = np.random.default_rng(0)
+    a = rng.random((START_SIDE, START_SIDE, 3)).astype(np.float32)
+    ref = TorchReference.prepare(a, 1.0, 0.01 * a, device=device)
+    ref.metrics((a * 1.01).astype(np.float32), prefix="ref_", shared={})
 
 
 def resolve_engine(engine: str) -> str:
@@ -62,6 +76,32 @@ class Scorer:
         self.engine = resolve_engine(engine)
         self._prepared: dict[tuple, tuple] = {}
         self._lock = threading.Lock()
+        self._start: Optional[threading.Thread] = None
+
+    @property
+    def torch_device(self) -> str:
+        return "cuda" if self.on_gpu else "cpu"
+
+    def start_engine(self) -> None:
+        """Load the Torch engine on a thread (:func:`_start_torch_engine`), so
+        that its start runs beside the first scene's medium and references
+        instead of before its first row; nothing on the ``numpy`` engine."""
+        if self.engine == "numpy" or self._start is not None:
+            return
+        self._start = threading.Thread(target=_start_torch_engine, args=(self.torch_device,),
+                                       name="bench-metrics-start", daemon=True)
+        self._start.start()
+
+    @property
+    def starting(self) -> bool:
+        """Whether the engine's start is still running beside the caller."""
+        return self._start is not None and self._start.is_alive()
+
+    def wait_engine(self) -> None:
+        """Wait for :meth:`start_engine`'s thread (before a timed render or a
+        metric); an error there shows again on the first real use."""
+        if self._start is not None:
+            self._start.join()
 
     @property
     def on_gpu(self) -> bool:
@@ -72,6 +112,7 @@ class Scorer:
         """The reference ``(scene, method)`` prepared for the metrics at ``exposure``
         (once; again only if the reference image or the exposure changes)."""
         image, std, _ = self.refs[(scene, method)]
+        self.wait_engine()
         key = (scene, method, exposure)
         with self._lock:
             hit = self._prepared.get(key)
@@ -79,8 +120,7 @@ class Scorer:
                 if self.engine == "numpy":
                     ref = bm.Reference.prepare(image, exposure, std)
                 else:
-                    ref = TorchReference.prepare(image, exposure, std,
-                                                 device="cuda" if self.on_gpu else "cpu")
+                    ref = TorchReference.prepare(image, exposure, std, device=self.torch_device)
                 hit = self._prepared[key] = (image, ref)
         return hit[1]
 

@@ -58,6 +58,8 @@ wp = init_warp()
 #: the path-tracing kernel
 BLOCK_DIM = 64
 MAX_REGISTERS = 128
+#: the scene's flags (:func:`gpu_warp.raymarch.ground_truth_flags`) the kernel is built on, in order
+KERNEL_FLAGS = ("sun", "ambient", "anisotropic", "albedo_grid", "emission", "chromatic")
 
 
 def _batch_seed(seed: int, batch: int) -> int:
@@ -269,9 +271,8 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     block, regular_depth = MAJORANT_MODES[majorant]
     check_majorant_depth(scene, medium, block, regular_depth)
     flags = ground_truth_flags(scene, medium, features)
-    kernel = make_pathtrace_kernel(flags["sun"], flags["ambient"], flags["anisotropic"],
-                                   flags["albedo_grid"], flags["emission"], flags["chromatic"],
-                                   bool(count_lookups), flags["scatter"], bool(aov),
+    kernel = make_pathtrace_kernel(*(flags[k] for k in KERNEL_FLAGS[:6]), bool(count_lookups),
+                                   flags["scatter"], bool(aov),
                                    needs_regular(medium, regular_depth), MAX_REGISTERS)
     inputs = _kernel_inputs(scene, resident_for(medium, dev, state), block, max_depth,
                             rr_depth, regular_depth)

@@ -295,3 +295,11 @@ def seconds_from_info(info: dict) -> Optional[float]:
     if isinstance(s, dict):
         s = s.get("total")
     return float(s) if isinstance(s, (int, float)) else None
+
+
+def own_medians(infos: list[dict]) -> dict:
+    """Median of every ``*_seconds`` part a method reports (``pathtrace_oidn``:
+    ``pathtrace_seconds``, ``denoise_seconds``) over the timed calls."""
+    keys = {k for info in infos for k, v in info.items()
+            if k.endswith("_seconds") and isinstance(v, (int, float))}
+    return {f"{k}_median": float(np.median([i[k] for i in infos if k in i])) for k in sorted(keys)}

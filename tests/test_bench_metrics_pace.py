@@ -186,6 +186,37 @@ def test_scorer_prepares_each_reference_once(monkeypatch):
     assert len(calls) == 4  # the new pathtrace, and raymarch_single at the new exposure
 
 
+def test_engine_start_on_a_thread_scores_the_same(monkeypatch):
+    """:meth:`bench.scoring.Scorer.start_engine` loads a Torch engine on a
+    thread; a row scored after it equals one scored by a scorer that never
+    started (the expected value), and the first metric waits for the start.
+    The NumPy engine starts nothing."""
+    from bench import scoring
+    from measure.timing import Clock
+
+    gate, ran = threading.Event(), []
+    inner = scoring._start_torch_engine
+    monkeypatch.setattr(scoring, "_start_torch_engine",
+                        lambda dev: (gate.wait(10), inner(dev), ran.append(dev)))
+    a, b = _cases()["noisy"]
+    rows = []
+    for start in (True, False):
+        sc = scoring.Scorer(Clock(), "torch-cpu")
+        sc.refs[("s", "pathtrace")] = (a, np.full_like(a, 0.01), None)
+        if start:
+            sc.start_engine()
+            assert sc.starting
+            gate.set()
+        rows.append({})
+        sc.score("s", "shadowed", b, rows[-1])
+        assert not sc.starting
+    assert ran == ["cpu"]
+    assert rows[0] == rows[1] and "pt_rel_l2" in rows[0]
+    sc = scoring.Scorer(Clock(), "numpy")
+    sc.start_engine()
+    assert not sc.starting and sc._start is None
+
+
 def test_resolve_engine():
     from bench.scoring import resolve_engine
 
