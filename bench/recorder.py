@@ -28,6 +28,7 @@ from volgi.imageio import save_npy, save_png
 from .config import BenchConfig, SceneCase
 from measure.environment import cpu_name, cuda_backend_of, device_name, git_commit, library_versions
 from .store import ResultStore, row_key, settings_str
+from .thumbnails import write_thumbnails
 from measure.timing import Clock
 
 
@@ -98,23 +99,28 @@ class Recorder:
         return f"{method}__{backend}__{s}".replace("/", "-").replace("-_", "_")
 
     def save(self, case: SceneCase, stem: str, image, row: dict, exposure: float,
-             std=None) -> None:
+             std=None, truth=None) -> None:
         """PNG (at ``exposure``) and NPY of ``image``, their paths put in ``row`` now
-        and the files written by the writer thread (before ``row`` is stored)."""
+        and the files written by the writer thread (before ``row`` is stored),
+        with the report's thumbnail and error map against ``truth``
+        (:func:`bench.thumbnails.write_thumbnails`)."""
         if not self.cfg.images:
             return
         d = self.image_dir(case.name)
         row["image"] = str((d / f"{stem}.png").relative_to(self.out))
         row["npy"] = str((d / f"{stem}.npy").relative_to(self.out))
-        self.writer.put(self._write_images, row["key"], d / stem, image, exposure, std)
+        row["thumb_exposure"] = exposure
+        self.writer.put(self._write_images, row["key"], d / stem, image, exposure, std, truth)
 
-    def _write_images(self, base: Path, image, exposure: float, std) -> None:
+    def _write_images(self, base: Path, image, exposure: float, std, truth) -> None:
         with self.clock.measure("images"):
             save_png(base.with_name(base.name + ".png"), image, exposure)
-            save_npy(base.with_name(base.name + ".npy"), np.asarray(image, dtype=np.float32))
+            npy = base.with_name(base.name + ".npy")
+            save_npy(npy, np.asarray(image, dtype=np.float32))
             if std is not None:
                 save_npy(base.with_name(base.name + ".std.npy"),
                          np.asarray(std, dtype=np.float32))
+            write_thumbnails(npy, np.asarray(image, dtype=np.float32), truth, exposure)
 
     # -- the store
     def add(self, row: dict, write: bool = True) -> None:

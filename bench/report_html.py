@@ -25,7 +25,6 @@ package.
 """
 from __future__ import annotations
 
-import base64
 import html
 import json
 import math
@@ -36,19 +35,18 @@ from typing import Optional
 
 import numpy as np
 
-from measure.metrics import LUMINANCE, exposure_for, pareto_front
-from volgi.imageio import to_srgb8, write_text_atomic
+from measure.metrics import exposure_for, pareto_front
+from volgi.imageio import write_text_atomic
 
-from .contact import HEAT_CMAP, HEAT_RANGE
 from .orders_table import HEADER as ORDERS_HEADER, INTRO as ORDERS_INTRO, load_order_rows, \
     order_table, settings_line
 from .plots import SINGLE_REFERENCE, TIMED_ROLES
 from .recommend import (CHECK_HEADER, RECOMMEND_HEADER, TIME_TO_ERROR_HEADER, by_scene, intro,
                         load_checks, pick_cells, recommend, sentence, time_to_error)
+from .contact import HEAT_RANGE
 from .store import _decode_row
+from .thumbnails import file_url as _file_url, row_images
 
-#: Largest side of a row's thumbnail in the page (pixels).
-THUMB_SIDE = 160
 #: The results table's columns: (header, row key, kind).
 COLUMNS = (("scene", "scene", "s"), ("method", "method", "s"), ("backend", "backend", "s"),
            ("role", "role", "s"), ("settings", "settings_str", "s"),
@@ -93,53 +91,6 @@ def pareto_points(rows: list[dict], scene: str) -> list[dict]:
     return [dict(key=r["key"], method=r["method"], backend=r["backend"], role=r["role"],
                  settings=r.get("settings_str", ""), time_ms=r["time_median"] * 1e3,
                  rel_l2=r["pt_rel_l2"], front=i in front) for i, r in enumerate(pts)]
-
-
-def _png_url(rgb8: np.ndarray) -> str:
-    import io
-
-    from PIL import Image
-
-    buf = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(rgb8)).save(buf, format="PNG")
-    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
-
-
-def _file_url(path: Path) -> Optional[str]:
-    if not path.is_file():
-        return None
-    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
-
-
-def _thumb(a: np.ndarray) -> np.ndarray:
-    step = max(1, math.ceil(max(a.shape[:2]) / THUMB_SIDE))
-    return a[::step, ::step]
-
-
-def heat_rgb8(heat: np.ndarray) -> np.ndarray:
-    """An error map in the contact sheets' false colour and log scale."""
-    import matplotlib
-
-    lo, hi = HEAT_RANGE
-    t = (np.log10(np.clip(np.nan_to_num(heat, nan=lo), lo, hi)) - math.log10(lo)) / math.log10(hi / lo)
-    return matplotlib.colormaps[HEAT_CMAP](t, bytes=True)[..., :3]
-
-
-def error_map(image: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """The contact sheets' per-pixel error: ``|L(image) - L(truth)| / L_99.5(truth)``."""
-    return np.abs((np.asarray(image, np.float64) - truth) @ LUMINANCE) * exposure_for(truth)
-
-
-def row_images(out: Path, row: dict, truth: Optional[np.ndarray], exposure: float) -> dict:
-    """A row's thumbnail and error map (against ``truth``) as data URLs."""
-    npy = row.get("npy")
-    if not npy or not (out / npy).is_file():
-        return {}
-    img = np.load(out / npy)
-    urls = dict(image=_png_url(_thumb(to_srgb8(img, exposure))))
-    if truth is not None and truth.shape == img.shape:
-        urls["heat"] = _png_url(_thumb(heat_rgb8(error_map(img, truth))))
-    return urls
 
 
 def _scene_data(out: Path, scene: str, rows: list[dict], meta: dict) -> dict:

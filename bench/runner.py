@@ -254,8 +254,9 @@ class Bench:
             return
         row.update(status="ok", reason="", **timing, **extra)
         # written on the writer thread while the row is scored
+        truth = self.scorer.get(case.name, "pathtrace")
         self.rec.save(case, self.rec.file_stem(run.method, run.backend, settings), image, row,
-                      self.exposure(case))
+                      self.exposure(case), truth=None if truth is None else truth[0])
 
         def finish():
             try:

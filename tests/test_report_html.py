@@ -81,3 +81,24 @@ def check_in_browser(browser, bench_folder):
     page.screenshot(path=str(screenshot_dir() / "report_html.png"), full_page=True)
     assert t.errors == []
     t.close()
+
+
+def test_writer_thumbnails_equal_the_reports_own(bench_folder):
+    """The thumbnails and error maps the writer thread made beside the renders
+    (:func:`bench.thumbnails.write_thumbnails`) are the PNGs the report would
+    make itself from the row's NPY and the reference (the expected value: the
+    same functions at report time, on a copy of the row without the files' mark)."""
+    import numpy as np
+
+    from bench.store import ResultStore
+    from bench.thumbnails import row_images
+
+    rows = [r for r in ResultStore(bench_folder).all_rows()
+            if r.get("role") == "mode" and r.get("status") == "ok"]
+    truth = np.load(bench_folder / "images" / rows[0]["scene"] / "ref_pathtrace.npy")
+    assert rows and all((bench_folder / (r["npy"][:-4] + ".thumb.png")).is_file() for r in rows)
+    for r in rows:
+        e = r["thumb_exposure"]
+        made = row_images(bench_folder, r, truth.astype(np.float64), e)
+        fresh = row_images(bench_folder, {**r, "thumb_exposure": None}, truth.astype(np.float64), e)
+        assert set(made) == {"image", "heat"} and made == fresh

@@ -1,7 +1,7 @@
 """What the page shows of a render: PNG images, the error map and its number.
 
 The error map is the contact sheets' (:mod:`bench.contact`), made by
-:func:`bench.report_html.error_map` and :func:`bench.report_html.heat_rgb8`:
+:func:`bench.thumbnails.error_map` and :func:`bench.thumbnails.heat_rgb8`:
 per pixel ``|L(test) - L(truth)| / L_99.5(truth)`` on Rec. 709 luminance, in
 false colour on the fixed logarithmic :data:`bench.contact.HEAT_RANGE` (1 is
 an error as large as display white). The number beside it is
@@ -18,7 +18,7 @@ import numpy as np
 
 from bench.contact import HEAT_RANGE
 from measure.metrics import rel_l2
-from bench.report_html import error_map, heat_rgb8
+from bench.thumbnails import error_map, heat_rgb8
 from volgi.imageio import to_srgb8
 
 
