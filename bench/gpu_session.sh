@@ -25,7 +25,9 @@
 # ran 4x slower than the global majorant), resident (tests/test_resident.py on cuda:0), scale
 # (bench.scale: build, new-light, frame and kernel time of every method over volume and image
 # size, Mitsuba's load and render apart), hostprof (bench.host_profile: a frame's host
-# time by function), benchoh (volgi bench on warp-cuda: the harness's overhead). `bench/gpu_full.sh` is the `volgi bench --full` call.
+# time by function), benchoh (volgi bench on warp-cuda: the harness's overhead), benchprof
+# (the same under cProfile), explorehttp (volgi_explore.latency_http: the explorer's setting
+# to view over HTTP; carry .gpu/whl_explore, its server's wheels). `bench/gpu_full.sh` is the `volgi bench --full` call.
 set -u
 OUT=${OUT:-/tmp/out}
 STEPS=${STEPS:-"tests slicer torch pathtrace rival orbit majorant"}
@@ -83,6 +85,22 @@ if step benchoh; then
   timeout ${T_BENCH:-240} python3 -m volgi_cli.main bench ${BENCH_ARGS:-cloud sphere} --backends warp-cuda \
       --peers none --no-plots --no-progress --out "$OUT/bench" 2>&1 | tail -15 | tee "$OUT/bench.txt"
   grep -i "overhead" "$OUT/bench/report.md" | head -10
+fi
+if step benchprof; then
+  echo "== volgi bench on warp-cuda under cProfile: where the harness's overhead goes"
+  timeout ${T_BENCHPROF:-240} python3 -m cProfile -o "$OUT/bench_prof.prof" -m volgi_cli.main bench \
+      ${BENCH_ARGS:-cloud sphere} --backends warp-cuda --peers none --no-plots --no-progress \
+      --out "$OUT/bench_prof" 2>&1 | tail -3 | tee "$OUT/bench_prof.txt"
+  python3 -c "import pstats; pstats.Stats('$OUT/bench_prof.prof').sort_stats('cumulative').print_stats(60)" \
+      > "$OUT/bench_prof_top.txt" 2>&1
+fi
+if step explorehttp; then
+  echo "== the explorer over HTTP on warp-cuda (no browser here): setting to view"
+  [ -d .gpu/whl_explore ] && python3 -m pip install -q --no-index --no-deps --no-compile \
+      --target /tmp/site .gpu/whl_explore/*.whl >/dev/null 2>&1
+  timeout ${T_EXPLORE:-200} python3 -m volgi_explore.latency_http --backend warp-cuda \
+      ${EXPLORE_ARGS:---size 512 --slices 256 --methods shadowed multiple --moves 30} \
+      --out "$OUT/explore_http.json" 2>&1 | tail -4 | tee "$OUT/explore_http.txt"
 fi
 if step slicer; then
   echo "== slicer bench (versions 1, 2, 3)"
