@@ -2,8 +2,9 @@
 whether that start can run beside the main thread (issue 26, bench overhead).
 
 ``python3 bench/results/adhoc_2026-12-24/torch_cuda_start.py``: in one process,
-each step's wall time (the CUDA context, a first elementwise kernel, a first
-conv2d, ``TorchReference.prepare`` and a first row at 256^2); then, in a fresh
+each step's wall time after the imports (the bench imports Torch with its
+scorer): the CUDA context, a first elementwise kernel, a first conv2d,
+``TorchReference.prepare`` and a first row at 256^2; then, in a fresh
 process, the same start on a thread while the main thread counts Python loop
 iterations: the share of its rate left to it (1.0: the start never held the GIL).
 """
@@ -12,6 +13,11 @@ import sys
 import threading
 import time
 
+import numpy as np
+import torch
+
+from measure.metrics_torch import TorchReference   # the bench imports Torch with its scorer
+
 
 def steps():
     t = time.perf_counter()
@@ -19,16 +25,12 @@ def steps():
 
     def mark(name):
         nonlocal t
-        import torch
         if torch.cuda.is_initialized():
             torch.cuda.synchronize()
         now = time.perf_counter()
         out.append((name, now - t))
         t = now
 
-    import numpy as np
-    import torch
-    mark("import torch")
     torch.cuda.init()
     mark("torch.cuda.init")
     x = torch.ones(64, device="cuda") * 2.0
@@ -36,8 +38,6 @@ def steps():
     w = torch.ones(1, 1, 7, 7, device="cuda", dtype=torch.float64)
     torch.nn.functional.conv2d(torch.ones(1, 1, 32, 32, device="cuda", dtype=torch.float64), w)
     mark("first conv2d (float64)")
-    from measure.metrics_torch import TorchReference
-    mark("import measure.metrics_torch")
     rng = np.random.default_rng(0)
     a = rng.random((256, 256, 3)).astype(np.float32)
     ref = TorchReference.prepare(a, 1.0, None, device="cuda")
