@@ -33,8 +33,10 @@ OUT=${OUT:-/tmp/out}
 STEPS=${STEPS:-"tests slicer torch pathtrace rival orbit majorant"}
 mkdir -p "$OUT"
 if [ ! -d /tmp/gpu/site/warp ]; then source .gpu/unpack.sh || exit 1; fi
+# byte-compiled at install, as pip does for a user: else every process compiles colour-science
+# from source on import (5.3 s of a bench run's first metrics on an H100, 2026-12-24)
 if [ ! -d /tmp/site/colour ]; then
-  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
+  python3 -m pip install -q --no-index --no-deps --no-cache-dir --upgrade \
       --target /tmp/site /tmp/gpu/whl/*.whl >/dev/null 2>&1 || echo "wheel install failed"
 fi
 if [ -f /tmp/gpu/mitsuba.tar.xz ] && [ ! -d /tmp/gpu/site/mitsuba ]; then
@@ -96,7 +98,7 @@ if step benchprof; then
 fi
 if step explorehttp; then
   echo "== the explorer over HTTP on warp-cuda (no browser here): setting to view"
-  [ -d .gpu/whl_explore ] && python3 -m pip install -q --no-index --no-deps --no-compile \
+  [ -d .gpu/whl_explore ] && python3 -m pip install -q --no-index --no-deps \
       --target /tmp/site .gpu/whl_explore/*.whl >/dev/null 2>&1
   timeout ${T_EXPLORE:-200} python3 -m volgi_explore.latency_http --backend warp-cuda \
       ${EXPLORE_ARGS:---size 512 --slices 256 --methods shadowed multiple --moves 30} \

@@ -77,6 +77,7 @@ class Scorer:
         self._prepared: dict[tuple, tuple] = {}
         self._lock = threading.Lock()
         self._start: Optional[threading.Thread] = None
+        self._derived: dict[tuple, tuple] = {}
 
     @property
     def torch_device(self) -> str:
@@ -134,17 +135,32 @@ class Scorer:
     def get(self, scene: str, method: str) -> Optional[tuple]:
         return self.refs.get((scene, method))
 
+    def _of_reference(self, name: str, scene: str, method: str, fn):
+        """``fn(image, std)`` of the reference ``(scene, method)``, once per
+        reference image (a row asks for its scene's exposure and noise floor
+        several times; a new image is computed again)."""
+        ref, key = self.refs[(scene, method)], (name, scene, method)
+        with self._lock:
+            hit = self._derived.get(key)
+            if hit is None or hit[0] is not ref[0]:
+                hit = self._derived[key] = (ref[0], fn(ref[0], ref[1]))
+        return hit[1]
+
     def exposure(self, scene: str) -> float:
         """Display exposure of ``scene``: from its ``pathtrace`` reference, else
         its ``raymarch_single`` one (1 before either exists)."""
-        ref = self.refs.get((scene, "pathtrace")) or self.refs.get((scene, "raymarch_single"))
-        return bm.exposure_for(ref[0]) if ref else 1.0
+        for method in ("pathtrace", "raymarch_single"):
+            if (scene, method) in self.refs:
+                return self._of_reference("exposure", scene, method,
+                                          lambda a, _s: bm.exposure_for(a))
+        return 1.0
 
     def noise_floor(self, scene: str) -> Optional[float]:
         """Relative L2 of the ``pathtrace`` reference's standard error (None before
         it exists or where it has none)."""
-        ref = self.refs.get((scene, "pathtrace"))
-        return bm.noise_rel_l2(ref[0], ref[1]) if ref is not None else None
+        if (scene, "pathtrace") not in self.refs:
+            return None
+        return self._of_reference("noise", scene, "pathtrace", bm.noise_rel_l2)
 
     def score(self, scene: str, method: str, image, row: dict) -> None:
         """Metrics against the primary reference (``ref_*``) and pathtrace (``pt_*``)."""

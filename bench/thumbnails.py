@@ -67,10 +67,14 @@ def error_map(image: np.ndarray, truth: np.ndarray) -> np.ndarray:
 
 
 def thumbnails(img: np.ndarray, truth: Optional[np.ndarray], exposure: float) -> dict:
-    """``{"image": rgb8, "heat": rgb8}`` thumbnails (no heat without a truth of the same shape)."""
-    out = {"image": thumb(to_srgb8(img, exposure))}
+    """``{"image": rgb8, "heat": rgb8}`` thumbnails (no heat without a truth of
+    the same shape). Both maps are per pixel, so they are made on the thumbnail's
+    pixels only; the error map's scale comes from the whole truth."""
+    out = {"image": to_srgb8(thumb(img), exposure)}
     if truth is not None and truth.shape == img.shape:
-        out["heat"] = thumb(heat_rgb8(error_map(img, np.asarray(truth, np.float64))))
+        truth = np.asarray(truth, np.float64)
+        err = np.abs((np.asarray(thumb(img), np.float64) - thumb(truth)) @ LUMINANCE)
+        out["heat"] = heat_rgb8(err * exposure_for(truth))
     return out
 
 

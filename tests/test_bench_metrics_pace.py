@@ -217,6 +217,29 @@ def test_engine_start_on_a_thread_scores_the_same(monkeypatch):
     assert not sc.starting and sc._start is None
 
 
+def test_scene_exposure_and_floor_once_per_reference(monkeypatch):
+    """A scene's exposure and noise floor are computed once per reference image
+    (each row asks several times) and again for a new image; the values are
+    :mod:`measure.metrics`' own (the expected values)."""
+    from bench import scoring
+    from measure.timing import Clock
+
+    calls = []
+    inner = bm.noise_rel_l2
+    monkeypatch.setattr(scoring.bm, "noise_rel_l2", lambda a, s: calls.append(1) or inner(a, s))
+    a, _b = _cases()["noisy"]
+    sc = scoring.Scorer(Clock(), "numpy")
+    assert sc.exposure("s") == 1.0 and sc.noise_floor("s") is None
+    sc.refs[("s", "pathtrace")] = (a, np.full_like(a, 0.01), None)
+    for _ in range(3):
+        assert sc.noise_floor("s") == inner(a, np.full_like(a, 0.01))
+        assert sc.exposure("s") == bm.exposure_for(a)
+    assert len(calls) == 1
+    sc.refs[("s", "pathtrace")] = (a * 2.0, np.full_like(a, 0.01), None)
+    assert sc.exposure("s") == bm.exposure_for(a * 2.0) and sc.noise_floor("s") is not None
+    assert len(calls) == 2
+
+
 def test_resolve_engine():
     from bench.scoring import resolve_engine
 
