@@ -61,9 +61,11 @@ def heat_rgb8(heat: np.ndarray) -> np.ndarray:
     return matplotlib.colormaps[HEAT_CMAP](t, bytes=True)[..., :3]
 
 
-def error_map(image: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """The contact sheets' per-pixel error: ``|L(image) - L(truth)| / L_99.5(truth)``."""
-    return np.abs((np.asarray(image, np.float64) - truth) @ LUMINANCE) * exposure_for(truth)
+def error_map(image: np.ndarray, truth: np.ndarray, scale: Optional[float] = None) -> np.ndarray:
+    """The contact sheets' per-pixel error: ``|L(image) - L(truth)| / L_99.5(truth)``
+    (``scale``: ``1 / L_99.5(truth)`` where the caller has it already)."""
+    scale = exposure_for(truth) if scale is None else scale
+    return np.abs((np.asarray(image, np.float64) - truth) @ LUMINANCE) * scale
 
 
 def thumbnails(img: np.ndarray, truth: Optional[np.ndarray], exposure: float) -> dict:

@@ -98,8 +98,10 @@ def get_json(server, path: str) -> dict:
 def test_page_loads_renders_and_light_slider_changes_image(tab, server):
     page = tab.page
     v0 = last_view(page)
-    assert v0["error"] is None and v0["live"].startswith("data:image/png;base64,")
+    assert v0["error"] is None and v0["live"].startswith("data:image/bmp;base64,")
     assert page.is_visible("#live") and page.is_hidden("#error")
+    # the browser decoded the BMP: the image has its pixels (0 wide if it failed)
+    assert page.evaluate("document.getElementById('live').naturalWidth") > 0
     press(page, "#light-el", "ArrowUp", 10)        # the light rises 10 degrees
     wait_shown(page)
     v1 = last_view(page)

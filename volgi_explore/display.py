@@ -1,4 +1,4 @@
-"""What the page shows of a render: PNG images, the error map and its number.
+"""What the page shows of a render: its images (BMP data URLs), the error map and its number.
 
 The error map is the contact sheets' (:mod:`bench.contact`), made by
 :func:`bench.thumbnails.error_map` and :func:`bench.thumbnails.heat_rgb8`:
@@ -22,35 +22,39 @@ from bench.thumbnails import error_map, heat_rgb8
 from volgi.imageio import to_srgb8
 
 
-def png_bytes(rgb8: np.ndarray) -> bytes:
-    """``(H, W, 3|4)`` uint8 as PNG bytes, uncompressed: the page is local, and
-    compressing costs more time than sending the bytes over loopback."""
+def image_bytes(rgb8: np.ndarray) -> bytes:
+    """``(H, W, 3)`` uint8 as a BMP: lossless, decoded by every browser, and
+    written in 0.4 ms at 512^2 where an uncompressed PNG took 23 ms (its row
+    filters run at any compression level) of a frame's 30 ms budget; the page
+    is local, so the bytes' size does not matter."""
     from PIL import Image
 
     buf = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(rgb8)).save(buf, format="PNG", compress_level=0)
+    Image.fromarray(np.ascontiguousarray(rgb8[..., :3])).save(buf, format="BMP")
     return buf.getvalue()
 
 
-def data_url(png: bytes) -> str:
-    return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
+def data_url(data: bytes) -> str:
+    return "data:image/bmp;base64," + base64.b64encode(data).decode("ascii")
 
 
 def image_url(image: np.ndarray, exposure: float) -> str:
-    """Linear radiance as an sRGB PNG data URL, at ``exposure`` (as ``volgi render``'s PNG)."""
-    return data_url(png_bytes(to_srgb8(image, exposure)))
+    """Linear radiance as an sRGB data URL, at ``exposure`` (the pixels of ``volgi render``'s PNG)."""
+    return data_url(image_bytes(to_srgb8(image, exposure)))
 
 
 def colour_bar_url(width: int = 256, height: int = 10) -> str:
     """The error map's colour bar, left (``HEAT_RANGE[0]``) to right (``HEAT_RANGE[1]``)."""
     lo, hi = HEAT_RANGE
     row = np.logspace(np.log10(lo), np.log10(hi), width)
-    return data_url(png_bytes(np.repeat(heat_rgb8(row)[None], height, axis=0)))
+    return data_url(image_bytes(np.repeat(heat_rgb8(row)[None], height, axis=0)))
 
 
-def compare(image: np.ndarray, truth: Optional[np.ndarray]) -> tuple[Optional[str], Optional[float]]:
+def compare(image: np.ndarray, truth: Optional[np.ndarray],
+            scale: Optional[float] = None) -> tuple[Optional[str], Optional[float]]:
     """``(error map data URL, relative L2)`` against ``truth`` (None, None without one
-    of the same shape)."""
+    of the same shape); ``scale`` as :func:`bench.thumbnails.error_map`'s."""
     if truth is None or truth.shape != image.shape:
         return None, None
-    return data_url(png_bytes(heat_rgb8(error_map(image, truth)))), rel_l2(truth, image)
+    heat = heat_rgb8(error_map(image, truth, scale))
+    return data_url(image_bytes(heat)), rel_l2(truth, image)

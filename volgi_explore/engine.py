@@ -91,6 +91,7 @@ class Engine:
         self.sessions: OrderedDict[str, Session] = OrderedDict()
         self._media: OrderedDict[str, object] = OrderedDict()
         self._truth_urls: OrderedDict[tuple, str] = OrderedDict()
+        self._truth_scales: OrderedDict[tuple, float] = OrderedDict()
         self._cv = threading.Condition()
         self._ids = itertools.count(1)
         self._stop = False
@@ -256,7 +257,7 @@ class Engine:
         auto = s.auto_exposure.setdefault(st.scene, exposure_for(f.image))
         exposure = st.exposure or auto
         truth, progress = self.truth.snapshot(f.truth)
-        heat, rel = display.compare(f.image, truth)
+        heat, rel = display.compare(f.image, truth, self._truth_scale(f.truth, progress, truth))
         light = st.light or light_angles(f.scene)
         orbit = st.orbit or orbit_angles(f.scene)
         return dict(
@@ -270,8 +271,20 @@ class Engine:
             heat=heat, rel_l2=rel, frame_ms=f.frame_ms,
             spp=None if f.acc is None else f.acc.n, truth_progress=progress)
 
+    def _truth_scale(self, job: TruthJob, progress: dict, image) -> Optional[float]:
+        """The error map's scale, ``1 / L_99.5`` of the truth, once per truth state."""
+        if image is None:
+            return None
+        key = (job.key, progress["spp"])
+        scale = self._truth_scales.get(key)
+        if scale is None:
+            scale = self._truth_scales[key] = exposure_for(image)
+            while len(self._truth_scales) > MAX_SESSIONS:
+                self._truth_scales.popitem(last=False)
+        return scale
+
     def _truth_url(self, job: TruthJob, progress: dict, image, exposure: float) -> str:
-        """The truth's PNG, encoded once per truth state and exposure (not per live frame)."""
+        """The truth's image, encoded once per truth state and exposure (not per live frame)."""
         key = (job.key, progress["spp"], exposure)
         url = self._truth_urls.get(key)
         if url is None:
