@@ -73,7 +73,19 @@ def to_srgb8(img: np.ndarray, exposure: float = 1.0) -> np.ndarray:
     >>> to_srgb8(np.full((1, 1, 3), 0.5, np.float32))[0, 0, 0]
     188
     """
-    return np.round(to_srgb_float(img, exposure) * 255.0).astype(np.uint8)
+    # to_srgb_float's operations in place (the same roundings, so the same bytes):
+    # the explorer encodes a 512^2 frame with it, and its temporaries cost half
+    lin = np.asarray(img, dtype=np.float64) * float(exposure)
+    np.copyto(lin, 0.0, where=np.isnan(lin))
+    np.clip(lin, 0.0, 1.0, out=lin)       # +-inf to 1 and 0, as nan_to_num then clip
+    curve = np.maximum(lin, SRGB_BREAK)
+    np.power(curve, 1.0 / 2.4, out=curve)
+    curve *= 1.055
+    curve -= 0.055
+    out = np.where(lin <= SRGB_BREAK, SRGB_SLOPE * lin, curve)
+    np.clip(out, 0.0, 1.0, out=out)
+    out *= 255.0
+    return np.round(out, out=out).astype(np.uint8)
 
 
 def _atomic_target(path: Path, suffix: str):
