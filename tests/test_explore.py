@@ -155,6 +155,14 @@ def test_rel_l2_shown_equals_cli_render(tab, server, scene_file, tmp_path):
     assert 0.0 < expected < 1.0 and np.all(np.isfinite(test))
     assert shown == pytest.approx(expected, rel=1e-5, abs=1e-7)
     page.screenshot(path=str(screenshot_dir() / "explore_truth.png"))
+    # the page keeps the truth it shows; a view it polls for leaves that image out
+    assert page.evaluate("document.getElementById('truth').naturalWidth") > 0
+    full = get_json(server, f"/api/view?session={sid}&after=0")
+    assert full["truth"].startswith("data:image/") and full["truth_id"]
+    kept = get_json(server, f"/api/view?session={sid}&after=0&truth={full['truth_id']}")
+    assert kept["truth"] is None and kept["truth_kept"] and kept["live"] == full["live"]
+    other = get_json(server, f"/api/view?session={sid}&after=0&truth=t0")
+    assert other["truth"] == full["truth"] and not other.get("truth_kept")
 
 
 def test_bad_scene_and_impossible_setting_show_the_error(tab, tmp_path):

@@ -135,9 +135,11 @@ class Explorer:
         except KeyError:
             return None
 
-    async def view(self, sid, after: int) -> tuple[int, Optional[dict]]:
+    async def view(self, sid, after: int, has_truth: str = "") -> tuple[int, Optional[dict]]:
         """The session's view once its version passes ``after`` (204 after
-        :data:`POLL_SECONDS` without one)."""
+        :data:`POLL_SECONDS` without one); without its truth image where the
+        page has that one already (``has_truth``, the view's ``truth_id``: a
+        512^2 image is 1.4 MB of JSON a view)."""
         s = self._session(sid)
         if s is None:
             return 404, {"error": "volgi: error: session: unknown (reload the page)"}
@@ -146,7 +148,10 @@ class Explorer:
         while True:
             ev = self._event            # taken before the check: a pulse after it sets ev
             if s.version > after:
-                return 200, s.view
+                view = s.view
+                if has_truth and view.get("truth_id") == has_truth:
+                    view = dict(view, truth=None, truth_kept=True)
+                return 200, view
             remaining = deadline - loop.time()
             if remaining <= 0:
                 return 204, None
@@ -218,7 +223,7 @@ def make_app(e: Explorer, allowed_hosts=None):
             after = int(q.get("after", "0"))
         except ValueError:
             return answer(400, {"error": "volgi: error: after: expected an integer"})
-        return answer(*(await e.view(q.get("session"), after)))
+        return answer(*(await e.view(q.get("session"), after, q.get("truth", ""))))
 
     async def stats(request):
         return answer(*e.stats(request.query_params.get("session")))

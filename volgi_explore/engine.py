@@ -90,7 +90,8 @@ class Engine:
         self.notify = notify or (lambda: None)
         self.sessions: OrderedDict[str, Session] = OrderedDict()
         self._media: OrderedDict[str, object] = OrderedDict()
-        self._truth_urls: OrderedDict[tuple, str] = OrderedDict()
+        self._truth_urls: OrderedDict[tuple, tuple] = OrderedDict()
+        self._truth_count = 0
         self._truth_scales: OrderedDict[tuple, float] = OrderedDict()
         self._cv = threading.Condition()
         self._ids = itertools.count(1)
@@ -267,7 +268,7 @@ class Engine:
             light=dict(azimuth=light[0], elevation=light[1]),
             orbit=dict(azimuth=orbit[0], elevation=orbit[1]),
             live=display.image_url(f.image, exposure),
-            truth=None if truth is None else self._truth_url(f.truth, progress, truth, exposure),
+            **self._truth_fields(f.truth, progress, truth, exposure),
             heat=heat, rel_l2=rel, frame_ms=f.frame_ms,
             spp=None if f.acc is None else f.acc.n, truth_progress=progress)
 
@@ -283,15 +284,22 @@ class Engine:
                 self._truth_scales.popitem(last=False)
         return scale
 
-    def _truth_url(self, job: TruthJob, progress: dict, image, exposure: float) -> str:
-        """The truth's image, encoded once per truth state and exposure (not per live frame)."""
+    def _truth_fields(self, job: TruthJob, progress: dict, image, exposure: float) -> dict:
+        """``truth`` (the truth's image, encoded once per truth state and exposure,
+        not per live frame) and ``truth_id``, its name in this engine: a page
+        that has that image says so and is sent the view without it
+        (:meth:`volgi_explore.app.Explorer.view`)."""
+        if image is None:
+            return dict(truth=None, truth_id=None)
         key = (job.key, progress["spp"], exposure)
-        url = self._truth_urls.get(key)
-        if url is None:
-            url = self._truth_urls[key] = display.image_url(image, exposure)
+        hit = self._truth_urls.get(key)
+        if hit is None:
+            self._truth_count += 1
+            hit = self._truth_urls[key] = (display.image_url(image, exposure),
+                                           f"t{self._truth_count}")
             while len(self._truth_urls) > MAX_SESSIONS:
                 self._truth_urls.popitem(last=False)
-        return url
+        return dict(truth=hit[0], truth_id=hit[1])
 
     def _publish(self, s: Session, view: dict) -> None:
         with self._cv:

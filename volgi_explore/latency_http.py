@@ -43,7 +43,7 @@ class Client:
     def __init__(self, base: str, token: str, scene: str, backend: str, size: int):
         self.base, self.token, self.scene, self.backend, self.size = base, token, scene, backend, size
         self.sid = _call(base, "/api/session", {}, token)[1]["id"]
-        self.seq, self.version = 0, 0
+        self.seq, self.version, self.truth_id = 0, 0, ""
 
     def move(self, method: str, slices: int, elevation: float) -> dict:
         """Post one setting and wait for its view; returns the view."""
@@ -54,10 +54,13 @@ class Client:
         _call(self.base, "/api/render", dict(session=self.sid, seq=self.seq, settings=settings),
               self.token)
         while True:
-            status, view = _call(self.base, f"/api/view?session={self.sid}&after={self.version}")
+            status, view = _call(self.base, f"/api/view?session={self.sid}&after={self.version}"
+                                            f"&truth={self.truth_id}")
             if status != 200:
                 continue
             self.version = view["version"]
+            if not view.get("truth_kept"):      # as the page: it keeps the truth it has
+                self.truth_id = view.get("truth_id") or ""
             if view.get("error"):
                 raise RuntimeError(view["error"])
             if view.get("seq") == self.seq:

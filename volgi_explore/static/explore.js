@@ -96,7 +96,10 @@
     if (v.defaults && !v.error) S.lastDefaults = v.defaults;
     if (S.needDefaults && v.defaults && !v.error) { S.needDefaults = false; applyDefaults(v.defaults); }
     if ($("auto-exposure").checked && v.exposure) setRange("exposure", Math.log2(v.exposure).toFixed(1));
-    var done = Promise.all([setImage($("live"), v.live), setImage($("truth"), v.truth), setImage($("heat"), v.heat)]);
+    // the server leaves out a truth image the page already shows (truth_kept)
+    if (!v.truth_kept) S.truthId = v.truth_id || "";
+    var truth = v.truth_kept ? $("truth").getAttribute("src") : v.truth;
+    var done = Promise.all([setImage($("live"), v.live), setImage($("truth"), truth), setImage($("heat"), v.heat)]);
     return done.then(afterPaint).then(function () {
       var t0 = S.sent[v.seq];
       if (t0 !== undefined && v.seq === S.seq) {
@@ -127,7 +130,8 @@
     });
   }
   function poll() {
-    fetch("/api/view?session=" + encodeURIComponent(S.session) + "&after=" + S.version)
+    fetch("/api/view?session=" + encodeURIComponent(S.session) + "&after=" + S.version +
+          "&truth=" + encodeURIComponent(S.truthId || ""))
       .then(function (r) { return r.status === 200 ? r.json() : null; })
       .then(function (v) { return v ? apply(v) : null; })
       .catch(function (e) { $("status").textContent = "server unreachable: " + e; return new Promise(function (r) { setTimeout(r, 1000); }); })
