@@ -87,6 +87,14 @@ def rel_l2(image_true, image_test) -> float:
     return float(normalized_root_mse(a, b))
 
 
+def rel_l2_from_sums(d2: float, t2: float) -> float:
+    """:func:`rel_l2` from ``sum (test - true)^2`` and ``sum true^2`` (summed
+    where the images are, e.g. on a device), with its rule for a black truth."""
+    if math.sqrt(max(t2, 0.0)) <= TINY:
+        return math.sqrt(max(d2, 0.0))
+    return math.sqrt(max(d2, 0.0) / t2)
+
+
 def rmse(image_true, image_test) -> float:
     """Root-mean-square error on linear radiance
     (``sqrt`` of :func:`skimage.metrics.mean_squared_error`)."""

@@ -12,14 +12,19 @@ from __future__ import annotations
 
 import base64
 import io
+from collections import OrderedDict
 from typing import Optional
 
 import numpy as np
 
-from bench.contact import HEAT_RANGE
-from measure.metrics import rel_l2
+from bench.contact import HEAT_CMAP, HEAT_RANGE
+from measure.metrics import LUMINANCE, rel_l2, rel_l2_from_sums
 from bench.thumbnails import error_map, heat_rgb8
+from gpu_warp.display import Display
 from volgi.imageio import to_srgb8
+
+#: truth states a device display keeps uploaded
+MAX_TRUTHS = 4
 
 
 def image_bytes(rgb8: np.ndarray) -> bytes:
@@ -58,3 +63,33 @@ def compare(image: np.ndarray, truth: Optional[np.ndarray],
         return None, None
     heat = heat_rgb8(error_map(image, truth, scale))
     return data_url(image_bytes(heat)), rel_l2(truth, image)
+
+
+class DeviceDisplay:
+    """The same images and number made on a Warp device
+    (:class:`gpu_warp.display.Display`: 35 ms of NumPy a 512^2 frame on the
+    host becomes a few kernels), for a frame rendered on CUDA; each truth state
+    is uploaded once (``key``)."""
+
+    def __init__(self, device: str):
+        import matplotlib
+
+        cmap = matplotlib.colormaps[HEAT_CMAP]
+        lut = cmap(np.arange(cmap.N), bytes=True)[:, :3]
+        self.kernels = Display(device, lut, HEAT_RANGE, LUMINANCE)
+        self._truths: OrderedDict = OrderedDict()
+
+    def image_url(self, image: np.ndarray, exposure: float) -> str:
+        return data_url(image_bytes(self.kernels.srgb8(image, exposure)))
+
+    def compare(self, image: np.ndarray, truth: Optional[np.ndarray], scale: float,
+                key) -> tuple[Optional[str], Optional[float]]:
+        if truth is None or truth.shape != image.shape:
+            return None, None
+        dev = self._truths.get(key)
+        if dev is None:
+            dev = self._truths[key] = self.kernels.upload_truth(truth)
+            while len(self._truths) > MAX_TRUTHS:
+                self._truths.popitem(last=False)
+        heat, d2, t2 = self.kernels.compare(image, dev, scale)
+        return data_url(image_bytes(heat)), rel_l2_from_sums(d2, t2)

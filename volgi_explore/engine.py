@@ -24,8 +24,10 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from gpu_warp.device import warp_device
 from measure.metrics import exposure_for
-from volgi.render import render
+from volgi.registry import BACKENDS
+from volgi.render import render, resolve_backend
 from volgi.transfer_functions import prepare_medium
 
 from . import display
@@ -92,6 +94,7 @@ class Engine:
         self._media: OrderedDict[str, object] = OrderedDict()
         self._truth_urls: OrderedDict[tuple, tuple] = OrderedDict()
         self._truth_count = 0
+        self._displays: dict = {}
         self._truth_scales: OrderedDict[tuple, float] = OrderedDict()
         self._cv = threading.Condition()
         self._ids = itertools.count(1)
@@ -258,7 +261,14 @@ class Engine:
         auto = s.auto_exposure.setdefault(st.scene, exposure_for(f.image))
         exposure = st.exposure or auto
         truth, progress = self.truth.snapshot(f.truth)
-        heat, rel = display.compare(f.image, truth, self._truth_scale(f.truth, progress, truth))
+        scale = self._truth_scale(f.truth, progress, truth)
+        dd = self._device_display(st.backend)
+        if dd is None:
+            live = display.image_url(f.image, exposure)
+            heat, rel = display.compare(f.image, truth, scale)
+        else:
+            live = dd.image_url(f.image, exposure)
+            heat, rel = dd.compare(f.image, truth, scale, (f.truth.key, progress["spp"]))
         light = st.light or light_angles(f.scene)
         orbit = st.orbit or orbit_angles(f.scene)
         return dict(
@@ -267,10 +277,21 @@ class Engine:
             defaults=scene_defaults(f.base), exposure=exposure, auto_exposure=auto,
             light=dict(azimuth=light[0], elevation=light[1]),
             orbit=dict(azimuth=orbit[0], elevation=orbit[1]),
-            live=display.image_url(f.image, exposure),
+            live=live,
             **self._truth_fields(f.truth, progress, truth, exposure),
             heat=heat, rel_l2=rel, frame_ms=f.frame_ms,
             spp=None if f.acc is None else f.acc.n, truth_progress=progress)
+
+    def _device_display(self, backend: str):
+        """The display made on the device for a frame Warp rendered on CUDA
+        (:class:`volgi_explore.display.DeviceDisplay`), None for the host's NumPy."""
+        name = resolve_backend(backend)
+        info = BACKENDS[name]
+        if info.family != "warp" or info.device != "cuda":
+            return None
+        if name not in self._displays:
+            self._displays[name] = display.DeviceDisplay(warp_device(name))
+        return self._displays[name]
 
     def _truth_scale(self, job: TruthJob, progress: dict, image) -> Optional[float]:
         """The error map's scale, ``1 / L_99.5`` of the truth, once per truth state."""
