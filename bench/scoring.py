@@ -35,6 +35,16 @@ METRICS_ENGINES = ("auto", "numpy", "torch-cuda", "torch-cpu")
 START_SIDE = 16
 
 
+def _quietly(fn, *args) -> None:
+    """``fn(*args)`` on a thread, its error dropped: the first real use of the
+    engine meets it again and reports it in the bench's own way (no thread
+    traceback on stderr)."""
+    try:
+        fn(*args)
+    except Exception:  # noqa: BLE001 - see the docstring
+        pass
+
+
 def _start_torch_engine(device: str) -> None:
     """Score a small image pair once on ``device``: the CUDA context's Torch
     side, its kernels and libraries load here (6.7 s on an H100, against
@@ -89,7 +99,7 @@ class Scorer:
         instead of before its first row; nothing on the ``numpy`` engine."""
         if self.engine == "numpy" or self._start is not None:
             return
-        self._start = threading.Thread(target=_start_torch_engine, args=(self.torch_device,),
+        self._start = threading.Thread(target=_quietly, args=(_start_torch_engine, self.torch_device),
                                        name="bench-metrics-start", daemon=True)
         self._start.start()
 

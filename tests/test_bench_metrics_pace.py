@@ -217,6 +217,26 @@ def test_engine_start_on_a_thread_scores_the_same(monkeypatch):
     assert not sc.starting and sc._start is None
 
 
+def test_engine_start_that_fails_stays_quiet(monkeypatch):
+    """A start that raises prints no thread traceback; scoring goes on (an engine
+    that truly cannot start raises at its first real use, in the bench's way)."""
+    from bench import scoring
+    from measure.timing import Clock
+
+    monkeypatch.setattr(scoring, "_start_torch_engine",
+                        lambda dev: (_ for _ in ()).throw(RuntimeError("no CUDA here")))
+    uncaught = []
+    monkeypatch.setattr(threading, "excepthook", uncaught.append)   # what prints the traceback
+    a, b = _cases()["noisy"]
+    sc = scoring.Scorer(Clock(), "torch-cpu")
+    sc.refs[("s", "pathtrace")] = (a, np.full_like(a, 0.01), None)
+    sc.start_engine()
+    sc.wait_engine()
+    row = {}
+    sc.score("s", "shadowed", b, row)
+    assert "pt_rel_l2" in row and not uncaught
+
+
 def test_scene_exposure_and_floor_once_per_reference(monkeypatch):
     """A scene's exposure and noise floor are computed once per reference image
     (each row asks several times) and again for a new image; the values are
