@@ -42,3 +42,14 @@ def warp_device(backend: str) -> str:
 def available_warp_devices() -> list[str]:
     """Devices the conformance tests run on: always ``cpu``, plus ``cuda:0``."""
     return ["cpu"] + (["cuda:0"] if cuda_available() else [])
+
+
+def register_cap(registers: int) -> dict:
+    """``wp.kernel`` options that cap a kernel at ``registers`` a thread on
+    CUDA (``__maxnreg__``); none for 0 or for a Warp without the option."""
+    import inspect
+
+    wp = init_warp()
+    if not registers or "cuda_max_registers" not in inspect.signature(wp.kernel).parameters:
+        return {}
+    return {"cuda_max_registers": int(registers)}

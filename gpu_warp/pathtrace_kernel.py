@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import functools
 
-from .device import init_warp
+from .device import init_warp, register_cap
 from .majorant import MajorantGrid, make_track
 from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t
 from .phase import INV_4PI, PhaseParams, direction_about, phase_eval_directions, \
@@ -114,7 +114,7 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
 
     # one body: the path loop carries throughput, position, direction and RNG
     # state from stage to stage, which Warp functions can only hand back by value
-    regs = {"cuda_max_registers": int(max_registers)} if max_registers else {}
+    regs = register_cap(max_registers)
 
     @wp.kernel(enable_backward=False, module="unique", **regs)
     def pathtrace_kernel(m: MediumGrid, mg: MajorantGrid, cam: CameraParams, phase: PhaseParams,

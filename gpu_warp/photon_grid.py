@@ -55,7 +55,7 @@ from volgi.photon_grid import GridCache, PhotonGrids, PhotonSettings, cache_key,
 from volgi.results import RenderResult
 from volgi.scene import Scene
 
-from .device import init_warp
+from .device import init_warp, register_cap
 from .majorant import DEFAULT_BLOCK, MajorantGrid, make_track, needs_regular
 from .medium_grid import MediumGrid, sample_rgb, sample_sigma_t
 from .frame_image import DeviceImage
@@ -115,7 +115,7 @@ def make_photon_kernel(anisotropic: bool, albedo_grid: bool, chromatic: bool,
     ``max_registers`` as :func:`gpu_warp.pathtrace_kernel.make_pathtrace_kernel`'s."""
     aniso = 1 if anisotropic else 0
     track = make_track(regular)
-    regs = {"cuda_max_registers": int(max_registers)} if max_registers else {}
+    regs = register_cap(max_registers)
 
     @wp.kernel(enable_backward=False, module="unique", **regs)
     def trace_photons(m: MediumGrid, mg: MajorantGrid, phase: PhaseParams, src: Source,
