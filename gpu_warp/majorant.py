@@ -173,11 +173,10 @@ def _axis_setup(o: float, d: float, lo: float, cell: float, idx: int):
 
 def needs_regular(medium: GridMedium, regular_depth: float = REGULAR_DEPTH) -> bool:
     """Whether any block of ``medium`` can be dense enough to be tracked
-    regularly: its densest voxel, at the largest channel's extinction, deeper
-    than ``regular_depth`` per voxel. Where none can, the tracker is built
+    regularly: its densest voxel (``sigma_t_max``, already at the largest
+    channel's extinction) deeper than ``regular_depth`` per voxel. Where none can, the tracker is built
     without the regular walk (:func:`make_track`)."""
-    sigma = float(medium.sigma_t_max) * max(float(e) for e in medium.extinction)
-    return sigma * float(np.min(medium.voxel_size)) > regular_depth
+    return float(medium.sigma_t_max) * float(np.min(medium.voxel_size)) > regular_depth
 
 
 @functools.lru_cache(maxsize=None)

@@ -27,6 +27,7 @@ from volgi.features import plan_features
     (31.0, (1.0, 1.0, 1.0), REGULAR_DEPTH, False),  # 3.9
     (33.0, (1.0, 1.0, 1.0), REGULAR_DEPTH, True),   # 4.1
     (20.0, (1.0, 2.0, 0.5), REGULAR_DEPTH, True),   # green channel: 5.0
+    (10.0, (1.0, 2.0, 0.5), REGULAR_DEPTH, False),  # green channel: 2.5 (the scale counted once)
     (1.5, (1.0, 1.0, 1.0), 0.0, True),              # majorant="regular": every non-empty block
     (0.0, (1.0, 1.0, 1.0), 0.0, False),             # an empty medium has no dense block
 ])
