@@ -13,7 +13,7 @@ from __future__ import annotations
 import base64
 import io
 from collections import OrderedDict
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -25,6 +25,16 @@ from volgi.imageio import to_srgb8
 
 #: truth states a device display keeps uploaded
 MAX_TRUTHS = 4
+
+
+def kept(cache: OrderedDict, key, make: Callable, limit: int):
+    """``cache[key]``, made by ``make()`` when missing, the newest ``limit`` kept
+    (a view's per-truth-state parts: its scale, its image, its upload)."""
+    if key not in cache:
+        cache[key] = make()
+        while len(cache) > limit:
+            cache.popitem(last=False)
+    return cache[key]
 
 
 def image_bytes(rgb8: np.ndarray) -> bytes:
@@ -86,10 +96,6 @@ class DeviceDisplay:
                 key) -> tuple[Optional[str], Optional[float]]:
         if truth is None or truth.shape != image.shape:
             return None, None
-        dev = self._truths.get(key)
-        if dev is None:
-            dev = self._truths[key] = self.kernels.upload_truth(truth)
-            while len(self._truths) > MAX_TRUTHS:
-                self._truths.popitem(last=False)
+        dev = kept(self._truths, key, lambda: self.kernels.upload_truth(truth), MAX_TRUTHS)
         heat, d2, t2 = self.kernels.compare(image, dev, scale)
         return data_url(image_bytes(heat)), rel_l2_from_sums(d2, t2)

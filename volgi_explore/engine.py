@@ -297,13 +297,8 @@ class Engine:
         """The error map's scale, ``1 / L_99.5`` of the truth, once per truth state."""
         if image is None:
             return None
-        key = (job.key, progress["spp"])
-        scale = self._truth_scales.get(key)
-        if scale is None:
-            scale = self._truth_scales[key] = exposure_for(image)
-            while len(self._truth_scales) > MAX_SESSIONS:
-                self._truth_scales.popitem(last=False)
-        return scale
+        return display.kept(self._truth_scales, (job.key, progress["spp"]),
+                            lambda: exposure_for(image), MAX_SESSIONS)
 
     def _truth_fields(self, job: TruthJob, progress: dict, image, exposure: float) -> dict:
         """``truth`` (the truth's image, encoded once per truth state and exposure,
@@ -312,15 +307,13 @@ class Engine:
         (:meth:`volgi_explore.app.Explorer.view`)."""
         if image is None:
             return dict(truth=None, truth_id=None)
-        key = (job.key, progress["spp"], exposure)
-        hit = self._truth_urls.get(key)
-        if hit is None:
+        def encode():
             self._truth_count += 1
-            hit = self._truth_urls[key] = (display.image_url(image, exposure),
-                                           f"t{self._truth_count}")
-            while len(self._truth_urls) > MAX_SESSIONS:
-                self._truth_urls.popitem(last=False)
-        return dict(truth=hit[0], truth_id=hit[1])
+            return display.image_url(image, exposure), f"t{self._truth_count}"
+
+        url, tid = display.kept(self._truth_urls, (job.key, progress["spp"], exposure), encode,
+                                MAX_SESSIONS)
+        return dict(truth=url, truth_id=tid)
 
     def _publish(self, s: Session, view: dict) -> None:
         with self._cv:

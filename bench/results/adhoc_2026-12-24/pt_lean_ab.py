@@ -39,10 +39,11 @@ def kernel_attrs(kernel, device):
         return (f"n/a: {e}",)
 
 
-def frame_ms(r, spp, batch):
+def frame_ms(r, spp, batch=None):
+    """One synchronised ``pathtrace`` frame of the resident scene ``r``, in ms."""
     wp.synchronize()
     t0 = time.perf_counter()
-    r.render("pathtrace", spp=spp, batch_spp=batch).info
+    r.render("pathtrace", spp=spp, batch_spp=batch)
     wp.synchronize()
     return (time.perf_counter() - t0) * 1e3
 

@@ -11,7 +11,6 @@ block holds 8 warps and one block fits an SM's 64 K registers.
 import argparse
 import statistics
 import sys
-import time
 from pathlib import Path
 
 import gpu_warp.pathtrace as pt
@@ -23,19 +22,11 @@ from volgi.features import plan_features
 from volgi.render import Renderer
 
 sys.path.insert(0, str(Path(__file__).parent))
-from pt_lean_ab import kernel_attrs  # noqa: E402
+from pt_lean_ab import frame_ms, kernel_attrs  # noqa: E402
 
 wp = init_warp()
 VARIANTS = [(256, 0), (128, 0), (64, 0), (256, 128), (128, 128), (256, 96), (128, 96),
             (256, 80), (256, 64)]
-
-
-def frame_ms(r, spp):
-    wp.synchronize()
-    t0 = time.perf_counter()
-    r.render("pathtrace", spp=spp)
-    wp.synchronize()
-    return (time.perf_counter() - t0) * 1e3
 
 
 def main():
