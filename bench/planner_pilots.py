@@ -5,7 +5,7 @@
 :func:`volgi.pilots.level_sides` on the calibration and built-in scenes
 (the scenes and sizes of ``bench/results/planner/rows.json``, whose full-size
 errors and times it is paired with), each against a pilot truth traced to a
-floor of :data:`TRAIN_FLOOR` (at most :data:`volgi.pilots.TRUTH_MAX_SPP`
+floor of :data:`TRAIN_FLOOR` (at most :data:`volgi.pilot_truth.TRUTH_MAX_SPP`
 samples), and writes ``pilot_rows.json``.
 
 ``--fit`` fits :mod:`volgi.pilot_transfer`'s model per method on the
@@ -32,8 +32,9 @@ import measure  # noqa: F401  (registers the backends)
 from volgi.error_budget import planned_methods, settings_grid
 from volgi.imageio import write_text_atomic
 from volgi.pilot_transfer import TRANSFER_FILE
-from volgi.pilots import (PILOT_SEED, PILOT_SIDES, TruthPool, level_sides, pilot_error,
-                          pilot_size, transfer_input)
+from volgi.pilot_truth import TruthPool
+from volgi.pilots import (PILOT_SEED, PILOT_SIDES, level_sides, pilot_error, pilot_size,
+                          transfer_input)
 from volgi.render import resident_renderer
 from volgi.transfer_functions import prepare_medium
 

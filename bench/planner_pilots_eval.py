@@ -36,7 +36,8 @@ from measure.reference_cache import converged_reference
 from volgi.error_budget import planned_methods, settings_grid
 from volgi.imageio import write_text_atomic
 from volgi.medium import GridMedium
-from volgi.pilots import CONFIDENCE, PILOT_SEED, TRUTH_METHOD, plan_with_pilots
+from volgi.pilot_truth import TRUTH_METHOD
+from volgi.pilots import CONFIDENCE, PILOT_SEED, plan_with_pilots
 from volgi.registry import METHODS
 from volgi.render import Renderer
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, \

@@ -15,6 +15,9 @@ any approximation.
 """
 from __future__ import annotations
 
+import importlib.abc
+import sys
+import threading
 import time
 
 import numpy as np
@@ -32,7 +35,7 @@ def oidn_denoise(color: np.ndarray, albedo=None, normal=None, cuda: bool = False
     """Denoise ``(H, W, 3)`` float32 linear radiance with OIDN's ``RT`` filter
     (``hdr=True``), on OIDN's CUDA device when ``cuda`` (via Torch tensors)."""
     try:
-        import pyoidn
+        pyoidn = load_pyoidn(cuda)
     except ImportError as exc:   # an optional dependency of the rival only
         raise MethodError("pathtrace_oidn: needs pyoidn (pip install pyoidn)") from exc
     guides = [np.ascontiguousarray(a, np.float32) if a is not None else None
@@ -48,6 +51,44 @@ def oidn_denoise(color: np.ndarray, albedo=None, normal=None, cuda: bool = False
         out = pyoidn.denoise(to(rgb), to(guides[0]), to(guides[1]), hdr=True)
         return out.cpu().numpy()
     return pyoidn.denoise(rgb, guides[0], guides[1], hdr=True)
+
+
+class _TorchHidden(importlib.abc.MetaPathFinder):
+    """Refuses ``torch`` to the one thread that made it; other threads import as usual."""
+
+    def __init__(self):
+        self.thread = threading.get_ident()
+
+    def find_spec(self, name, path=None, target=None):
+        if threading.get_ident() == self.thread and name.split(".")[0] == "torch":
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+        return None
+
+
+def load_pyoidn(cuda: bool):
+    """``pyoidn``, imported without Torch where no CUDA denoise can follow.
+
+    pyoidn imports Torch when it is installed, only to accept Torch tensors; a
+    CPU denoise passes NumPy arrays, and on the 2-core CPU that import is
+    1.0-1.5 s of a 4 s plan (issue 29). Where Warp sees a CUDA device, or Torch
+    is already loaded, pyoidn is imported as it is, because the CUDA denoise
+    needs its Torch support.
+    """
+    if cuda or "pyoidn" in sys.modules or "torch" in sys.modules or _cuda_present():
+        import pyoidn
+        return pyoidn
+    hidden = _TorchHidden()
+    sys.meta_path.insert(0, hidden)
+    try:
+        import pyoidn
+    finally:
+        sys.meta_path.remove(hidden)
+    return pyoidn
+
+
+def _cuda_present() -> bool:
+    import warp as wp
+    return bool(wp.is_cuda_available())
 
 
 def render_pathtrace_denoised(scene: Scene, medium: GridMedium, device: str,
@@ -89,8 +130,8 @@ def denoise_on_device(noisy):
     array seen by Torch without a copy (``wp.to_torch``), denoised, and the
     result seen by Warp the same way; NaN and inf made 0 there. Returns a
     :class:`gpu_warp.frame_image.DeviceImage` (it holds the Torch tensor)."""
-    import pyoidn
     import torch
+    pyoidn = load_pyoidn(True)
     import warp as wp
     from .frame_image import DeviceImage
     wp.synchronize_device(noisy.pixels.device)     # OIDN runs on Torch's stream

@@ -21,7 +21,8 @@ from bench.planner_pilots_eval import blob_scene
 from volgi.errors import MethodError
 from volgi.medium import GridMedium
 from volgi.pilot_transfer import Transfer, load_transfer, p_meets
-from volgi.pilots import PILOT_SEED, TruthPool, pilot_error, plan_with_pilots, transfer_input
+from volgi.pilot_truth import TruthPool
+from volgi.pilots import PILOT_SEED, pilot_error, plan_with_pilots, transfer_input
 from volgi.render import render, resident_renderer
 from volgi_cli.main import main as volgi_main
 
@@ -196,9 +197,11 @@ def test_the_truths_own_estimator_has_the_truths_noise_scaled_by_its_samples():
     scaled by ``sqrt(truth_spp / spp)`` (closed form), any other method's is its
     pilot error; and the closed form predicts a real render: ``pathtrace`` at 64
     spp, scored against a converged ``pathtrace`` of the same pixels, comes
-    within 15% of ``floor sqrt(truth_spp / 64)`` of a truth at 1,024 spp (the
-    converged one at 8,192 and its noise removed by :func:`pilot_error`; the
-    error of an unbiased estimate falls as 1 / sqrt(spp))."""
+    on average over 8 seeds within 8% of ``floor sqrt(truth_spp / 64)`` of a
+    truth at 1,024 spp (the converged one at 8,192 and its noise removed by
+    :func:`pilot_error`; the error of an unbiased estimate falls as
+    1 / sqrt(spp)). One seed's ratio has an sd of 6.5% here (12 seeds), so the
+    mean of 8 has 2.3%: the margin is 3.5 sd."""
     log_e, sd = transfer_input("pathtrace", {"spp": 16}, 0.01, 4096, 0.5, 0.3)
     assert log_e == pytest.approx(math.log(0.01 * 16.0)) and 0 < sd < 0.1
     assert transfer_input("shadowed", {"slices": 64}, 0.01, 4096, 0.5, 0.3) == \
@@ -209,9 +212,11 @@ def test_the_truths_own_estimator_has_the_truths_noise_scaled_by_its_samples():
     t1024 = TruthPool(rd, sc, max_spp=1024).truth((16, 16), 1e-9)
     predicted = math.exp(transfer_input("pathtrace", {"spp": 64}, t1024.floor, t1024.spp,
                                         1.0, 0.0)[0])
-    img = render(sc, "pathtrace", "warp-cpu", medium=_fresh(med), spp=64, seed=PILOT_SEED).image
-    measured = pilot_error(truth, img)[1]
-    assert measured == pytest.approx(predicted, rel=0.15), (measured, predicted, truth.floor)
+    one = _fresh(med)
+    measured = np.mean([pilot_error(truth, render(sc, "pathtrace", "warp-cpu", medium=one,
+                                                  spp=64, seed=PILOT_SEED + k).image)[1]
+                        for k in range(8)])
+    assert measured == pytest.approx(predicted, rel=0.08), (measured, predicted, truth.floor)
 
 
 def test_a_kept_full_table_measures_only_the_plans_the_grid_gained(tmp_path, monkeypatch):

@@ -10,8 +10,10 @@ for each plan ``P(error <= budget)`` at full size:
    minus :data:`PRUNE_Z` sigma, above the budget).
 2. **Pilot truth.** ``pathtrace`` at the pilot size, traced in chunks at seeds
    of their own until its noise floor (relative L2 of its standard error) is
-   :data:`TRUTH_FRACTION` of the budget, at most :data:`TRUTH_MAX_SPP` samples
-   (:class:`TruthPool`).
+   :data:`TRUTH_FRACTION` of the budget, at most ``TRUTH_MAX_SPP`` samples
+   (:class:`volgi.pilot_truth.TruthPool`, on the CPU's cores), while a thread
+   beside it renders each candidate method's first, untimed frame
+   (:meth:`_Pilots.start_warm`).
 3. **Levels** (successive halving, as Hyperband spends its budget on
    configurations, where :data:`PILOT_SIDES` names more than one): every
    candidate at the first size of :func:`level_sides`, then the cheapest
@@ -43,6 +45,7 @@ explorer plans once per class.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass, field, replace
 from typing import Callable, Optional
@@ -53,6 +56,7 @@ from .error_budget import Prediction, load_model, plans as all_plans, predict_pl
 from .errors import MethodError
 from .pilot import planning_stats
 from .pilot_transfer import load_transfer, p_meets
+from .pilot_truth import TRUTH_MAX_SPP, TRUTH_METHOD, Truth, TruthPool
 from .registry import BACKENDS, METHODS
 from .render import resident_renderer
 from .scene import Scene
@@ -76,30 +80,16 @@ BOUND = 2.0
 SKIPPED = "not piloted"
 #: the pilot truth's noise floor target, relative to the budget
 TRUTH_FRACTION = 1.0 / 3.0
-TRUTH_FIRST_SPP = 256
-TRUTH_MAX_SPP = 16384
-TRUTH_MAX_DEPTH = 1024
-TRUTH_SEED = 15485863
 #: the candidates' seed (not the truth's, so their noise is independent)
 PILOT_SEED = 7919
 #: relative uncertainty of the truth's own squared noise (its per-pixel
 #: variance estimate), added to the measurement's variance
 FLOOR_REL_SD = 0.1
 CONFIDENCE = 0.9
-#: the pilot truth's estimator: a candidate that is it (at fewer samples) has the
-#: truth's own noise, scaled by the samples (:func:`transfer_input`)
-TRUTH_METHOD = "pathtrace"
 #: bins of the angle between the view and the light for the plan cache
 VIEW_CLASS_DEGREES = 30.0
 
 _WARM: set = set()
-
-
-def rel_l2(truth: np.ndarray, image: np.ndarray) -> float:
-    """``||image - truth|| / ||truth||`` (scikit-image's ``normalized_root_mse``)."""
-    t = np.asarray(truth, np.float64)
-    d = np.asarray(image, np.float64) - t
-    return float(np.sqrt(np.sum(d * d) / max(np.sum(t * t), 1e-300)))
 
 
 def level_sides(scene: Scene) -> list[int]:
@@ -117,55 +107,6 @@ def pilot_size(scene: Scene, side: int) -> tuple[int, int]:
     w, h = scene.camera.width, scene.camera.height
     k = min(1.0, side / max(w, h))
     return max(1, round(w * k)), max(1, round(h * k))
-
-
-@dataclass
-class Truth:
-    image: np.ndarray        # (H, W, 3) mean radiance
-    std_error: np.ndarray    # (H, W, 3) standard error of the mean
-    spp: int
-    floor: float             # relative L2 of std_error
-    seconds: float
-    sample_seconds: float = math.nan     # a frame's seconds per sample, its last chunk's
-
-
-class TruthPool:
-    """Pilot truths per size, pooled over chunks at seeds of their own: a
-    later budget that needs a lower floor traces on from what is there."""
-
-    def __init__(self, renderer, scene: Scene, max_spp: int = TRUTH_MAX_SPP):
-        self.renderer, self.scene, self.max_spp = renderer, scene, int(max_spp)
-        self.pools: dict = {}
-        self.warm = False
-
-    def truth(self, size: tuple, target_floor: float) -> Truth:
-        p = self.pools.setdefault(size, {"sum": 0.0, "var": 0.0, "n": 0, "chunks": 0, "s": 0.0,
-                                         "rate": math.nan})
-        sc = self.scene.with_camera(width=size[0], height=size[1])
-        if not self.warm:      # kernels load in an untimed sample
-            self.renderer.render(TRUTH_METHOD, scene=sc, spp=1, seed=TRUTH_SEED - 1)
-            self.warm = True
-        while True:
-            if p["n"]:
-                img = p["sum"] / p["n"]
-                std = np.sqrt(p["var"]) / p["n"]
-                floor = rel_l2(img, img + std)
-                if floor <= target_floor or p["n"] >= self.max_spp:
-                    return Truth(img, std, p["n"], floor, p["s"], p["rate"])
-                need = p["n"] * (floor / target_floor) ** 2 * 1.15
-                k = int(min(max(need - p["n"], TRUTH_FIRST_SPP), self.max_spp - p["n"]))
-            else:
-                k = min(TRUTH_FIRST_SPP, self.max_spp)
-            t0 = time.perf_counter()
-            r = self.renderer.render(TRUTH_METHOD, scene=sc, spp=k, max_depth=TRUTH_MAX_DEPTH,
-                                     seed=TRUTH_SEED + 1009 * p["chunks"])
-            dt = time.perf_counter() - t0
-            p["s"], p["rate"] = p["s"] + dt, dt / k
-            se = np.zeros_like(r.image) if r.std_error is None else r.std_error
-            p["sum"] = p["sum"] + k * np.asarray(r.image, np.float64)
-            p["var"] = p["var"] + (k * np.asarray(se, np.float64)) ** 2
-            p["n"] += k
-            p["chunks"] += 1
 
 
 def pilot_error(truth: Truth, image: np.ndarray) -> tuple[float, float, float]:
@@ -247,7 +188,8 @@ class PilotPlan:
     message: str = ""
     levels: list = field(default_factory=list)
     truths: dict = field(default_factory=dict)    # pilot size -> Truth
-    parts: dict = field(default_factory=dict)     # seconds: stats, truth, pilot frames
+    parts: dict = field(default_factory=dict)     # seconds: stats, truth, pilot frames, warm wait
+    warmed: int = 0      # methods whose first frame rendered beside the truth (untimed)
 
 
 def view_class(scene: Scene) -> tuple:
@@ -287,26 +229,72 @@ class _Pilots:
         self.device = BACKENDS[backend].device
         self.light_s = medium.__dict__.setdefault("_volgi_light_seconds", {})
         self.frames, self.frame_s = 0, 0.0
+        self.warmer, self.warmed, self.warm_wait = None, 0, 0.0
+        self.stop_warm = threading.Event()
 
-    def frame(self, plan, size) -> tuple[np.ndarray, float]:
+    def frame(self, plan, size, count: bool = True) -> tuple[np.ndarray, float]:
         sc = self.scene.with_camera(width=size[0], height=size[1]).with_render(
             **plan.scene_changes())
         kw = {"seed": PILOT_SEED} if "spp" in dict(plan.settings) else {}
         t0 = time.perf_counter()
         r = self.rd.render(plan.method, scene=sc, **kw)
         img = r.image
-        self.frames += 1
-        self.frame_s += time.perf_counter() - t0
+        if count:
+            self.frames += 1
+            self.frame_s += time.perf_counter() - t0
         return img, time.perf_counter() - t0 - r.info.get("resident_build_seconds", 0.0)
+
+    def start_warm(self, ests: list, size: tuple) -> None:
+        """Load each candidate method's kernels and resident parts in an untimed
+        frame on a thread of its own, cheapest method first, while the pilot
+        truth traces: that is Python work (Warp hashes and loads its modules, 0.2
+        s a method here), and the truth's launches let go of the interpreter. The
+        light-state methods are left out: their first frame also solves the
+        light (1.3 s for ``diffusion`` on the head here), which their timed
+        pilot solves again."""
+        plans, seen = [], set()
+        for e in sorted(ests, key=lambda e: e.prior.ms):
+            m = e.plan.method
+            if (self.backend, m) in _WARM or m in seen or METHODS[m].light_state \
+                    or is_truth_estimator(m, dict(e.plan.settings)):
+                continue
+            seen.add(m)
+            plans.append(e.plan)
+        if plans:
+            self.warmer = threading.Thread(target=self._warm, args=(plans, size), daemon=True,
+                                           name="volgi-pilot-warm")
+            self.warmer.start()
+
+    def _warm(self, plans: list, size: tuple) -> None:
+        for plan in plans:
+            if self.stop_warm.is_set():
+                return
+            try:
+                self.frame(plan, size, count=False)
+            except Exception:   # noqa: BLE001 - the timed pilot renders it again and reports it
+                return
+            _WARM.add((self.backend, plan.method))
+            self.warmed += 1
+
+    def join_warm(self) -> None:
+        """Stop the warm thread after the method it is on: pilots are timed with
+        nothing beside them (a method it did not reach warms in its pilot)."""
+        self.stop_warm.set()
+        if self.warmer is not None:
+            t0 = time.perf_counter()
+            self.warmer.join()
+            self.warm_wait += time.perf_counter() - t0
+            self.warmer = None
 
     def timed_frame(self, plan, size) -> tuple[np.ndarray, float]:
         """The frame and its time, with the light's own time measured first for
-        a light-state method (fresh frame minus repeat), and every other
-        method's first frame in this process untimed (kernels load then)."""
+        a light-state method (fresh frame minus repeat), and a method's first
+        frame in this process untimed (kernels load then; :meth:`start_warm`
+        has most often rendered it already)."""
         info = METHODS[plan.method]
         key = (self.backend, plan.method, repr(self.scene.light.direction),
                repr(self.scene.medium.phase))
-        if (self.backend, plan.method) not in _WARM and not info.light_state:
+        if (self.backend, plan.method) not in _WARM:
             self.frame(plan, size)
         _WARM.add((self.backend, plan.method))
         if info.light_state and key not in self.light_s:   # its kernels load in `fresh`
@@ -440,10 +428,12 @@ def plan_with_pilots(scene: Scene, medium, max_error: float, *, backend: str = "
     run = _Pilots(scene, medium, backend, model, transfer, stats, log)
     sizes = list(dict.fromkeys(pilot_size(scene, s) for s in level_sides(scene)))
     run.truths.max_spp = int(max_truth_spp)
+    run.start_warm(live, sizes[0])
     done: dict = {}
     impossible, levels, truth = False, [], None
     for i, size in enumerate(sizes):
         truth = run.truths.truth(size, max_error * TRUTH_FRACTION)
+        run.join_warm()
         levels.append({"size": size, "candidates": len(live), "truth_spp": truth.spp,
                        "truth_floor": truth.floor})
         live = _pilot_level(run, live, truth, size, max_error, confidence, max_ms)
@@ -464,7 +454,8 @@ def plan_with_pilots(scene: Scene, medium, max_error: float, *, backend: str = "
                     impossible=impossible, levels=levels,
                     truths={sz: run.truths.truth(sz, math.inf) for sz in sizes[:len(levels)]},
                     parts={"stats": t_stats, "truth": sum(p["s"] for p in run.truths.pools.values()),
-                           "pilot_frames": run.frame_s})
+                           "pilot_frames": run.frame_s, "warm_wait": run.warm_wait},
+                    warmed=run.warmed)
     out.message = answer_line(out, max_ms)
     if cache:
         kept[key] = out

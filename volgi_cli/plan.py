@@ -108,17 +108,23 @@ def print_table(preds: list[Prediction], limit) -> None:
         print(_row(p))
 
 
+#: the plan column's width: the longest built-in label
+#: ("emission_absorption slices=128 on warp-cuda") and a space
+PLAN_WIDTH = 45
+
+
 def _pilot_row(e: Estimate) -> str:
+    w = PLAN_WIDTH
     if not e.levels:
-        return f"{e.plan.label:40s} {'-':>7s} {'-':>6s} {'':24s} {'':>9s} {'no':>5s}  {e.note}"
+        return f"{e.plan.label:{w}s} {'-':>7s} {'-':>6s} {'':24s} {'':>9s} {'no':>5s}  {e.note}"
     side = f"{e.side[0]}x{e.side[1]}"
-    return (f"{e.plan.label:40s} {side:>7s} {e.p:6.2f} {e.error:7.3f} [{e.error_lo:.3f}, "
+    return (f"{e.plan.label:{w}s} {side:>7s} {e.p:6.2f} {e.error:7.3f} [{e.error_lo:.3f}, "
             f"{e.error_hi:.3f}] {e.ms:9.1f} {'yes' if e.meets else 'no':>5s}  "
             f"pilot {e.pilot_error:.3f}")
 
 
 def print_pilot_table(pp: PilotPlan, limit) -> None:
-    print(f"{'plan':40s} {'pilot':>7s} {'P':>6s} {'error':>7s} {'80% interval':>16s} "
+    print(f"{'plan':{PLAN_WIDTH}s} {'pilot':>7s} {'P':>6s} {'error':>7s} {'80% interval':>16s} "
           f"{'ms':>9s} {'meets':>5s}")
     for e in pp.estimates[:limit]:
         print(_pilot_row(e))
@@ -128,8 +134,11 @@ def planning_line(pp: PilotPlan) -> str:
     if pp.cached:
         return "planned: from the plan cache (same scene, view class and budget)"
     parts = pp.parts
+    warm = (f", {pp.warmed} methods' first frames beside the truth, waited "
+            f"{parts['warm_wait']:.2f} s" if pp.warmed else "")
     return (f"planned in {pp.seconds:.2f} s (statistics {parts['stats']:.2f} s, truth "
-            f"{parts['truth']:.2f} s, {pp.pilots} pilot frames {parts['pilot_frames']:.2f} s): "
+            f"{parts['truth']:.2f} s{warm}, {pp.pilots} pilot frames "
+            f"{parts['pilot_frames']:.2f} s): "
             f"truth pathtrace at {pp.truth_spp} spp (floor {pp.truth_floor:.4f}) at "
             f"{pp.truth_size[0]}x{pp.truth_size[1]}")
 
