@@ -27,7 +27,9 @@
 # size, Mitsuba's load and render apart), hostprof (bench.host_profile: a frame's host
 # time by function), benchoh (volgi bench on warp-cuda: the harness's overhead), benchprof
 # (the same under cProfile), explorehttp (volgi_explore.latency_http: the explorer's setting
-# to view over HTTP; carry .gpu/whl_explore, its server's wheels). `bench/gpu_full.sh` is the `volgi bench --full` call.
+# to view over HTTP; carry .gpu/whl_explore, its server's wheels), plantime (the planner's
+# warp-cuda time rows, the cuda time models refitted from them, and planning time per
+# built-in scene on warp-cuda with that model). `bench/gpu_full.sh` is the `volgi bench --full` call.
 set -u
 OUT=${OUT:-/tmp/out}
 STEPS=${STEPS:-"tests slicer torch pathtrace rival orbit majorant"}
@@ -103,6 +105,19 @@ if step explorehttp; then
   timeout ${T_EXPLORE:-200} python3 -m volgi_explore.latency_http --backend warp-cuda \
       ${EXPLORE_ARGS:---size 512 --slices 256 --methods shadowed multiple --moves 30} \
       --out "$OUT/explore_http.json" 2>&1 | tail -4 | tee "$OUT/explore_http.txt"
+fi
+if step plantime; then
+  echo "== the planner on warp-cuda: time rows, the cuda time models refitted, planning time"
+  mkdir -p "$OUT/planner_time"
+  timeout ${T_PLANROWS:-300} python3 -m bench.planner_rows --time-only --time-backends warp-cuda \
+      --time-sizes ${PLAN_SIZES:-64,256,512} -o "$OUT/planner_time/rows.json" \
+      2>&1 | tail -6 | tee "$OUT/planner_time/rows.txt"
+  cp volgi/data/error_model.toml "$OUT/planner_time/error_model.toml"
+  python3 -m bench.planner --refit-time cuda --gpu-time-rows "$OUT/planner_time/rows.json" \
+      -o "$OUT/planner_time/error_model.toml" 2>&1 | tail -2
+  timeout ${T_PLANS:-200} python3 bench/results/adhoc_2026-12-25/plan_times.py --backend warp-cuda \
+      --error-model "$OUT/planner_time/error_model.toml" --budgets ${PLAN_BUDGETS:-0.1,0.05} \
+      --out "$OUT/planner_time/plan_times.json" 2>&1 | tee "$OUT/planner_time/plan_times.txt" | tail -16
 fi
 if step slicer; then
   echo "== slicer bench (versions 1, 2, 3)"

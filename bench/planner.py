@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tomllib
 from collections import defaultdict
 from pathlib import Path
 
@@ -47,6 +48,10 @@ from .planner_rows import stats_dict, stats_of
 DEFAULT_ROWS = Path("bench/results/planner/rows.json")
 DEFAULT_MODEL = Path("volgi/data") / MODEL_FILE
 CUDA_ROWS = Path("bench/results/h100/full/results.json")
+#: time rows measured on a GPU by ``python -m bench.planner_rows --time-only``: for a
+#: (device, backend, method) they hold, they replace :data:`CUDA_ROWS`' rows (which
+#: predate the resident scene)
+GPU_TIME_ROWS = Path("bench/results/h100/planner_time_2026-12-25/rows.json")
 TRAIN_GROUP = "calib-train"
 RIDGE = 1e-3
 #: errors below this are the reference's noise, not the method's: floored in the fit
@@ -155,6 +160,16 @@ def cuda_rows(path: Path = CUDA_ROWS) -> list[dict]:
     return [x for x in (_cuda_row(r, stats, scenes) for r in doc["rows"]) if x is not None]
 
 
+def gpu_time_rows(old: list[dict], path: Path = GPU_TIME_ROWS) -> list[dict]:
+    """``old`` GPU time rows with those of ``path`` in place of theirs, per
+    (device, backend, method) (``old`` alone where ``path`` does not exist)."""
+    if not path.exists():
+        return old
+    new = [r for r in json.loads(path.read_text())["rows"] if r["kind"] == "time"]
+    held = {(r["device"], r["backend"], r["method"]) for r in new}
+    return [r for r in old if (r["device"], r["backend"], r["method"]) not in held] + new
+
+
 def _toml_value(v) -> str:
     if isinstance(v, str):
         return json.dumps(v)
@@ -184,6 +199,21 @@ def fit_model(rows: list[dict], extra_time: list[dict]) -> tuple[dict, dict]:
     return fit_error(train), fit_time(timed + extra_time)
 
 
+def refit_time(rows: list[dict], gpu: Path, device: str, output: Path) -> int:
+    """The time models of ``device`` fitted anew into the model file ``output``;
+    its error models and other devices' time models are kept (they are fitted
+    on this CPU's rows, which a GPU's rows do not change)."""
+    doc = tomllib.loads(output.read_text())
+    extra = gpu_time_rows(cuda_rows(), gpu) if device == "cuda" else []
+    fresh = fit_time([r for r in rows + extra if r["kind"] == "time" and r["device"] == device])
+    doc["time"][device] = fresh[device]
+    fitted = f"{doc['fitted']}; time.{device} refitted on {gpu} (python -m bench.planner " \
+             f"--refit-time {device})"
+    write_text_atomic(output, model_toml(doc["error"], doc["time"], fitted))
+    print(f"time models of {device} ({sum(len(v) for v in fresh[device].values())}) -> {output}")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.planner",
                                  description="fit and test the error-budget planner")
@@ -191,13 +221,22 @@ def main(argv=None) -> int:
     ap.add_argument("--measure", action="store_true", help="render the rows first")
     ap.add_argument("-o", "--output", default=str(DEFAULT_MODEL))
     ap.add_argument("--results", help="folder for the held-out test (report.md, JSON, plot)")
+    ap.add_argument("--gpu-time-rows", default=str(GPU_TIME_ROWS),
+                    help="a GPU's time rows (python -m bench.planner_rows --time-only)")
+    ap.add_argument("--refit-time", metavar="DEVICE",
+                    help="refit only this device class's time models (cuda) into --output, "
+                         "keeping every other table of it as it is")
     args = ap.parse_args(argv)
     if args.measure:
         measure(["-o", args.rows])
     rows = json.loads(Path(args.rows).read_text())["rows"]
-    error, time = fit_model(rows, cuda_rows())
+    gpu = Path(args.gpu_time_rows)
+    if args.refit_time:
+        return refit_time(rows, gpu, args.refit_time, Path(args.output))
+    error, time = fit_model(rows, gpu_time_rows(cuda_rows(), gpu))
     fitted = (f"python -m bench.planner: error models on {TRAIN_GROUP} ({sum(t['rows'] for t in error.values())} "
-              f"rows), time models on this CPU's time rows and {CUDA_ROWS}")
+              f"rows), time models on this CPU's time rows, {gpu if gpu.exists() else 'no'} GPU "
+              f"time rows, and {CUDA_ROWS} where those have none")
     write_text_atomic(Path(args.output), model_toml(error, time, fitted))
     print(f"error model -> {args.output}")
     if args.results:

@@ -125,26 +125,27 @@ def seconds_of(sc, med, m, s, b) -> float:
     return benchmark(call, REPEATS, warmup=0).median_s
 
 
-def time_rows(scene, methods, log) -> list[dict]:
+def time_rows(scene, methods, log, backends=TIME_BACKENDS, sizes=TIME_SIZES) -> list[dict]:
     rows = []
-    for side in TIME_SIZES:
+    for side in sizes:
         sc = scene.with_camera(width=side, height=side).with_render(light_buffer=side)
         med = prepare_medium(sc)
         st = timed_stats(sc, med)[0]
-        for b in TIME_BACKENDS:
+        for b in backends:
             for m in methods:
                 if not timed_on(m, b):
                     continue
                 for s in settings_grid(m):
                     rows.append({"kind": "time", "scene": sc.name, "method": m,
-                                 "settings": dict(s), "backend": b, "device": "cpu",
+                                 "settings": dict(s), "backend": b,
+                                 "device": BACKENDS[b].device,
                                  "seconds": seconds_of(sc, med, m, s, b), "stats": st,
                                  **size_of(sc)})
         log(f"  time {scene.name} at {side}^2: {len(rows)} rows so far")
     return rows
 
 
-def builtin_time_rows(methods, log) -> list[dict]:
+def builtin_time_rows(methods, log, backends=TIME_BACKENDS) -> list[dict]:
     """Each built-in scene at its own size (up to 256^2 and 112^3 voxels, far
     above the generated scenes'), each method at one setting of its grid: the
     time model must see the work of real scenes, not only small ones."""
@@ -153,12 +154,13 @@ def builtin_time_rows(methods, log) -> list[dict]:
         for sc in (load_scene(scene_path(s.name)) for s in scenes):
             med = prepare_medium(sc)
             st = timed_stats(sc, med)[0]
-            for b in TIME_BACKENDS:
+            for b in backends:
                 for m in methods:
                     if timed_on(m, b):
                         s = settings_grid(m)[1]
                         rows.append({"kind": "time", "scene": f"{sc.name}@own", "method": m,
-                                     "settings": dict(s), "backend": b, "device": "cpu",
+                                     "settings": dict(s), "backend": b,
+                                     "device": BACKENDS[b].device,
                                      "seconds": seconds_of(sc, med, m, s, b), "stats": st,
                                      **size_of(sc)})
             log(f"  time {sc.name} at its own size: {len(rows)} rows so far")
@@ -188,10 +190,20 @@ def main(argv=None) -> int:
                     help="measure the built-in scenes' time rows alone and add them to --output")
     ap.add_argument("--methods", help="measure these methods only (comma-separated) and keep "
                                       "the other methods' rows of --output")
+    ap.add_argument("--time-only", action="store_true",
+                    help="time rows alone, on --time-backends at --time-sizes and the built-ins "
+                         "at their own size (a GPU's rows: no references needed)")
+    ap.add_argument("--time-backends", default=",".join(TIME_BACKENDS))
+    ap.add_argument("--time-sizes", default=",".join(map(str, TIME_SIZES)))
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     methods = tuple(args.methods.split(",")) if args.methods else planned_methods()
     out = Path(args.output)
+    if args.time_only:
+        backends = tuple(args.time_backends.split(","))
+        sizes = tuple(int(v) for v in args.time_sizes.split(","))
+        rows = [r for sc in time_scenes() for r in time_rows(sc, methods, print, backends, sizes)]
+        return write_rows(out, rows + builtin_time_rows(methods, print, backends), argv, t0)
     if args.builtin_time_only:
         kept = [r for r in json.loads(out.read_text())["rows"] if not r["scene"].endswith("@own")]
         return write_rows(out, kept + builtin_time_rows(methods, print), argv, t0)

@@ -251,7 +251,10 @@ class _Pilots:
         s a method here), and the truth's launches let go of the interpreter. The
         light-state methods are left out: their first frame also solves the
         light (1.3 s for ``diffusion`` on the head here), which their timed
-        pilot solves again."""
+        pilot solves again. Only on a CPU device: on a GPU the truth is traced in
+        milliseconds, so there is nothing to load beside."""
+        if self.device != "cpu":
+            return
         plans, seen = [], set()
         for e in sorted(ests, key=lambda e: e.prior.ms):
             m = e.plan.method
