@@ -199,18 +199,20 @@ def fit_model(rows: list[dict], extra_time: list[dict]) -> tuple[dict, dict]:
     return fit_error(train), fit_time(timed + extra_time)
 
 
-def refit_time(rows: list[dict], gpu: Path, device: str, output: Path) -> int:
-    """The time models of ``device`` fitted anew into the model file ``output``;
-    its error models and other devices' time models are kept (they are fitted
-    on this CPU's rows, which a GPU's rows do not change)."""
+def refit_time(gpu: Path, device: str, output: Path) -> int:
+    """The time models of ``device`` that ``gpu``'s rows hold, fitted anew into
+    the model file ``output``; its error models and every other time model are
+    kept (they are fitted on other rows, which these do not change)."""
     doc = tomllib.loads(output.read_text())
-    extra = gpu_time_rows(cuda_rows(), gpu) if device == "cuda" else []
-    fresh = fit_time([r for r in rows + extra if r["kind"] == "time" and r["device"] == device])
-    doc["time"][device] = fresh[device]
+    new = [r for r in json.loads(gpu.read_text())["rows"]
+           if r["kind"] == "time" and r["device"] == device]
+    fresh = fit_time(new).get(device, {})
+    for backend, methods in fresh.items():
+        doc["time"].setdefault(device, {}).setdefault(backend, {}).update(methods)
     fitted = f"{doc['fitted']}; time.{device} refitted on {gpu} (python -m bench.planner " \
              f"--refit-time {device})"
     write_text_atomic(output, model_toml(doc["error"], doc["time"], fitted))
-    print(f"time models of {device} ({sum(len(v) for v in fresh[device].values())}) -> {output}")
+    print(f"time models of {device} ({sum(len(v) for v in fresh.values())}) -> {output}")
     return 0
 
 
@@ -224,15 +226,15 @@ def main(argv=None) -> int:
     ap.add_argument("--gpu-time-rows", default=str(GPU_TIME_ROWS),
                     help="a GPU's time rows (python -m bench.planner_rows --time-only)")
     ap.add_argument("--refit-time", metavar="DEVICE",
-                    help="refit only this device class's time models (cuda) into --output, "
-                         "keeping every other table of it as it is")
+                    help="refit only the time models of this device class (cuda) that "
+                         "--gpu-time-rows holds into --output, keeping every other table")
     args = ap.parse_args(argv)
+    gpu = Path(args.gpu_time_rows)
+    if args.refit_time:
+        return refit_time(gpu, args.refit_time, Path(args.output))
     if args.measure:
         measure(["-o", args.rows])
     rows = json.loads(Path(args.rows).read_text())["rows"]
-    gpu = Path(args.gpu_time_rows)
-    if args.refit_time:
-        return refit_time(rows, gpu, args.refit_time, Path(args.output))
     error, time = fit_model(rows, gpu_time_rows(cuda_rows(), gpu))
     fitted = (f"python -m bench.planner: error models on {TRAIN_GROUP} ({sum(t['rows'] for t in error.values())} "
               f"rows), time models on this CPU's time rows, {gpu if gpu.exists() else 'no'} GPU "

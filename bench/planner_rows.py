@@ -145,13 +145,14 @@ def time_rows(scene, methods, log, backends=TIME_BACKENDS, sizes=TIME_SIZES) -> 
     return rows
 
 
-def builtin_time_rows(methods, log, backends=TIME_BACKENDS) -> list[dict]:
+def builtin_time_rows(methods, log, backends=TIME_BACKENDS, only=None) -> list[dict]:
     """Each built-in scene at its own size (up to 256^2 and 112^3 voxels, far
     above the generated scenes'), each method at one setting of its grid: the
     time model must see the work of real scenes, not only small ones."""
     rows = []
     for group, scenes in resolve_groups("builtin"):
-        for sc in (load_scene(scene_path(s.name)) for s in scenes):
+        for sc in (load_scene(scene_path(s.name)) for s in scenes
+                   if only is None or s.name in only):
             med = prepare_medium(sc)
             st = timed_stats(sc, med)[0]
             for b in backends:
@@ -195,6 +196,8 @@ def main(argv=None) -> int:
                          "at their own size (a GPU's rows: no references needed)")
     ap.add_argument("--time-backends", default=",".join(TIME_BACKENDS))
     ap.add_argument("--time-sizes", default=",".join(map(str, TIME_SIZES)))
+    ap.add_argument("--builtins", help="with --time-only: these built-in scenes only "
+                                       "(comma-separated; frog needs pyvista)")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     methods = tuple(args.methods.split(",")) if args.methods else planned_methods()
@@ -203,7 +206,9 @@ def main(argv=None) -> int:
         backends = tuple(args.time_backends.split(","))
         sizes = tuple(int(v) for v in args.time_sizes.split(","))
         rows = [r for sc in time_scenes() for r in time_rows(sc, methods, print, backends, sizes)]
-        return write_rows(out, rows + builtin_time_rows(methods, print, backends), argv, t0)
+        only = set(args.builtins.split(",")) if args.builtins else None
+        rows += builtin_time_rows(methods, print, backends, only)
+        return write_rows(out, rows, argv, t0)
     if args.builtin_time_only:
         kept = [r for r in json.loads(out.read_text())["rows"] if not r["scene"].endswith("@own")]
         return write_rows(out, kept + builtin_time_rows(methods, print), argv, t0)

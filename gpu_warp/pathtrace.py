@@ -58,6 +58,11 @@ wp = init_warp()
 #: the path-tracing kernel
 BLOCK_DIM = 64
 MAX_REGISTERS = 128
+#: a CUDA launch of fewer pixels than this traces each pixel in up to this many
+#: over pixels *sample streams* (rows of their own in the sums, added in order at
+#: the end), so that a small image still fills the device: a 32x32 pilot truth ran
+#: 1,024 threads on an H100's 132 SMs (2026-12-25)
+STREAM_THREADS = 1 << 16
 #: the scene's flags (:func:`gpu_warp.raymarch.ground_truth_flags`) the kernel is built on, in order
 KERNEL_FLAGS = ("sun", "ambient", "anisotropic", "albedo_grid", "emission", "chromatic")
 
@@ -79,7 +84,8 @@ def relative_error(image: np.ndarray, std_error: np.ndarray) -> float:
 
 @dataclass
 class PathBuffers:
-    """The per-pixel sums a batch adds to, on the device (``(H, W)`` each)."""
+    """The per-pixel sums a batch adds to, on the device (``(S H, W)`` each for
+    ``S`` sample streams: stream ``k``'s row ``i`` is row ``k H + i``)."""
 
     radiance_sum: object       # vec3d, float64 RGB
     radiance_sq_sum: object    # vec3d
@@ -109,16 +115,25 @@ def finalize_kernel(s: wp.array2d(dtype=wp.vec3d), s2: wp.array2d(dtype=wp.vec3d
                     std_error: wp.array2d(dtype=wp.vec3), sums: wp.array(dtype=wp.float64)):
     """Per pixel the mean and its standard error, in float64, NaN and inf made
     0 (the host's ``np.nan_to_num``); into ``sums`` the sum of ``|mean|``,
-    of ``std_error^2`` and of the truncated paths, for :func:`relative_error`."""
+    of ``std_error^2`` and of the truncated paths, for :func:`relative_error`.
+    The sample streams' sums are added in stream order (the same bits every run)."""
     i, j = wp.tid()
+    height = image.shape[0]
+    t1 = wp.vec3d(0.0, 0.0, 0.0)
+    t2 = wp.vec3d(0.0, 0.0, 0.0)
+    cut = int(0)
+    for k in range(s.shape[0] // height):
+        t1 = t1 + s[k * height + i, j]
+        t2 = t2 + s2[k * height + i, j]
+        cut += truncated[k * height + i, j]
     nf = wp.float64(n)
     m = wp.vec3()
     e = wp.vec3()
     for c in range(3):
-        mean = s[i, j][c] / nf
+        mean = t1[c] / nf
         var = wp.float64(0.0)
         if n > 1:
-            var = wp.max(s2[i, j][c] - nf * mean * mean, wp.float64(0.0)) / (nf - wp.float64(1.0))
+            var = wp.max(t2[c] - nf * mean * mean, wp.float64(0.0)) / (nf - wp.float64(1.0))
         se = wp.sqrt(var / nf)
         mc = float(mean)
         ec = float(se)
@@ -130,7 +145,7 @@ def finalize_kernel(s: wp.array2d(dtype=wp.vec3d), s2: wp.array2d(dtype=wp.vec3d
     std_error[i, j] = e
     wp.atomic_add(sums, 0, wp.float64(wp.abs(m[0]) + wp.abs(m[1]) + wp.abs(m[2])))
     wp.atomic_add(sums, 1, wp.float64(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]))
-    wp.atomic_add(sums, 2, wp.float64(truncated[i, j]))
+    wp.atomic_add(sums, 2, wp.float64(cut))
 
 
 @dataclass
@@ -159,14 +174,26 @@ def estimate(buf: PathBuffers, n: int, shape, dev: str) -> Estimate:
     return Estimate(img, se, rel, trunc)
 
 
+def sample_streams(dev: str, shape, spp: int, batch_spp: int) -> int:
+    """Sample streams a pixel is traced in (:data:`STREAM_THREADS`): one on a
+    CPU device (its launch runs on one thread), else enough to reach that many
+    threads, at most one per ``batch_spp`` samples of ``spp``."""
+    if not str(dev).startswith("cuda"):
+        return 1
+    pixels = shape[0] * shape[1]
+    return int(max(1, min(-(-STREAM_THREADS // pixels), spp // max(batch_spp, 1))))
+
+
 def _run_batches(kernel, inputs, buf: PathBuffers, shape, dev: str, spp: int, batch_spp: int,
-                 seed: int, target_rel_error, progress: bool):
-    """Launch batches of ``batch_spp`` samples until ``spp`` or the target
-    relative error; returns ``(n, batches, estimate)``, the estimate on the device."""
+                 seed: int, target_rel_error, progress: bool, streams: int = 1):
+    """Launch batches of ``batch_spp`` samples a stream until ``spp`` or the
+    target relative error; returns ``(n, batches, estimate)``, the estimate on
+    the device."""
     n, batch, est = 0, 0, None
     while n < spp:
-        k = min(batch_spp, spp - n)
-        wp.launch(kernel, dim=shape, inputs=inputs + [k, _batch_seed(seed, batch)]
+        k = min(batch_spp * streams, spp - n)
+        wp.launch(kernel, dim=(shape[0] * streams, shape[1]),
+                  inputs=inputs + [k, _batch_seed(seed, batch)]
                   + buf.outputs(), device=dev, block_dim=BLOCK_DIM)
         n += k
         batch += 1
@@ -174,20 +201,21 @@ def _run_batches(kernel, inputs, buf: PathBuffers, shape, dev: str, spp: int, ba
             est = estimate(buf, n, shape, dev)
             if progress:
                 print(f"pathtrace: {n} spp, noise {est.rel_error:.3g} (rms std error / mean)")
-            if target_rel_error is not None and n >= 2 * batch_spp \
+            if target_rel_error is not None and n >= 2 * batch_spp * streams \
                     and est.rel_error < target_rel_error:
                 break
     return n, batch, est
 
 
-def _counted(buf: PathBuffers, n: int, count_lookups: bool, aov: bool) -> dict:
-    """The lookups and the denoiser's guides, read back where asked for."""
+def _counted(buf: PathBuffers, n: int, count_lookups: bool, aov: bool, shape) -> dict:
+    """The lookups and the denoiser's guides, read back where asked for (the
+    streams' rows added)."""
     out = {}
     if count_lookups:
         out["volume_lookups"] = int(buf.lookups.numpy().sum())
-    if aov:
-        out["aov_albedo"] = (buf.aov_albedo.numpy() / n).astype(np.float32)
-        out["aov_normal"] = (buf.aov_normal.numpy() / n).astype(np.float32)
+    for name in ("aov_albedo", "aov_normal") if aov else ():
+        a = getattr(buf, name).numpy().reshape(-1, *shape, 3).sum(axis=0)
+        out[name] = (a / n).astype(np.float32)
     return out
 
 
@@ -215,15 +243,14 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
                      progress: bool = False, *, batch_spp: int | None = None,
                      rr_depth: int = 3, trace=None, count_lookups: bool = False,
                      majorant: str = "grid", aov: bool = False, method: str = "pathtrace",
-                     state=None, **options) -> RenderResult:
+                     state=None, streams: int | None = None, **options) -> RenderResult:
     """Monte Carlo path tracing of the full RTE, progressive, with std errors.
 
     Parameters
     ----------
-    device : str
-        Warp device (``"cpu"``, ``"cuda:0"``) or backend name.
-    features : Features
-        Stages to force on (the kernel also turns on what the scene needs).
+    device, features : str, Features
+        Warp device (``"cpu"``, ``"cuda:0"``) or backend name; stages to force on
+        (the kernel also turns on what the scene needs).
     spp : int, optional
         Samples per pixel (default ``scene.render.spp``); an upper bound when
         ``target_rel_error`` is given.
@@ -231,16 +258,16 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
         Most scattering events per path (default ``scene.render.max_depth``).
     seed : int, optional
         Default ``scene.render.seed``; the image is deterministic for a seed,
-        device and ``batch_spp``.
+        device, ``batch_spp`` and ``streams``.
     target_rel_error : float, optional
         Stop after the batch where :func:`relative_error` falls below it.
-    batch_spp : int, optional
-        Samples per pixel per launch (default ``min(spp, 16)``).
+    batch_spp, streams : int, optional
+        Samples a pixel's stream traces per launch (default ``min(spp, 16)``) and
+        sample streams a pixel (:func:`sample_streams`: 1 on a CPU device).
     rr_depth : int
         Russian roulette from this many scatterings on.
     count_lookups : bool
-        Count volume lookups (free flight and next-event estimation) into
-        ``info["volume_lookups"]`` (a separately compiled kernel).
+        Count the volume lookups into ``info["volume_lookups"]`` (a kernel of its own).
     majorant : {"grid", "global", "delta", "regular"}
         :data:`MAJORANT_MODES`: delta tracking on blocks (``global``: one),
         regular tracking in blocks over ``REGULAR_DEPTH`` per voxel (``delta``:
@@ -249,7 +276,7 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
         Also return the first collision's mean albedo and normal per pixel in
         ``info["aov_albedo"]``, ``info["aov_normal"]`` (the denoiser's guides).
     state : WarpResident, optional
-        The resident medium (:mod:`gpu_warp.resident`); built now if not given.
+        The resident medium (:mod:`gpu_warp.resident`; built now if not given).
 
     Returns
     -------
@@ -277,15 +304,16 @@ def render_pathtrace(scene: Scene, medium: GridMedium, device: str, features: Fe
     inputs = _kernel_inputs(scene, resident_for(medium, dev, state), block, max_depth,
                             rr_depth, regular_depth)
     shape = (scene.camera.height, scene.camera.width)
-    buf = PathBuffers.zeros(shape, dev, count_lookups, aov)
+    streams = int(streams or sample_streams(dev, shape, spp, batch_spp))
+    buf = PathBuffers.zeros((shape[0] * streams, shape[1]), dev, count_lookups, aov)
     n, batch, est = _run_batches(kernel, inputs, buf, shape, dev, spp, batch_spp, seed,
-                                 target_rel_error, progress)
+                                 target_rel_error, progress, streams)
     info = dict(backend="warp", device=dev, method="pathtrace", spp=n, batches=batch,
-                batch_spp=batch_spp, max_depth=max_depth, rr_depth=rr_depth, seed=seed,
+                batch_spp=batch_spp, streams=streams, max_depth=max_depth, rr_depth=rr_depth,
                 rel_error=est.rel_error, target_rel_error=target_rel_error, flags=flags,
-                majorant=majorant, time_s=time.perf_counter() - t_start,
+                seed=seed, majorant=majorant, time_s=time.perf_counter() - t_start,
                 truncated_fraction=est.truncated / float(n * shape[0] * shape[1]),
-                **_counted(buf, n, count_lookups, aov))
+                **_counted(buf, n, count_lookups, aov, shape))
     se = None if est.std_error is None else _host(est.std_error, shape)
     return RenderResult(None, features, info=info, fetch=_host(est.image, shape),
                         device_image=DeviceImage(est.image, shape), fetch_std_error=se)

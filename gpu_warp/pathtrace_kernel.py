@@ -127,16 +127,24 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
                          truncated: wp.array2d(dtype=wp.int32),
                          aov_albedo: wp.array2d(dtype=wp.vec3d),
                          aov_normal: wp.array2d(dtype=wp.vec3d)):
-        row, col = wp.tid()
+        # row r of the sums is pixel row r % height of sample stream r // height:
+        # stream k of a launch traces spp // streams samples, one more where k < spp % streams
+        r, col = wp.tid()
+        row = r % cam.height
+        stream = r // cam.height
+        n_streams = radiance_sum.shape[0] // cam.height
         n_look = wp.int64(0)
         n_cut = int(0)
-        state = wp.rand_init(seed, row * cam.width + col)
+        state = wp.rand_init(seed, r * cam.width + col)
         o, d = camera_ray(cam, row, col)
         acc = wp.vec3d(0.0, 0.0, 0.0)
         acc_sq = wp.vec3d(0.0, 0.0, 0.0)
         acc_albedo = wp.vec3d(0.0, 0.0, 0.0)
         acc_normal = wp.vec3d(0.0, 0.0, 0.0)
-        for _s in range(spp):
+        own = spp // n_streams
+        if stream < spp - own * n_streams:
+            own += 1
+        for _s in range(own):
             L = wp.vec3(0.0, 0.0, 0.0)
             w = wp.vec3(1.0, 1.0, 1.0)   # throughput per channel
             scale = m.extinction[0]
@@ -201,13 +209,13 @@ def make_pathtrace_kernel(sun: bool, ambient: bool, anisotropic: bool, albedo_gr
             Ld = to_vec3d(L)
             acc = acc + Ld
             acc_sq = acc_sq + wp.cw_mul(Ld, Ld)
-        radiance_sum[row, col] = radiance_sum[row, col] + acc
-        radiance_sq_sum[row, col] = radiance_sq_sum[row, col] + acc_sq
+        radiance_sum[r, col] = radiance_sum[r, col] + acc
+        radiance_sq_sum[r, col] = radiance_sq_sum[r, col] + acc_sq
         if wp.static(count_lookups):
-            lookups[row, col] = lookups[row, col] + n_look
-        truncated[row, col] = truncated[row, col] + n_cut
+            lookups[r, col] = lookups[r, col] + n_look
+        truncated[r, col] = truncated[r, col] + n_cut
         if wp.static(aov):
-            aov_albedo[row, col] = aov_albedo[row, col] + acc_albedo
-            aov_normal[row, col] = aov_normal[row, col] + acc_normal
+            aov_albedo[r, col] = aov_albedo[r, col] + acc_albedo
+            aov_normal[r, col] = aov_normal[r, col] + acc_normal
 
     return pathtrace_kernel
