@@ -29,7 +29,7 @@
 # (the same under cProfile), explorehttp (volgi_explore.latency_http: the explorer's setting
 # to view over HTTP; carry .gpu/whl_explore, its server's wheels), plantime (the planner's
 # warp-cuda time rows, the cuda time models refitted from them, and planning time per
-# built-in scene on warp-cuda with that model). `bench/gpu_full.sh` is the `volgi bench --full` call.
+# built-in scene on warp-cuda with that model), pytest (the tests PYTEST_ARGS names). `bench/gpu_full.sh` is the `volgi bench --full` call.
 set -u
 OUT=${OUT:-/tmp/out}
 STEPS=${STEPS:-"tests slicer torch pathtrace rival orbit majorant"}
@@ -57,6 +57,11 @@ if step tests; then
   echo "== conformance on cuda:0 (every test parametrised on cuda:0)"
   timeout ${T_TESTS:-240} python3 -m pytest -q -p no:cacheprovider -n ${T_WORKERS:-8} -k "cuda" tests \
       2>&1 | tail -25 | tee "$OUT/pytest_cuda.txt"
+fi
+if step pytest; then
+  echo "== chosen tests on this machine: $PYTEST_ARGS"
+  timeout ${T_PYTEST:-120} python3 -m pytest -q -p no:cacheprovider $PYTEST_ARGS \
+      2>&1 | tail -15 | tee "$OUT/pytest_chosen.txt"
 fi
 if step majorant; then
   echo "== majorant modes: lookups and seconds (cloud 256^3, 512x512, 256 spp)"
