@@ -59,12 +59,12 @@ def warp_cpu_jit_cause(exc: BaseException, cpu_jit: bool | None = None):
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):
     """Without the CPU JIT, a CUDA test that builds its reference on Warp's CPU
-    device is skipped, saying so and why (the exception and where Warp raised
-    it), instead of failing in warp-clang's absence. Any other failure, one
+    device (in the test or in a fixture's setup) is skipped, saying so and why
+    (the exception and where Warp raised it), instead of failing in warp-clang's absence. Any other failure, one
     whose message merely mentions the compiler included, stays a failure."""
     outcome = yield
     rep = outcome.get_result()
-    if WARP_CPU_JIT or call.excinfo is None or rep.when != "call":
+    if WARP_CPU_JIT or call.excinfo is None or rep.when not in ("setup", "call"):
         return
     cause = warp_cpu_jit_cause(call.excinfo.value)
     if cause is not None:
