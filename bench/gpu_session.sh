@@ -29,7 +29,8 @@
 # (the same under cProfile), explorehttp (volgi_explore.latency_http: the explorer's setting
 # to view over HTTP; carry .gpu/whl_explore, its server's wheels), plantime (the planner's
 # warp-cuda time rows, the cuda time models refitted from them, and planning time per
-# built-in scene on warp-cuda with that model), pytest (the tests PYTEST_ARGS names). `bench/gpu_full.sh` is the `volgi bench --full` call.
+# built-in scene on warp-cuda with that model), pytest (the tests PYTEST_ARGS names),
+# benchsamp (volgi bench with its main thread's stack sampled: the overhead by function). `bench/gpu_full.sh` is the `volgi bench --full` call.
 set -u
 OUT=${OUT:-/tmp/out}
 STEPS=${STEPS:-"tests slicer torch pathtrace rival orbit majorant"}
@@ -94,6 +95,12 @@ if step benchoh; then
   timeout ${T_BENCH:-240} python3 -m volgi_cli.main bench ${BENCH_ARGS:-cloud sphere} --backends warp-cuda \
       --peers none --no-plots --no-progress --out "$OUT/bench" 2>&1 | tail -15 | tee "$OUT/bench.txt"
   grep -i "overhead" "$OUT/bench/report.md" | head -10
+fi
+if step benchsamp; then
+  echo "== volgi bench on warp-cuda, its main thread sampled every 2 ms: where the overhead goes"
+  timeout ${T_BENCH:-240} python3 bench/results/adhoc_2026-12-25/bench_sampler.py "$OUT/bench_sampled.txt" \
+      -- ${BENCH_ARGS:-cloud sphere} --backends warp-cuda --peers none --no-plots --no-progress \
+      --out "$OUT/bench_samp" 2>&1 | tail -2 | tee "$OUT/bench_samp.txt"
 fi
 if step benchprof; then
   echo "== volgi bench on warp-cuda under cProfile: where the harness's overhead goes"
