@@ -17,6 +17,7 @@ import threading
 from typing import Optional
 
 import numpy as np
+import torch
 
 from measure import metrics as bm
 from measure.environment import cuda_present
@@ -45,9 +46,9 @@ def _quietly(fn, *args) -> None:
 
 
 def _start_torch_engine(device: str) -> None:
-    """Score a small image pair once on ``device``: Torch's import, the CUDA
-    context's Torch side, its kernels and libraries load here (6.7 s on an
-    H100, against 4.5-5.5 ms a row after, ``bench/results/h100/resident_2026-12-24d/``)."""
+    """Score a small image pair once on ``device``: the CUDA context's Torch
+    side, its kernels and libraries load here (6.7 s on an H100, against
+    4.5-5.5 ms a row after, ``bench/results/h100/resident_2026-12-24d/``)."""
     rng = np.random.default_rng(0)
     a = rng.random((START_SIDE, START_SIDE, 3)).astype(np.float32)
     ref = TorchReference.prepare(a, 1.0, 0.01 * a, device=device)
@@ -61,20 +62,7 @@ def resolve_engine(engine: str) -> str:
     if engine != "auto":
         return engine
     # a CPU-only Torch build has no CUDA even where Warp finds a GPU
-    return "torch-cuda" if cuda_present() and torch_cuda_build() else "numpy"
-
-
-def torch_cuda_build() -> bool:
-    """Whether the installed Torch is a CUDA build, from its distribution's
-    version (a CPU build's is ``X+cpu``) without importing it: the import is
-    1.2-1.6 s, which :meth:`Scorer.start_engine` spends on its thread instead of
-    before the bench's first scene (H100 host, 2026-12-25)."""
-    from importlib.metadata import PackageNotFoundError, version
-    try:
-        v = version("torch")
-    except PackageNotFoundError:
-        return False
-    return not v.split("+")[-1].startswith("cpu") if "+" in v else True
+    return "torch-cuda" if cuda_present() and torch.cuda.is_available() else "numpy"
 
 
 class Scorer:
@@ -111,18 +99,9 @@ class Scorer:
         instead of before its first row; nothing on the ``numpy`` engine."""
         if self.engine == "numpy" or self._start is not None:
             return
-        self._start = threading.Thread(target=_quietly, args=(self._start_engine,),
+        self._start = threading.Thread(target=_quietly, args=(_start_torch_engine, self.torch_device),
                                        name="bench-metrics-start", daemon=True)
         self._start.start()
-
-    def _start_engine(self) -> None:
-        """:func:`_start_torch_engine`, where a CUDA build finds no usable device
-        first moved to ``torch-cpu`` (before any row: they wait for this)."""
-        if self.engine == "torch-cuda":
-            import torch
-            if not torch.cuda.is_available():
-                self.engine = "torch-cpu"
-        _start_torch_engine(self.torch_device)
 
     @property
     def starting(self) -> bool:

@@ -269,55 +269,6 @@ def test_resolve_engine():
         resolve_engine("gpu")
 
 
-def test_torch_cuda_build_is_read_from_the_distributions_version(monkeypatch):
-    """``auto`` asks the installed Torch's version, not an imported Torch: a
-    CPU build's local label is ``cpu``; a CUDA build's is ``cuNNN`` or none
-    (PyPI's default Linux wheel); no Torch at all is no CUDA build."""
-    import importlib.metadata as md
-    from bench import scoring
-
-    for v, want in (("2.13.0+cpu", False), ("2.11.0+cu130", True), ("2.5.0", True),
-                    ("2.4.1+cpu.cxx11.abi", False)):
-        monkeypatch.setattr(md, "version", lambda name, v=v: v)
-        assert scoring.torch_cuda_build() is want, v
-
-    def missing(name):
-        raise md.PackageNotFoundError(name)
-    monkeypatch.setattr(md, "version", missing)
-    assert scoring.torch_cuda_build() is False
-
-
-def test_the_bench_imports_no_torch_before_its_engine_starts():
-    """Importing the bench's runner leaves Torch unimported (its 1.2-1.6 s go
-    to the engine's thread, beside the first scene's references)."""
-    import subprocess
-    import sys
-    out = subprocess.run([sys.executable, "-c", "import sys, bench.runner; "
-                          "print('torch' in sys.modules)"], capture_output=True, text=True,
-                         check=True)
-    assert out.stdout.strip().splitlines()[-1] == "False"
-
-
-def test_a_cuda_engine_without_a_usable_device_falls_back_to_torch_cpu(monkeypatch):
-    """``torch-cuda`` whose Torch finds no CUDA device at the start scores on
-    ``torch-cpu`` (the same row as a ``torch-cpu`` scorer's, the expected value)."""
-    from bench import scoring
-    from measure.timing import Clock
-
-    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
-    a, b = _cases()["noisy"]
-    rows = []
-    for engine in ("torch-cuda", "torch-cpu"):
-        sc = scoring.Scorer(Clock(), engine)
-        sc.refs[("s", "pathtrace")] = (a, np.full_like(a, 0.01), None)
-        sc.start_engine()
-        sc.wait_engine()
-        assert sc.engine == "torch-cpu"
-        rows.append({})
-        sc.score("s", "shadowed", b, rows[-1])
-    assert rows[0] == rows[1] and "pt_rel_l2" in rows[0]
-
-
 class TestWriter:
     def test_runs_in_order_off_the_calling_thread(self):
         w, seen = Writer(), []
