@@ -177,11 +177,13 @@ def estimate(buf: PathBuffers, n: int, shape, dev: str) -> Estimate:
 def sample_streams(dev: str, shape, spp: int, batch_spp: int) -> int:
     """Sample streams a pixel is traced in (:data:`STREAM_THREADS`): one on a
     CPU device (its launch runs on one thread), else enough to reach that many
-    threads, at most one per ``batch_spp`` samples of ``spp``."""
+    threads, at most one a sample. A launch then traces up to ``batch_spp``
+    samples a stream: the planner's 16x16, 32-spp statistics pilot is one
+    launch of one sample a thread, where it was two of 16 samples."""
     if not str(dev).startswith("cuda"):
         return 1
     pixels = shape[0] * shape[1]
-    return int(max(1, min(-(-STREAM_THREADS // pixels), spp // max(batch_spp, 1))))
+    return int(max(1, min(-(-STREAM_THREADS // pixels), spp)))
 
 
 def _run_batches(kernel, inputs, buf: PathBuffers, shape, dev: str, spp: int, batch_spp: int,

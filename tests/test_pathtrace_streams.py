@@ -81,9 +81,10 @@ def test_the_guides_are_the_streams_mean(blob):
 
 def test_how_many_streams():
     """One on a CPU device; on CUDA enough for STREAM_THREADS threads, at most
-    one per batch of samples."""
+    one a sample."""
     assert sample_streams("cpu", (32, 32), 4096, 16) == 1
     assert sample_streams("cuda:0", (32, 32), 4096, 16) == STREAM_THREADS // 1024
-    assert sample_streams("cuda:0", (32, 32), 32, 16) == 2
+    assert sample_streams("cuda:0", (16, 16), 32, 16) == 32
     assert sample_streams("cuda:0", (512, 512), 4096, 16) == 1
-    assert sample_streams("cuda:0", (32, 32), 4, 16) == 1
+    assert sample_streams("cuda:0", (32, 32), 4, 16) == 4
+    assert sample_streams("cuda:0", (1, 1), 1, 16) == 1
