@@ -29,7 +29,8 @@
 # (the same under cProfile), explorehttp (volgi_explore.latency_http: the explorer's setting
 # to view over HTTP; carry .gpu/whl_explore, its server's wheels), plantime (the planner's
 # warp-cuda time rows, the cuda time models refitted from them, and planning time per
-# built-in scene on warp-cuda with that model), pytest (the tests PYTEST_ARGS names),
+# built-in scene on warp-cuda with that model; PLAN_TIMES_ONLY=1: the planning times alone,
+# with the committed model), pytest (the tests PYTEST_ARGS names),
 # benchsamp (volgi bench with its main thread's stack sampled: the overhead by function). `bench/gpu_full.sh` is the `volgi bench --full` call.
 set -u
 OUT=${OUT:-/tmp/out}
@@ -121,16 +122,16 @@ fi
 if step plantime; then
   echo "== the planner on warp-cuda: time rows, the cuda time models refitted, planning time"
   mkdir -p "$OUT/planner_time"
-  timeout ${T_PLANROWS:-300} python3 -m bench.planner_rows --time-only --time-backends warp-cuda \
+  cp volgi/data/error_model.toml "$OUT/planner_time/error_model.toml"
+  [ -n "${PLAN_TIMES_ONLY:-}" ] || timeout ${T_PLANROWS:-300} python3 -m bench.planner_rows --time-only --time-backends warp-cuda \
       --time-sizes ${PLAN_SIZES:-64,256,512} --builtins ${PLAN_BUILTINS:-cloud,head,slab,sphere,wax_back,wax_front} \
       -o "$OUT/planner_time/rows.json" \
       2>&1 | tail -6 | tee "$OUT/planner_time/rows.txt"
-  cp volgi/data/error_model.toml "$OUT/planner_time/error_model.toml"
-  python3 -m bench.planner --refit-time cuda --gpu-time-rows "$OUT/planner_time/rows.json" \
+  [ -n "${PLAN_TIMES_ONLY:-}" ] || python3 -m bench.planner --refit-time cuda --gpu-time-rows "$OUT/planner_time/rows.json" \
       -o "$OUT/planner_time/error_model.toml" 2>&1 | tail -2
   timeout ${T_PLANS:-200} python3 bench/results/adhoc_2026-12-25/plan_times.py --backend warp-cuda \
       --error-model "$OUT/planner_time/error_model.toml" --budgets ${PLAN_BUDGETS:-0.1,0.05} \
-      --scenes ${PLAN_BUILTINS:-cloud,head,slab,sphere,wax_back,wax_front} \
+      --scenes ${PLAN_BUILTINS:-cloud,head,slab,sphere,wax_back,wax_front} ${PLAN_AGAIN:+--again} \
       --out "$OUT/planner_time/plan_times.json" 2>&1 | tee "$OUT/planner_time/plan_times.txt" | tail -16
 fi
 if step slicer; then

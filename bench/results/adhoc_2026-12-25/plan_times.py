@@ -26,6 +26,7 @@ def main() -> None:
     ap.add_argument("--error-model")
     ap.add_argument("--budgets", default="0.1,0.05")
     ap.add_argument("--scenes", default=",".join(builtin_scenes()))
+    ap.add_argument("--again", action="store_true")
     ap.add_argument("--out")
     a = ap.parse_args()
     model = load_model(a.error_model)
@@ -33,16 +34,17 @@ def main() -> None:
     for name in a.scenes.split(","):
         sc = load_scene(scene_path(name))
         med = prepare_medium(sc)
-        for b in (float(v) for v in a.budgets.split(",")):
-            pp = plan_with_pilots(sc, med, b, backend=a.backend, model=model)
+        for b, again in ((float(v), k) for v in a.budgets.split(",")
+                         for k in ((False, True) if a.again else (False,))):
+            pp = plan_with_pilots(sc, med, b, backend=a.backend, model=model, cache=not again)
             chosen = pp.chosen.plan.label if pp.chosen else None
-            row = {"scene": name, "budget": b, "seconds": pp.seconds, "parts": pp.parts,
+            row = {"scene": name, "budget": b, "again": again, "seconds": pp.seconds, "parts": pp.parts,
                    "pilots": pp.pilots, "warmed": pp.warmed, "chosen": chosen,
                    "chosen_ms": pp.chosen.ms if pp.chosen else None,
                    "truth_spp": pp.truth_spp, "size": [sc.camera.width, sc.camera.height]}
             rows.append(row)
             parts = " ".join(f"{k} {v:.3f}" for k, v in pp.parts.items())
-            print(f"{name:10s} {b:5.2f} {pp.seconds:7.3f} s ({parts}; {pp.pilots} pilots) "
+            print(f"{name:10s} {b:5.2f}{' again' if again else '      '} {pp.seconds:7.3f} s ({parts}; {pp.pilots} pilots) "
                   f"-> {chosen} {row['chosen_ms'] or 0:.2f} ms", flush=True)
     if a.out:
         with open(a.out, "w") as f:
