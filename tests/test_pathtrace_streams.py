@@ -14,8 +14,11 @@ import pytest
 
 import measure  # noqa: F401  (registers the backends)
 from bench.planner_pilots_eval import blob_scene
-from gpu_warp.pathtrace import STREAM_THREADS, sample_streams
+from gpu_warp.pathtrace import STREAM_THREADS, render_pathtrace, sample_streams
+from volgi.features import plan_features
 from volgi.render import resident_renderer
+
+from tests.devices import DEVICES
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +57,22 @@ def test_streams_agree_with_one_stream_within_their_standard_errors(blob):
     assert m.sum() > 300 and 0.75 < float(np.mean(z * z)) < 1.25
     assert float(np.mean(four.std_error)) == pytest.approx(float(np.mean(one.std_error)),
                                                            rel=0.1)
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_the_streams_a_device_picks_agree_with_one_stream(device):
+    """On each device, :func:`sample_streams`' own choice (on CUDA at 16x16 and
+    256 spp: 256 streams of one sample a launch) against one stream, with the
+    criterion of the test above."""
+    sc, med = blob_scene("side", size=16, n=16)
+    feats = plan_features(sc, "pathtrace", med)
+    auto = render_pathtrace(sc, med, device, feats, spp=256, seed=3)
+    one = render_pathtrace(sc, med, device, feats, spp=256, seed=5, streams=1)
+    assert auto.info["streams"] == sample_streams(device, (16, 16), 256, 16)
+    s = np.sqrt(one.std_error ** 2 + auto.std_error ** 2)
+    m = s > 0
+    z = (one.image - auto.image)[m] / s[m]
+    assert m.sum() > 300 and 0.75 < float(np.mean(z * z)) < 1.25
 
 
 def test_a_streamed_image_is_the_same_every_run(blob):
