@@ -1,8 +1,10 @@
 """Ground truth ``pathtrace``: unbiased Monte Carlo of the full volume RTE.
 
-One thread per pixel per batch; the samples of a batch loop inside the kernel
-and each thread adds its own pixel's ``sum`` and ``sum of squares`` (float64),
-so ``std_error = sqrt(var / n)`` needs no Python per-sample work. A path:
+One thread per pixel and sample stream per batch (a small image on CUDA is
+traced in several streams a pixel, :func:`sample_streams`); the samples of a
+batch loop inside the kernel and each thread adds its own ``sum`` and ``sum of
+squares`` (float64), the streams' added in order at the end, so
+``std_error = sqrt(var / n)`` needs no Python per-sample work. A path:
 
 1. Camera ray through the pixel centre (``volgi.camera`` convention), clipped
    to the box.
