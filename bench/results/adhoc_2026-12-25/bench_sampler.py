@@ -1,7 +1,7 @@
 """Where the bench's main thread spends its time, by sampling its stack.
 
 ``python bench/results/adhoc_2026-12-25/bench_sampler.py OUT.txt -- <volgi bench args>``
-runs ``volgi bench`` in this process while a thread reads the main thread's
+runs ``volgi bench`` (:mod:`bench.cli`) in this process while a thread reads the main thread's
 stack every ``INTERVAL`` seconds (``sys._current_frames``). Python 3.12's
 cProfile sees every thread at once, so it cannot split the main thread's own
 work from the writer's and the metrics engine's; a sampler of one thread can.
@@ -16,6 +16,8 @@ import collections
 import sys
 import threading
 import time
+
+from bench.cli import main as bench_main
 
 INTERVAL = 0.002
 OURS = ("/bench/", "/measure/", "/volgi/", "/gpu_warp/", "/volgi_cli/")
@@ -47,14 +49,13 @@ def sample(main_id: int, stop: threading.Event, incl: collections.Counter,
 
 def main() -> int:
     out, args = sys.argv[1], sys.argv[sys.argv.index("--") + 1:]
-    from volgi_cli.main import main as volgi
     incl, own, count, stop = collections.Counter(), collections.Counter(), [0], threading.Event()
     t = threading.Thread(target=sample, args=(threading.main_thread().ident, stop, incl, own,
                                               count), daemon=True)
     t0 = time.perf_counter()
     t.start()
     try:
-        rc = volgi(["bench", *args])
+        rc = bench_main(["bench", *args])
     finally:
         stop.set()
         t.join()

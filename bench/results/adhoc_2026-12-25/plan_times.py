@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 
 import measure  # noqa: F401  (registers the backends)
@@ -48,7 +49,9 @@ def main() -> None:
                   f"-> {chosen} {row['chosen_ms'] or 0:.2f} ms", flush=True)
     if a.out:
         with open(a.out, "w") as f:
-            json.dump({"backend": a.backend, "seconds": time.perf_counter() - t0,
+            json.dump({"command": "python bench/results/adhoc_2026-12-25/plan_times.py "
+                       + " ".join(sys.argv[1:]), "backend": a.backend,
+                       "seconds": time.perf_counter() - t0,
                        "rows": rows}, f, indent=1)
 
 
