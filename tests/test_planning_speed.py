@@ -148,3 +148,19 @@ def test_a_cpu_denoise_without_torch_equals_one_with_it(tmp_path):
         runs[mode] = (last, np.load(path))
     assert runs["plain"][0] == "False" and runs["torch"][0] == "True"
     np.testing.assert_array_equal(runs["plain"][1], runs["torch"][1])
+
+
+def test_a_plan_that_raises_leaves_no_warm_thread_behind(monkeypatch):
+    """The truth raising while the warm thread renders: the thread is stopped
+    and joined before the error reaches the caller (no frame renders behind a
+    later plan)."""
+    sc, med = blob_scene("side", size=24, n=16)
+    monkeypatch.setattr(vp, "_WARM", set())
+
+    def boom(*args, **kw):
+        raise RuntimeError("the truth failed")
+    monkeypatch.setattr(TruthPool, "truth", boom)
+    with pytest.raises(RuntimeError, match="the truth failed"):
+        plan_with_pilots(sc, med, 0.3, methods=("shadowed", "multiple", "pathtrace"),
+                         cache=False)
+    assert not [t for t in threading.enumerate() if t.name == "volgi-pilot-warm"]

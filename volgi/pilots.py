@@ -388,6 +388,29 @@ def rank(ests: list, confidence: float, max_ms) -> list:
     return good + rest
 
 
+def _levels(run, live: list, sizes: list, max_error: float, confidence: float, max_ms,
+            log) -> tuple:
+    """The successive-halving levels: ``(done, impossible, levels, truth)``."""
+    done: dict = {}
+    impossible, levels, truth = False, [], None
+    for i, size in enumerate(sizes):
+        truth = run.truths.truth(size, max_error * TRUTH_FRACTION)
+        run.join_warm()
+        levels.append({"size": size, "candidates": len(live), "truth_spp": truth.spp,
+                       "truth_floor": truth.floor})
+        live = _pilot_level(run, live, truth, size, max_error, confidence, max_ms)
+        done.update({id(e.plan): e for e in live})
+        if log:
+            log(f"pilots at {size[0]}x{size[1]}: {len(live)} plans against pathtrace at "
+                f"{truth.spp} spp (floor {truth.floor:.4f})")
+        if truth.floor > max_error:
+            impossible = True
+            break
+        if i + 1 < len(sizes):
+            live = _survivors(live, max_ms)
+    return done, impossible, levels, truth
+
+
 def plan_with_pilots(scene: Scene, medium, max_error: float, *, backend: str = "warp-cpu",
                      confidence: float = CONFIDENCE, max_ms: Optional[float] = None,
                      model=None, transfer=None, methods: Optional[tuple] = None,
@@ -432,23 +455,11 @@ def plan_with_pilots(scene: Scene, medium, max_error: float, *, backend: str = "
     sizes = list(dict.fromkeys(pilot_size(scene, s) for s in level_sides(scene)))
     run.truths.max_spp = int(max_truth_spp)
     run.start_warm(live, sizes[0])
-    done: dict = {}
-    impossible, levels, truth = False, [], None
-    for i, size in enumerate(sizes):
-        truth = run.truths.truth(size, max_error * TRUTH_FRACTION)
+    try:
+        done, impossible, levels, truth = _levels(run, live, sizes, max_error, confidence,
+                                                  max_ms, log)
+    finally:        # a pilot that raises leaves no thread rendering behind it
         run.join_warm()
-        levels.append({"size": size, "candidates": len(live), "truth_spp": truth.spp,
-                       "truth_floor": truth.floor})
-        live = _pilot_level(run, live, truth, size, max_error, confidence, max_ms)
-        done.update({id(e.plan): e for e in live})
-        if log:
-            log(f"pilots at {size[0]}x{size[1]}: {len(live)} plans against pathtrace at "
-                f"{truth.spp} spp (floor {truth.floor:.4f})")
-        if truth.floor > max_error:
-            impossible = True
-            break
-        if i + 1 < len(sizes):
-            live = _survivors(live, max_ms)
     final = [done.get(id(e.plan), e) for e in ests]
     ranked = rank(final, confidence, max_ms)
     chosen = ranked[0] if ranked[0].meets and not impossible else None
