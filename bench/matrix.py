@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+from typing import Optional
 
 from volgi import render as vm
 from volgi import scene as vs
@@ -144,3 +145,26 @@ def reference_methods(names) -> list[str]:
         if p not in refs:
             refs.append(p)
     return sorted(refs, key=lambda m: (m != "raymarch_single", m))
+
+
+def unsupported(run: Run) -> Optional[str]:
+    """Why the registry cannot run ``run.method`` on ``run.backend`` (None: it can)."""
+    if run.method not in vm.METHODS:
+        return f"unknown method {run.method!r}"
+    try:
+        backend = vm.resolve_backend(run.backend)
+    except vm.MethodError as exc:
+        return str(exc)
+    if backend not in vm.METHODS[run.method].backends:
+        return f"method {run.method} does not run on {run.backend}"
+    return None
+
+
+def build_seconds(case: SceneCase, run: Run, first) -> Optional[float]:
+    """The resident build a method's frames stand on, from its first frame's
+    info: the medium's :class:`volgi.render.Renderer` (shared by a case's
+    methods) plus what that frame built of its own (majorant, masses, coarse
+    medium, renderer); apart from every frame time. None where none is reported."""
+    info = first.info or {}
+    base = info.get("renderer_build_seconds")
+    return None if base is None else float(base + info.get("resident_build_seconds", 0.0))

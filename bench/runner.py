@@ -48,7 +48,7 @@ from .cases import (downsample_medium, load_scenes, prepare_medium, reference_pr
                     reference_render)
 from .config import BenchConfig, Run, SceneCase
 from measure.environment import backend_unavailable, cpu_name, cuda_present, run_record
-from .matrix import build_runs, reference_methods
+from .matrix import build_runs, build_seconds, reference_methods, unsupported
 from measure.metrics import noise_rel_l2
 from .peers import PEERS, peer_unavailable
 from .presets import REFERENCE_BACKEND
@@ -85,6 +85,8 @@ class Bench:
         self.cases: dict[str, SceneCase] = {}
         self.unavailable: dict[tuple[str, str], str] = {}
         self._pending: list = []
+        self._upcoming: list = []                  # cases whose references may go ahead
+        self._ahead: dict[tuple[str, str], float] = {}   # (scene, method) -> its render's wall
         # the GPU engine scores on the main thread, between GPU renders: on a worker
         # its kernels would share the GPU with the next timed render
         self._pool = ThreadPoolExecutor(max_workers=max(int(cfg.score_workers), 1),
@@ -133,7 +135,8 @@ class Bench:
         # pathtrace converged to the stated floor (cfg.ref_error), its progress on the bar
         kw = dict(ref_error=self.cfg.ref_error, progress=reference_progress(case.name, pbar)) \
             if method == "pathtrace" and self.cfg.ref_error else {}
-        beside_start = self.scorer.starting     # then timed again once the start is done
+        ahead = self._ahead.pop((case.name, method), None)
+        beside_start = self.scorer.starting or ahead is not None   # then timed again, alone
         try:
             with self.clock.measure("render"):
                 (img, std, info), wall = WallClock()(lambda: reference_render(
@@ -146,7 +149,10 @@ class Bench:
                        reason=f"{type(exc).__name__}: {exc}")
             self.rec.add(row)
             return
+        self._render_ahead()
         self.scorer.wait_engine()
+        if ahead is not None:     # rendered in this run, its image read back from the cache now
+            info, wall = {k: v for k, v in info.items() if k not in ("cache", "cached")}, ahead
         self._reference_row(case, method, row, info, spp, wall, beside_start)
         self.scorer.refs[(case.name, method)] = (img, std, row)
         self.rec.save(case, f"ref_{method}", img, row, self.exposure(case), std)
@@ -156,6 +162,28 @@ class Bench:
             floor_flags(row, row["noise_rel_l2"])
         self.rec.add(row)
         self._score_reference(case)
+
+    def _render_ahead(self) -> None:
+        """While the metrics engine starts, the path-traced references of the
+        scenes to come, into the reference cache (their rows are made in turn,
+        each timed again alone): the start then runs beside renders the run
+        needs anyway instead of holding up the first timed one."""
+        while self.scorer.starting and self._upcoming:
+            case = self._upcoming.pop(0)
+            self.prepare(case)
+            done = self.rec.image_dir(case.name) / "ref_pathtrace.npy"
+            if case.medium_error or self.scorer.has(case.name, "pathtrace") or done.exists():
+                continue
+            spp = self.cfg.ref_spp
+            kw = dict(ref_error=self.cfg.ref_error) if self.cfg.ref_error else {}
+            try:
+                with self.clock.measure("render"):
+                    _, wall = WallClock()(lambda: reference_render(
+                        case.scene, case.medium, "pathtrace", spp, self.cfg.ref_max_depth,
+                        self.out / "cache", **kw))
+            except Exception:  # noqa: BLE001 - its own turn renders it again and says why
+                continue
+            self._ahead[(case.name, "pathtrace")] = wall
 
     def _reload_reference(self, case: SceneCase, method: str, row: dict) -> bool:
         """A reference a resumed run already has: its images read back."""
@@ -235,7 +263,7 @@ class Bench:
         reason = case.medium_error or self.unavailable.get((run.method, run.backend))
         if reason is None:
             reason = peer_unavailable(run.method) if run.role == "peer" else \
-                backend_unavailable(run.backend) or _unsupported(run)
+                backend_unavailable(run.backend) or unsupported(run)
         if reason:
             row.update(status="skipped", reason=reason)
             self.rec.add(row)
@@ -431,6 +459,8 @@ class Bench:
                                                 "height": c.scene.camera.height}
                                           for c in cases}})
         self.scorer.start_engine()
+        if "pathtrace" in ref_methods and self.scorer.starting:
+            self._upcoming = list(cases[1:])
         with tqdm(total=len(runs) + len(cases) * len(ref_methods), desc="bench", unit="run",
                   disable=not cfg.progress, dynamic_ncols=True, file=sys.stderr) as pbar:
             for case in cases:
@@ -447,19 +477,6 @@ class Bench:
             self._pool.shutdown()
         self.fill_missing_scores()
         return self.finish(cases)
-
-
-def _unsupported(run: Run) -> Optional[str]:
-    """Why the registry cannot run ``run.method`` on ``run.backend`` (None: it can)."""
-    if run.method not in vm.METHODS:
-        return f"unknown method {run.method!r}"
-    try:
-        backend = vm.resolve_backend(run.backend)
-    except vm.MethodError as exc:
-        return str(exc)
-    if backend not in vm.METHODS[run.method].backends:
-        return f"method {run.method} does not run on {run.backend}"
-    return None
 
 
 def _on_gpu(run: Run) -> bool:
@@ -479,13 +496,3 @@ def run_bench(cfg: BenchConfig) -> dict:
     ``overhead_s`` and ``overhead_pct`` (everything else) and per-bucket times.
     """
     return Bench(cfg).run()
-
-
-def build_seconds(case: SceneCase, run: Run, first) -> Optional[float]:
-    """The resident build a method's frames stand on, from its first frame's
-    info: the medium's :class:`volgi.render.Renderer` (shared by a case's
-    methods) plus what that frame built of its own (majorant, masses, coarse
-    medium, renderer); apart from every frame time. None where none is reported."""
-    info = first.info or {}
-    base = info.get("renderer_build_seconds")
-    return None if base is None else float(base + info.get("resident_build_seconds", 0.0))

@@ -11,6 +11,7 @@ library calls and must agree to 1e-12.
 """
 from __future__ import annotations
 
+import json
 import math
 import threading
 import warnings
@@ -23,6 +24,7 @@ import torch
 from measure import metrics as bm
 from measure import metrics_torch as mt
 from bench.recorder import Writer
+from tests.test_bench import _tiny_scene, fake_bench  # noqa: F401  (the fixture)
 
 #: Delta E tolerance the issue sets for the Torch CIEDE2000 against colour.
 DE_TOL = 1e-4
@@ -324,3 +326,55 @@ def test_row_stored_after_its_images(tmp_path, monkeypatch):
     assert rec.store.get("b")["status"] == "failed" and "no space" in rec.store.get("b")["reason"]
     np.testing.assert_array_equal(np.load(tmp_path / row["npy"]), img)
     rec.store.close()
+
+
+def test_references_go_ahead_while_the_engine_starts(fake_bench, tmp_path, monkeypatch):
+    """While the metrics engine starts, the next scene's path-traced reference
+    renders (into the cache) instead of waiting; in its own turn its row is
+    made as a render of this run (not a cache hit) and timed again alone
+    (``timing_spp``). With no engine to start nothing goes ahead."""
+    import dataclasses as dc
+
+    import bench.runner as runner
+    from bench import scoring
+    from bench.runner import Bench, BenchConfig
+
+    gate, calls, seen = threading.Event(), [], set()
+    inner = runner.reference_render
+
+    def recorded(scene, medium, method, spp, *a, **kw):
+        """The stand-in reference, with the real cache's marks: a rate per
+        sample on a path trace, ``cache: hit`` on a second read."""
+        key, refresh = (scene.name, method), bool(kw.get("refresh"))
+        calls.append((*key, refresh))
+        if key == ("tiny2", "pathtrace"):
+            gate.set()           # the engine's start may end once the ahead render is in
+        img, std, info = inner(scene, medium, method, spp, *a, **kw)
+        info = dict(info, **({"time_per_spp": 0.01} if method == "pathtrace" else {}))
+        if key in seen and not refresh:
+            info["cache"] = "hit"
+        seen.add(key)
+        return img, std, info
+    monkeypatch.setattr(runner, "reference_render", recorded)
+    start = scoring._start_torch_engine
+    monkeypatch.setattr(scoring, "_start_torch_engine", lambda dev: (gate.wait(10), start(dev)))
+    scenes = [_tiny_scene(), dc.replace(_tiny_scene(), name="tiny2")]
+    cfg = BenchConfig(out=tmp_path, scenes=scenes, methods=("fake_fast",), backends=("numpy",),
+                      sweep={"slices": (8,)}, repeat=1, ref_spp=64, peers=(), progress=False,
+                      metrics_engine="torch-cpu")
+    Bench(cfg).run()
+    first = [c for c in calls if not c[2]]
+    assert first[:2] == [("tiny", "raymarch_single", False), ("tiny2", "pathtrace", False)]
+    rows = json.loads((tmp_path / "results.json").read_text())["rows"]
+    ref = next(r for r in rows if r["scene"] == "tiny2" and r["method"] == "pathtrace"
+               and r["role"] == "reference")
+    assert ref["status"] == "ok" and ref["cached"] is False and ref["timing_spp"] == 32
+    assert ("tiny2", "pathtrace", True) in calls      # the alone retime, after the start
+    alone = next(r for r in rows if r["scene"] == "tiny" and r["method"] == "pathtrace"
+                 and r["role"] == "reference")
+    assert "timing_spp" not in alone and alone["time_per_spp"] == 0.01   # its own rate
+
+    calls.clear()
+    Bench(dc.replace(cfg, out=tmp_path / "again", metrics_engine="numpy")).run()
+    first = [c for c in calls if not c[2]]
+    assert first[:2] == [("tiny", "raymarch_single", False), ("tiny", "pathtrace", False)]
