@@ -164,3 +164,29 @@ def test_a_plan_that_raises_leaves_no_warm_thread_behind(monkeypatch):
         plan_with_pilots(sc, med, 0.3, methods=("shadowed", "multiple", "pathtrace"),
                          cache=False)
     assert not [t for t in threading.enumerate() if t.name == "volgi-pilot-warm"]
+
+
+def test_a_light_state_methods_light_is_timed_after_its_kernels_load(monkeypatch):
+    """A light-state method new to the process: an untimed first frame (its
+    kernels load), then the light forgotten, then the fresh and the repeat
+    frames whose difference is the light's time (the load left out)."""
+    sc, med = blob_scene("side", size=24, n=16)
+    monkeypatch.setattr(vp, "_WARM", set())
+    seen = []
+    frame = vp._Pilots.frame
+
+    def counted(self, plan, size, count=True):
+        seen.append(("frame", plan.method))
+        return frame(self, plan, size, count)
+    monkeypatch.setattr(vp._Pilots, "frame", counted)
+    run = vp._Pilots(sc, med, "warp-cpu", None, None, None, None)
+    forget = run.rd.forget_light
+    monkeypatch.setattr(run.rd, "forget_light", lambda: (seen.append(("forget",)), forget()))
+    plan = dataclasses.make_dataclass("P", ["method", "settings", "scene_changes"])(
+        "photon_grid", (("slices", 32),), lambda: {"slices": 32})
+    run.timed_frame(plan, (12, 12))
+    assert seen == [("frame", "photon_grid"), ("forget",), ("frame", "photon_grid"),
+                    ("frame", "photon_grid")]
+    seen.clear()
+    run.timed_frame(plan, (12, 12))        # the light's time is kept: one frame
+    assert seen == [("frame", "photon_grid")]

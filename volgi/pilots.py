@@ -293,14 +293,17 @@ class _Pilots:
         """The frame and its time, with the light's own time measured first for
         a light-state method (fresh frame minus repeat), and a method's first
         frame in this process untimed (kernels load then; :meth:`start_warm`
-        has most often rendered it already)."""
+        has most often rendered it already). A light-state method's first
+        frame is untimed too, so that its light time leaves the kernels' load
+        out (on this CPU 0.25-0.4 s of `diffusion`'s first fresh frame, against a
+        solve of 0.4-0.6 s), at the cost of one more solve."""
         info = METHODS[plan.method]
         key = (self.backend, plan.method, repr(self.scene.light.direction),
                repr(self.scene.medium.phase))
         if (self.backend, plan.method) not in _WARM:
             self.frame(plan, size)
         _WARM.add((self.backend, plan.method))
-        if info.light_state and key not in self.light_s:   # its kernels load in `fresh`
+        if info.light_state and key not in self.light_s:
             self.rd.forget_light()
             _, fresh = self.frame(plan, size)
             img, again = self.frame(plan, size)
