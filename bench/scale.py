@@ -20,7 +20,9 @@ and size it records:
 - ``frame_ms``: a repeat frame, the camera moved a quarter degree (under the
   same light, so a kept light is reused);
 - ``kernel_ms``: the device time of the kernels and graphs that one repeat
-  frame launched (Warp's CUDA activity timing, ``wp.timing_begin``), and
+  frame launched (Warp's CUDA activity timing, ``wp.timing_begin``), plus the
+  wall time of a library's synchronous device call that timing cannot see
+  (``info["external_device_seconds"]``: OIDN's denoise in ``pathtrace_oidn``), and
   ``api_over_kernel``: ``frame_ms / kernel_ms``, the share of a frame that is
   not kernels (on the CPU device there is no activity timing: None);
 - with ``--mitsuba``, Mitsuba 3's ``volpath`` (``cuda_ad_rgb`` on a GPU) on the
@@ -118,8 +120,10 @@ def method_rows(rd: Renderer, scene, method: str, args) -> dict:
     frames = [clock(lambda: rd.render(method, scene=nudged(scene, k + 1), **opts))[1]
               for k in range(args.repeat)]
     row["frame_ms"] = 1e3 * float(np.median(frames))
-    _, k = kernel_seconds(lambda: rd.render(method, scene=nudged(scene, -1), **opts),
+    r, k = kernel_seconds(lambda: rd.render(method, scene=nudged(scene, -1), **opts),
                           rd.state.device)
+    if k is not None:   # a library's device work (OIDN's denoise) beside Warp's kernels
+        k += float(r.info.get("external_device_seconds", 0.0))
     row["kernel_ms"] = None if k is None else 1e3 * k
     row["api_over_kernel"] = None if not k else row["frame_ms"] / row["kernel_ms"]
     return row

@@ -120,7 +120,8 @@ def render_pathtrace_denoised(scene: Scene, medium: GridMedium, device: str,
             noisy.info.get("rel_error"), "pathtrace_seconds": t1 - t0,
             "denoise_seconds": t2 - t1, "seconds": t2 - t0}
     info.pop("rel_error", None)
-    if on_device:
+    if on_device:   # OIDN's call is synchronous and is device work Warp's timing cannot see
+        info["external_device_seconds"] = t2 - t1
         return RenderResult(None, features, info=info, fetch=out.fetch, device_image=out)
     return RenderResult(image=image, features=features, std_error=None, info=info)
 
