@@ -45,7 +45,7 @@ class Truth:
     spp: int
     floor: float             # relative L2 of std_error
     seconds: float
-    sample_seconds: float = math.nan     # a frame's seconds per sample, its last chunk's
+    sample_seconds: float = math.nan     # a frame's seconds per sample: the last chunk traced alone
 
 
 class TruthPool:
