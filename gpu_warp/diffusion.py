@@ -39,7 +39,7 @@ from .resident import resident_for
 from .raymarch import exp3, one_minus_exp3, shadow_optical_depth
 from .rays import CameraParams, camera_params, camera_ray, march_steps, ray_box
 from .sampling import trilinear
-from .slicer import render_half_angle
+from .slicer import render_half_angle, render_half_angle_part
 
 wp = init_warp()
 
@@ -420,13 +420,14 @@ def render_diffusion(scene: Scene, medium: GridMedium, device: str, features: Fe
     :func:`multiple_scattering` (``cpu_reference.diffusion.render_diffusion``)."""
     state = resident_for(medium, device, state)
     single = Features(**{**features.as_dict(), "indirect": False})
-    res = render_half_angle(scene, medium, device, single, method="shadowed", trace=trace,
-                            progress=progress, state=state, **options)
     if not features.indirect:
-        return res
+        return render_half_angle(scene, medium, device, single, method="shadowed", trace=trace,
+                                 progress=progress, state=state, **options)
+    res = render_half_angle_part(scene, medium, device, single, method="shadowed", trace=trace,
+                                 state=state, **options)
     t0 = time.perf_counter()
     ms, info = multiple_scattering_device(scene, medium, device, state=state)
-    img = (res.device_image + ms).check(method)
+    img = (res.device_image + ms).check(method)      # the sum's check covers both parts
     dt = time.perf_counter() - t0
     res.info.update(diffusion=info, diffusion_seconds=dt, seconds=res.info["seconds"] + dt)
     return RenderResult(None, features, trace=res.trace, info=res.info, fetch=img.fetch,

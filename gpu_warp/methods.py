@@ -62,6 +62,24 @@ def render_with_renderer(make, scene: Scene, medium: GridMedium, device: str,
     ``params``: a fast model's coefficients over its defaults (every call
     renders with exactly these: the renderer is shared, its coefficients not).
     """
+    res = unchecked_frame(make, scene, medium, device, features, method=method, trace=trace,
+                          version=version, params=params, state=state, **options)
+    t0 = time.perf_counter()
+    res.device_image.check(f"{method} on {device}")   # a counter read back: the frame has ended
+    dt = time.perf_counter() - t0
+    res.info.update(seconds=res.info["seconds"] + dt,
+                    frame_seconds=res.info["frame_seconds"] + dt)
+    return res
+
+
+def unchecked_frame(make, scene: Scene, medium: GridMedium, device: str, features: Features, *,
+                    method: str, trace=None, version=None, params=None, state=None,
+                    **options) -> RenderResult:
+    """:func:`render_with_renderer` without the finiteness check, for a method
+    that adds this frame to a part of its own and checks the sum (``diffusion``,
+    ``photon_grid``): one count and read-back a frame, which also waited for the
+    slicer's kernels before the rest were launched. ``seconds`` is then the
+    launches' host time."""
     if options:
         raise MethodError(f"options: the Warp slicer takes none of {sorted(options)}")
     if version is None:
@@ -73,7 +91,6 @@ def render_with_renderer(make, scene: Scene, medium: GridMedium, device: str,
     rd = get_renderer(make, scene, medium, method, device, features, version, params, state)
     t1 = time.perf_counter()
     img, tr = rd.render_device(scene, trace=trace, params=params or {})
-    img.check(f"{method} on {device}")          # a counter read back: the frame has ended
     t2 = time.perf_counter()
     info = {"seconds": t2 - t0, "build_seconds": t1 - t0, "frame_seconds": t2 - t1,
             "device": device, "kernel_version": version, "sampler": rd.sampler,

@@ -67,7 +67,7 @@ from .phase import INV_4PI, PhaseParams, phase_params
 from .rays import CameraParams, camera_params, camera_ray, march_steps, ray_box
 from .raymarch import one_minus_exp
 from .sampling import axis_frac, axis_lo, trilinear
-from .slicer import render_half_angle
+from .slicer import render_half_angle_part
 
 wp = init_warp()
 
@@ -435,12 +435,14 @@ def render_photon_grid(scene: Scene, medium: GridMedium, device: str, features: 
                            _lincomb)
     wp.synchronize_device(device)
     t1 = time.perf_counter()
-    single = render_half_angle(scene, medium, device, features & method_features("shadowed"),
-                               method="shadowed", trace=trace, progress=progress, state=state)
+    single = render_half_angle_part(scene, medium, device,
+                                    features & method_features("shadowed"), method="shadowed",
+                                    trace=trace, state=state)
     t2 = time.perf_counter()
     img = single.device_image
     if features.indirect:
-        img = (img + eye_image_device(scene, state, grids, settings)).check(method)
+        img = img + eye_image_device(scene, state, grids, settings)
+    img = img.check(method)      # one check of what the frame returns, its parts in it
     t3 = time.perf_counter()
     info = dict(single.info, method=method, photons=settings.photons, grid=settings.grid,
                 grid_shape=grid_shape(medium, settings.grid, settings.lobes),

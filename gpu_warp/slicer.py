@@ -67,7 +67,7 @@ from .light_pass import LightPass
 from .medium_grid import MediumGrid, sigma_sampler
 from .frame_image import DeviceImage
 from .resident import resident_for
-from .methods import StageRecorder, render_with_renderer
+from .methods import StageRecorder, render_with_renderer, unchecked_frame
 from .phase import PhaseParams, phase_eval_terms, phase_params
 from .sampling import make_sample_albedo, sample_sigma, trilinear
 from .shading import P_INDIRECT, surface_shading
@@ -487,3 +487,11 @@ def render_half_angle(scene: Scene, medium: GridMedium, device: str, features: F
     return render_with_renderer(HalfAngleRenderer, scene, medium, device, features,
                                 method=method, trace=trace, progress=progress, params=params,
                                 state=state, **options)
+
+
+def render_half_angle_part(scene: Scene, medium: GridMedium, device: str, features: Features,
+                           *, method: str, trace=None, state=None, **options):
+    """:func:`render_half_angle`'s frame left unchecked, as a part of a method
+    that checks its own sum (:func:`gpu_warp.methods.unchecked_frame`)."""
+    return unchecked_frame(HalfAngleRenderer, scene, medium, device, features, method=method,
+                           trace=trace, state=state, **options)
