@@ -99,9 +99,9 @@ if step benchoh; then
 fi
 if step benchsamp; then
   echo "== volgi bench on warp-cuda, its main thread sampled every 2 ms: where the overhead goes"
-  timeout ${T_BENCH:-240} python3 bench/results/adhoc_2026-12-25/bench_sampler.py "$OUT/bench_sampled.txt" \
-      -- ${BENCH_ARGS:-cloud sphere} --backends warp-cuda --peers none --no-plots --no-progress \
-      --out "$OUT/bench_samp" 2>&1 | tail -2 | tee "$OUT/bench_samp.txt"
+  timeout ${T_BENCH:-240} python3 -m bench.main_sampler --out "$OUT/bench_sampled" \
+      --bench-args "${BENCH_ARGS:-cloud sphere} --backends warp-cuda --peers none --no-plots --no-progress --out $OUT/bench_samp" \
+      2>&1 | tee "$OUT/bench_sampled.txt" | grep "bench: wall" | tee "$OUT/bench_samp.txt"
 fi
 if step benchprof; then
   echo "== volgi bench on warp-cuda under cProfile: where the harness's overhead goes"
@@ -129,10 +129,10 @@ if step plantime; then
       2>&1 | tail -6 | tee "$OUT/planner_time/rows.txt"
   [ -n "${PLAN_TIMES_ONLY:-}" ] || python3 -m bench.planner --refit-time cuda --gpu-time-rows "$OUT/planner_time/rows.json" \
       -o "$OUT/planner_time/error_model.toml" 2>&1 | tail -2
-  timeout ${T_PLANS:-200} python3 bench/results/adhoc_2026-12-25/plan_times.py --backend warp-cuda \
+  timeout ${T_PLANS:-200} python3 -m bench.plan_times --backend warp-cuda \
       --error-model "$OUT/planner_time/error_model.toml" --budgets ${PLAN_BUDGETS:-0.1,0.05} \
       --scenes ${PLAN_BUILTINS:-cloud,head,slab,sphere,wax_back,wax_front} ${PLAN_AGAIN:+--again} \
-      --out "$OUT/planner_time/plan_times.json" 2>&1 | tee "$OUT/planner_time/plan_times.txt" | tail -16
+      --out "$OUT/planner_time" 2>&1 | tee "$OUT/planner_time/plan_times.txt" | tail -16
 fi
 if step slicer; then
   echo "== slicer bench (versions 1, 2, 3)"

@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 STUDIES = ("cpu_reference_bench", "majorant_lookups", "model_energy", "flip_seam",
            "diagnose_kniss", "rival_bench", "gpu_slicer_bench", "gpu_pathtrace_bench", "orbit",
            "torch_baseline", "heldout", "dense_tracking", "photon_grid_temporal", "orders",
-           "scale")
+           "scale", "plan_times", "pilot_spread", "main_sampler")
 #: flags a study's case list needs on a machine without CUDA
 LIST_FLAGS = {"gpu_slicer_bench": ["--small"], "gpu_pathtrace_bench": ["--small"],
               "torch_baseline": ["--small"]}
