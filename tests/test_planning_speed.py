@@ -96,12 +96,18 @@ def test_the_warm_thread_loads_the_candidates_and_changes_no_answer(monkeypatch)
 
 
 def test_the_warm_thread_stops_between_methods_when_told():
+    """Told to stop, it renders nothing more; not told, the same plan renders
+    (the control: the plan is one it can render)."""
     sc, med = blob_scene("side", size=16, n=16)
+    plan = dataclasses.make_dataclass("P", ["method", "settings", "scene_changes"])(
+        "shadowed", (("slices", 16),), lambda: {"slices": 16})
     run = vp._Pilots(sc, med, "warp-cpu", None, None, None, None)
     run.stop_warm.set()
-    plans = [dataclasses.make_dataclass("P", ["method", "settings"])("shadowed", ())]
-    run._warm(plans, (8, 8))
+    run._warm([plan], (8, 8))
     assert run.warmed == 0
+    run.stop_warm.clear()
+    run._warm([plan], (8, 8))
+    assert run.warmed == 1
 
 
 def test_the_hidden_torch_is_hidden_from_one_thread_only():
