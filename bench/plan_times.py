@@ -43,7 +43,9 @@ class PlanTimes(Study):
         return {"device": device_name(resolve_backend(args.backend))}
 
     def run(self, case, args):
-        model = load_model(args.error_model)
+        if getattr(self, "_model_path", ()) != args.error_model:     # read once a run
+            self._model, self._model_path = load_model(args.error_model), args.error_model
+        model = self._model
         sc = load_scene(scene_path(case.params["scene"]))
         med = prepare_medium(sc)
         rows = []

@@ -132,16 +132,10 @@ class Bench:
             row.update(status="skipped", reason=case.medium_error)
             self.rec.add(row)
             return
-        # pathtrace converged to the stated floor (cfg.ref_error), its progress on the bar
-        kw = dict(ref_error=self.cfg.ref_error, progress=reference_progress(case.name, pbar)) \
-            if method == "pathtrace" and self.cfg.ref_error else {}
         ahead = self._ahead.pop((case.name, method), None)
         beside_start = self.scorer.starting or ahead is not None   # then timed again, alone
         try:
-            with self.clock.measure("render"):
-                (img, std, info), wall = WallClock()(lambda: reference_render(
-                    case.scene, case.medium, method, spp, self.cfg.ref_max_depth,
-                    self.out / "cache", **kw))
+            (img, std, info), wall = self._render_reference(case, method, pbar)
             if not np.all(np.isfinite(img)):
                 raise FloatingPointError(f"{method} reference has non-finite pixels")
         except Exception as exc:  # noqa: BLE001
@@ -163,6 +157,18 @@ class Bench:
         self.rec.add(row)
         self._score_reference(case)
 
+    def _render_reference(self, case: SceneCase, method: str, pbar=None):
+        """``((image, std, info), wall)`` of ground truth ``method`` through the
+        reference cache; a path tracer converges to the stated floor
+        (``cfg.ref_error``), its progress on the bar."""
+        spp = self.cfg.ref_spp if method == "pathtrace" else 1
+        kw = dict(ref_error=self.cfg.ref_error, progress=reference_progress(case.name, pbar)) \
+            if method == "pathtrace" and self.cfg.ref_error else {}
+        with self.clock.measure("render"):
+            return WallClock()(lambda: reference_render(
+                case.scene, case.medium, method, spp, self.cfg.ref_max_depth,
+                self.out / "cache", **kw))
+
     def _render_ahead(self) -> None:
         """While the metrics engine starts, the path-traced references of the
         scenes to come, into the reference cache (their rows are made in turn,
@@ -174,13 +180,8 @@ class Bench:
             done = self.rec.image_dir(case.name) / "ref_pathtrace.npy"
             if case.medium_error or self.scorer.has(case.name, "pathtrace") or done.exists():
                 continue
-            spp = self.cfg.ref_spp
-            kw = dict(ref_error=self.cfg.ref_error) if self.cfg.ref_error else {}
             try:
-                with self.clock.measure("render"):
-                    _, wall = WallClock()(lambda: reference_render(
-                        case.scene, case.medium, "pathtrace", spp, self.cfg.ref_max_depth,
-                        self.out / "cache", **kw))
+                _, wall = self._render_reference(case, "pathtrace")
             except Exception:  # noqa: BLE001 - its own turn renders it again and says why
                 continue
             self._ahead[(case.name, "pathtrace")] = wall
