@@ -9,10 +9,13 @@ photons and pixels, small scenes only):
    by :func:`cpu_reference.phase.phase_sample`, with the path tracer's Russian
    roulette; collisions from the second on add power, power x direction and
    squared power to the cell holding them (``np.add.at``): with two lobes the
-   second collisions to one grid set, the later ones to the other.
+   second collisions to one grid set, the later ones to the other. With the
+   exact eye phase, ``D`` holds the power times the phase function from the
+   photon's direction towards the camera instead.
 2. ``eye_pass``: strata of half a voxel along each eye ray;
    ``T (1 - exp(-sigma_t,c ds)) albedo_c (C_c / (ext_c M)) p_lobe``, summed
-   over the grid sets, each with its own lobe.
+   over the grid sets, each with its own lobe (exact eye phase:
+   ``D_c / (ext_c M)`` in place of ``p_lobe C_c / (ext_c M)``).
 3. ``shadowed`` from :func:`cpu_reference.slicer.render_half_angle`, plus 2.
 
 Random numbers come from ``numpy.random.default_rng(seed)``, so this agrees
@@ -29,11 +32,12 @@ from volgi.errors import MethodError
 from volgi.features import method_features
 from volgi.medium import GridMedium
 from volgi.photon_grid import GridCache, PhotonGrids, PhotonSettings, cache_key, check_light, \
-    LOBE_MIN_SPREAD, eye_step, grid_shape, light_key, light_source, lobe_mean_cosine, mass_grid
+    LOBE_MIN_SPREAD, eye_step, grid_shape, light_key, light_source, lobe_mean_cosine, \
+    mass_grid, view_point
 from volgi.results import RenderResult
 from volgi.scene import Scene
 
-from .phase import phase_sample
+from .phase import phase_eval_directions, phase_sample
 from .resident import resident_of
 from .sampling import _axis, trilinear, world_to_grid
 from .slicer import render_half_angle
@@ -75,15 +79,26 @@ def _rotate(w: np.ndarray, mu: np.ndarray, phi: np.ndarray) -> np.ndarray:
     return mu[:, None] * w + (st * np.cos(phi))[:, None] * t1 + (st * np.sin(phi))[:, None] * t2
 
 
-def _deposit(sums, shape, inv_cell, lo, x, w, d):
-    """Add to one grid set ``sums = (C, D, W2)``."""
+def _deposit(sums, shape, inv_cell, lo, x, w, d, p=None):
+    """Add to one grid set ``sums = (C, D, W2)``; with ``p`` (the phase towards
+    the camera per deposit), ``D`` takes ``w p`` in place of ``|w| d``."""
     C, D, W2 = sums
     q = np.floor((x - lo) * inv_cell).astype(np.int64)
     i = [np.clip(q[:, a], 0, shape[2 - a] - 1) for a in range(3)]
     a = w.sum(axis=1)
     np.add.at(C, (i[2], i[1], i[0]), w)
-    np.add.at(D, (i[2], i[1], i[0]), a[:, None] * d)
+    np.add.at(D, (i[2], i[1], i[0]), a[:, None] * d if p is None else w * p[:, None])
     np.add.at(W2, (i[2], i[1], i[0]), a * a)
+
+
+def toward_camera(scene: Scene, x: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """The phase function from photon directions ``d`` (N, 3) at ``x`` (N, 3)
+    towards the camera: the eye ray through ``x`` runs along ``x - eye``
+    (an orthographic camera's along its forward direction)."""
+    eye, forward, ortho = view_point(scene)
+    v = np.broadcast_to(forward, x.shape) if ortho else x - eye
+    v = v / np.linalg.norm(v, axis=1, keepdims=True)
+    return phase_eval_directions(scene.medium.phase, d, v)
 
 
 def _empty_grids(medium: GridMedium, settings: PhotonSettings) -> PhotonGrids:
@@ -158,7 +173,9 @@ def trace_photons(scene: Scene, medium: GridMedium, settings: PhotonSettings, n:
         for j, sums in enumerate(sets):     # one set: from the 2nd on; two: the 2nd, the rest
             sel = n_coll[k] >= 2 if len(sets) == 1 else \
                 (n_coll[k] == 2 if j == 0 else n_coll[k] >= 3)
-            _deposit(sums, shape, inv_cell, lo, x[sel], w[k[sel]] * power, d[k[sel]])
+            ks = k[sel]
+            p = toward_camera(scene, x[sel], d[ks]) if settings.exact else None
+            _deposit(sums, shape, inv_cell, lo, x[sel], w[ks] * power, d[ks], p)
         alb = _sample(medium, medium.albedo, x, 3) if medium.albedo is not None \
             else np.asarray(medium.albedo_const, np.float64)
         w[k] *= alb
@@ -214,6 +231,9 @@ def _source(medium, grids, settings, x, to_eye, sig, tau, ds, shape, cell, g_pha
     mass = trilinear(np, grids.M.reshape(-1), shape, *gc)
     pc = np.zeros((x.shape[0], 3))
     for Cg, Dg, W2g in grids.sets():
+        if settings.exact:          # D holds the phase-weighted power itself
+            pc += trilinear(np, Dg.reshape(-1, 3), shape, *gc, channels=3)
+            continue
         C = trilinear(np, Cg.reshape(-1, 3), shape, *gc, channels=3)
         p = np.full(x.shape[0], 1.0 / (4.0 * math.pi))
         if settings.lobe:
@@ -276,11 +296,11 @@ def render_photon_grid(scene: Scene, medium: GridMedium, B, features, *, method:
     options.pop("count_lookups", None)
     if options:
         raise MethodError(f"photon_grid: unknown options {sorted(options)} (expected photons, "
-                          "grid, refresh, lobe, lobes, seed)")
+                          "grid, refresh, lobe, lobes, eye_phase, seed)")
     _check_depth(scene, medium)
     state = resident_of(medium)
     cache = GridCache() if state is None else state.light_state("photon_grid", GridCache)
-    grids, how = cache.get(cache_key(scene, settings, "numpy"), light_key(scene),
+    grids, how = cache.get(cache_key(scene, settings, "numpy"), light_key(scene, settings),
                            settings, lambda n, seed: trace_photons(scene, medium, settings, n,
                                                                    seed), _lincomb)
     ms = eye_pass(scene, medium, grids, settings) if features.indirect else 0.0

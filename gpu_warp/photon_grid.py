@@ -12,7 +12,9 @@ Stages (the same names in :mod:`cpu_reference.photon_grid`):
    collision adds to the cell it falls in: the arriving power ``C`` (RGB), the
    power times the travel direction ``D`` and the squared power ``W2``. With
    two lobes (``lobes=2``) the second collisions add to one grid set and the
-   third and later to another (the masses are shared).
+   third and later to another (the masses are shared). With the exact eye
+   phase (``eye_phase="exact"``) ``D`` takes the power times the phase
+   function from the travel direction towards the camera instead.
    Chromatic extinction: each photon tracks one channel, as the path tracer does.
 2. ``eye_pass``: one thread per pixel marches the eye ray. The collision
    estimator gives ``C_c = int_cell sigma_t,c phi_c dV``; dividing by the cell's
@@ -31,11 +33,13 @@ Stages (the same names in :mod:`cpu_reference.photon_grid`):
    two grid sets each has its own lobe and their sources add (the forward
    order-2 light and the nearly diffuse orders 3+ no longer share one lobe,
    which sent too little of the orders 3+ back to the camera of a front-lit
-   medium: README's ``photon_grid`` by order).
+   medium: README's ``photon_grid`` by order). With the exact eye phase the
+   source is ``D_c / M`` itself: no lobe, and the grid depends on the camera.
 3. the slicer's ``shadowed`` image (exact single scattering with shadows), to
    which the march is added.
 
-The grid is view-independent and kept, keyed on the light, in the medium's
+The grid is view-independent (the exact eye phase's is not: it is also keyed
+on the camera's view point) and kept, keyed on the light, in the medium's
 resident state (:class:`volgi.photon_grid.GridCache` in
 :class:`gpu_warp.resident.WarpResident`), with the medium, its majorant grid
 and the cell masses (:func:`mass_grid_device`, reduced on the device).
@@ -51,7 +55,8 @@ from volgi.errors import MethodError
 from volgi.features import Features, method_features
 from volgi.medium import GridMedium
 from volgi.photon_grid import GridCache, PhotonGrids, PhotonSettings, cache_key, check_light, \
-    LOBE_MIN_SPREAD, _cell_weights, eye_step, grid_shape, light_key, light_source, lobe_mean_cosine
+    LOBE_MIN_SPREAD, eye_step, grid_shape, light_key, light_source, \
+    lobe_mean_cosine, view_point
 from volgi.results import RenderResult
 from volgi.scene import Scene
 
@@ -63,11 +68,12 @@ from .resident import resident_for
 from . import pathtrace
 from .pathtrace import check_majorant_depth
 from .pathtrace_kernel import roulette, scatter_direction
-from .phase import INV_4PI, PhaseParams, phase_params
+from .phase import INV_4PI, PhaseParams, phase_eval_directions, phase_params
 from .rays import CameraParams, camera_params, camera_ray, march_steps, ray_box
 from .raymarch import one_minus_exp
 from .sampling import axis_frac, axis_lo, trilinear
 from .slicer import render_half_angle_part
+from .photon_masses import mass_grid_device
 
 wp = init_warp()
 
@@ -95,6 +101,16 @@ class Source:
     power: wp.vec3      # per photon, RGB
 
 
+@wp.struct
+class ViewPoint:
+    """Where the exact eye phase's deposits look from: the camera's ``eye``, or
+    for an orthographic camera (``ortho`` 1) its ``forward`` direction."""
+
+    eye: wp.vec3
+    forward: wp.vec3
+    ortho: int
+
+
 @wp.func
 def deposit(cg: CoarseGrid, x: wp.vec3, w: wp.vec3, d: wp.vec3, C: wp.array3d(dtype=wp.vec3),
             D: wp.array3d(dtype=wp.vec3), W2: wp.array3d(dtype=float)):
@@ -108,11 +124,37 @@ def deposit(cg: CoarseGrid, x: wp.vec3, w: wp.vec3, d: wp.vec3, C: wp.array3d(dt
     wp.atomic_add(W2, k, j, i, a * a)
 
 
+@wp.func
+def toward_camera(phase: PhaseParams, view: ViewPoint, x: wp.vec3, d: wp.vec3):
+    """The phase function from travel direction ``d`` at ``x`` towards the
+    camera (the eye ray through ``x`` runs along ``x - eye``)."""
+    v = view.forward
+    if view.ortho == 0:
+        v = wp.normalize(x - view.eye)
+    return phase_eval_directions(phase, d, v)
+
+
+@wp.func
+def deposit_exact(cg: CoarseGrid, x: wp.vec3, w: wp.vec3, p: float,
+                  C: wp.array3d(dtype=wp.vec3), D: wp.array3d(dtype=wp.vec3),
+                  W2: wp.array3d(dtype=float)):
+    """:func:`deposit` with ``D`` taking ``w p``, the power times the phase towards the camera."""
+    q = wp.cw_mul(x - cg.box_min, cg.inv_cell)
+    i = wp.clamp(int(wp.floor(q[0])), 0, cg.dims[0] - 1)
+    j = wp.clamp(int(wp.floor(q[1])), 0, cg.dims[1] - 1)
+    k = wp.clamp(int(wp.floor(q[2])), 0, cg.dims[2] - 1)
+    a = w[0] + w[1] + w[2]
+    wp.atomic_add(C, k, j, i, w)
+    wp.atomic_add(D, k, j, i, p * w)
+    wp.atomic_add(W2, k, j, i, a * a)
+
+
 @functools.lru_cache(maxsize=None)
 def make_photon_kernel(anisotropic: bool, albedo_grid: bool, chromatic: bool,
-                       regular: bool = True, max_registers: int = 0):
+                       regular: bool = True, max_registers: int = 0, exact: bool = False):
     """The photon-tracing kernel for one feature set (cached); ``regular`` and
-    ``max_registers`` as :func:`gpu_warp.pathtrace_kernel.make_pathtrace_kernel`'s."""
+    ``max_registers`` as :func:`gpu_warp.pathtrace_kernel.make_pathtrace_kernel`'s;
+    ``exact``: deposits weighted by the phase towards the camera."""
     aniso = 1 if anisotropic else 0
     track = make_track(regular)
     regs = register_cap(max_registers)
@@ -123,7 +165,8 @@ def make_photon_kernel(anisotropic: bool, albedo_grid: bool, chromatic: bool,
                       C: wp.array3d(dtype=wp.vec3), D: wp.array3d(dtype=wp.vec3),
                       W2: wp.array3d(dtype=float), split: int,
                       C_hi: wp.array3d(dtype=wp.vec3), D_hi: wp.array3d(dtype=wp.vec3),
-                      W2_hi: wp.array3d(dtype=float), lookups: wp.array(dtype=wp.int64)):
+                      W2_hi: wp.array3d(dtype=float), view: ViewPoint,
+                      lookups: wp.array(dtype=wp.int64)):
         tid = wp.tid()
         state = wp.rand_init(seed, tid)
         s = 2.0 * wp.randf(state) - 1.0
@@ -151,7 +194,11 @@ def make_photon_kernel(anisotropic: bool, albedo_grid: bool, chromatic: bool,
             n_coll += 1             # this collision scatters the n_coll-th time
             if n_coll > max_depth:
                 break
-            if n_coll >= 3 and split != 0:      # two lobes: orders 3+ in their own set
+            if wp.static(exact):
+                if n_coll >= 2:
+                    deposit_exact(cg, x, wp.cw_mul(w, src.power),
+                                  toward_camera(phase, view, x, d), C, D, W2)
+            elif n_coll >= 3 and split != 0:      # two lobes: orders 3+ in their own set
                 deposit(cg, x, wp.cw_mul(w, src.power), d, C_hi, D_hi, W2_hi)
             elif n_coll >= 2:
                 deposit(cg, x, wp.cw_mul(w, src.power), d, C, D, W2)
@@ -220,7 +267,10 @@ def lobe_phase(Dx: wp.vec3, W: float, W2x: float, g: float, to_eye: wp.vec3):
 def set_source(C: wp.array3d(dtype=wp.vec3), D: wp.array3d(dtype=wp.vec3),
                W2: wp.array3d(dtype=float), q: wp.vec3, mass: float, g: float, lobe: int,
                to_eye: wp.vec3):
-    """One grid set's ``p_lobe C / M`` at grid coordinate ``q`` (mass > 0)."""
+    """One grid set's ``p_lobe C / M`` at grid coordinate ``q`` (mass > 0);
+    ``lobe`` 2 (the exact eye phase): ``D / M``, the phase already in it."""
+    if lobe == 2:
+        return trilinear(D, q[0], q[1], q[2]) / mass
     Cx = trilinear(C, q[0], q[1], q[2]) / mass
     p = INV_4PI
     if lobe != 0:
@@ -294,6 +344,14 @@ def _coarse(medium: GridMedium, shape) -> CoarseGrid:
     return cg
 
 
+def _view(scene: Scene) -> ViewPoint:
+    eye, forward, ortho = view_point(scene)
+    v = ViewPoint()
+    v.eye, v.forward = wp.vec3(*eye.tolist()), wp.vec3(*forward.tolist())
+    v.ortho = 1 if ortho else 0
+    return v
+
+
 def _source(scene: Scene, medium: GridMedium, w_l, n: int) -> Source:
     ls = light_source(medium, w_l)
     s = Source()
@@ -302,53 +360,6 @@ def _source(scene: Scene, medium: GridMedium, w_l, n: int) -> Source:
     s.half_u, s.half_v, s.reach = float(ls.half[0]), float(ls.half[1]), float(ls.reach)
     s.power = wp.vec3(*(np.asarray(scene.light.irradiance, np.float64) * ls.area / n).tolist())
     return s
-
-
-@wp.kernel(enable_backward=False)
-def contract_sigma_kernel(src: wp.array3d(dtype=float), K: wp.array2d(dtype=wp.float64),
-                          lo: wp.array(dtype=int), hi: wp.array(dtype=int),
-                          out: wp.array3d(dtype=wp.float64)):
-    """``out[c, p, q] = sum_i K[c, i] src[p, q, i]`` over the nonzero range of
-    row ``c``: one axis of :func:`volgi.photon_grid.mass_grid`'s separable
-    integral, the new axis put first (three passes give ``(gz, gy, gx)``)."""
-    c, p, q = wp.tid()
-    acc = wp.float64(0.0)
-    for i in range(lo[c], hi[c]):
-        acc += K[c, i] * wp.float64(src[p, q, i])
-    out[c, p, q] = acc
-
-
-@wp.kernel(enable_backward=False)
-def contract_kernel(src: wp.array3d(dtype=wp.float64), K: wp.array2d(dtype=wp.float64),
-                    lo: wp.array(dtype=int), hi: wp.array(dtype=int),
-                    out: wp.array3d(dtype=wp.float64)):
-    """:func:`contract_sigma_kernel` for the later passes (float64 input)."""
-    c, p, q = wp.tid()
-    acc = wp.float64(0.0)
-    for i in range(lo[c], hi[c]):
-        acc += K[c, i] * src[p, q, i]
-    out[c, p, q] = acc
-
-
-def mass_grid_device(medium: GridMedium, sigma, shape):
-    """:func:`volgi.photon_grid.mass_grid` from the device extinction
-    ``sigma``: the same 1-D cell weights (built from the shapes alone), applied
-    axis by axis on the device in float64; ``(gz, gy, gx)`` float32."""
-    dev = sigma.device
-    ext = np.subtract(medium.box_max, medium.box_min).astype(np.float64)   # (x, y, z)
-    src, kern = sigma, contract_sigma_kernel
-    for axis in (2, 1, 0):                       # x, then y, then z: the last axis each time
-        K = _cell_weights(int(sigma.shape[axis]), int(shape[axis]), float(ext[2 - axis]))
-        nz = K != 0
-        lo = np.where(nz.any(1), nz.argmax(1), 0).astype(np.int32)
-        hi = np.where(nz.any(1), K.shape[1] - nz[:, ::-1].argmax(1), 0).astype(np.int32)
-        out = wp.empty((K.shape[0], src.shape[0], src.shape[1]), dtype=wp.float64, device=dev)
-        wp.launch(kern, dim=out.shape, device=dev,
-                  inputs=[src, wp.array(K, dtype=wp.float64, device=dev),
-                          wp.array(lo, dtype=int, device=dev), wp.array(hi, dtype=int, device=dev),
-                          out])
-        src, kern = out, contract_kernel
-    return wp.array(src.numpy().astype(np.float32), dtype=float, device=dev)
 
 
 def cell_masses(state, shape):
@@ -370,12 +381,13 @@ def trace_photons(scene: Scene, state, settings: PhotonSettings, n: int, seed: i
     if w_l is not None and medium.sigma_t.size and float(medium.sigma_t_max) > 0.0:
         kernel = make_photon_kernel(not scene.medium.phase.is_isotropic,
                                     medium.albedo is not None, bool(scene.medium.chromatic_extinction),
-                                    needs_regular(medium), pathtrace.MAX_REGISTERS)
+                                    needs_regular(medium), pathtrace.MAX_REGISTERS,
+                                    settings.exact)
         wp.launch(kernel, dim=n, device=dev, block_dim=pathtrace.BLOCK_DIM,
                   inputs=[m, mg,
                           phase_params(scene.medium.phase), _source(scene, medium, w_l, n),
                           _coarse(medium, shape), int(scene.render.max_depth), 3, int(seed),
-                          *sets[0], int(len(sets) > 1), *sets[-1], lookups])
+                          *sets[0], int(len(sets) > 1), *sets[-1], _view(scene), lookups])
     return PhotonGrids(*sets[0], M, *(sets[1] if len(sets) > 1 else (None,) * 3))
 
 
@@ -407,7 +419,7 @@ def eye_image_device(scene: Scene, state, grids: PhotonGrids,
               inputs=[state.grid(), state.majorant(DEFAULT_BLOCK),
                       camera_params(scene.camera), _coarse(medium, shape), *sets[0],
                       len(sets), *sets[-1], grids.M,
-                      float(lobe_mean_cosine(scene.medium.phase)), int(settings.lobe),
+                      float(lobe_mean_cosine(scene.medium.phase)), settings.eye_mode,
                       int(medium.albedo is not None), step, out])
     return DeviceImage(out, (H, W))
 
@@ -417,7 +429,7 @@ def render_photon_grid(scene: Scene, medium: GridMedium, device: str, features: 
                        count_lookups: bool = False, state=None, **options) -> RenderResult:
     """``shadowed`` plus the photon grid's multiply-scattered light.
 
-    Options: ``photons``, ``grid``, ``refresh``, ``lobe``, ``lobes``, ``seed``
+    Options: ``photons``, ``grid``, ``refresh``, ``lobe``, ``lobes``, ``eye_phase``, ``seed``
     (:class:`volgi.photon_grid.PhotonSettings`); ``count_lookups`` reports the
     photon pass's volume lookups in ``info["photon_lookups"]`` (0 when cached).
     """
@@ -430,7 +442,7 @@ def render_photon_grid(scene: Scene, medium: GridMedium, device: str, features: 
     t0 = time.perf_counter()
     lookups = wp.zeros(1, dtype=wp.int64, device=device)
     cache = state.light_state("photon_grid", GridCache)
-    grids, how = cache.get(cache_key(scene, settings, device), light_key(scene), settings,
+    grids, how = cache.get(cache_key(scene, settings, device), light_key(scene, settings), settings,
                            lambda n, seed: trace_photons(scene, state, settings, n, seed, lookups),
                            _lincomb)
     wp.synchronize_device(device)
@@ -448,7 +460,8 @@ def render_photon_grid(scene: Scene, medium: GridMedium, device: str, features: 
                 grid_shape=grid_shape(medium, settings.grid, settings.lobes),
                 refresh=settings.refresh, lobes=settings.lobes,
                 photon_pass=how, photon_seconds=t1 - t0, eye_seconds=t3 - t2,
-                seconds=time.perf_counter() - t0, lobe=settings.lobe)
+                seconds=time.perf_counter() - t0, lobe=settings.lobe,
+                eye_phase=settings.eye_phase)
     if count_lookups:
         info["photon_lookups"] = int(lookups.numpy()[0])
     return RenderResult(None, features, trace=single.trace, info=info, fetch=img.fetch,

@@ -60,10 +60,6 @@ NOT_MIRRORED = {
                                    "core's NumPy volgi.transfer_functions.gradient_volume, "
                                    "which the reference calls",
     "resident.py:gradient_max_kernel": "the other pass of gradient_volume_device",
-    "photon_grid.py:contract_kernel": "an axis pass of mass_grid_device, the device twin of "
-                                      "the core's NumPy volgi.photon_grid.mass_grid, which the "
-                                      "reference calls",
-    "photon_grid.py:contract_sigma_kernel": "the first axis pass of mass_grid_device",
     "diffusion.py:store_channel_kernel": "one channel's float64 CG solution into the vec3 "
                                          "fluence, clamped at 0 (the reference's np.maximum)",
 }

@@ -163,11 +163,11 @@ def test_the_device_gradient_equals_numpys():
 
 
 def test_the_device_cell_masses_equal_the_numpy_integral():
-    """:func:`gpu_warp.photon_grid.mass_grid_device` against
+    """:func:`gpu_warp.photon_masses.mass_grid_device` against
     :func:`volgi.photon_grid.mass_grid` (the same separable weights, float64
     both), for cells coarser and finer than the voxels."""
     import warp as wp
-    from gpu_warp.photon_grid import mass_grid_device
+    from gpu_warp.photon_masses import mass_grid_device
     from volgi.photon_grid import mass_grid
     med = prepare_medium(_scene())
     sig = wp.array(med.sigma_t, dtype=float, device="cpu")

@@ -10,7 +10,9 @@ deposit; this module holds what they share:
 
 - :class:`PhotonSettings`: photon count, grid resolution, temporal refresh
   fraction, the lobe switch, the lobes a cell (one for every order, or one
-  for order 2 and one for orders 3+), validated with one-line errors;
+  for order 2 and one for orders 3+), the eye phase (the cell's lobe, or the
+  phase function itself towards the camera at each deposit), validated with
+  one-line errors;
 - :func:`light_source`: the rectangle, perpendicular to the light, that the
   photons start on (it covers the box's shadow, so every photon that can hit
   the medium is shot);
@@ -52,6 +54,17 @@ MAX_GRID_BYTES = 2 << 30
 #: photon's 2nd collision) and one to the orders 3+ (its 3rd and later), each
 #: in a grid set of its own (issue 30, README's ``photon_grid`` by order)
 DEFAULT_LOBES = 2
+#: how the eye pass turns a cell's photons into radiance towards the camera:
+#: ``lobe``, an HG lobe per grid set fitted to the photons' directions (the grid
+#: is view-independent, kept while the camera moves); ``exact``, each deposit
+#: weighted by the phase function from the photon's direction towards the
+#: camera (exact in direction, so the grid is rebuilt when the camera moves).
+#: A cell's incident light mixes orders whose lobes differ (the 2nd collisions
+#: of a g = 0.887 cloud lit from behind keep mean cosines near g, the 10th
+#: nearly 0), and an HG of the mixture's mean cosine sends too much of it
+#: 30 degrees off the light: issue 30's test02, orders 3+ 1.14x too bright
+EYE_PHASES = ("lobe", "exact")
+DEFAULT_EYE_PHASE = "lobe"
 
 
 @dataclass(frozen=True)
@@ -61,7 +74,8 @@ class PhotonSettings:
     moves (1: all), ``lobe`` the HG lobe of the mean photon direction (else
     isotropic in-scattering), ``lobes`` the grid sets, each with its own lobe
     (1: every collision from the 2nd on in one; 2: the 2nd collisions in one,
-    the 3rd and later in another), ``seed``."""
+    the 3rd and later in another), ``seed``, ``eye_phase`` one of
+    :data:`EYE_PHASES` (``exact`` deposits into one grid set: ``lobes`` is 1)."""
 
     photons: int = DEFAULT_PHOTONS
     grid: int = DEFAULT_GRID
@@ -69,6 +83,18 @@ class PhotonSettings:
     lobe: bool = True
     seed: int = 0
     lobes: int = DEFAULT_LOBES
+    eye_phase: str = DEFAULT_EYE_PHASE
+
+    @property
+    def exact(self) -> bool:
+        """Whether each deposit carries the phase towards the camera."""
+        return self.eye_phase == "exact"
+
+    @property
+    def eye_mode(self) -> int:
+        """The eye pass's source per grid set: 0 isotropic, 1 the cell's lobe,
+        2 the deposited phase-weighted power (the kernels' ``lobe`` argument)."""
+        return 2 if self.exact else int(self.lobe)
 
     @classmethod
     def from_options(cls, scene: Scene, options: dict) -> "PhotonSettings":
@@ -77,12 +103,18 @@ class PhotonSettings:
         if isinstance(lobes, str) or lobes not in (1, 2):
             raise MethodError(f"photon_grid: lobes: expected 1 (one lobe a cell) or 2 (order 2 "
                               f"and orders 3+ each with its own), got {lobes!r}")
+        eye_phase = options.pop("eye_phase", DEFAULT_EYE_PHASE)
+        if eye_phase not in EYE_PHASES:
+            raise MethodError(f"photon_grid: eye_phase: expected one of {', '.join(EYE_PHASES)}, "
+                              f"got {eye_phase!r}")
+        if eye_phase == "exact":
+            lobes = 1
         s = cls(photons=int(options.pop("photons", DEFAULT_PHOTONS)),
                 grid=int(options.pop("grid", DEFAULT_GRID)),
                 refresh=float(options.pop("refresh", 1.0)),
                 lobe=bool(options.pop("lobe", True)),
                 seed=int(options.pop("seed", scene.render.seed)),
-                lobes=int(lobes))
+                lobes=int(lobes), eye_phase=str(eye_phase))
         if not 1 <= s.photons <= MAX_PHOTONS:
             raise MethodError(f"photon_grid: photons: expected 1 to {MAX_PHOTONS}, got {s.photons}")
         if not 1 <= s.grid <= MAX_GRID:
@@ -349,16 +381,32 @@ def frame_seed(seed: int, frame: int) -> int:
 def cache_key(scene: Scene, settings: PhotonSettings, backend: str) -> tuple:
     """What the grid depends on besides the medium (whose resident state holds
     the cache) and the light: its optics, the photon settings and the backend
-    (the camera and the eye-side lobe are not; the lobes a cell, which split
-    the deposits, are)."""
+    (the eye-side lobe is not; the lobes a cell, which split the deposits, and
+    the eye phase, which weights them, are)."""
     r = scene.render
     return (repr(scene.medium), settings.photons, settings.grid, settings.refresh,
-            settings.seed, r.max_depth, backend, settings.lobes)
+            settings.seed, r.max_depth, backend, settings.lobes, settings.eye_phase)
 
 
-def light_key(scene: Scene) -> tuple:
-    return (tuple(float(v) for v in scene.light.direction),
-            tuple(float(v) for v in scene.light.irradiance))
+def view_point(scene: Scene) -> tuple:
+    """``(eye, forward, orthographic)`` of the camera, float64: where an exact
+    eye phase's deposits look from (towards ``eye``, or against ``forward`` for
+    an orthographic camera)."""
+    cam = scene.camera
+    eye = np.asarray(cam.position, np.float64)
+    forward = np.asarray(cam.target, np.float64) - eye
+    return eye, forward / np.linalg.norm(forward), cam.type == "orthographic"
+
+
+def light_key(scene: Scene, settings: Optional[PhotonSettings] = None) -> tuple:
+    """What a kept grid is refreshed on: the light, and with an exact eye
+    phase the camera's view point too (an orthographic camera's direction only)."""
+    key = (tuple(float(v) for v in scene.light.direction),
+           tuple(float(v) for v in scene.light.irradiance))
+    if settings is None or not settings.exact:
+        return key
+    eye, forward, ortho = view_point(scene)
+    return key + (tuple(forward) if ortho else tuple(eye), ortho)
 
 
 def check_light(scene: Scene) -> Optional[np.ndarray]:
