@@ -148,7 +148,7 @@ def reference_split(refs: dict) -> OrderSplit:
 def photon_grid_split(rd: Renderer, scene, **options) -> OrderSplit:
     """``photon_grid`` rendered at ``max_depth`` 1, 2 and the scene's, same
     photons (the scene's seed unless ``options`` gives one); ``options`` are the
-    method's (``photons``, ``grid``, ``lobe``, ``lobes``)."""
+    method's (``photons``, ``grid``, ``lobe``, ``lobes``, ``eye_phase``)."""
     imgs, secs = {}, {}
     for k, d in (("1", 1), ("2", 2), ("full", int(scene.render.max_depth))):
         t0 = time.perf_counter()
@@ -319,6 +319,8 @@ class Orders(Study):
         p.add_argument("--grid", type=int, default=None, help="photon_grid grid (default its)")
         p.add_argument("--lobes", type=int, default=None,
                        help="photon_grid lobes a cell, 1 or 2 (default its)")
+        p.add_argument("--eye-phase", default=None,
+                       help="photon_grid eye_phase, lobe or exact (default its)")
         p.add_argument("--cache", default=str(DEFAULT_CACHE_DIR), help="the references' cache")
         p.add_argument("--no-figures", action="store_true")
 
@@ -334,7 +336,8 @@ class Orders(Study):
         ref = reference_split(refs)
         tests = {}
         opts = {k: v for k, v in (("photons", args.photons), ("grid", args.grid),
-                                  ("lobes", args.lobes)) if v is not None}
+                                  ("lobes", args.lobes), ("eye_phase", args.eye_phase))
+                if v is not None}
         for m in _methods(args):
             split, takes_options = SPLITTERS[m]
             tests[m] = split(rd, scene, **opts) if takes_options else split(rd, scene)
