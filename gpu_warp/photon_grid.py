@@ -112,16 +112,25 @@ class ViewPoint:
 
 
 @wp.func
-def deposit(cg: CoarseGrid, x: wp.vec3, w: wp.vec3, d: wp.vec3, C: wp.array3d(dtype=wp.vec3),
-            D: wp.array3d(dtype=wp.vec3), W2: wp.array3d(dtype=float)):
+def deposit_sums(cg: CoarseGrid, x: wp.vec3, w: wp.vec3, dw: wp.vec3,
+                 C: wp.array3d(dtype=wp.vec3), D: wp.array3d(dtype=wp.vec3),
+                 W2: wp.array3d(dtype=float)):
+    """Add ``w`` to ``C``, ``dw`` to ``D`` and ``|w|^2`` to ``W2`` of the cell holding ``x``."""
     q = wp.cw_mul(x - cg.box_min, cg.inv_cell)
     i = wp.clamp(int(wp.floor(q[0])), 0, cg.dims[0] - 1)
     j = wp.clamp(int(wp.floor(q[1])), 0, cg.dims[1] - 1)
     k = wp.clamp(int(wp.floor(q[2])), 0, cg.dims[2] - 1)
     a = w[0] + w[1] + w[2]
     wp.atomic_add(C, k, j, i, w)
-    wp.atomic_add(D, k, j, i, a * d)
+    wp.atomic_add(D, k, j, i, dw)
     wp.atomic_add(W2, k, j, i, a * a)
+
+
+@wp.func
+def deposit(cg: CoarseGrid, x: wp.vec3, w: wp.vec3, d: wp.vec3, C: wp.array3d(dtype=wp.vec3),
+            D: wp.array3d(dtype=wp.vec3), W2: wp.array3d(dtype=float)):
+    """The lobe's deposit: ``D`` takes the power times the travel direction."""
+    deposit_sums(cg, x, w, (w[0] + w[1] + w[2]) * d, C, D, W2)
 
 
 @wp.func
@@ -132,21 +141,6 @@ def toward_camera(phase: PhaseParams, view: ViewPoint, x: wp.vec3, d: wp.vec3):
     if view.ortho == 0:
         v = wp.normalize(x - view.eye)
     return phase_eval_directions(phase, d, v)
-
-
-@wp.func
-def deposit_exact(cg: CoarseGrid, x: wp.vec3, w: wp.vec3, p: float,
-                  C: wp.array3d(dtype=wp.vec3), D: wp.array3d(dtype=wp.vec3),
-                  W2: wp.array3d(dtype=float)):
-    """:func:`deposit` with ``D`` taking ``w p``, the power times the phase towards the camera."""
-    q = wp.cw_mul(x - cg.box_min, cg.inv_cell)
-    i = wp.clamp(int(wp.floor(q[0])), 0, cg.dims[0] - 1)
-    j = wp.clamp(int(wp.floor(q[1])), 0, cg.dims[1] - 1)
-    k = wp.clamp(int(wp.floor(q[2])), 0, cg.dims[2] - 1)
-    a = w[0] + w[1] + w[2]
-    wp.atomic_add(C, k, j, i, w)
-    wp.atomic_add(D, k, j, i, p * w)
-    wp.atomic_add(W2, k, j, i, a * a)
 
 
 @functools.lru_cache(maxsize=None)
@@ -196,8 +190,8 @@ def make_photon_kernel(anisotropic: bool, albedo_grid: bool, chromatic: bool,
                 break
             if wp.static(exact):
                 if n_coll >= 2:
-                    deposit_exact(cg, x, wp.cw_mul(w, src.power),
-                                  toward_camera(phase, view, x, d), C, D, W2)
+                    pw = wp.cw_mul(w, src.power)   # D: the power times the phase to the camera
+                    deposit_sums(cg, x, pw, toward_camera(phase, view, x, d) * pw, C, D, W2)
             elif n_coll >= 3 and split != 0:      # two lobes: orders 3+ in their own set
                 deposit(cg, x, wp.cw_mul(w, src.power), d, C_hi, D_hi, W2_hi)
             elif n_coll >= 2:
