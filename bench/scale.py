@@ -2,7 +2,7 @@
 
 ``python -m bench.scale [--volumes 96,192,384,512] [--sizes 256,512,1024]
 [--methods all] [--backend warp-cuda] [--spp 64] [--repeat 3] [--mitsuba]
-[--slices N] [--light-buffer N]
+[--slices N] [--light-buffer N] [--option METHOD:KEY=VALUE ...]
 [--out DIR]`` renders the built-in ``cloud`` with its volume regenerated at
 each ``--volumes`` side (``volume.resolution``) and its camera at each
 ``--sizes`` side, with every method of the registry that runs on the backend,
@@ -18,7 +18,9 @@ and size it records:
   (for the methods that keep light between frames: the photon pass, the
   diffusion solve), median of ``--repeat``;
 - ``frame_ms``: a repeat frame, the camera moved a quarter degree (under the
-  same light, so a kept light is reused);
+  same light, so a kept light is reused; a light state that follows the
+  camera, ``photon_grid`` with ``--option photon_grid:eye_phase=exact``, is
+  traced again);
 - ``kernel_ms``: the device time of the kernels and graphs that one repeat
   frame launched (Warp's CUDA activity timing, ``wp.timing_begin``), plus the
   wall time of a library's synchronous device call that timing cannot see
@@ -48,7 +50,7 @@ from volgi.scene_io import load_scene
 from volgi.scenes import scene_path
 from volgi.transfer_functions import prepare_medium
 
-from .study import Case, Study, main, pick_methods
+from .study import Case, Study, main, parse_options, pick_methods
 
 
 
@@ -98,11 +100,12 @@ def nudged(scene, k: int):
 def frame_options(method: str, args) -> dict:
     """Samples per pixel for the methods whose cost knob is ``spp`` (registry
     ``sweep``): ``--spp`` for a ground truth, ``--rival-spp`` for the others
-    (the denoised rival)."""
+    (the denoised rival); then the method's ``--option`` settings."""
     info = METHODS[method]
+    extra = parse_options(getattr(args, "option", None)).get(method, {})
     if "spp" not in info.sweep:
-        return {}
-    return {"spp": args.spp if info.is_ground_truth else args.rival_spp}
+        return dict(extra)
+    return {"spp": args.spp if info.is_ground_truth else args.rival_spp, **extra}
 
 
 def method_rows(rd: Renderer, scene, method: str, args) -> dict:
@@ -161,6 +164,9 @@ class Scale(Study):
         p.add_argument("--slices", type=int, default=None, help="render.slices (the scene's)")
         p.add_argument("--light-buffer", type=int, default=None,
                        help="render.light_buffer (the scene's)")
+        p.add_argument("--option", action="append", default=[], metavar="METHOD:KEY=VALUE",
+                       help="a method's render option (repeatable), e.g. "
+                            "photon_grid:eye_phase=exact")
 
     def _methods(self, args):
         backend = resolve_backend(args.backend)
