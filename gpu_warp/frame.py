@@ -8,6 +8,8 @@ per-texel terms (:class:`LightTexels`) are computed on the device by
 :func:`setup_eye_rays_kernel` and :func:`setup_light_texels_kernel`, in
 float64 as the reference does in NumPy.
 """
+from typing import Optional
+
 import numpy as np
 
 from volgi.camera import camera_frame
@@ -16,65 +18,81 @@ from volgi.medium import GridMedium
 from volgi.scene import Scene
 
 from .device import init_warp
-from .geometry import (FrameConsts, LightFrameParams, light_rays_on_slice, light_texel_rays,
+from .geometry import (FrameConsts, light_rays_on_slice, light_texel_rays,
                        project_to_light_buffer, slice_range)
-from .rays import camera_params, camera_ray, ray_box
+from .rays import camera_ray, ray_box
 from .sampling import world_to_grid
 
 wp = init_warp()
 
 
-def _v64(x):
-    x = np.asarray(x, np.float64)
-    return wp.vec3d(float(x[0]), float(x[1]), float(x[2]))
+class FrameStage:
+    """One frame's :class:`FrameConsts` in host memory, written field by field in
+    place and copied to the device in one copy (:meth:`upload`). A renderer keeps
+    one per constants array it fills. Warp's struct fields cost about 4 us each to
+    set here (59 a frame, with the nested structs and vectors built anew); a
+    field of the staged NumPy record 0.6 us."""
+
+    def __init__(self):
+        self.host = wp.zeros(1, dtype=FrameConsts, device="cpu")
+        self.view = self.host.numpy()            # shares the host array's memory
+        self.camera, self.light = self.view["camera"], self.view["light"]
+        #: attribute reads on the host (``fc.r_tex``, ``fc.light.du``), live
+        self.consts = self.view.view(np.recarray)[0]
+
+    def upload(self, fcs) -> None:
+        """Copy the staged constants into the one-element device array ``fcs``."""
+        wp.copy(fcs, self.host)
 
 
-def _v32(x):
-    x = np.asarray(x, np.float32)
-    return wp.vec3(float(x[0]), float(x[1]), float(x[2]))
+def _stage_camera(c, f) -> None:
+    """:func:`gpu_warp.rays.camera_params` (float64) of the camera frame ``f``."""
+    c["eye"], c["forward"], c["right"], c["up"] = f.eye, f.forward, f.right, f.up
+    c["half_w"], c["half_h"] = f.half_w, f.half_h
+    c["width"], c["height"], c["orthographic"] = f.width, f.height, int(f.orthographic)
 
 
-def _light_frame_params(sl: SlicingSetup) -> LightFrameParams:
-    lf, p = sl.light, LightFrameParams()
-    p.w_l, p.lu, p.lv = _v64(lf.w_l), _v64(lf.lu), _v64(lf.lv)
-    p.u_min, p.v_min, p.du, p.dv = lf.u_min, lf.v_min, lf.du, lf.dv
-    p.res_u, p.res_v = lf.res_u, lf.res_v
-    return p
+def _stage_light(p, sl: SlicingSetup) -> None:
+    """:class:`gpu_warp.geometry.LightFrameParams` of the slicing's light frame."""
+    lf = sl.light
+    p["w_l"], p["lu"], p["lv"] = lf.w_l, lf.lu, lf.lv
+    p["u_min"], p["v_min"], p["du"], p["dv"] = lf.u_min, lf.v_min, lf.du, lf.dv
+    p["res_u"], p["res_v"] = lf.res_u, lf.res_v
 
 
 def setup_frame(scene: Scene, medium: GridMedium, n_slices: int, slice_dir=None,
-                light_pass: bool = True, shadow_planes: tuple = (0.0, 1.0)):
-    """Host side of the frame setup: returns ``(FrameConsts, SlicingSetup)``.
+                light_pass: bool = True, shadow_planes: tuple = (0.0, 1.0),
+                stage: Optional[FrameStage] = None):
+    """Host side of the frame setup: returns ``(consts, SlicingSetup)``, the
+    constants staged in ``stage`` (a new one if None; :meth:`FrameStage.upload`
+    copies them to the device) and read on the host as attributes.
 
     ``slice_dir`` and ``light_pass`` as :func:`volgi.frame.setup_slicing`;
     ``shadow_planes``: ``(s0, dh)`` of the swept shadow volume the eye pass
     reads (:mod:`gpu_warp.shadow_volume`), plane ``k`` at ``dot(w_l, x) = s0 + k dh``.
+    Float32 fields take NumPy's rounding of the float64 values, as the reference's
+    upload does.
     """
+    stage = FrameStage() if stage is None else stage
     cam = camera_frame(scene.camera)
     sl = setup_slicing(scene, medium, n_slices, slice_dir, light_pass, cam.forward)
-    fc = FrameConsts()
-    fc.camera = camera_params(scene.camera, wp.float64, cam)
-    fc.h = _v64(sl.vectors.h)
-    fc.s_min, fc.dh = sl.s_min, sl.dh
-    fc.n_slices = int(n_slices)
-    fc.front_to_back = int(sl.vectors.front_to_back)
-    fc.light = _light_frame_params(sl)
-    fc.ds_light, fc.r_tex = sl.ds_light, sl.blur_radius_texels
-    fc.bmin, fc.bmax = _v64(medium.box_min), _v64(medium.box_max)
-    fc.vox = _v64(medium.voxel_size)
-    fc.w_l32 = _v32(scene.light.direction)
-    fc.E = _v32(scene.light.irradiance)
-    fc.ambient = _v32(scene.light.ambient)
-    fc.background = _v32(scene.render.background)
-    fc.albedo_const = _v32(medium.albedo_const)
-    fc.extinction = _v32(medium.extinction)
+    v = stage.view
+    _stage_camera(stage.camera, cam)
+    _stage_light(stage.light, sl)
+    v["h"], v["s_min"], v["dh"] = sl.vectors.h, sl.s_min, sl.dh
+    v["n_slices"], v["front_to_back"] = int(n_slices), int(sl.vectors.front_to_back)
+    v["ds_light"], v["r_tex"] = sl.ds_light, sl.blur_radius_texels
+    v["bmin"], v["bmax"], v["vox"] = medium.box_min, medium.box_max, medium.voxel_size
+    v["w_l32"], v["E"] = scene.light.direction, scene.light.irradiance
+    v["ambient"], v["background"] = scene.light.ambient, scene.render.background
+    v["albedo_const"], v["extinction"] = medium.albedo_const, medium.extinction
     tc = scene.medium.transport_colour
-    fc.transport = _v32(1.0 - np.asarray(tc, np.float32)) if tc is not None else _v32((0, 0, 0))
+    v["transport"] = 1.0 - np.asarray(tc, np.float32) if tc is not None else 0.0
     em = scene.medium.emission
-    fc.emission_const = _v32(em if em is not None else (0, 0, 0))
-    fc.surface_weight = float(scene.render.surface_shading)
-    fc.sv_s0, fc.sv_dh = float(shadow_planes[0]), float(shadow_planes[1])
-    return fc, sl
+    v["emission_const"] = em if em is not None else 0.0
+    v["surface_weight"] = float(scene.render.surface_shading)
+    v["sv_s0"], v["sv_dh"] = float(shadow_planes[0]), float(shadow_planes[1])
+    return stage.consts, sl
 
 
 @wp.struct

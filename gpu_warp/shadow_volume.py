@@ -16,7 +16,7 @@ from volgi.medium import GridMedium
 from volgi.scene import Scene
 
 from .device import init_warp
-from .frame import LightTexels, setup_frame, setup_light_texels_kernel
+from .frame import FrameStage, LightTexels, setup_frame, setup_light_texels_kernel
 from .geometry import FrameConsts
 from .methods import render_with_renderer
 from .slicer import HalfAngleRenderer
@@ -45,18 +45,21 @@ class ShadowVolumeRenderer(HalfAngleRenderer):
         super().__init__(scene, medium, "shadow_volume", device, no_indirect, version=version,
                          graph=graph, params=params, state=state)
         self.fcs_light = wp.zeros(1, dtype=FrameConsts, device=device)
+        self.stage_light = FrameStage()
 
     def _light_slots(self) -> int:
         return self.n          # plane k holds the light reaching light-slice k
 
     def _update_frame(self, scene: Scene):
         w_l = np.asarray(scene.light.direction, np.float64)
-        fl, light_slicing = setup_frame(scene, self.medium, self.n, slice_dir=w_l)
+        _, light_slicing = setup_frame(scene, self.medium, self.n, slice_dir=w_l,
+                                       stage=self.stage_light)
         d_v = camera_frame(scene.camera).forward
         fc, _ = setup_frame(scene, self.medium, self.n, slice_dir=d_v, light_pass=self.spec.light,
-                            shadow_planes=(light_slicing.s[0], light_slicing.dh))
-        self.fcs.fill_(fc)   # a struct fill: no host array made
-        self.fcs_light.fill_(fl)   # a struct fill: no host array made
+                            shadow_planes=(light_slicing.s[0], light_slicing.dh),
+                            stage=self.stage)
+        self.stage.upload(self.fcs)
+        self.stage_light.upload(self.fcs_light)
         self._fc_host = fc
 
     def _launch_frame(self, recorder=None):

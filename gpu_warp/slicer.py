@@ -56,8 +56,8 @@ from volgi.scene import Scene
 from .compositing import (composite_over, composite_result, composite_under,
                           make_composite_result_kernel, make_eye_buffer_access)
 from .device import init_warp
-from .frame import (EyeRays, eye_rays, light_texels, setup_eye_rays_kernel, setup_frame,
-                    setup_light_texels_kernel)
+from .frame import (EyeRays, FrameStage, eye_rays, light_texels, setup_eye_rays_kernel,
+                    setup_frame, setup_light_texels_kernel)
 from .geometry import (FrameConsts, eye_rays_on_slice, pixel_cosine_terms, ray_forward,
                        slice_offset)
 from .kernel_spec import (Emission, KernelSpec, ModelParams, build_once, buffer_dtype,
@@ -281,6 +281,7 @@ class HalfAngleRenderer:
         self.Q = int(r.light_buffer) ** 2
         self.CH, self.CHE = k.light_channels, k.eye_channels
         self.fcs = wp.zeros(1, dtype=FrameConsts, device=device)
+        self.stage = FrameStage()           # the frame constants, staged on the host
         self.eye = eye_rays(self.P, device)
         self.texels = light_texels(self.Q, device)
         self._allocate_buffers(buffer_dtype(r.precision))
@@ -324,8 +325,9 @@ class HalfAngleRenderer:
     def _update_frame(self, scene: Scene):
         """Host: the frame constants (:func:`gpu_warp.frame.setup_frame`) and
         the model's coefficients (:func:`gpu_warp.light_models.model_consts`)."""
-        fc, _ = setup_frame(scene, self.medium, self.n, light_pass=self.spec.light)
-        self.fcs.fill_(fc)   # a struct fill: no host array made
+        fc, _ = setup_frame(scene, self.medium, self.n, light_pass=self.spec.light,
+                            stage=self.stage)
+        self.stage.upload(self.fcs)
         if self.params is not None:
             mc = self.model.consts(self.method, self.params, scene.medium.phase)
             self.models.fill_(mc)   # a struct fill: no host array made
