@@ -213,7 +213,12 @@ class TorchReference:
     noise_rel_l2: Optional[float]
 
     def metrics(self, image_test, prefix: str = "", shared: Optional[dict] = None) -> dict:
-        """:func:`torch_metrics` against this reference."""
+        """:func:`torch_metrics` against this reference; on a CUDA device, where
+        :func:`graphs_enabled`, as one replay of a CUDA graph (:class:`GraphedMetrics`)."""
+        if self.a.device.type == "cuda" and graphs_enabled():
+            if self.__dict__.get("_graph") is None:
+                self.__dict__["_graph"] = GraphedMetrics(self)
+            return self.__dict__["_graph"](image_test, prefix)
         return torch_metrics(self, image_test, prefix, shared)
 
     @classmethod
@@ -234,38 +239,35 @@ class TorchReference:
                    noise_rel_l2=bm.noise_rel_l2(a_np, std_error))
 
 
-def torch_metrics(ref: TorchReference, image_test, prefix: str = "",
-                  shared: Optional[dict] = None) -> dict:
-    """:func:`measure.metrics.all_metrics` of ``image_test`` against a prepared reference.
-
-    Returns the same keys (with ``prefix``) and, to 1e-6 relative or better,
-    the same values. ``shared`` keeps the test image's own parts (the tensor,
-    its L*a*b*, its SSIM terms) across the references it is scored against.
-    """
+def metric_parts(ref: TorchReference, b, shared: Optional[dict] = None):
+    """The numbers :func:`torch_metrics` reads back, as one tensor: the sum of
+    squared differences, the mean and 95th percentile of CIEDE2000, SSIM (where
+    the reference has its terms) and the count of non-finite pixels of ``b``.
+    ``shared`` keeps the test image's own parts (its L*a*b*, its SSIM terms)
+    across the references it is scored against."""
     import torch
     shared = {} if shared is None else shared
-    b = shared.get("tensor")
-    if b is None:
-        b = shared["tensor"] = as_tensor(image_test, ref.a.device)
-        if not bool(torch.isfinite(b).all()):
-            raise ValueError("metrics: images must be finite")
-    if tuple(b.shape) != tuple(ref.shape):
-        raise ValueError(f"metrics: shapes differ: {ref.shape} vs {tuple(b.shape)}")
     lab = shared.get(("lab", ref.exposure))
     if lab is None:
         lab = shared[("lab", ref.exposure)] = srgb_lab(b, ref.exposure)
     d = b - ref.a
-    sq = torch.sum(d * d)
     de = torch.nan_to_num(delta_e_2000(ref.lab, lab), nan=0.0).flatten()
-    parts = [sq, de.mean(), torch.quantile(de, bm.DELTA_E_PERCENTILE / 100)]
+    parts = [torch.sum(d * d), de.mean(), torch.quantile(de, bm.DELTA_E_PERCENTILE / 100)]
     if ref.ssim is not None:
         own = shared.get(("ssim", ref.ssim["win"]))
         if own is None:
             own = shared[("ssim", ref.ssim["win"])] = ssim_reference(b, ref.ssim["win"])
         parts.append(ssim_from_reference(ref.ssim, own, ref.data_range))
-    vals = torch.stack(parts).cpu().tolist()  # one transfer for every number
+    parts.append((~torch.isfinite(b)).sum().to(b.dtype))
+    return torch.stack(parts)
+
+
+def metrics_from_parts(ref: TorchReference, vals: list, numel: int, prefix: str) -> dict:
+    """:func:`torch_metrics`'s dict from :func:`metric_parts`' numbers."""
+    if vals[-1] > 0:
+        raise ValueError("metrics: images must be finite")
     sq, de_mean, de_p95 = vals[:3]
-    mse = sq / d.numel()
+    mse = sq / numel
     out = {
         "rel_l2": math.sqrt(sq) if ref.norm <= bm.TINY else math.sqrt(mse) / math.sqrt(ref.mean_sq),
         "rmse": math.sqrt(mse),
@@ -276,3 +278,68 @@ def torch_metrics(ref: TorchReference, image_test, prefix: str = "",
         "noise_rel_l2": ref.noise_rel_l2,
     }
     return {prefix + k: v for k, v in out.items()}
+
+
+def torch_metrics(ref: TorchReference, image_test, prefix: str = "",
+                  shared: Optional[dict] = None) -> dict:
+    """:func:`measure.metrics.all_metrics` of ``image_test`` against a prepared reference.
+
+    Returns the same keys (with ``prefix``) and, to 1e-6 relative or better,
+    the same values. ``shared`` keeps the test image's own parts (the tensor,
+    its L*a*b*, its SSIM terms) across the references it is scored against.
+    """
+    shared = {} if shared is None else shared
+    b = shared.get("tensor")
+    if b is None:
+        b = shared["tensor"] = as_tensor(image_test, ref.a.device)
+    if tuple(b.shape) != tuple(ref.shape):
+        raise ValueError(f"metrics: shapes differ: {ref.shape} vs {tuple(b.shape)}")
+    vals = metric_parts(ref, b, shared).cpu().tolist()  # one transfer for every number
+    return metrics_from_parts(ref, vals, b.numel(), prefix)
+
+
+# --- the same on a CUDA graph ----------------------------------------------------
+#: ``VOLGI_METRICS_GRAPH=0`` scores eagerly on CUDA too
+GRAPH_ENV = "VOLGI_METRICS_GRAPH"
+
+
+def graphs_enabled() -> bool:
+    import os
+    return os.environ.get(GRAPH_ENV, "1") != "0"
+
+
+class GraphedMetrics:
+    """:func:`metric_parts` of one reference captured as a CUDA graph: a row is
+    its image copied into the graph's input, one replay and one read-back. Eager,
+    a row's ~130 small Torch operations cost milliseconds of host time each
+    (1.1 s of CIEDE2000's own time in a five-scene bench on an H200); replayed,
+    the same kernels run, so the numbers are the eager ones, bit for bit. The
+    graphs share one memory pool (they replay one at a time)."""
+
+    _pool = None
+
+    def __init__(self, ref: TorchReference):
+        import torch
+        self.ref = ref
+        self.inp = torch.zeros(ref.shape, dtype=ref.a.dtype, device=ref.a.device)
+        side = torch.cuda.Stream(device=ref.a.device)
+        side.wait_stream(torch.cuda.current_stream(ref.a.device))
+        with torch.cuda.stream(side):       # warm-up: cuBLAS handles, sort workspaces
+            for _ in range(2):
+                metric_parts(ref, self.inp)
+        torch.cuda.current_stream(ref.a.device).wait_stream(side)
+        self.graph = torch.cuda.CUDAGraph()
+        with torch.cuda.graph(self.graph, pool=GraphedMetrics._pool,
+                              capture_error_mode="thread_local"):
+            self.out = metric_parts(ref, self.inp)
+        GraphedMetrics._pool = self.graph.pool()
+
+    def __call__(self, image_test, prefix: str = "") -> dict:
+        import torch
+        src = torch.as_tensor(np.asarray(image_test)) if not torch.is_tensor(image_test) \
+            else image_test
+        if tuple(src.shape) != tuple(self.ref.shape):
+            raise ValueError(f"metrics: shapes differ: {self.ref.shape} vs {tuple(src.shape)}")
+        self.inp.copy_(src)
+        self.graph.replay()
+        return metrics_from_parts(self.ref, self.out.cpu().tolist(), self.inp.numel(), prefix)

@@ -127,6 +127,27 @@ def _agree(got: dict, want: dict, tol: float) -> None:
             assert g == pytest.approx(w, rel=tol, abs=tol * 1e-3), (k, g, w)
 
 
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
+def test_a_cuda_graph_scores_as_eager_bit_for_bit(monkeypatch):
+    """On CUDA a reference's metrics are one graph, captured once and replayed
+    for every row: the same kernels as the eager operations, so the same
+    numbers bit for bit (three rows, one graph); a non-finite row still raises."""
+    a, b = _cases()["noisy"]
+    rows = (b, a, (0.5 * b).astype(np.float32))
+    ref = mt.TorchReference.prepare(a, bm.exposure_for(a), np.full_like(a, 0.01), device="cuda")
+    graphed = [ref.metrics(x, "pt_") for x in rows]
+    graph = ref.__dict__["_graph"]
+    assert isinstance(graph, mt.GraphedMetrics) and ref.metrics(b)["ssim"] == graphed[0]["pt_ssim"]
+    assert ref.__dict__["_graph"] is graph
+    monkeypatch.setenv(mt.GRAPH_ENV, "0")
+    assert [ref.metrics(x, "pt_") for x in rows] == graphed
+    monkeypatch.delenv(mt.GRAPH_ENV)
+    bad = b.copy()
+    bad[3, 4, 1] = np.inf
+    with pytest.raises(ValueError, match="finite"):
+        ref.metrics(bad)
+
+
 @pytest.mark.parametrize("engine", ENGINES)
 class TestReferenceMetrics:
     @pytest.mark.parametrize("case", list(_cases()))
@@ -147,7 +168,8 @@ class TestReferenceMetrics:
         shared: dict = {}
         r1 = _prepare(engine, a, exposure).metrics(b, "ref_", shared)
         r2 = _prepare(engine, a2, exposure).metrics(b, "pt_", shared)
-        assert shared  # the row's parts were kept
+        assert shared or engine == "torch-cuda"  # the row's parts were kept (a CUDA
+        # graph recomputes them per reference: test_a_cuda_graph_scores_as_eager_bit_for_bit)
         _agree(r1, bm.all_metrics(a, b, exposure=exposure, prefix="ref_"), ROW_TOL[engine])
         _agree(r2, bm.all_metrics(a2, b, exposure=exposure, prefix="pt_"), ROW_TOL[engine])
 
