@@ -63,6 +63,16 @@ def srgb_constants():
     return np.asarray(cat @ cs.matrix_RGB_to_XYZ, np.float64), decode_at, np.asarray(lab_white)
 
 
+@lru_cache(maxsize=None)
+def _lab_tensors(device: str):
+    """:func:`srgb_constants`' matrix (transposed) and white on ``device``, made
+    once: no host copy in a frame's metrics (a CUDA graph cannot capture one)."""
+    import torch
+    rgb_to_xyz, _, lab_white = srgb_constants()
+    return (torch.as_tensor(rgb_to_xyz.T, dtype=torch.float64, device=device),
+            torch.as_tensor(lab_white, dtype=torch.float64, device=device))
+
+
 def as_tensor(image, device) -> torch.Tensor:
     """``image`` as a float64 tensor on ``device`` (a NumPy array is copied)."""
     import torch
@@ -76,14 +86,15 @@ def srgb_lab(image: torch.Tensor, exposure: float) -> torch.Tensor:
     :func:`volgi.imageio.to_srgb_float` then ``colour.XYZ_to_Lab(colour.sRGB_to_XYZ(.))``.
     """
     import torch
-    rgb_to_xyz, srgb_decode_at, lab_white = srgb_constants()
+    _, srgb_decode_at, _ = srgb_constants()
+    to_xyz, white = _lab_tensors(str(image.device))
     lin = torch.nan_to_num(image * float(exposure), nan=0.0, posinf=1.0, neginf=0.0)
     lin = lin.clamp(0.0, 1.0)
     v = torch.where(lin <= 0.0031308, lin * 12.92, 1.055 * lin.pow(1 / 2.4) - 0.055)
     v = v.clamp(0.0, 1.0)  # (H, W, 3) sRGB code values
     rgb = torch.where(v <= srgb_decode_at, v / 12.92, ((v + 0.055) / 1.055).pow(2.4))
-    xyz = rgb @ torch.as_tensor(rgb_to_xyz.T, dtype=torch.float64, device=image.device)
-    t = xyz / torch.as_tensor(lab_white, dtype=torch.float64, device=image.device)
+    xyz = rgb @ to_xyz
+    t = xyz / white
     f = torch.where(t > (24 / 116) ** 3, t.abs().pow(1 / 3) * t.sign(),
                     (841 / 108) * t + 16 / 116)
     fx, fy, fz = f.unbind(-1)
