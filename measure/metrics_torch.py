@@ -324,10 +324,9 @@ class GraphedMetrics:
     its image copied into the graph's input, one replay and one read-back. Eager,
     a row's ~130 small Torch operations cost milliseconds of host time each
     (1.1 s of CIEDE2000's own time in a five-scene bench on an H200); replayed,
-    the same kernels run, so the numbers are the eager ones, bit for bit. The
-    graphs share one memory pool (they replay one at a time)."""
-
-    _pool = None
+    the same kernels run, so the numbers are the eager ones, bit for bit. Each
+    graph has its own memory pool, freed with its reference (a pool shared with
+    a graph already freed fails Torch's allocator)."""
 
     def __init__(self, ref: TorchReference):
         import torch
@@ -340,10 +339,8 @@ class GraphedMetrics:
                 metric_parts(ref, self.inp)
         torch.cuda.current_stream(ref.a.device).wait_stream(side)
         self.graph = torch.cuda.CUDAGraph()
-        with torch.cuda.graph(self.graph, pool=GraphedMetrics._pool,
-                              capture_error_mode="thread_local"):
+        with torch.cuda.graph(self.graph, capture_error_mode="thread_local"):
             self.out = metric_parts(ref, self.inp)
-        GraphedMetrics._pool = self.graph.pool()
 
     def __call__(self, image_test, prefix: str = "") -> dict:
         import torch
