@@ -310,13 +310,16 @@ def torch_metrics(ref: TorchReference, image_test, prefix: str = "",
 
 
 # --- the same on a CUDA graph ----------------------------------------------------
-#: ``VOLGI_METRICS_GRAPH=0`` scores eagerly on CUDA too
+#: ``VOLGI_METRICS_GRAPH=1`` scores through CUDA graphs; off by default: on an
+#: H100 (2026-12-25, bench/results/h100/metrics_graph_2026-12-25/) the graphed
+#: bench's metrics bucket was 4.4-4.6 s against 2.0 s eager, in runs that were not
+#: like for like (resumed folders), and its replays' own time 2.0 s: not shown faster
 GRAPH_ENV = "VOLGI_METRICS_GRAPH"
 
 
 def graphs_enabled() -> bool:
     import os
-    return os.environ.get(GRAPH_ENV, "1") != "0"
+    return os.environ.get(GRAPH_ENV, "0") == "1"
 
 
 class GraphedMetrics:

@@ -129,19 +129,20 @@ def _agree(got: dict, want: dict, tol: float) -> None:
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
 def test_a_cuda_graph_scores_as_eager_bit_for_bit(monkeypatch):
-    """On CUDA a reference's metrics are one graph, captured once and replayed
-    for every row: the same kernels as the eager operations, so the same
+    """On CUDA, with ``VOLGI_METRICS_GRAPH=1``, a reference's metrics are one
+    graph, captured once and replayed for every row: the same kernels as the eager operations, so the same
     numbers bit for bit (three rows, one graph); a non-finite row still raises."""
     a, b = _cases()["noisy"]
     rows = (b, a, (0.5 * b).astype(np.float32))
     ref = mt.TorchReference.prepare(a, bm.exposure_for(a), np.full_like(a, 0.01), device="cuda")
+    monkeypatch.setenv(mt.GRAPH_ENV, "1")
     graphed = [ref.metrics(x, "pt_") for x in rows]
     graph = ref.__dict__["_graph"]
     assert isinstance(graph, mt.GraphedMetrics) and ref.metrics(b)["ssim"] == graphed[0]["pt_ssim"]
     assert ref.__dict__["_graph"] is graph
     monkeypatch.setenv(mt.GRAPH_ENV, "0")
     assert [ref.metrics(x, "pt_") for x in rows] == graphed
-    monkeypatch.delenv(mt.GRAPH_ENV)
+    monkeypatch.setenv(mt.GRAPH_ENV, "1")
     bad = b.copy()
     bad[3, 4, 1] = np.inf
     with pytest.raises(ValueError, match="finite"):
@@ -168,8 +169,7 @@ class TestReferenceMetrics:
         shared: dict = {}
         r1 = _prepare(engine, a, exposure).metrics(b, "ref_", shared)
         r2 = _prepare(engine, a2, exposure).metrics(b, "pt_", shared)
-        assert shared or engine == "torch-cuda"  # the row's parts were kept (a CUDA
-        # graph recomputes them per reference: test_a_cuda_graph_scores_as_eager_bit_for_bit)
+        assert shared  # the row's parts were kept
         _agree(r1, bm.all_metrics(a, b, exposure=exposure, prefix="ref_"), ROW_TOL[engine])
         _agree(r2, bm.all_metrics(a2, b, exposure=exposure, prefix="pt_"), ROW_TOL[engine])
 
