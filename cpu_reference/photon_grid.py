@@ -97,7 +97,7 @@ def toward_camera(scene: Scene, x: np.ndarray, d: np.ndarray) -> np.ndarray:
     (an orthographic camera's along its forward direction)."""
     eye, forward, ortho = view_point(scene)
     v = np.broadcast_to(forward, x.shape) if ortho else x - eye
-    v = v / np.linalg.norm(v, axis=1, keepdims=True)
+    v = v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)   # a collision at the eye: 0
     return phase_eval_directions(scene.medium.phase, d, v)
 
 
