@@ -25,7 +25,7 @@ from volgi.render import Renderer, render
 from volgi.scene import CameraSpec, LightSpec, PhaseSpec
 
 from .devices import DEVICES, NO_CUDA
-from .test_photon_grid import _pathtrace_ms, ms_part, sphere
+from .test_photon_grid import EXTREMES, _pathtrace_ms, ms_part, sphere
 
 ROOT = Path(__file__).resolve().parents[1]
 #: the render backends of a Warp device
@@ -60,6 +60,23 @@ def test_peaked_phases_are_within_the_path_tracers_bounds(g):
     ms = float((img - render(sc, "shadowed", "warp-cpu").image)[..., 0].mean())
     pt, err = _pathtrace_ms(sc)
     assert 0.5 * pt - err <= ms <= 2.0 * pt + err, (ms, pt, err)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "warp-cpu"])
+@pytest.mark.parametrize("case", [c for c in EXTREMES if not c.startswith("g_")])
+def test_extremes_stay_finite(case, backend):
+    """``test_photon_grid``'s extremes with the exact eye phase (the peaked
+    phases above): finite and non-negative, and albedo 0 adds exactly nothing;
+    the NumPy reference refuses the x1e6 density in one line, as with the lobe."""
+    sc = sphere(size=8, **EXTREMES[case])
+    if case == "density_x1e6" and backend == "numpy":
+        with pytest.raises(MethodError, match="medium.density_scale"):
+            render(sc, "photon_grid", backend, eye_phase="exact")
+        return
+    img = render(sc, "photon_grid", backend, photons=4000, grid=8, eye_phase="exact").image
+    assert np.all(np.isfinite(img)) and img.min() >= 0.0
+    if case == "albedo_0":
+        assert np.array_equal(img, render(sc, "shadowed", backend).image)
 
 
 @pytest.mark.parametrize("device", DEVICES)
