@@ -18,9 +18,11 @@ deposit; this module holds what they share:
   the medium is shot);
 - :func:`mass_grid`: ``int sigma_t dV`` per grid cell, the denominator that
   turns deposited power into a fluence (see :func:`gpu_warp.photon_grid`);
-- :class:`GridCache`: the view-independent grid cached on the light in the
-  medium's resident state (:mod:`volgi.resident`), refreshed by Elek's temporal scheme when the light moves (a
-  fraction of the photons re-traced each frame).
+- :class:`GridCache`: the grid cached on the light (and, with the exact eye
+  phase, on the camera's view point: :func:`light_key`) in the medium's
+  resident state (:mod:`volgi.resident`), refreshed by Elek's temporal scheme
+  when the light (or that view point) moves: a fraction of the photons
+  re-traced each frame.
 """
 from __future__ import annotations
 
