@@ -131,7 +131,7 @@ if step plantime; then
       -o "$OUT/planner_time/error_model.toml" 2>&1 | tail -2
   timeout ${T_PLANS:-200} python3 -m bench.plan_times --backend warp-cuda \
       --error-model "$OUT/planner_time/error_model.toml" --budgets ${PLAN_BUDGETS:-0.1,0.05} \
-      --scenes ${PLAN_BUILTINS:-cloud,head,slab,sphere,wax_back,wax_front} ${PLAN_AGAIN:+--again} \
+      --scenes ${PLAN_BUILTINS:-cloud,head,slab,sphere,wax_back,wax_front} ${PLAN_AGAIN:+--again} ${PLAN_NO_CHECK:+--no-check} \
       --out "$OUT/planner_time" 2>&1 | tee "$OUT/planner_time/plan_times.txt" | tail -16
 fi
 if step slicer; then

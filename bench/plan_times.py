@@ -33,6 +33,8 @@ class PlanTimes(Study):
         p.add_argument("--error-model", help="the planner's model file (default: the shipped one)")
         p.add_argument("--budgets", default="0.1,0.05")
         p.add_argument("--scenes", default=",".join(builtin_scenes()))
+        p.add_argument("--no-check", action="store_true",
+                       help="plan without the full-size check (volgi.pilot_check)")
         p.add_argument("--again", action="store_true",
                        help="each plan a second time on the same medium, past the plan cache")
 
@@ -52,7 +54,7 @@ class PlanTimes(Study):
         for b in (float(v) for v in args.budgets.split(",")):
             for again in (False, True) if args.again else (False,):
                 pp = plan_with_pilots(sc, med, b, backend=args.backend, model=model,
-                                      cache=not again)
+                                      cache=not again, check=not args.no_check)
                 rows.append({"scene": sc.name, "budget": b, "again": again,
                              "seconds": pp.seconds, "parts": pp.parts, "pilots": pp.pilots,
                              "warmed": pp.warmed, "truth_spp": pp.truth_spp,
@@ -68,7 +70,8 @@ class PlanTimes(Study):
 
 
 def _line(r: dict) -> str:
-    parts = " ".join(f"{k} {v:.3f}" for k, v in r["parts"].items())
+    parts = " ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
+                     for k, v in r["parts"].items() if v != "")
     return (f"{r['scene']:10s} {r['budget']:5.2f}{' again' if r['again'] else '      '} "
             f"{r['seconds']:7.3f} s ({parts}; {r['pilots']} pilots) -> {r['chosen']} "
             f"{r['chosen_ms'] or 0:.2f} ms")

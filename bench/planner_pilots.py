@@ -231,6 +231,11 @@ def main(argv=None) -> int:
     ap.add_argument("--blobs", action="store_true", help="the three new blob scenes at 64x64")
     ap.add_argument("--report", action="store_true", help="write report.md from the results")
     ap.add_argument("--scenes", type=int, help="at most this many scenes per held-out group")
+    ap.add_argument("--rows", help="full-size error rows measured since (bench.planner_rows -o "
+                                   "PATH): they replace rows.json's of the same plan in the "
+                                   "evaluation")
+    ap.add_argument("--no-check", action="store_true",
+                    help="plan without the full-size check (volgi.pilot_check)")
     ap.add_argument("-o", "--out", default=str(OUT))
     args = ap.parse_args(argv)
     out = Path(args.out)
@@ -251,9 +256,9 @@ def main(argv=None) -> int:
     if args.evaluate or args.blobs:
         from .planner_pilots_eval import evaluate_blobs, evaluate_held_out
         if args.evaluate:
-            evaluate_held_out(out, args.scenes)
+            evaluate_held_out(out, args.scenes, fresh=args.rows, check=not args.no_check)
         if args.blobs:
-            evaluate_blobs(out)
+            evaluate_blobs(out, check=not args.no_check)
     if args.report or args.evaluate or args.blobs:
         from .planner_pilots_eval import report
         print(report(out))

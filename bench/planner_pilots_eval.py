@@ -15,6 +15,12 @@ rises (the first frame of a process pays start-up: a later, larger setting
 bounds it). Every stated probability is scored against its plan's measured
 full-size error (the reliability table).
 
+``--rows PATH``: full-size error rows measured since (``python -m
+bench.planner_rows -o PATH --groups calib-test,builtin --no-time --methods
+...``), which replace ``rows.json``'s of the same plan: the planner's checks
+measure today's images. ``--no-check``: the planner without its full-size
+check (:mod:`volgi.pilot_check`), for an A/B on the same rows.
+
 ``--blobs``: three new blobs lit from the front, the back and the side at
 64x64 (:func:`blob_scene`), every plan rendered at full size against a
 converged path tracer (``measure.reference_cache.converged_reference``), for
@@ -24,6 +30,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import tempfile
 import time
 from collections import defaultdict
@@ -32,12 +39,14 @@ from pathlib import Path
 import numpy as np
 from skimage.metrics import normalized_root_mse
 
+from measure.environment import git_commit
 from measure.reference_cache import converged_reference
 from volgi.error_budget import planned_methods, settings_grid
 from volgi.imageio import write_text_atomic
 from volgi.medium import GridMedium
 from volgi.pilot_truth import TRUTH_METHOD
-from volgi.pilots import CONFIDENCE, PILOT_SEED, plan_with_pilots
+from volgi.pilot_check import SEED as CHECK_SEED
+from volgi.pilots import CONFIDENCE, plan_with_pilots
 from volgi.registry import METHODS
 from volgi.render import Renderer
 from volgi.scene import CameraSpec, LightSpec, MediumSpec, PhaseSpec, RenderSpec, Scene, \
@@ -150,9 +159,13 @@ def kept_table(path: Path, scene, medium, ref, log=print) -> dict:
     return {(r["method"], tuple(sorted(r["settings"].items()))): r for r in kept[scene.name]}
 
 
-def evaluate_held_out(out: Path, max_scenes=None, budgets=BUDGETS, log=print) -> dict:
-    """The module docstring's held-out evaluation; costs from :func:`full_times`."""
+def evaluate_held_out(out: Path, max_scenes=None, budgets=BUDGETS, log=print,
+                      fresh=None, check: bool = True) -> dict:
+    """The module docstring's held-out evaluation; costs from :func:`full_times`;
+    ``fresh``: a rows file whose error rows replace those of the same plan."""
     rows = json.loads(FULL_ROWS.read_text())["rows"]
+    if fresh:
+        rows += json.loads(Path(fresh).read_text())["rows"]      # later rows win below
     tables, floors = defaultdict(dict), {}
     for r in rows:
         if r["kind"] == "error":
@@ -168,7 +181,7 @@ def evaluate_held_out(out: Path, max_scenes=None, budgets=BUDGETS, log=print) ->
             costs = frame_costs(table)
             sweep_tables[sc.name], sweep_costs[sc.name] = table, costs
             for b in budgets:
-                pp = plan_with_pilots(sc, med, b)
+                pp = plan_with_pilots(sc, med, b, check=check)
                 pairs.append({**judge(pp, table, costs, b, floors[sc.name], sc.name),
                               "group": group})
                 points += [{**p, "group": group} for p in reliability_points(pp, table, b, sc.name)]
@@ -190,7 +203,9 @@ def _save(out: Path, name: str, pairs: list, points: list, t0: float, sweep=None
     summary = {g: {**{str(b): summarise([p for p in pairs if p["group"] == g and p["budget"] == b])
                       for b in sorted({p["budget"] for p in pairs})},
                    "all": summarise([p for p in pairs if p["group"] == g])} for g in groups}
-    doc = {"summary": summary, "confidence_sweep": sweep, "reliability": reliability(points),
+    doc = {"command": "python -m bench.planner_pilots " + " ".join(sys.argv[1:]),
+           "git_commit": git_commit(),
+           "summary": summary, "confidence_sweep": sweep, "reliability": reliability(points),
            "reliability_by_group": {g: reliability([p for p in points if p["group"] == g])
                                     for g in groups},
            "planning_seconds_median": float(np.median([p["planning_seconds"] for p in pairs]))
@@ -234,8 +249,10 @@ def grid_keys() -> set:
 def full_table_of(scene, medium, reference, log=print, only=None) -> dict:
     """Every plan rendered at full size: (method, settings) -> {rel_l2, seconds}
     (``seconds`` alone without a ``reference``); light-state methods on a fresh
-    light for their first setting, every method's kernels loaded first.
-    ``only``: these table keys alone (plans added to the grid since)."""
+    light for their first setting, every method's kernels loaded first; a
+    stochastic plan at the seed the planner checks it at (that of
+    ``bench.planner_rows``' rows). ``only``: these table keys alone (plans
+    added to the grid since)."""
     rd = Renderer(scene, "warp-cpu", medium=medium)
     table = {}
     for m in planned_methods():
@@ -244,7 +261,7 @@ def full_table_of(scene, medium, reference, log=print, only=None) -> dict:
             if only is not None and (m, tuple(sorted(s))) not in only:
                 continue
             sc = scene.with_render(**dict(s))
-            kw = {"seed": PILOT_SEED + 1} if "spp" in dict(s) else {}
+            kw = {"seed": CHECK_SEED} if "spp" in dict(s) else {}
             if s == settings_grid(m)[0] and not METHODS[m].light_state:   # kernels load
                 rd.render(m, scene=sc.with_camera(width=8, height=8), **kw)
             t0 = time.perf_counter()
@@ -270,7 +287,8 @@ def blob_table(out: Path, scene, medium, ref, log=print) -> dict:
     return kept_table(out / "blob_tables.json", scene, medium, ref, log)
 
 
-def evaluate_blobs(out: Path, budgets=(0.2, 0.1), ref_floor: float = 0.02, log=print) -> dict:
+def evaluate_blobs(out: Path, budgets=(0.2, 0.1), ref_floor: float = 0.02, log=print,
+                   check: bool = True) -> dict:
     pairs, points, t0 = [], [], time.perf_counter()
     sweep_tables, sweep_costs = {}, {}
     cache = Path(tempfile.gettempdir()) / "volgi_planner_blobs"
@@ -285,7 +303,7 @@ def evaluate_blobs(out: Path, budgets=(0.2, 0.1), ref_floor: float = 0.02, log=p
         costs = frame_costs(table)
         sweep_tables[sc.name], sweep_costs[sc.name] = table, costs
         for b in budgets:
-            pp = plan_with_pilots(sc, med, b)
+            pp = plan_with_pilots(sc, med, b, check=check)
             pairs.append({**judge(pp, table, costs, b, floor, sc.name), "group": "blobs",
                           "reference_spp": ref.info["spp"]})
             points += [{**p, "group": "blobs"} for p in reliability_points(pp, table, b, sc.name)]
@@ -337,10 +355,12 @@ def report(out: Path) -> str:
     """``report.md`` from ``eval_pilots.json``, ``eval_blobs.json`` and ``transfer.json``."""
     docs = {n: json.loads((out / n).read_text()) for n in ("eval_pilots.json", "eval_blobs.json")
             if (out / n).exists()}
+    made = sorted({f"`{d['command']}` (commit {d.get('git_commit', '?')})" for d in docs.values()
+                   if "command" in d}) or ["`python -m bench.planner_pilots --measure --fit "
+                                           "--evaluate --blobs`"]
     lines = ["# The pilot planner on held-out and new scenes (issue 29)", "",
-             "Made by `python -m bench.planner_pilots --measure --fit --evaluate --blobs` "
-             "(`bench/planner_pilots.py`, `bench/planner_pilots_eval.py`), warp-cpu, confidence "
-             f"{CONFIDENCE}.", "",
+             f"Made by {'; '.join(made)} (`bench/planner_pilots.py`, "
+             f"`bench/planner_pilots_eval.py`), warp-cpu, confidence {CONFIDENCE}.", "",
              "| scenes | budgets (largest first): met / feasible | all feasible | cost <= 2x "
              "oracle | median cost ratio | infeasible (declined) |", "|---|---|---|---|---|---|"]
     pairs, points = [], []

@@ -68,7 +68,8 @@ def test_a_pilots_error_is_the_renderers_error_on_the_same_pixels():
             continue
         small = sc.with_camera(width=e.side[0], height=e.side[1]).with_render(
             **dict(e.rendered))
-        kw = {"seed": PILOT_SEED} if "spp" in dict(e.rendered) else {}
+        seed = PILOT_SEED if e.seed is None else e.seed      # a check's seed is the plan's
+        kw = {"seed": seed} if "spp" in dict(e.rendered) else {}
         img = render(small, e.plan.method, "warp-cpu", medium=_fresh(med), **kw).image
         truth = pp.truths[e.side]
         assert e.measured == pytest.approx(normalized_root_mse(truth.image, img), rel=1e-6)

@@ -27,7 +27,7 @@ TRUTH_SEED = 15485863
 #: a chunk of at least twice this many samples is split over the workers
 TRUTH_SPLIT_SPP = 128
 #: the pilot truth's estimator: a candidate that is it (at fewer samples) has the
-#: truth's own noise, scaled by the samples (:func:`volgi.pilots.transfer_input`)
+#: truth's own noise, scaled by the samples (:func:`volgi.pilot_error.transfer_input`)
 TRUTH_METHOD = "pathtrace"
 
 
@@ -61,7 +61,9 @@ class TruthPool:
         self.pools: dict = {}
         self.warm = False
 
-    def truth(self, size: tuple, target_floor: float) -> Truth:
+    def truth(self, size: tuple, target_floor: float, first_spp: Optional[int] = None) -> Truth:
+        """The truth at ``size`` down to ``target_floor`` (``first_spp``: the
+        first chunk's samples where none are traced yet)."""
         p = self.pools.setdefault(size, {"sum": 0.0, "var": 0.0, "n": 0, "chunks": 0, "s": 0.0,
                                          "rate": math.nan})
         sc = self.scene.with_camera(width=size[0], height=size[1])
@@ -76,9 +78,9 @@ class TruthPool:
                 if floor <= target_floor or p["n"] >= self.max_spp:
                     return Truth(img, std, p["n"], floor, p["s"], p["rate"])
                 need = p["n"] * (floor / target_floor) ** 2 * 1.15
-                k = int(min(max(need - p["n"], TRUTH_FIRST_SPP), self.max_spp - p["n"]))
+                k = int(min(max(need - p["n"], p["first"]), self.max_spp - p["n"]))
             else:
-                k = min(TRUTH_FIRST_SPP, self.max_spp)
+                k = p["first"] = min(first_spp or TRUTH_FIRST_SPP, TRUTH_FIRST_SPP, self.max_spp)
             self._trace(sc, k, p)
 
     def _chunk(self, sc: Scene, spp: int, seed: int) -> tuple:

@@ -36,6 +36,9 @@ for each plan ``P(error <= budget)`` at full size:
    plus, for the methods that keep light state (``diffusion``'s CG solve,
    ``photon_grid``'s photon pass), the light's own time, measured as the first
    frame of a fresh light minus a repeat frame: it does not grow with pixels.
+7. **The check** (:mod:`volgi.pilot_check`): where a candidate cheaper than
+   half the chosen plan may still meet the budget, the few that decide the
+   cost are rendered at full size against a full-size truth.
 
 The chosen plan is the cheapest whose ``P >= confidence`` (and, with
 ``max_ms``, whose predicted time fits). Plans are cached on the medium by
@@ -56,7 +59,9 @@ from .error_budget import Prediction, load_model, plans as all_plans, predict_pl
 from .errors import MethodError
 from .pilot import planning_stats
 from .pilot_transfer import load_transfer, p_meets
-from .pilot_truth import TRUTH_MAX_SPP, TRUTH_METHOD, Truth, TruthPool
+from .pilot_check import check_level
+from .pilot_error import FLOOR_REL_SD, is_truth_estimator, pilot_error, transfer_input  # noqa: F401
+from .pilot_truth import TRUTH_MAX_SPP, Truth, TruthPool
 from .registry import BACKENDS, METHODS
 from .render import resident_renderer
 from .scene import Scene
@@ -82,9 +87,6 @@ SKIPPED = "not piloted"
 TRUTH_FRACTION = 1.0 / 3.0
 #: the candidates' seed (not the truth's, so their noise is independent)
 PILOT_SEED = 7919
-#: relative uncertainty of the truth's own squared noise (its per-pixel
-#: variance estimate), added to the measurement's variance
-FLOOR_REL_SD = 0.1
 CONFIDENCE = 0.9
 #: bins of the angle between the view and the light for the plan cache
 VIEW_CLASS_DEGREES = 30.0
@@ -109,43 +111,6 @@ def pilot_size(scene: Scene, side: int) -> tuple[int, int]:
     return max(1, round(w * k)), max(1, round(h * k))
 
 
-def pilot_error(truth: Truth, image: np.ndarray) -> tuple[float, float, float]:
-    """``(measured, e_hat, sd_log)``: the raw relative L2 against the truth,
-    the estimate against the noise-free truth (module docstring, step 4;
-    floored at one standard deviation of ``e^2``) and the sd of its log."""
-    r = np.asarray(truth.image, np.float64)
-    s2 = np.asarray(truth.std_error, np.float64) ** 2
-    d2 = (np.asarray(image, np.float64) - r) ** 2
-    D, S, R = float(d2.sum()), float(s2.sum()), float((r * r).sum())
-    T = max(R - S, 1e-12 * R, 1e-300)
-    var = (4.0 * float((np.maximum(d2 - s2, 0.0) * s2).sum()) + 2.0 * float((s2 * s2).sum())
-           + (FLOOR_REL_SD * S) ** 2) / (T * T)
-    e2, sd = (D - S) / T, math.sqrt(var)
-    e2_hat = max(e2, sd, 1e-12)
-    return math.sqrt(D / max(R, 1e-300)), math.sqrt(e2_hat), min(0.5 * sd / e2_hat, 3.0)
-
-
-def is_truth_estimator(method: str, settings: dict) -> bool:
-    """``method`` at ``settings`` is the pilot truth's own estimator at fewer samples."""
-    return method == TRUTH_METHOD and "spp" in settings
-
-
-def transfer_input(method: str, settings: dict, truth_floor: float, truth_spp: int,
-                   e_hat: float, sd_log: float) -> tuple[float, float]:
-    """``(log e, sd of log e)``, what the transfer carries to full size: the
-    pilot's error, or, for the truth's own estimator at ``spp`` samples, the
-    truth's noise floor scaled to them, ``floor sqrt(truth_spp / spp)`` (an
-    unbiased estimate's relative L2 falls as ``1 / sqrt(spp)``, and a pixel's
-    per-sample variance barely depends on the pixel count), with the floor's own
-    spread. On the held-out calibration scenes the log of the full-size error
-    over it has an sd of 0.085 where the pilot's own error, transferred, has 0.21
-    (``bench.planner_pilots --fit``)."""
-    if is_truth_estimator(method, settings):
-        noise = max(truth_floor, 1e-12) * math.sqrt(truth_spp / max(settings["spp"], 1))
-        return math.log(noise), 0.5 * FLOOR_REL_SD
-    return math.log(e_hat), sd_log
-
-
 @dataclass
 class Estimate:
     """One plan: its prior, its deepest pilot and what they say at full size."""
@@ -166,6 +131,7 @@ class Estimate:
     meets: bool = False
     note: str = ""
     rendered: tuple = ()            # the settings the pilot rendered (() when not rendered)
+    seed: Optional[int] = None      # the seed of a checked stochastic plan (render it there)
 
 
 @dataclass
@@ -187,7 +153,7 @@ class PilotPlan:
     impossible: bool = False
     message: str = ""
     levels: list = field(default_factory=list)
-    truths: dict = field(default_factory=dict)    # pilot size -> Truth
+    truths: dict = field(default_factory=dict)    # pilot (or check) size -> Truth
     parts: dict = field(default_factory=dict)     # seconds: stats, truth, pilot frames, warm wait
     warmed: int = 0      # methods whose first frame rendered beside the truth (untimed)
 
@@ -232,10 +198,11 @@ class _Pilots:
         self.warmer, self.warmed, self.warm_wait = None, 0, 0.0
         self.stop_warm = threading.Event()
 
-    def frame(self, plan, size, count: bool = True) -> tuple[np.ndarray, float]:
+    def frame(self, plan, size, count: bool = True, seed: Optional[int] = None
+              ) -> tuple[np.ndarray, float]:
         sc = self.scene.with_camera(width=size[0], height=size[1]).with_render(
             **plan.scene_changes())
-        kw = {"seed": PILOT_SEED} if "spp" in dict(plan.settings) else {}
+        kw = {"seed": PILOT_SEED if seed is None else seed} if "spp" in dict(plan.settings) else {}
         t0 = time.perf_counter()
         r = self.rd.render(plan.method, scene=sc, **kw)
         img = r.image
@@ -418,19 +385,21 @@ def plan_with_pilots(scene: Scene, medium, max_error: float, *, backend: str = "
                      confidence: float = CONFIDENCE, max_ms: Optional[float] = None,
                      model=None, transfer=None, methods: Optional[tuple] = None,
                      max_truth_spp: int = TRUTH_MAX_SPP, cache: bool = True,
+                     check: bool = True,
                      log: Optional[Callable[[str], None]] = None) -> PilotPlan:
     """Plan ``scene`` for ``max_error`` (relative L2 against the converged
     path tracer) with pilots: the module docstring's steps. ``methods``
     restricts the candidates; ``max_truth_spp`` is the most samples the pilot
     truth may trace (a budget under its floor there is *impossible*: the
-    answer names the closest plan and the floor)."""
+    answer names the closest plan and the floor); ``check``: the last level
+    at full size (:mod:`volgi.pilot_check`)."""
     if not (isinstance(max_error, (int, float)) and max_error > 0 and math.isfinite(max_error)):
         raise MethodError(f"--max-error: expected a positive relative L2 error, got {max_error!r}")
     if not 0.0 < confidence < 1.0:
         raise MethodError(f"--confidence: expected a probability in (0, 1), got {confidence!r}")
     if max_ms is not None and not (max_ms > 0 and math.isfinite(max_ms)):
         raise MethodError(f"--max-ms: expected a positive time in milliseconds, got {max_ms!r}")
-    key = _cache_key(scene, backend, max_error, confidence, max_ms, methods)
+    key = _cache_key(scene, backend, max_error, confidence, max_ms, (methods, check))
     kept = medium.__dict__.setdefault("_volgi_plans", {})
     if cache and key in kept:
         return replace(kept[key], cached=True, seconds=0.0)
@@ -463,15 +432,19 @@ def plan_with_pilots(scene: Scene, medium, max_error: float, *, backend: str = "
                                                   max_ms, log)
     finally:        # a pilot that raises leaves no thread rendering behind it
         run.join_warm()
-    final = [done.get(id(e.plan), e) for e in ests]
+    final, checks = [done.get(id(e.plan), e) for e in ests], {}
+    if not impossible and check:
+        final, checks = check_level(run, final, truth, sizes[len(levels) - 1], max_error,
+                                    confidence, max_ms)
     ranked = rank(final, confidence, max_ms)
     chosen = ranked[0] if ranked[0].meets and not impossible else None
     out = PilotPlan(max_error, confidence, ranked, chosen, truth.floor, truth.spp,
                     tuple(sizes[len(levels) - 1]), time.perf_counter() - t0, run.frames,
                     impossible=impossible, levels=levels,
-                    truths={sz: run.truths.truth(sz, math.inf) for sz in sizes[:len(levels)]},
-                    parts={"stats": t_stats, "truth": sum(p["s"] for p in run.truths.pools.values()),
-                           "pilot_frames": run.frame_s, "warm_wait": run.warm_wait},
+                    truths={sz: run.truths.truth(sz, math.inf) for sz in run.truths.pools},
+                    parts={"stats": t_stats,
+                           "truth": sum(run.truths.pools[sz]["s"] for sz in sizes[:len(levels)]),
+                           "pilot_frames": run.frame_s, "warm_wait": run.warm_wait, **checks},
                     warmed=run.warmed)
     out.message = answer_line(out, max_ms)
     if cache:

@@ -219,7 +219,9 @@ def render_budget(scene, args):
                 f"{best.error:.3f} [{best.error_lo:.3f}, {best.error_hi:.3f}], {best.ms:.1f} ms; "
                 + planning_line(planned))
     plan = best.plan
-    chosen = scene.with_render(method=plan.method, **plan.scene_changes())
+    seed = getattr(best, "seed", None)      # a checked plan: the image measured at full size
+    chosen = scene.with_render(method=plan.method, **plan.scene_changes(),
+                               **({} if seed is None else {"seed": seed}))
     t0 = time.perf_counter()
     result = render(chosen, backend=plan.backend, medium=medium, progress=not args.quiet)
     dt = time.perf_counter() - t0
