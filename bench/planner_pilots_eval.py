@@ -355,7 +355,7 @@ def report(out: Path) -> str:
     """``report.md`` from ``eval_pilots.json``, ``eval_blobs.json`` and ``transfer.json``."""
     docs = {n: json.loads((out / n).read_text()) for n in ("eval_pilots.json", "eval_blobs.json")
             if (out / n).exists()}
-    made = sorted({f"`{d['command']}` (commit {d.get('git_commit', '?')})" for d in docs.values()
+    made = sorted({f"`{d['command']}` at commit {d.get('git_commit', '?')}" for d in docs.values()
                    if "command" in d}) or ["`python -m bench.planner_pilots --measure --fit "
                                            "--evaluate --blobs`"]
     lines = ["# The pilot planner on held-out and new scenes (issue 29)", "",
