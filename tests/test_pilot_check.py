@@ -55,6 +55,27 @@ def test_the_candidates_are_the_cheaper_plausible_plans_then_the_unsure_chosen()
     assert vc.candidates([a, d], 0.9, None) == [a, d]                          # nothing chosen
 
 
+def test_after_a_check_the_next_is_an_unchecked_plan_cheaper_than_a_checked_one_that_meets():
+    """A check measures the full-size time, which the pilots' scaled times
+    under-predict: a plan predicted cheaper than a checked one that meets is
+    checked next; none dearer than it, and none checked twice."""
+    met = _est("pathtrace_oidn", {"spp": 4}, 0.9997, 11.7)        # checked: measured time
+    two = _est("pathtrace_oidn", {"spp": 2}, 0.93, 5.9)
+    eight = _est("pathtrace_oidn", {"spp": 8}, 0.96, 7.6)
+    dear = _est("pathtrace_oidn", {"spp": 16}, 0.97, 12.0)
+    one = _est("pathtrace_oidn", {"spp": 1}, 0.78, 4.0)
+    ests = [met, two, eight, dear, one]
+    done = {id(met.plan)}
+    assert vc.next_check(ests, 0.9, None, done) is two
+    failed = SimpleNamespace(plan=two.plan, p=0.4, ms=6.1, levels=2)  # its check missed
+    ests = [met, failed, eight, dear, one]
+    done.add(id(two.plan))
+    assert vc.next_check(ests, 0.9, None, done) is eight
+    assert vc.next_check([met, two, eight, dear, one], 0.9, None, done) is None  # 2 met at 5.9
+    done.add(id(eight.plan))
+    assert vc.next_check(ests, 0.9, None, done) is None        # 16 spp costs more than 4
+
+
 def test_the_check_truth_takes_the_pilot_truths_floor_scaled_to_the_budget():
     """spp = truth spp (floor / (TRUTH_FRACTION budget))^2: the closed form of
     an unbiased estimate's noise, 1 / sqrt(spp)."""

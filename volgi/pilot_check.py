@@ -22,8 +22,9 @@ here, all the pixels:
    measured). Its error against the check truth is debiased as a pilot's
    (:func:`volgi.pilot_error.pilot_error`), with no transfer: ``P`` holds the
    measurement's own spread and :data:`MODEL_SD`. Its frame time is measured
-   at full size. The first check to meet the budget at the confidence ends
-   the level; every check's frames and time are bounded by :data:`SECONDS`.
+   at full size. After each check the candidates are chosen again
+   (:func:`next_check`), until none is cheaper than a checked plan that meets
+   the budget, :data:`MAX_CHECKS`, or the time limit :data:`SECONDS`.
 
 The path tracer's own plans are not rendered: their noise is the truth's,
 scaled (:func:`volgi.pilot_error.transfer_input`).
@@ -106,19 +107,32 @@ def check_level(run, ests: list, truth, pilot: tuple, budget: float, confidence:
     t0 = time.perf_counter()
     ref = run.truths.truth(full, TRUTH_FRACTION * budget, first_spp=math.ceil(1.1 * spp))
     parts["check_truth"] = time.perf_counter() - t0
-    done = {}
-    for e in todo:
+    done: set = set()
+    while parts["checks"] < MAX_CHECKS:
+        e = next_check(ests, confidence, max_ms, done)
+        if e is None:
+            break
         if time.perf_counter() - t0 > limit:
             parts["check"] = "stopped at the time limit"
             break
         t1 = time.perf_counter()
-        done[id(e)] = checked(run, e, ref, full, budget)
+        c = checked(run, e, ref, full, budget)
         parts["check_frames"] += time.perf_counter() - t1
         parts["checks"] += 1
-        c = done[id(e)]
-        if c.p >= confidence and (max_ms is None or c.ms <= max_ms):
-            break
-    return [done.get(id(e), e) for e in ests], parts
+        done.add(id(e.plan))
+        ests = [c if x is e else x for x in ests]
+    return ests, parts
+
+
+def next_check(ests: list, confidence: float, max_ms, done: set):
+    """The next of :func:`candidates` not yet checked (``done``: their plans'
+    ids) and cheaper than every checked plan that meets the budget: a check
+    measures the full-size frame time, which the pilots' scaled times
+    under-predict, so a plan dearer than a checked one may still be cheaper."""
+    best = min((e.ms for e in ests if id(e.plan) in done and e.p >= confidence
+                and (max_ms is None or e.ms <= max_ms)), default=math.inf)
+    return next((e for e in candidates(ests, confidence, max_ms)
+                 if id(e.plan) not in done and e.ms < best), None)
 
 
 def checked(run, e, ref, full: tuple, budget: float):

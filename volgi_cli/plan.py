@@ -136,9 +136,11 @@ def planning_line(pp: PilotPlan) -> str:
     parts = pp.parts
     warm = (f", {pp.warmed} methods' first frames beside the truth, waited "
             f"{parts['warm_wait']:.2f} s" if pp.warmed else "")
+    check = (f", {parts['checks']} checked at full size {parts['check_frames']:.2f} s against a "
+             f"truth of {parts['check_truth']:.2f} s" if parts.get("checks") else "")
     return (f"planned in {pp.seconds:.2f} s (statistics {parts['stats']:.2f} s, truth "
             f"{parts['truth']:.2f} s{warm}, {pp.pilots} pilot frames "
-            f"{parts['pilot_frames']:.2f} s): "
+            f"{parts['pilot_frames']:.2f} s{check}): "
             f"truth pathtrace at {pp.truth_spp} spp (floor {pp.truth_floor:.4f}) at "
             f"{pp.truth_size[0]}x{pp.truth_size[1]}")
 
