@@ -138,3 +138,24 @@ def test_no_check_where_its_truth_would_take_too_long(monkeypatch):
     assert pp.parts["checks"] == 0 and pp.parts["check"].startswith("not checked")
     assert (32, 32) not in pp.truths
     assert not [e for e in pp.estimates if e.note.startswith("checked")]
+
+
+def test_a_check_that_overturns_the_bound_pilots_the_plans_it_skipped(monkeypatch):
+    """The bound skips plans dearer than twice one that met at its pilot; where
+    every check then fails (here made to), those predicted under the plan that
+    now meets the budget are piloted after all: no plan is passed over for
+    want of a pilot."""
+    from volgi.pilots import SKIPPED
+    sc, med = blob_scene("side", size=32, n=16)
+    quick = ("shadowed", "multiple", "photon_grid", "pathtrace", "pathtrace_oidn")
+    first = plan_with_pilots(sc, med, 0.3, methods=quick, cache=False, check=False)
+    assert [e for e in first.estimates if e.note.startswith(SKIPPED)]
+    real = vc.checked
+    monkeypatch.setattr(vc, "checked", lambda *a: dataclasses.replace(real(*a), p=0.0))
+    one = dataclasses.replace(med, sigma_t=med.sigma_t.copy())
+    pp = plan_with_pilots(sc, one, 0.3, methods=quick, cache=False)
+    assert pp.parts["checks"] > 0
+    was_skipped = {e.plan for e in first.estimates if e.note.startswith(SKIPPED)}
+    now = [e for e in pp.estimates if e.plan in was_skipped and e.levels]
+    assert now and not [e for e in now if e.note.startswith(SKIPPED)]
+    assert pp.chosen is not None and not pp.chosen.note.startswith(vc.CHECKED)  # all failed

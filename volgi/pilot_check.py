@@ -57,6 +57,7 @@ MODEL_SD = 0.03
 #: allocates its buffers)
 RETIME_S = 0.2
 MAX_CHECKS = 8
+CHECKED = "checked"
 
 
 def _skip(e) -> bool:
@@ -107,7 +108,7 @@ def check_level(run, ests: list, truth, pilot: tuple, budget: float, confidence:
     t0 = time.perf_counter()
     ref = run.truths.truth(full, TRUTH_FRACTION * budget, first_spp=math.ceil(1.1 * spp))
     parts["check_truth"] = time.perf_counter() - t0
-    done: set = set()
+    done = {id(e.plan) for e in ests if e.note.startswith(CHECKED)}    # by an earlier pass
     while parts["checks"] < MAX_CHECKS:
         e = next_check(ests, confidence, max_ms, done)
         if e is None:
@@ -149,4 +150,4 @@ def checked(run, e, ref, full: tuple, budget: float):
                    error_lo=math.exp(mu - z * s), error_hi=math.exp(mu + z * s),
                    p=p_meets(mu, s, budget), pilot_ms=1e3 * sec,
                    ms=e.light_ms + 1e3 * sec, levels=e.levels + 1, seed=seed,
-                   note=f"checked at {full[0]}x{full[1]} against pathtrace at {ref.spp} spp")
+                   note=f"{CHECKED} at {full[0]}x{full[1]} against pathtrace at {ref.spp} spp")

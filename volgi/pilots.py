@@ -312,7 +312,7 @@ class _Pilots:
                        error=math.exp(mu), error_lo=math.exp(mu - z * s),
                        error_hi=math.exp(mu + z * s), p=p_meets(mu, s, budget),
                        pilot_ms=1e3 * sec, light_ms=1e3 * light, ms=1e3 * (light + sec * scale),
-                       levels=est.levels + 1, rendered=rendered)
+                       levels=est.levels + 1, rendered=rendered, note="")
 
 
 def _pilot_level(run, live: list, truth, size: tuple, budget: float, confidence: float,
@@ -381,6 +381,26 @@ def _levels(run, live: list, sizes: list, max_error: float, confidence: float, m
     return done, impossible, levels, truth
 
 
+def _check(run, ests: list, truth, size: tuple, budget: float, confidence: float,
+           max_ms) -> tuple[list, dict]:
+    """The full-size check (:mod:`volgi.pilot_check`). The bound skipped plans
+    dearer than twice one that met the budget at its pilot; where the checks
+    overturned that, those predicted under the plan that now meets it are
+    piloted, and the check runs again."""
+    ests, parts = check_level(run, ests, truth, size, budget, confidence, max_ms)
+    best = min((e.ms for e in ests if e.levels and e.p >= confidence
+                and (max_ms is None or e.ms <= max_ms)), default=math.inf)
+    skipped = [e for e in ests if e.note.startswith(SKIPPED) and e.prior.ms < best]
+    if parts["checks"] and skipped:
+        more = {id(e.plan): e for e in _pilot_level(run, skipped, truth, size, budget,
+                                                     confidence, max_ms)}
+        ests, again = check_level(run, [more.get(id(e.plan), e) for e in ests], truth, size,
+                                  budget, confidence, max_ms)
+        parts = {k: (v + again[k] if not isinstance(v, str) else v or again[k])
+                 for k, v in parts.items()}
+    return ests, parts
+
+
 def plan_with_pilots(scene: Scene, medium, max_error: float, *, backend: str = "warp-cpu",
                      confidence: float = CONFIDENCE, max_ms: Optional[float] = None,
                      model=None, transfer=None, methods: Optional[tuple] = None,
@@ -434,8 +454,8 @@ def plan_with_pilots(scene: Scene, medium, max_error: float, *, backend: str = "
         run.join_warm()
     final, checks = [done.get(id(e.plan), e) for e in ests], {}
     if not impossible and check:
-        final, checks = check_level(run, final, truth, sizes[len(levels) - 1], max_error,
-                                    confidence, max_ms)
+        final, checks = _check(run, final, truth, sizes[len(levels) - 1], max_error,
+                               confidence, max_ms)
     ranked = rank(final, confidence, max_ms)
     chosen = ranked[0] if ranked[0].meets and not impossible else None
     out = PilotPlan(max_error, confidence, ranked, chosen, truth.floor, truth.spp,
