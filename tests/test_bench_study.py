@@ -118,7 +118,8 @@ def test_no_study_writes_json_itself():
 
 @pytest.mark.parametrize("path", sorted(
     str(p.relative_to(ROOT)) for p in (ROOT / "bench" / "results").rglob("*.json")
-    if not {"calibration", "planner", "planner_pilots"} & set(p.parts)  # the fits' own records
+    if not {"calibration", "planner", "planner_pilots", "planner_check", "planner_nocheck"}
+    & set(p.parts)  # the fits' and the planner evaluation's own records
     and p.name != "check.json"))        # bench.recommend --check's record: checks, not rows
 def test_committed_results_still_read(path):
     """Files written before the harness: an environment block (however it was

@@ -81,12 +81,13 @@ def test_the_warm_thread_loads_the_candidates_and_changes_no_answer(monkeypatch)
     monkeypatch.setattr(vp._Pilots, "_warm",
                         lambda self, plans, size: (warmed.extend(p.method for p in plans),
                                                    real(self, plans, size)))
-    with_warm = plan_with_pilots(sc, med, 0.3, methods=methods, cache=False)
+    # the check's choices follow measured times, which the warm thread changes: pilots only
+    with_warm = plan_with_pilots(sc, med, 0.3, methods=methods, cache=False, check=False)
     assert with_warm.warmed >= 1 and "photon_grid" not in warmed
     assert set(warmed) <= {"shadowed", "multiple", "pathtrace_oidn"}
     monkeypatch.setattr(vp, "_WARM", set())
     monkeypatch.setattr(vp._Pilots, "start_warm", lambda self, ests, size: None)
-    without = plan_with_pilots(sc, _fresh(med), 0.3, methods=methods, cache=False)
+    without = plan_with_pilots(sc, _fresh(med), 0.3, methods=methods, cache=False, check=False)
     assert without.warmed == 0
     got = {e.plan.label: e.measured for e in with_warm.estimates if e.rendered}
     ref = {e.plan.label: e.measured for e in without.estimates if e.rendered}
