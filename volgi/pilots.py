@@ -83,8 +83,10 @@ PRUNE_Z = 2.0
 #: plan that already meets the budget: they cannot be chosen
 BOUND = 2.0
 SKIPPED = "not piloted"
-#: the pilot truth's noise floor target, relative to the budget
-TRUTH_FRACTION = 1.0 / 3.0
+#: the pilot truth's noise floor target, relative to the budget. A half, not a
+#: third: 2.25x fewer samples, with the held-out budgets met, the cost ratio
+#: and the stated probability's reliability as they were (2026-12-25, README)
+TRUTH_FRACTION = 1.0 / 2.0
 #: the candidates' seed (not the truth's, so their noise is independent)
 PILOT_SEED = 7919
 CONFIDENCE = 0.9
