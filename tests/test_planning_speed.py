@@ -197,3 +197,20 @@ def test_a_light_state_methods_light_is_timed_after_its_kernels_load(monkeypatch
     seen.clear()
     run.timed_frame(plan, (12, 12))        # the light's time is kept: one frame
     assert seen == [("frame", "photon_grid")]
+
+
+def test_forgetting_one_methods_light_keeps_the_others():
+    """``Renderer.forget_light(method)`` drops that method's light state alone
+    (a pilot timing ``photon_grid``'s photon pass no longer throws away
+    ``diffusion``'s solve, which its next setting then paid again and counted
+    twice); ``forget_light()`` drops them all."""
+    from volgi.render import Renderer
+    sc, med = blob_scene("side", size=16, n=16)
+    rd = Renderer(sc, "warp-cpu", medium=med)
+    assert rd.render("diffusion").info["diffusion"]["cached"] is False
+    assert rd.render("photon_grid").info["photon_pass"] != "cached"
+    rd.forget_light("photon_grid")
+    assert rd.render("diffusion").info["diffusion"]["cached"] is True
+    assert rd.render("photon_grid").info["photon_pass"] != "cached"
+    rd.forget_light()
+    assert rd.render("diffusion").info["diffusion"]["cached"] is False

@@ -273,7 +273,7 @@ class _Pilots:
             self.frame(plan, size)
         _WARM.add((self.backend, plan.method))
         if info.light_state and key not in self.light_s:
-            self.rd.forget_light()
+            self.rd.forget_light(plan.method)      # the other methods' solves are kept
             _, fresh = self.frame(plan, size)
             img, again = self.frame(plan, size)
             self.light_s[key] = max(fresh - again, 0.0)

@@ -109,9 +109,10 @@ class Renderer:
         self.medium, self.state = medium, self._build(self.scene, medium)
         self.build_seconds = time.perf_counter() - t0
 
-    def forget_light(self) -> None:
-        """Drop the light state: the next frame solves its light anew."""
-        self.state.forget_light()
+    def forget_light(self, method: Optional[str] = None) -> None:
+        """Drop ``method``'s light state, or every method's: its next frame
+        solves its light anew."""
+        self.state.forget_light(method)
 
     def render(self, method: Optional[str] = None, *, scene: Optional[Scene] = None,
                trace: Optional[set] = None, progress: bool = False,

@@ -20,7 +20,7 @@ from __future__ import annotations
 import time
 import weakref
 from collections import Counter
-from typing import Callable
+from typing import Callable, Optional
 
 from .medium import GridMedium, check_extinction
 
@@ -84,9 +84,13 @@ class ResidentState:
             hit = self.light[name] = make()
         return hit
 
-    def forget_light(self) -> None:
-        """Drop every light state: the next frame solves its light anew."""
-        self.light.clear()
+    def forget_light(self, name: Optional[str] = None) -> None:
+        """Drop the light state ``name`` (a method's is named after it), or
+        every one: the next frame of that method solves its light anew."""
+        if name is None:
+            self.light.clear()
+        else:
+            self.light.pop(name, None)
 
     def take_build_seconds(self) -> float:
         """Build time spent since the last call (what a frame spent building)."""
