@@ -188,12 +188,13 @@ def test_a_light_state_methods_light_is_timed_after_its_kernels_load(monkeypatch
     monkeypatch.setattr(vp._Pilots, "frame", counted)
     run = vp._Pilots(sc, med, "warp-cpu", None, None, None, None)
     forget = run.rd.forget_light
-    monkeypatch.setattr(run.rd, "forget_light", lambda: (seen.append(("forget",)), forget()))
+    monkeypatch.setattr(run.rd, "forget_light",
+                        lambda method=None: (seen.append(("forget", method)), forget(method)))
     plan = dataclasses.make_dataclass("P", ["method", "settings", "scene_changes"])(
         "photon_grid", (("slices", 32),), lambda: {"slices": 32})
     run.timed_frame(plan, (12, 12))
-    assert seen == [("frame", "photon_grid"), ("forget",), ("frame", "photon_grid"),
-                    ("frame", "photon_grid")]
+    assert seen == [("frame", "photon_grid"), ("forget", "photon_grid"),
+                    ("frame", "photon_grid"), ("frame", "photon_grid")]
     seen.clear()
     run.timed_frame(plan, (12, 12))        # the light's time is kept: one frame
     assert seen == [("frame", "photon_grid")]
