@@ -83,8 +83,8 @@ def test_the_warm_thread_loads_the_candidates_and_changes_no_answer(monkeypatch)
                                                    real(self, plans, size)))
     # the check's choices follow measured times, which the warm thread changes: pilots only
     with_warm = plan_with_pilots(sc, med, 0.3, methods=methods, cache=False, check=False)
-    assert with_warm.warmed >= 1 and "photon_grid" not in warmed
-    assert set(warmed) <= {"shadowed", "multiple", "pathtrace_oidn"}
+    assert with_warm.warmed >= 1 and "pathtrace" not in warmed    # the truth's own: not rendered
+    assert set(warmed) <= {"shadowed", "multiple", "pathtrace_oidn", "photon_grid"}
     monkeypatch.setattr(vp, "_WARM", set())
     monkeypatch.setattr(vp._Pilots, "start_warm", lambda self, ests, size: None)
     without = plan_with_pilots(sc, _fresh(med), 0.3, methods=methods, cache=False, check=False)
@@ -215,3 +215,24 @@ def test_forgetting_one_methods_light_keeps_the_others():
     assert rd.render("photon_grid").info["photon_pass"] != "cached"
     rd.forget_light()
     assert rd.render("diffusion").info["diffusion"]["cached"] is False
+
+
+def test_a_light_state_method_warms_on_a_small_copy_and_leaves_the_scene_alone(monkeypatch):
+    """The warm frame of ``diffusion`` renders a copy of the medium at most 8
+    voxels a side with the same fields, on a renderer of its own: the scene's
+    medium gets no renderer and no light state from it."""
+    import volgi.pilot_warm as pw
+    from volgi.pilot_warm import SIDE, tiny_medium, warm_light_state
+    shapes = []
+    real = pw.Renderer
+    monkeypatch.setattr(pw, "Renderer", lambda sc, backend, medium: (
+        shapes.append(medium.sigma_t.shape), real(sc, backend, medium=medium))[1])
+    sc, med = blob_scene("side", size=16, n=32)
+    t = tiny_medium(med)
+    assert max(t.sigma_t.shape) <= SIDE and t.sigma_t.shape == med.sigma_t[::4, ::4, ::4].shape
+    assert (t.albedo is None) == (med.albedo is None) and t.box_min == med.box_min
+    plan = dataclasses.make_dataclass("P", ["method", "settings", "scene_changes"])(
+        "diffusion", (("slices", 16),), lambda: {"slices": 16})
+    warm_light_state(sc, med, "warp-cpu", plan, (8, 8))
+    assert shapes and max(shapes[0]) <= SIDE
+    assert "_volgi_renderers" not in med.__dict__

@@ -62,6 +62,7 @@ from .pilot_transfer import load_transfer, p_meets
 from .pilot_check import check_level
 from .pilot_error import FLOOR_REL_SD, is_truth_estimator, pilot_error, transfer_input  # noqa: F401
 from .pilot_truth import TRUTH_MAX_SPP, Truth, TruthPool
+from .pilot_warm import warm_light_state
 from .registry import BACKENDS, METHODS
 from .render import resident_renderer
 from .scene import Scene
@@ -191,6 +192,7 @@ class _Pilots:
 
     def __init__(self, scene, medium, backend, model, transfer, stats, log):
         self.scene, self.backend, self.model, self.transfer = scene, backend, model, transfer
+        self.medium = medium
         self.stats, self.log = stats, log
         self.rd = resident_renderer(scene, medium, backend)
         self.truths = TruthPool(self.rd, scene)
@@ -217,17 +219,16 @@ class _Pilots:
         """Load each candidate method's kernels and resident parts in an untimed
         frame on a thread of its own, cheapest method first, while the pilot
         truth traces: that is Python work (Warp hashes and loads its modules, 0.2
-        s a method here), and the truth's launches let go of the interpreter. The
-        light-state methods are left out: their first frame also solves the
-        light (1.3 s for ``diffusion`` on the head here), which their timed
-        pilot solves again. Only on a CPU device: on a GPU the truth is traced in
-        milliseconds, so there is nothing to load beside."""
+        s a method here), and the truth's launches let go of the interpreter. A
+        light-state method warms on a small copy of the medium
+        (:mod:`volgi.pilot_warm`), so that its light is not solved twice. Only
+        on a CPU device: on a GPU the truth is traced in milliseconds."""
         if self.device != "cpu":
             return
         plans, seen = [], set()
         for e in sorted(ests, key=lambda e: e.prior.ms):
             m = e.plan.method
-            if (self.backend, m) in _WARM or m in seen or METHODS[m].light_state \
+            if (self.backend, m) in _WARM or m in seen \
                     or is_truth_estimator(m, dict(e.plan.settings)):
                 continue
             seen.add(m)
@@ -242,7 +243,10 @@ class _Pilots:
             if self.stop_warm.is_set():
                 return
             try:
-                self.frame(plan, size, count=False)
+                if METHODS[plan.method].light_state:
+                    warm_light_state(self.scene, self.medium, self.backend, plan, size)
+                else:
+                    self.frame(plan, size, count=False)
             except Exception:   # noqa: BLE001 - the timed pilot renders it again and reports it
                 return
             _WARM.add((self.backend, plan.method))
