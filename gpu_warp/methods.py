@@ -24,8 +24,29 @@ from volgi.scene import Scene
 from .device import init_warp, warp_device
 from .resident import resident_for
 
-#: slicer renderers kept per resident state (each holds its light buffers)
-MAX_RENDERERS = 8
+#: slicer renderers kept per resident state (each holds its light buffers): a
+#: plan's pilots cycle through 25-34 settings, which 8 did not hold, so every
+#: repeat plan built them again and rendered them uncaptured (issue 29)
+MAX_RENDERERS = 64
+#: ... and at most this many bytes of their own buffers: on a CPU; on a GPU
+#: an eighth of its memory, at most RENDERER_BYTES_GPU
+RENDERER_BYTES_CPU = 3 << 29
+RENDERER_BYTES_GPU = 1 << 32
+#: a slicer renderer's own buffers (the medium's parts it reads are the state's)
+OWN_BUFFERS = ("D", "I", "volume", "C", "T", "image", "phase_table", "tap_prop", "tap_lookup")
+
+
+def renderer_bytes(rd) -> int:
+    """The bytes of ``rd``'s own device buffers (Warp's ``capacity``)."""
+    return sum(int(getattr(getattr(rd, a, None), "capacity", 0) or 0) for a in OWN_BUFFERS)
+
+
+def renderer_budget(device: str) -> int:
+    """The bytes of renderers a resident state keeps on ``device``."""
+    if not str(device).startswith("cuda"):
+        return RENDERER_BYTES_CPU
+    total = int(getattr(init_warp().get_device(device), "total_memory", 0) or 0)
+    return min(RENDERER_BYTES_GPU, total // 8) if total else RENDERER_BYTES_GPU
 
 
 def renderer_key(scene: Scene, method: str, device: str, features: Features, version: int,
@@ -50,7 +71,8 @@ def get_renderer(make, scene: Scene, medium: GridMedium, method: str, device: st
     key = (make.__name__,) + renderer_key(scene, method, device, features, version, params)
     return state.kept("renderer", key, lambda: make(scene, medium, method, device, features,
                                                      version=version, params=params,
-                                                     state=state), MAX_RENDERERS)
+                                                     state=state), MAX_RENDERERS,
+                      max_bytes=renderer_budget(device), size=renderer_bytes)
 
 
 def render_with_renderer(make, scene: Scene, medium: GridMedium, device: str,

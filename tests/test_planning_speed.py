@@ -236,3 +236,39 @@ def test_a_light_state_method_warms_on_a_small_copy_and_leaves_the_scene_alone(m
     warm_light_state(sc, med, "warp-cpu", plan, (8, 8))
     assert shapes and max(shapes[0]) <= SIDE
     assert "_volgi_renderers" not in med.__dict__
+
+
+def test_the_kept_store_holds_a_byte_budget_least_recently_used_out_first():
+    """``ResidentState.kept``: at most ``capacity`` objects and ``max_bytes`` of
+    them by ``size``; a hit makes an object the most recent; the newest is kept
+    whatever its size."""
+    from types import SimpleNamespace
+    from volgi.resident import ResidentState
+    _, med = blob_scene("side", size=8, n=8)
+    st = ResidentState(med, "cpu")
+    made = []
+
+    def get(k, nbytes=40):
+        return st.kept("r", (k,), lambda: (made.append(k), SimpleNamespace(n=nbytes))[1], 10,
+                       max_bytes=100, size=lambda o: o.n)
+    get("a"), get("b"), get("a"), get("c")      # c evicts the least recent: b
+    assert list(st.stores["r"]) == [("a",), ("c",)] and made == ["a", "b", "c"]
+    get("big", 500)
+    assert list(st.stores["r"]) == [("big",)]
+    for k in "defghijklmn":
+        st.kept("s", (k,), lambda: k, 10)
+    assert len(st.stores["s"]) == 10 and ("d",) not in st.stores["s"]
+
+
+def test_a_repeat_plan_builds_no_slicer_renderer():
+    """The pilots' slicer renderers (one per method and setting) are kept for
+    the next plan of the same medium: it builds none and replays them (on
+    CUDA, graphs), where 8 kept had been cycled out by 25-34 settings."""
+    sc, med = blob_scene("side", size=24, n=16)
+    methods = ("shadowed", "multiple", "octaves", "single", "pathtrace_oidn")
+    plan_with_pilots(sc, med, 0.3, methods=methods, cache=False, check=False)
+    st = resident_renderer(sc, med, "warp-cpu").state
+    built = st.builds["renderer"]
+    assert built > 8
+    plan_with_pilots(sc, med, 0.3, methods=methods, cache=False, check=False)
+    assert st.builds["renderer"] == built

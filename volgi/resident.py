@@ -43,6 +43,7 @@ class ResidentState:
         self.parts: dict = {}
         self.light: dict = {}
         self.stores: dict = {}
+        self.store_bytes: dict = {}       # store -> key -> bytes, for kept()'s budget
         self.builds: Counter = Counter()
         self.build_seconds = 0.0
         self._pending = 0.0
@@ -66,15 +67,23 @@ class ResidentState:
         self._pending += dt
         return hit
 
-    def kept(self, store: str, key: tuple, make: Callable[[], object], capacity: int = 8):
-        """Like :meth:`part`, in a bounded ``store`` (the oldest goes first):
-        per-setting objects such as slicer renderers with their buffers."""
+    def kept(self, store: str, key: tuple, make: Callable[[], object], capacity: int = 8,
+             max_bytes: Optional[int] = None, size: Optional[Callable[[object], int]] = None):
+        """Like :meth:`part`, in a bounded ``store``, the least recently used
+        out first: per-setting objects such as slicer renderers with their
+        buffers. At most ``capacity`` of them and, with ``max_bytes``, at most
+        that many bytes by ``size(obj)`` (the newest is kept whatever its size)."""
         kept = self.stores.setdefault(store, {})
-        hit = kept.get(key)
+        nbytes = self.store_bytes.setdefault(store, {})
+        hit = kept.pop(key, None)
         if hit is None:
-            if len(kept) >= capacity:
-                kept.pop(next(iter(kept)))
-            hit = kept[key] = self._built(store, make)
+            hit = self._built(store, make)
+            nbytes[key] = int(size(hit)) if size else 0
+            while kept and (len(kept) >= capacity or (
+                    max_bytes is not None and sum(nbytes.values()) > max_bytes)):
+                nbytes.pop(old := next(iter(kept)), None)
+                kept.pop(old)
+        kept[key] = hit
         return hit
 
     def light_state(self, name: str, make: Callable[[], object]):
