@@ -262,13 +262,14 @@ def test_the_kept_store_holds_a_byte_budget_least_recently_used_out_first():
 
 def test_a_repeat_plan_builds_no_slicer_renderer():
     """The pilots' slicer renderers (one per method and setting) are kept for
-    the next plan of the same medium: it builds none and replays them (on
-    CUDA, graphs), where 8 kept had been cycled out by 25-34 settings."""
+    the next plan of the same medium: it builds none of them again and replays
+    them (on CUDA, graphs), where 8 kept had been cycled out by 25-34 settings."""
     sc, med = blob_scene("side", size=24, n=16)
     methods = ("shadowed", "multiple", "octaves", "single", "pathtrace_oidn")
     plan_with_pilots(sc, med, 0.3, methods=methods, cache=False, check=False)
     st = resident_renderer(sc, med, "warp-cpu").state
-    built = st.builds["renderer"]
-    assert built > 8
+    built, first = st.builds["renderer"], set(st.stores["renderer"])
+    assert built > 8 and len(first) == built
     plan_with_pilots(sc, med, 0.3, methods=methods, cache=False, check=False)
-    assert st.builds["renderer"] == built
+    again = set(st.stores["renderer"])        # (the bound may pilot a setting more)
+    assert first <= again and st.builds["renderer"] - built == len(again - first)
