@@ -10,6 +10,7 @@ reuse kernels, buffers and CUDA graphs.
 """
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
@@ -41,8 +42,10 @@ def renderer_bytes(rd) -> int:
     return sum(int(getattr(getattr(rd, a, None), "capacity", 0) or 0) for a in OWN_BUFFERS)
 
 
+@functools.lru_cache(maxsize=None)
 def renderer_budget(device: str) -> int:
-    """The bytes of renderers a resident state keeps on ``device``."""
+    """The bytes of renderers a resident state keeps on ``device`` (asked of
+    the device once: :func:`get_renderer` is on every frame's path)."""
     if not str(device).startswith("cuda"):
         return RENDERER_BYTES_CPU
     total = int(getattr(init_warp().get_device(device), "total_memory", 0) or 0)

@@ -36,9 +36,9 @@ for each plan ``P(error <= budget)`` at full size:
    plus, for the methods that keep light state (``diffusion``'s CG solve,
    ``photon_grid``'s photon pass), the light's own time, measured as the first
    frame of a fresh light minus a repeat frame: it does not grow with pixels.
-7. **The check** (:mod:`volgi.pilot_check`): where a candidate cheaper than
-   half the chosen plan may still meet the budget, the few that decide the
-   cost are rendered at full size against a full-size truth.
+7. **The check** (:mod:`volgi.pilot_check`): the few plans that decide the
+   cost (cheaper candidates that may still meet the budget, an unsure choice)
+   are rendered at full size against a full-size truth (:func:`_check`).
 
 The chosen plan is the cheapest whose ``P >= confidence`` (and, with
 ``max_ms``, whose predicted time fits). Plans are cached on the medium by
@@ -171,12 +171,12 @@ def view_class(scene: Scene) -> tuple:
     return (int(math.degrees(math.acos(c)) // VIEW_CLASS_DEGREES), cam.width, cam.height)
 
 
-def _cache_key(scene, backend, budget, confidence, max_ms, methods) -> tuple:
+def _cache_key(scene, backend, budget, confidence, max_ms, methods, check) -> tuple:
     r = scene.render
     settings = tuple(sorted((k, v) for k, v in vars(r).items()
                             if k not in ("method", "slices", "spp", "seed")))
     return (backend, repr(scene.light), repr(scene.medium.phase), view_class(scene), settings,
-            float(budget), float(confidence), max_ms, methods)
+            float(budget), float(confidence), max_ms, methods, check)
 
 
 def _work(model, stats, plan, size, scene, device) -> Optional[float]:
@@ -425,7 +425,7 @@ def plan_with_pilots(scene: Scene, medium, max_error: float, *, backend: str = "
         raise MethodError(f"--confidence: expected a probability in (0, 1), got {confidence!r}")
     if max_ms is not None and not (max_ms > 0 and math.isfinite(max_ms)):
         raise MethodError(f"--max-ms: expected a positive time in milliseconds, got {max_ms!r}")
-    key = _cache_key(scene, backend, max_error, confidence, max_ms, (methods, check))
+    key = _cache_key(scene, backend, max_error, confidence, max_ms, methods, check)
     kept = medium.__dict__.setdefault("_volgi_plans", {})
     if cache and key in kept:
         return replace(kept[key], cached=True, seconds=0.0)
